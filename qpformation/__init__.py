@@ -1,0 +1,82 @@
+"""qpformation: formation control with configuration-space constraints.
+
+Cooperative leader-following (Pereira, Das, Kumar and Campos, IROS 2003): the
+paper's closed-form switched potential-field law and a per-robot QP safety filter,
+on one simulator.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from . import scenarios
+from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
+from .controllers import (
+    ClosedFormSwitching,
+    Controller,
+    ControlOutput,
+    Views,
+    control_step,
+)
+from .dynamics import RobotModel, SingleIntegrator
+from .errors import (
+    BackendNotAvailable,
+    ConditionOneError,
+    CriticalSetpointWarning,
+    ExperimentError,
+    GraphError,
+    InfeasibleQP,
+    InvalidInputError,
+    InvalidTypeError,
+    QPFormationError,
+    QPFormationWarning,
+    SolverError,
+    UnsafeStartWarning,
+)
+from .faults import Fault, Slow, Stop
+from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
+from .modes import Mode
+from .scenario import Network, Scenario
+from .sensing import PerfectSensing
+from .sim import SimResult, simulate
+
+__all__ = [
+    "BackendNotAvailable",
+    "ClosedFormSwitching",
+    "ConditionOneError",
+    "Constraint",
+    "ConstraintGraph",
+    "ControlOutput",
+    "Controller",
+    "ConvexConstraint",
+    "CriticalSetpointWarning",
+    "ExperimentError",
+    "Fault",
+    "FormationGraph",
+    "GraphError",
+    "InfeasibleQP",
+    "InvalidInputError",
+    "InvalidTypeError",
+    "Mode",
+    "Network",
+    "PerfectSensing",
+    "QPFormationError",
+    "QPFormationWarning",
+    "RangeConstraint",
+    "Region",
+    "RobotModel",
+    "Scenario",
+    "SimResult",
+    "SingleIntegrator",
+    "Slow",
+    "SolverError",
+    "Stop",
+    "UnsafeStartWarning",
+    "Views",
+    "__version__",
+    "control_step",
+    "formation_graph_h",
+    "region",
+    "scenarios",
+    "simulate",
+]

@@ -1,0 +1,149 @@
+"""The controller protocol, the local views it sees, and one decentralised step.
+
+A controller never sees the team's positions: it sees :class:`Views`, one row per
+robot (its own position, its view of its leader) and one row per constraint edge
+(the target's view of the source). Row ``i`` of the output depends only on robot
+``i``'s rows, which makes every controller decentralised by construction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..errors import InvalidInputError, InvalidTypeError
+from ..scenario import Network, Scenario
+
+__all__ = ["ControlOutput", "Controller", "Views", "control_step", "perfect_views"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Views:
+    """What every robot knows at one control instant.
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    own : ndarray (n, 2)
+        Each robot's own (reference-point) position [m].
+    leader : ndarray (n, 2)
+        Each follower's view of its leader's position [m] (the lead: its own row).
+    source : ndarray (m, 2)
+        For each constraint edge, the target's view of the source's position [m].
+    leader_velocity : ndarray (n, 2) or None
+        Each follower's estimate of its leader's velocity [m/s] (feedforward).
+    source_velocity : ndarray (m, 2) or None
+        Each target's estimate of its source's velocity [m/s].
+    """
+
+    t: float
+    own: FloatArray
+    leader: FloatArray
+    source: FloatArray
+    leader_velocity: FloatArray | None = None
+    source_velocity: FloatArray | None = None
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control step of the whole team.
+
+    Attributes
+    ----------
+    u : ndarray (n, 2)
+        Commanded reference-point velocity [m/s], before the robot's limits.
+    modes : ndarray of int8 (n,)
+        :class:`~qpformation.Mode` of each robot.
+    alpha : ndarray (n,)
+        ``α`` of eq. 5 for CRITICAL robots (NaN otherwise) [dimensionless].
+    g : ndarray (m,)
+        Constraint values as the targets see them.
+    active : ndarray of bool (m,)
+        ``g >= δ``.
+    info : dict of str to ndarray (n,)
+        Per-robot facts of the controller (solver status, relaxation, ...).
+    """
+
+    u: FloatArray
+    modes: NDArray[np.int8]
+    alpha: FloatArray
+    g: FloatArray
+    active: NDArray[np.bool_]
+    info: dict[str, NDArray[Any]] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A team controller: one decentralised law evaluated for every robot at once."""
+
+    name: str
+
+    def reset(self, network: Network, dt: float) -> None:
+        """Prepare for a run on ``network`` with control period ``dt`` [s]."""
+        ...
+
+    def compute(self, network: Network, views: Views) -> ControlOutput:
+        """The team's commands from the robots' local views."""
+        ...
+
+
+def perfect_views(network: Network, positions: FloatArray, t: float = 0.0,
+                  velocities: FloatArray | None = None) -> Views:
+    """Views of perfect, instantaneous sensing from true positions (n, 2) [m].
+
+    ``velocities`` (n, 2) [m/s], if given, are the robots' true velocities, seen
+    exactly by their followers and constraint targets.
+    """
+    lv = sv = None
+    if velocities is not None:
+        lv = velocities[network.leader]
+        sv = velocities[network.source]
+    return Views(float(t), positions, positions[network.leader], positions[network.source],
+                 lv, sv)
+
+
+def _check_array(a: Any, shape: tuple[int, int], what: str, names: tuple[str, ...]) -> FloatArray:
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidTypeError(f"{what} must be an array of numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise InvalidInputError(f"{what} must have shape {shape}, got {arr.shape}")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        r = names[int(np.flatnonzero(bad)[0])]
+        raise InvalidInputError(f"{what} of robot {r!r} is not finite: {arr[bad][0].tolist()}")
+    return arr
+
+
+def control_step(scenario: Scenario, controller: Controller, positions: Any,
+                 t: float = 0.0, velocities: Any = None) -> ControlOutput:
+    """One decentralised control step from true positions, with perfect sensing.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : Controller
+    positions : array (n, 2) or mapping of robot name to (x, y)
+        Reference-point positions [m], rows in ``scenario.robots`` order.
+    t : float
+        Time [s].
+    velocities : array (n, 2), optional
+        True velocities [m/s], for feedforward / neighbour-motion estimates.
+    """
+    net = scenario.network
+    if isinstance(positions, dict):
+        positions = [positions[r] for r in net.robots]
+    q = _check_array(positions, (net.n, 2), "positions", net.robots)
+    vel = None if velocities is None else _check_array(velocities, (net.n, 2), "velocities",
+                                                       net.robots)
+    v.real(t, "t")
+    controller.reset(net, scenario.dt)
+    return controller.compute(net, perfect_views(net, q, t, vel))

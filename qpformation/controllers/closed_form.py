@@ -1,0 +1,147 @@
+"""The paper's closed-form switched potential-field law (§V, eqs. 3–6)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..errors import InvalidInputError
+from ..modes import Mode, classify
+from ..potentials import gradients
+from ..scenario import Network
+from .base import ControlOutput, Views
+
+__all__ = ["ClosedFormSwitching", "nearest_active"]
+
+FloatArray = NDArray[np.float64]
+
+
+def nearest_active(g: FloatArray, active: NDArray[np.bool_], target: NDArray[np.intp],
+                   n: int) -> NDArray[np.intp]:
+    """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1."""
+    gmax = np.full(n, -np.inf)
+    ga = np.where(active, g, -np.inf)
+    if len(g):
+        np.maximum.at(gmax, target, ga)
+    best = np.full(n, -1, dtype=np.intp)
+    hit = active & (ga == gmax[target])
+    rows = np.flatnonzero(hit)
+    best[target[rows[::-1]]] = rows[::-1]  # the first such edge wins on ties
+    return best
+
+
+def sum_per_robot(values: FloatArray, target: NDArray[np.intp], n: int) -> FloatArray:
+    """Sum rows (m, 2) of ``values`` into their target robots (n, 2)."""
+    out = np.empty((n, 2))
+    out[:, 0] = np.bincount(target, weights=values[:, 0], minlength=n)
+    out[:, 1] = np.bincount(target, weights=values[:, 1], minlength=n)
+    return out
+
+
+@dataclass
+class ClosedFormSwitching:
+    """The switched law of paper §V, vectorised over the team.
+
+    Each robot, from the constraints that target it, is
+
+    - SAFE: :math:`u = -k\\nabla\\phi` (eq. 3), plus the leader's estimated velocity
+      when ``feedforward`` is on (§III);
+    - UNSAFE (some ``g >= 0``): :math:`u = -k\\sum_{c\\,\\text{active}}\\nabla g_c` (eq. 4);
+    - CRITICAL (some ``g >= δ``, none ``>= 0``):
+      :math:`u = -k(\\alpha\\nabla g^* + \\nabla\\phi)` (eq. 5), ``g*`` the active
+      constraint with the largest ``g`` (``critical="sum"``: the sum of the active
+      gradients), with
+
+      .. math:: \\alpha = \\min\\Big(\\alpha_{max},\\;
+                \\beta \\frac{\\|\\nabla\\phi\\|^2}{|\\nabla\\phi\\cdot\\nabla g^*|}\\Big)
+                \\text{ if } \\nabla\\phi\\cdot\\nabla g^* < 0, \\text{ else } \\alpha_{max}
+
+      (eq. 6 taken with margin ``β``), so that :math:`\\nabla\\phi\\cdot u \\le 0`.
+
+    ``∇g`` is the gradient with respect to the robot computing its command.
+
+    Parameters
+    ----------
+    gain : float
+        ``k`` [1/s].
+    alpha_max : float
+        Upper bound of ``α`` in ``(0, 1]`` [dimensionless].
+    beta : float
+        Margin ``β ∈ (0, 1)`` on the bound of eq. 6.
+    critical : {"nearest", "sum"}
+        Which active gradient eq. 5 uses.
+    alpha : {"bound", "minimal"}
+        ``"bound"``: the eq. 6 bound above. ``"minimal"``: the smallest ``α`` that
+        makes ``ġ* ≤ 0`` with the neighbour held still,
+        :math:`\\alpha^* = \\max(0, \\nabla g^*\\cdot u_{nom}) / (k\\|\\nabla g^*\\|^2)`,
+        which is the QP filter's optimum with one active row (DESIGN §4); it obeys
+        eq. 6 but may be 0 or exceed ``alpha_max``.
+    feedforward : bool
+        Add the leader's estimated velocity to the followers' SAFE and CRITICAL laws.
+    """
+
+    gain: float = 1.0
+    alpha_max: float = 1.0
+    beta: float = 0.9
+    critical: str = "nearest"
+    alpha: str = "bound"
+    feedforward: bool = False
+    name: str = "closed-form"
+
+    def __post_init__(self) -> None:
+        v.real(self.gain, "ClosedFormSwitching.gain", positive=True)
+        a = v.real(self.alpha_max, "ClosedFormSwitching.alpha_max", positive=True)
+        if a > 1:
+            raise InvalidInputError(f"ClosedFormSwitching.alpha_max must be in (0, 1], got {a}")
+        b = v.real(self.beta, "ClosedFormSwitching.beta", positive=True)
+        if b >= 1:
+            raise InvalidInputError(f"ClosedFormSwitching.beta must be in (0, 1), got {b}")
+        if self.critical not in ("nearest", "sum"):
+            raise InvalidInputError(
+                f"ClosedFormSwitching.critical must be 'nearest' or 'sum', got {self.critical!r}")
+        if self.alpha not in ("bound", "minimal"):
+            raise InvalidInputError(
+                f"ClosedFormSwitching.alpha must be 'bound' or 'minimal', got {self.alpha!r}")
+
+    def reset(self, network: Network, dt: float) -> None:
+        """Nothing to prepare: the law is memoryless."""
+
+    def compute(self, network: Network, views: Views) -> ControlOutput:
+        """Eqs. 3–6 for every robot at once."""
+        net, k = network, self.gain
+        n = net.n
+        own = views.own
+        grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead)
+        g, _, grad_g = net.evaluate(views.source, own[net.target])
+        modes, active = classify(g, net.delta, net.target, n)
+        u_nom = -k * grad_phi                                                  # eq. 3
+        if self.feedforward and views.leader_velocity is not None:
+            ff = np.where(net.is_lead[:, None], 0.0, views.leader_velocity)
+            u_nom = u_nom + ff
+        ga = np.where(active[:, None], grad_g, 0.0)
+        sum_g = sum_per_robot(ga, net.target, n)
+        if self.critical == "sum":
+            gstar = sum_g
+        else:
+            best = nearest_active(g, active, net.target, n)
+            gstar = np.where((best >= 0)[:, None], grad_g[np.maximum(best, 0)], 0.0)
+        dot = np.einsum("ij,ij->i", grad_phi, gstar)
+        if self.alpha == "minimal":
+            gg = np.einsum("ij,ij->i", gstar, gstar)
+            push = np.einsum("ij,ij->i", gstar, u_nom)
+            alpha = np.maximum(push, 0.0) / (k * np.where(gg > 0, gg, 1.0))
+        else:
+            pp = np.einsum("ij,ij->i", grad_phi, grad_phi)
+            neg = dot < 0
+            bound = self.beta * pp / np.where(neg, -dot, 1.0)                  # eq. 6
+            alpha = np.where(neg, np.minimum(self.alpha_max, bound), self.alpha_max)
+        critical = modes == Mode.CRITICAL
+        unsafe = modes == Mode.UNSAFE
+        u = u_nom.copy()
+        u[critical] -= k * alpha[critical, None] * gstar[critical]           # eq. 5
+        u[unsafe] = -k * sum_g[unsafe]                                        # eq. 4
+        alpha = np.where(critical, alpha, np.nan)
+        return ControlOutput(u, modes, alpha, g, active)

@@ -1,0 +1,98 @@
+"""Faults the simulator injects: a robot that stops, or slows down.
+
+A fault is active on ``start <= t < start + duration``. Every fault is a frozen
+dataclass with a :meth:`Fault.speed_factor` (1 = unaffected); faults that also
+touch what a robot senses or sends hook into :mod:`qpformation.sensing`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from . import _validate as v
+from .errors import InvalidInputError
+
+__all__ = ["Fault", "Slow", "Stop"]
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Base of the faults: ``robot`` is affected on ``[start, start + duration)``.
+
+    Parameters
+    ----------
+    robot : str
+        The affected robot.
+    start : float
+        When the fault begins [s].
+    duration : float
+        How long it lasts [s]; ``inf`` for good.
+    """
+
+    robot: str
+    start: float = 0.0
+    duration: float = math.inf
+
+    def __post_init__(self) -> None:
+        kind = type(self).__name__
+        v.name(self.robot, f"{kind}.robot")
+        v.real(self.start, f"{kind}({self.robot!r}).start", nonnegative=True)
+        d = v.real(self.duration, f"{kind}({self.robot!r}).duration", allow_inf=True)
+        if not d > 0:
+            raise InvalidInputError(f"{kind}({self.robot!r}).duration must be > 0, got {d}")
+
+    @property
+    def end(self) -> float:
+        """``start + duration`` [s]."""
+        return self.start + self.duration
+
+    def active(self, t: float) -> bool:
+        """Whether the fault acts at time ``t`` [s]."""
+        return self.start <= t < self.end
+
+    def speed_factor(self) -> float:
+        """Multiplier of the robot's applied velocity while active (1 = none)."""
+        return 1.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description (``end`` is ``None`` for a fault for good)."""
+        return {"type": type(self).__name__, "robot": self.robot, "start": self.start,
+                "duration": None if math.isinf(self.duration) else self.duration}
+
+
+@dataclass(frozen=True)
+class Stop(Fault):
+    """The robot does not move while active (``duration=inf``: failed for good)."""
+
+    def speed_factor(self) -> float:
+        """0: the robot stands still."""
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Slow(Fault):
+    """The robot moves at ``factor`` times its commanded speed while active.
+
+    Parameters
+    ----------
+    factor : float
+        Speed multiplier in ``[0, 1]``.
+    """
+
+    factor: float = 0.5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        f = v.real(self.factor, f"Slow({self.robot!r}).factor", nonnegative=True)
+        if f > 1:
+            raise InvalidInputError(f"Slow({self.robot!r}).factor must be in [0, 1], got {f}")
+
+    def speed_factor(self) -> float:
+        """``factor``."""
+        return float(self.factor)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {**super().to_dict(), "factor": self.factor}

@@ -1,0 +1,73 @@
+"""Potential functions of the lead robot and of the followers (paper §III).
+
+Lead robot, quadratic navigation function:
+
+.. math:: \\phi = \\tfrac12 \\|q - q_{goal}\\|^2, \\qquad \\nabla\\phi = q - q_{goal}.
+
+Follower ``i`` of leader ``j``, with ``q̄ = q_j − q_i`` and ``q̄^d = −offset``:
+
+.. math:: \\phi_i = \\tfrac12 \\|\\bar q^d - \\bar q\\|^2, \\qquad
+          \\nabla\\phi_i = \\partial\\phi_i/\\partial q_i = \\bar q^d - \\bar q
+          = q_i - (q_j + \\text{offset}).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["follower_gradient", "follower_potential", "gradients", "lead_gradient",
+           "lead_potential", "potentials"]
+
+FloatArray = NDArray[np.float64]
+
+
+def lead_potential(q: FloatArray, goal: FloatArray) -> FloatArray:
+    """``φ = ½‖q − q_goal‖²`` [m²]; ``q`` (..., 2) [m], ``goal`` (2,) [m]."""
+    d = np.asarray(q) - np.asarray(goal)
+    return np.asarray(0.5 * np.sum(d * d, axis=-1))
+
+
+def lead_gradient(q: FloatArray, goal: FloatArray) -> FloatArray:
+    """``∇φ = q − q_goal`` [m]."""
+    return np.asarray(q, dtype=float) - np.asarray(goal, dtype=float)
+
+
+def follower_potential(q: FloatArray, q_leader: FloatArray, offset: FloatArray) -> FloatArray:
+    """``φ_i = ½‖q̄^d − q̄‖²`` [m²] with ``q̄ = q_leader − q``, ``q̄^d = −offset`` (§III)."""
+    e = follower_gradient(q, q_leader, offset)
+    return np.asarray(0.5 * np.sum(e * e, axis=-1))
+
+
+def follower_gradient(q: FloatArray, q_leader: FloatArray, offset: FloatArray) -> FloatArray:
+    """``∇φ_i = q̄^d − q̄ = q − (q_leader + offset)`` [m] (§III)."""
+    return np.asarray(q, dtype=float) - (np.asarray(q_leader, dtype=float)
+                                         + np.asarray(offset, dtype=float))
+
+
+def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
+              goal: FloatArray, is_lead: NDArray[np.bool_]) -> FloatArray:
+    """Every robot's ``∇φ`` [m] at once.
+
+    Parameters
+    ----------
+    own : ndarray (n, 2)
+        Each robot's own position [m].
+    leader_seen : ndarray (n, 2)
+        Each follower's view of its leader [m] (the lead's row is ignored).
+    offset : ndarray (n, 2)
+        Each follower's set-point offset [m] (the lead's row is ignored).
+    goal : ndarray (2,)
+        The lead's goal [m].
+    is_lead : ndarray of bool (n,)
+    """
+    grad = own - leader_seen - offset
+    grad[is_lead] = own[is_lead] - goal
+    return grad
+
+
+def potentials(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
+               goal: FloatArray, is_lead: NDArray[np.bool_]) -> FloatArray:
+    """Every robot's ``φ`` [m²] at once (same arguments as :func:`gradients`)."""
+    e = gradients(own, leader_seen, offset, goal, is_lead)
+    return np.asarray(0.5 * np.einsum("ij,ij->i", e, e))

@@ -1,0 +1,349 @@
+"""A scenario: the two graphs, initial positions, robot model, faults and timing.
+
+:class:`Scenario` validates everything once (graphs, names, condition (1), timing)
+and compiles it into a :class:`Network` of index arrays, which is all the
+controllers and the simulator look at: robot names map to rows once, here.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _validate as v
+from .constraints import Constraint, RangeConstraint, range_evaluate
+from .dynamics import RobotModel, SingleIntegrator
+from .errors import (
+    ConditionOneError,
+    CriticalSetpointWarning,
+    GraphError,
+    InvalidInputError,
+    InvalidTypeError,
+    UnsafeStartWarning,
+)
+from .faults import Fault
+from .graphs import ConstraintGraph, FormationGraph
+
+__all__ = ["Network", "Scenario"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """The scenario compiled to arrays (rows = robots in ``robots`` order).
+
+    Attributes
+    ----------
+    robots : tuple of str
+        Robot names in row order.
+    lead : int
+        Row of the lead robot.
+    leader : ndarray of int (n,)
+        Row of each robot's leader (the lead's own row for the lead).
+    is_lead : ndarray of bool (n,)
+    offset : ndarray (n, 2)
+        Set-point offset from the leader [m] (zero for the lead).
+    goal : ndarray (2,)
+        The lead's goal [m].
+    source, target : ndarray of int (m,)
+        Rows of each constraint edge's source and target.
+    delta : ndarray (m,)
+        Thresholds ``δ`` of the constraint edges.
+    constraints : tuple of Constraint
+        The edges themselves, in column order.
+    max_speed : float
+        The robots' speed limit [m/s].
+    """
+
+    robots: tuple[str, ...]
+    lead: int
+    leader: IntArray
+    is_lead: NDArray[np.bool_]
+    offset: FloatArray
+    goal: FloatArray
+    source: IntArray
+    target: IntArray
+    delta: FloatArray
+    constraints: tuple[Constraint, ...]
+    max_speed: float
+    _range_rows: IntArray = field(repr=False)
+    _range_r2: FloatArray = field(repr=False)
+    _other: tuple[tuple[type[Constraint], IntArray, tuple[Constraint, ...]], ...] = field(
+        repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of robots."""
+        return len(self.robots)
+
+    @property
+    def m(self) -> int:
+        """Number of constraint edges."""
+        return len(self.constraints)
+
+    def index(self, robot: str) -> int:
+        """Row of ``robot``."""
+        try:
+            return self.robots.index(robot)
+        except ValueError:
+            raise InvalidInputError(
+                f"unknown robot {robot!r}; robots are {list(self.robots)}") from None
+
+    @classmethod
+    def compile(cls, robots: Sequence[str], formation: FormationGraph,
+                constraints: ConstraintGraph, max_speed: float) -> Network:
+        """Compile validated graphs into arrays."""
+        idx = {r: k for k, r in enumerate(robots)}
+        n = len(robots)
+        leader = np.arange(n)
+        offset = np.zeros((n, 2))
+        for a, b, off in formation.edges:
+            leader[idx[b]] = idx[a]
+            offset[idx[b]] = off
+        is_lead = np.zeros(n, dtype=bool)
+        is_lead[idx[formation.lead]] = True
+        cs = tuple(constraints)
+        src = np.array([idx[c.source] for c in cs], dtype=np.intp)
+        tgt = np.array([idx[c.target] for c in cs], dtype=np.intp)
+        delta = np.array([c.delta for c in cs], dtype=float)
+        range_rows = np.array([e for e, c in enumerate(cs) if type(c) is RangeConstraint],
+                              dtype=np.intp)
+        r2 = np.array([cs[e].radius**2 for e in range_rows], dtype=float)  # type: ignore[attr-defined]
+        groups: dict[type[Constraint], list[int]] = {}
+        for e, c in enumerate(cs):
+            if type(c) is not RangeConstraint:
+                groups.setdefault(type(c), []).append(e)
+        other = tuple((t, np.array(rows, dtype=np.intp), tuple(cs[e] for e in rows))
+                      for t, rows in groups.items())
+        return cls(tuple(robots), idx[formation.lead], leader, is_lead, offset,
+                   np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
+                   float(max_speed), range_rows, r2, other)
+
+    def evaluate(self, q_source: FloatArray, q_target: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Every constraint edge at once: ``g`` (m,), ``∂g/∂q_source``, ``∂g/∂q_target`` (m, 2).
+
+        Parameters
+        ----------
+        q_source, q_target : ndarray (m, 2)
+            Source and target positions [m] of each edge, as the target sees them.
+        """
+        m = self.m
+        if len(self._range_rows) == m:
+            return range_evaluate(self._range_r2, q_source, q_target)
+        g = np.empty(m)
+        gs = np.empty((m, 2))
+        gt = np.empty((m, 2))
+        rr = self._range_rows
+        if len(rr):
+            g[rr], gs[rr], gt[rr] = range_evaluate(self._range_r2, q_source[rr], q_target[rr])
+        for kind, rows, items in self._other:
+            g[rows], gs[rows], gt[rows] = kind.evaluate_many(items, q_source[rows], q_target[rows])
+        return g, gs, gt
+
+    def constraint_values(self, positions: FloatArray) -> FloatArray:
+        """``g`` of every edge (m,) from true positions (n, 2) [m]."""
+        return self.evaluate(positions[self.source], positions[self.target])[0]
+
+    def setpoints(self, positions: FloatArray) -> FloatArray:
+        """Each robot's set-point (n, 2) [m] given the true positions (the lead's is its goal)."""
+        sp = positions[self.leader] + self.offset
+        sp[self.is_lead] = self.goal
+        return sp
+
+
+def _as_positions(initial: Any, field_name: str) -> dict[str, tuple[float, float]]:
+    if not isinstance(initial, Mapping):
+        raise InvalidTypeError(f"Scenario.{field_name} must map robot names to points, "
+                               f"got {type(initial).__name__}")
+    return {v.name(r, f"Scenario.{field_name} key"): v.point(p, f"Scenario.{field_name}[{r!r}]")
+            for r, p in initial.items()}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs but the controller.
+
+    Parameters
+    ----------
+    formation : FormationGraph
+        ``G_f``.
+    constraints : ConstraintGraph
+        ``G_c``.
+    initial : mapping of robot name to (x, y)
+        Initial reference-point positions [m]; its key order is the row order of
+        every array of the run.
+    robot : RobotModel, default ``SingleIntegrator(0.2)``
+        The robots' model (all robots are identical, Assumption 1).
+    faults : sequence of Fault
+        Faults injected by the simulator.
+    duration : float
+        Simulated time [s].
+    dt : float
+        Control period [s] (sample-and-hold).
+    headings : mapping of robot name to float, optional
+        Initial headings [rad] for models that have one (default 0).
+    sensing : object, optional
+        What the robots sense of each other (:mod:`qpformation.sensing`); default
+        perfect and instantaneous.
+    name : str
+        A label for tables and figures.
+
+    Raises
+    ------
+    QPFormationError
+        On any malformed field; the message names it. Set-points that violate
+        condition (1) raise :class:`ConditionOneError` naming the edge and distance.
+
+    Warns
+    -----
+    UnsafeStartWarning
+        A robot starts inside the unsafe region (allowed: the UNSAFE law brings it back).
+    CriticalSetpointWarning
+        A set-point lies in a critical region (allowed, but the equilibrium is not clean).
+    """
+
+    formation: FormationGraph
+    constraints: ConstraintGraph
+    initial: Mapping[str, tuple[float, float]]
+    robot: RobotModel = field(default_factory=SingleIntegrator)
+    faults: tuple[Fault, ...] = ()
+    duration: float = 45.0
+    dt: float = 0.05
+    headings: Mapping[str, float] | None = None
+    sensing: Any = None
+    name: str = "scenario"
+    network: Network = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.formation, FormationGraph):
+            raise InvalidTypeError(f"Scenario.formation must be a FormationGraph, "
+                                   f"got {type(self.formation).__name__}")
+        cg = self.constraints
+        if isinstance(cg, (list, tuple)):
+            cg = ConstraintGraph(tuple(cg))
+            object.__setattr__(self, "constraints", cg)
+        if not isinstance(cg, ConstraintGraph):
+            raise InvalidTypeError(f"Scenario.constraints must be a ConstraintGraph, "
+                                   f"got {type(cg).__name__}")
+        init = _as_positions(self.initial, "initial")
+        object.__setattr__(self, "initial", init)
+        if not isinstance(self.robot, RobotModel):
+            raise InvalidTypeError(f"Scenario.robot must be a robot model, got {self.robot!r}")
+        dt = v.real(self.dt, "Scenario.dt", positive=True)
+        duration = v.real(self.duration, "Scenario.duration", positive=True)
+        if dt > duration:
+            raise InvalidInputError(f"Scenario.dt ({dt}) must not exceed duration ({duration})")
+        # robots: every robot in G_f, with an initial position; G_c names only those
+        f_robots = set(self.formation.robots)
+        for r in init:
+            if r not in f_robots:
+                where = "the constraint graph only" if r in cg.robots else "no graph"
+                raise GraphError(f"robot {r!r} is in {where}: every robot must be in the "
+                                 "formation control graph")
+        for r in self.formation.robots:
+            if r not in init:
+                raise InvalidInputError(f"Scenario.initial has no position for robot {r!r}")
+        for c in cg:
+            for role in ("source", "target"):
+                r = getattr(c, role)
+                if r not in init:
+                    raise GraphError(f"constraint {c.label}: unknown robot {r!r} ({role}); "
+                                     f"robots are {list(init)}")
+        faults = tuple(self.faults)
+        for f in faults:
+            if not isinstance(f, Fault):
+                raise InvalidTypeError(f"Scenario.faults: {f!r} is not a Fault")
+            if f.robot not in init:
+                raise InvalidInputError(f"{type(f).__name__} names unknown robot {f.robot!r}; "
+                                        f"robots are {list(init)}")
+        object.__setattr__(self, "faults", faults)
+        if self.headings is not None:
+            hd = {}
+            for r, h in dict(self.headings).items():
+                if r not in init:
+                    raise InvalidInputError(f"Scenario.headings names unknown robot {r!r}")
+                hd[r] = v.real(h, f"Scenario.headings[{r!r}]")
+            object.__setattr__(self, "headings", hd)
+        net = Network.compile(list(init), self.formation, cg, self.robot.max_speed)
+        object.__setattr__(self, "network", net)
+        self._check_condition_one()
+        self._check_start()
+
+    def _check_condition_one(self) -> None:
+        """Condition (1): the set-points, with the lead at its goal, keep every constraint."""
+        net = self.network
+        sp = self.formation.setpoints()
+        q = np.array([sp[r] for r in net.robots])
+        g = net.constraint_values(q)
+        for c, gv in zip(net.constraints, g):
+            dist = float(np.linalg.norm(q[net.index(c.target)] - q[net.index(c.source)]))
+            if gv >= 0:
+                raise ConditionOneError(
+                    f"set-points violate condition (1) on constraint {c.label}: at the "
+                    f"formation set-points the robots are {dist:.3f} m apart and "
+                    f"g = {gv:.4g} >= 0; move the offsets so the set-points keep it")
+            if gv >= c.delta:
+                warnings.warn(
+                    f"set-point of constraint {c.label} is in the critical region "
+                    f"(distance {dist:.3f} m, g = {gv:.4g} >= δ = {c.delta:.4g}): the "
+                    "equilibrium is not strictly safe", CriticalSetpointWarning, stacklevel=4)
+
+    def _check_start(self) -> None:
+        g = self.network.constraint_values(self.initial_positions())
+        for c, gv in zip(self.network.constraints, g):
+            if gv >= 0:
+                warnings.warn(f"robot {c.target!r} starts in the unsafe region of constraint "
+                              f"{c.label} (g = {gv:.4g}); the UNSAFE law (eq. 4) will bring it "
+                              "back", UnsafeStartWarning, stacklevel=4)
+
+    @property
+    def robots(self) -> tuple[str, ...]:
+        """Robot names in row order."""
+        return self.network.robots
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods, ``round(duration / dt)``."""
+        return int(round(self.duration / self.dt))
+
+    def initial_positions(self) -> FloatArray:
+        """Initial positions (n, 2) [m] in row order."""
+        return np.array([self.initial[r] for r in self.network.robots], dtype=float)
+
+    def initial_headings(self) -> FloatArray:
+        """Initial headings (n,) [rad] in row order (0 where not given)."""
+        h = self.headings or {}
+        return np.array([h.get(r, 0.0) for r in self.network.robots], dtype=float)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again)."""
+        kw = {f: getattr(self, f) for f in ("formation", "constraints", "initial", "robot",
+                                             "faults", "duration", "dt", "headings",
+                                             "sensing", "name")}
+        kw.update(changes)
+        return Scenario(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description of the scenario (user functions are not serialised)."""
+        return {
+            "name": self.name,
+            "formation": self.formation.to_dict(),
+            "constraints": [c.to_dict() for c in self.constraints],
+            "initial": {r: list(p) for r, p in self.initial.items()},
+            "robot": self.robot.to_dict(),
+            "faults": [f.to_dict() for f in self.faults],
+            "duration": self.duration, "dt": self.dt,
+            "headings": None if self.headings is None else dict(self.headings),
+            "sensing": None if self.sensing is None else getattr(
+                self.sensing, "to_dict", lambda: repr(self.sensing))(),
+        }
+
+

@@ -1,0 +1,163 @@
+"""The paper's scenarios and random formations.
+
+- :func:`paper_line`: the §VI experiment (Figs. 5–7).
+- :func:`paper_fig1`: the five-robot graphs of Fig. 1.
+- :func:`random_tree`: random tree formations with range constraints on the tree edges.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from . import _validate as v
+from .constraints import Constraint, RangeConstraint
+from .dynamics import RobotModel, SingleIntegrator
+from .errors import InvalidInputError
+from .faults import Fault, Stop
+from .graphs import ConstraintGraph, FormationGraph
+from .scenario import Scenario
+
+__all__ = ["paper_fig1", "paper_line", "random_tree"]
+
+
+def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0, 6.0),
+               radius: float = 1.6, critical_radius: float = 1.3, max_speed: float = 0.2,
+               robot: RobotModel | str | None = None, stop_robot: str | None = "R3",
+               stop_start: float = 15.0, stop_duration: float = 7.0,
+               faults: Sequence[Fault] | None = None, duration: float = 45.0,
+               dt: float = 0.05, **kwargs: Any) -> Scenario:
+    """The §VI experiment: robots in a line, each keeping its follower in sight.
+
+    ``R1`` (lead) → ``R2`` → ``R3`` in ``G_f`` with offsets ``(0, −spacing)``; in
+    ``G_c`` each robot keeps its follower within ``radius`` (``RangeConstraint(R_{i+1},
+    R_i)``: the target is the leader). The robots start at their set-points below the
+    origin, and ``stop_robot`` is stopped at ``stop_start`` for ``stop_duration``.
+    The gain (1.0 s⁻¹ in the paper's reading) belongs to the controller.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots (3 in the paper).
+    spacing : float
+        Distance between consecutive robots [m].
+    goal : (float, float)
+        The lead's goal [m].
+    radius, critical_radius : float
+        Range constraint radius and critical radius [m] (1.6 and 1.3 m).
+    max_speed : float
+        Speed limit [m/s] of the default single-integrator robot.
+    robot : RobotModel, optional
+        The robot model (default ``SingleIntegrator(max_speed)``).
+    stop_robot : str or None
+        The robot that is stopped (None: no stop).
+    stop_start, stop_duration : float
+        When and how long it is stopped [s].
+    faults : sequence of Fault, optional
+        Replace the stop by these faults.
+    duration, dt : float
+        Simulated time and control period [s].
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise InvalidInputError(f"paper_line: n must be an integer >= 2, got {n!r}")
+    v.real(spacing, "paper_line: spacing", positive=True)
+    names = [f"R{i + 1}" for i in range(n)]
+    formation = FormationGraph(
+        lead=names[0], goal=tuple(goal),  # type: ignore[arg-type]
+        edges=tuple((names[i], names[i + 1], (0.0, -spacing)) for i in range(n - 1)))
+    constraints = ConstraintGraph(tuple(
+        RangeConstraint(names[i + 1], names[i], radius=radius, critical_radius=critical_radius)
+        for i in range(n - 1)))
+    if faults is None:
+        faults = [] if stop_robot is None else [Stop(stop_robot, stop_start, stop_duration)]
+    model: RobotModel = SingleIntegrator(max_speed) if robot is None else robot  # type: ignore[assignment]
+    return Scenario(formation=formation, constraints=constraints,
+                    initial={r: (0.0, -spacing * i) for i, r in enumerate(names)},
+                    robot=model, faults=tuple(faults),
+                    duration=duration, dt=dt, name=kwargs.pop("name", "paper_line"), **kwargs)
+
+
+def paper_fig1(*, goal: Sequence[float] = (4.0, 6.0), radius: float = 1.6,
+               critical_radius: float = 1.3, max_speed: float = 0.2,
+               robot: RobotModel | None = None, faults: Sequence[Fault] = (),
+               duration: float = 60.0, dt: float = 0.05, **kwargs: Any) -> Scenario:
+    """The five-robot graphs of Fig. 1.
+
+    ``G_f`` (Fig. 1a): ``R3`` is the lead; ``R1`` follows ``R3``; ``R2`` and ``R4``
+    follow ``R1``; ``R5``, a terminal follower, follows ``R3`` (the figure's leader of
+    ``R5`` is not legible in the text; we read it as ``R3``, which keeps it in
+    ``G_c``). ``G_c`` (Fig. 1b): ``R3`` keeps ``R1`` and ``R5``; ``R2`` and ``R4`` keep
+    each other; ``R5`` keeps ``R4``. Set-points (offsets from the leader): ``R1``
+    (0, −1), ``R2`` (−0.6, −0.8), ``R4`` (0.6, −0.8), ``R5`` (0.9, −0.8): every
+    constrained pair is 1.0–1.2 m apart, inside the 1.3 m critical radius, so
+    condition (1) holds strictly. The robots start at their set-points with ``R3``
+    at the origin.
+    """
+    formation = FormationGraph(lead="R3", goal=tuple(goal), edges=(  # type: ignore[arg-type]
+        ("R3", "R1", (0.0, -1.0)), ("R1", "R2", (-0.6, -0.8)), ("R1", "R4", (0.6, -0.8)),
+        ("R3", "R5", (0.9, -0.8))))
+    kw = dict(radius=radius, critical_radius=critical_radius)
+    constraints = ConstraintGraph((
+        RangeConstraint("R1", "R3", **kw), RangeConstraint("R5", "R3", **kw),
+        RangeConstraint("R4", "R2", **kw), RangeConstraint("R2", "R4", **kw),
+        RangeConstraint("R4", "R5", **kw)))
+    sp = formation.setpoints((0.0, 0.0))
+    initial = {r: tuple(sp[r]) for r in ("R1", "R2", "R3", "R4", "R5")}
+    return Scenario(formation=formation, constraints=constraints, initial=initial,
+                    robot=robot or SingleIntegrator(max_speed), faults=tuple(faults),
+                    duration=duration, dt=dt, name=kwargs.pop("name", "paper_fig1"), **kwargs)
+
+
+def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 1.6,
+                critical_radius: float = 1.3, both_directions: bool = False,
+                goal_distance: float = 10.0, max_speed: float = 0.2,
+                robot: RobotModel | None = None, faults: Sequence[Fault] = (),
+                jitter: float = 0.0, duration: float = 60.0, dt: float = 0.05,
+                **kwargs: Any) -> Scenario:
+    """A random tree formation with a range constraint on every tree edge.
+
+    Robot ``R{k}`` (``k >= 1``) follows a uniformly drawn earlier robot at offset
+    ``spacing`` in a random direction of the half-plane behind the direction of
+    travel. Each tree edge carries ``RangeConstraint(follower, leader)`` (the leader
+    keeps its follower, as in §VI), and also ``RangeConstraint(leader, follower)``
+    when ``both_directions``. The robots start at their set-points (plus uniform
+    ``jitter`` [m]), with the lead at the origin and its goal ``goal_distance`` [m]
+    away in a random direction.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots (>= 1).
+    seed : int
+        Seed of the generator; the same seed gives the same formation.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    names = [f"R{k}" for k in range(n)]
+    heading = rng.uniform(-math.pi, math.pi)
+    direction = np.array([math.cos(heading), math.sin(heading)])
+    parents = [int(rng.integers(0, k)) for k in range(1, n)]
+    angles = heading + math.pi + rng.uniform(-math.pi / 2, math.pi / 2, size=n - 1)
+    offsets = spacing * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    edges = tuple((names[p], names[k + 1], (float(offsets[k, 0]), float(offsets[k, 1])))
+                  for k, p in enumerate(parents))
+    formation = FormationGraph(lead=names[0], goal=tuple(goal_distance * direction), edges=edges)
+    cons: list[Constraint] = []
+    for a, b, _ in edges:
+        cons.append(RangeConstraint(b, a, radius=radius, critical_radius=critical_radius))
+        if both_directions:
+            cons.append(RangeConstraint(a, b, radius=radius, critical_radius=critical_radius))
+    pos = np.zeros((n, 2))
+    for k, p in enumerate(parents):
+        pos[k + 1] = pos[p] + offsets[k]
+    if jitter:
+        pos[1:] += rng.uniform(-jitter, jitter, size=(n - 1, 2))
+    return Scenario(formation=formation, constraints=ConstraintGraph(tuple(cons)),
+                    initial={r: (float(pos[k, 0]), float(pos[k, 1])) for k, r in enumerate(names)},
+                    robot=robot or SingleIntegrator(max_speed), faults=tuple(faults),
+                    duration=duration, dt=dt, name=kwargs.pop("name", f"random_tree_{n}_{seed}"),
+                    **kwargs)

@@ -1,0 +1,342 @@
+"""The one simulator every controller runs on, and its result.
+
+Sample-and-hold: at ``t_k = k·dt`` the sensors produce every robot's views, the
+controller computes the team's commands from them, and the robot model holds them
+for one period, with its limits and the faults in force. Runs are deterministic
+(sensing noise, if any, is drawn from ``seed``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from . import __version__
+from .controllers.base import Controller
+from .errors import InvalidInputError, InvalidTypeError
+from .modes import Mode
+from .scenario import Scenario
+from .sensing import PerfectSensing
+
+__all__ = ["SimResult", "simulate"]
+
+FloatArray = NDArray[np.float64]
+
+_FORMAT = "qpformation-result"
+_FORMAT_VERSION = 1
+
+
+@dataclass(eq=False)
+class SimResult:
+    """A simulated run: arrays over time plus names and metadata.
+
+    Shapes use ``T`` samples (``t = 0, dt, ..., duration``), ``n`` robots (in
+    ``robots`` order) and ``m`` constraint edges (in ``constraint_labels`` order).
+
+    Attributes
+    ----------
+    robots : tuple of str
+    t : ndarray (T,)
+        Times [s].
+    positions : ndarray (T, n, 2)
+        Reference-point positions [m].
+    commands : ndarray (T, n, 2)
+        Controller commands [m/s] computed at each sample.
+    velocities : ndarray (T, n, 2)
+        Applied reference-point velocities [m/s] over ``[t_k, t_k+1)`` (the last
+        sample: zero).
+    modes : ndarray of int8 (T, n)
+        :class:`~qpformation.Mode` values.
+    alpha : ndarray (T, n)
+        ``α`` of eq. 5 (NaN when not CRITICAL).
+    constraint_values : ndarray (T, m)
+        True ``g`` of every constraint edge.
+    constraint_labels : tuple of str
+    delta : ndarray (m,)
+        Thresholds ``δ``.
+    speed_factor : ndarray (T, n)
+        Multiplier the faults applied to each robot (1 = unaffected).
+    states, inputs : ndarray (T, n, s), (T, n, k)
+        The robot model's state and inputs (``state_names``, ``input_names``).
+    limited : ndarray of bool (T, n)
+        Whether a model limit bound.
+    control_time : ndarray (T,)
+        Wall time of the controller's team step [s].
+    info : dict of str to ndarray (T, n)
+        Per-robot controller facts, stacked over time.
+    faults : list of dict
+        The fault timeline (type, robot, start, duration).
+    meta : dict
+        The scenario, the controller, the network's arrays, the library version.
+    """
+
+    robots: tuple[str, ...]
+    t: FloatArray
+    positions: FloatArray
+    commands: FloatArray
+    velocities: FloatArray
+    modes: NDArray[np.int8]
+    alpha: FloatArray
+    constraint_values: FloatArray
+    constraint_labels: tuple[str, ...]
+    delta: FloatArray
+    speed_factor: FloatArray
+    states: FloatArray
+    inputs: FloatArray
+    limited: NDArray[np.bool_]
+    control_time: FloatArray
+    info: dict[str, NDArray[Any]] = field(default_factory=dict)
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha",
+               "constraint_values", "delta", "speed_factor", "states", "inputs", "limited",
+               "control_time")
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return float(self.meta["dt"])
+
+    @property
+    def controller(self) -> str:
+        """Name of the controller."""
+        return str(self.meta.get("controller", {}).get("name", ""))
+
+    @property
+    def leader(self) -> NDArray[np.intp]:
+        """Row of each robot's leader (the lead's own row for the lead)."""
+        return np.asarray(self.meta["leader"], dtype=np.intp)
+
+    @property
+    def lead(self) -> int:
+        """Row of the lead robot."""
+        return int(self.meta["lead"])
+
+    @property
+    def offset(self) -> FloatArray:
+        """Set-point offsets (n, 2) [m]."""
+        return np.asarray(self.meta["offset"], dtype=float)
+
+    @property
+    def goal(self) -> FloatArray:
+        """The lead's goal (2,) [m]."""
+        return np.asarray(self.meta["goal"], dtype=float)
+
+    @property
+    def source(self) -> NDArray[np.intp]:
+        """Row of each constraint edge's source."""
+        return np.asarray(self.meta["source"], dtype=np.intp)
+
+    @property
+    def target(self) -> NDArray[np.intp]:
+        """Row of each constraint edge's target."""
+        return np.asarray(self.meta["target"], dtype=np.intp)
+
+    @property
+    def headings(self) -> FloatArray | None:
+        """Headings (T, n) [rad] if the model has them."""
+        names = list(self.meta.get("state_names", []))
+        return self.states[:, :, names.index("theta")] if "theta" in names else None
+
+    def setpoints(self) -> FloatArray:
+        """Each robot's set-point over time (T, n, 2) [m] (the lead's: its goal)."""
+        sp = self.positions[:, self.leader] + self.offset
+        sp[:, self.lead] = self.goal
+        return sp
+
+    def edge_distances(self) -> FloatArray:
+        """Distance between the two robots of every constraint edge (T, m) [m]."""
+        d = self.positions[:, self.target] - self.positions[:, self.source]
+        return np.asarray(np.linalg.norm(d, axis=-1))
+
+    def to_frame(self) -> pd.DataFrame:
+        """Long format: one row per (time, robot)."""
+        T, n = self.modes.shape
+        df = pd.DataFrame({
+            "t": np.repeat(self.t, n),
+            "robot": np.tile(np.array(self.robots, dtype=object), T),
+            "x": self.positions[:, :, 0].ravel(), "y": self.positions[:, :, 1].ravel(),
+            "ux": self.commands[:, :, 0].ravel(), "uy": self.commands[:, :, 1].ravel(),
+            "vx": self.velocities[:, :, 0].ravel(), "vy": self.velocities[:, :, 1].ravel(),
+            "mode": pd.Categorical.from_codes(self.modes.ravel().astype(int),
+                                              [m.name for m in Mode]),
+            "alpha": self.alpha.ravel(),
+            "speed_factor": self.speed_factor.ravel(),
+        })
+        for key, arr in self.info.items():
+            if arr.ndim == 2 and arr.shape == (T, n):
+                df[key] = arr.ravel()
+        return df
+
+    def constraints_frame(self) -> pd.DataFrame:
+        """Long format: one row per (time, constraint edge) with ``g`` and distance."""
+        T, m = self.constraint_values.shape
+        return pd.DataFrame({
+            "t": np.repeat(self.t, m),
+            "constraint": np.tile(np.array(self.constraint_labels, dtype=object), T),
+            "g": self.constraint_values.ravel(),
+            "delta": np.tile(self.delta, T),
+            "distance": self.edge_distances().ravel(),
+        })
+
+    def save(self, path: str | Path) -> Path:
+        """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly."""
+        path = Path(path)
+        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        for k, a in self.info.items():
+            arrays[f"info.{k}"] = np.asarray(a)
+        meta = {"format": _FORMAT, "format_version": _FORMAT_VERSION,
+                "robots": list(self.robots), "constraint_labels": list(self.constraint_labels),
+                "faults": self.faults, "meta": self.meta}
+        arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimResult:
+        """Read a file written by :meth:`save`."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise InvalidInputError(f"{path}: not a qpformation result file ({exc})") from None
+        if "__meta__" not in data:
+            raise InvalidInputError(f"{path}: not a qpformation result file (no metadata)")
+        meta = json.loads(data.pop("__meta__").tobytes().decode())
+        if meta.get("format") != _FORMAT:
+            raise InvalidInputError(f"{path}: not a qpformation result file")
+        info = {k[5:]: data.pop(k) for k in list(data) if k.startswith("info.")}
+        return cls(robots=tuple(meta["robots"]),
+                   constraint_labels=tuple(meta["constraint_labels"]),
+                   info=info, faults=meta["faults"], meta=meta["meta"],
+                   **{k: data[k] for k in cls._ARRAYS})
+
+
+def _controller_meta(controller: Controller) -> dict[str, Any]:
+    out: dict[str, Any] = {"name": getattr(controller, "name", type(controller).__name__),
+                           "class": type(controller).__name__}
+    params = getattr(controller, "params", None)
+    if callable(params):
+        out["params"] = params()
+    elif hasattr(controller, "__dataclass_fields__"):
+        out["params"] = {k: getattr(controller, k) for k in controller.__dataclass_fields__
+                         if not k.startswith("_")
+                         and isinstance(getattr(controller, k), (int, float, str, bool,
+                                                                 type(None)))}
+    return out
+
+
+def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
+             progress: bool = False) -> SimResult:
+    """Run ``controller`` on ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : Controller
+        Any object of the :class:`~qpformation.controllers.Controller` protocol.
+    seed : int
+        Seed of the sensing process (unused with perfect sensing).
+    progress : bool
+        Show a progress bar (tqdm) over the steps.
+
+    Returns
+    -------
+    SimResult
+    """
+    if not isinstance(scenario, Scenario):
+        raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
+    if not isinstance(controller, Controller):
+        raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
+    net = scenario.network
+    n, m, dt = net.n, net.m, scenario.dt
+    steps = scenario.steps
+    T = steps + 1
+    model = scenario.robot
+    sensing = scenario.sensing if scenario.sensing is not None else PerfectSensing()
+    sensor = sensing.make(net, dt, seed, scenario.faults)
+    controller.reset(net, dt)
+    state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
+    s = state.shape[1]
+    k_in = len(model.input_names)
+
+    t_arr = np.arange(T, dtype=np.float64) * dt
+    positions = np.empty((T, n, 2))
+    commands = np.empty((T, n, 2))
+    velocities = np.zeros((T, n, 2))
+    modes = np.empty((T, n), dtype=np.int8)
+    alpha = np.empty((T, n))
+    gvals = np.empty((T, m))
+    factor = np.ones((T, n))
+    states = np.empty((T, n, s))
+    inputs = np.zeros((T, n, k_in))
+    limited = np.zeros((T, n), dtype=bool)
+    ctime = np.empty(T)
+    info: dict[str, NDArray[Any]] = {}
+    fault_rows = [(f, net.index(f.robot)) for f in scenario.faults]
+    perfect = isinstance(sensing, PerfectSensing)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=T, desc=f"{getattr(controller, 'name', 'controller')}", unit="step")
+    for k in range(T):
+        t = float(t_arr[k])
+        q = state[:, :2]
+        views = sensor.observe(t, q)
+        t0 = time.perf_counter()
+        out = controller.compute(net, views)
+        ctime[k] = time.perf_counter() - t0
+        positions[k] = q
+        states[k] = state
+        commands[k] = out.u
+        modes[k] = out.modes
+        alpha[k] = out.alpha
+        gvals[k] = out.g if perfect else net.constraint_values(q)
+        for key, val in out.info.items():
+            arr = info.get(key)
+            if arr is None:
+                val = np.asarray(val)
+                arr = info[key] = np.zeros((T,) + val.shape, dtype=val.dtype)
+            arr[k] = val
+        if k < steps:
+            for f, row in fault_rows:
+                if f.active(t):
+                    factor[k, row] *= f.speed_factor()
+            st = model.step(state, out.u, dt, factor[k])
+            state = st.state
+            velocities[k] = st.velocity
+            inputs[k] = st.inputs
+            limited[k] = st.limited
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+
+    meta = {
+        "version": __version__, "dt": dt, "duration": scenario.duration,
+        "scenario": scenario.to_dict(), "controller": _controller_meta(controller),
+        "lead": net.lead, "leader": net.leader.tolist(), "offset": net.offset.tolist(),
+        "goal": net.goal.tolist(), "source": net.source.tolist(),
+        "target": net.target.tolist(), "is_range": [type(c).__name__ == "RangeConstraint"
+                                                    for c in net.constraints],
+        "state_names": list(model.state_names), "input_names": list(model.input_names),
+        "seed": seed,
+    }
+    return SimResult(
+        robots=net.robots, t=t_arr, positions=positions, commands=commands,
+        velocities=velocities, modes=modes, alpha=alpha, constraint_values=gvals,
+        constraint_labels=tuple(c.label for c in net.constraints), delta=net.delta.copy(),
+        speed_factor=factor, states=states, inputs=inputs, limited=limited,
+        control_time=ctime, info=info, faults=[f.to_dict() for f in scenario.faults],
+        meta=meta)
