@@ -18,6 +18,7 @@ __all__ = ["controller_names", "make_controller", "register_controller"]
 
 Factory = Callable[[str | None, dict[str, Any]], Controller]
 _REGISTRY: dict[str, Factory] = {}
+_OPTIONAL = ("qpformation.controllers.qp_filter",)
 
 
 def register_controller(kind: str, factory: Factory) -> None:
@@ -52,10 +53,13 @@ def make_controller(name: str, **params: Any) -> Controller:
 
 def _load_optional() -> None:
     """Import the modules that register further controllers."""
-    try:
-        from . import qp_filter  # noqa: F401
-    except ImportError:
-        pass
+    import importlib
+
+    for module in _OPTIONAL:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            pass
 
 
 def _closed_form(arg: str | None, params: dict[str, Any]) -> Controller:
