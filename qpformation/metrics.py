@@ -1,0 +1,106 @@
+"""What a run is judged by.
+
+:func:`summary` returns one flat dict of numbers (a row of ``runs.csv``): team-wide
+figures under plain keys and per-robot / per-edge figures under ``key[NAME]``.
+Time in a mode counts each sample's mode over its hold period ``[t_k, t_k + dt)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .modes import Mode
+from .sim import SimResult
+
+__all__ = ["GOAL_TOLERANCE", "formation_errors", "mode_switches", "summary"]
+
+GOAL_TOLERANCE = 0.01
+"""Distance [m] under which the lead counts as arrived."""
+
+
+def formation_errors(result: SimResult) -> np.ndarray:
+    """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal)."""
+    return np.asarray(np.linalg.norm(result.positions - result.setpoints(), axis=-1))
+
+
+def mode_switches(result: SimResult) -> np.ndarray:
+    """Number of mode changes of each robot (n,)."""
+    return np.asarray(np.count_nonzero(np.diff(result.modes, axis=0), axis=0))
+
+
+def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[str, Any]:
+    """The run's figures.
+
+    Parameters
+    ----------
+    result : SimResult
+    goal_tolerance : float
+        Distance [m] under which the lead counts as arrived (1 cm).
+
+    Returns
+    -------
+    dict
+        ``max_g`` (largest g over all edges), ``max_distance`` [m] (largest
+        constraint-edge distance), ``unsafe_steps`` (samples × edges with g ≥ 0),
+        ``unsafe_time`` [s] (edge-seconds with g ≥ 0), ``entered_unsafe`` (1 if any
+        robot was ever UNSAFE), ``time_safe/critical/unsafe`` [robot-s],
+        ``mode_switches``, ``chattering_rate`` [1/s] (switches per second while any
+        robot is CRITICAL or UNSAFE), ``lead_goal_distance`` [m] (final),
+        ``lead_time_to_goal`` [s] (first time within ``goal_tolerance``, NaN if
+        never), ``final_formation_error`` [m] (largest over followers),
+        ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
+        the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
+        (controller wall time per team step); and per edge ``max_g[E]``,
+        ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
+        ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
+        ``formation_error[R]`` (final), ``path_length[R]``.
+    """
+    dt = result.dt
+    robots = result.robots
+    labels = result.constraint_labels
+    g = result.constraint_values
+    dist = result.edge_distances()
+    held = slice(0, max(len(result.t) - 1, 1))
+    modes = result.modes[held]
+    out: dict[str, Any] = {}
+    out["max_g"] = float(g.max()) if g.size else float("nan")
+    out["max_distance"] = float(dist.max()) if dist.size else float("nan")
+    out["unsafe_steps"] = int(np.count_nonzero(g >= 0))
+    out["unsafe_time"] = float(np.count_nonzero(g[held] >= 0) * dt)
+    out["entered_unsafe"] = int(bool((result.modes == Mode.UNSAFE).any()))
+    for m in Mode:
+        out[f"time_{m.name.lower()}"] = float(np.count_nonzero(modes == m) * dt)
+    sw = mode_switches(result)
+    out["mode_switches"] = int(sw.sum())
+    busy = (result.modes != Mode.SAFE).any(axis=1)
+    busy_time = float(np.count_nonzero(busy[held]) * dt)
+    switches_busy = int(np.count_nonzero(np.diff(result.modes, axis=0)[busy[1:] | busy[:-1]]))
+    out["chattering_rate"] = switches_busy / busy_time if busy_time > 0 else 0.0
+    err = formation_errors(result)
+    lead = result.lead
+    out["lead_goal_distance"] = float(err[-1, lead])
+    arrived = np.flatnonzero(err[:, lead] < goal_tolerance)
+    out["lead_time_to_goal"] = float(result.t[arrived[0]]) if len(arrived) else float("nan")
+    followers = [k for k in range(len(robots)) if k != lead]
+    out["final_formation_error"] = float(err[-1, followers].max()) if followers else 0.0
+    steps = np.linalg.norm(np.diff(result.positions, axis=0), axis=-1)
+    path = steps.sum(axis=0)
+    out["path_length"] = float(path.sum())
+    vel = result.velocities[held]
+    out["control_effort"] = float(np.einsum("tij,tij->", vel, vel) * dt)
+    out["control_time_median"] = float(np.median(result.control_time))
+    out["control_time_max"] = float(np.max(result.control_time))
+    for e, lab in enumerate(labels):
+        out[f"max_g[{lab}]"] = float(g[:, e].max())
+        out[f"max_distance[{lab}]"] = float(dist[:, e].max())
+        out[f"unsafe_time[{lab}]"] = float(np.count_nonzero(g[held, e] >= 0) * dt)
+    for k, r in enumerate(robots):
+        for m in Mode:
+            out[f"time_{m.name.lower()}[{r}]"] = float(np.count_nonzero(modes[:, k] == m) * dt)
+        out[f"mode_switches[{r}]"] = int(sw[k])
+        if k != lead:
+            out[f"formation_error[{r}]"] = float(err[-1, k])
+        out[f"path_length[{r}]"] = float(path[k])
+    return out
