@@ -1,0 +1,722 @@
+"""Running experiments: every controller on every scenario instance, nothing lost.
+
+:func:`compare` plans one run per (scenario instance, controller), runs them
+serially, in local worker processes (``jobs``) or as tasks on a Dask distributed
+cluster (``scheduler``), and writes each finished run at once into ``DIR/runs/``
+(one JSON row per run, plus its trajectories for single-instance experiments),
+each file written under a temporary name and ``os.replace``d into place, so a
+killed sweep never leaves a half-written run. ``resume=True`` skips the runs whose
+file is there and re-runs none twice. At the end it assembles
+
+- ``runs.csv``: one row per run (experiment, instance, seed, controller, status,
+  error, every metric of :func:`qpformation.metrics.summary`; per-edge and
+  per-robot columns are the union over the runs, empty where absent);
+- ``summary.csv`` and ``summary.md``: per controller, the mean, median and worst of
+  each team-wide metric over the successful runs, with how many runs entered the
+  unsafe region and the worst constraint value;
+- the figures (:mod:`qpformation.plot`) and ``report.html``.
+
+Serial, local-parallel and Dask runs of one experiment give identical rows but for
+the ``control_time_*`` columns, which are wall-clock timings of the controller.
+
+Any single run can be re-run alone:
+``qpformation run EXPERIMENT.toml --controller LABEL --instance K`` (its seed is
+derived from the experiment's seed and ``K`` only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .errors import ExperimentError, InvalidInputError
+from .experiments import Experiment, load_experiment
+from .sim import SimResult
+
+__all__ = [
+    "HEADLINE_METRICS",
+    "ID_COLUMNS",
+    "TIMING_COLUMNS",
+    "CompareResult",
+    "Run",
+    "cli_compare",
+    "cli_run",
+    "compare",
+    "plan",
+    "read_runs",
+    "run_one",
+    "summarise",
+]
+
+ID_COLUMNS = ("experiment", "instance", "seed", "controller", "controller_name", "scenario",
+              "robots", "status", "error", "warnings")
+"""The columns of ``runs.csv`` before the metrics."""
+
+TIMING_COLUMNS = ("control_time_median", "control_time_max")
+"""Wall-clock columns: the only ones that differ between two executions of a run."""
+
+HEADLINE_METRICS: dict[str, tuple[str, str]] = {
+    "max_g": ("max", "largest constraint value g [m²]"),
+    "max_distance": ("max", "largest constraint-edge distance [m]"),
+    "unsafe_time": ("max", "edge-time with g >= 0 [s]"),
+    "time_unsafe": ("max", "robot-time UNSAFE [s]"),
+    "time_critical": ("max", "robot-time CRITICAL [s]"),
+    "mode_switches": ("max", "mode switches"),
+    "chattering_rate": ("max", "switches per second while CRITICAL/UNSAFE [1/s]"),
+    "lead_time_to_goal": ("max", "lead's time to goal [s] (never: inf)"),
+    "lead_goal_distance": ("max", "lead's final distance to goal [m]"),
+    "final_formation_error": ("max", "final formation error [m]"),
+    "path_length": ("max", "path length, team total [m]"),
+    "control_effort": ("max", "control effort ∫Σ‖v‖² [m²/s]"),
+    "control_time_median": ("max", "controller time per step, median [s]"),
+    "control_time_max": ("max", "controller time per step, worst [s]"),
+}
+"""Team-wide metrics of the summaries: ``name -> (worst direction, description)``."""
+
+_RUN_FORMAT = "qpformation-run"
+
+
+# --------------------------------------------------------------------------- one run
+
+@dataclass(frozen=True)
+class Run:
+    """One planned run: a scenario instance and a controller.
+
+    Attributes
+    ----------
+    instance : int
+        Scenario instance index.
+    controller : str
+        Controller label.
+    index : int
+        Position of the controller in the experiment (file names, ordering).
+    """
+
+    instance: int
+    controller: str
+    index: int
+
+    @property
+    def run_id(self) -> str:
+        """File stem of the run in ``DIR/runs``."""
+        safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", self.controller)
+        return f"{self.instance:05d}-{self.index:02d}-{safe}"
+
+
+def plan(experiment: Experiment) -> list[Run]:
+    """Every run of ``experiment``, instance-major, controllers in file order."""
+    return [Run(k, c.label, j) for k in range(experiment.instances)
+            for j, c in enumerate(experiment.controllers)]
+
+
+def run_one(experiment: Experiment, instance: int, controller: str,
+            keep_result: bool = False) -> tuple[dict[str, Any], SimResult | None]:
+    """Simulate one run and return its ``runs.csv`` row (and its result if asked).
+
+    A failed run (any exception from the simulation: an infeasible QP, a solver
+    error) is a row with ``status = "error"`` and the message in ``error``.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    instance : int
+        Scenario instance index.
+    controller : str
+        Controller label.
+    keep_result : bool
+        Also return the :class:`~qpformation.SimResult` (None if the run failed).
+    """
+    from . import metrics
+    from .sim import simulate
+
+    spec = experiment.controller(controller)
+    seed = experiment.seed_of(instance)
+    scenario, warns = experiment._build(instance)
+    row: dict[str, Any] = {
+        "experiment": experiment.name, "instance": int(instance), "seed": seed,
+        "controller": spec.label, "controller_name": spec.name, "scenario": scenario.name,
+        "robots": scenario.network.n, "status": "ok", "error": "",
+        "warnings": " | ".join(dict.fromkeys(warns)),
+    }
+    result: SimResult | None = None
+    try:
+        result = simulate(scenario, spec.make(), seed=seed)
+        row.update(metrics.summary(result))
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        result = None
+    return row, (result if keep_result else None)
+
+
+def _task(experiment: Experiment, instance: int, controller: str, keep_result: bool
+          ) -> tuple[dict[str, Any], SimResult | None]:
+    """The unit of work sent to processes and Dask workers."""
+    return run_one(experiment, instance, controller, keep_result)
+
+
+# --------------------------------------------------------------------------- files
+
+def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
+    """Write through a temporary file in the same folder, then ``os.replace`` it."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
+               result: SimResult | None) -> None:
+    if result is not None:
+        tmp = runs_dir / f".{run.run_id}.npz.tmp"
+        result.save(tmp)
+        os.replace(tmp, runs_dir / f"{run.run_id}.npz")
+    doc = {"format": _RUN_FORMAT, "fingerprint": fingerprint, "run_id": run.run_id,
+           "row": dict(row)}
+    _atomic_write(runs_dir / f"{run.run_id}.json",
+                  lambda fh: json.dump(doc, fh, allow_nan=True, default=_json_default))
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"not JSON-able: {obj!r}")
+
+
+def _read_run(path: Path, fingerprint: str) -> dict[str, Any] | None:
+    """The row of a run file, or None if it is not a finished run of this experiment."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("format") != _RUN_FORMAT \
+            or doc.get("fingerprint") != fingerprint:
+        return None
+    row = doc.get("row")
+    return row if isinstance(row, dict) else None
+
+
+def read_runs(out: str | Path) -> pd.DataFrame:
+    """``runs.csv`` of a compare folder as a DataFrame."""
+    return pd.read_csv(Path(out) / "runs.csv", keep_default_na=False,
+                       na_values=["", "nan", "NaN"], dtype={"error": str, "warnings": str})
+
+
+def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    cols = list(ID_COLUMNS)
+    seen = set(cols)
+    team: list[str] = []
+    per: list[str] = []
+    for row in rows:
+        for k in row:
+            if k not in seen:
+                seen.add(k)
+                (per if "[" in k else team).append(k)
+    return cols + team + per
+
+
+def _frame(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+    return pd.DataFrame(list(rows), columns=_columns(rows))
+
+
+# --------------------------------------------------------------------------- summaries
+
+def _worst(values: pd.Series, metric: str) -> float:
+    direction = HEADLINE_METRICS.get(metric, ("max", ""))[0]
+    vals = values.astype(float)
+    if metric == "lead_time_to_goal":
+        vals = vals.fillna(math.inf)
+    vals = vals.dropna()
+    if vals.empty:
+        return math.nan
+    return float(vals.max() if direction == "max" else vals.min())
+
+
+def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> pd.DataFrame:
+    """Per controller and team-wide metric: runs, mean, median and worst (long format).
+
+    Only successful runs enter the statistics; ``lead_time_to_goal`` is NaN for a
+    run whose lead never arrived: mean and median skip it, ``worst`` is ``inf``.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``controller, metric, runs, mean, median, worst``.
+    """
+    if controllers is None:
+        controllers = list(dict.fromkeys(runs["controller"]))
+    metrics_ = [m for m in HEADLINE_METRICS if m in runs.columns]
+    metrics_ += [c for c in runs.columns if c not in ID_COLUMNS and "[" not in c
+                 and c not in metrics_ and c not in ("unsafe_steps",)]
+    out = []
+    for c in controllers:
+        sub = runs[(runs["controller"] == c) & (runs["status"] == "ok")]
+        for m in metrics_:
+            vals = sub[m].astype(float)
+            out.append({"controller": c, "metric": m, "runs": int(vals.notna().sum()),
+                        "mean": float(vals.mean()) if vals.notna().any() else math.nan,
+                        "median": float(vals.median()) if vals.notna().any() else math.nan,
+                        "worst": _worst(sub[m], m) if len(sub) else math.nan})
+    return pd.DataFrame(out, columns=["controller", "metric", "runs", "mean", "median", "worst"])
+
+
+def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, Any]]:
+    """Per controller: runs, failed runs, runs that entered the unsafe region, worst g."""
+    out = []
+    for c in controllers:
+        sub = runs[runs["controller"] == c]
+        ok = sub[sub["status"] == "ok"]
+        entered = int((ok["entered_unsafe"].astype(float) > 0).sum()) \
+            if "entered_unsafe" in ok else 0
+        violated = int((ok["unsafe_steps"].astype(float) > 0).sum()) \
+            if "unsafe_steps" in ok else 0
+        worst = float(ok["max_g"].astype(float).max()) if len(ok) and "max_g" in ok \
+            else math.nan
+        out.append({"controller": c, "runs": len(sub), "failed": int(len(sub) - len(ok)),
+                    "entered_unsafe": entered, "violated": violated, "worst_g": worst})
+    return out
+
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, (float, np.floating)):
+        if math.isnan(x):
+            return "–"
+        if math.isinf(x):
+            return "never" if x > 0 else "-inf"
+        return f"{x:.4g}"
+    return str(x)
+
+
+def summary_markdown(experiment: Experiment, runs: pd.DataFrame, summary: pd.DataFrame,
+                     controllers: Sequence[str]) -> str:
+    """The text of ``summary.md``."""
+    lines = [f"# {experiment.name}", ""]
+    if experiment.description:
+        lines += [experiment.description.strip(), ""]
+    n_inst = experiment.instances
+    lines += [f"{n_inst} scenario instance{'s' if n_inst > 1 else ''} × {len(controllers)} "
+              f"controllers = {len(runs)} runs (experiment seed {experiment.seed}).", ""]
+    lines += ["## Safety", ""]
+    for h in headlines(runs, controllers):
+        ok = h["runs"] - h["failed"]
+        lines.append(
+            f"- **{h['controller']}**: {h['entered_unsafe']} of {ok} runs entered the unsafe "
+            f"region (some robot UNSAFE; {h['violated']} with some g ≥ 0); worst constraint "
+            f"value max g = {_fmt(h['worst_g'])} m²"
+            + (f"; {h['failed']} runs failed" if h["failed"] else "") + ".")
+    lines += ["", "## Metrics (mean / median / worst over successful runs)", ""]
+    lines.append("| metric | " + " | ".join(controllers) + " |")
+    lines.append("|---|" + "---|" * len(controllers))
+    for m in dict.fromkeys(summary["metric"]):
+        cells = []
+        for c in controllers:
+            r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
+            if r.empty:
+                cells.append("–")
+                continue
+            r0 = r.iloc[0]
+            cells.append(" / ".join(_fmt(float(r0[k])) for k in ("mean", "median", "worst")))
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    errors = runs[runs["status"] != "ok"]
+    if len(errors):
+        lines += ["", "## Failed runs", ""]
+        for _, r in errors.head(50).iterrows():
+            lines.append(f"- instance {r['instance']}, {r['controller']}: {r['error']}")
+        if len(errors) > 50:
+            lines.append(f"- ... and {len(errors) - 50} more (runs.csv)")
+    return "\n".join(lines) + "\n"
+
+
+def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
+                     sweep: bool) -> str:
+    """The terminal's comparison table: metrics × controllers (means for sweeps)."""
+    stat = "mean" if sweep else "median"
+    rows = [["metric"] + list(controllers)]
+    for h in ("runs", "failed", "entered_unsafe"):
+        hl = {x["controller"]: x for x in headlines(runs, controllers)}
+        rows.append([h] + [str(hl[c][h]) for c in controllers])
+    for m in HEADLINE_METRICS:
+        if m not in set(summary["metric"]):
+            continue
+        cells = []
+        for c in controllers:
+            r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
+            cells.append(_fmt(float(r.iloc[0][stat])) if len(r) else "–")
+        rows.append([m] + cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = []
+    for k, r in enumerate(rows):
+        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
+                               for i, (cell, w) in enumerate(zip(r, widths))))
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    title = (f"mean over {summary['runs'].max() if len(summary) else 0} runs per controller"
+             if sweep else "one run per controller")
+    return f"{title}:\n" + "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- executing
+
+@dataclass
+class CompareResult:
+    """What :func:`compare` did.
+
+    Attributes
+    ----------
+    out : Path
+        The output folder.
+    runs : DataFrame
+        ``runs.csv``.
+    summary : DataFrame
+        ``summary.csv``.
+    ran, skipped : int
+        Runs executed now, and runs found done (``resume``).
+    wall_time : float
+        Wall time of the runs [s].
+    files : list of Path
+        Files written (tables, figures, report).
+    """
+
+    out: Path
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    ran: int
+    skipped: int
+    wall_time: float
+    files: list[Path] = field(default_factory=list)
+
+
+def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
+             scheduler: str | None) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    """Yield finished runs as they finish."""
+    if scheduler is not None:
+        yield from _execute_dask(experiment, todo, keep, scheduler)
+        return
+    if jobs <= 1 or len(todo) <= 1:
+        for run in todo:
+            row, res = _task(experiment, run.instance, run.controller, keep)
+            yield run, row, res
+        return
+    with ProcessPoolExecutor(max_workers=min(jobs, len(todo))) as pool:
+        pending: dict[Future[Any], Run] = {
+            pool.submit(_task, experiment, r.instance, r.controller, keep): r for r in todo}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    run = pending.pop(fut)
+                    row, res = fut.result()
+                    yield run, row, res
+        finally:
+            for fut in pending:
+                fut.cancel()
+
+
+def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, address: str
+                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InvalidInputError("--scheduler needs Dask distributed: pip install "
+                                "'qpformation[cluster]'") from None
+    try:
+        client = Client(address, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InvalidInputError(f"--scheduler {address}: cannot connect ({exc})") from None
+    try:
+        exp = client.scatter(experiment, broadcast=True)
+        futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
+                              key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
+                for r in todo}
+        for fut in as_completed(list(futs)):
+            row, res = fut.result()
+            yield futs[fut], row, res
+    finally:
+        client.close()
+
+
+def _prepare_out(experiment: Experiment, out: Path, resume: bool) -> dict[str, dict[str, Any]]:
+    """Create ``out``; return the rows already done (``resume``) by run id."""
+    runs_dir = out / "runs"
+    fp = experiment.fingerprint()
+    meta_path = out / "experiment.json"
+    if resume and meta_path.exists():
+        try:
+            old = json.loads(meta_path.read_text())
+        except ValueError:
+            old = {}
+        if old.get("fingerprint") != fp:
+            raise ExperimentError(
+                f"{experiment.source}: --resume into {out}: that folder holds runs of "
+                f"another experiment definition (fingerprint {old.get('fingerprint')!r}, this "
+                f"one {fp!r}); use another --out or drop --resume")
+    if not resume and runs_dir.exists():
+        shutil.rmtree(runs_dir)
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    meta = {"experiment": experiment.name, "source": experiment.source, "fingerprint": fp,
+            "seed": experiment.seed, "instances": experiment.instances,
+            "controllers": [c.label for c in experiment.controllers]}
+    _atomic_write(meta_path, lambda fh: json.dump(meta, fh, indent=2))
+    (out / "experiment.toml").write_text(experiment.text)
+    done: dict[str, dict[str, Any]] = {}
+    if resume:
+        for path in runs_dir.glob("*.json"):
+            row = _read_run(path, fp)
+            if row is not None:
+                done[path.stem] = row
+        for tmp in runs_dir.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+    return done
+
+
+def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
+            scheduler: str | None = None, resume: bool = False, progress: bool = True,
+            figures: bool = True, report: bool = True) -> CompareResult:
+    """Run every controller of ``experiment`` on every scenario instance.
+
+    Parameters
+    ----------
+    experiment : Experiment or path
+        The experiment (or its TOML file).
+    out : str or Path
+        Output folder (created).
+    jobs : int, optional
+        Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler: the runs go there instead.
+    resume : bool
+        Keep the runs already in ``out/runs`` and run only the others.
+    progress : bool
+        Show a progress bar on stderr (runs done, rate, time left).
+    figures, report : bool
+        Write the figures and ``report.html``.
+
+    Returns
+    -------
+    CompareResult
+    """
+    if not isinstance(experiment, Experiment):
+        experiment = load_experiment(experiment)
+    out = Path(out)
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
+    runs_dir = out / "runs"
+    done = _prepare_out(experiment, out, resume)
+    all_runs = plan(experiment)
+    todo = [r for r in all_runs if r.run_id not in done]
+    keep = not experiment.is_sweep
+    fp = experiment.fingerprint()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(all_runs), initial=len(all_runs) - len(todo), unit="run",
+                   desc=experiment.name, file=sys.stderr, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    ran = 0
+    try:
+        for run, row, res in _execute(experiment, todo, keep, jobs, scheduler):
+            _write_run(runs_dir, run, fp, row, res)
+            done[run.run_id] = row
+            ran += 1
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    rows = [done[r.run_id] for r in all_runs]
+    runs = _frame(rows)
+    labels = [c.label for c in experiment.controllers]
+    summary = summarise(runs, labels)
+    files = [out / "runs.csv", out / "summary.csv", out / "summary.md"]
+    _atomic_write(files[0], lambda fh: runs.to_csv(fh, index=False))
+    _atomic_write(files[1], lambda fh: summary.to_csv(fh, index=False))
+    md = summary_markdown(experiment, runs, summary, labels)
+    _atomic_write(files[2], lambda fh: fh.write(md))
+    fig_files: list[tuple[str, Path]] = []
+    if figures:
+        fig_files = _figures(experiment, out, runs, labels)
+        files += [p for _, p in fig_files]
+    if report:
+        from .report import write_report
+
+        files.append(write_report(out / "report.html", experiment, runs, summary, labels,
+                                  fig_files, md))
+    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files)
+
+
+def _load_results(out: Path, experiment: Experiment, labels: Sequence[str]
+                  ) -> dict[str, SimResult]:
+    results = {}
+    for j, c in enumerate(labels):
+        npz = out / "runs" / f"{Run(0, c, j).run_id}.npz"
+        if npz.exists():
+            try:
+                results[c] = SimResult.load(npz)
+            except (InvalidInputError, KeyError, ValueError):
+                continue
+    return results
+
+
+def _snapshot_times(result: SimResult) -> tuple[float, ...]:
+    end = float(result.t[-1])
+    times = {0.0, end}
+    for f in result.faults:
+        start = float(f["start"])
+        dur = f.get("duration")
+        if start < end:
+            times.add(round(start, 6))
+            if dur is not None and start + dur < end:
+                times.add(round(start + dur, 6))
+    ts = sorted(times)
+    if len(ts) < 4:
+        ts = sorted(set(ts) | {round(end / 3, 6), round(2 * end / 3, 6)})
+    return tuple(ts[:6])
+
+
+def _figures(experiment: Experiment, out: Path, runs: pd.DataFrame, labels: Sequence[str]
+             ) -> list[tuple[str, Path]]:
+    """Write the experiment's figures; return ``(caption, path)`` pairs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import plot
+
+    written: list[tuple[str, Path]] = []
+
+    def save(fig: Any, name: str, caption: str) -> None:
+        path = out / name
+        _atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
+        plt.close(fig)
+        written.append((caption, path))
+
+    if experiment.is_sweep:
+        ok = runs[runs["status"] == "ok"]
+        if len(ok):
+            fig = plot.metric_distributions(ok, [m for m in HEADLINE_METRICS if m in ok],
+                                            controllers=labels)
+            save(fig, "distributions.png",
+                 "Distribution of each headline metric per controller over the sweep's runs.")
+        return written
+    results = _load_results(out, experiment, labels)
+    if not results:
+        return written
+    save(plot.compare_coordinates(results, axis="y"), "fig7_y.png",
+         "Fig. 7: each robot's y coordinate against time, per controller (faults shaded).")
+    save(plot.compare_constraints(results), "constraints.png",
+         "Each constraint's g(t) per controller, with its δ (critical) and 0 (unsafe) lines.")
+    save(plot.compare_modes(results), "modes.png",
+         "Each robot's mode (SAFE / CRITICAL / UNSAFE) against time, per controller.")
+    for label, res in results.items():
+        safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
+        save(plot.snapshots(res, times=_snapshot_times(res)), f"fig6_snapshots_{safe}.png",
+             f"Fig. 6: snapshots of the team, {label}.")
+    return written
+
+
+# --------------------------------------------------------------------------- command line
+
+def _progress_default(args: argparse.Namespace) -> bool:
+    return not getattr(args, "no_progress", False) and sys.stderr.isatty()
+
+
+def cli_compare(args: argparse.Namespace) -> int:
+    """``qpformation compare EXPERIMENT.toml --out DIR [--jobs N] [--scheduler A] [--resume]``."""
+    experiment = load_experiment(args.experiment)
+    res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                  resume=args.resume, progress=_progress_default(args))
+    labels = [c.label for c in experiment.controllers]
+    print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
+          + (f" ({res.skipped} already done)" if res.skipped else ""))
+    print(comparison_table(res.runs, res.summary, labels, experiment.is_sweep))
+    for h in headlines(res.runs, labels):
+        print(f"  {h['controller']}: {h['entered_unsafe']} of {h['runs'] - h['failed']} runs "
+              f"entered the unsafe region; worst g = {_fmt(h['worst_g'])}"
+              + (f"; {h['failed']} failed" if h["failed"] else ""))
+    for p in res.files:
+        print(f"wrote {p}")
+    return 0
+
+
+def cli_run(args: argparse.Namespace) -> int:
+    """``qpformation run EXPERIMENT.toml [--controller LABEL] [--instance K] [--out DIR]``.
+
+    Runs one configuration, prints its metrics, writes its trajectories
+    (:meth:`SimResult.save`), its ``runs.csv`` row (``run.json``) and its figures.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import plot
+
+    experiment = load_experiment(args.target)
+    label = args.controller or experiment.controllers[0].label
+    labels = [c.label for c in experiment.controllers]
+    if label not in labels:
+        by_name = [c.label for c in experiment.controllers if c.name == label]
+        if not by_name:
+            raise ExperimentError(f"{experiment.source}: --controller {label!r} is not in the "
+                                  f"experiment; controllers are {labels}")
+        label = by_name[0]
+    instance = getattr(args, "instance", None) or 0
+    experiment.seed_of(instance)  # checks the range
+    safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
+    out = Path(args.out or Path("results") / experiment.name / f"run-{safe}-{instance}")
+    out.mkdir(parents=True, exist_ok=True)
+    row, result = run_one(experiment, instance, label, keep_result=True)
+    _atomic_write(out / "run.json",
+                  lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
+    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+          f"{row['scenario']}, {row['robots']} robots")
+    if result is None:
+        print(f"run failed: {row['error']}", file=sys.stderr)
+        return 1
+    keys = [k for k in row if k not in ID_COLUMNS]
+    width = max(len(k) for k in keys)
+    for k in keys:
+        print(f"  {k:<{width}}  {_fmt(row[k])}")
+    written = [out / "result.npz"]
+    result.save(out / "result.npz")
+    figs = {
+        "fig7_y.png": lambda: plot.coordinates(result, axis="y"),
+        "fig6_snapshots.png": lambda: plot.snapshots(result, times=_snapshot_times(result)),
+        "modes.png": lambda: plot.mode_timeline(result),
+        "constraints.png": lambda: plot.constraint_values(result),
+    }
+    for name, make in figs.items():
+        fig = make()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(out / name)
+    for p in written:
+        print(f"wrote {p}")
+    return 0
