@@ -77,6 +77,7 @@ class Network:
     _range_r2: FloatArray = field(repr=False)
     _other: tuple[tuple[type[Constraint], IntArray, tuple[Constraint, ...]], ...] = field(
         repr=False)
+    _index: dict[str, int] = field(repr=False, default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -91,8 +92,8 @@ class Network:
     def index(self, robot: str) -> int:
         """Row of ``robot``."""
         try:
-            return self.robots.index(robot)
-        except ValueError:
+            return self._index[robot]
+        except KeyError:
             raise InvalidInputError(
                 f"unknown robot {robot!r}; robots are {list(self.robots)}") from None
 
@@ -124,7 +125,7 @@ class Network:
                       for t, rows in groups.items())
         return cls(tuple(robots), idx[formation.lead], leader, is_lead, offset,
                    np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
-                   float(max_speed), range_rows, r2, other)
+                   float(max_speed), range_rows, r2, other, idx)
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -283,26 +284,33 @@ class Scenario:
         sp = self.formation.setpoints()
         q = np.array([sp[r] for r in net.robots])
         g = net.constraint_values(q)
-        for c, gv in zip(net.constraints, g):
-            dist = float(np.linalg.norm(q[net.index(c.target)] - q[net.index(c.source)]))
-            if gv >= 0:
-                raise ConditionOneError(
-                    f"set-points violate condition (1) on constraint {c.label}: at the "
-                    f"formation set-points the robots are {dist:.3f} m apart and "
-                    f"g = {gv:.4g} >= 0; move the offsets so the set-points keep it")
-            if gv >= c.delta:
-                warnings.warn(
-                    f"set-point of constraint {c.label} is in the critical region "
-                    f"(distance {dist:.3f} m, g = {gv:.4g} >= δ = {c.delta:.4g}): the "
-                    "equilibrium is not strictly safe", CriticalSetpointWarning, stacklevel=4)
+        dists = np.linalg.norm(q[net.target] - q[net.source], axis=1)
+        bad = np.flatnonzero(g >= 0)
+        if len(bad):
+            e = int(bad[0])
+            more = f" (and {len(bad) - 1} more edges)" if len(bad) > 1 else ""
+            raise ConditionOneError(
+                f"set-points violate condition (1) on constraint {net.constraints[e].label}: "
+                f"at the formation set-points the robots are {dists[e]:.3f} m apart and "
+                f"g = {g[e]:.4g} >= 0{more}; move the offsets so the set-points keep it")
+        crit = np.flatnonzero(g >= net.delta)
+        if len(crit):
+            e = int(crit[0])
+            more = f" (and {len(crit) - 1} more edges)" if len(crit) > 1 else ""
+            warnings.warn(
+                f"set-point of constraint {net.constraints[e].label} is in the critical region "
+                f"(distance {dists[e]:.3f} m, g = {g[e]:.4g} >= δ = {net.delta[e]:.4g}){more}: "
+                "the equilibrium is not strictly safe", CriticalSetpointWarning, stacklevel=4)
 
     def _check_start(self) -> None:
         g = self.network.constraint_values(self.initial_positions())
-        for c, gv in zip(self.network.constraints, g):
-            if gv >= 0:
-                warnings.warn(f"robot {c.target!r} starts in the unsafe region of constraint "
-                              f"{c.label} (g = {gv:.4g}); the UNSAFE law (eq. 4) will bring it "
-                              "back", UnsafeStartWarning, stacklevel=4)
+        bad = np.flatnonzero(g >= 0)
+        if len(bad):
+            c = self.network.constraints[int(bad[0])]
+            more = f" (and {len(bad) - 1} more edges)" if len(bad) > 1 else ""
+            warnings.warn(f"robot {c.target!r} starts in the unsafe region of constraint "
+                          f"{c.label} (g = {g[bad[0]]:.4g}){more}; the UNSAFE law (eq. 4) "
+                          "brings it back", UnsafeStartWarning, stacklevel=4)
 
     @property
     def robots(self) -> tuple[str, ...]:

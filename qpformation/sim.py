@@ -258,6 +258,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
     if not isinstance(controller, Controller):
         raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
+    t_setup = time.perf_counter()
     net = scenario.network
     n, m, dt = net.n, net.m, scenario.dt
     steps = scenario.steps
@@ -286,6 +287,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     fault_rows = [(f, net.index(f.robot)) for f in scenario.faults]
     perfect = isinstance(sensing, PerfectSensing)
 
+    t_loop = time.perf_counter()
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -322,6 +324,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
             bar.update(1)
     if bar is not None:
         bar.close()
+    t_done = time.perf_counter()
 
     meta = {
         "version": __version__, "dt": dt, "duration": scenario.duration,
@@ -332,6 +335,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
                                                     for c in net.constraints],
         "state_names": list(model.state_names), "input_names": list(model.input_names),
         "seed": seed,
+        "timing": {"setup": t_loop - t_setup, "loop": t_done - t_loop},
     }
     return SimResult(
         robots=net.robots, t=t_arr, positions=positions, commands=commands,

@@ -1,0 +1,121 @@
+"""``qpformation bench``: timings of the control laws and of the simulator.
+
+For random tree formations (:func:`qpformation.scenarios.random_tree`, a range
+constraint on every tree edge, start positions jittered so that a share of the
+robots is CRITICAL or UNSAFE) it measures, in one run:
+
+- the closed-form law's team step (``controller.compute`` on one set of views),
+- one whole simulator step (the time of ``simulate``'s stepping loop over a short
+  run, divided by its steps; the one-off set-up and result assembly are excluded),
+- the simulator's own overhead: the simulator step minus the control law's time
+  inside it (sensing, robot model, faults, recording).
+
+Times are medians over repeats, per step and per robot. The QP backends' rows come
+from :mod:`qpformation.qp.benchmarks` when it is installed.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from .controllers.base import perfect_views
+from .controllers.closed_form import ClosedFormSwitching
+from .scenarios import random_tree
+from .sim import simulate
+
+__all__ = ["bench_scenario", "closed_form_rows", "main", "time_call"]
+
+
+def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
+    """Median wall time [s] of ``fn()`` over ``repeats`` timed batches (after one warm-up)."""
+    fn()
+    number = 1
+    t0 = time.perf_counter()
+    fn()
+    one = max(time.perf_counter() - t0, 1e-7)
+    number = max(1, int(min_time / repeats / one))
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        samples.append((time.perf_counter() - t0) / number)
+    return statistics.median(samples)
+
+
+def bench_scenario(n: int, seed: int = 0, steps: int = 20):
+    """A random tree of ``n`` robots, jittered so some constraints are active, ``steps`` long."""
+    return random_tree(n, seed=seed, jitter=0.35, duration=steps * 0.05, dt=0.05,
+                       name=f"bench_{n}")
+
+
+def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[dict[str, Any]]:
+    """Timing rows of the closed-form law and of the simulator, one per team size."""
+    rows = []
+    for n in sizes:
+        reps = repeats or (15 if n <= 1000 else 7)
+        sc = bench_scenario(n)
+        net = sc.network
+        ctrl = ClosedFormSwitching(gain=1.0)
+        ctrl.reset(net, sc.dt)
+        views = perfect_views(net, sc.initial_positions())
+        t_law = time_call(lambda c=ctrl, nt=net, vw=views: c.compute(nt, vw), reps)
+        sim_steps = sc.steps + 1
+        walls, laws = [], []
+        for _ in range(max(3, reps // 3)):
+            res = simulate(sc, ctrl)
+            walls.append(res.meta["timing"]["loop"] / sim_steps)
+            laws.append(float(np.mean(res.control_time)))
+        t_sim = statistics.median(walls)
+        t_law_in_sim = statistics.median(laws)
+        modes = np.bincount(res.modes.ravel(), minlength=3) / res.modes.size
+        rows.append({
+            "robots": n, "what": "closed-form law, team step",
+            "step [µs]": t_law * 1e6, "per robot [µs]": t_law / n * 1e6,
+            "sim step [µs]": t_sim * 1e6,
+            "sim overhead [µs]": (t_sim - t_law_in_sim) * 1e6,
+            "overhead / law": (t_sim - t_law_in_sim) / t_law_in_sim,
+            "share critical+unsafe": float(modes[1] + modes[2]),
+        })
+    return rows
+
+
+def _print_rows(rows: list[dict[str, Any]], title: str) -> None:
+    if not rows:
+        return
+    cols: list[str] = []
+    for r in rows:
+        cols += [c for c in r if c not in cols]
+    def fmt(x: Any) -> str:
+        if isinstance(x, float):
+            return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.0f}"
+        return "" if x is None else str(x)
+    table = [[fmt(r.get(c)) for c in cols] for r in rows]
+    widths = [max(len(c), *(len(t[j]) for t in table)) for j, c in enumerate(cols)]
+    print(title)
+    print("  " + "  ".join(c.rjust(w) for c, w in zip(cols, widths)))
+    for t in table:
+        print("  " + "  ".join(x.rjust(w) for x, w in zip(t, widths)))
+    print()
+
+
+def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = None,
+         qp: bool = True) -> list[dict[str, Any]]:
+    """Run the benchmarks, print their tables and return every row."""
+    rows = closed_form_rows(sizes, repeats)
+    _print_rows(rows, "closed-form law and simulator (median per step):")
+    if qp:
+        try:
+            from .qp import benchmarks
+        except ImportError:
+            print("QP benchmarks: qpformation.qp is not available")
+        else:
+            qrows = benchmarks.bench_rows(sizes=tuple(sizes), repeats=repeats)
+            _print_rows(qrows, "QP safety filter (ratios measured in this run):")
+            rows += qrows
+    return rows

@@ -1,0 +1,215 @@
+"""Figures of the paper and of runs (matplotlib).
+
+- :func:`coordinates`: a coordinate of every robot against time, faults shaded (Fig. 7).
+- :func:`snapshots`: the team at chosen times, sensing circles dashed, goal as a star (Fig. 6).
+- :func:`mode_timeline`: each robot's mode over time.
+- :func:`constraint_values`: each constraint's ``g(t)`` with its ``δ`` and 0 lines.
+- :func:`graphs`: ``G_f``, ``G_c`` and ``H`` drawn as in Figs. 1 and 3.
+
+Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when given).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import matplotlib.pyplot as plt
+import networkx as nx
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from .errors import InvalidInputError
+from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
+from .modes import Mode
+from .sim import SimResult
+
+__all__ = ["MODE_COLORS", "constraint_values", "coordinates", "graphs", "mode_timeline",
+           "snapshots"]
+
+_EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
+
+MODE_COLORS = {Mode.SAFE: "#2ca02c", Mode.CRITICAL: "#ff7f0e", Mode.UNSAFE: "#d62728"}
+"""Colour of each mode in every figure."""
+
+
+def _axes(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
+    if ax is None:
+        fig, ax = plt.subplots(figsize=figsize, layout="constrained")
+        return fig, ax
+    return ax.figure, ax  # type: ignore[return-value]
+
+
+def _shade_faults(ax: Axes, result: SimResult) -> None:
+    t_end = float(result.t[-1])
+    for k, f in enumerate(result.faults):
+        start = float(f["start"])
+        end = t_end if f.get("duration") is None else min(start + float(f["duration"]), t_end)
+        ax.axvspan(start, end, color="0.85", zorder=0,
+                   label=f"{f['type']} {f['robot']}" if k < 4 else None)
+
+
+def coordinates(result: SimResult, axis: str = "y", ax: Axes | None = None,
+                title: str | None = None) -> Figure:
+    """Each robot's ``axis`` coordinate [m] against time [s], fault intervals shaded (Fig. 7).
+
+    Parameters
+    ----------
+    result : SimResult
+    axis : {"x", "y"}
+    ax : matplotlib Axes, optional
+    title : str, optional
+    """
+    if axis not in ("x", "y"):
+        raise InvalidInputError(f"coordinates: axis must be 'x' or 'y', got {axis!r}")
+    col = 0 if axis == "x" else 1
+    fig, ax = _axes(ax, (6.0, 3.6))
+    _shade_faults(ax, result)
+    for k, r in enumerate(result.robots):
+        ax.plot(result.t, result.positions[:, k, col], label=r)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{axis} [m]")
+    ax.set_title(title if title is not None else f"{axis} coordinate — {result.controller}")
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _radii(result: SimResult) -> dict[int, float]:
+    """Sensing radius drawn around each robot that keeps a range constraint."""
+    out: dict[int, float] = {}
+    cons = result.meta.get("scenario", {}).get("constraints", [])
+    for c, tgt in zip(cons, result.target):
+        if "radius" in c:
+            out[int(tgt)] = max(out.get(int(tgt), 0.0), float(c["radius"]))
+    return out
+
+
+def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
+               trail: bool = True) -> None:
+    q = result.positions[k]
+    if trail:
+        for i in range(len(result.robots)):
+            ax.plot(result.positions[: k + 1, i, 0], result.positions[: k + 1, i, 1],
+                    color="0.7", lw=0.8, zorder=1)
+    for i, rad in radii.items():
+        ax.add_patch(Circle(tuple(q[i]), rad, fill=False, ls="--", lw=0.8, color="0.4"))
+    colors = [MODE_COLORS[Mode(int(m))] for m in result.modes[k]]
+    ax.scatter(q[:, 0], q[:, 1], c=colors, s=40, zorder=3, edgecolors="k", linewidths=0.5)
+    head = result.headings
+    if head is not None:
+        h = head[k]
+        ax.quiver(q[:, 0], q[:, 1], np.cos(h), np.sin(h), angles="xy", scale_units="xy",
+                  scale=4.0, width=0.006, zorder=4)
+    for i, r in enumerate(result.robots):
+        ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    g = result.goal
+    ax.plot([g[0]], [g[1]], marker="*", ms=14, color="gold", mec="k", zorder=2)
+
+
+def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | None = None,
+              trail: bool = True) -> Figure:
+    """The team at the samples nearest ``times`` [s] (Fig. 6).
+
+    Robots are coloured by mode (:data:`MODE_COLORS`), with a heading arrow for models
+    that have one; the dashed circles are the sensing radii of range constraints
+    around the robots that keep them; the goal is the star.
+    """
+    times = list(times)
+    if not times:
+        raise InvalidInputError("snapshots: times must not be empty")
+    ncols = ncols or min(len(times), 4)
+    nrows = math.ceil(len(times) / ncols)
+    radii = _radii(result)
+    pos = result.positions
+    pad = max(radii.values(), default=0.5)
+    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
+    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    aspect = float(np.clip((hi[0] - lo[0]) / (hi[1] - lo[1]), 0.4, 2.5))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(0.6 + 3.0 * aspect * ncols, 3.4 * nrows),
+                             squeeze=False, layout="constrained")
+    for j, t in enumerate(times):
+        ax = axes[j // ncols][j % ncols]
+        k = int(np.argmin(np.abs(result.t - t)))
+        _draw_team(ax, result, k, radii, trail=trail)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {result.t[k]:.1f} s", fontsize=9)
+        ax.tick_params(labelsize=7)
+    for j in range(len(times), nrows * ncols):
+        axes[j // ncols][j % ncols].set_visible(False)
+    fig.suptitle(f"snapshots — {result.controller}", fontsize=10)
+    return fig
+
+
+def mode_timeline(result: SimResult, ax: Axes | None = None) -> Figure:
+    """Each robot's mode (SAFE, CRITICAL, UNSAFE) against time [s]."""
+    n = len(result.robots)
+    fig, ax = _axes(ax, (6.0, 0.5 + 0.35 * n))
+    cmap = ListedColormap([MODE_COLORS[m] for m in Mode])
+    ax.imshow(result.modes.T, aspect="auto", cmap=cmap, vmin=0, vmax=2, interpolation="nearest",
+              extent=(float(result.t[0]), float(result.t[-1]), n - 0.5, -0.5))
+    ax.set_yticks(range(n), result.robots)
+    ax.set_xlabel("t [s]")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=MODE_COLORS[m]) for m in Mode]
+    ax.legend(handles, [m.name for m in Mode], loc="upper right", fontsize="x-small", ncols=3)
+    ax.set_title(f"modes — {result.controller}")
+    return fig
+
+
+def constraint_values(result: SimResult, ax: Axes | None = None) -> Figure:
+    """Each constraint's ``g(t)`` with its threshold ``δ`` (dotted) and 0 (solid red)."""
+    fig, ax = _axes(ax, (6.0, 3.4))
+    _shade_faults(ax, result)
+    for e, lab in enumerate(result.constraint_labels):
+        line, = ax.plot(result.t, result.constraint_values[:, e], label=f"g[{lab}]")
+        ax.axhline(result.delta[e], color=line.get_color(), ls=":", lw=1)
+    ax.axhline(0.0, color="#d62728", lw=1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("g")
+    ax.set_title(f"constraints (δ dotted, 0 red) — {result.controller}")
+    ax.legend(loc="best", fontsize="x-small")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def graphs(formation: FormationGraph, constraints: ConstraintGraph,
+           g: Sequence[float] | None = None, positions: dict[str, Any] | None = None
+           ) -> Figure:
+    """``G_f``, ``G_c`` and (when ``g`` is given) ``H``, as in Figs. 1 and 3.
+
+    Parameters
+    ----------
+    formation, constraints : FormationGraph, ConstraintGraph
+    g : sequence of float, optional
+        Constraint values (constraint order) for the formation graph ``H``; solid
+        arrows are control edges kept, dotted ones active constraints.
+    positions : mapping of robot to (x, y), optional
+        Where to draw the nodes (default: the formation's set-points).
+    """
+    pos = {r: tuple(p) for r, p in (positions or formation.setpoints((0.0, 0.0))).items()}
+    panels: list[tuple[str, nx.DiGraph, str]] = [
+        ("G_f (formation control graph)", formation.to_networkx(), "-"),
+        ("G_c (constraint graph)", constraints.to_networkx(), ":")]
+    if g is not None:
+        panels.append(("H (formation graph)", formation_graph_h(formation, constraints, g), ""))
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4),
+                             layout="constrained")
+    for ax, (title, G, style) in zip(np.atleast_1d(axes), panels):
+        G.add_nodes_from(formation.robots)
+        nx.draw_networkx_nodes(G, pos, ax=ax, node_color="white", edgecolors="k", node_size=500)
+        nx.draw_networkx_labels(G, pos, ax=ax, font_size=9)
+        for ls in ("-", ":"):
+            edges = [(a, b) for a, b, d in G.edges(data=True)
+                     if (style or _EDGE_STYLE[d.get("kind", "formation")]) == ls]
+            nx.draw_networkx_edges(G, pos, edgelist=edges, ax=ax, style=ls, arrows=True,
+                                   arrowsize=14, node_size=500,
+                                   connectionstyle="arc3,rad=0.12")
+        ax.set_title(title, fontsize=9)
+        ax.set_axis_off()
+    return fig
