@@ -16,8 +16,10 @@ from :mod:`qpformation.qp.benchmarks` when it is installed.
 
 from __future__ import annotations
 
+import functools
 import statistics
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -25,6 +27,7 @@ import numpy as np
 
 from .controllers.base import perfect_views
 from .controllers.closed_form import ClosedFormSwitching
+from .errors import UnsafeStartWarning
 from .scenarios import random_tree
 from .sim import simulate
 
@@ -49,9 +52,14 @@ def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> fl
 
 
 def bench_scenario(n: int, seed: int = 0, steps: int = 20):
-    """A random tree of ``n`` robots, jittered so some constraints are active, ``steps`` long."""
-    return random_tree(n, seed=seed, jitter=0.35, duration=steps * 0.05, dt=0.05,
-                       name=f"bench_{n}")
+    """A random tree of ``n`` robots, jittered so some constraints are active, ``steps`` long.
+
+    Some robots start in the unsafe region on purpose; the warning is silenced.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnsafeStartWarning)
+        return random_tree(n, seed=seed, jitter=0.35, duration=steps * 0.05, dt=0.05,
+                           name=f"bench_{n}")
 
 
 def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[dict[str, Any]]:
@@ -64,7 +72,7 @@ def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[d
         ctrl = ClosedFormSwitching(gain=1.0)
         ctrl.reset(net, sc.dt)
         views = perfect_views(net, sc.initial_positions())
-        t_law = time_call(lambda c=ctrl, nt=net, vw=views: c.compute(nt, vw), reps)
+        t_law = time_call(functools.partial(ctrl.compute, net, views), reps)
         sim_steps = sc.steps + 1
         walls, laws = [], []
         for _ in range(max(3, reps // 3)):

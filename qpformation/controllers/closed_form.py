@@ -123,7 +123,7 @@ class ClosedFormSwitching:
             u_nom = u_nom + ff
         ga = np.where(active[:, None], grad_g, 0.0)
         sum_g = sum_per_robot(ga, net.target, n)
-        if self.critical == "sum":
+        if self.critical == "sum" or net.m == 0:
             gstar = sum_g
         else:
             best = nearest_active(g, active, net.target, n)

@@ -1,0 +1,70 @@
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import qpformation as qf  # noqa: E402
+from qpformation import plot  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def paper_result():
+    return qf.simulate(qf.scenarios.paper_line(duration=25.0), qf.ClosedFormSwitching())
+
+
+def test_coordinates_draws_every_robot_and_shades_the_stop(paper_result, tmp_path):
+    fig = plot.coordinates(paper_result, axis="y")
+    ax = fig.axes[0]
+    assert len(ax.lines) == 3
+    np.testing.assert_array_equal(ax.lines[2].get_ydata(), paper_result.positions[:, 2, 1])
+    spans = [p for p in ax.patches]
+    assert len(spans) == 1
+    x0, x1 = spans[0].get_x(), spans[0].get_x() + spans[0].get_width()
+    assert (x0, x1) == pytest.approx((15.0, 22.0))
+    fig.savefig(tmp_path / "f7.png")
+    assert (tmp_path / "f7.png").stat().st_size > 1000
+    plt.close(fig)
+    with pytest.raises(qf.QPFormationError, match="axis"):
+        plot.coordinates(paper_result, axis="z")
+
+
+def test_snapshots_one_panel_per_time_with_circles_and_goal(paper_result):
+    fig = plot.snapshots(paper_result, times=(0.0, 10.0, 20.0))
+    visible = [a for a in fig.axes if a.get_visible()]
+    assert len(visible) == 3
+    circles = [p for p in visible[0].patches]
+    assert len(circles) == 2  # R1 keeps R2, R2 keeps R3
+    assert circles[0].get_radius() == pytest.approx(1.6)
+    plt.close(fig)
+    with pytest.raises(qf.QPFormationError):
+        plot.snapshots(paper_result, times=())
+
+
+def test_mode_timeline_image_is_the_modes(paper_result):
+    fig = plot.mode_timeline(paper_result)
+    img = fig.axes[0].images[0]
+    np.testing.assert_array_equal(np.asarray(img.get_array()), paper_result.modes.T)
+    plt.close(fig)
+
+
+def test_constraint_values_draws_g_delta_and_zero(paper_result):
+    fig = plot.constraint_values(paper_result)
+    ax = fig.axes[0]
+    ys = [ln.get_ydata() for ln in ax.lines]
+    assert any(np.array_equal(y, paper_result.constraint_values[:, 0]) for y in ys)
+    flat = {float(np.asarray(y)[0]) for y in ys if len(np.asarray(y)) == 2}
+    assert 0.0 in flat and any(abs(y - (1.3**2 - 1.6**2)) < 1e-12 for y in flat)
+    plt.close(fig)
+
+
+def test_graphs_draws_gf_gc_and_h():
+    sc = qf.scenarios.paper_fig1()
+    g = [-1.0, -1.0, -1.0, -1.0, 0.2]  # R4->R5 violated: R5 loses its control edge
+    fig = plot.graphs(sc.formation, sc.constraints, g=g)
+    assert len(fig.axes) == 3
+    H = qf.formation_graph_h(sc.formation, sc.constraints, g)
+    assert not H.has_edge("R3", "R5") and H.has_edge("R4", "R5")
+    plt.close(fig)
