@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import scenarios
+from . import metrics, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -78,5 +78,18 @@ __all__ = [
     "formation_graph_h",
     "region",
     "scenarios",
+    "metrics",
+    "plot",
     "simulate",
 ]
+
+_LAZY = ("plot",)
+
+
+def __getattr__(name: str):  # type: ignore[no-untyped-def]
+    """Import the heavier modules (``plot``: matplotlib) on first use."""
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
