@@ -696,6 +696,12 @@ def _builtin_overrides(ck: _Checker, scen: Mapping[str, Any], fn: Callable[..., 
             raise ck.fail(f"scenario.{k}", f"unknown key for builtin {builtin!r}; expected "
                                            f"one of {allowed}")
         default = params[k].default
+        if k.endswith("_robot"):
+            if val is not False and not isinstance(val, str):
+                raise ck.fail(f"scenario.{k}", f"expected a robot name or false, got "
+                                               f"{_show(val)}")
+            kw[k] = None if val is False else val  # TOML has no null: false means "none"
+            continue
         if isinstance(default, bool):
             if not isinstance(val, bool):
                 raise ck.fail(f"scenario.{k}", f"expected a boolean, got {_show(val)}")
@@ -705,9 +711,6 @@ def _builtin_overrides(ck: _Checker, scen: Mapping[str, Any], fn: Callable[..., 
             ck.number(val, f"scenario.{k}")
         elif isinstance(default, tuple):
             val = list(ck.point(val, f"scenario.{k}"))
-        elif default is None and k.endswith("robot"):
-            if val is not False and not isinstance(val, str):
-                raise ck.fail(f"scenario.{k}", f"expected a robot name, got {_show(val)}")
         kw[k] = val
     return kw
 

@@ -12,7 +12,7 @@ Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when giv
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import matplotlib.pyplot as plt
@@ -28,8 +28,9 @@ from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from .modes import Mode
 from .sim import SimResult
 
-__all__ = ["MODE_COLORS", "constraint_values", "coordinates", "graphs", "mode_timeline",
-           "snapshots"]
+__all__ = ["MODE_COLORS", "compare_constraints", "compare_coordinates", "compare_modes",
+           "constraint_values", "coordinates", "graphs", "metric_distributions",
+           "mode_timeline", "snapshots"]
 
 _EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
 
@@ -212,4 +213,121 @@ def graphs(formation: FormationGraph, constraints: ConstraintGraph,
                                    connectionstyle="arc3,rad=0.12")
         ax.set_title(title, fontsize=9)
         ax.set_axis_off()
+    return fig
+
+
+# --------------------------------------------------------------------------- comparisons
+# Figures of several runs side by side (the experiment runner's figures).
+
+def _check_results(results: Mapping[str, SimResult], what: str) -> list[tuple[str, SimResult]]:
+    if not isinstance(results, Mapping) or not results:
+        raise InvalidInputError(f"{what}: results must be a non-empty mapping of label to "
+                                "SimResult")
+    for label, res in results.items():
+        if not isinstance(res, SimResult):
+            raise InvalidInputError(f"{what}: results[{label!r}] is not a SimResult, got "
+                                    f"{type(res).__name__}")
+    return list(results.items())
+
+
+def compare_coordinates(results: Mapping[str, SimResult], axis: str = "y",
+                        ncols: int | None = None) -> Figure:
+    """Fig. 7 for several runs side by side: each robot's ``axis`` coordinate [m] against
+    time [s], one panel per run (same y scale), fault intervals shaded.
+
+    Parameters
+    ----------
+    results : mapping of label to SimResult
+        The runs, e.g. one per controller.
+    axis : {"x", "y"}
+    ncols : int, optional
+        Panels per row (default: all in one row, at most 3).
+    """
+    items = _check_results(results, "compare_coordinates")
+    ncols = ncols or min(len(items), 3)
+    nrows = math.ceil(len(items) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.2 * nrows), squeeze=False,
+                             sharey=True, layout="constrained")
+    for j, (label, res) in enumerate(items):
+        coordinates(res, axis=axis, ax=axes[j // ncols][j % ncols], title=label)
+    for j in range(len(items), nrows * ncols):
+        axes[j // ncols][j % ncols].set_visible(False)
+    return fig
+
+
+def compare_constraints(results: Mapping[str, SimResult], ncols: int | None = None) -> Figure:
+    """Each constraint's ``g(t)`` with its ``δ`` and 0 lines, one panel per run (same scale)."""
+    items = _check_results(results, "compare_constraints")
+    ncols = ncols or min(len(items), 3)
+    nrows = math.ceil(len(items) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.0 * nrows), squeeze=False,
+                             sharey=True, layout="constrained")
+    for j, (label, res) in enumerate(items):
+        ax = axes[j // ncols][j % ncols]
+        constraint_values(res, ax=ax)
+        ax.set_title(label)
+    for j in range(len(items), nrows * ncols):
+        axes[j // ncols][j % ncols].set_visible(False)
+    return fig
+
+
+def compare_modes(results: Mapping[str, SimResult]) -> Figure:
+    """Each robot's mode timeline, one panel per run, stacked on a shared time axis."""
+    items = _check_results(results, "compare_modes")
+    n = max(len(res.robots) for _, res in items)
+    fig, axes = plt.subplots(len(items), 1, figsize=(7.0, len(items) * (0.6 + 0.3 * n)),
+                             squeeze=False, sharex=True, layout="constrained")
+    for j, (label, res) in enumerate(items):
+        ax = axes[j][0]
+        mode_timeline(res, ax=ax)
+        ax.set_title(label, fontsize=9)
+        if j < len(items) - 1:
+            ax.set_xlabel("")
+    return fig
+
+
+def metric_distributions(runs: Any, metrics: Sequence[str],
+                         controllers: Sequence[str] | None = None, ncols: int = 4) -> Figure:
+    """The distribution of each metric per controller over a sweep's runs (box plots).
+
+    Parameters
+    ----------
+    runs : DataFrame
+        Rows of ``runs.csv`` (columns ``controller`` and the metrics).
+    metrics : sequence of str
+        The metric columns to draw, one panel each.
+    controllers : sequence of str, optional
+        Controller labels in drawing order (default: order of appearance).
+    ncols : int
+        Panels per row.
+    """
+    if "controller" not in getattr(runs, "columns", ()):
+        raise InvalidInputError("metric_distributions: runs must be a DataFrame with a "
+                                "'controller' column")
+    metrics = [m for m in metrics]
+    for m in metrics:
+        if m not in runs.columns:
+            raise InvalidInputError(f"metric_distributions: no column {m!r} in runs")
+    if not metrics:
+        raise InvalidInputError("metric_distributions: metrics must not be empty")
+    labels = list(controllers) if controllers is not None else list(
+        dict.fromkeys(runs["controller"]))
+    ncols = min(ncols, len(metrics))
+    nrows = math.ceil(len(metrics) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.3 * ncols, 2.8 * nrows), squeeze=False,
+                             layout="constrained")
+    for j, m in enumerate(metrics):
+        ax = axes[j // ncols][j % ncols]
+        data = []
+        for c in labels:
+            vals = np.asarray(runs.loc[runs["controller"] == c, m], dtype=float)
+            data.append(vals[np.isfinite(vals)])
+        ax.boxplot(data, showfliers=True, flierprops={"markersize": 2})
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30, ha="right",
+                      fontsize=7)
+        ax.set_title(m, fontsize=9)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.grid(alpha=0.3, axis="y")
+    for j in range(len(metrics), nrows * ncols):
+        axes[j // ncols][j % ncols].set_visible(False)
     return fig

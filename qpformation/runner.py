@@ -89,6 +89,8 @@ HEADLINE_METRICS: dict[str, tuple[str, str]] = {
 """Team-wide metrics of the summaries: ``name -> (worst direction, description)``."""
 
 _RUN_FORMAT = "qpformation-run"
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 
 
 # --------------------------------------------------------------------------- one run
@@ -180,6 +182,7 @@ def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "w") -> 
             write(fh)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -566,7 +569,7 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         from .report import write_report
 
         files.append(write_report(out / "report.html", experiment, runs, summary, labels,
-                                  fig_files, md))
+                                  fig_files))
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files)
 
 
