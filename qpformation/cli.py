@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default results/<name>)")
     r.add_argument("--controller", help="controller name (default: closed-form, or the "
                    "experiment's first)")
+    r.add_argument("--instance", type=int, default=0,
+                   help="scenario instance of a sweep to run (default 0)")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("compare", help="run every controller of an experiment file")
     c.add_argument("experiment", help="experiment file (TOML)")

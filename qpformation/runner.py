@@ -453,7 +453,9 @@ def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, addre
         futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
                               key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
                 for r in todo}
-        for fut in as_completed(list(futs)):
+        with client.as_current():
+            finished = as_completed(list(futs))
+        for fut in finished:
             row, res = fut.result()
             yield futs[fut], row, res
     finally:

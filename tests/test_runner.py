@@ -1,0 +1,341 @@
+"""The runner: rows, failed runs, summaries, parallel and Dask identity, resume after a kill."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import qpformation as qf
+from qpformation import metrics, runner
+from qpformation.cli import main
+from qpformation.controllers import ClosedFormSwitching, register_controller
+from qpformation.experiments import Experiment, parse_experiment
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SWEEP = """
+[experiment]
+name = "small-sweep"
+seed = 3
+
+[scenario]
+builtin = "random_tree"
+duration = 4.0
+dt = 0.05
+goal_distance = 1.5
+
+[sweep]
+instances = 4
+robots = [4, 8]
+perturb = 0.05
+
+[sweep.faults]
+count = 1
+start = [0.5, 2.0]
+duration = [0.5, 1.5]
+
+[[controllers]]
+name = "closed-form"
+
+[[controllers]]
+name = "closed-form"
+label = "cf-minimal"
+alpha = "minimal"
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _stable(df: pd.DataFrame) -> pd.DataFrame:
+    """Every column but the wall-clock ones."""
+    return df.drop(columns=[c for c in runner.TIMING_COLUMNS if c in df.columns])
+
+
+@dataclass
+class _FailingController(ClosedFormSwitching):
+    """The closed-form law that reports an infeasible QP once t >= fail_at."""
+
+    fail_at: float = 1.0
+    name: str = "test-fail"
+
+    def compute(self, network: qf.Network, views: qf.Views) -> qf.ControlOutput:
+        if views.t >= self.fail_at:
+            raise qf.InfeasibleQP(f"robot 'R1': infeasible at t = {views.t:.2f}", robot="R1")
+        return super().compute(network, views)
+
+
+register_controller("test-fail", lambda arg, params: _FailingController(**params))
+
+
+def test_plan_and_run_ids() -> None:
+    ex = parse_experiment(SWEEP)
+    runs = runner.plan(ex)
+    assert len(runs) == 8
+    assert [(r.instance, r.controller) for r in runs[:3]] == [
+        (0, "closed-form"), (0, "cf-minimal"), (1, "closed-form")]
+    ids = [r.run_id for r in runs]
+    assert len(set(ids)) == 8
+    assert runner.Run(3, "qp-qpsolvers:daqp", 4).run_id == "00003-04-qp-qpsolvers_daqp"
+
+
+def test_run_one_row_is_the_metrics_summary_of_the_run() -> None:
+    ex = parse_experiment(SWEEP)
+    row, res = runner.run_one(ex, 2, "cf-minimal", keep_result=True)
+    assert res is not None
+    scen = ex.scenario(2)
+    again = qf.simulate(scen, ClosedFormSwitching(alpha="minimal"), seed=ex.seed_of(2))
+    want = metrics.summary(again)
+    for k, v in want.items():
+        if k in runner.TIMING_COLUMNS:
+            continue
+        assert row[k] == v or (math.isnan(v) and math.isnan(row[k])), k
+    assert row["status"] == "ok" and row["error"] == ""
+    assert (row["instance"], row["seed"], row["controller"]) == (2, ex.seed_of(2), "cf-minimal")
+    assert row["robots"] == scen.network.n and row["scenario"] == scen.name
+    np.testing.assert_array_equal(res.positions, again.positions)
+
+
+def test_failed_runs_are_rows_not_crashes(tmp_path: Path) -> None:
+    text = SWEEP.split("[[controllers]]")[0] + (
+        '[[controllers]]\nname = "closed-form"\n'
+        '[[controllers]]\nname = "test-fail"\nfail_at = 1.0\n')
+    ex = parse_experiment(text)
+    assert [c.label for c in ex.controllers] == ["closed-form", "test-fail"]
+    res = runner.compare(ex, tmp_path / "out", jobs=1, progress=False, figures=False)
+    runs = res.runs
+    bad = runs[runs["controller"] == "test-fail"]
+    assert len(bad) == 4 and (bad["status"] == "error").all()
+    assert bad["error"].str.startswith("InfeasibleQP: robot 'R1': infeasible at t = 1.00").all()
+    assert bad["max_g"].isna().all()
+    good = runs[runs["controller"] == "closed-form"]
+    assert (good["status"] == "ok").all() and good["max_g"].notna().all()
+    hl = {h["controller"]: h for h in runner.headlines(runs, ["closed-form", "test-fail"])}
+    assert hl["test-fail"]["failed"] == 4 and hl["closed-form"]["failed"] == 0
+    md = (tmp_path / "out" / "summary.md").read_text()
+    assert "## Failed runs" in md and "4 runs failed" in md
+    on_disk = runner.read_runs(tmp_path / "out")
+    assert list(on_disk["status"]) == list(runs["status"])
+
+
+def test_summary_statistics_match_the_rows(tmp_path: Path) -> None:
+    ex = parse_experiment(SWEEP)
+    res = runner.compare(ex, tmp_path / "out", jobs=1, progress=False, figures=False,
+                         report=False)
+    runs = runner.read_runs(tmp_path / "out")
+    summ = pd.read_csv(tmp_path / "out" / "summary.csv")
+    for c in ("closed-form", "cf-minimal"):
+        sub = runs[runs["controller"] == c]
+        for m in ("max_g", "mode_switches", "path_length", "final_formation_error"):
+            r = summ[(summ["controller"] == c) & (summ["metric"] == m)].iloc[0]
+            vals = sub[m].to_numpy(dtype=float)
+            assert r["runs"] == 4
+            assert r["mean"] == pytest.approx(vals.mean(), rel=1e-12)
+            assert r["median"] == pytest.approx(np.median(vals), rel=1e-12)
+            assert r["worst"] == vals.max()
+    # per-edge and per-robot columns: the union over the instances, empty where absent
+    per = [c for c in runs.columns if "[" in c]
+    assert per and runs[per].isna().any().any()
+    assert not any("[" in m for m in summ["metric"])
+    md = (tmp_path / "out" / "summary.md").read_text()
+    for h in runner.headlines(res.runs, ["closed-form", "cf-minimal"]):
+        assert (f"**{h['controller']}**: {h['entered_unsafe']} of 4 runs entered the unsafe "
+                "region") in md
+        assert f"max g = {h['worst_g']:.4g} m²" in md
+
+
+def test_lead_that_never_arrives_is_worst_inf() -> None:
+    runs = pd.DataFrame({"controller": ["a", "a", "a"], "status": ["ok"] * 3,
+                         "lead_time_to_goal": [10.0, float("nan"), 20.0],
+                         "max_g": [-1.0, -0.5, -2.0]})
+    s = runner.summarise(runs, ["a"])
+    t = s[s["metric"] == "lead_time_to_goal"].iloc[0]
+    assert t["mean"] == 15.0 and t["median"] == 15.0 and math.isinf(t["worst"])
+    assert t["runs"] == 2
+    g = s[s["metric"] == "max_g"].iloc[0]
+    assert g["worst"] == -0.5 and g["mean"] == pytest.approx(-7 / 6)
+
+
+def test_serial_local_parallel_and_dask_rows_are_identical(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    ex = parse_experiment(SWEEP)
+    serial = runner.compare(ex, tmp_path / "serial", jobs=1, progress=False, figures=False,
+                            report=False)
+    par = runner.compare(ex, tmp_path / "par", jobs=2, progress=False, figures=False,
+                         report=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        dask = runner.compare(ex, tmp_path / "dask", scheduler=cluster.scheduler_address,
+                              progress=False, figures=False, report=False)
+    assert serial.ran == par.ran == dask.ran == 8
+    a, b, c = (_stable(runner.read_runs(tmp_path / d)) for d in ("serial", "par", "dask"))
+    pd.testing.assert_frame_equal(a, b)
+    pd.testing.assert_frame_equal(a, c)
+    assert set(runner.TIMING_COLUMNS) <= set(runner.read_runs(tmp_path / "par").columns)
+
+
+def test_resume_after_an_injected_crash_reruns_nothing_twice(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    ex = parse_experiment(SWEEP)
+    out = tmp_path / "out"
+    real = runner._write_run
+    written: list[str] = []
+
+    def crash_after_three(*args: Any, **kw: Any) -> None:
+        if len(written) == 3:
+            raise KeyboardInterrupt
+        real(*args, **kw)
+        written.append(args[1].run_id)
+
+    monkeypatch.setattr(runner, "_write_run", crash_after_three)
+    with pytest.raises(KeyboardInterrupt):
+        runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
+    monkeypatch.setattr(runner, "_write_run", real)
+    assert sorted(p.stem for p in (out / "runs").glob("*.json")) == sorted(written)
+    assert not (out / "runs.csv").exists()
+    res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
+                         report=False)
+    assert (res.ran, res.skipped) == (5, 3)
+    keys = list(zip(res.runs["instance"], res.runs["controller"]))
+    assert len(keys) == len(set(keys)) == 8
+    fresh = runner.compare(ex, tmp_path / "fresh", jobs=1, progress=False, figures=False,
+                           report=False)
+    pd.testing.assert_frame_equal(_stable(runner.read_runs(out)),
+                                  _stable(runner.read_runs(fresh.out)))
+
+
+def test_resume_after_sigkill(tmp_path: Path) -> None:
+    text = """
+[experiment]
+name = "kill"
+[scenario]
+builtin = "paper_line"
+duration = 20.0
+[sweep]
+instances = 60
+perturb = 0.05
+[[controllers]]
+name = "closed-form"
+"""
+    exp = _write(tmp_path, text)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "qpformation.cli", "compare", str(exp),
+                             "--out", str(out), "--jobs", "1", "--no-progress"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    runs_dir = out / "runs"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            if runs_dir.exists() and len(list(runs_dir.glob("*.json"))) >= 4:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"the sweep ended before it was killed: "
+                            f"{proc.stderr.read().decode() if proc.stderr else ''}")
+            time.sleep(0.01)
+        else:
+            pytest.fail("no run was written within 120 s")
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+        if proc.stderr:
+            proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in runs_dir.glob("*.json")}
+    assert 4 <= len(before) < 60
+    for p in runs_dir.glob("*.json"):  # every file there is complete
+        assert json.loads(p.read_text())["row"]["status"] == "ok"
+    assert not (out / "runs.csv").exists()
+    res = runner.compare(exp, out, jobs=1, resume=True, progress=False, figures=False,
+                         report=False)
+    assert res.skipped == len(before) and res.ran == 60 - len(before)
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in runs_dir.glob("*.json")}
+    assert {k: after[k] for k in before} == before  # the runs done were not re-run
+    runs = runner.read_runs(out)
+    assert sorted(runs["instance"]) == list(range(60))
+    assert not list(runs_dir.glob(".*.tmp"))
+
+
+def test_resume_reruns_a_damaged_file_and_refuses_another_experiment(tmp_path: Path) -> None:
+    ex = parse_experiment(SWEEP)
+    out = tmp_path / "out"
+    runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
+    victim = sorted((out / "runs").glob("*.json"))[2]
+    victim.write_text('{"format": "qpformation-run", "row": {"instan')
+    res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
+                         report=False)
+    assert (res.ran, res.skipped) == (1, 7)
+    other = parse_experiment(SWEEP.replace("seed = 3", "seed = 4"))
+    with pytest.raises(qf.ExperimentError, match="another experiment definition"):
+        runner.compare(other, out, jobs=1, resume=True, progress=False)
+    # without --resume the folder starts over
+    res = runner.compare(other, out, jobs=1, progress=False, figures=False, report=False)
+    assert (res.ran, res.skipped) == (8, 0)
+
+
+def test_run_command_reruns_one_run_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                          ) -> None:
+    exp = _write(tmp_path, SWEEP)
+    res = runner.compare(exp, tmp_path / "all", jobs=1, progress=False, figures=False,
+                         report=False)
+    out = tmp_path / "one"
+    code = main(["run", str(exp), "--controller", "cf-minimal", "--instance", "2",
+                 "--out", str(out)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "instance 2" in printed and "max_g" in printed
+    row = json.loads((out / "run.json").read_text())
+    want = res.runs[(res.runs["instance"] == 2) & (res.runs["controller"] == "cf-minimal")]
+    want_row = want.iloc[0].to_dict()
+    for k, v in row.items():
+        if k in runner.TIMING_COLUMNS:
+            continue
+        w = want_row[k]
+        assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
+    loaded = qf.SimResult.load(out / "result.npz")
+    assert loaded.meta["seed"] == row["seed"]
+    for name in ("fig7_y.png", "fig6_snapshots.png", "modes.png", "constraints.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_run_command_rejects_unknown_controller_and_instance(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    exp = _write(tmp_path, SWEEP)
+    assert main(["run", str(exp), "--controller", "pid", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--controller 'pid' is not in the experiment" in err and str(exp) in err
+    assert main(["run", str(exp), "--instance", "9", "--out", str(tmp_path / "o")]) == 2
+    assert "instance must be an integer in [0, 3], got 9" in capsys.readouterr().err
+
+
+def test_sweep_figures_and_report(tmp_path: Path) -> None:
+    ex = parse_experiment(SWEEP)
+    res = runner.compare(ex, tmp_path / "out", jobs=1, progress=False)
+    names = {p.name for p in res.files}
+    assert {"runs.csv", "summary.csv", "summary.md", "distributions.png",
+            "report.html"} <= names
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 1
+    assert "<script" not in html and "<link" not in html and 'src="http' not in html
+    assert "entered unsafe region" in html
+
+
+def test_bad_jobs(tmp_path: Path) -> None:
+    ex: Experiment = parse_experiment(SWEEP)
+    with pytest.raises(qf.InvalidInputError, match="jobs must be a positive integer, got 0"):
+        runner.compare(ex, tmp_path, jobs=0)
