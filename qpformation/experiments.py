@@ -58,7 +58,7 @@ import inspect
 import json
 import math
 import re
-import tomllib
+import sys
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -75,6 +75,11 @@ from .errors import ExperimentError, QPFormationError, QPFormationWarning
 from .faults import Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
 from .scenario import Scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10: the same parser, as a package
+    import tomli as tomllib
 
 __all__ = [
     "BUILTIN_SCENARIOS",
@@ -799,7 +804,8 @@ def _randomise(ck: _Checker, base: Scenario, sweep: _Sweep, rng: np.random.Gener
                                                          f"{list(base.robots)}")
         count = int(rng.integers(f.count[0], f.count[1] + 1))
         count = min(count, len(pool))
-        chosen = rng.choice(len(pool), size=count, replace=False) if count else []
+        chosen: list[int] = (rng.choice(len(pool), size=count, replace=False).tolist()
+                             if count else [])
         new: list[Fault] = []
         for idx in chosen:
             robot = pool[int(idx)]

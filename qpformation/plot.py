@@ -232,8 +232,10 @@ def _check_results(results: Mapping[str, SimResult], what: str) -> list[tuple[st
 
 def compare_coordinates(results: Mapping[str, SimResult], axis: str = "y",
                         ncols: int | None = None) -> Figure:
-    """Fig. 7 for several runs side by side: each robot's ``axis`` coordinate [m] against
-    time [s], one panel per run (same y scale), fault intervals shaded.
+    """Fig. 7 for several runs side by side, one panel per run (same y scale).
+
+    Each panel is :func:`coordinates`: each robot's ``axis`` coordinate [m] against
+    time [s], fault intervals shaded.
 
     Parameters
     ----------
@@ -304,7 +306,7 @@ def metric_distributions(runs: Any, metrics: Sequence[str],
     if "controller" not in getattr(runs, "columns", ()):
         raise InvalidInputError("metric_distributions: runs must be a DataFrame with a "
                                 "'controller' column")
-    metrics = [m for m in metrics]
+    metrics = list(metrics)
     for m in metrics:
         if m not in runs.columns:
             raise InvalidInputError(f"metric_distributions: no column {m!r} in runs")
