@@ -1,0 +1,159 @@
+"""Shared fixtures: the hypothesis profile, the paper runs, and the law checker.
+
+The checker recomputes, from a :class:`qpformation.SimResult` alone (positions,
+leaders, offsets, goal, constraint values), what the paper's law (§V) must have
+done at every sample, independently of the controller's code:
+
+- the mode of every robot from the constraints that target it;
+- ``∇φ`` (§III) and ``∇g`` of the range constraints (§IV, ``∂g/∂q_target = 2(q_t − q_s)``);
+- ``∇φ·u ≤ 0`` in SAFE and CRITICAL (the Lyapunov argument after eq. 6), applied
+  velocities included;
+- ``α`` of eq. 5 obeys eq. 6: ``0 < α ≤ α_max`` and ``α < ‖∇φ‖²/|∇φ·∇g*|`` when
+  ``∇φ·∇g* < 0``; NaN outside CRITICAL;
+- the command itself: eq. 3 (SAFE), eq. 4 (UNSAFE, sum of active gradients),
+  eq. 5 (CRITICAL, nearest boundary ``g*``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+
+import qpformation as qf
+
+settings.register_profile(
+    "qpformation", derandomize=True, deadline=None, print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("qpformation")
+
+# relative rounding allowance of a float64 dot product of O(1) terms
+RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class LawReport:
+    """Facts measured by the checker on one run."""
+
+    steps: int
+    robot_steps: dict[str, int]          # samples per mode over all robots
+    max_descent: float                   # largest ∇φ·u over SAFE/CRITICAL samples
+    min_alpha_margin: float              # smallest ‖∇φ‖²/|∇φ·∇g*| − α where it applies
+
+
+def potential_gradients(result: qf.SimResult) -> np.ndarray:
+    """``∇φ`` of every robot at every sample (T, n, 2) [m], from the result alone (§III)."""
+    q = result.positions
+    grad = q - q[:, result.leader] - result.offset            # q̄^d − q̄ = q − (q_j + offset)
+    grad[:, result.lead] = q[:, result.lead] - result.goal    # lead: ∇½‖q − q_goal‖²
+    return grad
+
+
+def range_gradients(result: qf.SimResult) -> np.ndarray:
+    """``∂g/∂q_target = 2(q_target − q_source)`` of every range edge (T, m, 2) [m]."""
+    q = result.positions
+    return 2.0 * (q[:, result.target] - q[:, result.source])
+
+
+def expected_modes(result: qf.SimResult) -> np.ndarray:
+    """Each robot's mode (T, n) from the constraint values alone (§V, DESIGN §3)."""
+    g, delta = result.constraint_values, result.delta
+    T, n = result.modes.shape
+    modes = np.zeros((T, n), dtype=np.int8)
+    for e, j in enumerate(result.target):
+        level = np.where(g[:, e] >= 0, 2, np.where(g[:, e] >= delta[e], 1, 0))
+        modes[:, j] = np.maximum(modes[:, j], level)
+    return modes
+
+
+def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
+              beta: float = 0.9) -> LawReport:
+    """Assert eqs. 3–6 and ``∇φ·u ≤ 0`` at every sample of a closed-form run."""
+    assert all(result.meta["is_range"]), "the checker derives ∇g for range constraints only"
+    assert result.meta["controller"]["params"].get("feedforward", False) is False
+    k = gain
+    modes = result.modes
+    np.testing.assert_array_equal(modes, expected_modes(result))
+    gphi = potential_gradients(result)
+    pp = np.einsum("tij,tij->ti", gphi, gphi)
+    u = result.commands
+    descent = np.einsum("tij,tij->ti", gphi, u)
+    moving = np.einsum("tij,tij->ti", gphi, result.velocities)
+    ok = modes != qf.Mode.UNSAFE
+    # φ never increases through the robot's own motion (SAFE, CRITICAL)
+    assert np.all(descent[ok] <= 0.0), f"∇φ·u > 0: max {descent[ok].max()}"
+    assert np.all(moving[ok] <= 0.0), f"∇φ·v > 0: max {moving[ok].max()}"
+    # and at the rate eq. 6 with margin β guarantees: ∇φ·u ≤ −k(1−β)‖∇φ‖²
+    assert np.all(descent[ok] <= -k * (1 - beta) * pp[ok] * (1 - RTOL))
+
+    g, delta = result.constraint_values, result.delta
+    ggrad = range_gradients(result)
+    active = g >= delta
+    alpha = result.alpha
+    crit = modes == qf.Mode.CRITICAL
+    assert np.all(np.isnan(alpha[~crit])), "α recorded outside CRITICAL"
+    a = alpha[crit]
+    assert np.all(np.isfinite(a)) and np.all(a > 0) and np.all(a <= alpha_max), \
+        "α outside (0, α_max] (eq. 5)"
+
+    T, n = modes.shape
+    margin = np.inf
+    for i in range(n):
+        rows = np.flatnonzero(result.target == i)
+        u_i = u[:, i]
+        # SAFE: eq. 3
+        s = modes[:, i] == qf.Mode.SAFE
+        np.testing.assert_allclose(u_i[s], -k * gphi[s, i], rtol=RTOL, atol=1e-12)
+        if len(rows) == 0:
+            assert not np.any(modes[:, i] != qf.Mode.SAFE)
+            continue
+        # UNSAFE: eq. 4, the sum of the active gradients
+        us = modes[:, i] == qf.Mode.UNSAFE
+        total = np.einsum("te,tej->tj", active[:, rows].astype(float), ggrad[:, rows])
+        np.testing.assert_allclose(u_i[us], -k * total[us], rtol=RTOL, atol=1e-12)
+        # CRITICAL: eq. 5 with the nearest boundary; eq. 6 for α
+        c = np.flatnonzero(modes[:, i] == qf.Mode.CRITICAL)
+        if len(c) == 0:
+            continue
+        gc = np.where(active[c][:, rows], g[c][:, rows], -np.inf)
+        nearest = gc == gc.max(axis=1, keepdims=True)          # ties: any nearest edge
+        fits = np.zeros((len(c),), dtype=bool)
+        for col, e in enumerate(rows):
+            gs = ggrad[c, e]
+            dot = np.einsum("tj,tj->t", gphi[c, i], gs)
+            law = -k * (alpha[c, i, None] * gs + gphi[c, i])
+            same = np.all(np.isclose(u_i[c], law, rtol=RTOL, atol=1e-12), axis=1)
+            neg = dot < 0
+            bound = np.where(neg, pp[c, i] / np.where(neg, -dot, 1.0), np.inf)
+            obeys = alpha[c, i] < bound                                       # eq. 6
+            good = nearest[:, col] & same & obeys
+            fits |= good
+            if np.any(good & neg):
+                margin = min(margin, float(np.min((bound - alpha[c, i])[good & neg])))
+        assert np.all(fits), (
+            f"robot {result.robots[i]}: at t = {result.t[c[~fits]][:5]} the command is not "
+            "eq. 5 with a nearest active constraint and an α obeying eq. 6")
+    counts = {m.name: int(np.sum(modes == m)) for m in qf.Mode}
+    return LawReport(T, counts, float(descent[ok].max()) if ok.any() else -np.inf, margin)
+
+
+@pytest.fixture(scope="session")
+def law_checker() -> Callable[..., LawReport]:
+    """The eqs. 3–6 checker (see module docstring)."""
+    return check_law
+
+
+@pytest.fixture(scope="session")
+def paper_run() -> qf.SimResult:
+    """The §VI experiment with the closed-form law, ``k = 1``."""
+    return qf.simulate(qf.scenarios.paper_line(), qf.ClosedFormSwitching(gain=1.0))
+
+
+@pytest.fixture(scope="session")
+def fig1_stop_run() -> qf.SimResult:
+    """The Fig. 1 graphs with R4 stopped for 8 s from t = 5 s, closed-form law, ``k = 1``."""
+    scenario = qf.scenarios.paper_fig1(faults=[qf.Stop("R4", start=5.0, duration=8.0)])
+    return qf.simulate(scenario, qf.ClosedFormSwitching(gain=1.0))
