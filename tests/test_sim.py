@@ -150,21 +150,24 @@ def _arrays_equal(a: qf.SimResult, b: qf.SimResult, skip: tuple[str, ...] = ()) 
         assert np.array_equal(a.info[key], b.info[key], equal_nan=True), key
 
 
-def test_deterministic() -> None:
+def test_deterministic(law_checker) -> None:
     sc = qf.scenarios.paper_fig1(faults=[qf.Stop("R4", start=2.0, duration=3.0)], duration=10.0)
     a = qf.simulate(sc, qf.ClosedFormSwitching(gain=1.0))
     b = qf.simulate(sc, qf.ClosedFormSwitching(gain=1.0))
     _arrays_equal(a, b, skip=("control_time",))      # wall time is the only thing that varies
+    law_checker(a, gain=1.0)
     assert a.robots == b.robots and a.meta == b.meta and a.faults == b.faults
 
 
 @pytest.mark.parametrize("which", ["closed-form", "scripted"])
-def test_save_load_round_trip(tmp_path, which: str) -> None:
+def test_save_load_round_trip(tmp_path, which: str, law_checker) -> None:
     sc = line(faults=(qf.Stop("R3", start=1.0), qf.Slow("R2", factor=0.5, start=0.5,
                                                          duration=1.0)))
     ctrl = qf.ClosedFormSwitching(gain=1.0) if which == "closed-form" else Scripted(
         np.full((3, 2), 0.1))
     r = qf.simulate(sc, ctrl)
+    if which == "closed-form":
+        law_checker(r, gain=1.0)
     path = r.save(tmp_path / "run.npz")
     back = qf.SimResult.load(path)
     _arrays_equal(r, back)
