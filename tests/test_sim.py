@@ -156,7 +156,10 @@ def test_deterministic(law_checker) -> None:
     b = qf.simulate(sc, qf.ClosedFormSwitching(gain=1.0))
     _arrays_equal(a, b, skip=("control_time",))      # wall time is the only thing that varies
     law_checker(a, gain=1.0)
-    assert a.robots == b.robots and a.meta == b.meta and a.faults == b.faults
+    assert a.robots == b.robots and a.faults == b.faults
+    wall = ("timing",)                                 # wall-clock facts, if recorded
+    assert {k: v for k, v in a.meta.items() if k not in wall} == {
+        k: v for k, v in b.meta.items() if k not in wall}
 
 
 @pytest.mark.parametrize("which", ["closed-form", "scripted"])
