@@ -139,8 +139,9 @@ def test_user_constraint_nonnegative_threshold() -> None:
 
 
 def test_user_constraint_without_callable() -> None:
-    rejects(lambda: qf.ConvexConstraint("R1", "R2", g=lambda a, b: 0.0, grad_source=None,
-                                        grad_target=lambda a, b: b),  # type: ignore[arg-type]
+    not_callable: Any = None
+    rejects(lambda: qf.ConvexConstraint("R1", "R2", g=lambda a, b: 0.0,
+                                        grad_source=not_callable, grad_target=lambda a, b: b),
             "R1->R2", "grad_source", kind=TypeError)
 
 
