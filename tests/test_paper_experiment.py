@@ -74,6 +74,8 @@ def test_lead_reaches_goal_and_team_its_formation_after_resume(paper_run: qf.Sim
     # and the constraints hold again once R3 has resumed and the team caught up
     late = r.t >= 30.0
     assert np.all(r.constraint_values[late] < 0)
+    # back to CRITICAL and then SAFE (§VI): every robot ends SAFE
+    assert np.all(r.modes[-1] == qf.Mode.SAFE)
 
 
 def test_paper_run_obeys_the_law(paper_run: qf.SimResult, law_checker) -> None:

@@ -14,6 +14,8 @@ driven to a distant goal:
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -84,3 +86,48 @@ def test_random_tree_stays_safe_and_converges(case: tuple[qf.Scenario, float],
     ks = settled[0]
     assert np.all(worst[ks:] < TOL), "a formation error rose above 1 cm again"
     assert np.all(lead_err[ka:] < TOL)
+
+
+@st.composite
+def disordered_trees(draw: st.DrawFn) -> tuple[qf.Scenario, float, np.ndarray]:
+    """A random tree started off its set-points (jittered), where CRITICAL and UNSAFE occur."""
+    n = draw(st.integers(3, 20), label="n")
+    seed = draw(st.integers(0, 2**31 - 1), label="seed")
+    gain = draw(st.floats(0.5, 3.0), label="gain")
+    jitter = draw(st.floats(0.1, 0.6), label="jitter")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.UnsafeStartWarning)   # allowed (eq. 4 brings it back)
+        scenario = qf.scenarios.random_tree(n, seed=seed, both_directions=True, jitter=jitter,
+                                            duration=1.0, dt=0.05)
+    rng = np.random.default_rng(seed)
+    return scenario, gain, rng.uniform(-1.0, 1.0, size=(n, 2))
+
+
+@settings(max_examples=60)
+@given(case=disordered_trees())
+def test_law_holds_from_disordered_starts(case: tuple[qf.Scenario, float, np.ndarray],
+                                          law_checker) -> None:
+    scenario, gain, _ = case
+    result = qf.simulate(scenario, qf.ClosedFormSwitching(gain=gain))
+    law_checker(result, gain=gain)
+
+
+@settings(max_examples=60)
+@given(case=disordered_trees())
+def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, np.ndarray]
+                                                ) -> None:
+    scenario, gain, shift = case
+    ctrl = qf.ClosedFormSwitching(gain=gain)
+    q = scenario.initial_positions()
+    base = qf.control_step(scenario, ctrl, q)
+    leader = {b: a for a, b, _ in scenario.formation.edges}
+    for i, robot in enumerate(scenario.robots):
+        view = {robot, leader.get(robot, robot)}
+        view |= {c.source for c in scenario.constraints if c.target == robot}
+        outside = [j for j, r in enumerate(scenario.robots) if r not in view]
+        if not outside:
+            continue
+        q2 = q.copy()
+        q2[outside] += shift[outside]                 # move everyone outside i's view
+        moved = qf.control_step(scenario, ctrl, q2)
+        assert np.array_equal(base.u[i], moved.u[i]) and base.modes[i] == moved.modes[i], robot
