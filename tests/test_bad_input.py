@@ -107,8 +107,9 @@ def test_user_constraint_from_robot_to_itself() -> None:
 # ------------------------------------------------------------------ constraints
 
 
-def test_critical_radius_not_below_radius() -> None:
-    rejects(lambda: qf.RangeConstraint("R2", "R1", radius=1.3, critical_radius=1.3),
+@pytest.mark.parametrize("critical_radius", [1.3, 1.5], ids=["equal", "larger"])
+def test_critical_radius_not_below_radius(critical_radius: float) -> None:
+    rejects(lambda: qf.RangeConstraint("R2", "R1", radius=1.3, critical_radius=critical_radius),
             "R2->R1", "critical_radius", "radius")
 
 
