@@ -289,18 +289,22 @@ class Scenario:
         if len(bad):
             e = int(bad[0])
             more = f" (and {len(bad) - 1} more edges)" if len(bad) > 1 else ""
+            apart = (f"the robots are {dists[e]:.3f} m apart and "
+                     if isinstance(net.constraints[e], RangeConstraint) else "")
             raise ConditionOneError(
                 f"set-points violate condition (1) on constraint {net.constraints[e].label}: "
-                f"at the formation set-points the robots are {dists[e]:.3f} m apart and "
-                f"g = {g[e]:.4g} >= 0{more}; move the offsets so the set-points keep it")
+                f"at the formation set-points (lead at its goal) {apart}g = {g[e]:.4g} >= 0"
+                f"{more}; move the offsets so the set-points keep it")
         crit = np.flatnonzero(g >= net.delta)
         if len(crit):
             e = int(crit[0])
             more = f" (and {len(crit) - 1} more edges)" if len(crit) > 1 else ""
+            apart = (f"distance {dists[e]:.3f} m, "
+                     if isinstance(net.constraints[e], RangeConstraint) else "")
             warnings.warn(
                 f"set-point of constraint {net.constraints[e].label} is in the critical region "
-                f"(distance {dists[e]:.3f} m, g = {g[e]:.4g} >= δ = {net.delta[e]:.4g}){more}: "
-                "the equilibrium is not strictly safe", CriticalSetpointWarning, stacklevel=4)
+                f"({apart}g = {g[e]:.4g} >= δ = {net.delta[e]:.4g}){more}: the equilibrium "
+                "is not strictly safe", CriticalSetpointWarning, stacklevel=4)
 
     def _check_start(self) -> None:
         g = self.network.constraint_values(self.initial_positions())

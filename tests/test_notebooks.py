@@ -36,3 +36,19 @@ def test_notebook_executes(path, monkeypatch, tmp_path):
               if o.output_type == "error"]
     assert not errors
     assert os.environ["QPFORMATION_SHORT"] == "1"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_matches_its_source(path):
+    import importlib.util
+
+    tool = path.parent.parent / "tools" / "make_notebooks.py"
+    spec = importlib.util.spec_from_file_location("make_notebooks", tool)
+    mk = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mk)
+    src = path.parent / "src" / f"{path.stem}.py"
+    built = mk.build(src)
+    nb = nbformat.read(path, as_version=4)
+    assert [(c.cell_type, c.source) for c in nb.cells] == \
+        [(c.cell_type, c.source) for c in built.cells], \
+        f"{path.name} differs from {src.name}: run python tools/make_notebooks.py"
