@@ -17,7 +17,6 @@
 # %%
 import os
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 import qpformation as qf
@@ -101,7 +100,8 @@ stop = (t >= 15.0) & (t < 22.0)
 for i, r in enumerate(result.robots):
     unsafe_during_stop = (result.modes[stop, i] == qf.Mode.UNSAFE).any()
     print(f"{r}: UNSAFE while R3 stopped: {unsafe_during_stop};"
-          f" moved {100 * moved[i]:.1f} cm (path {100 * path[i]:.1f} cm) in the last second of the stop")
+          f" moved {100 * moved[i]:.1f} cm (path {100 * path[i]:.1f} cm)"
+          " in the last second of the stop")
 print(f"largest constraint-edge distance: {summary['max_distance']:.3f} m (blind beyond 2 m)")
 print(f"lead's distance to its goal at the end: {100 * summary['lead_goal_distance']:.3f} cm")
 print(f"largest final formation error: {100 * summary['final_formation_error']:.3f} cm")

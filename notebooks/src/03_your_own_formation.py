@@ -9,7 +9,6 @@
 import os
 import warnings
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 import qpformation as qf
@@ -74,9 +73,7 @@ fig = qf.plot.mode_timeline(res)
 # corridor and condition (1) refuses the scenario. With the goal at $x = -0.45$ the
 # set-point ($x = -0.95$) is allowed but lies in the *critical* region: the scenario warns,
 # and indeed the equilibrium is not the set-point — eq. 5 keeps pushing `R2` inward, and
-# it settles where $lpha
-abla g$ and $
-abla\phi$ balance.
+# it settles where $\alpha\nabla g$ and $\nabla\phi$ balance.
 
 # %%
 def g_corridor(q_source, q_target):
