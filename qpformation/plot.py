@@ -5,6 +5,7 @@
 - :func:`mode_timeline`: each robot's mode over time.
 - :func:`constraint_values`: each constraint's ``g(t)`` with its ``δ`` and 0 lines.
 - :func:`graphs`: ``G_f``, ``G_c`` and ``H`` drawn as in Figs. 1 and 3.
+- :func:`animate`: the run as an animation (save it with ``.save("run.gif")``).
 
 Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when given).
 """
@@ -28,8 +29,8 @@ from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from .modes import Mode
 from .sim import SimResult
 
-__all__ = ["MODE_COLORS", "constraint_values", "coordinates", "graphs", "mode_timeline",
-           "snapshots"]
+__all__ = ["MODE_COLORS", "animate", "constraint_values", "coordinates", "graphs",
+           "mode_timeline", "snapshots"]
 
 _EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
 
@@ -213,3 +214,40 @@ def graphs(formation: FormationGraph, constraints: ConstraintGraph,
         ax.set_title(title, fontsize=9)
         ax.set_axis_off()
     return fig
+
+
+def animate(result: SimResult, every: int = 10, interval: float = 50.0) -> Any:
+    """The run as a ``matplotlib.animation.FuncAnimation``, one frame every ``every`` samples.
+
+    Parameters
+    ----------
+    result : SimResult
+    every : int
+        Samples between frames (10 samples of 0.05 s = one frame per 0.5 s of run).
+    interval : float
+        Delay between frames when played [ms].
+    """
+    from matplotlib.animation import FuncAnimation
+
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise InvalidInputError(f"animate: every must be an integer >= 1, got {every!r}")
+    frames = list(range(0, len(result.t), every))
+    if frames[-1] != len(result.t) - 1:
+        frames.append(len(result.t) - 1)
+    radii = _radii(result)
+    pos = result.positions
+    pad = max(radii.values(), default=0.5)
+    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
+    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    fig, ax = plt.subplots(figsize=(5.0, 5.0), layout="constrained")
+
+    def draw(k: int) -> list[Any]:
+        ax.clear()
+        _draw_team(ax, result, k, radii)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_title(f"{result.controller} — t = {result.t[k]:.1f} s", fontsize=9)
+        return []
+
+    return FuncAnimation(fig, draw, frames=frames, interval=interval, blit=False)

@@ -68,3 +68,16 @@ def test_graphs_draws_gf_gc_and_h():
     H = qf.formation_graph_h(sc.formation, sc.constraints, g)
     assert not H.has_edge("R3", "R5") and H.has_edge("R4", "R5")
     plt.close(fig)
+
+
+def test_animate_has_a_frame_per_every_samples_and_the_last(paper_result, tmp_path):
+    anim = plot.animate(paper_result, every=100)
+    frames = list(anim.new_frame_seq())
+    assert frames[0] == 0 and frames[-1] == len(paper_result.t) - 1
+    assert all(b - a <= 100 for a, b in zip(frames, frames[1:]))
+    anim._func(frames[-1])
+    title = anim._fig.axes[0].get_title()
+    assert f"t = {paper_result.t[-1]:.1f} s" in title
+    plt.close(anim._fig)
+    with pytest.raises(qf.QPFormationError, match="every"):
+        plot.animate(paper_result, every=0)
