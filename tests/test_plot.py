@@ -78,6 +78,8 @@ def test_animate_has_a_frame_per_every_samples_and_the_last(paper_result, tmp_pa
     anim._func(frames[-1])
     title = anim._fig.axes[0].get_title()
     assert f"t = {paper_result.t[-1]:.1f} s" in title
+    anim.save(tmp_path / "run.gif", writer="pillow")
+    assert (tmp_path / "run.gif").stat().st_size > 1000
     plt.close(anim._fig)
     with pytest.raises(qf.QPFormationError, match="every"):
         plot.animate(paper_result, every=0)
