@@ -6,6 +6,9 @@
 - :func:`constraint_values`: each constraint's ``g(t)`` with its ``δ`` and 0 lines.
 - :func:`graphs`: ``G_f``, ``G_c`` and ``H`` drawn as in Figs. 1 and 3.
 - :func:`animate`: the run as an animation (save it with ``.save("run.gif")``).
+- :func:`compare_coordinates`, :func:`compare_constraints`, :func:`compare_modes`: the
+  same figures for several runs side by side (one panel per controller);
+  :func:`metric_distributions`: a sweep's metrics per controller (box plots).
 
 Every function returns the matplotlib ``Figure`` (and draws into ``ax`` when given).
 """
