@@ -57,10 +57,13 @@ __all__ = [
     "cli_compare",
     "cli_run",
     "compare",
+    "comparison_table",
+    "headlines",
     "plan",
     "read_runs",
     "run_one",
     "summarise",
+    "summary_markdown",
 ]
 
 ID_COLUMNS = ("experiment", "instance", "seed", "controller", "controller_name", "scenario",
@@ -286,7 +289,22 @@ def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> p
 
 
 def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, Any]]:
-    """Per controller: runs, failed runs, runs that entered the unsafe region, worst g."""
+    """Per controller: runs, failed runs, runs that entered the unsafe region, worst g.
+
+    Parameters
+    ----------
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    controllers : sequence of str
+        Controller labels, in order.
+
+    Returns
+    -------
+    list of dict
+        ``controller``, ``runs``, ``failed``, ``entered_unsafe`` (runs in which some
+        robot was ever UNSAFE), ``violated`` (runs with some ``g >= 0`` sample) and
+        ``worst_g`` (largest ``g`` of any run [m²] for range constraints).
+    """
     out = []
     for c in controllers:
         sub = runs[runs["controller"] == c]
@@ -314,7 +332,18 @@ def _fmt(x: Any) -> str:
 
 def summary_markdown(experiment: Experiment, runs: pd.DataFrame, summary: pd.DataFrame,
                      controllers: Sequence[str]) -> str:
-    """The text of ``summary.md``."""
+    """The text of ``summary.md``.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    summary : DataFrame
+        :func:`summarise` of ``runs``.
+    controllers : sequence of str
+        Controller labels, in order.
+    """
     lines = [f"# {experiment.name}", ""]
     if experiment.description:
         lines += [experiment.description.strip(), ""]
@@ -354,7 +383,17 @@ def summary_markdown(experiment: Experiment, runs: pd.DataFrame, summary: pd.Dat
 
 def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
                      sweep: bool) -> str:
-    """The terminal's comparison table: metrics × controllers (means for sweeps)."""
+    """The terminal's comparison table: metrics × controllers.
+
+    Parameters
+    ----------
+    runs, summary : DataFrame
+        Rows of ``runs.csv`` and their :func:`summarise`.
+    controllers : sequence of str
+        Controller labels (the columns).
+    sweep : bool
+        Show means over the runs (True) or the single run's value (False).
+    """
     stat = "mean" if sweep else "median"
     rows = [["metric"] + list(controllers)]
     for h in ("runs", "failed", "entered_unsafe"):
@@ -422,19 +461,19 @@ def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
             row, res = _task(experiment, run.instance, run.controller, keep)
             yield run, row, res
         return
-    with ProcessPoolExecutor(max_workers=min(jobs, len(todo))) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
+    try:
         pending: dict[Future[Any], Run] = {
             pool.submit(_task, experiment, r.instance, r.controller, keep): r for r in todo}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    run = pending.pop(fut)
-                    row, res = fut.result()
-                    yield run, row, res
-        finally:
-            for fut in pending:
-                fut.cancel()
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                run = pending.pop(fut)
+                row, res = fut.result()
+                yield run, row, res
+    finally:
+        # on an interruption, drop the queued runs: the finished ones are on disk
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, address: str
@@ -484,7 +523,7 @@ def _prepare_out(experiment: Experiment, out: Path, resume: bool) -> dict[str, d
             "seed": experiment.seed, "instances": experiment.instances,
             "controllers": [c.label for c in experiment.controllers]}
     _atomic_write(meta_path, lambda fh: json.dump(meta, fh, indent=2))
-    (out / "experiment.toml").write_text(experiment.text)
+    _atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     done: dict[str, dict[str, Any]] = {}
     if resume:
         for path in runs_dir.glob("*.json"):
