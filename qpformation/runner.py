@@ -569,7 +569,13 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
     runs_dir = out / "runs"
-    done = _prepare_out(experiment, out, resume)
+    for k in range(1, experiment.instances):  # every instance builds, before any run
+        experiment.scenario(k)
+    try:
+        done = _prepare_out(experiment, out, resume)
+    except OSError as exc:
+        raise InvalidInputError(f"--out {out}: cannot write there ({exc.strerror or exc})"
+                                ) from None
     all_runs = plan(experiment)
     todo = [r for r in all_runs if r.run_id not in done]
     keep = not experiment.is_sweep

@@ -339,3 +339,25 @@ def test_bad_jobs(tmp_path: Path) -> None:
     ex: Experiment = parse_experiment(SWEEP)
     with pytest.raises(qf.InvalidInputError, match="jobs must be a positive integer, got 0"):
         runner.compare(ex, tmp_path, jobs=0)
+
+
+def test_an_instance_that_cannot_be_built_fails_before_any_run(tmp_path: Path) -> None:
+    for seed in range(100):  # an experiment whose instance 0 is not its smallest team
+        base = parse_experiment(SWEEP.replace("seed = 3", f"seed = {seed}"))
+        sizes = [base.scenario(k).network.n for k in range(base.instances)]
+        if sizes[0] > min(sizes):
+            break
+    name = f"R{sizes[0] - 1}"
+    text = SWEEP.replace("seed = 3", f"seed = {seed}").replace(
+        "count = 1\n", f'count = 1\nrobots = ["{name}"]\n')
+    ex = parse_experiment(text, source="s.toml")  # instance 0 has that robot
+    with pytest.raises(qf.ExperimentError, match="s.toml: sweep.faults.robots: unknown robot "
+                                                 f"'{name}'"):
+        runner.compare(ex, tmp_path / "out", jobs=1, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_that_is_a_file(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(qf.InvalidInputError, match="--out .*file: cannot write there"):
+        runner.compare(parse_experiment(SWEEP), tmp_path / "file", jobs=1, progress=False)
