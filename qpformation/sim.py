@@ -284,7 +284,8 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     ctime = np.empty(T)
     info: dict[str, NDArray[Any]] = {}
     fault_rows = [(f, net.index(f.robot)) for f in scenario.faults]
-    perfect = isinstance(sensing, PerfectSensing)
+    # record the true g unless the sensor promises its views are the true positions
+    perfect = bool(getattr(sensor, "exact", False))
 
     bar = None
     if progress:
