@@ -7,6 +7,7 @@ on which potentials and constraints are evaluated (DESIGN §5).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -14,8 +15,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from .errors import InvalidInputError
 
-__all__ = ["ModelStep", "RobotModel", "SingleIntegrator", "saturate"]
+__all__ = [
+    "CarLike",
+    "ModelStep",
+    "RobotModel",
+    "SingleIntegrator",
+    "Unicycle",
+    "integrate_arc",
+    "reference_velocity",
+    "saturate",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -116,3 +127,351 @@ class SingleIntegrator:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "SingleIntegrator", "max_speed": self.max_speed}
+
+
+def _heading_axes(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Body axes ``e1 = (cosθ, sinθ)`` and ``e2 = (−sinθ, cosθ)`` (n, 2) of headings (n,)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c, s], axis=1), np.stack([-s, c], axis=1)
+
+
+def reference_velocity(theta: FloatArray, v: FloatArray, omega: FloatArray,
+                       reference_distance: float) -> FloatArray:
+    """Velocity (n, 2) [m/s] of the point ``l`` ahead of the axle under ``(v, ω)``.
+
+    .. math:: \\dot p = v\\,(\\cos\\theta, \\sin\\theta)
+              + l\\,\\omega\\,(-\\sin\\theta, \\cos\\theta)
+
+    (the kinematics of §V end: the reference point of a non-holonomic robot).
+
+    Parameters
+    ----------
+    theta : ndarray (n,)
+        Headings [rad].
+    v : ndarray (n,)
+        Forward speeds of the axle [m/s].
+    omega : ndarray (n,)
+        Turn rates [rad/s].
+    reference_distance : float
+        ``l`` [m].
+    """
+    e1, e2 = _heading_axes(np.asarray(theta, dtype=float))
+    return (np.asarray(v, dtype=float)[:, None] * e1
+            + reference_distance * np.asarray(omega, dtype=float)[:, None] * e2)
+
+
+def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
+                  reference_distance: float) -> FloatArray:
+    """Exact motion of a unicycle's reference point under constant ``(v, ω)`` for ``t`` [s].
+
+    The axle moves on the arc of radius ``v/ω`` (a straight line when ``ω = 0``):
+
+    .. math::
+        a(t) = a_0 + v t\\,\\mathrm{sinc}(\\omega t/2)\\,
+               (\\cos(\\theta_0 + \\omega t/2), \\sin(\\theta_0 + \\omega t/2)),
+        \\qquad \\theta(t) = \\theta_0 + \\omega t,
+
+    with ``a = p − l(cosθ, sinθ)`` the axle and ``p`` the reference point.
+
+    Parameters
+    ----------
+    state : ndarray (n, 3)
+        Reference points [m] and headings [rad] (``x, y, theta``).
+    v, omega : ndarray (n,)
+        Constant forward speed [m/s] and turn rate [rad/s].
+    t : float
+        Time [s].
+    reference_distance : float
+        ``l`` [m].
+
+    Returns
+    -------
+    ndarray (n, 3)
+        The state after ``t``.
+    """
+    theta0 = state[:, 2]
+    half = 0.5 * omega * t
+    # np.sinc(x) = sin(πx)/(πx): sin(half)/half, exact and smooth at ω = 0
+    chord = v * t * np.sinc(half / np.pi)
+    mid = theta0 + half
+    theta1 = theta0 + omega * t
+    out = np.empty_like(state)
+    lc0, ls0 = np.cos(theta0), np.sin(theta0)
+    lc1, ls1 = np.cos(theta1), np.sin(theta1)
+    out[:, 0] = state[:, 0] + chord * np.cos(mid) + reference_distance * (lc1 - lc0)
+    out[:, 1] = state[:, 1] + chord * np.sin(mid) + reference_distance * (ls1 - ls0)
+    out[:, 2] = theta1
+    if state.shape[1] > 3:
+        out[:, 3:] = state[:, 3:]
+    return out
+
+
+def _check_substep(value: Any, field: str) -> float:
+    return v.real(value, field, positive=True)
+
+
+class _ReferencePointModel:
+    """Shared machinery of the non-holonomic models driven through their reference point.
+
+    Subclasses define :meth:`linearise`, the instantaneous map from a commanded
+    reference-point velocity to the model's inputs. :meth:`step` runs that map as
+    the robot's own low-level loop, every ``substep`` seconds inside the control
+    period, and holds the inputs over each sub-step, integrated exactly
+    (:func:`integrate_arc`).
+    """
+
+    reference_distance: float
+    max_speed: float
+    substep: float
+    state_names: tuple[str, ...] = ("x", "y", "theta")
+    input_names: tuple[str, ...]
+
+    def linearise(self, theta: FloatArray, u: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+        """``(v, ω, inputs, limited)`` for commands ``u`` (n, 2) at headings ``theta``."""
+        raise NotImplementedError
+
+    def initial_state(self, positions: FloatArray, headings: FloatArray | None = None
+                      ) -> FloatArray:
+        """State (n, 3): reference points [m] and headings [rad] (0 where not given)."""
+        q = np.asarray(positions, dtype=float)
+        h = np.zeros(len(q)) if headings is None else np.asarray(headings, dtype=float)
+        if h.shape != (len(q),) or not np.isfinite(h).all():
+            raise InvalidInputError(f"{type(self).__name__}: headings must be {len(q)} finite "
+                                    f"numbers [rad], got {h.tolist()}")
+        return np.column_stack([q, h])
+
+    def command(self, state: FloatArray, u: FloatArray, speed_factor: FloatArray | None = None
+                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """The instantaneous feedback linearisation of commands ``u`` (n, 2) [m/s].
+
+        Parameters
+        ----------
+        state : ndarray (n, 3)
+            Reference points [m] and headings [rad].
+        u : ndarray (n, 2)
+            Commanded reference-point velocities [m/s].
+        speed_factor : ndarray (n,), optional
+            Fault multipliers of the motion (1 = unaffected).
+
+        Returns
+        -------
+        inputs : ndarray (n, k)
+            The model's own inputs (``input_names``).
+        velocity : ndarray (n, 2)
+            The reference-point velocity those inputs produce [m/s]; equal to ``u``
+            (times the factor) where no limit binds.
+        limited : ndarray of bool (n,)
+            Whether a limit bound.
+        """
+        theta = state[:, 2]
+        vel, om, inputs, limited = self.linearise(theta, np.asarray(u, dtype=float))
+        if speed_factor is not None:
+            f = np.asarray(speed_factor, dtype=float)
+            vel, om = vel * f, om * f
+            inputs = self._scale_inputs(inputs, f)
+        return inputs, reference_velocity(theta, vel, om, self.reference_distance), limited
+
+    def _scale_inputs(self, inputs: FloatArray, factor: FloatArray) -> FloatArray:
+        return inputs * factor[:, None]
+
+    def step(self, state: FloatArray, u: FloatArray, dt: float,
+             speed_factor: FloatArray) -> ModelStep:
+        """Advance by ``dt`` [s] with ``u`` held; the linearisation runs every ``substep``.
+
+        ``velocity`` is the mean reference-point velocity over the period and
+        ``inputs`` the mean of the model's inputs over its sub-steps.
+        """
+        n_sub = max(1, int(np.ceil(dt / self.substep - 1e-9)))
+        h = dt / n_sub
+        u = np.asarray(u, dtype=float)
+        f = np.asarray(speed_factor, dtype=float)
+        x = state
+        limited = np.zeros(len(state), dtype=bool)
+        inputs_sum = np.zeros((len(state), len(self.input_names)))
+        for _ in range(n_sub):
+            vel, om, inputs, lim = self.linearise(x[:, 2], u)
+            limited |= lim
+            inputs_sum += self._scale_inputs(inputs, f)
+            x = integrate_arc(x, vel * f, om * f, h, self.reference_distance)
+        velocity = (x[:, :2] - state[:, :2]) / dt
+        return ModelStep(x, velocity, inputs_sum / n_sub, limited)
+
+
+@dataclass(frozen=True)
+class Unicycle(_ReferencePointModel):
+    """A unicycle (differential drive) driven through the point ``l`` ahead of its axle.
+
+    The commanded reference-point velocity ``u`` is first scaled down to norm
+    ``max_speed`` (as for the point robot), then feedback-linearised (§V end):
+
+    .. math:: v = u\\cdot(\\cos\\theta, \\sin\\theta), \\qquad
+              \\omega = u\\cdot(-\\sin\\theta, \\cos\\theta)/l,
+
+    which makes the reference point move at exactly ``u``. When ``|ω|`` would exceed
+    ``max_turn_rate`` the whole command is scaled down until it does not: the
+    reference point keeps the commanded direction exactly, at a lower speed.
+
+    Parameters
+    ----------
+    reference_distance : float
+        ``l`` > 0 [m], how far ahead of the axle the reference point is.
+    max_speed : float
+        Speed limit of the reference point [m/s] (it bounds ``|v|`` too).
+    max_turn_rate : float
+        Limit of ``|ω|`` [rad/s] (``inf``: none).
+    substep : float
+        Period of the robot's own low-level loop [s]: the linearisation is
+        re-evaluated every ``substep`` inside a control period and its inputs held
+        (integrated exactly) in between.
+
+    Notes
+    -----
+    State columns ``x, y, theta`` (reference point [m], heading [rad]); inputs
+    ``v`` [m/s], ``omega`` [rad/s].
+    """
+
+    reference_distance: float = 0.15
+    max_speed: float = 0.2
+    max_turn_rate: float = 1.0
+    substep: float = 0.005
+    state_names: tuple[str, ...] = ("x", "y", "theta")
+    input_names: tuple[str, ...] = ("v", "omega")
+
+    def __post_init__(self) -> None:
+        v.real(self.reference_distance, "Unicycle.reference_distance", positive=True)
+        v.real(self.max_speed, "Unicycle.max_speed", positive=True)
+        v.real(self.max_turn_rate, "Unicycle.max_turn_rate", positive=True, allow_inf=True)
+        _check_substep(self.substep, "Unicycle.substep")
+
+    def linearise(self, theta: FloatArray, u: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Feedback linearisation with the limits: ``(v, ω, inputs, limited)``.
+
+        Parameters
+        ----------
+        theta : ndarray (n,)
+            Headings [rad].
+        u : ndarray (n, 2)
+            Commanded reference-point velocities [m/s].
+        """
+        w, limited = saturate(u, self.max_speed)
+        e1, e2 = _heading_axes(theta)
+        vel = np.einsum("ij,ij->i", w, e1)
+        om = np.einsum("ij,ij->i", w, e2) / self.reference_distance
+        big = np.abs(om) > self.max_turn_rate
+        if big.any():
+            scale = np.where(big, self.max_turn_rate / np.where(big, np.abs(om), 1.0), 1.0)
+            vel, om = vel * scale, om * scale
+            limited = limited | big
+        return vel, om, np.column_stack([vel, om]), limited
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {"type": "Unicycle", "reference_distance": self.reference_distance,
+                "max_speed": self.max_speed,
+                "max_turn_rate": None if np.isinf(self.max_turn_rate) else self.max_turn_rate,
+                "substep": self.substep}
+
+
+@dataclass(frozen=True)
+class CarLike(_ReferencePointModel):
+    """A car (kinematic bicycle) driven through the point ``l`` ahead of its rear axle.
+
+    The rear axle moves at speed ``v`` along the heading and turns at
+    :math:`\\omega = v\\tan\\delta / L` (steering angle ``δ``, wheelbase ``L``). The
+    commanded reference-point velocity ``u`` is scaled down to norm ``max_speed``
+    and feedback-linearised as for the unicycle,
+    :math:`v = u\\cdot e_1`, :math:`\\omega = u\\cdot e_2 / l`, then
+    :math:`\\delta = \\arctan(\\omega L / v)`. The steering limit makes the
+    reachable reference velocities a double cone about the heading,
+    :math:`|u\\cdot e_2| \\le c\\,|u\\cdot e_1|` with
+    :math:`c = l\\tan\\delta_{max}/L`; a command outside it is projected onto the
+    nearest edge of the cone (forward if ``u·e1 >= 0``, else reverse), which is
+    the reachable velocity nearest to ``u`` and the direction nearest to it, and
+    the steering sits at its limit.
+
+    Parameters
+    ----------
+    wheelbase : float
+        ``L`` > 0 [m].
+    reference_distance : float
+        ``l`` > 0 [m], distance of the reference point ahead of the rear axle.
+    max_speed : float
+        Speed limit of the reference point [m/s] (it bounds ``|v|`` too).
+    max_steering_angle : float
+        ``δ_max`` in ``(0, π/2)`` [rad].
+    substep : float
+        Period of the robot's own low-level loop [s] (see :class:`Unicycle`).
+
+    Notes
+    -----
+    State columns ``x, y, theta``; inputs ``v`` [m/s] and ``steering`` [rad].
+    """
+
+    wheelbase: float = 0.3
+    reference_distance: float = 0.15
+    max_speed: float = 0.2
+    max_steering_angle: float = 0.6
+    substep: float = 0.005
+    state_names: tuple[str, ...] = ("x", "y", "theta")
+    input_names: tuple[str, ...] = ("v", "steering")
+
+    def __post_init__(self) -> None:
+        v.real(self.wheelbase, "CarLike.wheelbase", positive=True)
+        v.real(self.reference_distance, "CarLike.reference_distance", positive=True)
+        v.real(self.max_speed, "CarLike.max_speed", positive=True)
+        d = v.real(self.max_steering_angle, "CarLike.max_steering_angle")
+        if not 0 < d < math.pi / 2:
+            raise InvalidInputError(
+                f"CarLike.max_steering_angle must be in (0, π/2) [rad], got {d}")
+        _check_substep(self.substep, "CarLike.substep")
+
+    @property
+    def cone(self) -> float:
+        """``c = l tan δ_max / L``: the reachable lateral-to-forward ratio."""
+        return self.reference_distance * math.tan(self.max_steering_angle) / self.wheelbase
+
+    def linearise(self, theta: FloatArray, u: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Feedback linearisation with the limits: ``(v, ω, inputs, limited)``.
+
+        Parameters
+        ----------
+        theta : ndarray (n,)
+            Headings [rad].
+        u : ndarray (n, 2)
+            Commanded reference-point velocities [m/s].
+        """
+        w, limited = saturate(u, self.max_speed)
+        e1, e2 = _heading_axes(theta)
+        a = np.einsum("ij,ij->i", w, e1)          # forward component
+        b = np.einsum("ij,ij->i", w, e2)          # lateral component
+        c = self.cone
+        out = np.abs(b) > c * np.abs(a)
+        if out.any():
+            sa = np.where(a >= 0, 1.0, -1.0)
+            sb = np.where(b >= 0, 1.0, -1.0)
+            # projection onto the cone edge d = (sa, sb·c)/√(1+c²) (body frame)
+            length = (np.abs(a) + c * np.abs(b)) / (1.0 + c * c)
+            a = np.where(out, sa * length, a)
+            b = np.where(out, sb * c * length, b)
+            limited = limited | out
+        vel = a
+        om = b / self.reference_distance
+        moving = vel != 0
+        ratio = om * self.wheelbase / np.where(moving, vel, 1.0)
+        steer = np.where(moving, np.arctan(ratio), 0.0)
+        steer = np.clip(steer, -self.max_steering_angle, self.max_steering_angle)
+        return vel, om, np.column_stack([vel, steer]), limited
+
+    def _scale_inputs(self, inputs: FloatArray, factor: FloatArray) -> FloatArray:
+        out = inputs.copy()
+        out[:, 0] *= factor                       # the speed scales, the steering does not
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {"type": "CarLike", "wheelbase": self.wheelbase,
+                "reference_distance": self.reference_distance, "max_speed": self.max_speed,
+                "max_steering_angle": self.max_steering_angle, "substep": self.substep}
