@@ -1,4 +1,4 @@
-"""Faults the simulator injects: a robot that stops, or slows down.
+"""Faults the simulator injects: a robot that stops, slows down, fails or goes blind.
 
 A fault is active on ``start <= t < start + duration``. Every fault is a frozen
 dataclass with a :meth:`Fault.speed_factor` (1 = unaffected); faults that also
@@ -14,7 +14,7 @@ from typing import Any
 from . import _validate as v
 from .errors import InvalidInputError
 
-__all__ = ["Fault", "Slow", "Stop"]
+__all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,14 @@ class Fault:
         """Multiplier of the robot's applied velocity while active (1 = none)."""
         return 1.0
 
+    def silent(self, t: float) -> bool:
+        """Whether the robot sends nothing at ``t`` [s] (its observers hold its last message)."""
+        return False
+
+    def blind(self, t: float) -> bool:
+        """Whether the robot's own observations of the others are frozen at time ``t`` [s]."""
+        return False
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (``end`` is ``None`` for a fault for good)."""
         return {"type": type(self).__name__, "robot": self.robot, "start": self.start,
@@ -96,3 +104,73 @@ class Slow(Fault):
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {**super().to_dict(), "factor": self.factor}
+
+
+@dataclass(frozen=True, init=False)
+class Fail(Fault):
+    """The robot fails for good at ``at``: it stops and stops talking.
+
+    From ``at`` on it does not move (speed factor 0) and sends nothing: every robot
+    that observes it (its followers, the targets of the constraints it induces)
+    holds the last message it received from it (:mod:`qpformation.sensing`).
+
+    Parameters
+    ----------
+    robot : str
+        The robot that fails.
+    at : float
+        When it fails [s].
+    """
+
+    def __init__(self, robot: str, at: float = 0.0, *, start: float | None = None) -> None:
+        if start is not None:
+            at = start
+        v.name(robot, "Fail.robot")
+        at = v.real(at, f"Fail({robot!r}).at", nonnegative=True)
+        object.__setattr__(self, "robot", robot)
+        object.__setattr__(self, "start", at)
+        object.__setattr__(self, "duration", math.inf)
+        self.__post_init__()
+
+    def __repr__(self) -> str:
+        return f"Fail(robot={self.robot!r}, at={self.start!r})"
+
+    @property
+    def at(self) -> float:
+        """When the robot fails [s] (``start``)."""
+        return float(self.start)
+
+    def speed_factor(self) -> float:
+        """0: the robot stands still."""
+        return 0.0
+
+    def silent(self, t: float) -> bool:
+        """From ``at`` on the robot sends nothing."""
+        return t >= self.start
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {**super().to_dict(), "at": self.start}
+
+
+@dataclass(frozen=True)
+class SensorDropout(Fault):
+    """The robot's own sensing of the others drops out on ``[start, start + duration)``.
+
+    While active, every view the robot has of another robot (its leader, the sources
+    of the constraints that target it) is frozen at its last value before the
+    dropout; it still moves and the others still see it.
+
+    Parameters
+    ----------
+    robot : str
+        The robot whose sensors drop out.
+    start : float
+        When the dropout begins [s].
+    duration : float
+        How long it lasts [s].
+    """
+
+    def blind(self, t: float) -> bool:
+        """While active the robot's observations are frozen."""
+        return self.active(t)
