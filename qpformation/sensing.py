@@ -1,22 +1,36 @@
 """What robots sense of each other: the views the simulator hands the controllers.
 
-The default, :class:`PerfectSensing`, is exact and instantaneous; a robot's
-estimate of a neighbour's velocity is the finite difference of what it saw over the
-last control period (the estimate a real follower can make, §III).
+The default, :class:`PerfectSensing`, is exact and instantaneous; :class:`Sensing`
+adds what the paper's real robots suffer (§VI): position noise on what each robot
+sees of the others, latency of neighbour information and lost messages. In both, a
+robot's estimate of a neighbour's velocity is the finite difference of what it saw
+over the last control period (the estimate a real follower can make, §III), and the
+faults that touch sensing (:class:`~qpformation.faults.Fail`,
+:class:`~qpformation.faults.SensorDropout`) are honoured.
+
+Every view is one *message*: per formation edge, the follower's view of its leader;
+per constraint edge, the target's view of the source. A robot's view of itself is
+exact. A sensor with ``exact = True`` promises that its views are the true
+positions, so the simulator may record the constraint values the controller saw.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _validate as v
 from .controllers.base import Views
+from .errors import InvalidInputError
+from .faults import Fault
 from .scenario import Network
 
-__all__ = ["PerfectSensing", "Sensor", "SensorModel"]
+__all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel"]
 
 FloatArray = NDArray[np.float64]
 
@@ -42,11 +56,17 @@ class SensorModel(Protocol):
 
 
 class _FiniteDifference:
-    """Velocity estimates from the previous observation (zero at the first one)."""
+    """Velocity estimates from the previous observation (zero at the first one).
 
-    def __init__(self, dt: float):
+    ``smoothing`` > 0 [s] passes the finite difference through a first-order
+    low-pass filter of that time constant.
+    """
+
+    def __init__(self, dt: float, smoothing: float = 0.0):
         self.dt = dt
+        self.gain = dt / (smoothing + dt)
         self.prev: tuple[FloatArray, FloatArray] | None = None
+        self.est: tuple[FloatArray, FloatArray] | None = None
 
     def __call__(self, leader: FloatArray, source: FloatArray) -> tuple[FloatArray, FloatArray]:
         if self.prev is None:
@@ -54,11 +74,17 @@ class _FiniteDifference:
         else:
             lv = (leader - self.prev[0]) / self.dt
             sv = (source - self.prev[1]) / self.dt
+            if self.est is not None and self.gain < 1.0:
+                lv = self.est[0] + self.gain * (lv - self.est[0])
+                sv = self.est[1] + self.gain * (sv - self.est[1])
         self.prev = (leader, source)
+        self.est = (lv, sv)
         return lv, sv
 
 
 class _PerfectSensor:
+    exact = True
+
     def __init__(self, network: Network, dt: float):
         self.net = network
         self.fd = _FiniteDifference(dt)
@@ -76,9 +102,178 @@ class PerfectSensing:
 
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
-        """A perfect sensor."""
+        """A perfect sensor (one that honours the sensing faults if there are any)."""
+        if any(_touches_sensing(f) for f in faults):
+            return _Sensor(network, dt, seed, faults)
         return _PerfectSensor(network, dt)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "PerfectSensing"}
+
+
+def _touches_sensing(fault: Any) -> bool:
+    """Whether a fault overrides :meth:`Fault.silent` or :meth:`Fault.blind`."""
+    kind = type(fault)
+    return (getattr(kind, "silent", Fault.silent) is not Fault.silent
+            or getattr(kind, "blind", Fault.blind) is not Fault.blind)
+
+
+class _Sensor:
+    """Noisy, late, lossy messages between robots, with the sensing faults.
+
+    ``exact`` is set by the sensing model that makes it (False: the views may
+    differ from the true positions).
+
+    Message rows: ``n`` leader views (row ``i``: follower ``i`` of ``leader[i]``; the
+    lead's row is its own position, not a message) then ``m`` source views (row
+    ``n + e``: target of edge ``e`` of its source).
+    """
+
+    def __init__(self, network: Network, dt: float, seed: int, faults: Sequence[Any],
+                 noise_std: float = 0.0, latency: float = 0.0, loss_probability: float = 0.0,
+                 velocity_smoothing: float = 0.0):
+        net = self.net = network
+        n = net.n
+        self.dt = dt
+        self.observed = np.concatenate([net.leader, net.source])        # who is seen
+        self.observer = np.concatenate([np.arange(n), net.target])     # who sees
+        self.is_message = np.concatenate([~net.is_lead, np.ones(net.m, dtype=bool)])
+        self.rng = np.random.default_rng(seed)
+        self.noise_std = noise_std
+        self.loss = loss_probability
+        self.latency = latency
+        delay = round(latency / dt, 9)
+        self.lag = int(math.floor(delay))
+        self.frac = delay - self.lag
+        self.size = self.lag + 2
+        self.buffer: FloatArray | None = None
+        self.k = 0
+        self.held: FloatArray | None = None
+        index = {r: i for i, r in enumerate(net.robots)}
+        self.silent = [(f, index[f.robot]) for f in faults
+                       if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
+        self.blind = [(f, index[f.robot]) for f in faults
+                      if getattr(type(f), "blind", Fault.blind) is not Fault.blind]
+        self.fd = _FiniteDifference(dt, velocity_smoothing)
+        self.exact = False
+
+    def _delayed(self, positions: FloatArray) -> FloatArray:
+        """True positions ``latency`` ago (linear between samples; the start before t = 0)."""
+        if self.buffer is None:
+            self.buffer = np.repeat(positions[None], self.size, axis=0)
+        k = self.k
+        self.buffer[k % self.size] = positions
+        a = self.buffer[max(k - self.lag, 0) % self.size]
+        if self.frac == 0.0:
+            return a
+        b = self.buffer[max(k - self.lag - 1, 0) % self.size]
+        return (1.0 - self.frac) * a + self.frac * b
+
+    def observe(self, t: float, positions: FloatArray) -> Views:
+        """The views at ``t`` [s] (called once per control step, in order)."""
+        net = self.net
+        n = net.n
+        rows = len(self.observed)
+        content = self._delayed(positions)[self.observed]
+        if self.noise_std > 0:
+            content = content + self.rng.normal(0.0, self.noise_std, size=(rows, 2))
+        if self.held is None:                  # the robots start knowing each other
+            self.held = content.copy()
+        else:
+            received = self.is_message.copy()
+            if self.loss > 0:
+                received &= self.rng.random(rows) >= self.loss
+            if self.silent:
+                mute = np.zeros(n, dtype=bool)
+                for f, row in self.silent:
+                    mute[row] |= f.silent(t - self.latency)
+                received &= ~mute[self.observed]
+            if self.blind:
+                frozen = np.zeros(n, dtype=bool)
+                for f, row in self.blind:
+                    frozen[row] |= f.blind(t)
+                received &= ~frozen[self.observer]
+            self.held[received] = content[received]
+        self.k += 1
+        leader = self.held[:n].copy()
+        leader[net.is_lead] = positions[net.is_lead]
+        source = self.held[n:].copy()
+        lv, sv = self.fd(leader, source)
+        return Views(t, positions, leader, source, lv, sv)
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """Imperfect sensing: noise, latency and loss of what each robot sees of the others.
+
+    Each view a robot has of another (its leader; the source of each constraint that
+    targets it) is a message, sent every control step:
+
+    - its content is the other's reference point as it was ``latency`` seconds ago
+      (linear interpolation between control samples; before ``t = 0``, the start),
+      plus independent Gaussian noise of standard deviation ``noise_std`` on each
+      coordinate;
+    - it is lost with probability ``loss_probability`` (independently per message
+      and step), in which case the last received one is held;
+    - messages of a robot that has failed (:class:`~qpformation.faults.Fail`) are
+      never sent, and a robot whose sensors drop out
+      (:class:`~qpformation.faults.SensorDropout`) receives none.
+
+    A robot knows its own position exactly, and every robot knows the others'
+    initial positions. Velocity estimates are the finite difference of the views
+    over the last control period, low-pass filtered with time constant
+    ``velocity_smoothing`` if it is positive. The noise and the losses are drawn from
+    the ``seed`` of :func:`~qpformation.simulate`: the same seed gives the same run.
+
+    Parameters
+    ----------
+    noise_std : float
+        ``σ`` >= 0 of the position noise [m].
+    latency : float
+        Age >= 0 of neighbour information [s].
+    loss_probability : float
+        Probability in ``[0, 1)`` that a message is lost.
+    velocity_smoothing : float
+        Time constant >= 0 of the velocity estimates' low-pass filter [s].
+
+    Raises
+    ------
+    QPFormationError
+        A negative ``noise_std``, ``latency`` or ``velocity_smoothing``, or a
+        ``loss_probability`` outside ``[0, 1)``; the message names the field.
+    """
+
+    noise_std: float = 0.0
+    latency: float = 0.0
+    loss_probability: float = 0.0
+    velocity_smoothing: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("noise_std", "latency", "velocity_smoothing"):
+            v.real(getattr(self, name), f"Sensing.{name}", nonnegative=True)
+        p = v.real(self.loss_probability, "Sensing.loss_probability")
+        if not 0.0 <= p < 1.0:
+            raise InvalidInputError(f"Sensing.loss_probability must be in [0, 1), got {p}")
+
+    @property
+    def exact(self) -> bool:
+        """Whether it is perfect sensing after all (no noise, latency or loss)."""
+        return self.noise_std == 0 and self.latency == 0 and self.loss_probability == 0
+
+    def make(self, network: Network, dt: float, seed: int = 0,
+             faults: tuple[Any, ...] = ()) -> Sensor:
+        """A fresh sensor for one run, seeded with ``seed``."""
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise InvalidInputError(f"Sensing: seed must be an integer, got {seed!r}")
+        sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
+                         float(self.latency), float(self.loss_probability),
+                         float(self.velocity_smoothing))
+        sensor.exact = self.exact and not any(_touches_sensing(f) for f in faults)
+        return sensor
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {"type": "Sensing", "noise_std": self.noise_std, "latency": self.latency,
+                "loss_probability": self.loss_probability,
+                "velocity_smoothing": self.velocity_smoothing}
