@@ -18,7 +18,7 @@ from .controllers import (
     Views,
     control_step,
 )
-from .dynamics import RobotModel, SingleIntegrator
+from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
     BackendNotAvailable,
     ConditionOneError,
@@ -33,15 +33,16 @@ from .errors import (
     SolverError,
     UnsafeStartWarning,
 )
-from .faults import Fault, Slow, Stop
+from .faults import Fail, Fault, SensorDropout, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from .modes import Mode
 from .scenario import Network, Scenario
-from .sensing import PerfectSensing
+from .sensing import PerfectSensing, Sensing
 from .sim import SimResult, simulate
 
 __all__ = [
     "BackendNotAvailable",
+    "CarLike",
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",
@@ -51,6 +52,7 @@ __all__ = [
     "ConvexConstraint",
     "CriticalSetpointWarning",
     "ExperimentError",
+    "Fail",
     "Fault",
     "FormationGraph",
     "GraphError",
@@ -66,11 +68,14 @@ __all__ = [
     "Region",
     "RobotModel",
     "Scenario",
+    "SensorDropout",
+    "Sensing",
     "SimResult",
     "SingleIntegrator",
     "Slow",
     "SolverError",
     "Stop",
+    "Unicycle",
     "UnsafeStartWarning",
     "Views",
     "__version__",

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import _validate as v
 from .constraints import Constraint, RangeConstraint
-from .dynamics import RobotModel, SingleIntegrator
+from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import InvalidInputError
 from .faults import Fault, Stop
 from .graphs import ConstraintGraph, FormationGraph
@@ -50,8 +50,15 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
         Range constraint radius and critical radius [m] (1.6 and 1.3 m).
     max_speed : float
         Speed limit [m/s] of the default single-integrator robot.
-    robot : RobotModel, optional
-        The robot model (default ``SingleIntegrator(max_speed)``).
+    robot : RobotModel or {"point", "unicycle", "car"}, optional
+        The robot model (default ``SingleIntegrator(max_speed)``). ``"car"`` is
+        ``CarLike(wheelbase=0.3, reference_distance=0.15, max_speed=max_speed,
+        max_steering_angle=0.6)``: a small car of 0.3 m wheelbase steered up to
+        0.6 rad (34°), driven through the point 0.15 m ahead of its rear axle.
+        ``"unicycle"`` is ``Unicycle(reference_distance=0.15, max_speed=max_speed,
+        max_turn_rate=1.0)`` (1 rad/s). With a model that has a heading, every
+        robot starts heading along the line towards the goal side (``+y``,
+        ``π/2`` rad) unless ``headings`` is given.
     stop_robot : str or None
         The robot that is stopped (None: no stop).
     stop_start, stop_duration : float
@@ -73,11 +80,32 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
         for i in range(n - 1)))
     if faults is None:
         faults = [] if stop_robot is None else [Stop(stop_robot, stop_start, stop_duration)]
-    model: RobotModel = SingleIntegrator(max_speed) if robot is None else robot  # type: ignore[assignment]
+    model = _robot_model(robot, max_speed)
+    if "theta" in model.state_names and kwargs.get("headings") is None:
+        kwargs["headings"] = {r: math.pi / 2 for r in names}
+    default_name = "paper_line" if not isinstance(robot, str) else f"paper_line_{robot}"
     return Scenario(formation=formation, constraints=constraints,
                     initial={r: (0.0, -spacing * i) for i, r in enumerate(names)},
                     robot=model, faults=tuple(faults),
-                    duration=duration, dt=dt, name=kwargs.pop("name", "paper_line"), **kwargs)
+                    duration=duration, dt=dt, name=kwargs.pop("name", default_name), **kwargs)
+
+
+_ROBOTS = ("point", "unicycle", "car")
+
+
+def _robot_model(robot: RobotModel | str | None, max_speed: float) -> RobotModel:
+    """The model named by ``robot`` (see :func:`paper_line`), or ``robot`` itself."""
+    if robot is None or robot == "point":
+        return SingleIntegrator(max_speed)
+    if robot == "car":
+        return CarLike(wheelbase=0.3, reference_distance=0.15, max_speed=max_speed,
+                       max_steering_angle=0.6)
+    if robot == "unicycle":
+        return Unicycle(reference_distance=0.15, max_speed=max_speed, max_turn_rate=1.0)
+    if isinstance(robot, str):
+        raise InvalidInputError(f"paper_line: unknown robot {robot!r}; give a RobotModel or "
+                                f"one of {list(_ROBOTS)}")
+    return robot
 
 
 def paper_fig1(*, goal: Sequence[float] = (4.0, 6.0), radius: float = 1.6,
