@@ -1,0 +1,89 @@
+"""The paper's §VI experiment with car-like (and unicycle) robots (issue 5, item 4).
+
+Run with ``-s`` to see the measured numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qpformation as qf
+from qpformation.controllers import controller_names, make_controller
+
+CONTROLLERS = ["closed-form", "qp-exact"]
+SENSING = qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
+SEEDS = range(20)
+BLIND = 2.0          # [m] the robots are blind beyond 2 m (§VI)
+
+
+def _controller(name):
+    if name.partition(":")[0] not in controller_names():
+        pytest.skip(f"controller {name!r} is not registered (qpformation.controllers.qp_filter "
+                    "has not landed)")
+    return make_controller(name, gain=1.0)
+
+
+def _wait_motion(res, robot, start, end):
+    """Largest displacement [m] of ``robot`` from where it was at ``start``, over [start, end]."""
+    i = res.robots.index(robot)
+    sel = (res.t >= start - 1e-9) & (res.t <= end + 1e-9)
+    p = res.positions[sel, i]
+    return float(np.linalg.norm(p - p[0], axis=1).max())
+
+
+@pytest.mark.parametrize("robot", ["car", "unicycle"])
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_paper_experiment_with_nonholonomic_robots(name, robot):
+    controller = _controller(name)
+    sc = qf.scenarios.paper_line(robot=robot)
+    res = qf.simulate(sc, controller)
+    stop = sc.faults[0]
+    worst = float(res.edge_distances().max())
+    moved = {r: _wait_motion(res, r, stop.end - 1.0, stop.end) for r in ("R1", "R2")}
+    final = np.linalg.norm(res.positions[-1] - res.setpoints()[-1], axis=1)
+    print(f"\n{name} / {robot}: worst edge {worst:.4f} m; moved in the last second of the "
+          f"stop R1 {moved['R1'] * 100:.2f} cm, R2 {moved['R2'] * 100:.2f} cm; final errors "
+          + ", ".join(f"{r} {e * 100:.3f} cm" for r, e in zip(res.robots, final)))
+    assert worst <= BLIND
+    assert moved["R1"] < 0.05 and moved["R2"] < 0.05
+    assert (final < 0.05).all()
+    # the robots drove as their model allows: headings recorded, steering within its limit
+    assert res.headings is not None
+    if robot == "car":
+        assert (np.abs(res.inputs[..., 1]) <= sc.robot.max_steering_angle + 1e-12).all()
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_paper_car_with_sensing_effects_20_seeds(name):
+    controller = _controller(name)
+    sc = qf.scenarios.paper_line(robot="car", sensing=SENSING)
+    worst, unsafe, steps = [], 0, 0
+    for seed in SEEDS:
+        res = qf.simulate(sc, controller, seed=seed)
+        worst.append(float(res.edge_distances().max()))
+        unsafe += int((res.constraint_values >= 0).any(axis=1).sum())
+        steps += len(res.t)
+    print(f"\n{name} / car, σ=2 cm, 100 ms, 10 % loss, {len(worst)} seeds: worst edge "
+          f"{max(worst):.4f} m (seed {int(np.argmax(worst))}); unsafe steps (some g >= 0) "
+          f"{unsafe} of {steps}")
+    assert max(worst) <= BLIND
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_car_that_must_steer(name):
+    """The goal off the line, (3, 6): the cars turn, within their steering limit."""
+    controller = _controller(name)
+    sc = qf.scenarios.paper_line(robot="car", goal=(3.0, 6.0))
+    res = qf.simulate(sc, controller)
+    steer = res.inputs[..., res.meta["input_names"].index("steering")]
+    dmax = sc.robot.max_steering_angle
+    final = np.linalg.norm(res.positions[-1] - res.setpoints()[-1], axis=1)
+    print(f"\n{name} / car to (3, 6): worst edge {res.edge_distances().max():.4f} m; heading "
+          f"swing {np.ptp(res.headings, axis=0).round(2).tolist()} rad; final errors "
+          + ", ".join(f"{e * 100:.2f} cm" for e in final))
+    assert res.edge_distances().max() <= BLIND
+    assert (np.abs(steer) <= dmax + 1e-12).all()
+    assert np.isclose(np.abs(steer), dmax).any()          # the steering limit did bind
+    assert (np.ptp(res.headings, axis=0) > 0.5).all()
+    assert (final < 0.05).all()
