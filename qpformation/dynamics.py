@@ -226,10 +226,47 @@ class _ReferencePointModel:
     state_names: tuple[str, ...] = ("x", "y", "theta")
     input_names: tuple[str, ...]
 
+    def _limit(self, a: FloatArray, b: FloatArray
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """The model's limits on a body-frame reference velocity (forward ``a``, lateral ``b``)."""
+        raise NotImplementedError
+
+    def _inputs(self, vel: FloatArray, om: FloatArray) -> FloatArray:
+        """The model's own inputs (n, k) from ``(v, ω)``."""
+        raise NotImplementedError
+
     def linearise(self, theta: FloatArray, u: FloatArray
                   ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-        """``(v, ω, inputs, limited)`` for commands ``u`` (n, 2) at headings ``theta``."""
-        raise NotImplementedError
+        """Feedback linearisation with the limits (§V end).
+
+        .. math:: v = u\\cdot(\\cos\\theta, \\sin\\theta), \\qquad
+                  \\omega = u\\cdot(-\\sin\\theta, \\cos\\theta)/l
+
+        after the speed limit and with the model's other limits applied.
+
+        Parameters
+        ----------
+        theta : ndarray (n,)
+            Headings [rad].
+        u : ndarray (n, 2)
+            Commanded reference-point velocities [m/s].
+
+        Returns
+        -------
+        v, omega : ndarray (n,)
+            Forward speed [m/s] and turn rate [rad/s].
+        inputs : ndarray (n, k)
+            The model's own inputs (``input_names``).
+        limited : ndarray of bool (n,)
+            Whether a limit bound.
+        """
+        w, limited = saturate(np.asarray(u, dtype=float), self.max_speed)
+        c, s = np.cos(theta), np.sin(theta)
+        a = w[:, 0] * c + w[:, 1] * s
+        b = w[:, 1] * c - w[:, 0] * s
+        a, b, lim = self._limit(a, b)
+        om = b / self.reference_distance
+        return a, om, self._inputs(a, om), limited | lim
 
     def initial_state(self, positions: FloatArray, headings: FloatArray | None = None
                       ) -> FloatArray:
@@ -279,23 +316,40 @@ class _ReferencePointModel:
              speed_factor: FloatArray) -> ModelStep:
         """Advance by ``dt`` [s] with ``u`` held; the linearisation runs every ``substep``.
 
-        ``velocity`` is the mean reference-point velocity over the period and
-        ``inputs`` the mean of the model's inputs over its sub-steps.
+        Each sub-step holds the inputs the linearisation gives at its start and moves
+        the robot along the exact arc (:func:`integrate_arc`). ``velocity`` is the
+        mean reference-point velocity over the period and ``inputs`` the mean of the
+        model's inputs over its sub-steps.
         """
         n_sub = max(1, int(np.ceil(dt / self.substep - 1e-9)))
         h = dt / n_sub
-        u = np.asarray(u, dtype=float)
+        ell = self.reference_distance
+        w, limited = saturate(np.asarray(u, dtype=float), self.max_speed)
         f = np.asarray(speed_factor, dtype=float)
-        x = state
-        limited = np.zeros(len(state), dtype=bool)
+        theta = state[:, 2].copy()
+        x, y = state[:, 0].copy(), state[:, 1].copy()
+        c, s = np.cos(theta), np.sin(theta)
         inputs_sum = np.zeros((len(state), len(self.input_names)))
         for _ in range(n_sub):
-            vel, om, inputs, lim = self.linearise(x[:, 2], u)
-            limited |= lim
-            inputs_sum += self._scale_inputs(inputs, f)
-            x = integrate_arc(x, vel * f, om * f, h, self.reference_distance)
-        velocity = (x[:, :2] - state[:, :2]) / dt
-        return ModelStep(x, velocity, inputs_sum / n_sub, limited)
+            a, b, lim = self._limit(w[:, 0] * c + w[:, 1] * s, w[:, 1] * c - w[:, 0] * s)
+            limited = limited | lim
+            om = b / ell
+            inputs_sum += self._scale_inputs(self._inputs(a, om), f)
+            vel, om = a * f, om * f
+            # the exact arc of integrate_arc, with the rotations composed from half angles
+            half = 0.5 * om * h
+            ch, sh = np.cos(half), np.sin(half)
+            chord = vel * h * np.sinc(half / np.pi)
+            cm, sm = c * ch - s * sh, s * ch + c * sh          # heading at mid-step
+            c1, s1 = cm * ch - sm * sh, sm * ch + cm * sh      # heading at the end
+            x += chord * cm + ell * (c1 - c)
+            y += chord * sm + ell * (s1 - s)
+            theta += om * h
+            c, s = c1, s1
+        out = state.copy()
+        out[:, 0], out[:, 1], out[:, 2] = x, y, theta
+        velocity = (out[:, :2] - state[:, :2]) / dt
+        return ModelStep(out, velocity, inputs_sum / n_sub, limited)
 
 
 @dataclass(frozen=True)
@@ -323,7 +377,7 @@ class Unicycle(_ReferencePointModel):
     substep : float
         Period of the robot's own low-level loop [s]: the linearisation is
         re-evaluated every ``substep`` inside a control period and its inputs held
-        (integrated exactly) in between.
+        (integrated exactly) in between (0.01 s: a 100 Hz wheel-speed loop).
 
     Notes
     -----
@@ -334,7 +388,7 @@ class Unicycle(_ReferencePointModel):
     reference_distance: float = 0.15
     max_speed: float = 0.2
     max_turn_rate: float = 1.0
-    substep: float = 0.005
+    substep: float = 0.01
     state_names: tuple[str, ...] = ("x", "y", "theta")
     input_names: tuple[str, ...] = ("v", "omega")
 
@@ -344,27 +398,18 @@ class Unicycle(_ReferencePointModel):
         v.real(self.max_turn_rate, "Unicycle.max_turn_rate", positive=True, allow_inf=True)
         _check_substep(self.substep, "Unicycle.substep")
 
-    def linearise(self, theta: FloatArray, u: FloatArray
-                  ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-        """Feedback linearisation with the limits: ``(v, ω, inputs, limited)``.
-
-        Parameters
-        ----------
-        theta : ndarray (n,)
-            Headings [rad].
-        u : ndarray (n, 2)
-            Commanded reference-point velocities [m/s].
-        """
-        w, limited = saturate(u, self.max_speed)
-        e1, e2 = _heading_axes(theta)
-        vel = np.einsum("ij,ij->i", w, e1)
-        om = np.einsum("ij,ij->i", w, e2) / self.reference_distance
-        big = np.abs(om) > self.max_turn_rate
+    def _limit(self, a: FloatArray, b: FloatArray
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Scale the whole command down where ``|ω| = |b|/l`` exceeds ``max_turn_rate``."""
+        big = np.abs(b) > self.max_turn_rate * self.reference_distance
         if big.any():
-            scale = np.where(big, self.max_turn_rate / np.where(big, np.abs(om), 1.0), 1.0)
-            vel, om = vel * scale, om * scale
-            limited = limited | big
-        return vel, om, np.column_stack([vel, om]), limited
+            scale = np.where(big, self.max_turn_rate * self.reference_distance
+                             / np.where(big, np.abs(b), 1.0), 1.0)
+            a, b = a * scale, b * scale
+        return a, b, big
+
+    def _inputs(self, vel: FloatArray, om: FloatArray) -> FloatArray:
+        return np.column_stack([vel, om])
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
@@ -413,7 +458,7 @@ class CarLike(_ReferencePointModel):
     reference_distance: float = 0.15
     max_speed: float = 0.2
     max_steering_angle: float = 0.6
-    substep: float = 0.005
+    substep: float = 0.01
     state_names: tuple[str, ...] = ("x", "y", "theta")
     input_names: tuple[str, ...] = ("v", "steering")
 
@@ -432,21 +477,9 @@ class CarLike(_ReferencePointModel):
         """``c = l tan δ_max / L``: the reachable lateral-to-forward ratio."""
         return self.reference_distance * math.tan(self.max_steering_angle) / self.wheelbase
 
-    def linearise(self, theta: FloatArray, u: FloatArray
-                  ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.bool_]]:
-        """Feedback linearisation with the limits: ``(v, ω, inputs, limited)``.
-
-        Parameters
-        ----------
-        theta : ndarray (n,)
-            Headings [rad].
-        u : ndarray (n, 2)
-            Commanded reference-point velocities [m/s].
-        """
-        w, limited = saturate(u, self.max_speed)
-        e1, e2 = _heading_axes(theta)
-        a = np.einsum("ij,ij->i", w, e1)          # forward component
-        b = np.einsum("ij,ij->i", w, e2)          # lateral component
+    def _limit(self, a: FloatArray, b: FloatArray
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Project onto the reachable double cone ``|b| <= c|a|`` where outside it."""
         c = self.cone
         out = np.abs(b) > c * np.abs(a)
         if out.any():
@@ -456,14 +489,15 @@ class CarLike(_ReferencePointModel):
             length = (np.abs(a) + c * np.abs(b)) / (1.0 + c * c)
             a = np.where(out, sa * length, a)
             b = np.where(out, sb * c * length, b)
-            limited = limited | out
-        vel = a
-        om = b / self.reference_distance
+        return a, b, out
+
+    def _inputs(self, vel: FloatArray, om: FloatArray) -> FloatArray:
+        """``(v, δ)`` with :math:`\\delta = \\arctan(\\omega L / v)` (0 when standing)."""
         moving = vel != 0
         ratio = om * self.wheelbase / np.where(moving, vel, 1.0)
         steer = np.where(moving, np.arctan(ratio), 0.0)
-        steer = np.clip(steer, -self.max_steering_angle, self.max_steering_angle)
-        return vel, om, np.column_stack([vel, steer]), limited
+        return np.column_stack([vel, np.clip(steer, -self.max_steering_angle,
+                                             self.max_steering_angle)])
 
     def _scale_inputs(self, inputs: FloatArray, factor: FloatArray) -> FloatArray:
         out = inputs.copy()
