@@ -213,11 +213,12 @@ def _check_substep(value: Any, field: str) -> float:
 class _ReferencePointModel:
     """Shared machinery of the non-holonomic models driven through their reference point.
 
-    Subclasses define :meth:`linearise`, the instantaneous map from a commanded
-    reference-point velocity to the model's inputs. :meth:`step` runs that map as
+    :meth:`linearise` is the instantaneous map from a commanded reference-point
+    velocity to the model's inputs; subclasses give its limits (``_limit``, in the
+    body frame) and their own inputs (``_inputs``). :meth:`step` runs that map as
     the robot's own low-level loop, every ``substep`` seconds inside the control
     period, and holds the inputs over each sub-step, integrated exactly
-    (:func:`integrate_arc`).
+    (:func:`integrate_arc`). The heading ``theta`` is continuous (not wrapped).
     """
 
     reference_distance: float

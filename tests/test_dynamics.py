@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -205,6 +206,22 @@ def test_arc_agrees_with_an_ode_solver():
         sol = solve_ivp(f, (0, 2.0), x0, rtol=1e-12, atol=1e-12)
         out = integrate_arc(x0[None], np.array([v]), np.array([om]), 2.0, ell)[0]
         np.testing.assert_allclose(out, sol.y[:, -1], atol=1e-9)
+
+
+@pytest.mark.parametrize("model", [qf.Unicycle(max_turn_rate=0.5), qf.CarLike()],
+                         ids=["unicycle", "car"])
+def test_one_substep_is_the_arc_of_the_linearised_inputs(model):
+    rng = np.random.default_rng(9)
+    n, dt = 500, 0.05
+    state = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(-math.pi, math.pi, n)])
+    u = rng.uniform(-0.3, 0.3, (n, 2))
+    f = rng.choice([0.0, 0.5, 1.0], n)
+    coarse = dataclasses.replace(model, substep=dt)
+    st = coarse.step(state, u, dt, f)
+    vel, om, inputs, limited = coarse.linearise(state[:, 2], u)
+    np.testing.assert_allclose(st.state, integrate_arc(state, vel * f, om * f, dt,
+                                                       coarse.reference_distance), atol=1e-12)
+    assert st.limited.tolist() == limited.tolist() and limited.any() and not limited.all()
 
 
 def _continuous_unicycle(state, u, t, ell):
