@@ -72,9 +72,14 @@ def test_paper_car_with_sensing_effects_20_seeds(name):
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_car_that_must_steer(name):
-    """The goal off the line, (3, 6): the cars turn, within their steering limit."""
+    """The goal off the line, (3, 6): the cars turn, within their steering limit.
+
+    The goal is 6.7 m away instead of 6 m, so the run is 60 s long (at 45 s the
+    point robots of the same scenario are not within 5 cm of their set-points yet
+    either).
+    """
     controller = _controller(name)
-    sc = qf.scenarios.paper_line(robot="car", goal=(3.0, 6.0))
+    sc = qf.scenarios.paper_line(robot="car", goal=(3.0, 6.0), duration=60.0)
     res = qf.simulate(sc, controller)
     steer = res.inputs[..., res.meta["input_names"].index("steering")]
     dmax = sc.robot.max_steering_angle
