@@ -365,7 +365,9 @@ class Unicycle(_ReferencePointModel):
 
     which makes the reference point move at exactly ``u``. When ``|ω|`` would exceed
     ``max_turn_rate`` the whole command is scaled down until it does not: the
-    reference point keeps the commanded direction exactly, at a lower speed.
+    reference point keeps the commanded direction exactly, at a lower speed. Either
+    way the velocity ``w`` it makes of ``u`` has ``u·w >= |w|²``, so a gradient law
+    ``u = −k∇V`` (eqs. 3 and 4) still never increases ``V``.
 
     Parameters
     ----------
@@ -435,7 +437,9 @@ class CarLike(_ReferencePointModel):
     :math:`c = l\\tan\\delta_{max}/L`; a command outside it is projected onto the
     nearest edge of the cone (forward if ``u·e1 >= 0``, else reverse), which is
     the reachable velocity nearest to ``u`` and the direction nearest to it, and
-    the steering sits at its limit.
+    the steering sits at its limit. The projection ``w`` of ``u`` has
+    ``u·w = |w|²``, so a gradient law ``u = −k∇V`` (eqs. 3 and 4) still never
+    increases ``V``, and ``w ≠ 0`` whenever ``u ≠ 0``.
 
     Parameters
     ----------

@@ -145,6 +145,22 @@ def test_car_steering_limit_gives_the_nearest_reachable_velocity():
     assert (np.linalg.norm(w, axis=1) > 0).all()      # and the car never stalls on it
 
 
+@pytest.mark.parametrize("model", [qf.Unicycle(max_turn_rate=0.5), qf.CarLike()],
+                         ids=["unicycle", "car"])
+def test_limited_velocity_keeps_descending(model):
+    """u·w >= |w|² for the velocity w the robot makes of any command u: a gradient law
+    u = −k∇V (eqs. 3 and 4) still has V̇ = −u·w/k <= −|w|²/k <= 0 under the limits."""
+    rng = np.random.default_rng(10)
+    theta = rng.uniform(-math.pi, math.pi, N)
+    u = rng.normal(scale=0.2, size=(N, 2))
+    _, w, limited = model.command(_state(theta), u)
+    assert limited.mean() > 0.3                            # the limits do bind here
+    uw = np.einsum("ij,ij->i", u, w)
+    ww = np.einsum("ij,ij->i", w, w)
+    assert (uw >= ww - 1e-15).all()
+    assert (ww > 0).all()                                  # and a command is never lost
+
+
 def test_speed_factor_scales_motion():
     model = qf.CarLike()
     s0 = model.initial_state(np.zeros((3, 2)), np.full(3, 0.3))
