@@ -40,7 +40,7 @@ class FormationGraph:
 
     lead: str
     goal: tuple[float, float]
-    edges: tuple[tuple[str, str, tuple[float, float]], ...] = field(default=())
+    edges: Sequence[tuple[str, str, tuple[float, float]]] = field(default=())
 
     def __post_init__(self) -> None:
         v.name(self.lead, "FormationGraph.lead")
@@ -154,7 +154,7 @@ class ConstraintGraph:
         In the order of the columns of ``SimResult.constraint_values``.
     """
 
-    constraints: tuple[Constraint, ...] = ()
+    constraints: Sequence[Constraint] = ()
 
     def __post_init__(self) -> None:
         if isinstance(self.constraints, Constraint) or not isinstance(self.constraints, Iterable):

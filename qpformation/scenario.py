@@ -215,7 +215,7 @@ class Scenario:
     constraints: ConstraintGraph
     initial: Mapping[str, tuple[float, float]]
     robot: RobotModel = field(default_factory=SingleIntegrator)
-    faults: tuple[Fault, ...] = ()
+    faults: Sequence[Fault] = ()
     duration: float = 45.0
     dt: float = 0.05
     headings: Mapping[str, float] | None = None

@@ -265,7 +265,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     T = steps + 1
     model = scenario.robot
     sensing = scenario.sensing if scenario.sensing is not None else PerfectSensing()
-    sensor = sensing.make(net, dt, seed, scenario.faults)
+    sensor = sensing.make(net, dt, seed, tuple(scenario.faults))
     controller.reset(net, dt)
     state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
     s = state.shape[1]
