@@ -273,6 +273,9 @@ class Scenario:
                     raise InvalidInputError(f"Scenario.headings names unknown robot {r!r}")
                 hd[r] = v.real(h, f"Scenario.headings[{r!r}]")
             object.__setattr__(self, "headings", hd)
+        if self.sensing is not None and not callable(getattr(self.sensing, "make", None)):
+            raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
+                                   f"qf.Sensing(...), got {self.sensing!r}")
         net = Network.compile(list(init), self.formation, cg, self.robot.max_speed)
         object.__setattr__(self, "network", net)
         self._check_condition_one()

@@ -260,3 +260,9 @@ def test_unsafe_start_is_allowed_and_warns(law_checker) -> None:
     assert r.modes[0, r.robots.index("R1")] == qf.Mode.UNSAFE
     back = np.flatnonzero(r.constraint_values[:, e] < 0)
     assert len(back) and np.all(r.constraint_values[back[0]:, e] < 0)
+
+
+def test_sensing_that_is_not_a_sensing_model_is_a_type_error():
+    with pytest.raises(qf.QPFormationError, match="Scenario.sensing") as err:
+        qf.scenarios.paper_line(sensing={"noise_std": 0.02})
+    assert isinstance(err.value, TypeError)
