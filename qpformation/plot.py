@@ -105,7 +105,7 @@ def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
     if head is not None:
         h = head[k]
         ax.quiver(q[:, 0], q[:, 1], np.cos(h), np.sin(h), angles="xy", scale_units="xy",
-                  scale=4.0, width=0.006, zorder=4)
+                  scale=2.5, width=0.012, color="k", zorder=4)
     for i, r in enumerate(result.robots):
         ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4), fontsize=8)
     g = result.goal

@@ -83,3 +83,21 @@ def test_animate_has_a_frame_per_every_samples_and_the_last(paper_result, tmp_pa
     plt.close(anim._fig)
     with pytest.raises(qf.QPFormationError, match="every"):
         plot.animate(paper_result, every=0)
+
+
+def test_snapshots_draw_headings_of_car_like_robots():
+    from matplotlib.quiver import Quiver
+
+    res = qf.simulate(qf.scenarios.paper_line(robot="car", goal=(3.0, 6.0), duration=10.0),
+                      qf.ClosedFormSwitching())
+    fig = plot.snapshots(res, times=(10.0,))
+    quivers = [c for c in fig.axes[0].collections if isinstance(c, Quiver)]
+    assert len(quivers) == 1
+    h = res.headings[-1]
+    np.testing.assert_allclose(quivers[0].U, np.cos(h))
+    np.testing.assert_allclose(quivers[0].V, np.sin(h))
+    plt.close(fig)
+    point = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    fig = plot.snapshots(point, times=(1.0,))
+    assert not [c for c in fig.axes[0].collections if isinstance(c, Quiver)]
+    plt.close(fig)
