@@ -130,3 +130,24 @@ try:
         initial={"R1": (0, 0), "R2": (0, -1.0)})
 except qf.ConditionOneError as err:
     print(type(err).__name__, "—", err)
+
+# %% [markdown]
+# ## Robots that are not points
+#
+# The paper's robots are car-like. The controllers command the velocity of a reference
+# point a distance $l$ ahead of the rear axle; a feedback linearisation turns it into a
+# speed and a steering angle (DESIGN §5), within the steering limit. Potentials and
+# constraints are evaluated on the reference points. Here the §VI experiment runs on
+# cars of wheelbase 0.3 m with the reference point 0.15 m ahead and a 0.6 rad steering
+# limit, with the goal moved off the line so that they have to turn. Arrows show headings.
+
+# %%
+car = qf.CarLike(wheelbase=0.3, reference_distance=0.15, max_speed=0.2,
+                 max_steering_angle=0.6)
+cars = qf.scenarios.paper_line(robot=car, goal=(3.0, 6.0), duration=30.0 if SHORT else 60.0)
+res = qf.simulate(cars, qf.ClosedFormSwitching(gain=1.0))
+fig = qf.plot.snapshots(res, times=(0.0, 10.0, 20.0, res.t[-1]))
+steering = res.inputs[:, :, list(res.meta["input_names"]).index("steering")]
+print(f"largest steering angle {abs(steering).max():.3f} rad (limit 0.6); "
+      f"steps where a limit bound: {int(res.limited.sum())}; "
+      f"largest constraint-edge distance {qf.metrics.summary(res)['max_distance']:.3f} m")
