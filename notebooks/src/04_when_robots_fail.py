@@ -11,7 +11,6 @@
 import os
 
 import matplotlib.pyplot as plt
-import numpy as np
 
 import qpformation as qf
 
@@ -49,7 +48,7 @@ def compare(scenario, seed=0):
 # %%
 results = compare(qf.scenarios.paper_line())
 fig, axes = plt.subplots(1, 2, figsize=(11, 1.8), layout="constrained")
-for ax, (name, res) in zip(axes, results.items()):
+for ax, res in zip(axes, results.values()):
     qf.plot.mode_timeline(res, ax=ax)
 
 # %% [markdown]
