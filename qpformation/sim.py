@@ -265,7 +265,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     T = steps + 1
     model = scenario.robot
     sensing = scenario.sensing if scenario.sensing is not None else PerfectSensing()
-    sensor = sensing.make(net, dt, seed, scenario.faults)
+    sensor = sensing.make(net, dt, seed, tuple(scenario.faults))
     controller.reset(net, dt)
     state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
     s = state.shape[1]
@@ -285,7 +285,8 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     ctime = np.empty(T)
     info: dict[str, NDArray[Any]] = {}
     fault_rows = [(f, net.index(f.robot)) for f in scenario.faults]
-    perfect = isinstance(sensing, PerfectSensing)
+    # record the true g unless the sensor promises its views are the true positions
+    perfect = bool(getattr(sensor, "exact", False))
 
     t_loop = time.perf_counter()
     bar = None
