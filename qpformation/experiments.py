@@ -35,11 +35,16 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     robots = [4, 20]        # random_tree only: team size drawn per instance
     perturb = 0.05          # uniform jitter of every initial position [m]
     [sweep.faults]          # random faults per instance
-    type = "stop"
+    type = "stop"           # any fault of qpformation.faults: stop, slow, fail, ...
     count = 1               # or [lo, hi]
     robots = "followers"    # "followers", "all" or a list of names
     start = [5.0, 30.0]     # uniform [s]
     duration = [2.0, 10.0]  # uniform [s]; "inf" for good
+
+Faults (``[[scenario.faults]]``) name a class of :mod:`qpformation.faults` by
+``type`` (``stop``, ``slow``, ``fail``, ``sensor-dropout``) and give its keywords
+(``robot``, ``start``, ``duration``, ``factor``; ``fail`` takes ``at``); a
+``duration`` of ``"inf"`` (the default) lasts for good.
 
 Model types map to constructor keywords by type name: ``robot = {type = "car",
 ...}`` builds the class of :mod:`qpformation.dynamics` whose name matches (``car``,
@@ -68,11 +73,12 @@ from typing import Any
 import numpy as np
 
 from . import dynamics, scenarios, sensing
+from . import faults as faults_module
 from .constraints import Constraint, RangeConstraint
 from .controllers.base import Controller
 from .controllers.registry import make_controller
 from .errors import ExperimentError, QPFormationError, QPFormationWarning
-from .faults import Fault, Slow, Stop
+from .faults import Fail, Fault
 from .graphs import ConstraintGraph, FormationGraph
 from .scenario import Scenario
 
@@ -103,7 +109,7 @@ _COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing",
 _FULL_SCENARIO_KEYS = _COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
 _SWEEP_KEYS = {"instances", "robots", "perturb", "faults"}
 _SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}
-_FAULT_TYPES: dict[str, type[Fault]] = {"stop": Stop, "slow": Slow}
+_SENSING_ALIASES = {"noisy": ("Sensing",), "imperfect": ("Sensing",)}
 _MODEL_ALIASES = {"car": ("CarLike", "Car", "CarLikeRobot", "Bicycle"),
                   "unicycle": ("Unicycle", "UnicycleRobot"),
                   "single": ("SingleIntegrator",), "point": ("SingleIntegrator",),
@@ -489,10 +495,7 @@ def _parse_sweep(ck: _Checker, value: Any, scen: Mapping[str, Any]) -> _Sweep:
     if "faults" in tab:
         ft = ck.table(tab["faults"], "sweep.faults")
         ck.keys(ft, _SWEEP_FAULT_KEYS, "sweep.faults")
-        kind = ck.string(ft.get("type", "stop"), "sweep.faults.type").lower()
-        if kind not in _FAULT_TYPES:
-            raise ck.fail("sweep.faults.type", f"unknown fault {kind!r}; known: "
-                                               f"{sorted(_FAULT_TYPES)}")
+        kind = _fault_class(ck, ft.get("type", "stop"), "sweep.faults.type").__name__
         count = ck.int_interval(ft.get("count", 1), "sweep.faults.count", minimum=0)
         who = ft.get("robots", "followers")
         rob: str | tuple[str, ...]
@@ -508,15 +511,15 @@ def _parse_sweep(ck: _Checker, value: Any, scen: Mapping[str, Any]) -> _Sweep:
                                                  f"of robot names, got {_show(who)}")
         start = ck.interval(ck.required(ft, "start", "sweep.faults"), "sweep.faults.start",
                             nonnegative=True)
-        dur = ck.interval(ck.required(ft, "duration", "sweep.faults"),
-                          "sweep.faults.duration", positive=True, allow_inf=True)
+        dur = ck.interval(ft.get("duration", "inf"), "sweep.faults.duration", positive=True,
+                          allow_inf=True)
         if math.isinf(dur[1]) and dur[0] != dur[1]:
             raise ck.fail("sweep.faults.duration", "a range cannot end at \"inf\"; give "
                                                    "\"inf\" alone for faults for good")
         factor = ck.interval(ft.get("factor", 0.5), "sweep.faults.factor", nonnegative=True)
         if factor[1] > 1:
             raise ck.fail("sweep.faults.factor", f"must be in [0, 1], got {ft.get('factor')}")
-        if "factor" in ft and kind != "slow":
+        if "factor" in ft and kind != "Slow":
             raise ck.fail("sweep.faults.factor", "only a \"slow\" fault takes a factor")
         faults = _SweepFaults(kind, count, rob, start, dur, factor)
     return _Sweep(instances, robots, perturb, faults)
@@ -553,6 +556,35 @@ def _build_model(ck: _Checker, value: Any, key: str, module: Any, suffix: str,
         raise ck.fail(key, f"{cls.__name__}: {exc}") from None
 
 
+def _fault_types() -> dict[str, type[Fault]]:
+    return {n: getattr(faults_module, n) for n in faults_module.__all__
+            if n != "Fault" and isinstance(getattr(faults_module, n), type)
+            and issubclass(getattr(faults_module, n), Fault)}
+
+
+def _fault_class(ck: _Checker, value: Any, key: str) -> type[Fault]:
+    """The fault class of :mod:`qpformation.faults` that ``value`` names (``stop``, ...)."""
+    name = ck.string(value, key)
+    types = _fault_types()
+    for n, cls in types.items():
+        if _norm(n) == _norm(name):
+            return cls
+    raise ck.fail(key, f"unknown fault {name!r}; known: "
+                       f"{sorted(_kebab(n) for n in types)}")
+
+
+def _kebab(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "-", name).lower()
+
+
+def _make_fault(cls: type[Fault], robot: str, start: float, duration: float,
+                params: Mapping[str, Any]) -> Fault:
+    """``cls`` acting on ``robot`` from ``start`` [s] for ``duration`` [s] (Fail: for good)."""
+    if cls is Fail or issubclass(cls, Fail):
+        return cls(robot, start, **params)  # type: ignore[call-arg]
+    return cls(robot, start, duration, **params)  # type: ignore[call-arg]
+
+
 def _build_faults(ck: _Checker, value: Any, key: str, robots: Sequence[str]) -> list[Fault]:
     if not isinstance(value, list):
         raise ck.fail(key, f"expected an array of tables, got {_show(value)}")
@@ -560,25 +592,26 @@ def _build_faults(ck: _Checker, value: Any, key: str, robots: Sequence[str]) -> 
     for k, item in enumerate(value):
         fk = f"{key}[{k}]"
         tab = ck.table(item, fk)
-        kind = ck.string(tab.get("type", "stop"), f"{fk}.type").lower()
-        if kind not in _FAULT_TYPES:
-            raise ck.fail(f"{fk}.type", f"unknown fault {kind!r}; known: {sorted(_FAULT_TYPES)}")
-        allowed = {"type", "robot", "start", "duration"} | ({"factor"} if kind == "slow" else set())
-        ck.keys(tab, allowed, fk)
+        cls = _fault_class(ck, tab.get("type", "stop"), f"{fk}.type")
+        fields = [p for p in inspect.signature(cls).parameters if p not in ("robot", "start",
+                                                                          "duration", "at")]
+        timing = {"start", "at"} if issubclass(cls, Fail) else {"start", "duration"}
+        ck.keys(tab, {"type", "robot"} | timing | set(fields), fk)
         robot = ck.string(ck.required(tab, "robot", fk), f"{fk}.robot")
         if robot not in robots:
             raise ck.fail(f"{fk}.robot", f"unknown robot {robot!r}; robots are {list(robots)}")
-        start = ck.number(tab.get("start", 0.0), f"{fk}.start", nonnegative=True)
+        when = "at" if "at" in tab else "start"
+        start = ck.number(tab.get(when, 0.0), f"{fk}.{when}", nonnegative=True)
         dur = ck.number(tab.get("duration", "inf"), f"{fk}.duration", positive=True,
                         allow_inf=True)
+        params = {p: ck.number(tab[p], f"{fk}.{p}") if not isinstance(tab[p], (str, bool))
+                  else tab[p] for p in fields if p in tab}
         try:
-            if kind == "slow":
-                factor = ck.number(tab.get("factor", 0.5), f"{fk}.factor", nonnegative=True)
-                out.append(Slow(robot, start, dur, factor))
-            else:
-                out.append(Stop(robot, start, dur))
+            out.append(_make_fault(cls, robot, start, dur, params))
         except QPFormationError as exc:
             raise ck.fail(fk, str(exc)) from None
+        except TypeError as exc:
+            raise ck.fail(fk, f"{cls.__name__}: {exc}") from None
     return out
 
 
@@ -674,7 +707,7 @@ def _common(ck: _Checker, scen: Mapping[str, Any], robots: Sequence[str] | None
                                                  "robot model")
     if "sensing" in scen:
         kw["sensing"] = _build_model(ck, scen["sensing"], "scenario.sensing", sensing,
-                                     "Sensing", {}, "sensing model")
+                                     "Sensing", _SENSING_ALIASES, "sensing model")
     if "headings" in scen:
         hd = ck.table(scen["headings"], "scenario.headings")
         kw["headings"] = {r: ck.number(h, f"scenario.headings.{r}") for r, h in hd.items()}
@@ -812,9 +845,8 @@ def _randomise(ck: _Checker, base: Scenario, sweep: _Sweep, rng: np.random.Gener
             start = float(rng.uniform(*f.start))
             dur = f.duration[0] if f.duration[0] == f.duration[1] else float(
                 rng.uniform(*f.duration))
-            if f.kind == "slow":
-                new.append(Slow(robot, start, dur, float(rng.uniform(*f.factor))))
-            else:
-                new.append(Stop(robot, start, dur))
+            cls = _fault_types()[f.kind]
+            params = {"factor": float(rng.uniform(*f.factor))} if f.kind == "Slow" else {}
+            new.append(_make_fault(cls, robot, start, dur, params))
         changes["faults"] = tuple(base.faults) + tuple(new)
     return _replace(ck, base, **changes) if changes else base

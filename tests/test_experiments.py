@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation import dynamics, experiments
+from qpformation import dynamics
 from qpformation.controllers import controller_names
 from qpformation.experiments import instance_seed, load_experiment, parse_experiment
 
@@ -235,25 +234,48 @@ def test_robot_type_names_map_to_the_model(type_name: str) -> None:
     assert parse_experiment(text).scenario(0).robot == qf.SingleIntegrator(0.3)
 
 
-@dataclasses.dataclass(frozen=True)
-class _FakeCar(qf.SingleIntegrator):
-    """Stands for a car-like model of qpformation.dynamics (keywords by name)."""
+def test_car_and_unicycle_types_map_to_their_models() -> None:
+    text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
+                              'type = "car", max_speed = 0.25, wheelbase = 0.4')
+    robot = parse_experiment(text).scenario(0).robot
+    assert robot == dynamics.CarLike(max_speed=0.25, wheelbase=0.4)
+    text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
+                              'type = "unicycle", reference_distance = 0.2')
+    assert parse_experiment(text).scenario(0).robot == dynamics.Unicycle(reference_distance=0.2)
+    text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
+                              'type = "car", wheel_base = 0.4')
+    with pytest.raises(qf.ExperimentError, match=r"scenario.robot.wheel_base: CarLike takes no "
+                                                 r"parameter 'wheel_base'"):
+        parse_experiment(text)
 
-    wheelbase: float = 0.3
-    lookahead: float = 0.1
+
+def test_every_fault_type_of_the_library_by_name() -> None:
+    text = PAPER_FULL.replace(
+        '[[scenario.faults]]\ntype = "stop"\nrobot = "R3"\nstart = 15.0\nduration = 7.0',
+        '[[scenario.faults]]\ntype = "fail"\nrobot = "R3"\nat = 15.0\n'
+        '[[scenario.faults]]\ntype = "sensor-dropout"\nrobot = "R2"\nstart = 5.0\n'
+        'duration = 2.0\n'
+        '[[scenario.faults]]\ntype = "Slow"\nrobot = "R1"\nstart = 1.0\nduration = 1.0\n'
+        'factor = 0.3\n'
+        '[[scenario.faults]]\ntype = "stop"\nrobot = "R1"\nstart = 30.0\n')
+    faults = parse_experiment(text).scenario(0).faults
+    assert faults[0] == qf.faults.Fail("R3", 15.0)
+    assert faults[1] == qf.faults.SensorDropout("R2", 5.0, 2.0)
+    assert faults[2] == qf.Slow("R1", 1.0, 1.0, 0.3)
+    assert faults[3] == qf.Stop("R1", 30.0) and math.isinf(faults[3].duration)
+    bad = text.replace("at = 15.0", "at = 15.0\nduration = 3.0")
+    with pytest.raises(qf.ExperimentError, match=r"scenario.faults\[0\].duration: unknown key"):
+        parse_experiment(bad)
 
 
-def test_car_type_maps_to_a_car_model_by_name(monkeypatch: pytest.MonkeyPatch) -> None:
-    if experiments._resolve_type(dynamics, "car", "", experiments._MODEL_ALIASES) is None:
-        monkeypatch.setattr(dynamics, "CarLike", _FakeCar, raising=False)
-        monkeypatch.setattr(dynamics, "__all__", [*dynamics.__all__, "CarLike"])
-        text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
-                                  'type = "car", max_speed = 0.25, wheelbase = 0.5')
-        robot = parse_experiment(text).scenario(0).robot
-        assert robot == _FakeCar(max_speed=0.25, wheelbase=0.5)
-    else:
-        cls = experiments._resolve_type(dynamics, "car", "", experiments._MODEL_ALIASES)
-        assert cls is not None and isinstance(cls(), dynamics.RobotModel)
+def test_sweep_of_failures_for_good() -> None:
+    text = PAPER_FULL + ('[sweep]\ninstances = 3\n[sweep.faults]\ntype = "fail"\n'
+                         'start = [1.0, 2.0]\n')
+    ex = parse_experiment(text)
+    for k in range(3):
+        added = ex.scenario(k).faults[1:]
+        assert len(added) == 1 and isinstance(added[0], qf.faults.Fail)
+        assert 1.0 <= added[0].start <= 2.0
 
 
 def test_sensing_table_maps_to_a_sensing_model() -> None:
@@ -261,6 +283,9 @@ def test_sensing_table_maps_to_a_sensing_model() -> None:
     text = text.replace("[scenario.formation]", '[scenario.sensing]\ntype = "perfect"\n\n'
                                                 "[scenario.formation]")
     assert parse_experiment(text).scenario(0).sensing == qf.PerfectSensing()
+    noisy = text.replace('type = "perfect"', 'type = "noisy"\nnoise_std = 0.01\nlatency = 0.1')
+    assert parse_experiment(noisy).scenario(0).sensing == qf.sensing.Sensing(noise_std=0.01,
+                                                                            latency=0.1)
 
 
 def test_controller_params_and_labels() -> None:
