@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import scenarios
+from . import qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -18,6 +18,7 @@ from .controllers import (
     Views,
     control_step,
 )
+from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import RobotModel, SingleIntegrator
 from .errors import (
     BackendNotAvailable,
@@ -62,6 +63,7 @@ __all__ = [
     "PerfectSensing",
     "QPFormationError",
     "QPFormationWarning",
+    "QPSafetyFilter",
     "RangeConstraint",
     "Region",
     "RobotModel",
@@ -76,6 +78,7 @@ __all__ = [
     "__version__",
     "control_step",
     "formation_graph_h",
+    "qp",
     "region",
     "scenarios",
     "simulate",

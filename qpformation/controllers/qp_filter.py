@@ -1,0 +1,331 @@
+"""The per-robot QP safety filter (DESIGN §4), on the same protocol as the closed-form law.
+
+Every robot, every step, from its own view only, solves
+
+.. math::
+    \\min_u \\tfrac12\\|u - u_{nom}\\|^2 \\quad\\text{s.t.}\\quad
+    \\nabla g_c\\cdot u \\le b_c \\;(c\\text{ active}),\\quad
+    \\nabla\\phi\\cdot u \\le 0 \\;(\\text{CRITICAL, eq. 6}),\\quad
+    |u_x|,|u_y| \\le v_{max},
+
+with ``u_nom`` the SAFE law (eq. 3). With one active constraint and no box its optimum
+is ``u_nom − λ∇g``, the CRITICAL law (eq. 5) with ``α* = λ/k``; with none it is the
+SAFE law. See :mod:`qpformation.qp.problem` for the rows and the relaxation.
+
+**UNSAFE robots** keep ``u_nom`` = the SAFE law as the nominal, with their safety rows
+hard and the recovery rate ``b_c = −κ g_c`` (and no positivity row: eq. 4 ignores
+``φ``). The paper's eq. 4 as nominal would drive the robot along ``−Σ∇g`` even where
+that is not needed, and far (``k‖∇g‖`` ≈ 3 m/s before the box); the SAFE nominal
+keeps the filter minimal: the robot does only what it takes to bring ``g`` back at
+rate ``κ`` while still following its potential as far as the rows allow. (With the
+default static rows a robot that starts safe never enters UNSAFE: the rows keep
+``ġ ≤ 0`` once a constraint is active, which is what the §VI experiment needs.)
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..errors import InfeasibleQP, InvalidInputError, SolverError
+from ..modes import Mode
+from ..qp.backends import POLICIES, Backend, make_backend
+from ..qp.exact import solve_batch
+from ..qp.problem import (
+    ROW_CONSTRAINT,
+    ROW_POSITIVITY,
+    FilterOptions,
+    QPBatch,
+    assemble,
+    team_terms,
+)
+from ..scenario import Network
+from .base import ControlOutput, Views
+from .closed_form import nearest_active
+from .registry import register_controller
+
+__all__ = ["QP_OPTIMAL", "QP_RELAXED_POSITIVITY", "QP_RELAXED_RATES", "QP_SKIPPED",
+           "QP_STOPPED", "QPSafetyFilter"]
+
+FloatArray = NDArray[np.float64]
+
+#: ``info["status"]``: no active constraint; ``u`` = box-clipped SAFE law, no solver call.
+QP_SKIPPED = 0
+#: ``info["status"]``: the QP as built was solved.
+QP_OPTIMAL = 1
+#: ``info["status"]``: infeasible as built; solved with the positivity row relaxed.
+QP_RELAXED_POSITIVITY = 2
+#: ``info["status"]``: also the negative rates relaxed to 0 (``on_infeasible="relax"``).
+QP_RELAXED_RATES = 3
+#: ``info["status"]``: infeasible; the robot was commanded zero (``on_infeasible="stop"``).
+QP_STOPPED = 4
+
+
+class QPSafetyFilter:
+    """The QP safety filter: one small QP per robot per step (DESIGN §4).
+
+    Parameters
+    ----------
+    gain : float
+        ``k`` [1/s] of the nominal SAFE law (eq. 3).
+    backend : {"exact", "osqp", "cvxpy", "qpsolvers"}
+        QP backend (``"cvxpy:SOLVER"`` / ``"qpsolvers:SOLVER"`` accepted). ``"exact"``
+        solves all robots of a step at once (vectorised closed form).
+    solver : str, optional
+        Solver of the ``cvxpy`` (default ``CLARABEL``) or ``qpsolvers`` (default
+        ``daqp``) backend.
+    box : bool
+        Add ``|u_x|, |u_y| ≤ max_speed`` rows.
+    neighbour_motion : {"static", "estimate"}
+        ``b_c = 0`` (the paper's ``ġ ≤ 0`` with the neighbour held still) or
+        ``b_c = −∂g/∂q_source · v̂_source`` (its estimated velocity).
+    recovery_rate : float
+        ``κ`` [1/s]: ``b_c −= κ g_c`` for a violated constraint (``g_c ≥ 0``).
+    slack_weight : float
+        Weight ``w`` of the positivity row's slack when relaxed.
+    on_infeasible : {"relax", "raise", "stop"}
+        After the positivity row is relaxed, a still infeasible QP has its negative
+        rates relaxed to 0 (``"relax"``), raises :class:`~qpformation.InfeasibleQP`
+        naming the robot and rows (``"raise"``), or commands zero (``"stop"``).
+    feedforward : bool
+        Add the leader's estimated velocity to ``u_nom``.
+    name : str, optional
+        Label (default ``"qp-BACKEND"``).
+    **solver_options
+        Passed to the backend untouched (e.g. OSQP settings).
+
+    Notes
+    -----
+    ``ControlOutput.info`` holds per-robot arrays (n,): ``status`` (``QP_SKIPPED`` 0,
+    ``QP_OPTIMAL`` 1, ``QP_RELAXED_POSITIVITY`` 2, ``QP_RELAXED_RATES`` 3,
+    ``QP_STOPPED`` 4), ``relaxed`` (bool), ``stopped`` (bool), ``rows`` (rows of the
+    robot's QP) and ``solve_time`` [s] (for ``exact``: the batch time shared equally by
+    the robots that had a QP). ``ControlOutput.alpha`` is ``α* = λ/k`` of the nearest
+    active constraint's row for CRITICAL robots (comparable with eq. 6), NaN otherwise.
+    """
+
+    def __init__(self, gain: float = 1.0, backend: str = "exact", solver: str | None = None,
+                 box: bool = True, neighbour_motion: str = "static",
+                 recovery_rate: float = 1.0, slack_weight: float = 1e4,
+                 on_infeasible: str = "relax", feedforward: bool = False,
+                 name: str | None = None, **solver_options: Any):
+        self.options = FilterOptions(gain=v.real(gain, "QPSafetyFilter.gain", positive=True),
+                                     box=box, neighbour_motion=neighbour_motion,
+                                     recovery_rate=recovery_rate, feedforward=feedforward,
+                                     slack_weight=slack_weight)
+        if on_infeasible not in POLICIES[:3]:
+            raise InvalidInputError("QPSafetyFilter.on_infeasible must be 'relax', 'raise' or "
+                                    f"'stop', got {on_infeasible!r}")
+        if not isinstance(backend, str):
+            raise InvalidInputError(f"QPSafetyFilter.backend must be a name, got {backend!r}")
+        kind, _, suffix = backend.partition(":")
+        self.backend = kind
+        self.solver = solver if solver is not None else (suffix or None)
+        self.on_infeasible = on_infeasible
+        self.solver_options = dict(solver_options)
+        self.name = name or (f"qp-{kind}" + (f":{self.solver}" if self.solver else ""))
+        # fail early on a missing backend or a bad solver name
+        self._backend: Backend | None = None
+        if kind != "exact" or self.solver is not None or solver_options:
+            self._backend = make_backend(kind, self.solver, **self.solver_options)
+        self._net: Network | None = None
+
+    @property
+    def gain(self) -> float:
+        """``k`` [1/s]."""
+        return self.options.gain
+
+    def params(self) -> dict[str, Any]:
+        """The parameters, JSON-able (stored in a run's metadata)."""
+        o = self.options
+        return {"gain": o.gain, "backend": self.backend, "solver": self.solver, "box": o.box,
+                "neighbour_motion": o.neighbour_motion, "recovery_rate": o.recovery_rate,
+                "slack_weight": o.slack_weight, "on_infeasible": self.on_infeasible,
+                "feedforward": o.feedforward,
+                "solver_options": {k: val for k, val in self.solver_options.items()
+                                   if isinstance(val, (int, float, str, bool))}}
+
+    def __repr__(self) -> str:
+        return f"QPSafetyFilter({', '.join(f'{k}={val!r}' for k, val in self.params().items())})"
+
+    def reset(self, network: Network, dt: float) -> None:
+        """Fresh per-robot solver objects for a new network (idempotent for the same one)."""
+        if network is self._net:
+            return
+        self._net = network
+        if self.backend != "exact":
+            self._backend = make_backend(self.backend, self.solver, **self.solver_options)
+
+    # -- one step ---------------------------------------------------------------------
+    def compute(self, network: Network, views: Views) -> ControlOutput:
+        """Each robot's QP from its local view; all robots at once with ``exact``."""
+        net, opts = network, self.options
+        if self._net is not network:
+            self.reset(network, 0.0)
+        terms = team_terms(net, views, opts)
+        n = net.n
+        u = terms.u_nom.copy()
+        if opts.box:
+            np.clip(u, -net.max_speed, net.max_speed, out=u)
+        status = np.zeros(n, dtype=np.int8)
+        nrows = np.full(n, 4 if opts.box else 0, dtype=np.int16)
+        stime = np.zeros(n)
+        alpha = np.full(n, np.nan)
+        qp_rows = np.flatnonzero(terms.modes > 0)
+        if len(qp_rows):
+            batch = assemble(net, terms, opts, qp_rows)
+            if self.backend == "exact" and self._backend is None:
+                x, z, code, per = self._solve_exact(net, batch)
+                stime[qp_rows] = per
+            else:
+                x, z, code, times = self._solve_loop(net, batch)
+                stime[qp_rows] = times
+            u[qp_rows] = x
+            status[qp_rows] = code
+            nrows[qp_rows] = (batch.kinds >= 0).sum(axis=1)
+            crit = batch.modes == Mode.CRITICAL
+            if crit.any():
+                best = nearest_active(terms.g, terms.active, net.target, n)[qp_rows]
+                match = (batch.edges == best[:, None]) & (batch.kinds == ROW_CONSTRAINT)
+                lam = (z * match).sum(axis=1)
+                sel = qp_rows[crit]
+                alpha[sel] = lam[crit] / opts.gain                        # α* = λ/k (eq. 5)
+        info = {"status": status, "relaxed": (status == QP_RELAXED_POSITIVITY)
+                | (status == QP_RELAXED_RATES), "stopped": status == QP_STOPPED,
+                "rows": nrows, "solve_time": stime}
+        return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+    def _infeasible(self, net: Network, batch: QPBatch, j: int) -> InfeasibleQP:
+        prob = batch.problem(j, net, self.options.slack_weight)
+        hard = prob.kinds != ROW_POSITIVITY
+        rows = prob.row_labels(hard)
+        return InfeasibleQP(
+            f"robot {prob.robot!r}: its QP is infeasible even with the positivity row "
+            f"relaxed; hard rows {list(rows)} with b = {prob.b[hard].round(6).tolist()} "
+            "(use on_infeasible='relax' or 'stop', or a larger max_speed)",
+            robot=prob.robot, rows=rows)
+
+    def _solve_exact(self, net: Network, batch: QPBatch
+                     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], float]:
+        t0 = time.perf_counter()
+        P, q, A, b, kinds = batch.P, batch.q, batch.A, batch.b, batch.kinds
+        x, z, found = solve_batch(P, q, A, b)
+        code = np.where(found, QP_OPTIMAL, QP_STOPPED).astype(np.int8)
+        miss = np.flatnonzero(~found)
+        if len(miss):
+            # 1. the positivity row becomes a slack of weight w (P += w â âᵀ)
+            Am, bm, km = A[miss].copy(), b[miss].copy(), kinds[miss]
+            pos = km == ROW_POSITIVITY
+            a = np.where(pos[..., None], Am, 0.0).sum(axis=1)
+            Pm = P[miss] + self.options.slack_weight * np.einsum("ka,kb->kab", a, a)
+            Am[pos] = 0.0
+            bm[pos] = 1.0
+            xm, zm, fm = solve_batch(Pm, q[miss], Am, bm)
+            x[miss[fm]], z[miss[fm]] = xm[fm], zm[fm]
+            code[miss[fm]] = QP_RELAXED_POSITIVITY
+            miss = miss[~fm]
+        if len(miss):
+            if self.on_infeasible == "raise":
+                raise self._infeasible(net, batch, int(miss[0]))
+            if self.on_infeasible == "stop":
+                x[miss] = 0.0
+                z[miss] = 0.0
+            else:
+                # 2. the negative rates relaxed to 0: u = 0 is feasible
+                bm = np.where(kinds[miss] == ROW_CONSTRAINT, np.maximum(b[miss], 0.0), b[miss])
+                xm, zm, fm = solve_batch(P[miss], q[miss], A[miss], bm)
+                if not fm.all():
+                    raise SolverError("exact backend found no optimum of a relaxed QP that "
+                                      "u = 0 satisfies (robot "
+                                      f"{net.robots[int(batch.rows_of[miss[~fm][0]])]!r})")
+                x[miss], z[miss] = xm, zm
+                code[miss] = QP_RELAXED_RATES
+        per = (time.perf_counter() - t0) / batch.size
+        return x, z, code, per
+
+    def _solve_loop(self, net: Network, batch: QPBatch
+                    ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], FloatArray]:
+        be = self._backend
+        assert be is not None
+        k, R = batch.b.shape
+        x = np.zeros((k, 2))
+        z = np.zeros((k, R))
+        code = np.empty(k, dtype=np.int8)
+        times = np.empty(k)
+        w = self.options.slack_weight
+        for j in range(k):
+            t0 = time.perf_counter()
+            keep = np.flatnonzero(batch.kinds[j] >= 0)
+            P, q = batch.P[j], batch.q[j]
+            A, b, kd = batch.A[j, keep], batch.b[j, keep], batch.kinds[j, keep]
+            key = int(batch.rows_of[j])
+            xj, zj, st = self._call(be, net, key, P, q, A, b)
+            c = QP_OPTIMAL
+            if st != "optimal":
+                pos = kd == ROW_POSITIVITY
+                if pos.any():
+                    a = A[pos][0]
+                    hard = ~pos
+                    xj, zh, st = self._call(be, net, key, P + w * np.outer(a, a), q, A[hard],
+                                            b[hard])
+                    if zh is not None:
+                        zj = np.zeros(len(keep))
+                        zj[hard] = zh
+                    c = QP_RELAXED_POSITIVITY
+            if st != "optimal":
+                if self.on_infeasible == "raise":
+                    raise self._infeasible(net, batch, j)
+                if self.on_infeasible == "stop":
+                    xj, zj, c = np.zeros(2), np.zeros(len(keep)), QP_STOPPED
+                else:
+                    br = np.where(kd == ROW_CONSTRAINT, np.maximum(b, 0.0), b)
+                    xj, zj, st = self._call(be, net, key, P, q, A, br)
+                    if st != "optimal":
+                        raise SolverError(f"backend {be.name!r} found no optimum for robot "
+                                          f"{net.robots[key]!r} of a relaxed QP that u = 0 "
+                                          "satisfies")
+                    c = QP_RELAXED_RATES
+            assert xj is not None and zj is not None
+            x[j] = xj
+            z[j, keep] = zj
+            code[j] = c
+            times[j] = time.perf_counter() - t0
+        return x, z, code, times
+
+    @staticmethod
+    def _call(be: Backend, net: Network, key: int, P: FloatArray, q: FloatArray,
+              A: FloatArray, b: FloatArray
+              ) -> tuple[FloatArray | None, FloatArray | None, str]:
+        try:
+            return be.solve(P, q, A, b, key=key)
+        except SolverError:
+            raise
+        except Exception as exc:
+            raise SolverError(f"backend {be.name!r} failed for robot {net.robots[key]!r}: "
+                              f"{exc}") from exc
+
+
+# -- experiment names -------------------------------------------------------------------
+def _factory(kind: str, needs_solver: bool) -> Any:
+    def make(arg: str | None, params: dict[str, Any]) -> QPSafetyFilter:
+        if arg and not needs_solver and kind != "cvxpy":
+            raise InvalidInputError(f"controller 'qp-{kind}' takes no ':{arg}' argument")
+        if needs_solver and not arg and "solver" not in params:
+            raise InvalidInputError(f"controller 'qp-{kind}' needs a solver: "
+                                    f"'qp-{kind}:SOLVER', e.g. 'qp-qpsolvers:daqp'")
+        if arg:
+            params = {**params, "solver": arg}
+        params.setdefault("name", f"qp-{kind}" + (f":{params['solver']}"
+                                                  if params.get("solver") else ""))
+        return QPSafetyFilter(backend=kind, **params)
+    return make
+
+
+register_controller("qp-exact", _factory("exact", False))
+register_controller("qp-osqp", _factory("osqp", False))
+register_controller("qp-cvxpy", _factory("cvxpy", False))
+register_controller("qp-qpsolvers", _factory("qpsolvers", True))

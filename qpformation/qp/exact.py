@@ -1,0 +1,203 @@
+"""The exact backend: the closed-form optimum of the 2-variable QP.
+
+``min ½ uᵀPu + qᵀu  s.t.  A u ≤ b`` with ``P`` (2, 2) symmetric positive definite
+has its optimum at a point where at most two rows are active (in the plane, a vertex
+is fixed by two rows). The backend enumerates the active sets in the order ∅, each
+single row, each pair of rows, and returns the first candidate that satisfies the KKT
+conditions (primal feasibility and ``λ ≥ 0``; stationarity holds by construction).
+For a strictly convex QP that point is the unique optimum, so the backend is the
+reference the other backends are tested against. No candidate means the rows are
+infeasible.
+
+:func:`solve_batch` does this for many robots at once on padded arrays
+(stage by stage, each stage only on the robots the previous ones left unsolved);
+:func:`solve_single` is the pure-Python version for one problem.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ExactBackend", "solve_batch", "solve_single"]
+
+FloatArray = NDArray[np.float64]
+
+_TOL = 1e-9
+_EPS = 1e-14
+
+
+def _tol(b: FloatArray) -> FloatArray:
+    return _TOL * (1.0 + np.abs(b))
+
+
+def solve_batch(P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray
+                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Solve ``k`` 2-variable QPs at once.
+
+    Parameters
+    ----------
+    P : ndarray (k, 2, 2)
+        Symmetric positive definite Hessians.
+    q : ndarray (k, 2)
+    A : ndarray (k, R, 2)
+        Rows (padding: zero rows with ``b > 0``).
+    b : ndarray (k, R)
+
+    Returns
+    -------
+    x : ndarray (k, 2)
+        Optima (NaN where infeasible).
+    z : ndarray (k, R)
+        Duals ``λ ≥ 0`` (0 for inactive rows).
+    found : ndarray of bool (k,)
+        False where no KKT point exists (the rows are infeasible).
+    """
+    k, R = b.shape
+    x = np.full((k, 2), np.nan)
+    z = np.zeros((k, R))
+    found = np.zeros(k, dtype=bool)
+    if k == 0:
+        return x, z, found
+    det = P[:, 0, 0] * P[:, 1, 1] - P[:, 0, 1] * P[:, 1, 0]
+    Hi = np.empty_like(P)
+    Hi[:, 0, 0] = P[:, 1, 1] / det
+    Hi[:, 1, 1] = P[:, 0, 0] / det
+    Hi[:, 0, 1] = -P[:, 0, 1] / det
+    Hi[:, 1, 0] = -P[:, 1, 0] / det
+    u0 = -np.einsum("kab,kb->ka", Hi, q)
+    tol = _tol(b)
+    viol0 = np.einsum("kra,ka->kr", A, u0) - b
+    ok = (viol0 <= tol).all(axis=1)
+    x[ok] = u0[ok]
+    found[ok] = True
+    rest = np.flatnonzero(~ok)
+    if len(rest) == 0 or R == 0:
+        return x, z, found
+    # one active row j: u = u0 − λ H⁻¹a_j, λ = (a_j·u0 − b_j) / (a_jᵀ H⁻¹ a_j)
+    As, bs, ts = A[rest], b[rest], tol[rest]
+    W = np.einsum("kab,krb->kra", Hi[rest], As)
+    s = np.einsum("kra,kra->kr", As, W)
+    good = s > _EPS
+    lam = np.where(good, viol0[rest] / np.where(good, s, 1.0), -1.0)
+    X = u0[rest][:, None, :] - lam[..., None] * W
+    V = np.einsum("kja,kca->kcj", As, X) - bs[:, None, :]
+    feas = good & (lam >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
+    hit = feas.any(axis=1)
+    if hit.any():
+        j = np.argmax(feas[hit], axis=1)
+        rows = rest[hit]
+        x[rows] = X[hit, j]
+        z[rows, j] = np.maximum(lam[hit, j], 0.0)
+        found[rows] = True
+    rest = rest[~hit]
+    if len(rest) == 0 or R < 2:
+        return x, z, found
+    # two active rows (j, l): the vertex a_j·u = b_j, a_l·u = b_l; Mᵀλ = −(Pu + q)
+    J, L = np.triu_indices(R, 1)
+    As, bs, ts = A[rest], b[rest], tol[rest]
+    a1, a2 = As[:, J], As[:, L]
+    b1, b2 = bs[:, J], bs[:, L]
+    dt = a1[..., 0] * a2[..., 1] - a1[..., 1] * a2[..., 0]
+    scale = np.sqrt(np.einsum("kpa,kpa->kp", a1, a1) * np.einsum("kpa,kpa->kp", a2, a2))
+    good = np.abs(dt) > 1e-12 * np.maximum(scale, _EPS)
+    dd = np.where(good, dt, 1.0)
+    ux = (b1 * a2[..., 1] - b2 * a1[..., 1]) / dd
+    uy = (a1[..., 0] * b2 - a2[..., 0] * b1) / dd
+    U = np.stack([ux, uy], axis=-1)
+    r = -(np.einsum("kab,kpb->kpa", P[rest], U) + q[rest][:, None, :])
+    l1 = (r[..., 0] * a2[..., 1] - r[..., 1] * a2[..., 0]) / dd
+    l2 = (a1[..., 0] * r[..., 1] - a1[..., 1] * r[..., 0]) / dd
+    V = np.einsum("kja,kpa->kpj", As, U) - bs[:, None, :]
+    feas = good & (l1 >= -_TOL) & (l2 >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
+    hit = feas.any(axis=1)
+    if hit.any():
+        p = np.argmax(feas[hit], axis=1)
+        rows = rest[hit]
+        x[rows] = U[hit, p]
+        z[rows, J[p]] = np.maximum(l1[hit, p], 0.0)
+        z[rows, L[p]] = np.maximum(l2[hit, p], 0.0)
+        found[rows] = True
+    return x, z, found
+
+
+def solve_single(P: Any, q: Any, A: Any, b: Any
+                 ) -> tuple[list[float] | None, list[float], bool]:
+    """Pure-Python exact solve of one 2-variable QP (same method as :func:`solve_batch`).
+
+    Parameters
+    ----------
+    P : (2, 2) nested sequence; q : (2,); A : (r, 2); b : (r,)
+
+    Returns
+    -------
+    x : list of 2 floats or None
+    z : list of r floats
+    found : bool
+    """
+    p00, p01 = float(P[0][0]), float(P[0][1])
+    p10, p11 = float(P[1][0]), float(P[1][1])
+    q0, q1 = float(q[0]), float(q[1])
+    rows = [(float(a[0]), float(a[1])) for a in A]
+    bb = [float(v) for v in b]
+    r = len(bb)
+    tol = [_TOL * (1.0 + abs(v)) for v in bb]
+    det = p00 * p11 - p01 * p10
+    h00, h01, h10, h11 = p11 / det, -p01 / det, -p10 / det, p00 / det
+    x0 = -(h00 * q0 + h01 * q1)
+    y0 = -(h10 * q0 + h11 * q1)
+    viol = [ax * x0 + ay * y0 - bv for (ax, ay), bv in zip(rows, bb)]
+    z = [0.0] * r
+    if all(vv <= t for vv, t in zip(viol, tol)):
+        return [x0, y0], z, True
+    for j in range(r):
+        ax, ay = rows[j]
+        wx, wy = h00 * ax + h01 * ay, h10 * ax + h11 * ay
+        s = ax * wx + ay * wy
+        if s <= _EPS or viol[j] < -_TOL:
+            continue
+        lam = viol[j] / s
+        x, y = x0 - lam * wx, y0 - lam * wy
+        if all(cx * x + cy * y - bv <= t for (cx, cy), bv, t in zip(rows, bb, tol)):
+            z[j] = lam
+            return [x, y], z, True
+    for j in range(r):
+        ax, ay = rows[j]
+        for m in range(j + 1, r):
+            cx, cy = rows[m]
+            d = ax * cy - ay * cx
+            if abs(d) <= 1e-12 * max(((ax * ax + ay * ay) * (cx * cx + cy * cy)) ** 0.5, _EPS):
+                continue
+            x = (bb[j] * cy - bb[m] * ay) / d
+            y = (ax * bb[m] - cx * bb[j]) / d
+            rx = -(p00 * x + p01 * y + q0)
+            ry = -(p10 * x + p11 * y + q1)
+            l1 = (rx * cy - ry * cx) / d
+            l2 = (ax * ry - ay * rx) / d
+            if l1 < -_TOL or l2 < -_TOL:
+                continue
+            if all(ex * x + ey * y - bv <= t for (ex, ey), bv, t in zip(rows, bb, tol)):
+                z[j], z[m] = max(l1, 0.0), max(l2, 0.0)
+                return [x, y], z, True
+    return None, z, False
+
+
+class ExactBackend:
+    """The exact backend behind the common interface (no options, no state)."""
+
+    name = "exact"
+
+    def __init__(self, **options: Any):
+        if options:
+            from ..errors import InvalidInputError
+            raise InvalidInputError(f"the exact backend takes no options, got {sorted(options)}")
+
+    def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
+        """Solve one problem; status ``"optimal"`` or ``"infeasible"``."""
+        x, z, found = solve_single(P, q, A, b)
+        if not found or x is None:
+            return None, None, "infeasible"
+        return np.array(x), np.array(z), "optimal"

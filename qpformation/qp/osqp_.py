@@ -1,0 +1,105 @@
+"""The OSQP backend: OSQP's own API, one solver object per robot, updated and warm-started.
+
+Each robot (``key``) gets one ``osqp.OSQP`` object set up once with a dense pattern
+(``P`` upper triangle of 2×2, ``A`` of ``capacity × 2``); every step only its values
+are updated (``Px``, ``q``, ``Ax``, ``u``), unused rows get ``u = +∞``, and the
+previous solution warm-starts the next. A robot that needs more rows than its object
+holds gets a larger one.
+
+OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``) has measured up to 3e-2 away
+from the optimum on these problems, so this backend uses, unless overridden,
+``eps_abs = eps_rel = 1e-9``, ``polishing = True``, ``max_iter = 20000`` and
+``verbose = False``. Any other OSQP setting passes through untouched.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..errors import InvalidInputError, SolverError
+
+__all__ = ["DEFAULTS", "OSQPBackend"]
+
+FloatArray = NDArray[np.float64]
+
+#: The settings this backend uses unless the caller gives others.
+DEFAULTS: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True,
+                            "max_iter": 20000, "verbose": False, "warm_starting": True}
+_SOLVED = {osqp.SolverStatus.OSQP_SOLVED}
+_INFEASIBLE = {osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+               osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE}
+_BIG = np.inf
+
+
+def _pattern(capacity: int) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    P = sp.csc_matrix((np.array([1.0, 0.0, 1.0]), np.array([0, 0, 1]), np.array([0, 1, 3])),
+                      shape=(2, 2))
+    rows = np.arange(capacity)
+    A = sp.csc_matrix((np.ones(2 * capacity), np.concatenate([rows, rows]),
+                       np.array([0, capacity, 2 * capacity])), shape=(capacity, 2))
+    return P, A
+
+
+class OSQPBackend:
+    """OSQP with one persistent, warm-started solver per key (robot).
+
+    Parameters
+    ----------
+    **settings
+        OSQP settings; they override :data:`DEFAULTS`.
+    """
+
+    name = "osqp"
+
+    def __init__(self, **settings: Any):
+        if "polish" in settings:  # OSQP 0.6 spelling
+            settings["polishing"] = settings.pop("polish")
+        self.settings = {**DEFAULTS, **settings}
+        self._solvers: dict[Any, tuple[Any, int]] = {}
+
+    def _solver(self, key: Any, rows: int) -> tuple[Any, int]:
+        entry = self._solvers.get(key)
+        if entry is not None and entry[1] >= rows:
+            return entry
+        cap = max(rows, 1)
+        P, A = _pattern(cap)
+        s = osqp.OSQP()
+        try:
+            s.setup(P, np.zeros(2), A, np.full(cap, -_BIG), np.full(cap, _BIG),
+                    **self.settings)
+        except (ValueError, TypeError) as exc:
+            raise InvalidInputError(f"OSQP rejected the settings {self.settings}: {exc}") from exc
+        except Exception as exc:
+            raise SolverError(f"OSQP setup failed: {exc}") from exc
+        entry = (s, cap)
+        self._solvers[key] = entry
+        return entry
+
+    def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
+        r = len(b)
+        s, cap = self._solver(key, r)
+        Ax = np.zeros((cap, 2))
+        Ax[:r] = A
+        u = np.full(cap, _BIG)
+        u[:r] = b
+        try:
+            s.update(q=np.asarray(q, dtype=float), u=u,
+                     Px=np.array([P[0, 0], P[0, 1], P[1, 1]], dtype=float),
+                     Ax=Ax.ravel(order="F"))
+            res = s.solve()
+        except Exception as exc:
+            raise SolverError(f"OSQP failed on problem {key!r}: {exc}") from exc
+        st = res.info.status_val
+        if st in _SOLVED:
+            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), "optimal"
+        if st in _INFEASIBLE:
+            return None, None, "infeasible"
+        raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
+                          f"after {res.info.iter} iterations")

@@ -1,0 +1,72 @@
+"""The qpsolvers backend: any solver qpsolvers has installed (``daqp`` by default).
+
+Solver keyword arguments pass through to qpsolvers untouched. ProxQP is refused:
+proxsuite 0.8 has measured optima up to 0.2 away from the exact ones on these
+2-variable problems while reporting them solved, and still 8e-6 away with
+``eps_abs = 1e-10`` (see the project's notes); use ``daqp``, ``osqp``, ``clarabel``
+or ``highs``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+import qpsolvers
+from numpy.typing import NDArray
+
+from ..errors import BackendNotAvailable, InvalidInputError, SolverError
+
+__all__ = ["QPSolversBackend", "REFUSED"]
+
+FloatArray = NDArray[np.float64]
+
+#: Solvers this backend refuses, with the reason.
+REFUSED = {
+    "proxqp": "ProxQP (proxsuite 0.8) returned optima up to 0.21 away from the exact "
+              "optimum on random 2-variable instances while reporting them solved "
+              "(8e-6 with eps_abs=1e-10); it is refused: use 'daqp', 'clarabel' or 'osqp'",
+}
+
+
+class QPSolversBackend:
+    """qpsolvers' ``solve_problem`` with one named solver.
+
+    Parameters
+    ----------
+    solver : str
+        A name in ``qpsolvers.available_solvers`` (default ``"daqp"``).
+    **options
+        Solver keyword arguments, passed through.
+    """
+
+    name = "qpsolvers"
+
+    def __init__(self, solver: str | None = None, **options: Any):
+        solver = "daqp" if solver is None else str(solver).lower()
+        if solver in REFUSED:
+            raise InvalidInputError(f"qpsolvers solver {solver!r}: {REFUSED[solver]}")
+        if solver not in qpsolvers.available_solvers:
+            raise BackendNotAvailable(
+                f"qpsolvers solver {solver!r} is not installed; installed: "
+                f"{sorted(qpsolvers.available_solvers)}")
+        self.solver = solver
+        self.options = options
+        self.name = f"qpsolvers:{solver}"
+
+    def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
+        prob = qpsolvers.Problem(P, q, A if len(b) else None, b if len(b) else None)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(prob, solver=self.solver, **self.options)
+        except Exception as exc:
+            raise SolverError(f"qpsolvers/{self.solver} failed on problem {key!r}: {exc}"
+                              ) from exc
+        if not sol.found or sol.x is None:
+            return None, None, "infeasible"
+        z = np.zeros(len(b)) if sol.z is None else np.maximum(np.asarray(sol.z), 0.0)
+        return np.asarray(sol.x, dtype=float), z, "optimal"
