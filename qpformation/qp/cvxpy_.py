@@ -25,8 +25,10 @@ FloatArray = NDArray[np.float64]
 _OK = {cp.OPTIMAL}
 _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
 #: Tolerances this backend sets for Clarabel unless the caller gives others.
-CLARABEL_DEFAULTS: dict[str, Any] = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10,
-                                     "tol_feas": 1e-10, "tol_ktratio": 1e-8}
+#: (with 1e-10 one random instance ended 1.7e-6 from the exact optimum: a complementarity
+#: gap ε allows an error of about √ε in u.)
+CLARABEL_DEFAULTS: dict[str, Any] = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
+                                     "tol_feas": 1e-12, "tol_ktratio": 1e-10}
 
 
 class _Param:

@@ -8,12 +8,24 @@ holds gets a larger one.
 
 OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``) has measured up to 3e-2 away
 from the optimum on these problems, so this backend uses, unless overridden,
-``eps_abs = eps_rel = 1e-9``, ``polishing = True``, ``max_iter = 20000`` and
-``verbose = False``. Any other OSQP setting passes through untouched.
+``eps_abs = eps_rel = 1e-9``, ``polishing = True`` with ``polish_refine_iter = 10`` (3 left residuals of 1e-6 on
+relaxed problems with duals ~3e3), ``max_iter = 100000``, ``scaling = 0``
+(these 2-variable rows are already well scaled) and ``verbose = False``. Any other
+OSQP setting passes through untouched. ADMM at this tolerance stalls on rare
+instances (measured: 3 in 5,000 random ones with OSQP's default Ruiz scaling, 2 others
+without it, and a warm start from an unrelated problem makes it likelier): a solve
+that ends without a verdict is repeated once on a fresh solver with the other scaling
+(``scaling = 10`` ↔ ``0``) before a :class:`SolverError` is raised.
+
+OSQP 1.1 prints "Polishing not needed" from C whenever polishing finds no active row,
+whatever ``verbose`` says; with ``quiet=True`` (default) the backend sends the
+process's standard output to ``/dev/null`` during each solve (a few µs).
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 import numpy as np
@@ -29,7 +41,8 @@ FloatArray = NDArray[np.float64]
 
 #: The settings this backend uses unless the caller gives others.
 DEFAULTS: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True,
-                            "max_iter": 20000, "verbose": False, "warm_starting": True}
+                            "max_iter": 100000, "scaling": 0, "polish_refine_iter": 10, "verbose": False,
+                            "warm_starting": True}
 _SOLVED = {osqp.SolverStatus.OSQP_SOLVED}
 _INFEASIBLE = {osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE}
@@ -50,28 +63,40 @@ class OSQPBackend:
 
     Parameters
     ----------
+    quiet : bool
+        Silence OSQP's C-level output during solves.
     **settings
         OSQP settings; they override :data:`DEFAULTS`.
     """
 
     name = "osqp"
 
-    def __init__(self, **settings: Any):
+    def __init__(self, quiet: bool = True, **settings: Any):
+        self.quiet = bool(quiet)
+        self._devnull = os.open(os.devnull, os.O_WRONLY) if self.quiet else -1
         if "polish" in settings:  # OSQP 0.6 spelling
             settings["polishing"] = settings.pop("polish")
         self.settings = {**DEFAULTS, **settings}
         self._solvers: dict[Any, tuple[Any, int]] = {}
 
-    def _solver(self, key: Any, rows: int) -> tuple[Any, int]:
+    def __del__(self) -> None:
+        fd = getattr(self, "_devnull", -1)
+        if fd >= 0 and os is not None:
+            os.close(fd)
+            self._devnull = -1
+
+    def _solver(self, key: Any, rows: int, retry: bool = False) -> tuple[Any, int]:
         entry = self._solvers.get(key)
         if entry is not None and entry[1] >= rows:
             return entry
+        settings = self.settings
+        if retry:
+            settings = {**settings, "scaling": 0 if settings.get("scaling", 10) else 10}
         cap = max(rows, 1)
         P, A = _pattern(cap)
         s = osqp.OSQP()
         try:
-            s.setup(P, np.zeros(2), A, np.full(cap, -_BIG), np.full(cap, _BIG),
-                    **self.settings)
+            s.setup(P, np.zeros(2), A, np.full(cap, -_BIG), np.full(cap, _BIG), **settings)
         except (ValueError, TypeError) as exc:
             raise InvalidInputError(f"OSQP rejected the settings {self.settings}: {exc}") from exc
         except Exception as exc:
@@ -82,9 +107,32 @@ class OSQPBackend:
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
               key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``.
+
+        ``key=None`` is a one-off problem: a fresh solver, not kept. A solve that
+        stops without a verdict (iteration limit) is repeated once on a fresh solver
+        with the other scaling before a :class:`SolverError` is raised.
+        """
         r = len(b)
-        s, cap = self._solver(key, r)
+        if key is None:
+            self._solvers.pop(None, None)
+        res = self._run(key, r, P, q, A, b)
+        if res.info.status_val not in _SOLVED | _INFEASIBLE:
+            self._solvers.pop(key, None)
+            res = self._run(key, r, P, q, A, b, retry=True)
+        if key is None:
+            self._solvers.pop(None, None)
+        st = res.info.status_val
+        if st in _SOLVED:
+            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), "optimal"
+        if st in _INFEASIBLE:
+            return None, None, "infeasible"
+        raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
+                          f"after {res.info.iter} iterations")
+
+    def _run(self, key: Any, r: int, P: FloatArray, q: FloatArray, A: FloatArray,
+             b: FloatArray, retry: bool = False) -> Any:
+        s, cap = self._solver(key, r, retry)
         Ax = np.zeros((cap, 2))
         Ax[:r] = A
         u = np.full(cap, _BIG)
@@ -93,13 +141,15 @@ class OSQPBackend:
             s.update(q=np.asarray(q, dtype=float), u=u,
                      Px=np.array([P[0, 0], P[0, 1], P[1, 1]], dtype=float),
                      Ax=Ax.ravel(order="F"))
-            res = s.solve()
+            if self.quiet:
+                sys.stdout.flush()
+                saved = os.dup(1)
+                os.dup2(self._devnull, 1)
+                try:
+                    return s.solve(raise_error=False)
+                finally:
+                    os.dup2(saved, 1)
+                    os.close(saved)
+            return s.solve(raise_error=False)
         except Exception as exc:
             raise SolverError(f"OSQP failed on problem {key!r}: {exc}") from exc
-        st = res.info.status_val
-        if st in _SOLVED:
-            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), "optimal"
-        if st in _INFEASIBLE:
-            return None, None, "infeasible"
-        raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
-                          f"after {res.info.iter} iterations")

@@ -1,0 +1,193 @@
+"""Every QP backend against the exact one, and the backend registry."""
+
+from __future__ import annotations
+
+import builtins
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from qp_problems import BACKENDS, KNOWN, installed, make_problem, random_problem, with_box
+
+import qpformation as qf
+from qpformation.qp import exact
+from qpformation.qp.backends import make_backend
+
+
+def backend_param(name):
+    return pytest.param(name, marks=pytest.mark.skipif(
+        not installed(name), reason=f"QP backend {name!r} is not installed"), id=name)
+
+
+ALL = [backend_param(b) for b in BACKENDS]
+
+
+@pytest.mark.parametrize("backend", ALL)
+@pytest.mark.parametrize("name,problem,expected", KNOWN, ids=[k[0] for k in KNOWN])
+def test_known_answers(backend, name, problem, expected):
+    res = qf.qp.solve(problem, backend, on_infeasible="none")
+    assert res.found and res.status == "optimal"
+    np.testing.assert_allclose(res.x, expected, atol=1e-7)
+    assert res.kkt_residual() < 1e-6
+
+
+@pytest.mark.parametrize("backend", ALL)
+def test_backends_agree_with_exact_on_random_instances(backend):
+    """≥ 1,000 seeded instances: same optimum as exact within 1e-6, KKT residuals < 1e-6."""
+    be = make_backend(backend)
+    worst = {"dx": 0.0, "kkt": 0.0}
+
+    @settings(max_examples=1000, derandomize=True, deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(st.integers(min_value=0, max_value=2**63 - 1))
+    def check(seed):
+        prob = random_problem(np.random.default_rng(seed))
+        ref = qf.qp.solve(prob, "exact", on_infeasible="none")
+        assert ref.found, "random problems are feasible by construction"
+        assert ref.kkt_residual() < 1e-9
+        res = qf.qp.solve_with(be, prob, on_infeasible="none")
+        assert res.found
+        dx = float(np.max(np.abs(res.x - ref.x)))
+        kkt = res.kkt_residual()
+        worst["dx"] = max(worst["dx"], dx)
+        worst["kkt"] = max(worst["kkt"], kkt)
+        assert dx < 1e-6, f"{backend}: optimum {res.x} vs exact {ref.x}"
+        assert kkt < 1e-6, f"{backend}: KKT residual {kkt}"
+
+    check()
+    print(f"{backend}: worst |x − x_exact| = {worst['dx']:.2e}, worst KKT = {worst['kkt']:.2e}")
+
+
+def test_exact_batch_matches_single():
+    rng = np.random.default_rng(7)
+    probs = [random_problem(rng) for _ in range(300)]
+    R = max(p.rows for p in probs)
+    k = len(probs)
+    P = np.stack([p.P for p in probs])
+    q = np.stack([p.q for p in probs])
+    A = np.zeros((k, R, 2))
+    b = np.ones((k, R))
+    for j, p in enumerate(probs):
+        A[j, :p.rows], b[j, :p.rows] = p.A, p.b
+    x, z, found = exact.solve_batch(P, q, A, b)
+    assert found.all()
+    for j, p in enumerate(probs):
+        xs, zs, ok = exact.solve_single(p.P, p.q, p.A, p.b)
+        assert ok
+        np.testing.assert_allclose(x[j], xs, atol=1e-12)
+        assert np.all(z[j, p.rows:] == 0)
+
+
+@pytest.mark.parametrize("backend", ALL)
+def test_infeasible_is_reported(backend):
+    # x ≤ −1 and −x ≤ −1 (x ≥ 1)
+    prob = make_problem([0.0, 0.0], [[1.0, 0.0], [-1.0, 0.0]], [-1.0, -1.0])
+    res = qf.qp.solve(prob, backend, on_infeasible="none")
+    assert not res.found and res.status == "infeasible" and res.x is None
+
+
+@pytest.mark.parametrize("backend", ALL)
+def test_positivity_relaxed_first(backend):
+    # rate row u_y ≤ −0.1 against positivity −u_y ≤ 0: the slack gives u_y = −0.1
+    prob = with_box([0.0, 1.0], [[0.0, 1.0], [0.0, -1.0]], [-0.1, 0.0], 0.2,
+                    kinds=[qf.qp.ROW_CONSTRAINT, qf.qp.ROW_POSITIVITY])
+    res = qf.qp.solve(prob, backend, on_infeasible="raise")
+    assert res.status == "relaxed" and res.relaxed == "positivity"
+    assert res.solved.rows == prob.rows - 1
+    np.testing.assert_allclose(res.x, [0.0, -0.1], atol=1e-7)
+    assert res.kkt_residual() < 1e-6
+
+
+@pytest.mark.parametrize("backend", ALL)
+def test_rates_relaxed_then_raise_and_stop(backend):
+    # the box (0.2) cannot reach the rate x ≤ −0.5
+    prob = with_box([1.0, 0.0], [[1.0, 0.0]], [-0.5], 0.2)
+    res = qf.qp.solve(prob, backend, on_infeasible="relax")
+    assert res.relaxed == "rates" and res.status == "relaxed"
+    np.testing.assert_allclose(res.x, [0.0, 0.0], atol=1e-7)
+    with pytest.raises(qf.InfeasibleQP) as err:
+        qf.qp.solve(prob, backend, on_infeasible="raise")
+    assert err.value.robot == "R0" and "c0" in err.value.rows
+    assert "R0" in str(err.value) and "c0" in str(err.value)
+    stop = qf.qp.solve(prob, backend, on_infeasible="stop")
+    assert stop.status == "stopped" and not stop.found
+    np.testing.assert_array_equal(stop.x, [0.0, 0.0])
+
+
+def test_available_backends_and_names():
+    names = qf.qp.available_backends()
+    assert names[0] == "exact"
+    full = qf.qp.available_backends(solvers=True)
+    assert set(names) <= set(full)
+    assert "qpsolvers:proxqp" not in full
+    with pytest.raises(qf.InvalidInputError, match="unknown QP backend 'nope'"):
+        qf.qp.solve(KNOWN[0][1], "nope")
+    with pytest.raises(qf.InvalidInputError, match="takes no solver"):
+        make_backend("osqp", "daqp")
+    with pytest.raises(qf.InvalidInputError, match="on_infeasible"):
+        qf.qp.solve(KNOWN[0][1], on_infeasible="ignore")
+    with pytest.raises(qf.InvalidInputError, match="QPProblem"):
+        qf.qp.solve("not a problem")
+
+
+@pytest.mark.skipif(not installed("qpsolvers"), reason="qpsolvers is not installed")
+def test_proxqp_refused_with_reason():
+    with pytest.raises(qf.InvalidInputError, match="ProxQP.*refused"):
+        make_backend("qpsolvers", "proxqp")
+    with pytest.raises(qf.BackendNotAvailable, match="not installed"):
+        make_backend("qpsolvers", "no_such_solver")
+
+
+def test_missing_backend_raises_backend_not_available(monkeypatch):
+    import sys
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "osqp" or name.startswith("osqp."):
+            raise ImportError("No module named 'osqp'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "qpformation.qp.osqp_", raising=False)
+    monkeypatch.delitem(sys.modules, "osqp", raising=False)
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(qf.BackendNotAvailable, match="'osqp' is not available"):
+        make_backend("osqp")
+    assert "osqp" not in qf.qp.available_backends()
+    with pytest.raises(ImportError):  # BackendNotAvailable is an ImportError too
+        qf.QPSafetyFilter(backend="osqp")
+
+
+class _Broken:
+    name = "broken"
+
+    def solve(self, P, q, A, b, key=None):
+        raise RuntimeError("boom")
+
+
+def test_backend_exceptions_are_wrapped_and_chained():
+    with pytest.raises(qf.SolverError, match="boom") as err:
+        qf.qp.solve_with(_Broken(), KNOWN[2][1])
+    assert isinstance(err.value.__cause__, RuntimeError)
+
+
+@pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")
+def test_osqp_settings_pass_through_and_default_tolerance_is_tight():
+    be = make_backend("osqp")
+    assert be.settings["eps_abs"] == 1e-9 and be.settings["polishing"] is True
+    loose = make_backend("osqp", eps_abs=1e-3, eps_rel=1e-3, polishing=False)
+    assert loose.settings["eps_abs"] == 1e-3 and loose.settings["polishing"] is False
+    with pytest.raises(qf.InvalidInputError, match="OSQP rejected"):
+        make_backend("osqp", no_such_setting=1).solve(np.eye(2), np.zeros(2), np.zeros((0, 2)),
+                                                      np.zeros(0))
+
+
+@pytest.mark.skipif(not installed("cvxpy"), reason="cvxpy is not installed")
+def test_cvxpy_problem_is_dpp_and_reused():
+    be = make_backend("cvxpy")
+    p1 = with_box([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
+    p2 = with_box([0.0, 1.0], [[0.0, 1.0]], [0.05], 0.2)
+    qf.qp.solve_with(be, p1)
+    qf.qp.solve_with(be, p2)
+    assert list(be._problems) == [5]
+    assert be._problems[5].problem.is_dpp()
