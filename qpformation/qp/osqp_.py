@@ -6,10 +6,12 @@ are updated (``Px``, ``q``, ``Ax``, ``u``), unused rows get ``u = +∞``, and th
 previous solution warm-starts the next. A robot that needs more rows than its object
 holds gets a larger one.
 
-OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``) has measured up to 3e-2 away
-from the optimum on these problems, so this backend uses, unless overridden,
-``eps_abs = eps_rel = 1e-9``, ``polishing = True`` with ``polish_refine_iter = 10`` (3 left residuals of 1e-6 on
-relaxed problems with duals ~3e3), ``max_iter = 100000``, ``scaling = 0``
+OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``, no polishing) measured up to 0.13
+away from the exact optimum on 3,000 random instances shaped like the filter's (the
+issue reports 3e-2 on the filter's own problems), so this backend uses, unless overridden,
+``eps_abs = eps_rel = 1e-9``, ``polishing = True`` with ``polish_refine_iter = 10``
+(3 refinements left KKT residuals of 1e-6 on relaxed problems with duals ~3e3),
+``max_iter = 100000``, ``scaling = 0``
 (these 2-variable rows are already well scaled) and ``verbose = False``. Any other
 OSQP setting passes through untouched. ADMM at this tolerance stalls on rare
 instances (measured: 3 in 5,000 random ones with OSQP's default Ruiz scaling, 2 others
@@ -41,8 +43,8 @@ FloatArray = NDArray[np.float64]
 
 #: The settings this backend uses unless the caller gives others.
 DEFAULTS: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True,
-                            "max_iter": 100000, "scaling": 0, "polish_refine_iter": 10, "verbose": False,
-                            "warm_starting": True}
+                            "max_iter": 100000, "scaling": 0, "polish_refine_iter": 10,
+                            "verbose": False, "warm_starting": True}
 _SOLVED = {osqp.SolverStatus.OSQP_SOLVED}
 _INFEASIBLE = {osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE}
