@@ -34,7 +34,7 @@ from .. import _validate as v
 from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend
-from ..qp.exact import solve_batch
+from ..qp.exact import solve_batch, solve_batch_box
 from ..qp.problem import (
     ROW_CONSTRAINT,
     ROW_POSITIVITY,
@@ -213,21 +213,38 @@ class QPSafetyFilter:
                      ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], float]:
         t0 = time.perf_counter()
         P, q, A, b, kinds = batch.P, batch.q, batch.A, batch.b, batch.kinds
-        x, z, found = solve_batch(P, q, A, b)
+        # fast path (P = I, box in closed form), then the general enumeration for the
+        # robots it leaves unresolved (degenerate corners, or infeasible)
+        ng = A.shape[1] - (4 if self.options.box else 0)
+        vmax = net.max_speed if self.options.box else np.inf
+        xg, zg, found = solve_batch_box(batch.u_nom, A[:, :ng], b[:, :ng], vmax)
+        x = xg
+        z = np.zeros(b.shape)
+        z[:, :ng] = zg
+        left = np.flatnonzero(~found)
+        if len(left):
+            xl, zl, fl = solve_batch(P[left], q[left], A[left], b[left])
+            x[left[fl]], z[left[fl]] = xl[fl], zl[fl]
+            found[left[fl]] = True
         code = np.where(found, QP_OPTIMAL, QP_STOPPED).astype(np.int8)
         miss = np.flatnonzero(~found)
         if len(miss):
-            # 1. the positivity row becomes a slack of weight w (P += w â âᵀ)
-            Am, bm, km = A[miss].copy(), b[miss].copy(), kinds[miss]
-            pos = km == ROW_POSITIVITY
-            a = np.where(pos[..., None], Am, 0.0).sum(axis=1)
-            Pm = P[miss] + self.options.slack_weight * np.einsum("ka,kb->kab", a, a)
-            Am[pos] = 0.0
-            bm[pos] = 1.0
-            xm, zm, fm = solve_batch(Pm, q[miss], Am, bm)
-            x[miss[fm]], z[miss[fm]] = xm[fm], zm[fm]
-            code[miss[fm]] = QP_RELAXED_POSITIVITY
-            miss = miss[~fm]
+            # 1. the positivity row becomes a slack of weight w (P += w â âᵀ), for the
+            #    robots that have one (UNSAFE robots have none)
+            pos_any = (kinds[miss] == ROW_POSITIVITY).any(axis=1)
+            pm = miss[pos_any]
+            if len(pm):
+                Am, bm = A[pm].copy(), b[pm].copy()
+                pos = kinds[pm] == ROW_POSITIVITY
+                a = np.where(pos[..., None], Am, 0.0).sum(axis=1)
+                Pm = P[pm] + self.options.slack_weight * np.einsum("ka,kb->kab", a, a)
+                Am[pos] = 0.0
+                bm[pos] = 1.0
+                xm, zm, fm = solve_batch(Pm, q[pm], Am, bm)
+                x[pm[fm]], z[pm[fm]] = xm[fm], zm[fm]
+                code[pm[fm]] = QP_RELAXED_POSITIVITY
+                found[pm[fm]] = True
+            miss = np.flatnonzero(~found)
         if len(miss):
             if self.on_infeasible == "raise":
                 raise self._infeasible(net, batch, int(miss[0]))
@@ -237,7 +254,13 @@ class QPSafetyFilter:
             else:
                 # 2. the negative rates relaxed to 0: u = 0 is feasible
                 bm = np.where(kinds[miss] == ROW_CONSTRAINT, np.maximum(b[miss], 0.0), b[miss])
-                xm, zm, fm = solve_batch(P[miss], q[miss], A[miss], bm)
+                xm, zg, fm = solve_batch_box(batch.u_nom[miss], A[miss, :ng], bm[:, :ng], vmax)
+                zm = np.zeros(bm.shape)
+                zm[:, :ng] = zg
+                if not fm.all():
+                    lm = np.flatnonzero(~fm)
+                    xl, zl, fl = solve_batch(P[miss[lm]], q[miss[lm]], A[miss[lm]], bm[lm])
+                    xm[lm], zm[lm], fm[lm] = xl, zl, fl
                 if not fm.all():
                     raise SolverError("exact backend found no optimum of a relaxed QP that "
                                       "u = 0 satisfies (robot "

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExactBackend", "solve_batch", "solve_single"]
+__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_single"]
 
 FloatArray = NDArray[np.float64]
 
@@ -96,7 +96,7 @@ def solve_batch(P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray
     if len(rest) == 0 or R < 2:
         return x, z, found
     # two active rows (j, l): the vertex a_j·u = b_j, a_l·u = b_l; Mᵀλ = −(Pu + q)
-    J, L = np.triu_indices(R, 1)
+    J, L = _pairs(R)
     As, bs, ts = A[rest], b[rest], tol[rest]
     a1, a2 = As[:, J], As[:, L]
     b1, b2 = bs[:, J], bs[:, L]
@@ -121,6 +121,157 @@ def solve_batch(P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray
         z[rows, L[p]] = np.maximum(l2[hit, p], 0.0)
         found[rows] = True
     return x, z, found
+
+
+def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
+                    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Projections of ``u0`` onto ``{G u ≤ h, |u_x|, |u_y| ≤ vmax}`` for ``k`` robots at once.
+
+    The fast path of the filter's own QPs (``P = I``): the box is handled in closed
+    form instead of as four more rows. The active sets among the ``G`` rows are
+    enumerated (∅, one row, two rows); for each, the box's part is exact: ∅ → the
+    box projection (clip), one row → the line's parameter clipped to the interval
+    the box leaves on it, two rows → a vertex that must lie in the box. The first
+    candidate that satisfies the KKT conditions (box multipliers included) is the
+    optimum. Degenerate cases (a box corner on a row) may leave a robot unresolved
+    (``found = False``); callers pass those to :func:`solve_batch`.
+
+    Parameters
+    ----------
+    u0 : ndarray (k, 2)
+        Points to project (``u_nom``) [m/s].
+    G : ndarray (k, g, 2)
+        Rows (padding: zero rows with ``h > 0``).
+    h : ndarray (k, g)
+    vmax : float
+        Box half-width [m/s] (``inf``: no box).
+
+    Returns
+    -------
+    x : ndarray (k, 2)
+    z : ndarray (k, g)
+        Duals of the ``G`` rows.
+    found : ndarray of bool (k,)
+    """
+    k, R = h.shape
+    x = np.full((k, 2), np.nan)
+    z = np.zeros((k, R))
+    found = np.zeros(k, dtype=bool)
+    if k == 0:
+        return x, z, found
+    gx, gy = G[..., 0], G[..., 1]
+    tol = _TOL * (1.0 + np.abs(h))
+    box = bool(np.isfinite(vmax))
+    btol = _TOL * (1.0 + vmax) if box else np.inf
+    # ∅: the box projection
+    cx = np.clip(u0[:, 0], -vmax, vmax)
+    cy = np.clip(u0[:, 1], -vmax, vmax)
+    ok = (gx * cx[:, None] + gy * cy[:, None] - h <= tol).all(axis=1)
+    x[ok, 0], x[ok, 1] = cx[ok], cy[ok]
+    found[ok] = True
+    rest = np.flatnonzero(~ok)
+    if len(rest) == 0 or R == 0:
+        return x, z, found
+    # one row j: x(s) = p0 + s t on a_j·x = h_j (t ⟂ a_j, |t| = |a_j|), s clipped to the
+    # interval the box leaves on the line
+    ax_, ay_, hs, ts = gx[rest], gy[rest], h[rest], tol[rest]
+    ux, uy = u0[rest, 0][:, None], u0[rest, 1][:, None]
+    nn = ax_ * ax_ + ay_ * ay_
+    good = nn > _EPS
+    inv = 1.0 / np.where(good, nn, 1.0)
+    c = hs * inv
+    px, py = ax_ * c, ay_ * c                                   # p0
+    tx, ty = -ay_, ax_                                          # t
+    s0 = (tx * ux + ty * uy) * inv
+    if box:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # along x: −v ≤ px + s tx ≤ v; tx = 0 → no bound (checked by 'inside')
+            lx1, lx2 = (-vmax - px) / tx, (vmax - px) / tx
+            ly1, ly2 = (-vmax - py) / ty, (vmax - py) / ty
+        zx, zy = np.abs(tx) <= _EPS, np.abs(ty) <= _EPS
+        lox = np.where(zx, -np.inf, np.minimum(lx1, lx2))
+        hix = np.where(zx, np.inf, np.maximum(lx1, lx2))
+        loy = np.where(zy, -np.inf, np.minimum(ly1, ly2))
+        hiy = np.where(zy, np.inf, np.maximum(ly1, ly2))
+        lo, hi = np.maximum(lox, loy), np.minimum(hix, hiy)
+        sc = np.minimum(np.maximum(s0, lo), hi)
+        inside = ((~zx | (np.abs(px) <= vmax + btol)) & (~zy | (np.abs(py) <= vmax + btol))
+                  & (lo <= hi + btol))
+    else:
+        sc = s0
+        inside = good
+    X = px + sc * tx
+    Y = py + sc * ty
+    rx, ry = ux - X, uy - Y                                      # = λ a_j (+ μ σ e_axis)
+    lam = (rx * ax_ + ry * ay_) * inv
+    if box:
+        clipped = sc != s0
+        # the clipping bound's axis: x if its bound is the binding one
+        on_x = np.where(sc == lo, lox >= loy, hix <= hiy)
+        # r = λ a + μ σ e_axis: the other axis gives λ, the clipped axis μ σ
+        a_ot = np.where(on_x, ay_, ax_)
+        r_ot = np.where(on_x, ry, rx)
+        ok_ot = np.abs(a_ot) > _EPS
+        lam_c = r_ot / np.where(ok_ot, a_ot, 1.0)
+        mu_s = np.where(on_x, rx - lam_c * ax_, ry - lam_c * ay_)
+        side = np.where(on_x, X, Y)
+        mu = mu_s * np.sign(side)
+        lam = np.where(clipped, lam_c, lam)
+        dual_ok = (lam >= -_TOL) & (~clipped | (ok_ot & (mu >= -_TOL) & (side != 0)))
+    else:
+        dual_ok = lam >= -_TOL
+    V = (ax_[:, None, :] * X[:, :, None] + ay_[:, None, :] * Y[:, :, None]
+         - hs[:, None, :])
+    feas = good & inside & dual_ok & (V <= ts[:, None, :]).all(axis=2)
+    hit = feas.any(axis=1)
+    if hit.any():
+        j = np.argmax(feas[hit], axis=1)
+        rows = rest[hit]
+        hr = np.flatnonzero(hit)
+        x[rows, 0], x[rows, 1] = X[hr, j], Y[hr, j]
+        z[rows, j] = np.maximum(lam[hr, j], 0.0)
+        found[rows] = True
+        rest = rest[~hit]
+    if len(rest) == 0 or R < 2:
+        return x, z, found
+    # two rows (j, l): their vertex, inside the box, λ = M⁻ᵀ (u0 − x) ≥ 0
+    J, L = _pairs(R)
+    gxs, gys, hs, ts = gx[rest], gy[rest], h[rest], tol[rest]
+    a1x, a1y, a2x, a2y = gxs[:, J], gys[:, J], gxs[:, L], gys[:, L]
+    b1, b2 = hs[:, J], hs[:, L]
+    dt = a1x * a2y - a1y * a2x
+    scale = np.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
+    good = np.abs(dt) > 1e-12 * np.maximum(scale, _EPS)
+    dd = np.where(good, dt, 1.0)
+    X = (b1 * a2y - b2 * a1y) / dd
+    Y = (a1x * b2 - a2x * b1) / dd
+    rx, ry = u0[rest, 0][:, None] - X, u0[rest, 1][:, None] - Y
+    l1 = (rx * a2y - ry * a2x) / dd
+    l2 = (a1x * ry - a1y * rx) / dd
+    V = gxs[:, None, :] * X[:, :, None] + gys[:, None, :] * Y[:, :, None] - hs[:, None, :]
+    feas = good & (l1 >= -_TOL) & (l2 >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
+    if box:
+        feas &= (np.abs(X) <= vmax + btol) & (np.abs(Y) <= vmax + btol)
+    hit = feas.any(axis=1)
+    if hit.any():
+        p = np.argmax(feas[hit], axis=1)
+        hr = np.flatnonzero(hit)
+        rows = rest[hit]
+        x[rows, 0], x[rows, 1] = X[hr, p], Y[hr, p]
+        z[rows, J[p]] = np.maximum(l1[hr, p], 0.0)
+        z[rows, L[p]] = np.maximum(l2[hr, p], 0.0)
+        found[rows] = True
+    return x, z, found
+
+
+_PAIRS: dict[int, tuple[NDArray[np.intp], NDArray[np.intp]]] = {}
+
+
+def _pairs(R: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    p = _PAIRS.get(R)
+    if p is None:
+        p = _PAIRS[R] = np.triu_indices(R, 1)
+    return p
 
 
 def solve_single(P: Any, q: Any, A: Any, b: Any
