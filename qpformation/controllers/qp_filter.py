@@ -45,7 +45,6 @@ from ..qp.problem import (
 )
 from ..scenario import Network
 from .base import ControlOutput, Views
-from .closed_form import nearest_active
 from .registry import register_controller
 
 __all__ = ["QP_OPTIMAL", "QP_RELAXED_POSITIVITY", "QP_RELAXED_RATES", "QP_SKIPPED",
@@ -175,7 +174,7 @@ class QPSafetyFilter:
         nrows = np.full(n, 4 if opts.box else 0, dtype=np.int16)
         stime = np.zeros(n)
         alpha = np.full(n, np.nan)
-        qp_rows = np.flatnonzero(terms.modes > 0)
+        qp_rows = np.flatnonzero(terms.modes)
         if len(qp_rows):
             batch = assemble(net, terms, opts, qp_rows)
             if self.backend == "exact" and self._backend is None:
@@ -186,16 +185,16 @@ class QPSafetyFilter:
                 stime[qp_rows] = times
             u[qp_rows] = x
             status[qp_rows] = code
-            nrows[qp_rows] = (batch.kinds >= 0).sum(axis=1)
+            nrows[qp_rows] += (batch.kinds >= 0).sum(axis=1)
+            # α* = λ/k of the nearest active constraint's row (largest g; the first
+            # such edge on ties, as nearest_active), for CRITICAL robots (eq. 5)
+            gr = np.where(batch.kinds == ROW_CONSTRAINT, terms.g[batch.edges], -np.inf)
+            slot = np.argmax(gr, axis=1)
+            lam = z[np.arange(batch.size), slot]
             crit = batch.modes == Mode.CRITICAL
-            if crit.any():
-                best = nearest_active(terms.g, terms.active, net.target, n)[qp_rows]
-                match = (batch.edges == best[:, None]) & (batch.kinds == ROW_CONSTRAINT)
-                lam = (z * match).sum(axis=1)
-                sel = qp_rows[crit]
-                alpha[sel] = lam[crit] / opts.gain                        # α* = λ/k (eq. 5)
-        info = {"status": status, "relaxed": (status == QP_RELAXED_POSITIVITY)
-                | (status == QP_RELAXED_RATES), "stopped": status == QP_STOPPED,
+            alpha[qp_rows[crit]] = lam[crit] / opts.gain
+        relaxed = (status == QP_RELAXED_POSITIVITY) | (status == QP_RELAXED_RATES)
+        info = {"status": status, "relaxed": relaxed, "stopped": status == QP_STOPPED,
                 "rows": nrows, "solve_time": stime}
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
 
@@ -211,62 +210,55 @@ class QPSafetyFilter:
 
     def _solve_exact(self, net: Network, batch: QPBatch
                      ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], float]:
+        """The batch path: general rows ``z`` (k, g) are returned (box duals dropped)."""
         t0 = time.perf_counter()
-        P, q, A, b, kinds = batch.P, batch.q, batch.A, batch.b, batch.kinds
-        # fast path (P = I, box in closed form), then the general enumeration for the
-        # robots it leaves unresolved (degenerate corners, or infeasible)
-        ng = A.shape[1] - (4 if self.options.box else 0)
-        vmax = net.max_speed if self.options.box else np.inf
-        xg, zg, found = solve_batch_box(batch.u_nom, A[:, :ng], b[:, :ng], vmax)
-        x = xg
-        z = np.zeros(b.shape)
-        z[:, :ng] = zg
-        left = np.flatnonzero(~found)
-        if len(left):
-            xl, zl, fl = solve_batch(P[left], q[left], A[left], b[left])
-            x[left[fl]], z[left[fl]] = xl[fl], zl[fl]
-            found[left[fl]] = True
+        vmax, ng = batch.vmax, batch.b.shape[1]
+        # fast path (P = I, box in closed form), then the general enumeration with the
+        # box as rows for the robots it leaves unresolved (degenerate corners, infeasible)
+        x, z, found = solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
         code = np.where(found, QP_OPTIMAL, QP_STOPPED).astype(np.int8)
         miss = np.flatnonzero(~found)
         if len(miss):
+            A, b, kinds, _ = batch.full
+            I2 = np.broadcast_to(np.eye(2), (len(miss), 2, 2))
+            xl, zl, fl = solve_batch(I2, batch.q[miss], A[miss], b[miss])
+            x[miss[fl]], z[miss[fl]] = xl[fl], zl[fl, :ng]
+            found[miss[fl]] = True
+            code[miss[fl]] = QP_OPTIMAL
+            miss = miss[~fl]
             # 1. the positivity row becomes a slack of weight w (P += w â âᵀ), for the
             #    robots that have one (UNSAFE robots have none)
-            pos_any = (kinds[miss] == ROW_POSITIVITY).any(axis=1)
-            pm = miss[pos_any]
+            pm = miss[(kinds[miss] == ROW_POSITIVITY).any(axis=1)]
             if len(pm):
                 Am, bm = A[pm].copy(), b[pm].copy()
                 pos = kinds[pm] == ROW_POSITIVITY
                 a = np.where(pos[..., None], Am, 0.0).sum(axis=1)
-                Pm = P[pm] + self.options.slack_weight * np.einsum("ka,kb->kab", a, a)
+                Pm = np.eye(2) + self.options.slack_weight * np.einsum("ka,kb->kab", a, a)
                 Am[pos] = 0.0
                 bm[pos] = 1.0
-                xm, zm, fm = solve_batch(Pm, q[pm], Am, bm)
-                x[pm[fm]], z[pm[fm]] = xm[fm], zm[fm]
+                xm, zm, fm = solve_batch(Pm, batch.q[pm], Am, bm)
+                x[pm[fm]], z[pm[fm]] = xm[fm], zm[fm, :ng]
                 code[pm[fm]] = QP_RELAXED_POSITIVITY
                 found[pm[fm]] = True
             miss = np.flatnonzero(~found)
-        if len(miss):
-            if self.on_infeasible == "raise":
-                raise self._infeasible(net, batch, int(miss[0]))
-            if self.on_infeasible == "stop":
-                x[miss] = 0.0
-                z[miss] = 0.0
-            else:
-                # 2. the negative rates relaxed to 0: u = 0 is feasible
-                bm = np.where(kinds[miss] == ROW_CONSTRAINT, np.maximum(b[miss], 0.0), b[miss])
-                xm, zg, fm = solve_batch_box(batch.u_nom[miss], A[miss, :ng], bm[:, :ng], vmax)
-                zm = np.zeros(bm.shape)
-                zm[:, :ng] = zg
-                if not fm.all():
-                    lm = np.flatnonzero(~fm)
-                    xl, zl, fl = solve_batch(P[miss[lm]], q[miss[lm]], A[miss[lm]], bm[lm])
-                    xm[lm], zm[lm], fm[lm] = xl, zl, fl
-                if not fm.all():
-                    raise SolverError("exact backend found no optimum of a relaxed QP that "
-                                      "u = 0 satisfies (robot "
-                                      f"{net.robots[int(batch.rows_of[miss[~fm][0]])]!r})")
-                x[miss], z[miss] = xm, zm
-                code[miss] = QP_RELAXED_RATES
+            if len(miss):
+                if self.on_infeasible == "raise":
+                    raise self._infeasible(net, batch, int(miss[0]))
+                if self.on_infeasible == "stop":
+                    x[miss] = 0.0
+                    z[miss] = 0.0
+                else:
+                    # 2. the negative rates relaxed to 0: u = 0 is feasible
+                    bm = np.where(kinds[miss] == ROW_CONSTRAINT, np.maximum(b[miss], 0.0),
+                                  b[miss])
+                    I2 = np.broadcast_to(np.eye(2), (len(miss), 2, 2))
+                    xm, zm, fm = solve_batch(I2, batch.q[miss], A[miss], bm)
+                    if not fm.all():
+                        raise SolverError(
+                            "exact backend found no optimum of a relaxed QP that u = 0 "
+                            f"satisfies (robot {net.robots[int(batch.rows_of[miss[~fm][0]])]!r})")
+                    x[miss], z[miss] = xm, zm[:, :ng]
+                    code[miss] = QP_RELAXED_RATES
         per = (time.perf_counter() - t0) / batch.size
         return x, z, code, per
 
@@ -274,17 +266,19 @@ class QPSafetyFilter:
                     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], FloatArray]:
         be = self._backend
         assert be is not None
-        k, R = batch.b.shape
+        A_all, b_all, k_all, _ = batch.full
+        k, ng = batch.b.shape
         x = np.zeros((k, 2))
-        z = np.zeros((k, R))
+        z = np.zeros((k, A_all.shape[1]))
         code = np.empty(k, dtype=np.int8)
         times = np.empty(k)
         w = self.options.slack_weight
+        P = np.eye(2)
         for j in range(k):
             t0 = time.perf_counter()
-            keep = np.flatnonzero(batch.kinds[j] >= 0)
-            P, q = batch.P[j], batch.q[j]
-            A, b, kd = batch.A[j, keep], batch.b[j, keep], batch.kinds[j, keep]
+            keep = np.flatnonzero(k_all[j] >= 0)
+            q = batch.q[j]
+            A, b, kd = A_all[j, keep], b_all[j, keep], k_all[j, keep]
             key = int(batch.rows_of[j])
             xj, zj, st = self._call(be, net, key, P, q, A, b)
             c = QP_OPTIMAL
@@ -317,7 +311,7 @@ class QPSafetyFilter:
             z[j, keep] = zj
             code[j] = c
             times[j] = time.perf_counter() - t0
-        return x, z, code, times
+        return x, z[:, :ng], code, times
 
     @staticmethod
     def _call(be: Backend, net: Network, key: int, P: FloatArray, q: FloatArray,

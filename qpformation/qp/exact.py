@@ -154,85 +154,74 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     found : ndarray of bool (k,)
     """
     k, R = h.shape
-    x = np.full((k, 2), np.nan)
-    z = np.zeros((k, R))
-    found = np.zeros(k, dtype=bool)
-    if k == 0:
-        return x, z, found
+    if k == 0 or R == 0:
+        return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
     gx, gy = G[..., 0], G[..., 1]
     tol = _TOL * (1.0 + np.abs(h))
     box = bool(np.isfinite(vmax))
     btol = _TOL * (1.0 + vmax) if box else np.inf
     # ∅: the box projection
-    cx = np.clip(u0[:, 0], -vmax, vmax)
-    cy = np.clip(u0[:, 1], -vmax, vmax)
-    ok = (gx * cx[:, None] + gy * cy[:, None] - h <= tol).all(axis=1)
-    x[ok, 0], x[ok, 1] = cx[ok], cy[ok]
-    found[ok] = True
-    rest = np.flatnonzero(~ok)
-    if len(rest) == 0 or R == 0:
-        return x, z, found
-    # one row j: x(s) = p0 + s t on a_j·x = h_j (t ⟂ a_j, |t| = |a_j|), s clipped to the
-    # interval the box leaves on the line
-    ax_, ay_, hs, ts = gx[rest], gy[rest], h[rest], tol[rest]
-    ux, uy = u0[rest, 0][:, None], u0[rest, 1][:, None]
-    nn = ax_ * ax_ + ay_ * ay_
+    c = np.clip(u0, -vmax, vmax)
+    ux, uy = u0[:, 0:1], u0[:, 1:2]
+    ok = (gx * c[:, 0:1] + gy * c[:, 1:2] - h <= tol).all(axis=1)
+    if ok.all():
+        return c, np.zeros((k, R)), ok
+    # one row j: x(s) = p0 + s t on a_j·x = h_j, t = (−a_y, a_x) ⟂ a_j, s clipped to the
+    # interval the box leaves on the line (every robot at once: no subset indexing)
+    nn = gx * gx + gy * gy
     good = nn > _EPS
-    inv = 1.0 / np.where(good, nn, 1.0)
-    c = hs * inv
-    px, py = ax_ * c, ay_ * c                                   # p0
-    tx, ty = -ay_, ax_                                          # t
-    s0 = (tx * ux + ty * uy) * inv
-    if box:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # along x: −v ≤ px + s tx ≤ v; tx = 0 → no bound (checked by 'inside')
-            lx1, lx2 = (-vmax - px) / tx, (vmax - px) / tx
-            ly1, ly2 = (-vmax - py) / ty, (vmax - py) / ty
-        zx, zy = np.abs(tx) <= _EPS, np.abs(ty) <= _EPS
-        lox = np.where(zx, -np.inf, np.minimum(lx1, lx2))
-        hix = np.where(zx, np.inf, np.maximum(lx1, lx2))
-        loy = np.where(zy, -np.inf, np.minimum(ly1, ly2))
-        hiy = np.where(zy, np.inf, np.maximum(ly1, ly2))
-        lo, hi = np.maximum(lox, loy), np.minimum(hix, hiy)
-        sc = np.minimum(np.maximum(s0, lo), hi)
-        inside = ((~zx | (np.abs(px) <= vmax + btol)) & (~zy | (np.abs(py) <= vmax + btol))
-                  & (lo <= hi + btol))
-    else:
-        sc = s0
-        inside = good
-    X = px + sc * tx
-    Y = py + sc * ty
-    rx, ry = ux - X, uy - Y                                      # = λ a_j (+ μ σ e_axis)
-    lam = (rx * ax_ + ry * ay_) * inv
-    if box:
-        clipped = sc != s0
-        # the clipping bound's axis: x if its bound is the binding one
-        on_x = np.where(sc == lo, lox >= loy, hix <= hiy)
-        # r = λ a + μ σ e_axis: the other axis gives λ, the clipped axis μ σ
-        a_ot = np.where(on_x, ay_, ax_)
-        r_ot = np.where(on_x, ry, rx)
-        ok_ot = np.abs(a_ot) > _EPS
-        lam_c = r_ot / np.where(ok_ot, a_ot, 1.0)
-        mu_s = np.where(on_x, rx - lam_c * ax_, ry - lam_c * ay_)
-        side = np.where(on_x, X, Y)
-        mu = mu_s * np.sign(side)
-        lam = np.where(clipped, lam_c, lam)
-        dual_ok = (lam >= -_TOL) & (~clipped | (ok_ot & (mu >= -_TOL) & (side != 0)))
-    else:
-        dual_ok = lam >= -_TOL
-    V = (ax_[:, None, :] * X[:, :, None] + ay_[:, None, :] * Y[:, :, None]
-         - hs[:, None, :])
-    feas = good & inside & dual_ok & (V <= ts[:, None, :]).all(axis=2)
+    inv = 1.0 / (nn + ~good)
+    px = gx * (h * inv)
+    py = gy * (h * inv)
+    s0 = (gx * uy - gy * ux) * inv
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if box:
+            # |p + s t| ≤ v on each axis: s ∈ [−p/t − v/|t|, −p/t + v/|t|]; an axis the
+            # line is parallel to (t = 0, made 1e-300) bounds nothing if |p| ≤ v
+            itx = 1.0 / (np.copysign(1e-300, gy) - gy)              # 1/t_x, t_x = −a_y
+            ity = 1.0 / (gx + np.copysign(1e-300, gx))              # 1/t_y, t_y = a_x
+            mx = -px * itx
+            rx_ = np.abs(itx) * (vmax + btol * (np.abs(gy) <= _EPS))
+            my = -py * ity
+            ry_ = np.abs(ity) * (vmax + btol * (np.abs(gx) <= _EPS))
+            lo = np.maximum(mx - rx_, my - ry_)
+            hi = np.minimum(mx + rx_, my + ry_)
+            sc = np.minimum(np.maximum(s0, lo), hi)
+            inside = lo <= hi
+        else:
+            sc = s0
+            inside = good
+        X = px - sc * gy
+        Y = py + sc * gx
+        rx, ry = ux - X, uy - Y                                  # = λ a_j (+ μ σ e_axis)
+        lam = (rx * gx + ry * gy) * inv
+        if box:
+            clipped = sc != s0
+            on_x = np.abs(X) >= np.abs(Y)                        # the clipped axis
+            # r = λ a + μ σ e_axis: the other axis gives λ, the clipped one μ σ
+            lam_x = ry / gy
+            lam_y = rx / gx
+            lam_c = np.where(on_x, lam_x, lam_y)
+            mu = np.where(on_x, (rx - lam_x * gx) * np.sign(X), (ry - lam_y * gy) * np.sign(Y))
+            lam = np.where(clipped, lam_c, lam)
+            dual_ok = (lam >= -_TOL) & (~clipped | (mu >= -_TOL))
+        else:
+            dual_ok = lam >= -_TOL
+    V = gx[:, None, :] * X[:, :, None] + gy[:, None, :] * Y[:, :, None] - h[:, None, :]
+    feas = good & inside & dual_ok & (V <= tol[:, None, :]).all(axis=2)
+    feas[ok] = False
     hit = feas.any(axis=1)
-    if hit.any():
-        j = np.argmax(feas[hit], axis=1)
-        rows = rest[hit]
-        hr = np.flatnonzero(hit)
-        x[rows, 0], x[rows, 1] = X[hr, j], Y[hr, j]
-        z[rows, j] = np.maximum(lam[hr, j], 0.0)
-        found[rows] = True
-        rest = rest[~hit]
+    j = np.argmax(feas, axis=1)
+    ar = np.arange(k)
+    x = np.where(hit[:, None], np.stack([X[ar, j], Y[ar, j]], axis=1), c)
+    z = np.zeros((k, R))
+    z[ar, j] = np.where(hit, np.maximum(lam[ar, j], 0.0), 0.0)
+    found = ok | hit
+    if box:
+        np.clip(x, -vmax, vmax, out=x)
+    rest = np.flatnonzero(~found)
     if len(rest) == 0 or R < 2:
+        x[~found] = np.nan
         return x, z, found
     # two rows (j, l): their vertex, inside the box, λ = M⁻ᵀ (u0 − x) ≥ 0
     J, L = _pairs(R)
@@ -261,6 +250,7 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
         z[rows, J[p]] = np.maximum(l1[hr, p], 0.0)
         z[rows, L[p]] = np.maximum(l2[hr, p], 0.0)
         found[rows] = True
+    x[rest[~hit]] = np.nan
     return x, z, found
 
 

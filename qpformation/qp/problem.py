@@ -33,6 +33,7 @@ leave ``â_φ·u > 0`` everywhere), then the negative rates ``b_c < 0`` are rela
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -252,29 +253,33 @@ def team_terms(network: Network, views: Any, opts: FilterOptions) -> TeamTerms:
 
 @dataclass(frozen=True)
 class QPBatch:
-    """The QPs of several robots, padded to a common number of rows ``R``.
+    """The QPs of several robots, padded to a common number of rows.
 
-    Padding rows are ``0·u ≤ 1`` (never active). Row slots: constraint rows first,
-    then the positivity row, then the four box rows.
+    The general rows (constraint rows first, then the positivity slot) are padded to
+    ``g`` slots with ``0·u ≤ 1`` (never active); the box, the same for every robot, is
+    kept as its half-width ``vmax`` and appended as four rows by :attr:`full`.
 
     Attributes
     ----------
     rows_of : ndarray of int (k,)
         Network row of each robot in the batch.
-    P : ndarray (k, 2, 2)
     q : ndarray (k, 2)
-    A : ndarray (k, R, 2)
-    b : ndarray (k, R)
-    kinds : ndarray of int8 (k, R)
+        ``−u_nom`` [m/s].
+    A : ndarray (k, g, 2)
+        General rows.
+    b : ndarray (k, g)
+    kinds : ndarray of int8 (k, g)
         Row kinds (-1 for padding).
-    edges : ndarray of int (k, R)
+    edges : ndarray of int (k, g)
         Constraint-edge column of constraint rows (-1 otherwise).
     modes : ndarray of int8 (k,)
     u_nom : ndarray (k, 2)
+        The SAFE law (eq. 3) [m/s].
+    vmax : float
+        Box half-width [m/s] (``inf``: no box rows).
     """
 
     rows_of: IntArray
-    P: FloatArray
     q: FloatArray
     A: FloatArray
     b: FloatArray
@@ -282,30 +287,48 @@ class QPBatch:
     edges: IntArray
     modes: NDArray[np.int8]
     u_nom: FloatArray
+    vmax: float = np.inf
 
     @property
     def size(self) -> int:
         """Number of robots ``k`` in the batch."""
         return int(len(self.rows_of))
 
+    @property
+    def P(self) -> FloatArray:
+        """Hessians (k, 2, 2): the identity."""
+        return np.broadcast_to(np.eye(2), (self.size, 2, 2))
+
+    @cached_property
+    def full(self) -> tuple[FloatArray, FloatArray, NDArray[np.int8], IntArray]:
+        """``(A, b, kinds, edges)`` with the four box rows appended (if any)."""
+        if not np.isfinite(self.vmax):
+            return self.A, self.b, self.kinds, self.edges
+        k = self.size
+        A = np.concatenate([self.A, np.broadcast_to(_BOX_A, (k, 4, 2))], axis=1)
+        b = np.concatenate([self.b, np.full((k, 4), self.vmax)], axis=1)
+        kinds = np.concatenate([self.kinds, np.full((k, 4), ROW_BOX, dtype=np.int8)], axis=1)
+        edges = np.concatenate([self.edges, np.full((k, 4), -1, dtype=np.intp)], axis=1)
+        return A, b, kinds, edges
+
     def problem(self, j: int, network: Network, slack_weight: float = 1e4) -> QPProblem:
         """Robot ``j`` of the batch as a :class:`QPProblem` (padding dropped)."""
-        keep = self.kinds[j] >= 0
-        edges = self.edges[j][keep]
-        kinds = self.kinds[j][keep]
-        labels = tuple(network.constraints[e].label if kd == ROW_CONSTRAINT
-                       else ("positivity" if kd == ROW_POSITIVITY else "")
-                       for e, kd in zip(edges, kinds))
-        box_k = 0
+        A, b, kinds_all, edges_all = self.full
+        keep = kinds_all[j] >= 0
+        edges = edges_all[j][keep]
+        kinds = kinds_all[j][keep]
         named = []
-        for lab, kd in zip(labels, kinds):
-            if kd == ROW_BOX:
+        box_k = 0
+        for e, kd in zip(edges, kinds):
+            if kd == ROW_CONSTRAINT:
+                named.append(network.constraints[int(e)].label)
+            elif kd == ROW_POSITIVITY:
+                named.append("positivity")
+            else:
                 named.append(_BOX_NAMES[box_k])
                 box_k += 1
-            else:
-                named.append(lab)
-        return QPProblem(network.robots[int(self.rows_of[j])], self.P[j].copy(),
-                         self.q[j].copy(), self.A[j][keep].copy(), self.b[j][keep].copy(),
+        return QPProblem(network.robots[int(self.rows_of[j])], np.eye(2),
+                         self.q[j].copy(), A[j][keep].copy(), b[j][keep].copy(),
                          kinds, edges, tuple(named), int(self.modes[j]),
                          self.u_nom[j].copy(), slack_weight=slack_weight)
 
@@ -317,20 +340,20 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
     k = len(robots)
     slot_of = np.full(net.n, -1, dtype=np.intp)
     slot_of[robots] = np.arange(k)
-    act = np.flatnonzero(terms.active & (slot_of[net.target] >= 0))
+    act = np.flatnonzero(terms.active)
     tj = slot_of[net.target[act]]
+    keep = tj >= 0
+    act, tj = act[keep], tj[keep]
     order = np.argsort(tj, kind="stable")
     act, tj = act[order], tj[order]
     counts = np.bincount(tj, minlength=k)
-    cmax = int(counts.max()) if k and len(act) else 0
-    starts = np.cumsum(counts) - counts
-    rank = np.arange(len(act)) - starts[tj]
-    nbox = 4 if opts.box else 0
-    R = cmax + 1 + nbox
-    A = np.zeros((k, R, 2))
-    b = np.ones((k, R))
-    kinds = np.full((k, R), -1, dtype=np.int8)
-    edges = np.full((k, R), -1, dtype=np.intp)
+    cmax = int(counts.max()) if len(act) else 0
+    rank = np.arange(len(act)) - (np.cumsum(counts) - counts)[tj]
+    g = cmax + 1
+    A = np.zeros((k, g, 2))
+    b = np.ones((k, g))
+    kinds = np.full((k, g), -1, dtype=np.int8)
+    edges = np.full((k, g), -1, dtype=np.intp)
     A[tj, rank] = terms.grad_target[act]
     b[tj, rank] = terms.rate[act]
     kinds[tj, rank] = ROW_CONSTRAINT
@@ -338,18 +361,13 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
-    pos = (modes == Mode.CRITICAL) & (norm > _EPS_GRAD)
+    pos = np.flatnonzero((modes == Mode.CRITICAL) & (norm > _EPS_GRAD))
     A[pos, cmax] = gp[pos] / norm[pos, None]                                 # eq. 6
     b[pos, cmax] = 0.0
     kinds[pos, cmax] = ROW_POSITIVITY
-    if nbox:
-        A[:, cmax + 1:] = _BOX_A
-        b[:, cmax + 1:] = net.max_speed
-        kinds[:, cmax + 1:] = ROW_BOX
-    P = np.broadcast_to(np.eye(2), (k, 2, 2)).copy()
     u_nom = terms.u_nom[robots]
-    return QPBatch(np.asarray(robots, dtype=np.intp), P, -u_nom, A, b, kinds, edges, modes,
-                   u_nom)
+    return QPBatch(np.asarray(robots, dtype=np.intp), -u_nom, A, b, kinds, edges, modes,
+                   u_nom, net.max_speed if opts.box else np.inf)
 
 
 def _options(kw: dict[str, Any]) -> FilterOptions:
