@@ -163,7 +163,7 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     # ∅: the box projection
     c = np.clip(u0, -vmax, vmax)
     ux, uy = u0[:, 0:1], u0[:, 1:2]
-    ok = (gx * c[:, 0:1] + gy * c[:, 1:2] - h <= tol).all(axis=1)
+    ok: NDArray[np.bool_] = np.asarray((gx * c[:, 0:1] + gy * c[:, 1:2] - h <= tol).all(axis=1))
     if ok.all():
         return c, np.zeros((k, R)), ok
     # one row j: x(s) = p0 + s t on a_j·x = h_j, t = (−a_y, a_x) ⟂ a_j, s clipped to the
