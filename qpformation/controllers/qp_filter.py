@@ -25,6 +25,7 @@ default static rows a robot that starts safe never enters UNSAFE: the rows keep
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 from typing import Any
 
 import numpy as np
@@ -268,18 +269,36 @@ class QPSafetyFilter:
         assert be is not None
         A_all, b_all, k_all, _ = batch.full
         k, ng = batch.b.shape
+        # each robot's rows first, padding last: its problem is a plain slice
+        order = np.argsort(k_all < 0, axis=1, kind="stable")
+        A_all = np.take_along_axis(A_all, order[..., None], axis=1)
+        b_all = np.take_along_axis(b_all, order, axis=1)
+        k_all = np.take_along_axis(k_all, order, axis=1)
+        count = (k_all >= 0).sum(axis=1).tolist()
+        keys = batch.rows_of.tolist()
         x = np.zeros((k, 2))
-        z = np.zeros((k, A_all.shape[1]))
+        zc = np.zeros((k, A_all.shape[1]))
         code = np.empty(k, dtype=np.int8)
         times = np.empty(k)
+        with getattr(be, "silenced", nullcontext)():
+            for j in range(k):
+                code[j] = self._solve_one(be, net, batch, j, keys[j], A_all[j, :count[j]],
+                                          b_all[j, :count[j]], k_all[j, :count[j]],
+                                          x, zc, times)
+        z = np.zeros_like(zc)
+        np.put_along_axis(z, order, zc, axis=1)
+        return x, z[:, :ng], code, times
+
+    def _solve_one(self, be: Backend, net: Network, batch: QPBatch, j: int, key: int,
+                   A: FloatArray, b: FloatArray, kd: NDArray[np.int8], x: FloatArray,
+                   zc: FloatArray, times: FloatArray) -> int:
+        """One robot's solve with the infeasibility policy; writes x[j], zc[j], times[j]."""
+        t0 = time.perf_counter()
         w = self.options.slack_weight
-        P = np.eye(2)
-        for j in range(k):
-            t0 = time.perf_counter()
-            keep = np.flatnonzero(k_all[j] >= 0)
-            q = batch.q[j]
-            A, b, kd = A_all[j, keep], b_all[j, keep], k_all[j, keep]
-            key = int(batch.rows_of[j])
+        P = np.eye(2)   # fresh: some solvers want a writable buffer
+        q = batch.q[j]
+        r = len(b)
+        if True:
             xj, zj, st = self._call(be, net, key, P, q, A, b)
             c = QP_OPTIMAL
             if st != "optimal":
@@ -290,14 +309,14 @@ class QPSafetyFilter:
                     xj, zh, st = self._call(be, net, key, P + w * np.outer(a, a), q, A[hard],
                                             b[hard])
                     if zh is not None:
-                        zj = np.zeros(len(keep))
+                        zj = np.zeros(r)
                         zj[hard] = zh
                     c = QP_RELAXED_POSITIVITY
             if st != "optimal":
                 if self.on_infeasible == "raise":
                     raise self._infeasible(net, batch, j)
                 if self.on_infeasible == "stop":
-                    xj, zj, c = np.zeros(2), np.zeros(len(keep)), QP_STOPPED
+                    xj, zj, c = np.zeros(2), np.zeros(r), QP_STOPPED
                 else:
                     br = np.where(kd == ROW_CONSTRAINT, np.maximum(b, 0.0), b)
                     xj, zj, st = self._call(be, net, key, P, q, A, br)
@@ -308,10 +327,9 @@ class QPSafetyFilter:
                     c = QP_RELAXED_RATES
             assert xj is not None and zj is not None
             x[j] = xj
-            z[j, keep] = zj
-            code[j] = c
+            zc[j, :r] = zj
             times[j] = time.perf_counter() - t0
-        return x, z[:, :ng], code, times
+        return c
 
     @staticmethod
     def _call(be: Backend, net: Network, key: int, P: FloatArray, q: FloatArray,

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -76,10 +78,28 @@ class OSQPBackend:
     def __init__(self, quiet: bool = True, **settings: Any):
         self.quiet = bool(quiet)
         self._devnull = os.open(os.devnull, os.O_WRONLY) if self.quiet else -1
+        self._silenced = False
         if "polish" in settings:  # OSQP 0.6 spelling
             settings["polishing"] = settings.pop("polish")
         self.settings = {**DEFAULTS, **settings}
         self._solvers: dict[Any, tuple[Any, int]] = {}
+
+    @contextmanager
+    def silenced(self) -> Iterator[None]:
+        """Silence standard output once around many solves (instead of per solve)."""
+        if not self.quiet or self._silenced:
+            yield
+            return
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(self._devnull, 1)
+        self._silenced = True
+        try:
+            yield
+        finally:
+            self._silenced = False
+            os.dup2(saved, 1)
+            os.close(saved)
 
     def __del__(self) -> None:
         fd = getattr(self, "_devnull", -1)
@@ -135,15 +155,18 @@ class OSQPBackend:
     def _run(self, key: Any, r: int, P: FloatArray, q: FloatArray, A: FloatArray,
              b: FloatArray, retry: bool = False) -> Any:
         s, cap = self._solver(key, r, retry)
-        Ax = np.zeros((cap, 2))
-        Ax[:r] = A
-        u = np.full(cap, _BIG)
-        u[:r] = b
+        if r == cap:
+            Ax = np.concatenate([A[:, 0], A[:, 1]])
+            u = b
+        else:
+            Ax = np.zeros(2 * cap)
+            Ax[:r] = A[:, 0]
+            Ax[cap:cap + r] = A[:, 1]
+            u = np.full(cap, _BIG)
+            u[:r] = b
         try:
-            s.update(q=np.asarray(q, dtype=float), u=u,
-                     Px=np.array([P[0, 0], P[0, 1], P[1, 1]], dtype=float),
-                     Ax=Ax.ravel(order="F"))
-            if self.quiet:
+            s.update(q=q, u=u, Px=np.array([P[0, 0], P[0, 1], P[1, 1]]), Ax=Ax)
+            if self.quiet and not self._silenced:
                 sys.stdout.flush()
                 saved = os.dup(1)
                 os.dup2(self._devnull, 1)

@@ -9,7 +9,6 @@ or ``highs``.
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import numpy as np
@@ -54,15 +53,21 @@ class QPSolversBackend:
         self.solver = solver
         self.options = options
         self.name = f"qpsolvers:{solver}"
+        # hand sparse-only solvers sparse matrices (no conversion warning per call)
+        self._sparse = solver not in qpsolvers.dense_solvers
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
               key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
         """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
-        prob = qpsolvers.Problem(P, q, A if len(b) else None, b if len(b) else None)
+        G, h = (A, b) if len(b) else (None, None)
+        if self._sparse:
+            import scipy.sparse as sp
+
+            P = sp.csc_matrix(P)
+            G = None if G is None else sp.csc_matrix(G)
+        prob = qpsolvers.Problem(P, q, G, h)
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(prob, solver=self.solver, **self.options)
+            sol = qpsolvers.solve_problem(prob, solver=self.solver, **self.options)
         except Exception as exc:
             raise SolverError(f"qpsolvers/{self.solver} failed on problem {key!r}: {exc}"
                               ) from exc

@@ -1,0 +1,322 @@
+"""Benchmarks of the QP safety filter against the closed-form law, and of its backends.
+
+:func:`bench_rows` measures, in one run, on random tree formations
+(:func:`qpformation.scenarios.random_tree` with jitter, so that a realistic share of the
+robots have active constraints):
+
+- the closed-form law's team step and the ``exact`` filter's team step at every size,
+  and their ratio (target: within 2× at 1,000 and 10,000 robots; the team step at
+  100 robots under 1 ms);
+- each per-robot backend's team step and per-robot cost (the mean wrapper time of a
+  robot's solve, ``info["solve_time"]``), beside the raw solver on the very same
+  problems (target: wrapper within 1.3× of raw). These backends loop over the robots,
+  so they are measured at the ``loop_sizes`` only (10 and 100 by default);
+- raw solver figures: daqp direct, qpsolvers + daqp, OSQP set up once and updated
+  (the backend's settings, and OSQP's defaults), a cvxpy DPP re-solve, the exact
+  backend's pure-Python single solve and its vectorised cost per robot.
+
+Times are the best, over ``repeats`` rounds, of the mean over enough calls to last
+about ``min_time`` seconds; the closed-form and filter steps are timed in alternation
+so that both see the same machine load.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..controllers.base import perfect_views
+from ..controllers.closed_form import ClosedFormSwitching
+from ..errors import BackendNotAvailable, QPFormationWarning
+from .backends import available_backends
+from .exact import solve_single
+from .problem import FilterOptions, QPBatch, assemble, team_terms
+
+__all__ = ["bench_rows"]
+
+NAN = float("nan")
+_COLUMNS = ("size", "row", "team_step_ms", "per_robot_us", "qp_robots", "raw_us", "ratio",
+            "target", "note")
+
+
+def _row(**kw: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {c: NAN for c in _COLUMNS}
+    out.update(target="", note="")
+    out.update(kw)
+    return out
+
+
+def _timer(fn: Callable[[], Any], min_time: float) -> tuple[Callable[[], float], int]:
+    t0 = time.perf_counter()
+    fn()
+    once = max(time.perf_counter() - t0, 1e-7)
+    inner = max(1, int(min_time / once))
+
+    def run() -> float:
+        t = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        return (time.perf_counter() - t) / inner
+    return run, inner
+
+
+def _best(fns: Sequence[Callable[[], Any]], repeats: int, min_time: float) -> list[float]:
+    """Best mean time of each function, timed in alternation."""
+    runs = [_timer(f, min_time)[0] for f in fns]
+    best = [math.inf] * len(fns)
+    for _ in range(repeats):
+        for i, r in enumerate(runs):
+            best[i] = min(best[i], r())
+    return best
+
+
+def _scenario(n: int, seed: int, jitter: float) -> Any:
+    from ..scenarios import random_tree
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", QPFormationWarning)
+        return random_tree(n, seed=seed, jitter=jitter)
+
+
+def _problems(batch: QPBatch) -> list[tuple[Any, Any, Any, Any]]:
+    """Each robot's compact problem ``(P, q, A, b)`` from a batch (padding dropped)."""
+    A, b, kinds, _ = batch.full
+    out = []
+    for j in range(batch.size):
+        keep = kinds[j] >= 0
+        out.append((np.eye(2), batch.q[j].copy(), A[j][keep].copy(), b[j][keep].copy()))
+    return out
+
+
+def _raw_daqp(probs: list[tuple[Any, Any, Any, Any]]) -> Callable[[], None]:
+    import daqp
+
+    args = [(P, q, np.ascontiguousarray(A), b, np.full(len(b), -1e30),
+             np.zeros(len(b), dtype=np.intc)) for P, q, A, b in probs]
+
+    def run() -> None:
+        for P, q, A, bu, bl, sense in args:
+            daqp.solve(P, q, A, bu, bl, sense)
+    return run
+
+
+def _raw_qpsolvers(probs: list[tuple[Any, Any, Any, Any]], solver: str) -> Callable[[], None]:
+    import qpsolvers
+
+    def run() -> None:
+        for P, q, A, b in probs:
+            qpsolvers.solve_qp(P, q, A, b, solver=solver)
+    return run
+
+
+def _raw_osqp(probs: list[tuple[Any, Any, Any, Any]], settings: dict[str, Any]
+              ) -> Callable[[], None]:
+    import osqp
+    import scipy.sparse as sp
+
+    solvers = []
+    for P, q, A, b in probs:
+        s = osqp.OSQP()
+        r = len(b)
+        Ad = sp.csc_matrix((A.ravel(order="F"), np.tile(np.arange(r), 2),
+                            np.array([0, r, 2 * r])), shape=(r, 2))
+        Pd = sp.csc_matrix((np.array([P[0, 0], P[0, 1], P[1, 1]]), np.array([0, 0, 1]),
+                            np.array([0, 1, 3])), shape=(2, 2))
+        s.setup(Pd, q, Ad, np.full(r, -np.inf), b, **settings)
+        solvers.append((s, q, b, Pd.data.copy(), Ad.data.copy()))
+
+    def run() -> None:
+        # what a robot updates every step: its rows, right-hand sides, nominal, Hessian
+        for s, q, b, Px, Ax in solvers:
+            s.update(q=q, u=b, Px=Px, Ax=Ax)
+            s.solve(raise_error=False)
+    return run
+
+
+def _raw_cvxpy(probs: list[tuple[Any, Any, Any, Any]], solver: str, options: dict[str, Any]
+               ) -> Callable[[], None]:
+    from .cvxpy_ import _Param
+
+    cache: dict[int, _Param] = {}
+    work = []
+    for _, q, A, b in probs:
+        prm = cache.get(len(b)) or cache.setdefault(len(b), _Param(len(b)))
+        work.append((prm, q, A, b))
+
+    def run() -> None:
+        for prm, q, A, b in work:
+            prm.q.value = q
+            prm.c.value = np.zeros(2)
+            prm.A.value = A
+            prm.b.value = b
+            prm.problem.solve(solver=solver, **options)
+    return run
+
+
+def _raw_exact_single(probs: list[tuple[Any, Any, Any, Any]]) -> Callable[[], None]:
+    lists = [(P.tolist(), q.tolist(), A.tolist(), b.tolist()) for P, q, A, b in probs]
+
+    def run() -> None:
+        for P, q, A, b in lists:
+            solve_single(P, q, A, b)
+    return run
+
+
+def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, *,
+               seed: int = 0, jitter: float = 0.3, loop_sizes: Sequence[int] = (10, 100),
+               min_time: float = 0.02, backends: Sequence[str] | None = None
+               ) -> list[dict[str, Any]]:
+    """Measure the filter's team step and its backends; one dict per table row.
+
+    Parameters
+    ----------
+    sizes : sequence of int
+        Team sizes for the closed-form and ``exact`` team steps.
+    repeats : int
+        Rounds of timing (the best is kept).
+    seed : int
+        Seed of the random formations.
+    jitter : float
+        Uniform jitter [m] of the robots around their set-points (0.3 m puts about an
+        eighth of the robots in an active constraint).
+    loop_sizes : sequence of int
+        Sizes at which the per-robot backends (osqp, cvxpy, qpsolvers) are measured.
+    min_time : float
+        Target duration [s] of one timing round.
+    backends : sequence of str, optional
+        Per-robot backends to measure (default: the installed ones of ``osqp``,
+        ``cvxpy``, ``qpsolvers``).
+
+    Returns
+    -------
+    list of dict
+        Keys ``size``, ``row``, ``team_step_ms``, ``per_robot_us``, ``qp_robots``,
+        ``raw_us``, ``ratio``, ``target``, ``note`` (strings and floats; NaN where a
+        column does not apply).
+    """
+    from ..controllers.qp_filter import QPSafetyFilter
+
+    installed = available_backends()
+    if backends is None:
+        backends = [b for b in ("osqp", "cvxpy", "qpsolvers") if b in installed]
+    rows: list[dict[str, Any]] = []
+    for n in sizes:
+        sc = _scenario(int(n), seed, jitter)
+        net = sc.network
+        views = perfect_views(net, sc.initial_positions())
+        cf = ClosedFormSwitching()
+        ex = QPSafetyFilter(backend="exact")
+        ex.reset(net, sc.dt)
+        out = ex.compute(net, views)
+        k = int((out.modes > 0).sum())
+        t_cf, t_ex = _best([lambda: cf.compute(net, views), lambda: ex.compute(net, views)],
+                           repeats, min_time)
+        rows.append(_row(size=float(n), row="closed-form team step", team_step_ms=t_cf * 1e3,
+                         per_robot_us=t_cf / n * 1e6, qp_robots=0.0))
+        rows.append(_row(size=float(n), row="qp-exact team step", team_step_ms=t_ex * 1e3,
+                         per_robot_us=t_ex / n * 1e6, qp_robots=float(k),
+                         ratio=t_ex / t_cf,
+                         target="ratio ≤ 2 (n ≥ 1000); < 1 ms at n = 100",
+                         note="ratio = exact / closed-form team step"))
+        opts = FilterOptions()
+        terms = team_terms(net, views, opts)
+        qp_rows = np.flatnonzero(terms.modes)
+        batch = assemble(net, terms, opts, qp_rows)
+        if k:
+            from .exact import solve_batch_box
+
+            (t_vec,) = _best([lambda: solve_batch_box(batch.u_nom, batch.A, batch.b,
+                                                      batch.vmax)], repeats, min_time)
+            rows.append(_row(size=float(n), row="raw exact vectorised solve",
+                             per_robot_us=t_vec / k * 1e6, qp_robots=float(k),
+                             note="solve_batch_box per QP robot"))
+        if n not in loop_sizes or not k:
+            continue
+        probs = _problems(batch)
+        (t_single,) = _best([_raw_exact_single(probs)], repeats, min_time)
+        rows.append(_row(size=float(n), row="raw exact pure-Python single solve",
+                         raw_us=t_single / k * 1e6, qp_robots=float(k)))
+        for name in backends:
+            rows += _bench_backend(name, n, net, views, batch, probs, k, repeats, min_time,
+                                   QPSafetyFilter)
+    return rows
+
+
+def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,
+                   probs: list[tuple[Any, Any, Any, Any]], k: int, repeats: int,
+                   min_time: float, factory: Any) -> list[dict[str, Any]]:
+    try:
+        ctrl = factory(backend=name)
+    except BackendNotAvailable as exc:
+        return [_row(size=float(n), row=f"qp-{name}", note=f"skipped: {exc}")]
+    ctrl.reset(net, 0.05)
+    ctrl.compute(net, views)
+    solve_times: list[float] = []
+
+    def step() -> None:
+        out = ctrl.compute(net, views)
+        solve_times.append(float(out.info["solve_time"][batch.rows_of].mean()))
+
+    raws: list[tuple[str, Callable[[], None]]] = []
+    if name == "osqp":
+        from .osqp_ import DEFAULTS
+
+        raws.append(("raw OSQP updated (backend settings)",
+                     _raw_osqp(probs, {**DEFAULTS})))
+        raws.append(("raw OSQP updated (OSQP defaults)",
+                     _raw_osqp(probs, {"verbose": False})))
+    elif name == "cvxpy":
+        from .cvxpy_ import CLARABEL_DEFAULTS
+
+        raws.append(("raw cvxpy DPP re-solve (CLARABEL, backend settings)",
+                     _raw_cvxpy(probs, "CLARABEL", dict(CLARABEL_DEFAULTS))))
+    elif name == "qpsolvers":
+        raws.append(("raw daqp direct", _raw_daqp(probs)))
+        raws.append(("raw qpsolvers + daqp", _raw_qpsolvers(probs, "daqp")))
+    with _quiet_stdout(name == "osqp"):
+        times = _best([step] + [r for _, r in raws], repeats, min_time)
+    per = min(solve_times) if solve_times else NAN
+    out = [_row(size=float(n), row=f"qp-{name} team step", team_step_ms=times[0] * 1e3,
+                per_robot_us=per * 1e6, qp_robots=float(k),
+                note="per_robot_us = mean wrapper time of one robot's solve")]
+    ref = {"osqp": 0, "cvxpy": 0, "qpsolvers": 1}[name]
+    for i, (label, _) in enumerate(raws):
+        raw = times[1 + i] / k
+        r = _row(size=float(n), row=label, raw_us=raw * 1e6, qp_robots=float(k))
+        if i == ref:
+            r.update(ratio=per / raw, target="wrapper / raw ≤ 1.3",
+                     note=f"ratio = qp-{name} per-robot cost / this")
+        out.append(r)
+    return out
+
+
+class _quiet_stdout:
+    """Silence C-level standard output (OSQP's polishing message) while timing."""
+
+    def __init__(self, on: bool):
+        self.on = on
+        self.saved = -1
+
+    def __enter__(self) -> None:
+        if self.on:
+            import os
+            import sys
+
+            sys.stdout.flush()
+            self.saved = os.dup(1)
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, 1)
+            os.close(null)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.saved >= 0:
+            import os
+
+            os.dup2(self.saved, 1)
+            os.close(self.saved)
+            self.saved = -1
