@@ -26,6 +26,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -214,7 +215,7 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, 
         ex.reset(net, sc.dt)
         out = ex.compute(net, views)
         k = int((out.modes > 0).sum())
-        t_cf, t_ex = _best([lambda: cf.compute(net, views), lambda: ex.compute(net, views)],
+        t_cf, t_ex = _best([partial(cf.compute, net, views), partial(ex.compute, net, views)],
                            repeats, min_time)
         rows.append(_row(size=float(n), row="closed-form team step", team_step_ms=t_cf * 1e3,
                          per_robot_us=t_cf / n * 1e6, qp_robots=0.0))
@@ -230,8 +231,8 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, 
         if k:
             from .exact import solve_batch_box
 
-            (t_vec,) = _best([lambda: solve_batch_box(batch.u_nom, batch.A, batch.b,
-                                                      batch.vmax)], repeats, min_time)
+            (t_vec,) = _best([partial(solve_batch_box, batch.u_nom, batch.A, batch.b,
+                                      batch.vmax)], repeats, min_time)
             rows.append(_row(size=float(n), row="raw exact vectorised solve",
                              per_robot_us=t_vec / k * 1e6, qp_robots=float(k),
                              note="solve_batch_box per QP robot"))

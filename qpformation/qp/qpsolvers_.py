@@ -1,10 +1,13 @@
 """The qpsolvers backend: any solver qpsolvers has installed (``daqp`` by default).
 
-Solver keyword arguments pass through to qpsolvers untouched. ProxQP is refused:
-proxsuite 0.8 has measured optima up to 0.2 away from the exact ones on these
-2-variable problems while reporting them solved, and still 8e-6 away with
-``eps_abs = 1e-10`` (see the project's notes); use ``daqp``, ``osqp``, ``clarabel``
-or ``highs``.
+Solver keyword arguments pass through to qpsolvers untouched. ProxQP is refused
+(:data:`REFUSED`): on 2,000 random feasible instances shaped like the filter's
+(``tests/qp_problems.py``), proxsuite 0.8 through qpsolvers returned optima up to 0.58
+away from the exact ones, reported as solved, on 1,462 of them with its defaults; with
+``eps_abs = 1e-10, eps_rel = 0`` still up to 5.3e-5 (179 instances beyond 1e-6); with
+``eps_abs = 1e-12, eps_rel = 0, max_iter = 1e5`` the optima it returned were within
+6.5e-7 but 14 feasible instances came back unsolved, which the filter would take for
+infeasibility. Use ``daqp`` (default), ``clarabel``, ``osqp`` or ``highs``.
 """
 
 from __future__ import annotations
@@ -23,9 +26,10 @@ FloatArray = NDArray[np.float64]
 
 #: Solvers this backend refuses, with the reason.
 REFUSED = {
-    "proxqp": "ProxQP (proxsuite 0.8) returned optima up to 0.21 away from the exact "
-              "optimum on random 2-variable instances while reporting them solved "
-              "(8e-6 with eps_abs=1e-10); it is refused: use 'daqp', 'clarabel' or 'osqp'",
+    "proxqp": "ProxQP (proxsuite 0.8) is refused: on random 2-variable instances of the "
+              "filter it returned optima up to 0.58 away from the exact ones while "
+              "reporting them solved (5.3e-5 with eps_abs=1e-10), and with eps_abs=1e-12 "
+              "it left feasible problems unsolved; use 'daqp', 'clarabel' or 'osqp'",
 }
 
 
