@@ -6,6 +6,12 @@ positivity row is relaxed, :func:`~qpformation.qp.relax`). It is built once for 
 number of rows, ``problem.is_dpp()`` is asserted, and every solve only sets the
 parameters. The solver is selectable (default ``CLARABEL``); solver options pass
 through. Other Hessians are not supported by this backend (a :class:`SolverError`).
+
+Clarabel at these tight tolerances now and then stops short ("insufficient
+progress"; seen once in the agreement tests, after a re-solve that reused the
+previous solver object), which cvxpy reports as a solver error: such a solve is
+repeated with ``warm_start=False`` and then, with the default tolerances of this
+backend, at 1e-10 before a :class:`SolverError` is raised.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
 #: gap ε allows an error of about √ε in u.)
 CLARABEL_DEFAULTS: dict[str, Any] = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
                                      "tol_feas": 1e-12, "tol_ktratio": 1e-10}
+_CLARABEL_FALLBACK: dict[str, Any] = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10,
+                                      "tol_feas": 1e-10, "tol_ktratio": 1e-8}
 
 
 class _Param:
@@ -70,6 +78,11 @@ class CvxpyBackend:
         self.options = {**CLARABEL_DEFAULTS, **options} if solver == "CLARABEL" else options
         self.name = f"cvxpy:{solver}"
         self._problems: dict[int, _Param] = {}
+        # a failed solve is repeated cold (no reuse of the solver object), then, for
+        # Clarabel with this backend's tolerances, at 1e-10
+        self._attempts = [self.options, {**self.options, "warm_start": False}]
+        if solver == "CLARABEL" and not options:
+            self._attempts.append({**_CLARABEL_FALLBACK, "warm_start": False})
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
               key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
@@ -89,11 +102,18 @@ class CvxpyBackend:
         if r:
             prm.A.value = np.asarray(A, dtype=float)
             prm.b.value = np.asarray(b, dtype=float)
-        try:
-            prm.problem.solve(solver=self.solver, **self.options)
-        except cp.error.SolverError as exc:
-            raise SolverError(f"cvxpy/{self.solver} failed on problem {key!r}: {exc}") from exc
-        st = prm.problem.status
+        st = None
+        for opts in self._attempts:
+            try:
+                prm.problem.solve(solver=self.solver, **opts)
+            except cp.error.SolverError as exc:
+                err: Exception = exc
+                continue
+            st = prm.problem.status
+            if st in _OK or st in _INFEASIBLE:
+                break
+        if st is None:
+            raise SolverError(f"cvxpy/{self.solver} failed on problem {key!r}: {err}") from err
         if st in _OK:
             z = np.maximum(np.asarray(prm.cons[0].dual_value, dtype=float), 0.0) if r \
                 else np.zeros(0)
