@@ -1,0 +1,128 @@
+# %% [markdown]
+# # 02 — The closed-form law against the QP safety filter
+#
+# The paper's CRITICAL law (eq. 5) bends a robot's potential-field command by $\alpha\nabla g$
+# with $\alpha$ bounded by eq. 6 so that $\phi$ still decreases. The same idea, cast as an
+# optimisation (DESIGN §4): every robot solves
+#
+# $$\min_u \tfrac12\|u - u_{nom}\|^2 \quad\text{s.t.}\quad \nabla g_c\cdot u \le 0 \text{ (active } c),
+# \quad \nabla\phi\cdot u \le 0, \quad |u_x|, |u_y| \le v_{max},$$
+#
+# with $u_{nom} = -k\nabla\phi$ the SAFE law (eq. 3). With no active constraint the answer
+# is the SAFE law; with one active constraint (and no box) it is
+# $u^* = u_{nom} - \lambda\nabla g$, i.e. eq. 5 with $\alpha^* = \lambda/k$, and $\alpha^*$
+# satisfies eq. 6. This notebook makes that equivalence visible and compares the two
+# controllers, and the QP backends, on the §VI experiment.
+
+# %%
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+import qpformation as qf
+
+# The test suite sets QPFORMATION_SHORT=1 to run every notebook on short horizons.
+SHORT = os.environ.get("QPFORMATION_SHORT") == "1"
+print("installed QP backends:", qf.qp.available_backends())
+
+# %% [markdown]
+# ## The same experiment under every controller
+#
+# Controllers are named as in experiment files; `qp-cvxpy` re-solves a parametrised
+# cvxpy problem (about a millisecond per solve), the others are much faster.
+
+# %%
+names = ["closed-form", "qp-exact", "qp-osqp", "qp-qpsolvers:daqp", "qp-cvxpy"]
+names = [n for n in names if n == "closed-form" or n.split(":")[0][3:] in qf.qp.available_backends()]
+scenario = qf.scenarios.paper_line(duration=25.0 if SHORT else 45.0)
+results = {name: qf.simulate(scenario, qf.controllers.make_controller(name)) for name in names}
+table = pd.DataFrame({name: qf.metrics.summary(res) for name, res in results.items()}).T
+table[["max_distance", "max_g", "unsafe_steps", "mode_switches", "chattering_rate",
+       "lead_goal_distance", "final_formation_error", "control_time_median"]]
+
+# %% [markdown]
+# Every QP backend gives the same trajectory (they solve the same problems to 1e-6 or
+# better); the closed-form law differs where a constraint is active.
+
+# %%
+ref = results["qp-exact"].positions
+for name, res in results.items():
+    print(f"{name:18s} largest distance to the qp-exact trajectory: "
+          f"{np.abs(res.positions - ref).max():.2e} m")
+fig, axes = plt.subplots(1, 2, figsize=(11, 3.4), sharey=True, layout="constrained")
+for ax, name in zip(axes, ["closed-form", "qp-exact"]):
+    qf.plot.coordinates(results[name], axis="y", ax=ax, title=name)
+
+# %% [markdown]
+# ## Constraint margins and modes
+#
+# The closed-form law lets the constrained robots reach the 1.6 m boundary while `R3` is
+# stopped and chatter across it (UNSAFE ↔ CRITICAL); the filter holds them at the 1.3 m
+# critical radius, where $\dot g \le 0$ starts to be enforced, and they never enter UNSAFE.
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(11, 3.2), sharey=True, layout="constrained")
+for ax, name in zip(axes, ["closed-form", "qp-exact"]):
+    qf.plot.constraint_values(results[name], ax=ax)
+    ax.set_title(name)
+fig, axes = plt.subplots(2, 1, figsize=(7, 3.2), layout="constrained")
+for ax, name in zip(axes, ["closed-form", "qp-exact"]):
+    qf.plot.mode_timeline(results[name], ax=ax)
+    ax.set_title(name, fontsize=9)
+
+# %% [markdown]
+# ## The equivalence, step by step
+#
+# **SAFE steps are identical.** On the closed-form run's own positions, the two
+# controllers give the same command to every SAFE robot (the box is off here, since the
+# closed-form law saturates by norm, after the law).
+#
+# **α\* against the eq. 6 bound.** For CRITICAL robots the filter reports
+# $\alpha^* = \lambda/k$ from its dual; eq. 6 requires
+# $\alpha < \|\nabla\phi\|^2 / |\nabla\phi\cdot\nabla g|$ when $\nabla\phi\cdot\nabla g < 0$.
+
+# %%
+cf_run = results["closed-form"]
+closed = qf.ClosedFormSwitching(gain=1.0)
+qp_nobox = qf.QPSafetyFilter(gain=1.0, backend="exact", box=False)
+worst_safe, alphas = 0.0, []
+net = scenario.network
+for k in range(0, len(cf_run.t), 5):
+    q = cf_run.positions[k]
+    a = qf.control_step(scenario, closed, q, t=cf_run.t[k])
+    b = qf.control_step(scenario, qp_nobox, q, t=cf_run.t[k])
+    safe = a.modes == qf.Mode.SAFE
+    worst_safe = max(worst_safe, float(np.abs(a.u[safe] - b.u[safe]).max(initial=0.0)))
+    grad_phi = q - net.setpoints(q)
+    grad_g = 2.0 * (q[net.target] - q[net.source])      # ∂g/∂q_target of each range edge
+    for e, i in enumerate(net.target):
+        if b.modes[i] == qf.Mode.CRITICAL:
+            dot = grad_phi[i] @ grad_g[e]
+            bound = grad_phi[i] @ grad_phi[i] / abs(dot) if dot < 0 else np.inf
+            alphas.append((cf_run.t[k], net.robots[i], b.alpha[i], bound))
+print(f"largest SAFE-step difference between the two laws: {worst_safe:.1e} m/s")
+alpha = pd.DataFrame(alphas, columns=["t", "robot", "alpha_star", "eq6_bound"])
+print("alpha* below its eq. 6 bound at every CRITICAL step:",
+      bool((alpha.alpha_star <= alpha.eq6_bound + 1e-12).all()), f"({len(alpha)} steps)")
+fig, ax = plt.subplots(figsize=(7, 3), layout="constrained")
+for robot, part in alpha.groupby("robot"):
+    ax.plot(part.t, part.alpha_star, ".", label=f"α* {robot}")
+    ax.plot(part.t, np.minimum(part.eq6_bound, 5.0), "-", lw=0.8, label=f"eq. 6 bound {robot}")
+ax.set_xlabel("t [s]")
+ax.set_ylabel("α")
+ax.legend(fontsize="small")
+
+# %% [markdown]
+# ## What each backend costs
+#
+# From the benchmark (`qpformation bench` runs the full table): time per robot of a team
+# step and the raw solver's time for the same problems, measured in the same run.
+
+# %%
+from qpformation.qp import benchmarks  # noqa: E402
+
+rows = benchmarks.bench_rows(sizes=(10, 100), loop_sizes=(10,), repeats=2 if SHORT else 5,
+                             min_time=0.005 if SHORT else 0.02)
+pd.DataFrame(rows)
