@@ -5,8 +5,9 @@
 # with $\alpha$ bounded by eq. 6 so that $\phi$ still decreases. The same idea, cast as an
 # optimisation (DESIGN §4): every robot solves
 #
-# $$\min_u \tfrac12\|u - u_{nom}\|^2 \quad\text{s.t.}\quad \nabla g_c\cdot u \le 0 \text{ (active } c),
-# \quad \nabla\phi\cdot u \le 0, \quad |u_x|, |u_y| \le v_{max},$$
+# $$\min_u \tfrac12\|u - u_{nom}\|^2 \quad\text{s.t.}\quad
+# \nabla g_c\cdot u \le 0 \text{ (active } c), \quad \nabla\phi\cdot u \le 0,
+# \quad |u_x|, |u_y| \le v_{max},$$
 #
 # with $u_{nom} = -k\nabla\phi$ the SAFE law (eq. 3). With no active constraint the answer
 # is the SAFE law; with one active constraint (and no box) it is
@@ -35,7 +36,8 @@ print("installed QP backends:", qf.qp.available_backends())
 
 # %%
 names = ["closed-form", "qp-exact", "qp-osqp", "qp-qpsolvers:daqp", "qp-cvxpy"]
-names = [n for n in names if n == "closed-form" or n.split(":")[0][3:] in qf.qp.available_backends()]
+installed = qf.qp.available_backends()
+names = [n for n in names if n == "closed-form" or n.split(":")[0][3:] in installed]
 scenario = qf.scenarios.paper_line(duration=25.0 if SHORT else 45.0)
 results = {name: qf.simulate(scenario, qf.controllers.make_controller(name)) for name in names}
 table = pd.DataFrame({name: qf.metrics.summary(res) for name, res in results.items()}).T
