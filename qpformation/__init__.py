@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import qp, scenarios
+from . import metrics, qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -19,7 +19,7 @@ from .controllers import (
     control_step,
 )
 from .controllers.qp_filter import QPSafetyFilter
-from .dynamics import RobotModel, SingleIntegrator
+from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
     BackendNotAvailable,
     ConditionOneError,
@@ -34,15 +34,16 @@ from .errors import (
     SolverError,
     UnsafeStartWarning,
 )
-from .faults import Fault, Slow, Stop
+from .faults import Fail, Fault, SensorDropout, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from .modes import Mode
 from .scenario import Network, Scenario
-from .sensing import PerfectSensing
+from .sensing import PerfectSensing, Sensing
 from .sim import SimResult, simulate
 
 __all__ = [
     "BackendNotAvailable",
+    "CarLike",
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",
@@ -52,6 +53,7 @@ __all__ = [
     "ConvexConstraint",
     "CriticalSetpointWarning",
     "ExperimentError",
+    "Fail",
     "Fault",
     "FormationGraph",
     "GraphError",
@@ -68,11 +70,14 @@ __all__ = [
     "Region",
     "RobotModel",
     "Scenario",
+    "SensorDropout",
+    "Sensing",
     "SimResult",
     "SingleIntegrator",
     "Slow",
     "SolverError",
     "Stop",
+    "Unicycle",
     "UnsafeStartWarning",
     "Views",
     "__version__",
@@ -81,5 +86,18 @@ __all__ = [
     "qp",
     "region",
     "scenarios",
+    "metrics",
+    "plot",
     "simulate",
 ]
+
+_LAZY = ("plot",)
+
+
+def __getattr__(name: str):  # type: ignore[no-untyped-def]
+    """Import the heavier modules (``plot``: matplotlib) on first use."""
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

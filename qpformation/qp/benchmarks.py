@@ -168,7 +168,7 @@ def _raw_exact_single(probs: list[tuple[Any, Any, Any, Any]]) -> Callable[[], No
     return run
 
 
-def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, *,
+def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = 5, *,
                seed: int = 0, jitter: float = 0.3, loop_sizes: Sequence[int] = (10, 100),
                min_time: float = 0.02, backends: Sequence[str] | None = None
                ) -> list[dict[str, Any]]:
@@ -178,10 +178,11 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, 
     ----------
     sizes : sequence of int
         Team sizes for the closed-form and ``exact`` team steps.
-    repeats : int
-        Rounds of timing (the best is kept).
+    repeats : int, optional
+        Rounds of timing (the best is kept); None: 5.
     seed : int
-        Seed of the random formations.
+        Seed of the random formations (a small team with no active constraint at this
+        seed takes the next seed that has one, noted in the row).
     jitter : float
         Uniform jitter [m] of the robots around their set-points (0.3 m puts about an
         eighth of the robots in an active constraint).
@@ -202,23 +203,28 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int = 5, 
     """
     from ..controllers.qp_filter import QPSafetyFilter
 
+    repeats = 5 if repeats is None else int(repeats)
     installed = available_backends()
     if backends is None:
         backends = [b for b in ("osqp", "cvxpy", "qpsolvers") if b in installed]
     rows: list[dict[str, Any]] = []
     for n in sizes:
-        sc = _scenario(int(n), seed, jitter)
-        net = sc.network
-        views = perfect_views(net, sc.initial_positions())
+        for s in range(seed, seed + 50):
+            sc = _scenario(int(n), s, jitter)
+            net = sc.network
+            views = perfect_views(net, sc.initial_positions())
+            ex = QPSafetyFilter(backend="exact")
+            ex.reset(net, sc.dt)
+            out = ex.compute(net, views)
+            k = int((out.modes > 0).sum())
+            if k:
+                break
+        seed_note = f"seed {s}" if s != seed else ""
         cf = ClosedFormSwitching()
-        ex = QPSafetyFilter(backend="exact")
-        ex.reset(net, sc.dt)
-        out = ex.compute(net, views)
-        k = int((out.modes > 0).sum())
         t_cf, t_ex = _best([partial(cf.compute, net, views), partial(ex.compute, net, views)],
                            repeats, min_time)
         rows.append(_row(size=float(n), row="closed-form team step", team_step_ms=t_cf * 1e3,
-                         per_robot_us=t_cf / n * 1e6, qp_robots=0.0))
+                         per_robot_us=t_cf / n * 1e6, qp_robots=0.0, note=seed_note))
         rows.append(_row(size=float(n), row="qp-exact team step", team_step_ms=t_ex * 1e3,
                          per_robot_us=t_ex / n * 1e6, qp_robots=float(k),
                          ratio=t_ex / t_cf,
