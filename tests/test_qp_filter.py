@@ -40,6 +40,9 @@ def test_build_rows_of_a_critical_robot():
     prob = qf.qp.build(net, views, "R1", neighbour_motion="estimate")
     assert prob.labels == ("R2->R1", "positivity", "box:+x", "box:-x", "box:+y", "box:-y")
     assert prob.mode == qf.Mode.CRITICAL
+    assert prob.build_time > 0
+    res = qf.qp.solve(prob)
+    assert res.build_time == prob.build_time and res.solve_time > 0
     np.testing.assert_allclose(prob.A[0], [0.0, 2.8])              # ∂g/∂q_R1 = 2 d
     # b = −∂g/∂q_source · v̂_source = −(−2d)·(0, −0.1) = −0.28
     np.testing.assert_allclose(prob.b[0], -0.28)

@@ -124,7 +124,7 @@ def _attempt(be: Backend, prob: QPProblem, key: Any
 
 
 def solve_with(be: Backend, problem: QPProblem, on_infeasible: str = "relax",
-               key: Any = None, build_time: float = 0.0) -> QPResult:
+               key: Any = None, build_time: float | None = None) -> QPResult:
     """Solve with an existing backend object, applying the infeasibility policy.
 
     The order is: the problem as built; then the positivity row relaxed (a slack,
@@ -134,6 +134,8 @@ def solve_with(be: Backend, problem: QPProblem, on_infeasible: str = "relax",
     """
     if on_infeasible not in POLICIES:
         raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
+    if build_time is None:
+        build_time = problem.build_time
     t0 = time.perf_counter()
     x, z, st = _attempt(be, problem, key)
     solved = problem

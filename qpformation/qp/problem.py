@@ -32,6 +32,7 @@ leave ``â_φ·u > 0`` everywhere), then the negative rates ``b_c < 0`` are rela
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -142,6 +143,8 @@ class QPProblem:
         The SAFE law (eq. 3) [m/s].
     relaxed : str
         ``"none"``, ``"positivity"`` or ``"rates"`` (see :func:`relax`).
+    build_time : float
+        Wall time [s] :func:`build` took (0 when built otherwise).
     """
 
     robot: str
@@ -156,6 +159,7 @@ class QPProblem:
     u_nom: FloatArray
     relaxed: str = "none"
     slack_weight: float = field(default=1e4, repr=False)
+    build_time: float = field(default=0.0, repr=False, compare=False)
 
     @property
     def rows(self) -> int:
@@ -411,6 +415,7 @@ def build(network: Network, views: Any, robot: str | int, **options: Any) -> QPP
     -------
     QPProblem
     """
+    t0 = time.perf_counter()
     opts = _options(options)
     if isinstance(robot, str):
         i = network.index(robot)
@@ -422,7 +427,8 @@ def build(network: Network, views: Any, robot: str | int, **options: Any) -> QPP
         raise InvalidTypeError(f"qp.build: robot must be a name or a row, got {robot!r}")
     terms = team_terms(network, views, opts)
     batch = assemble(network, terms, opts, np.array([i], dtype=np.intp))
-    return batch.problem(0, network, opts.slack_weight)
+    prob = batch.problem(0, network, opts.slack_weight)
+    return replace(prob, build_time=time.perf_counter() - t0)
 
 
 def kind_name(kind: int) -> str:
