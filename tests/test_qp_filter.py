@@ -301,3 +301,25 @@ def test_reset_is_idempotent_for_the_same_network():
     assert ctrl._backend is not be
     assert isinstance(ctrl, qf.Controller)
     assert "backend='osqp'" in repr(ctrl)
+
+
+def test_large_batches_split_by_width_give_the_same_optima():
+    import warnings
+
+    from qpformation.controllers.qp_filter import _SPLIT_MIN, _solve_split
+    from qpformation.qp.exact import solve_batch_box
+    from qpformation.qp.problem import FilterOptions, assemble, team_terms
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        sc = qf.scenarios.random_tree(5000, seed=2, jitter=0.35)
+    net = sc.network
+    opts = FilterOptions()
+    terms = team_terms(net, perfect_views(net, sc.initial_positions()), opts)
+    batch = assemble(net, terms, opts, np.flatnonzero(terms.modes))
+    assert batch.size >= _SPLIT_MIN and batch.b.shape[1] > 2
+    x1, z1, f1 = _solve_split(batch, net.max_speed)
+    x2, z2, f2 = solve_batch_box(batch.u_nom, batch.A, batch.b, net.max_speed)
+    np.testing.assert_array_equal(f1, f2)
+    np.testing.assert_allclose(x1[f1], x2[f2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(z1[f1], z2[f2], rtol=0, atol=1e-9)

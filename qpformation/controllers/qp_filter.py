@@ -216,7 +216,7 @@ class QPSafetyFilter:
         vmax, ng = batch.vmax, batch.b.shape[1]
         # fast path (P = I, box in closed form), then the general enumeration with the
         # box as rows for the robots it leaves unresolved (degenerate corners, infeasible)
-        x, z, found = solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
+        x, z, found = _solve_split(batch, vmax)
         code = np.where(found, QP_OPTIMAL, QP_STOPPED).astype(np.int8)
         miss = np.flatnonzero(~found)
         if len(miss):
@@ -342,6 +342,37 @@ class QPSafetyFilter:
         except Exception as exc:
             raise SolverError(f"backend {be.name!r} failed for robot {net.robots[key]!r}: "
                               f"{exc}") from exc
+
+
+_SPLIT_MIN = 512
+
+
+def _solve_split(batch: QPBatch, vmax: float
+                 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`solve_batch_box` on the batch; a large batch is split in two.
+
+    The padded width is that of the robot with the most active rows; with many robots
+    the work grows with it (``k·g²``), so the robots with at most one constraint row
+    (nearly all) are solved in a batch two rows wide and the others apart.
+    """
+    k, g = batch.b.shape
+    if k < _SPLIT_MIN or g <= 2:
+        return solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
+    narrow = (batch.kinds[:, 1:g - 1] < 0).all(axis=1)
+    if narrow.all() or not narrow.any():
+        return solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
+    cols = np.array([0, g - 1])
+    nr, wr = np.flatnonzero(narrow), np.flatnonzero(~narrow)
+    x = np.empty((k, 2))
+    z = np.zeros((k, g))
+    found = np.empty(k, dtype=bool)
+    xn, zn, fn = solve_batch_box(batch.u_nom[nr], batch.A[nr][:, cols], batch.b[nr][:, cols],
+                                 vmax)
+    x[nr], found[nr] = xn, fn
+    z[nr[:, None], cols] = zn
+    xw, zw, fw = solve_batch_box(batch.u_nom[wr], batch.A[wr], batch.b[wr], vmax)
+    x[wr], z[wr], found[wr] = xw, zw, fw
+    return x, z, found
 
 
 # -- experiment names -------------------------------------------------------------------
