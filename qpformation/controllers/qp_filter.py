@@ -133,6 +133,7 @@ class QPSafetyFilter:
         if kind != "exact" or self.solver is not None or solver_options:
             self._backend = make_backend(kind, self.solver, **self.solver_options)
         self._net: Network | None = None
+        self._by_target: NDArray[np.intp] | None = None
 
     @property
     def gain(self) -> float:
@@ -157,6 +158,7 @@ class QPSafetyFilter:
         if network is self._net:
             return
         self._net = network
+        self._by_target = np.argsort(network.target, kind="stable")
         if self.backend != "exact":
             self._backend = make_backend(self.backend, self.solver, **self.solver_options)
 
@@ -168,16 +170,18 @@ class QPSafetyFilter:
             self.reset(network, 0.0)
         terms = team_terms(net, views, opts)
         n = net.n
-        u = terms.u_nom.copy()
+        u = terms.u_nom
         if opts.box:
-            np.clip(u, -net.max_speed, net.max_speed, out=u)
+            u = np.minimum(np.maximum(u, -net.max_speed), net.max_speed)
+        else:
+            u = u.copy()
         status = np.zeros(n, dtype=np.int8)
         nrows = np.full(n, 4 if opts.box else 0, dtype=np.int16)
         stime = np.zeros(n)
         alpha = np.full(n, np.nan)
         qp_rows = np.flatnonzero(terms.modes)
         if len(qp_rows):
-            batch = assemble(net, terms, opts, qp_rows)
+            batch = assemble(net, terms, opts, qp_rows, self._by_target, every_active=True)
             if self.backend == "exact" and self._backend is None:
                 x, z, code, per = self._solve_exact(net, batch)
                 stime[qp_rows] = per

@@ -161,64 +161,72 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     box = bool(np.isfinite(vmax))
     btol = _TOL * (1.0 + vmax) if box else np.inf
     # ∅: the box projection
-    c = np.clip(u0, -vmax, vmax)
+    c = np.minimum(np.maximum(u0, -vmax), vmax)
     ux, uy = u0[:, 0:1], u0[:, 1:2]
     ok: NDArray[np.bool_] = np.asarray((gx * c[:, 0:1] + gy * c[:, 1:2] - h <= tol).all(axis=1))
     if ok.all():
         return c, np.zeros((k, R)), ok
     # one row j: x(s) = p0 + s t on a_j·x = h_j, t = (−a_y, a_x) ⟂ a_j, s clipped to the
-    # interval the box leaves on the line (every robot at once: no subset indexing)
+    # interval the box leaves on the line (every robot at once: no subset indexing).
+    # Divisions by a zero component are avoided by adding ±1e-300 (finite results, and
+    # the candidates they could affect are rejected by the checks on |a|).
     nn = gx * gx + gy * gy
     good = nn > _EPS
     inv = 1.0 / (nn + ~good)
     px = gx * (h * inv)
     py = gy * (h * inv)
     s0 = (gx * uy - gy * ux) * inv
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if box:
-            # |p + s t| ≤ v on each axis: s ∈ [−p/t − v/|t|, −p/t + v/|t|]; an axis the
-            # line is parallel to (t = 0, made 1e-300) bounds nothing if |p| ≤ v
-            itx = 1.0 / (np.copysign(1e-300, gy) - gy)              # 1/t_x, t_x = −a_y
-            ity = 1.0 / (gx + np.copysign(1e-300, gx))              # 1/t_y, t_y = a_x
-            mx = -px * itx
-            rx_ = np.abs(itx) * (vmax + btol * (np.abs(gy) <= _EPS))
-            my = -py * ity
-            ry_ = np.abs(ity) * (vmax + btol * (np.abs(gx) <= _EPS))
-            lo = np.maximum(mx - rx_, my - ry_)
-            hi = np.minimum(mx + rx_, my + ry_)
-            sc = np.minimum(np.maximum(s0, lo), hi)
-            inside = lo <= hi
-        else:
-            sc = s0
-            inside = good
-        X = px - sc * gy
-        Y = py + sc * gx
-        rx, ry = ux - X, uy - Y                                  # = λ a_j (+ μ σ e_axis)
-        lam = (rx * gx + ry * gy) * inv
-        if box:
-            clipped = sc != s0
-            on_x = np.abs(X) >= np.abs(Y)                        # the clipped axis
-            # r = λ a + μ σ e_axis: the other axis gives λ, the clipped one μ σ
-            lam_x = ry / gy
-            lam_y = rx / gx
-            lam_c = np.where(on_x, lam_x, lam_y)
-            mu = np.where(on_x, (rx - lam_x * gx) * np.sign(X), (ry - lam_y * gy) * np.sign(Y))
-            lam = np.where(clipped, lam_c, lam)
-            dual_ok = (lam >= -_TOL) & (~clipped | (mu >= -_TOL))
-        else:
-            dual_ok = lam >= -_TOL
+    sgx = gx + np.copysign(1e-300, gx)
+    sgy = gy + np.copysign(1e-300, gy)
+    if box:
+        # |p + s t| ≤ v on each axis: s ∈ [−p/t − v/|t|, −p/t + v/|t|]; an axis the
+        # line is parallel to (t = 0, made 1e-300) bounds nothing if |p| ≤ v
+        itx = -1.0 / sgy                                          # 1/t_x, t_x = −a_y
+        ity = 1.0 / sgx                                           # 1/t_y, t_y = a_x
+        zgy = np.abs(gy) <= _EPS
+        zgx = np.abs(gx) <= _EPS
+        mx = -px * itx
+        rx_ = np.abs(itx) * (vmax + btol * zgy)
+        my = -py * ity
+        ry_ = np.abs(ity) * (vmax + btol * zgx)
+        lo = np.maximum(mx - rx_, my - ry_)
+        hi = np.minimum(mx + rx_, my + ry_)
+        sc = np.minimum(np.maximum(s0, lo), hi)
+        inside = lo <= hi
+    else:
+        sc = s0
+        inside = good
+    X = px - sc * gy
+    Y = py + sc * gx
+    rx, ry = ux - X, uy - Y                                      # = λ a_j (+ μ σ e_axis)
+    lam = (rx * gx + ry * gy) * inv
+    if box:
+        clipped = sc != s0
+        on_x = np.abs(X) >= np.abs(Y)                            # the clipped axis
+        # r = λ a + μ σ e_axis: the other axis gives λ, the clipped one μ σ
+        lam_x = ry / sgy
+        lam_y = rx / sgx
+        lam_c = np.where(on_x, lam_x, lam_y)
+        mu = np.where(on_x, (rx - lam_x * gx) * np.sign(X), (ry - lam_y * gy) * np.sign(Y))
+        lam = np.where(clipped, lam_c, lam)
+        ot_ok = ~np.where(on_x, zgy, zgx)
+        dual_ok = (lam >= -_TOL) & (~clipped | (ot_ok & (mu >= -_TOL)))
+    else:
+        dual_ok = lam >= -_TOL
     V = gx[:, None, :] * X[:, :, None] + gy[:, None, :] * Y[:, :, None] - h[:, None, :]
     feas = good & inside & dual_ok & (V <= tol[:, None, :]).all(axis=2)
     feas[ok] = False
     hit = feas.any(axis=1)
     j = np.argmax(feas, axis=1)
     ar = np.arange(k)
-    x = np.where(hit[:, None], np.stack([X[ar, j], Y[ar, j]], axis=1), c)
+    x = np.empty((k, 2))
+    x[:, 0] = np.where(hit, X[ar, j], c[:, 0])
+    x[:, 1] = np.where(hit, Y[ar, j], c[:, 1])
     z = np.zeros((k, R))
     z[ar, j] = np.where(hit, np.maximum(lam[ar, j], 0.0), 0.0)
     found = ok | hit
     if box:
-        np.clip(x, -vmax, vmax, out=x)
+        np.minimum(np.maximum(x, -vmax, out=x), vmax, out=x)
     rest = np.flatnonzero(~found)
     if len(rest) == 0 or R < 2:
         x[~found] = np.nan

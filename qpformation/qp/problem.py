@@ -338,18 +338,34 @@ class QPBatch:
 
 
 def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
-             robots: IntArray) -> QPBatch:
-    """Pad the rows of ``robots`` (network rows) into a :class:`QPBatch`."""
+             robots: IntArray, by_target: IntArray | None = None,
+             every_active: bool = False) -> QPBatch:
+    """Pad the rows of ``robots`` (network rows) into a :class:`QPBatch`.
+
+    Parameters
+    ----------
+    network : Network
+    terms : TeamTerms
+    opts : FilterOptions
+    robots : ndarray of int (k,)
+        Network rows of the robots to build, in increasing order.
+    by_target : ndarray of int (m,), optional
+        The edges sorted by target (stable), to skip a sort per step.
+    every_active : bool
+        ``robots`` holds every robot with an active constraint (the filter's case),
+        so no active edge needs filtering out.
+    """
     net = network
     k = len(robots)
     slot_of = np.full(net.n, -1, dtype=np.intp)
     slot_of[robots] = np.arange(k)
-    act = np.flatnonzero(terms.active)
+    if by_target is None:
+        by_target = np.argsort(net.target, kind="stable")
+    act = by_target[terms.active[by_target]]              # active edges, by target
     tj = slot_of[net.target[act]]
-    keep = tj >= 0
-    act, tj = act[keep], tj[keep]
-    order = np.argsort(tj, kind="stable")
-    act, tj = act[order], tj[order]
+    if not every_active:
+        keep = tj >= 0
+        act, tj = act[keep], tj[keep]
     counts = np.bincount(tj, minlength=k)
     cmax = int(counts.max()) if len(act) else 0
     rank = np.arange(len(act)) - (np.cumsum(counts) - counts)[tj]
@@ -365,10 +381,10 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
-    pos = np.flatnonzero((modes == Mode.CRITICAL) & (norm > _EPS_GRAD))
-    A[pos, cmax] = gp[pos] / norm[pos, None]                                 # eq. 6
-    b[pos, cmax] = 0.0
-    kinds[pos, cmax] = ROW_POSITIVITY
+    pos = (modes == Mode.CRITICAL) & (norm > _EPS_GRAD)
+    A[:, cmax] = gp * (pos / np.where(pos, norm, 1.0))[:, None]             # eq. 6
+    b[:, cmax] = ~pos
+    kinds[:, cmax] = 2 * pos.view(np.int8) - 1                              # 1 or -1
     u_nom = terms.u_nom[robots]
     return QPBatch(np.asarray(robots, dtype=np.intp), -u_nom, A, b, kinds, edges, modes,
                    u_nom, net.max_speed if opts.box else np.inf)
