@@ -213,7 +213,8 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
         dual_ok = (lam >= -_TOL) & (~clipped | (ot_ok & (mu >= -_TOL)))
     else:
         dual_ok = lam >= -_TOL
-    V = gx[:, None, :] * X[:, :, None] + gy[:, None, :] * Y[:, :, None] - h[:, None, :]
+    # V[k, c, l]: row l at candidate c
+    V = np.matmul(np.stack([X, Y], axis=-1), G.transpose(0, 2, 1)) - h[:, None, :]
     feas = good & inside & dual_ok & (V <= tol[:, None, :]).all(axis=2)
     feas[ok] = False
     hit = feas.any(axis=1)
