@@ -123,7 +123,8 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
         except ImportError:
             print("QP benchmarks: qpformation.qp is not available")
         else:
-            qrows = benchmarks.bench_rows(sizes=tuple(sizes), repeats=repeats)
+            qrows = benchmarks.bench_rows(
+                sizes=tuple(sizes), **({} if repeats is None else {"repeats": repeats}))
             _print_rows(qrows, "QP safety filter (ratios measured in this run):")
             rows += qrows
     return rows

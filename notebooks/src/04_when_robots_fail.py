@@ -55,7 +55,11 @@ for ax, res in zip(axes, results.values()):
 # ## A robot that slows down
 #
 # `R3` moves at 30 % of its commanded speed from 10 s to 30 s. The team slows to its pace
-# instead of leaving it behind.
+# instead of leaving it behind. Both laws switch modes a lot here: the slow robot keeps
+# its leader's constraint right at a region boundary, so the leader flips between SAFE
+# and CRITICAL (the QP filter, which holds it at the critical radius, flips even more
+# often than the closed-form law, which holds it at the unsafe one). The mode switches
+# are printed with the other figures.
 
 # %%
 slow = qf.scenarios.paper_line(faults=[qf.Slow("R3", factor=0.3, start=10.0, duration=20.0)],
@@ -102,6 +106,7 @@ fig = qf.plot.constraint_values(res)
 # %% [markdown]
 # **Reading.** With perfect sensing the QP filter never lets a constraint reach its
 # unsafe region; the closed-form law relies on the UNSAFE law to come back, and so
-# crosses the 1.6 m boundary by about a centimetre, many times. With noise and lost or
+# crosses the 1.6 m boundary by a centimetre or two, many times. With noise and lost or
 # late messages neither law has a guarantee any more, since each robot constrains what it
-# *sees*; in these runs both stay well inside the 2 m blind distance.
+# *sees*: the filter's edges now grow past the 1.3 m critical radius, and the closed-form
+# law's past 1.6 m more often. In these runs both stay well inside the 2 m blind distance.
