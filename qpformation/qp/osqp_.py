@@ -1,0 +1,180 @@
+"""The OSQP backend: OSQP's own API, one solver object per robot, updated and warm-started.
+
+Each robot (``key``) gets one ``osqp.OSQP`` object set up once with a dense pattern
+(``P`` upper triangle of 2×2, ``A`` of ``capacity × 2``); every step only its values
+are updated (``Px``, ``q``, ``Ax``, ``u``), unused rows get ``u = +∞``, and the
+previous solution warm-starts the next. A robot that needs more rows than its object
+holds gets a larger one.
+
+OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``, no polishing) measured up to 0.13
+away from the exact optimum on 3,000 random instances shaped like the filter's (the
+issue reports 3e-2 on the filter's own problems), so this backend uses, unless overridden,
+``eps_abs = eps_rel = 1e-9``, ``polishing = True`` with ``polish_refine_iter = 10``
+(3 refinements left KKT residuals of 1e-6 on relaxed problems with duals ~3e3),
+``max_iter = 100000``, ``scaling = 0``
+(these 2-variable rows are already well scaled) and ``verbose = False``. Any other
+OSQP setting passes through untouched. ADMM at this tolerance stalls on rare
+instances (measured: 3 in 5,000 random ones with OSQP's default Ruiz scaling, 2 others
+without it, and a warm start from an unrelated problem makes it likelier): a solve
+that ends without a verdict is repeated once on a fresh solver with the other scaling
+(``scaling = 10`` ↔ ``0``) before a :class:`SolverError` is raised.
+
+OSQP 1.1 prints "Polishing not needed" from C whenever polishing finds no active row,
+whatever ``verbose`` says; with ``quiet=True`` (default) the backend sends the
+process's standard output to ``/dev/null`` during each solve (a few µs).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..errors import InvalidInputError, SolverError
+
+__all__ = ["DEFAULTS", "OSQPBackend"]
+
+FloatArray = NDArray[np.float64]
+
+#: The settings this backend uses unless the caller gives others.
+DEFAULTS: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True,
+                            "max_iter": 100000, "scaling": 0, "polish_refine_iter": 10,
+                            "verbose": False, "warm_starting": True}
+_SOLVED = {osqp.SolverStatus.OSQP_SOLVED}
+_INFEASIBLE = {osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+               osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE}
+_BIG = np.inf
+
+
+def _pattern(capacity: int) -> tuple[sp.csc_matrix, sp.csc_matrix]:
+    P = sp.csc_matrix((np.array([1.0, 0.0, 1.0]), np.array([0, 0, 1]), np.array([0, 1, 3])),
+                      shape=(2, 2))
+    rows = np.arange(capacity)
+    A = sp.csc_matrix((np.ones(2 * capacity), np.concatenate([rows, rows]),
+                       np.array([0, capacity, 2 * capacity])), shape=(capacity, 2))
+    return P, A
+
+
+class OSQPBackend:
+    """OSQP with one persistent, warm-started solver per key (robot).
+
+    Parameters
+    ----------
+    quiet : bool
+        Silence OSQP's C-level output during solves.
+    **settings
+        OSQP settings; they override :data:`DEFAULTS`.
+    """
+
+    name = "osqp"
+
+    def __init__(self, quiet: bool = True, **settings: Any):
+        self.quiet = bool(quiet)
+        self._devnull = os.open(os.devnull, os.O_WRONLY) if self.quiet else -1
+        self._silenced = False
+        if "polish" in settings:  # OSQP 0.6 spelling
+            settings["polishing"] = settings.pop("polish")
+        self.settings = {**DEFAULTS, **settings}
+        self._solvers: dict[Any, tuple[Any, int]] = {}
+
+    @contextmanager
+    def silenced(self) -> Iterator[None]:
+        """Silence standard output once around many solves (instead of per solve)."""
+        if not self.quiet or self._silenced:
+            yield
+            return
+        sys.stdout.flush()
+        saved = os.dup(1)
+        os.dup2(self._devnull, 1)
+        self._silenced = True
+        try:
+            yield
+        finally:
+            self._silenced = False
+            os.dup2(saved, 1)
+            os.close(saved)
+
+    def __del__(self) -> None:
+        fd = getattr(self, "_devnull", -1)
+        if fd >= 0 and os is not None:
+            os.close(fd)
+            self._devnull = -1
+
+    def _solver(self, key: Any, rows: int, retry: bool = False) -> tuple[Any, int]:
+        entry = self._solvers.get(key)
+        if entry is not None and entry[1] >= rows:
+            return entry
+        settings = self.settings
+        if retry:
+            settings = {**settings, "scaling": 0 if settings.get("scaling", 10) else 10}
+        cap = max(rows, 1)
+        P, A = _pattern(cap)
+        s = osqp.OSQP()
+        try:
+            s.setup(P, np.zeros(2), A, np.full(cap, -_BIG), np.full(cap, _BIG), **settings)
+        except (ValueError, TypeError) as exc:
+            raise InvalidInputError(f"OSQP rejected the settings {self.settings}: {exc}") from exc
+        except Exception as exc:
+            raise SolverError(f"OSQP setup failed: {exc}") from exc
+        entry = (s, cap)
+        self._solvers[key] = entry
+        return entry
+
+    def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``.
+
+        ``key=None`` is a one-off problem: a fresh solver, not kept. A solve that
+        stops without a verdict (iteration limit) is repeated once on a fresh solver
+        with the other scaling before a :class:`SolverError` is raised.
+        """
+        r = len(b)
+        if key is None:
+            self._solvers.pop(None, None)
+        res = self._run(key, r, P, q, A, b)
+        if res.info.status_val not in _SOLVED | _INFEASIBLE:
+            self._solvers.pop(key, None)
+            res = self._run(key, r, P, q, A, b, retry=True)
+        if key is None:
+            self._solvers.pop(None, None)
+        st = res.info.status_val
+        if st in _SOLVED:
+            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), "optimal"
+        if st in _INFEASIBLE:
+            return None, None, "infeasible"
+        raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
+                          f"after {res.info.iter} iterations")
+
+    def _run(self, key: Any, r: int, P: FloatArray, q: FloatArray, A: FloatArray,
+             b: FloatArray, retry: bool = False) -> Any:
+        s, cap = self._solver(key, r, retry)
+        if r == cap:
+            Ax = np.concatenate([A[:, 0], A[:, 1]])
+            u = b
+        else:
+            Ax = np.zeros(2 * cap)
+            Ax[:r] = A[:, 0]
+            Ax[cap:cap + r] = A[:, 1]
+            u = np.full(cap, _BIG)
+            u[:r] = b
+        try:
+            s.update(q=q, u=u, Px=np.array([P[0, 0], P[0, 1], P[1, 1]]), Ax=Ax)
+            if self.quiet and not self._silenced:
+                sys.stdout.flush()
+                saved = os.dup(1)
+                os.dup2(self._devnull, 1)
+                try:
+                    return s.solve(raise_error=False)
+                finally:
+                    os.dup2(saved, 1)
+                    os.close(saved)
+            return s.solve(raise_error=False)
+        except Exception as exc:
+            raise SolverError(f"OSQP failed on problem {key!r}: {exc}") from exc
