@@ -394,7 +394,8 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
     sweep : bool
         Show means over the runs (True) or the single run's value (False).
     """
-    stat = "mean" if sweep else "median"
+    # one run: its value ("never" for a lead that never arrives)
+    stat = "mean" if sweep else "worst"
     rows = [["metric"] + list(controllers)]
     for h in ("runs", "failed", "entered_unsafe"):
         hl = {x["controller"]: x for x in headlines(runs, controllers)}
