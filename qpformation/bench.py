@@ -10,8 +10,8 @@ robots is CRITICAL or UNSAFE) it measures, in one run:
 - the simulator's own overhead: the simulator step minus the control law's time
   inside it (sensing, robot model, faults, recording).
 
-Times are medians over repeats, per step and per robot. The QP backends' rows come
-from :mod:`qpformation.qp.benchmarks` when it is installed.
+Times are medians over repeats, per step and per robot. The QP filter's rows come
+from :mod:`qpformation.qp.benchmarks`.
 """
 
 from __future__ import annotations
@@ -118,13 +118,9 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
     rows = closed_form_rows(sizes, repeats)
     _print_rows(rows, "closed-form law and simulator (median per step):")
     if qp:
-        try:
-            from .qp import benchmarks
-        except ImportError:
-            print("QP benchmarks: qpformation.qp is not available")
-        else:
-            qrows = benchmarks.bench_rows(
-                sizes=tuple(sizes), **({} if repeats is None else {"repeats": repeats}))
-            _print_rows(qrows, "QP safety filter (ratios measured in this run):")
-            rows += qrows
+        from .qp import benchmarks
+
+        qrows = benchmarks.bench_rows(sizes=tuple(sizes), repeats=repeats or 5)
+        _print_rows(qrows, "QP safety filter (ratios measured in this run):")
+        rows += qrows
     return rows
