@@ -47,8 +47,9 @@ def test_every_paper_controller_is_registered() -> None:
     if missing:
         pytest.skip(f"not registered yet (qp_filter has not landed): {missing}")
     ex = load_experiment(PAPER)
-    assert [c.name for c in ex.controllers] == [
+    assert [c.name for c in ex.controllers][:5] == [
         "closed-form", "qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp"]
+    assert [c.label for c in ex.controllers][5:] == ["qp-exact+estimate"]
 
 
 def test_compare_paper_writes_every_file_and_agrees_with_metrics(
@@ -98,7 +99,7 @@ def test_compare_paper_writes_every_file_and_agrees_with_metrics(
         assert f"**{c}**" in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 3 + len(labels)
-    assert len(labels) + len(dropped) == 5
+    assert len(labels) + len(dropped) == len(load_experiment(PAPER).controllers)
 
 
 def _bad(tmp_path: Path, text: str | bytes) -> Path:

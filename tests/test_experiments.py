@@ -94,7 +94,8 @@ def _controller_kinds() -> set[str]:
     return set(controller_names())
 
 
-@pytest.mark.parametrize("name", ["paper", "fig1", "failure", "sweep"])
+@pytest.mark.parametrize("name", ["paper", "fig1", "failure", "sweep", "paper_car",
+                                  "paper_car_sensing"])
 def test_shipped_experiments_load(name: str) -> None:
     path = EXPERIMENTS / f"{name}.toml"
     text = path.read_text()
@@ -108,12 +109,11 @@ def test_shipped_experiments_load(name: str) -> None:
     ex = load_experiment(path)
     assert ex.name == name
     assert ex.scenario(0).network.n >= 3
-    if name == "paper":
-        assert [c.name for c in ex.controllers] == [
-            "closed-form", "qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp"]
+    every = {"closed-form", "qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp"}
+    if name in ("paper", "sweep"):
+        assert every <= {c.name for c in ex.controllers}
     if name == "sweep":
         assert ex.instances >= 200
-        assert len(ex.controllers) == 5
 
 
 def test_paper_toml_is_the_builtin_paper_line() -> None:
@@ -440,3 +440,14 @@ def test_unsafe_start_warnings_are_recorded_not_shown() -> None:
     ex = parse_experiment(text)
     msgs = ex.scenario_warnings(0)
     assert any("unsafe region" in m for m in msgs)
+
+
+def test_paper_car_experiments_differ_only_in_sensing() -> None:
+    car = load_experiment(EXPERIMENTS / "paper_car.toml")
+    noisy = load_experiment(EXPERIMENTS / "paper_car_sensing.toml")
+    a, b = car.scenario(0), noisy.scenario(0)
+    assert type(a.robot).__name__ == "CarLike" and a.robot == b.robot
+    assert a.sensing is None
+    assert b.sensing == qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
+    assert noisy.instances == 20 and len({noisy.seed_of(k) for k in range(20)}) == 20
+    assert [c.label for c in car.controllers] == [c.label for c in noisy.controllers]
