@@ -11,10 +11,12 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InvalidInputError
 from .modes import Mode
+from .scenario import Scenario
 from .sim import SimResult
 
-__all__ = ["GOAL_TOLERANCE", "formation_errors", "mode_switches", "summary"]
+__all__ = ["GOAL_TOLERANCE", "alpha_bounds", "formation_errors", "mode_switches", "summary"]
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
@@ -23,6 +25,36 @@ GOAL_TOLERANCE = 0.01
 def formation_errors(result: SimResult) -> np.ndarray:
     """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal)."""
     return np.asarray(np.linalg.norm(result.positions - result.setpoints(), axis=-1))
+
+
+def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
+    """The eq. 6 bound on α along a run (T, n) [dimensionless].
+
+    For a CRITICAL robot, with ``g*`` its active constraint of largest ``g``,
+    ``‖∇φ‖² / |∇φ·∇g*|`` when ``∇φ·∇g* < 0`` and ``inf`` otherwise (eq. 6); NaN for
+    robots that are not CRITICAL. ``∇φ`` and ``∇g*`` are evaluated on the run's true
+    positions, with the constraints of ``scenario`` (the scenario of the run).
+    """
+    from .controllers.closed_form import nearest_active
+
+    net = scenario.network
+    if net.robots != result.robots:
+        raise InvalidInputError(f"alpha_bounds: the scenario's robots {list(net.robots)} are "
+                                f"not the result's {list(result.robots)}")
+    grad_phi = result.positions - result.setpoints()
+    out = np.full(result.modes.shape, np.nan)
+    for k, q in enumerate(result.positions):
+        critical = result.modes[k] == Mode.CRITICAL
+        if not critical.any():
+            continue
+        g, _, grad_g = net.evaluate(q[net.source], q[net.target])
+        best = nearest_active(g, g >= net.delta, net.target, net.n)
+        gstar = np.where((best >= 0)[:, None], grad_g[np.maximum(best, 0)], 0.0)
+        dot = np.einsum("ij,ij->i", grad_phi[k], gstar)
+        pp = np.einsum("ij,ij->i", grad_phi[k], grad_phi[k])
+        bound = np.where(dot < 0, pp / np.where(dot < 0, -dot, 1.0), np.inf)       # eq. 6
+        out[k, critical] = bound[critical]
+    return out
 
 
 def mode_switches(result: SimResult) -> np.ndarray:

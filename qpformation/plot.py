@@ -5,6 +5,7 @@
 - :func:`mode_timeline`: each robot's mode over time.
 - :func:`constraint_values`: each constraint's ``g(t)`` with its ``δ`` and 0 lines.
 - :func:`graphs`: ``G_f``, ``G_c`` and ``H`` drawn as in Figs. 1 and 3.
+- :func:`alpha_bound`: α of CRITICAL robots against the eq. 6 bound.
 - :func:`animate`: the run as an animation (save it with ``.save("run.gif")``).
 - :func:`compare_coordinates`, :func:`compare_constraints`, :func:`compare_modes`: the
   same figures for several runs side by side (one panel per controller);
@@ -32,7 +33,7 @@ from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from .modes import Mode
 from .sim import SimResult
 
-__all__ = ["MODE_COLORS", "animate", "compare_constraints", "compare_coordinates",
+__all__ = ["MODE_COLORS", "alpha_bound", "animate", "compare_constraints", "compare_coordinates",
            "compare_modes", "constraint_values", "coordinates", "graphs", "metric_distributions",
            "mode_timeline", "snapshots"]
 
@@ -220,6 +221,43 @@ def graphs(formation: FormationGraph, constraints: ConstraintGraph,
     return fig
 
 
+def alpha_bound(result: SimResult, scenario: Any, ax: Axes | None = None,
+                cap: float = 5.0) -> Figure:
+    """α of each CRITICAL robot against the eq. 6 bound along the run.
+
+    Dots are the run's ``alpha`` (the closed-form law's α, or the QP filter's
+    ``α* = λ/k``); lines are the bound ``‖∇φ‖²/|∇φ·∇g*|`` of eq. 6
+    (:func:`qpformation.metrics.alpha_bounds`), drawn at ``cap`` where it is infinite
+    or larger.
+
+    Parameters
+    ----------
+    result : SimResult
+    scenario : Scenario
+        The scenario of the run (for the constraints' gradients).
+    ax : matplotlib Axes, optional
+    cap : float
+        Upper limit of the drawn bound [dimensionless].
+    """
+    from .metrics import alpha_bounds
+
+    bounds = alpha_bounds(result, scenario)
+    fig, ax = _axes(ax, (6.5, 3.2))
+    for i, r in enumerate(result.robots):
+        crit = result.modes[:, i] == Mode.CRITICAL
+        if not crit.any():
+            continue
+        line, = ax.plot(result.t[crit], result.alpha[crit, i], ".", ms=3, label=f"α {r}")
+        ax.plot(result.t, np.minimum(bounds[:, i], cap), "-", lw=0.8, color=line.get_color(),
+                label=f"eq. 6 bound {r}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("α")
+    ax.set_title(f"α against the eq. 6 bound — {result.controller}")
+    ax.legend(loc="best", fontsize="x-small")
+    ax.grid(alpha=0.3)
+    return fig
+
+
 def animate(result: SimResult, every: int = 10, interval: float = 50.0) -> Any:
     """The run as a ``matplotlib.animation.FuncAnimation``, one frame every ``every`` samples.
 
@@ -287,12 +325,22 @@ def compare_coordinates(results: Mapping[str, SimResult], axis: str = "y",
         Panels per row (default: all in one row, at most 3).
     """
     items = _check_results(results, "compare_coordinates")
+
+    def draw(ax: Axes, label: str, res: SimResult) -> None:
+        coordinates(res, axis=axis, ax=ax, title=label)
+
+    return _panels(items, ncols, 3.2, draw)
+
+
+def _panels(items: list[tuple[str, SimResult]], ncols: int | None, height: float,
+            draw: Any) -> Figure:
+    """One panel per run on a grid with a shared y axis, ``draw(ax, label, result)`` each."""
     ncols = ncols or min(len(items), 3)
     nrows = math.ceil(len(items) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.2 * nrows), squeeze=False,
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, height * nrows), squeeze=False,
                              sharey=True, layout="constrained")
     for j, (label, res) in enumerate(items):
-        coordinates(res, axis=axis, ax=axes[j // ncols][j % ncols], title=label)
+        draw(axes[j // ncols][j % ncols], label, res)
     for j in range(len(items), nrows * ncols):
         axes[j // ncols][j % ncols].set_visible(False)
     return fig
@@ -301,17 +349,12 @@ def compare_coordinates(results: Mapping[str, SimResult], axis: str = "y",
 def compare_constraints(results: Mapping[str, SimResult], ncols: int | None = None) -> Figure:
     """Each constraint's ``g(t)`` with its ``δ`` and 0 lines, one panel per run (same scale)."""
     items = _check_results(results, "compare_constraints")
-    ncols = ncols or min(len(items), 3)
-    nrows = math.ceil(len(items) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.4 * ncols, 3.0 * nrows), squeeze=False,
-                             sharey=True, layout="constrained")
-    for j, (label, res) in enumerate(items):
-        ax = axes[j // ncols][j % ncols]
+
+    def draw(ax: Axes, label: str, res: SimResult) -> None:
         constraint_values(res, ax=ax)
         ax.set_title(label)
-    for j in range(len(items), nrows * ncols):
-        axes[j // ncols][j % ncols].set_visible(False)
-    return fig
+
+    return _panels(items, ncols, 3.0, draw)
 
 
 def compare_modes(results: Mapping[str, SimResult]) -> Figure:

@@ -54,3 +54,16 @@ def test_chattering_rate_counts_switches_while_some_robot_is_not_safe():
     busy = (res.modes != 0).any(axis=1)
     assert s["chattering_rate"] > 0
     assert s["chattering_rate"] * np.sum(busy[:-1]) * 0.05 <= s["mode_switches"] + 1e-9
+
+
+def test_alpha_bounds_by_hand_on_one_critical_sample():
+    res = qf.simulate(qf.scenarios.paper_line(duration=25.0), qf.ClosedFormSwitching())
+    k, i = map(int, np.argwhere(res.modes == qf.Mode.CRITICAL)[0])
+    q = res.positions[k]
+    grad_phi = q[i] - res.setpoints()[k, i]
+    e = list(res.target).index(i)                    # the one constraint on robot i
+    grad_g = 2.0 * (q[i] - q[res.source[e]])
+    dot = grad_phi @ grad_g
+    expected = grad_phi @ grad_phi / -dot if dot < 0 else np.inf
+    got = metrics.alpha_bounds(res, qf.scenarios.paper_line(duration=25.0))[k, i]
+    assert got == pytest.approx(expected)

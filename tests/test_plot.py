@@ -101,3 +101,19 @@ def test_snapshots_draw_headings_of_car_like_robots():
     fig = plot.snapshots(point, times=(1.0,))
     assert not [c for c in fig.axes[0].collections if isinstance(c, Quiver)]
     plt.close(fig)
+
+
+def test_alpha_bound_draws_alpha_under_the_eq6_bound(paper_result):
+    sc = qf.scenarios.paper_line(duration=25.0)
+    bounds = qf.metrics.alpha_bounds(paper_result, sc)
+    crit = paper_result.modes == qf.Mode.CRITICAL
+    assert crit.any()
+    assert np.isnan(bounds[~crit]).all() and not np.isnan(bounds[crit]).any()
+    assert (paper_result.alpha[crit] < bounds[crit]).all()        # eq. 6, strictly
+    fig = plot.alpha_bound(paper_result, sc)
+    lines = fig.axes[0].lines
+    robots_critical = int(crit.any(axis=0).sum())
+    assert len(lines) == 2 * robots_critical
+    plt.close(fig)
+    with pytest.raises(qf.QPFormationError, match="robots"):
+        qf.metrics.alpha_bounds(paper_result, qf.scenarios.paper_fig1())

@@ -18,7 +18,6 @@
 # %%
 import os
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -53,9 +52,8 @@ ref = results["qp-exact"].positions
 for name, res in results.items():
     print(f"{name:18s} largest distance to the qp-exact trajectory: "
           f"{np.abs(res.positions - ref).max():.2e} m")
-fig, axes = plt.subplots(1, 2, figsize=(11, 3.4), sharey=True, layout="constrained")
-for ax, name in zip(axes, ["closed-form", "qp-exact"]):
-    qf.plot.coordinates(results[name], axis="y", ax=ax, title=name)
+pair = {name: results[name] for name in ("closed-form", "qp-exact")}
+fig = qf.plot.compare_coordinates(pair, axis="y")
 
 # %% [markdown]
 # ## Constraint margins and modes
@@ -65,14 +63,8 @@ for ax, name in zip(axes, ["closed-form", "qp-exact"]):
 # critical radius, where $\dot g \le 0$ starts to be enforced, and they never enter UNSAFE.
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(11, 3.2), sharey=True, layout="constrained")
-for ax, name in zip(axes, ["closed-form", "qp-exact"]):
-    qf.plot.constraint_values(results[name], ax=ax)
-    ax.set_title(name)
-fig, axes = plt.subplots(2, 1, figsize=(7, 3.2), layout="constrained")
-for ax, name in zip(axes, ["closed-form", "qp-exact"]):
-    qf.plot.mode_timeline(results[name], ax=ax)
-    ax.set_title(name, fontsize=9)
+fig = qf.plot.compare_constraints(pair)
+fig = qf.plot.compare_modes(pair)
 
 # %% [markdown]
 # ## The equivalence, step by step
@@ -89,32 +81,22 @@ for ax, name in zip(axes, ["closed-form", "qp-exact"]):
 cf_run = results["closed-form"]
 closed = qf.ClosedFormSwitching(gain=1.0)
 qp_nobox = qf.QPSafetyFilter(gain=1.0, backend="exact", box=False)
-worst_safe, alphas = 0.0, []
-net = scenario.network
+worst_safe = 0.0
 for k in range(0, len(cf_run.t), 5):
-    q = cf_run.positions[k]
-    a = qf.control_step(scenario, closed, q, t=cf_run.t[k])
-    b = qf.control_step(scenario, qp_nobox, q, t=cf_run.t[k])
+    a = qf.control_step(scenario, closed, cf_run.positions[k], t=cf_run.t[k])
+    b = qf.control_step(scenario, qp_nobox, cf_run.positions[k], t=cf_run.t[k])
     safe = a.modes == qf.Mode.SAFE
     worst_safe = max(worst_safe, float(np.abs(a.u[safe] - b.u[safe]).max(initial=0.0)))
-    grad_phi = q - net.setpoints(q)
-    grad_g = 2.0 * (q[net.target] - q[net.source])      # ∂g/∂q_target of each range edge
-    for e, i in enumerate(net.target):
-        if b.modes[i] == qf.Mode.CRITICAL:
-            dot = grad_phi[i] @ grad_g[e]
-            bound = grad_phi[i] @ grad_phi[i] / abs(dot) if dot < 0 else np.inf
-            alphas.append((cf_run.t[k], net.robots[i], b.alpha[i], bound))
 print(f"largest SAFE-step difference between the two laws: {worst_safe:.1e} m/s")
-alpha = pd.DataFrame(alphas, columns=["t", "robot", "alpha_star", "eq6_bound"])
+
+qp_run = results["qp-exact"]
+bounds = qf.metrics.alpha_bounds(qp_run, scenario)
+critical = qp_run.modes == qf.Mode.CRITICAL
 print("alpha* below its eq. 6 bound at every CRITICAL step:",
-      bool((alpha.alpha_star <= alpha.eq6_bound + 1e-12).all()), f"({len(alpha)} steps)")
-fig, ax = plt.subplots(figsize=(7, 3), layout="constrained")
-for robot, part in alpha.groupby("robot"):
-    ax.plot(part.t, part.alpha_star, ".", label=f"α* {robot}")
-    ax.plot(part.t, np.minimum(part.eq6_bound, 5.0), "-", lw=0.8, label=f"eq. 6 bound {robot}")
-ax.set_xlabel("t [s]")
-ax.set_ylabel("α")
-ax.legend(fontsize="small")
+      bool((qp_run.alpha[critical] <= bounds[critical] + 1e-12).all()),
+      f"({int(critical.sum())} robot-steps)")
+fig = qf.plot.alpha_bound(qp_run, scenario)
+fig = qf.plot.alpha_bound(cf_run, scenario)
 
 # %% [markdown]
 # ## What each backend costs

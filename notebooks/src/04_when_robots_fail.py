@@ -10,8 +10,6 @@
 # %%
 import os
 
-import matplotlib.pyplot as plt
-
 import qpformation as qf
 
 # The test suite sets QPFORMATION_SHORT=1 to run every notebook on short horizons.
@@ -25,10 +23,7 @@ controllers = {
 def compare(scenario, seed=0):
     """Run both controllers; draw y(t) side by side; print the headline figures."""
     results = {name: qf.simulate(scenario, c, seed=seed) for name, c in controllers.items()}
-    fig, axes = plt.subplots(1, len(results), figsize=(11, 3.4), sharey=True,
-                             layout="constrained")
-    for ax, (name, res) in zip(axes, results.items()):
-        qf.plot.coordinates(res, axis="y", ax=ax, title=name)
+    qf.plot.compare_coordinates(results, axis="y")
     for name, res in results.items():
         s = qf.metrics.summary(res)
         print(f"{name:12s} max edge {s['max_distance']:.3f} m, unsafe steps "
@@ -47,9 +42,7 @@ def compare(scenario, seed=0):
 
 # %%
 results = compare(qf.scenarios.paper_line())
-fig, axes = plt.subplots(1, 2, figsize=(11, 1.8), layout="constrained")
-for ax, res in zip(axes, results.values()):
-    qf.plot.mode_timeline(res, ax=ax)
+fig = qf.plot.compare_modes(results)
 
 # %% [markdown]
 # ## A robot that slows down
