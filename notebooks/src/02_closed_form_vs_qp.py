@@ -76,6 +76,10 @@ fig = qf.plot.compare_modes(pair)
 # **α\* against the eq. 6 bound.** For CRITICAL robots the filter reports
 # $\alpha^* = \lambda/k$ from its dual; eq. 6 requires
 # $\alpha < \|\nabla\phi\|^2 / |\nabla\phi\cdot\nabla g|$ when $\nabla\phi\cdot\nabla g < 0$.
+# On the paper's straight line, $\nabla\phi$ and $\nabla g$ are antiparallel while `R3` is
+# stopped, and the filter's optimum is $u^* = 0$: the robot waits, $\alpha^*$ sits *on* the
+# bound ($\dot\phi = 0$, the boundary of eq. 6's strict inequality) and can exceed the
+# paper's $\alpha \le 1$. The closed-form law's $\alpha$ stays a factor $\beta$ below it.
 
 # %%
 cf_run = results["closed-form"]
