@@ -79,7 +79,7 @@ fig = qf.plot.compare_modes(pair)
 # On the paper's straight line, $\nabla\phi$ and $\nabla g$ are antiparallel while `R3` is
 # stopped, and the filter's optimum is $u^* = 0$: the robot waits, $\alpha^*$ sits *on* the
 # bound ($\dot\phi = 0$, the boundary of eq. 6's strict inequality) and can exceed the
-# paper's $\alpha \le 1$. The closed-form law's $\alpha$ stays a factor $\beta$ below it.
+# paper's $\alpha \le 1$. The closed-form law's $\alpha$ is at most $\beta$ times the bound.
 
 # %%
 cf_run = results["closed-form"]
