@@ -53,6 +53,8 @@ __all__ = ["QP_OPTIMAL", "QP_RELAXED_POSITIVITY", "QP_RELAXED_RATES", "QP_SKIPPE
 
 FloatArray = NDArray[np.float64]
 
+_CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
+
 #: ``info["status"]``: no active constraint; ``u`` = box-clipped SAFE law, no solver call.
 QP_SKIPPED = 0
 #: ``info["status"]``: the QP as built was solved.
@@ -196,7 +198,7 @@ class QPSafetyFilter:
             gr = np.where(batch.kinds == ROW_CONSTRAINT, terms.g[batch.edges], -np.inf)
             slot = np.argmax(gr, axis=1)
             lam = z[np.arange(batch.size), slot]
-            crit = batch.modes == Mode.CRITICAL
+            crit = batch.modes == _CRITICAL
             alpha[qp_rows[crit]] = lam[crit] / opts.gain
         relaxed = (status == QP_RELAXED_POSITIVITY) | (status == QP_RELAXED_RATES)
         info = {"status": status, "relaxed": relaxed, "stopped": status == QP_STOPPED,

@@ -156,7 +156,8 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     k, R = h.shape
     if k == 0 or R == 0:
         return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
-    gx, gy = G[..., 0], G[..., 1]
+    # contiguous components: every later elementwise op runs on plain (k, g) arrays
+    gx, gy = np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1])
     tol = _TOL * (1.0 + np.abs(h))
     box = bool(np.isfinite(vmax))
     btol = _TOL * (1.0 + vmax) if box else np.inf
@@ -214,7 +215,9 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     else:
         dual_ok = lam >= -_TOL
     # V[k, c, l]: row l at candidate c
-    V = np.matmul(np.stack([X, Y], axis=-1), G.transpose(0, 2, 1)) - h[:, None, :]
+    V = gx[:, None, :] * X[:, :, None]
+    V += gy[:, None, :] * Y[:, :, None]
+    V -= h[:, None, :]
     feas = good & inside & dual_ok & (V <= tol[:, None, :]).all(axis=2)
     feas[ok] = False
     hit = feas.any(axis=1)

@@ -73,6 +73,7 @@ _KIND_NAMES = {ROW_CONSTRAINT: "constraint", ROW_POSITIVITY: "positivity", ROW_B
 _BOX_A = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _BOX_NAMES = ("box:+x", "box:-x", "box:+y", "box:-y")
 _EPS_GRAD = 1e-12
+_CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
 
 
 @dataclass(frozen=True)
@@ -381,7 +382,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
-    pos = (modes == Mode.CRITICAL) & (norm > _EPS_GRAD)
+    pos = (modes == _CRITICAL) & (norm > _EPS_GRAD)
     A[:, cmax] = gp * (pos / np.where(pos, norm, 1.0))[:, None]             # eq. 6
     b[:, cmax] = ~pos
     kinds[:, cmax] = 2 * pos.view(np.int8) - 1                              # 1 or -1
