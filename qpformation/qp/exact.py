@@ -164,7 +164,8 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     # ∅: the box projection
     c = np.minimum(np.maximum(u0, -vmax), vmax)
     ux, uy = u0[:, 0:1], u0[:, 1:2]
-    ok: NDArray[np.bool_] = np.asarray((gx * c[:, 0:1] + gy * c[:, 1:2] - h <= tol).all(axis=1))
+    ht = h + tol                                                  # a·u ≤ h + tol: feasible
+    ok: NDArray[np.bool_] = np.asarray((gx * c[:, 0:1] + gy * c[:, 1:2] <= ht).all(axis=1))
     if ok.all():
         return c, np.zeros((k, R)), ok
     # one row j: x(s) = p0 + s t on a_j·x = h_j, t = (−a_y, a_x) ⟂ a_j, s clipped to the
@@ -174,8 +175,9 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     nn = gx * gx + gy * gy
     good = nn > _EPS
     inv = 1.0 / (nn + ~good)
-    px = gx * (h * inv)
-    py = gy * (h * inv)
+    hn = h * inv
+    px = gx * hn
+    py = gy * hn
     s0 = (gx * uy - gy * ux) * inv
     sgx = gx + np.copysign(1e-300, gx)
     sgy = gy + np.copysign(1e-300, gy)
@@ -217,9 +219,8 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     # V[k, c, l]: row l at candidate c
     V = gx[:, None, :] * X[:, :, None]
     V += gy[:, None, :] * Y[:, :, None]
-    V -= h[:, None, :]
-    feas = good & inside & dual_ok & (V <= tol[:, None, :]).all(axis=2)
-    feas[ok] = False
+    feas = good & inside & dual_ok & (V <= ht[:, None, :]).all(axis=2)
+    feas &= ~ok[:, None]
     hit = feas.any(axis=1)
     j = np.argmax(feas, axis=1)
     ar = np.arange(k)
