@@ -35,12 +35,14 @@ from .. import _validate as v
 from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend
-from ..qp.exact import solve_batch, solve_batch_box
+from ..qp.exact import solve_batch, solve_batch_box, solve_box_xy
 from ..qp.problem import (
+    _EPS_GRAD,
     ROW_CONSTRAINT,
     ROW_POSITIVITY,
     FilterOptions,
     QPBatch,
+    TeamTerms,
     assemble,
     team_terms,
 )
@@ -182,7 +184,12 @@ class QPSafetyFilter:
         stime = np.zeros(n)
         alpha = np.full(n, np.nan)
         qp_rows = np.flatnonzero(terms.modes)
-        if len(qp_rows):
+        plain = True   # every status is QP_SKIPPED or QP_OPTIMAL
+        if len(qp_rows) and self.backend == "exact" and self._backend is None and \
+                self._fused_exact(net, terms, qp_rows, u, status, nrows, stime, alpha):
+            pass
+        elif len(qp_rows):
+            plain = False
             batch = assemble(net, terms, opts, qp_rows, self._by_target, every_active=True)
             if self.backend == "exact" and self._backend is None:
                 x, z, code, per = self._solve_exact(net, batch)
@@ -200,10 +207,76 @@ class QPSafetyFilter:
             lam = z[np.arange(batch.size), slot]
             crit = batch.modes == _CRITICAL
             alpha[qp_rows[crit]] = lam[crit] / opts.gain
-        relaxed = (status == QP_RELAXED_POSITIVITY) | (status == QP_RELAXED_RATES)
-        info = {"status": status, "relaxed": relaxed, "stopped": status == QP_STOPPED,
+        if plain:
+            relaxed = np.zeros(n, dtype=bool)
+            stopped = np.zeros(n, dtype=bool)
+        else:
+            relaxed = (status == QP_RELAXED_POSITIVITY) | (status == QP_RELAXED_RATES)
+            stopped = status == QP_STOPPED
+        info = {"status": status, "relaxed": relaxed, "stopped": stopped,
                 "rows": nrows, "solve_time": stime}
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+    def _fused_exact(self, net: Network, terms: TeamTerms, qp_rows: NDArray[np.intp],
+                     u: FloatArray, status: NDArray[np.int8], nrows: NDArray[np.int16],
+                     stime: FloatArray, alpha: FloatArray) -> bool:
+        """The ``exact`` step's common case: rows built and solved in one pass.
+
+        The same rows as :func:`~qpformation.qp.problem.assemble` (constraint rows
+        ``ġ_c ≤ b_c``, then eq. 6's unit positivity row, padded) are written straight
+        into the component arrays the solver works on
+        (:func:`~qpformation.qp.exact.solve_box_xy`), with no :class:`QPBatch`. If every
+        robot's QP is solved as built, the outputs are written (``u``, ``status``,
+        ``nrows``, ``stime``, ``alpha``, as the general path would) and True is returned;
+        otherwise nothing is written and False sends the step down the general path
+        (relaxation and the infeasibility policy).
+        """
+        opts = self.options
+        by_target = self._by_target
+        assert by_target is not None
+        k = len(qp_rows)
+        slot_of = np.full(net.n, -1, dtype=np.intp)
+        slot_of[qp_rows] = np.arange(k)
+        act = by_target[terms.active[by_target]]              # active edges, by target
+        tj = slot_of[net.target[act]]
+        counts = np.bincount(tj, minlength=k)
+        cmax = int(counts.max())
+        rank = np.arange(len(act)) - (np.cumsum(counts) - counts)[tj]
+        g = cmax + 1
+        gx = np.zeros((k, g))
+        gy = np.zeros((k, g))
+        h = np.ones((k, g))                                    # padding: 0·u ≤ 1
+        grad = terms.grad_target[act]
+        gx[tj, rank] = grad[:, 0]                              # ġ_c ≤ b_c (DESIGN §4)
+        gy[tj, rank] = grad[:, 1]
+        h[tj, rank] = terms.rate[act]
+        crit = terms.modes[qp_rows] == _CRITICAL
+        gp = terms.grad_phi[qp_rows]
+        norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
+        pos = crit & (norm > _EPS_GRAD)
+        scale = pos / np.where(pos, norm, 1.0)
+        gx[:, cmax] = gp[:, 0] * scale                         # eq. 6: â_φ·u ≤ 0
+        gy[:, cmax] = gp[:, 1] * scale
+        h[:, cmax] = ~pos
+        vmax = net.max_speed if opts.box else np.inf
+        t0 = time.perf_counter()
+        x, z, found = _split_xy(terms.u_nom[qp_rows], gx, gy, h, vmax, counts)
+        if not found.all():
+            return False
+        stime[qp_rows] = (time.perf_counter() - t0) / k
+        u[qp_rows] = x
+        status[qp_rows] = QP_OPTIMAL
+        nrows[qp_rows] += counts + pos
+        # α* = λ/k of the nearest active constraint's row (largest g; the first such
+        # edge on ties, as nearest_active), for CRITICAL robots (eq. 5)
+        if g == 2:
+            lam = z[:, 0]                                      # the only constraint row
+        else:
+            gr = np.full((k, g), -np.inf)
+            gr[tj, rank] = terms.g[act]
+            lam = z[np.arange(k), np.argmax(gr, axis=1)]
+        alpha[qp_rows[crit]] = lam[crit] / opts.gain
+        return True
 
     def _infeasible(self, net: Network, batch: QPBatch, j: int) -> InfeasibleQP:
         prob = batch.problem(j, net, self.options.slack_weight)
@@ -223,6 +296,9 @@ class QPSafetyFilter:
         # fast path (P = I, box in closed form), then the general enumeration with the
         # box as rows for the robots it leaves unresolved (degenerate corners, infeasible)
         x, z, found = _solve_split(batch, vmax)
+        if found.all():                                   # the common case
+            code = np.full(len(found), QP_OPTIMAL, dtype=np.int8)
+            return x, z, code, (time.perf_counter() - t0) / batch.size
         code = np.where(found, QP_OPTIMAL, QP_STOPPED).astype(np.int8)
         miss = np.flatnonzero(~found)
         if len(miss):
@@ -377,6 +453,28 @@ def _solve_split(batch: QPBatch, vmax: float
     x[nr], found[nr] = xn, fn
     z[nr[:, None], cols] = zn
     xw, zw, fw = solve_batch_box(batch.u_nom[wr], batch.A[wr], batch.b[wr], vmax)
+    x[wr], z[wr], found[wr] = xw, zw, fw
+    return x, z, found
+
+
+def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, vmax: float,
+              counts: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`_solve_split` on component arrays; ``counts`` = constraint rows per robot."""
+    k, g = h.shape
+    if k < _SPLIT_MIN or g <= 2:
+        return solve_box_xy(u0, gx, gy, h, vmax)
+    narrow = counts <= 1
+    if narrow.all() or not narrow.any():
+        return solve_box_xy(u0, gx, gy, h, vmax)
+    cols = np.array([0, g - 1])
+    nr, wr = np.flatnonzero(narrow), np.flatnonzero(~narrow)
+    x = np.empty((k, 2))
+    z = np.zeros((k, g))
+    found = np.empty(k, dtype=bool)
+    xn, zn, fn = solve_box_xy(u0[nr], gx[nr][:, cols], gy[nr][:, cols], h[nr][:, cols], vmax)
+    x[nr], found[nr] = xn, fn
+    z[nr[:, None], cols] = zn
+    xw, zw, fw = solve_box_xy(u0[wr], gx[wr], gy[wr], h[wr], vmax)
     x[wr], z[wr], found[wr] = xw, zw, fw
     return x, z, found
 

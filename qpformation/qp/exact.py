@@ -16,12 +16,13 @@ infeasible.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_single"]
+__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_box_xy", "solve_single"]
 
 FloatArray = NDArray[np.float64]
 
@@ -157,9 +158,34 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     if k == 0 or R == 0:
         return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
     # contiguous components: every later elementwise op runs on plain (k, g) arrays
-    gx, gy = np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1])
+    return solve_box_xy(u0, np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1]),
+                        h, vmax)
+
+
+def solve_box_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, vmax: float
+                 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`solve_batch_box` with the rows given by their components.
+
+    Parameters
+    ----------
+    u0 : ndarray (k, 2)
+        Points to project [m/s].
+    gx, gy : ndarray (k, g)
+        First and second components of the rows (padding: 0 with ``h > 0``).
+    h : ndarray (k, g)
+    vmax : float
+        Box half-width [m/s] (``inf``: no box).
+
+    Returns
+    -------
+    x, z, found
+        As :func:`solve_batch_box`.
+    """
+    k, R = h.shape
+    if k == 0 or R == 0:
+        return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
     tol = _TOL * (1.0 + np.abs(h))
-    box = bool(np.isfinite(vmax))
+    box = math.isfinite(vmax)
     btol = _TOL * (1.0 + vmax) if box else np.inf
     # ∅: the box projection
     c = np.minimum(np.maximum(u0, -vmax), vmax)
@@ -232,6 +258,8 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     found = ok | hit
     if box:
         np.minimum(np.maximum(x, -vmax, out=x), vmax, out=x)
+    if found.all():                                   # the common case: no vertex needed
+        return x, z, found
     rest = np.flatnonzero(~found)
     if len(rest) == 0 or R < 2:
         x[~found] = np.nan
