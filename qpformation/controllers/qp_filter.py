@@ -183,13 +183,11 @@ class QPSafetyFilter:
         nrows = np.full(n, 4 if opts.box else 0, dtype=np.int16)
         stime = np.zeros(n)
         alpha = np.full(n, np.nan)
-        qp_rows = np.flatnonzero(terms.modes)
-        plain = True   # every status is QP_SKIPPED or QP_OPTIMAL
-        if len(qp_rows) and self.backend == "exact" and self._backend is None and \
-                self._fused_exact(net, terms, qp_rows, u, status, nrows, stime, alpha):
-            pass
-        elif len(qp_rows):
-            plain = False
+        qp_rows = terms.modes.nonzero()[0]
+        # the exact backend's common case in one pass; the general path otherwise
+        plain = (len(qp_rows) == 0 or (self.backend == "exact" and self._backend is None and
+                 self._fused_exact(net, terms, qp_rows, u, status, nrows, stime, alpha)))
+        if not plain:
             batch = assemble(net, terms, opts, qp_rows, self._by_target, every_active=True)
             if self.backend == "exact" and self._backend is None:
                 x, z, code, per = self._solve_exact(net, batch)

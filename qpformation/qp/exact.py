@@ -215,9 +215,9 @@ def solve_box_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, 
         zgy = np.abs(gy) <= _EPS
         zgx = np.abs(gx) <= _EPS
         mx = -px * itx
-        rx_ = np.abs(itx) * (vmax + btol * zgy)
+        rx_ = np.abs(itx) * np.where(zgy, vmax + btol, vmax)
         my = -py * ity
-        ry_ = np.abs(ity) * (vmax + btol * zgx)
+        ry_ = np.abs(ity) * np.where(zgx, vmax + btol, vmax)
         lo = np.maximum(mx - rx_, my - ry_)
         hi = np.minimum(mx + rx_, my + ry_)
         sc = np.minimum(np.maximum(s0, lo), hi)
