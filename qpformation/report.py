@@ -10,8 +10,6 @@ from __future__ import annotations
 import base64
 import html
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -19,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from . import __version__
+from ._io import atomic_write
 
 if TYPE_CHECKING:
     from .experiments import Experiment
@@ -140,8 +139,5 @@ def write_report(path: str | Path, experiment: Experiment, runs: pd.DataFrame,
     """Write :func:`render_report` to ``path`` atomically; return the path."""
     path = Path(path)
     text = render_report(experiment, runs, summary, controllers, figures)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".report.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+    atomic_write(path, lambda fh: fh.write(text))
     return path

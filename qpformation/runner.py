@@ -33,9 +33,8 @@ import os
 import re
 import shutil
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +43,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ._io import atomic_write
 from .errors import ExperimentError, InvalidInputError
 from .experiments import Experiment, load_experiment
 from .sim import SimResult
@@ -92,8 +92,6 @@ HEADLINE_METRICS: dict[str, tuple[str, str]] = {
 """Team-wide metrics of the summaries: ``name -> (worst direction, description)``."""
 
 _RUN_FORMAT = "qpformation-run"
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 # --------------------------------------------------------------------------- one run
@@ -177,22 +175,6 @@ def _task(experiment: Experiment, instance: int, controller: str, keep_result: b
 
 # --------------------------------------------------------------------------- files
 
-def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
-    """Write through a temporary file in the same folder, then ``os.replace`` it."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
                result: SimResult | None) -> None:
     if result is not None:
@@ -201,7 +183,7 @@ def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any
         os.replace(tmp, runs_dir / f"{run.run_id}.npz")
     doc = {"format": _RUN_FORMAT, "fingerprint": fingerprint, "run_id": run.run_id,
            "row": dict(row)}
-    _atomic_write(runs_dir / f"{run.run_id}.json",
+    atomic_write(runs_dir / f"{run.run_id}.json",
                   lambda fh: json.dump(doc, fh, allow_nan=True, default=_json_default))
 
 
@@ -523,8 +505,8 @@ def _prepare_out(experiment: Experiment, out: Path, resume: bool) -> dict[str, d
     meta = {"experiment": experiment.name, "source": experiment.source, "fingerprint": fp,
             "seed": experiment.seed, "instances": experiment.instances,
             "controllers": [c.label for c in experiment.controllers]}
-    _atomic_write(meta_path, lambda fh: json.dump(meta, fh, indent=2))
-    _atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
+    atomic_write(meta_path, lambda fh: json.dump(meta, fh, indent=2))
+    atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     done: dict[str, dict[str, Any]] = {}
     if resume:
         for path in runs_dir.glob("*.json"):
@@ -605,10 +587,10 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     labels = [c.label for c in experiment.controllers]
     summary = summarise(runs, labels)
     files = [out / "runs.csv", out / "summary.csv", out / "summary.md"]
-    _atomic_write(files[0], lambda fh: runs.to_csv(fh, index=False))
-    _atomic_write(files[1], lambda fh: summary.to_csv(fh, index=False))
+    atomic_write(files[0], lambda fh: runs.to_csv(fh, index=False))
+    atomic_write(files[1], lambda fh: summary.to_csv(fh, index=False))
     md = summary_markdown(experiment, runs, summary, labels)
-    _atomic_write(files[2], lambda fh: fh.write(md))
+    atomic_write(files[2], lambda fh: fh.write(md))
     fig_files: list[tuple[str, Path]] = []
     if figures:
         fig_files = _figures(experiment, out, runs, labels)
@@ -664,7 +646,7 @@ def _figures(experiment: Experiment, out: Path, runs: pd.DataFrame, labels: Sequ
 
     def save(fig: Any, name: str, caption: str) -> None:
         path = out / name
-        _atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
+        atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
         plt.close(fig)
         written.append((caption, path))
 
@@ -744,7 +726,7 @@ def cli_run(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("results") / experiment.name / f"run-{safe}-{instance}")
     out.mkdir(parents=True, exist_ok=True)
     row, result = run_one(experiment, instance, label, keep_result=True)
-    _atomic_write(out / "run.json",
+    atomic_write(out / "run.json",
                   lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
     print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
           f"{row['scenario']}, {row['robots']} robots")

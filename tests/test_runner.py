@@ -361,3 +361,18 @@ def test_out_that_is_a_file(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     with pytest.raises(qf.InvalidInputError, match="--out .*file: cannot write there"):
         runner.compare(parse_experiment(SWEEP), tmp_path / "file", jobs=1, progress=False)
+
+
+def test_atomic_write_gives_ordinary_permissions(tmp_path) -> None:
+    import os
+    import stat
+
+    from qpformation._io import atomic_write
+
+    umask = os.umask(0o022)
+    os.umask(umask)
+    p = tmp_path / "report.html"
+    atomic_write(p, lambda fh: fh.write("<html></html>"))
+    assert p.read_text() == "<html></html>"
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask
+    assert [q.name for q in tmp_path.iterdir()] == ["report.html"]
