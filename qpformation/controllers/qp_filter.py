@@ -35,7 +35,7 @@ from .. import _validate as v
 from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend
-from ..qp.exact import solve_batch, solve_batch_box, solve_box_xy
+from ..qp.exact import solve_batch, solve_box_xy
 from ..qp.problem import (
     _EPS_GRAD,
     ROW_CONSTRAINT,
@@ -435,29 +435,20 @@ def _solve_split(batch: QPBatch, vmax: float
     the work grows with it (``k·g²``), so the robots with at most one constraint row
     (nearly all) are solved in a batch two rows wide and the others apart.
     """
-    k, g = batch.b.shape
-    if k < _SPLIT_MIN or g <= 2:
-        return solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
-    narrow = (batch.kinds[:, 1:g - 1] < 0).all(axis=1)
-    if narrow.all() or not narrow.any():
-        return solve_batch_box(batch.u_nom, batch.A, batch.b, vmax)
-    cols = np.array([0, g - 1])
-    nr, wr = np.flatnonzero(narrow), np.flatnonzero(~narrow)
-    x = np.empty((k, 2))
-    z = np.zeros((k, g))
-    found = np.empty(k, dtype=bool)
-    xn, zn, fn = solve_batch_box(batch.u_nom[nr], batch.A[nr][:, cols], batch.b[nr][:, cols],
-                                 vmax)
-    x[nr], found[nr] = xn, fn
-    z[nr[:, None], cols] = zn
-    xw, zw, fw = solve_batch_box(batch.u_nom[wr], batch.A[wr], batch.b[wr], vmax)
-    x[wr], z[wr], found[wr] = xw, zw, fw
-    return x, z, found
+    counts = (batch.kinds == ROW_CONSTRAINT).sum(axis=1)
+    return _split_xy(batch.u_nom, np.ascontiguousarray(batch.A[..., 0]),
+                     np.ascontiguousarray(batch.A[..., 1]), batch.b, vmax, counts)
 
 
 def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, vmax: float,
               counts: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """:func:`_solve_split` on component arrays; ``counts`` = constraint rows per robot."""
+    """:func:`~qpformation.qp.exact.solve_box_xy`, a large batch split by width.
+
+    ``counts`` (k,) is the number of constraint rows of each robot (packed first, the
+    positivity slot last, as :func:`~qpformation.qp.problem.assemble` lays them out).
+    With at least ``_SPLIT_MIN`` robots the ones with at most one constraint row are
+    solved two columns wide (their row and the positivity slot), the others apart.
+    """
     k, g = h.shape
     if k < _SPLIT_MIN or g <= 2:
         return solve_box_xy(u0, gx, gy, h, vmax)

@@ -11,7 +11,10 @@ infeasible.
 
 :func:`solve_batch` does this for many robots at once on padded arrays
 (stage by stage, each stage only on the robots the previous ones left unsolved);
-:func:`solve_single` is the pure-Python version for one problem.
+:func:`solve_batch_box` is the filter's fast path (``P = I``, the box in closed form),
+with :func:`solve_box_xy` its form on the rows' component arrays (what the filter's
+fused build-and-solve step writes directly); :func:`solve_single` is the pure-Python
+version for one problem.
 """
 
 from __future__ import annotations
