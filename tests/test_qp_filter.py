@@ -323,3 +323,35 @@ def test_large_batches_split_by_width_give_the_same_optima():
     np.testing.assert_array_equal(f1, f2)
     np.testing.assert_allclose(x1[f1], x2[f2], rtol=0, atol=1e-12)
     np.testing.assert_allclose(z1[f1], z2[f2], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("n,jitter", [(12, 0.6), (200, 0.3), (1500, 0.3)])
+def test_exact_fast_path_gives_the_general_paths_answer(monkeypatch, n, jitter):
+    """The fused one-pass step of the exact backend against assemble + batch solve."""
+    import warnings
+
+    from qpformation.controllers.base import perfect_views
+    from qpformation.controllers.qp_filter import QPSafetyFilter
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        sc = qf.scenarios.random_tree(n, seed=n, jitter=jitter)
+    net = sc.network
+    views = perfect_views(net, sc.initial_positions())
+    fast = QPSafetyFilter(backend="exact")
+    fast.reset(net, sc.dt)
+    taken = []
+    fused = QPSafetyFilter._fused_exact
+    monkeypatch.setattr(QPSafetyFilter, "_fused_exact",
+                        lambda self, *args: taken.append(fused(self, *args)) or taken[-1])
+    a = fast.compute(net, views)
+    assert taken == [True] and (a.info["status"] == 1).sum() > 0
+    monkeypatch.setattr(QPSafetyFilter, "_fused_exact", lambda self, *args: False)
+    slow = QPSafetyFilter(backend="exact")
+    slow.reset(net, sc.dt)
+    b = slow.compute(net, views)
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(a.modes, b.modes)
+    np.testing.assert_allclose(a.alpha, b.alpha, rtol=0, atol=1e-12)
+    for key in ("status", "rows", "relaxed", "stopped"):
+        np.testing.assert_array_equal(a.info[key], b.info[key])
