@@ -95,6 +95,14 @@ def _radii(result: SimResult) -> dict[int, float]:
     return out
 
 
+def _extent(result: SimResult, radii: dict[int, float]) -> tuple[Any, Any]:
+    """Lower-left and upper-right corners [m] that hold the whole run, goal and circles."""
+    pad = max(radii.values(), default=0.5)
+    pos = result.positions
+    return (np.minimum(pos.min(axis=(0, 1)), result.goal) - pad,
+            np.maximum(pos.max(axis=(0, 1)), result.goal) + pad)
+
+
 def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
                trail: bool = True) -> None:
     q = result.positions[k]
@@ -131,10 +139,7 @@ def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | N
     ncols = ncols or min(len(times), 4)
     nrows = math.ceil(len(times) / ncols)
     radii = _radii(result)
-    pos = result.positions
-    pad = max(radii.values(), default=0.5)
-    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
-    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    lo, hi = _extent(result, radii)
     aspect = float(np.clip((hi[0] - lo[0]) / (hi[1] - lo[1]), 0.4, 2.5))
     fig, axes = plt.subplots(nrows, ncols, figsize=(0.6 + 3.0 * aspect * ncols, 3.4 * nrows),
                              squeeze=False, layout="constrained")
@@ -277,10 +282,7 @@ def animate(result: SimResult, every: int = 10, interval: float = 50.0) -> Any:
     if frames[-1] != len(result.t) - 1:
         frames.append(len(result.t) - 1)
     radii = _radii(result)
-    pos = result.positions
-    pad = max(radii.values(), default=0.5)
-    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
-    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    lo, hi = _extent(result, radii)
     fig, ax = plt.subplots(figsize=(5.0, 5.0), layout="constrained")
 
     def draw(k: int) -> list[Any]:
