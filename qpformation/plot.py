@@ -50,6 +50,15 @@ def _axes(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
     return ax.figure, ax  # type: ignore[return-value]
 
 
+def _finish_time_axes(ax: Axes, ylabel: str, title: str, legend: str = "x-small") -> None:
+    """Time on x, ``ylabel`` on y, a title, a legend and a light grid."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=legend)
+    ax.grid(alpha=0.3)
+
+
 def _shade_faults(ax: Axes, result: SimResult) -> None:
     t_end = float(result.t[-1])
     for k, f in enumerate(result.faults):
@@ -77,11 +86,8 @@ def coordinates(result: SimResult, axis: str = "y", ax: Axes | None = None,
     _shade_faults(ax, result)
     for k, r in enumerate(result.robots):
         ax.plot(result.t, result.positions[:, k, col], label=r)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(f"{axis} [m]")
-    ax.set_title(title if title is not None else f"{axis} coordinate — {result.controller}")
-    ax.legend(loc="best", fontsize="small")
-    ax.grid(alpha=0.3)
+    _finish_time_axes(ax, f"{axis} [m]", title if title is not None
+                      else f"{axis} coordinate — {result.controller}", legend="small")
     return fig
 
 
@@ -181,11 +187,7 @@ def constraint_values(result: SimResult, ax: Axes | None = None) -> Figure:
         line, = ax.plot(result.t, result.constraint_values[:, e], label=f"g[{lab}]")
         ax.axhline(result.delta[e], color=line.get_color(), ls=":", lw=1)
     ax.axhline(0.0, color="#d62728", lw=1)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("g")
-    ax.set_title(f"constraints (δ dotted, 0 red) — {result.controller}")
-    ax.legend(loc="best", fontsize="x-small")
-    ax.grid(alpha=0.3)
+    _finish_time_axes(ax, "g", f"constraints (δ dotted, 0 red) — {result.controller}")
     return fig
 
 
@@ -255,11 +257,7 @@ def alpha_bound(result: SimResult, scenario: Any, ax: Axes | None = None,
         line, = ax.plot(result.t[crit], result.alpha[crit, i], ".", ms=3, label=f"α {r}")
         ax.plot(result.t, np.minimum(bounds[:, i], cap), "-", lw=0.8, color=line.get_color(),
                 label=f"eq. 6 bound {r}")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("α")
-    ax.set_title(f"α against the eq. 6 bound — {result.controller}")
-    ax.legend(loc="best", fontsize="x-small")
-    ax.grid(alpha=0.3)
+    _finish_time_axes(ax, "α", f"α against the eq. 6 bound — {result.controller}")
     return fig
 
 
