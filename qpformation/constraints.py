@@ -96,6 +96,16 @@ class Constraint:
         """Threshold ``δ < 0`` of the critical region."""
         raise NotImplementedError
 
+    @property
+    def curvature_bound(self) -> float | None:
+        """``L``: a bound on the Hessian of ``g`` w.r.t. either robot's position, ``∇²g ⪯ L·I``.
+
+        In constraint units per m² (None: unknown). The sampled-time QP filter
+        (``QPSafetyFilter(safety="sampled")``) needs it to bound the second-order term
+        of ``g`` over one step.
+        """
+        return None
+
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Evaluate ``g``, ``∂g/∂q_source`` and ``∂g/∂q_target``.
@@ -171,6 +181,11 @@ class RangeConstraint(Constraint):
         """``δ = r_c² − r²`` [m²]."""
         return float(self.critical_radius**2 - self.radius**2)
 
+    @property
+    def curvature_bound(self) -> float:
+        """``L = 2`` [dimensionless]: ``∇²g = 2I`` w.r.t. either robot's position."""
+        return 2.0
+
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``g = ‖d‖² − r²``, ``∂g/∂q_target = 2d``, ``∂g/∂q_source = −2d``, ``d = q_t − q_s``."""
@@ -218,6 +233,10 @@ class ConvexConstraint(Constraint):
         ``δ < 0``: the constraint is active (critical) when ``g >= δ``.
     name : str, optional
         A label for figures and tables.
+    curvature : float, optional
+        ``L >= 0``: a bound on the Hessian of ``g`` with respect to either robot's
+        position, ``∇²g ⪯ L·I`` [constraint units / m²]. Needed only by
+        ``QPSafetyFilter(safety="sampled")``; for ``g = ‖q_s − q_t‖² − r²`` it is 2.
     """
 
     g: GFunc = field(default=None, repr=False)  # type: ignore[assignment]
@@ -225,6 +244,7 @@ class ConvexConstraint(Constraint):
     grad_target: GradFunc = field(default=None, repr=False)  # type: ignore[assignment]
     threshold: float = -0.1
     name: str = ""
+    curvature: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -237,6 +257,13 @@ class ConvexConstraint(Constraint):
         if not d < 0:
             raise InvalidInputError(
                 f"constraint {self.label}: threshold δ must be < 0, got {d}")
+        if self.curvature is not None:
+            v.real(self.curvature, f"constraint {self.label}: curvature", nonnegative=True)
+
+    @property
+    def curvature_bound(self) -> float | None:
+        """The ``curvature`` given, or None."""
+        return None if self.curvature is None else float(self.curvature)
 
     @property
     def delta(self) -> float:
@@ -261,4 +288,5 @@ class ConvexConstraint(Constraint):
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (the functions themselves are not serialised)."""
-        return {**super().to_dict(), "threshold": self.threshold, "name": self.name}
+        return {**super().to_dict(), "threshold": self.threshold, "name": self.name,
+                "curvature": self.curvature}

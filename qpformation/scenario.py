@@ -60,6 +60,11 @@ class Network:
         The edges themselves, in column order.
     max_speed : float
         The robots' speed limit [m/s].
+    model : str
+        The robot model's class name (``"SingleIntegrator"``, ``"Unicycle"``, ...).
+    curvature : ndarray (m,)
+        Each edge's :attr:`~qpformation.Constraint.curvature_bound` ``L``
+        (NaN where unknown).
     """
 
     robots: tuple[str, ...]
@@ -78,6 +83,8 @@ class Network:
     _other: tuple[tuple[type[Constraint], IntArray, tuple[Constraint, ...]], ...] = field(
         repr=False)
     _index: dict[str, int] = field(repr=False, default_factory=dict)
+    model: str = "SingleIntegrator"
+    curvature: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n(self) -> int:
@@ -89,6 +96,13 @@ class Network:
         """Number of constraint edges."""
         return len(self.constraints)
 
+    @property
+    def range_radius(self) -> FloatArray:
+        """Radius ``r`` [m] of each range edge (m,), NaN for the other constraints."""
+        r = np.full(self.m, np.nan)
+        r[self._range_rows] = np.sqrt(self._range_r2)
+        return r
+
     def index(self, robot: str) -> int:
         """Row of ``robot``."""
         try:
@@ -99,8 +113,9 @@ class Network:
 
     @classmethod
     def compile(cls, robots: Sequence[str], formation: FormationGraph,
-                constraints: ConstraintGraph, max_speed: float) -> Network:
-        """Compile validated graphs into arrays."""
+                constraints: ConstraintGraph, max_speed: float,
+                model: str = "SingleIntegrator") -> Network:
+        """Compile validated graphs into arrays (``model``: the robot model's class name)."""
         idx = {r: k for k, r in enumerate(robots)}
         n = len(robots)
         leader = np.arange(n)
@@ -125,7 +140,9 @@ class Network:
                       for t, rows in groups.items())
         return cls(tuple(robots), idx[formation.lead], leader, is_lead, offset,
                    np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
-                   float(max_speed), range_rows, r2, other, idx)
+                   float(max_speed), range_rows, r2, other, idx, model,
+                   np.array([np.nan if c.curvature_bound is None else c.curvature_bound
+                             for c in cs], dtype=float))
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -276,7 +293,8 @@ class Scenario:
         if self.sensing is not None and not callable(getattr(self.sensing, "make", None)):
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
-        net = Network.compile(list(init), self.formation, cg, self.robot.max_speed)
+        net = Network.compile(list(init), self.formation, cg, self.robot.max_speed,
+                              type(self.robot).__name__)
         object.__setattr__(self, "network", net)
         self._check_condition_one()
         self._check_start()

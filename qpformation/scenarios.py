@@ -17,11 +17,11 @@ from . import _validate as v
 from .constraints import Constraint, RangeConstraint
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import InvalidInputError
-from .faults import Fault, Stop
+from .faults import Fail, Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
 from .scenario import Scenario
 
-__all__ = ["paper_fig1", "paper_line", "random_tree"]
+__all__ = ["paper_fig1", "paper_line", "random_faulted_tree", "random_tree"]
 
 
 def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0, 6.0),
@@ -189,3 +189,86 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
                     robot=robot or SingleIntegrator(max_speed), faults=tuple(faults),
                     duration=duration, dt=dt, name=kwargs.pop("name", f"random_tree_{n}_{seed}"),
                     **kwargs)
+
+
+#: The fault kinds :func:`random_faulted_tree` draws from.
+FAULT_KINDS = ("stop", "slow", "fail")
+
+
+def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3),
+                        kinds: Sequence[str] = FAULT_KINDS, fail_share: float = 0.25,
+                        sensing_share: float = 0.0, noise_std: float = 0.01,
+                        latency: float = 0.1, loss_probability: float = 0.1,
+                        fault_window: Sequence[float] = (2.0, 30.0),
+                        fault_duration: Sequence[float] = (2.0, 12.0),
+                        **kwargs: Any) -> Scenario:
+    """A :func:`random_tree` with random faults of every kind and, at random, imperfect sensing.
+
+    From ``seed`` alone: the tree (as :func:`random_tree`), then a number of faults
+    drawn uniformly in ``faults`` (inclusive), each on a uniformly drawn robot (the
+    lead included); a fault is a permanent :class:`~qpformation.Fail` of a follower
+    with probability ``fail_share`` (when ``"fail"`` is in ``kinds``), otherwise a
+    :class:`~qpformation.Stop` or a :class:`~qpformation.Slow` (factor in
+    [0.1, 0.7]) starting in ``fault_window`` [s] for ``fault_duration`` [s]. With
+    probability ``sensing_share`` the scenario has
+    ``Sensing(noise_std, latency, loss_probability)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of robots (>= 2).
+    seed : int
+        Seed of the generator.
+    faults : (int, int)
+        Least and most faults per scenario.
+    kinds : sequence of {"stop", "slow", "fail"}
+        Fault kinds to draw from.
+    fail_share : float
+        Probability in [0, 1] that a fault is a permanent failure.
+    sensing_share : float
+        Probability in [0, 1] that the sensing is imperfect.
+    noise_std, latency, loss_probability : float
+        The imperfect sensing: [m], [s], probability.
+    fault_window, fault_duration : (float, float)
+        Ranges of the transient faults' start and length [s].
+    **kwargs
+        Passed to :func:`random_tree` (``goal_distance``, ``duration``, ``jitter``...).
+    """
+    from .sensing import Sensing
+
+    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+        raise InvalidInputError(f"random_faulted_tree: n must be an integer >= 2, got {n!r}")
+    lo, hi = (int(x) for x in faults)
+    if not 0 <= lo <= hi:
+        raise InvalidInputError(f"random_faulted_tree: faults must be (least, most) with "
+                                f"0 <= least <= most, got {tuple(faults)!r}")
+    bad = [k for k in kinds if k not in FAULT_KINDS]
+    if bad or not kinds:
+        raise InvalidInputError(f"random_faulted_tree: kinds must be some of {FAULT_KINDS}, "
+                                f"got {tuple(kinds)!r}")
+    for name, p in (("fail_share", fail_share), ("sensing_share", sensing_share)):
+        if not 0.0 <= v.real(p, f"random_faulted_tree: {name}") <= 1.0:
+            raise InvalidInputError(f"random_faulted_tree: {name} must be in [0, 1], got {p}")
+    rng = np.random.default_rng([int(seed), 7])
+    names = [f"R{k}" for k in range(n)]
+    drawn: list[Fault] = []
+    transient = [k for k in kinds if k != "fail"]
+    for _ in range(int(rng.integers(lo, hi + 1))):
+        who = names[int(rng.integers(0, n))]
+        start = float(rng.uniform(*fault_window))
+        if "fail" in kinds and (not transient or rng.random() < fail_share):
+            drawn.append(Fail(names[int(rng.integers(1, n))], at=round(start, 2)))
+            continue
+        kind = transient[int(rng.integers(0, len(transient)))]
+        length = round(float(rng.uniform(*fault_duration)), 2)
+        if kind == "stop":
+            drawn.append(Stop(who, start=round(start, 2), duration=length))
+        else:
+            drawn.append(Slow(who, start=round(start, 2), duration=length,
+                              factor=round(float(rng.uniform(0.1, 0.7)), 2)))
+    sensing = None
+    if rng.random() < sensing_share:
+        sensing = Sensing(noise_std=noise_std, latency=latency,
+                          loss_probability=loss_probability)
+    kwargs.setdefault("name", f"random_faulted_tree_{n}_{seed}")
+    return random_tree(n, seed=seed, faults=drawn, sensing=sensing, **kwargs)

@@ -9,7 +9,9 @@ faults that touch sensing (:class:`~qpformation.faults.Fail`,
 :class:`~qpformation.faults.SensorDropout`) are honoured.
 
 Every view is one *message*: per formation edge, the follower's view of its leader;
-per constraint edge, the target's view of the source. A robot's view of itself is
+per constraint edge, the target's view of the source and the source's view of the
+target (the second drawn from a stream of its own, so that adding it left the
+first views of every seed as they were). A robot's view of itself is
 exact. A sensor with ``exact = True`` promises that its views are the true
 positions, so the simulator may record the constraint values the controller saw.
 """
@@ -93,7 +95,7 @@ class _PerfectSensor:
         leader = positions[self.net.leader]
         source = positions[self.net.source]
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv)
+        return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
 
 
 @dataclass(frozen=True)
@@ -126,8 +128,10 @@ class _Sensor:
     differ from the true positions).
 
     Message rows: ``n`` leader views (row ``i``: follower ``i`` of ``leader[i]``; the
-    lead's row is its own position, not a message) then ``m`` source views (row
-    ``n + e``: target of edge ``e`` of its source).
+    lead's row is its own position, not a message), ``m`` source views (row
+    ``n + e``: target of edge ``e`` of its source), then ``m`` target views (row
+    ``n + m + e``: source of edge ``e`` of its target). Noise and losses of the last
+    ``m`` rows come from a second generator seeded from the same seed.
     """
 
     def __init__(self, network: Network, dt: float, seed: int, faults: Sequence[Any],
@@ -136,10 +140,12 @@ class _Sensor:
         net = self.net = network
         n = net.n
         self.dt = dt
-        self.observed = np.concatenate([net.leader, net.source])        # who is seen
-        self.observer = np.concatenate([np.arange(n), net.target])     # who sees
-        self.is_message = np.concatenate([~net.is_lead, np.ones(net.m, dtype=bool)])
+        self.observed = np.concatenate([net.leader, net.source, net.target])   # who is seen
+        self.observer = np.concatenate([np.arange(n), net.target, net.source])  # who sees
+        self.is_message = np.concatenate([~net.is_lead, np.ones(2 * net.m, dtype=bool)])
         self.rng = np.random.default_rng(seed)
+        self.rng_reverse = np.random.default_rng([seed, 1])
+        self.forward = n + net.m
         self.noise_std = noise_std
         self.loss = loss_probability
         self.latency = latency
@@ -174,16 +180,18 @@ class _Sensor:
         """The views at ``t`` [s] (called once per control step, in order)."""
         net = self.net
         n = net.n
-        rows = len(self.observed)
+        rows, fw = len(self.observed), self.forward
         content = self._delayed(positions)[self.observed]
         if self.noise_std > 0:
-            content = content + self.rng.normal(0.0, self.noise_std, size=(rows, 2))
+            content[:fw] += self.rng.normal(0.0, self.noise_std, size=(fw, 2))
+            content[fw:] += self.rng_reverse.normal(0.0, self.noise_std, size=(rows - fw, 2))
         if self.held is None:                  # the robots start knowing each other
             self.held = content.copy()
         else:
             received = self.is_message.copy()
             if self.loss > 0:
-                received &= self.rng.random(rows) >= self.loss
+                received[:fw] &= self.rng.random(fw) >= self.loss
+                received[fw:] &= self.rng_reverse.random(rows - fw) >= self.loss
             if self.silent:
                 mute = np.zeros(n, dtype=bool)
                 for f, row in self.silent:
@@ -198,9 +206,9 @@ class _Sensor:
         self.k += 1
         leader = self.held[:n].copy()
         leader[net.is_lead] = positions[net.is_lead]
-        source = self.held[n:].copy()
+        source = self.held[n:fw].copy()
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv)
+        return Views(t, positions, leader, source, lv, sv, self.held[fw:].copy())
 
 
 @dataclass(frozen=True)

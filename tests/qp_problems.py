@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qpformation.qp import ROW_BOX, ROW_CONSTRAINT, ROW_POSITIVITY, QPProblem
+from qpformation.qp import QPProblem, RowKind
 from qpformation.qp.backends import available_backends
 
 BOX_A = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -23,10 +23,10 @@ def make_problem(u_nom, rows=(), b=None, kinds=None, P=None, robot="R0") -> QPPr
     A = np.asarray(rows, dtype=float).reshape(-1, 2)
     r = len(A)
     b = np.zeros(r) if b is None else np.asarray(b, dtype=float)
-    kinds = np.full(r, ROW_CONSTRAINT, dtype=np.int8) if kinds is None else np.asarray(
+    kinds = np.full(r, RowKind.CONSTRAINT, dtype=np.int8) if kinds is None else np.asarray(
         kinds, dtype=np.int8)
-    edges = np.where(kinds == ROW_CONSTRAINT, np.arange(r), -1).astype(np.intp)
-    labels = tuple(f"c{i}" if k == ROW_CONSTRAINT else ("positivity" if k == ROW_POSITIVITY
+    edges = np.where(kinds == RowKind.CONSTRAINT, np.arange(r), -1).astype(np.intp)
+    labels = tuple(f"c{i}" if k == RowKind.CONSTRAINT else ("positivity" if k == RowKind.POSITIVITY
                                                        else f"box{i}")
                    for i, k in enumerate(kinds))
     P = np.eye(2) if P is None else np.asarray(P, dtype=float)
@@ -36,9 +36,9 @@ def make_problem(u_nom, rows=(), b=None, kinds=None, P=None, robot="R0") -> QPPr
 def with_box(u_nom, rows, b, vmax, kinds=None, P=None) -> QPProblem:
     rows = np.asarray(rows, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float)
-    kinds = (np.full(len(rows), ROW_CONSTRAINT) if kinds is None else np.asarray(kinds))
+    kinds = (np.full(len(rows), RowKind.CONSTRAINT) if kinds is None else np.asarray(kinds))
     return make_problem(u_nom, np.vstack([rows, BOX_A]), np.concatenate([b, np.full(4, vmax)]),
-                        np.concatenate([kinds, np.full(4, ROW_BOX)]), P)
+                        np.concatenate([kinds, np.full(4, RowKind.OTHER)]), P)
 
 
 # (name, problem, expected optimum) worked out by hand
@@ -81,7 +81,7 @@ def random_problem(rng: np.random.Generator) -> QPProblem:
     if rng.random() < 0.3:
         b = np.where(b > 0, 0.0, b) if rng.random() < 0.5 else np.maximum(b, 0.0)
         b = np.maximum(b, A @ x_f)
-    kinds = [ROW_CONSTRAINT] * nc
+    kinds = [RowKind.CONSTRAINT] * nc
     rows, rhs = list(A), list(b)
     P = np.eye(2)
     if rng.random() < 0.5:
@@ -94,7 +94,7 @@ def random_problem(rng: np.random.Generator) -> QPProblem:
         else:
             rows.append(a)
             rhs.append(0.0)
-            kinds.append(ROW_POSITIVITY)
+            kinds.append(RowKind.POSITIVITY)
     u_nom = rng.normal(size=2) * rng.uniform(0.05, 3.0)
     A2 = np.array(rows).reshape(-1, 2)
     if rng.random() < 0.7:

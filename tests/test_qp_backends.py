@@ -27,7 +27,7 @@ ALL = [backend_param(b) for b in BACKENDS]
 @pytest.mark.parametrize("name,problem,expected", KNOWN, ids=[k[0] for k in KNOWN])
 def test_known_answers(backend, name, problem, expected):
     res = qf.qp.solve(problem, backend, on_infeasible="none")
-    assert res.found and res.status == "optimal"
+    assert res.found and res.status == qf.qp.QPStatus.OPTIMAL
     np.testing.assert_allclose(res.x, expected, atol=1e-7)
     assert res.kkt_residual() < 1e-6
 
@@ -84,16 +84,16 @@ def test_infeasible_is_reported(backend):
     # x ≤ −1 and −x ≤ −1 (x ≥ 1)
     prob = make_problem([0.0, 0.0], [[1.0, 0.0], [-1.0, 0.0]], [-1.0, -1.0])
     res = qf.qp.solve(prob, backend, on_infeasible="none")
-    assert not res.found and res.status == "infeasible" and res.x is None
+    assert not res.found and res.status == qf.qp.QPStatus.INFEASIBLE and res.x is None
 
 
 @pytest.mark.parametrize("backend", ALL)
 def test_positivity_relaxed_first(backend):
     # rate row u_y ≤ −0.1 against positivity −u_y ≤ 0: the slack gives u_y = −0.1
     prob = with_box([0.0, 1.0], [[0.0, 1.0], [0.0, -1.0]], [-0.1, 0.0], 0.2,
-                    kinds=[qf.qp.ROW_CONSTRAINT, qf.qp.ROW_POSITIVITY])
+                    kinds=[qf.qp.RowKind.CONSTRAINT, qf.qp.RowKind.POSITIVITY])
     res = qf.qp.solve(prob, backend, on_infeasible="raise")
-    assert res.status == "relaxed" and res.relaxed == "positivity"
+    assert res.status == qf.qp.QPStatus.RELAXED_POSITIVITY and res.relaxed == "positivity"
     assert res.solved.rows == prob.rows - 1
     np.testing.assert_allclose(res.x, [0.0, -0.1], atol=1e-7)
     assert res.kkt_residual() < 1e-6
@@ -104,14 +104,14 @@ def test_rates_relaxed_then_raise_and_stop(backend):
     # the box (0.2) cannot reach the rate x ≤ −0.5
     prob = with_box([1.0, 0.0], [[1.0, 0.0]], [-0.5], 0.2)
     res = qf.qp.solve(prob, backend, on_infeasible="relax")
-    assert res.relaxed == "rates" and res.status == "relaxed"
+    assert res.relaxed == "rates" and res.status == qf.qp.QPStatus.RELAXED_RATES
     np.testing.assert_allclose(res.x, [0.0, 0.0], atol=1e-7)
     with pytest.raises(qf.InfeasibleQP) as err:
         qf.qp.solve(prob, backend, on_infeasible="raise")
     assert err.value.robot == "R0" and "c0" in err.value.rows
     assert "R0" in str(err.value) and "c0" in str(err.value)
     stop = qf.qp.solve(prob, backend, on_infeasible="stop")
-    assert stop.status == "stopped" and not stop.found
+    assert stop.status == qf.qp.QPStatus.STOPPED and not stop.found
     np.testing.assert_array_equal(stop.x, [0.0, 0.0])
 
 

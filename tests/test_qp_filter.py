@@ -8,14 +8,12 @@ from qp_problems import BACKENDS, installed
 
 import qpformation as qf
 from qpformation.controllers import make_controller, perfect_views
-from qpformation.controllers.qp_filter import (
-    QP_OPTIMAL,
-    QP_RELAXED_POSITIVITY,
-    QP_RELAXED_RATES,
-    QP_SKIPPED,
-    QP_STOPPED,
-)
 from qpformation.potentials import gradients
+from qpformation.qp import QPStatus
+
+QP_SKIPPED, QP_OPTIMAL = QPStatus.SKIPPED, QPStatus.OPTIMAL
+QP_RELAXED_POSITIVITY, QP_RELAXED_RATES = QPStatus.RELAXED_POSITIVITY, QPStatus.RELAXED_RATES
+QP_STOPPED = QPStatus.STOPPED
 
 
 def backend_param(name):
@@ -38,7 +36,7 @@ def test_build_rows_of_a_critical_robot():
     q = np.array([[0.0, 0.0], [0.0, -1.4]])          # R1 keeps R2: 1.4 m > 1.3 m
     views = perfect_views(net, q, velocities=np.array([[0.0, 0.0], [0.0, -0.1]]))
     prob = qf.qp.build(net, views, "R1", neighbour_motion="estimate")
-    assert prob.labels == ("R2->R1", "positivity", "box:+x", "box:-x", "box:+y", "box:-y")
+    assert prob.labels == ("R2->R1", "positivity")
     assert prob.mode == qf.Mode.CRITICAL
     assert prob.build_time > 0
     res = qf.qp.solve(prob)
@@ -48,10 +46,10 @@ def test_build_rows_of_a_critical_robot():
     np.testing.assert_allclose(prob.b[0], -0.28)
     np.testing.assert_allclose(prob.A[1], [0.0, -1.0])             # ∇φ/‖∇φ‖, ∇φ = q − goal
     np.testing.assert_allclose(prob.u_nom, [0.0, 6.0])             # eq. 3, k = 1
-    np.testing.assert_allclose(prob.b[2:], 0.2)
-    static = qf.qp.build(net, views, 0, box=False)
+    np.testing.assert_allclose(prob.b[1], 0.0)
+    static = qf.qp.build(net, views, 0)
     assert static.labels == ("R2->R1", "positivity") and static.b[0] == 0.0
-    safe = qf.qp.build(net, views, "R2", box=False)
+    safe = qf.qp.build(net, views, "R2")
     assert safe.rows == 0 and safe.mode == qf.Mode.SAFE
     with pytest.raises(qf.InvalidInputError, match="unknown robot 'R9'"):
         qf.qp.build(net, views, "R9")
@@ -82,10 +80,10 @@ def test_no_binding_row_gives_the_safe_law(backend):
     q = np.array([[0.0, 0.0], [0.0, -1.4]])
     views = perfect_views(net, q)
     for robot in ("R1", "R2"):
-        prob = qf.qp.build(net, views, robot, box=False)
+        prob = qf.qp.build(net, views, robot)
         res = qf.qp.solve(prob, backend, on_infeasible="none")
         np.testing.assert_allclose(res.x, prob.u_nom, rtol=0, atol=1e-9)
-    out = qf.control_step(sc, qf.QPSafetyFilter(backend=backend, box=False), q)
+    out = qf.control_step(sc, qf.QPSafetyFilter(backend=backend), q)
     ref = qf.control_step(sc, qf.ClosedFormSwitching(), q)
     assert out.modes.tolist() == [qf.Mode.CRITICAL, qf.Mode.SAFE]
     np.testing.assert_allclose(out.u, -gradients(q, q[net.leader], net.offset, net.goal,
@@ -107,7 +105,7 @@ def test_one_active_row_is_the_critical_law_with_minimal_alpha(backend):
     k = 1.7
     sc, configs = _random_configs(40)
     net = sc.network
-    qp = qf.QPSafetyFilter(gain=k, backend=backend, box=False)
+    qp = qf.QPSafetyFilter(gain=k, backend=backend)
     cf = qf.ClosedFormSwitching(gain=k, alpha="minimal")
     checked = binding = 0
     for q in configs:
@@ -156,7 +154,6 @@ def test_every_row_holds_with_many_active_rows(backend):
         gphi = gradients(q, q[net.leader], net.offset, net.goal, net.is_lead)
         crit = out.modes == qf.Mode.CRITICAL
         assert (np.einsum("ij,ij->i", gphi, out.u)[crit] <= 1e-8).all()   # eq. 6: φ̇ ≤ 0
-        assert (np.abs(out.u) <= net.max_speed + 1e-9).all()
         assert (out.info["status"] == np.where(out.modes > 0, QP_OPTIMAL, QP_SKIPPED)).all()
     assert seen_multi
 
@@ -199,11 +196,22 @@ def test_positivity_row_is_relaxed_first_and_reported(backend):
     np.testing.assert_allclose(out.u[0], [0.0, -0.1], atol=1e-7)
 
 
+def _squeezed(**kw):
+    """R2 keeps both R1 (above it) and R3 (below it) in range, 1.4 m each side."""
+    f = qf.FormationGraph(lead="R1", goal=(0.0, 6.0),
+                          edges=[("R1", "R2", (0.0, -1.0)), ("R2", "R3", (0.0, -1.0))])
+    c = qf.ConstraintGraph([qf.RangeConstraint("R1", "R2", 1.6, 1.3),
+                            qf.RangeConstraint("R3", "R2", 1.6, 1.3)])
+    init = kw.pop("initial", {"R1": (0.0, 1.4), "R2": (0.0, 0.0), "R3": (0.0, -1.4)})
+    return qf.Scenario(formation=f, constraints=c, initial=init, **kw)
+
+
 @pytest.mark.parametrize("backend", ALL)
 def test_neighbour_motion_no_command_can_match(backend):
-    # R2 backs away at 1 m/s; R1 would need u_y ≤ −1 with a 0.2 m/s box
-    sc, q = _critical_pair()
-    vel = np.array([[0.0, 0.0], [0.0, -1.0]])
+    # R1 moves up and R3 down at 1 m/s: R2 would need u_y ≥ 1 and u_y ≤ −1
+    sc = _squeezed()
+    q = sc.initial_positions()
+    vel = np.array([[0.0, 1.0], [0.0, 0.0], [0.0, -1.0]])
 
     def step(policy):
         ctrl = qf.QPSafetyFilter(backend=backend, neighbour_motion="estimate",
@@ -211,33 +219,35 @@ def test_neighbour_motion_no_command_can_match(backend):
         return qf.control_step(sc, ctrl, q, velocities=vel)
 
     relaxed = step("relax")
-    assert relaxed.info["status"][0] == QP_RELAXED_RATES and relaxed.info["relaxed"][0]
-    np.testing.assert_allclose(relaxed.u[0], [0.0, 0.0], atol=1e-7)   # static ġ ≤ 0 kept
-    with pytest.raises(qf.InfeasibleQP, match="robot 'R1'.*R2->R1") as err:
+    assert relaxed.info["status"][1] == QP_RELAXED_RATES and relaxed.info["relaxed"][1]
+    np.testing.assert_allclose(relaxed.u[1], [0.0, 0.0], atol=1e-7)   # static ġ ≤ 0 kept
+    with pytest.raises(qf.InfeasibleQP, match="robot 'R2'.*R1->R2.*R3->R2") as err:
         step("raise")
-    assert err.value.robot == "R1" and "R2->R1" in err.value.rows
+    assert err.value.robot == "R2" and set(err.value.rows) == {"R1->R2", "R3->R2"}
     stopped = step("stop")
-    assert stopped.info["status"][0] == QP_STOPPED and stopped.info["stopped"][0]
-    np.testing.assert_array_equal(stopped.u[0], [0.0, 0.0])
-    assert not stopped.info["stopped"][1]
+    assert stopped.info["status"][1] == QP_STOPPED and stopped.info["stopped"][1]
+    np.testing.assert_array_equal(stopped.u[1], [0.0, 0.0])
+    assert not stopped.info["stopped"][0]
 
 
 @pytest.mark.parametrize("backend", ALL)
-def test_box_too_small_for_the_recovery_rate(backend):
+def test_two_recovery_rates_that_pull_apart(backend):
+    # R2 is out of range of both R1 and R3, on opposite sides: the two recovery rows
+    # ask for motion both ways, so only their static parts can be kept
     with pytest.warns(qf.UnsafeStartWarning):
-        sc = line(max_speed=0.01).replace(initial={"R1": (0.0, 0.0), "R2": (0.0, -1.7)})
+        sc = _squeezed(initial={"R1": (0.0, 1.7), "R2": (0.0, 0.0), "R3": (0.0, -1.7)})
     q = sc.initial_positions()
 
     def step(policy):
         return qf.control_step(sc, qf.QPSafetyFilter(backend=backend, on_infeasible=policy), q)
 
     out = step("relax")
-    assert out.modes[0] == qf.Mode.UNSAFE
-    assert out.info["status"][0] == QP_RELAXED_RATES
-    np.testing.assert_allclose(out.u[0], [0.0, 0.0], atol=1e-7)   # ġ ≤ 0 kept, rate dropped
-    with pytest.raises(qf.InfeasibleQP, match="box:"):
+    assert out.modes[1] == qf.Mode.UNSAFE
+    assert out.info["status"][1] == QP_RELAXED_RATES
+    np.testing.assert_allclose(out.u[1], [0.0, 0.0], atol=1e-7)   # ġ ≤ 0 kept, rates dropped
+    with pytest.raises(qf.InfeasibleQP, match="R1->R2"):
         step("raise")
-    assert step("stop").info["stopped"][0]
+    assert step("stop").info["stopped"][1]
 
 
 def test_simulation_keeps_the_info():
@@ -284,8 +294,22 @@ def test_bad_parameters_name_the_field():
         qf.QPSafetyFilter(backend="gurobi-direct")
     with pytest.raises(qf.InvalidInputError, match="recovery_rate"):
         qf.QPSafetyFilter(recovery_rate=-1.0)
-    with pytest.raises(qf.InvalidTypeError, match="box"):
-        qf.QPSafetyFilter(box="yes")
+    with pytest.raises(qf.InvalidInputError, match="no box option"):
+        qf.QPSafetyFilter(box=True)
+    with pytest.raises(qf.InvalidInputError, match="safety"):
+        qf.QPSafetyFilter(safety="robust")
+    for gamma in (0.0, -0.5, 1.5):
+        with pytest.raises(qf.InvalidInputError, match="gamma"):
+            qf.QPSafetyFilter(safety="sampled", gamma=gamma)
+    with pytest.raises(qf.InvalidInputError, match="margin"):
+        qf.QPSafetyFilter(safety="sampled", margin=-0.01)
+    with pytest.raises(qf.InvalidInputError, match="margin"):
+        qf.QPSafetyFilter(safety="paper", margin=0.01)
+    with pytest.raises(qf.InvalidInputError, match="neighbour_motion"):
+        qf.QPSafetyFilter(safety="sampled", neighbour_motion="estimate")
+    with pytest.raises(qf.InvalidTypeError, match="feedforward"):
+        qf.QPSafetyFilter(feedforward="yes")
+    assert isinstance(qf.QPFormationError, type)
 
 
 @pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")
@@ -306,52 +330,60 @@ def test_reset_is_idempotent_for_the_same_network():
 def test_large_batches_split_by_width_give_the_same_optima():
     import warnings
 
-    from qpformation.controllers.qp_filter import _SPLIT_MIN, _solve_split
-    from qpformation.qp.exact import solve_batch_box
-    from qpformation.qp.problem import FilterOptions, assemble, team_terms
+    from qpformation.laws import team_terms
+    from qpformation.qp import exact
+    from qpformation.qp.problem import FilterOptions, assemble
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", qf.UnsafeStartWarning)
         sc = qf.scenarios.random_tree(5000, seed=2, jitter=0.35)
     net = sc.network
     opts = FilterOptions()
-    terms = team_terms(net, perfect_views(net, sc.initial_positions()), opts)
-    batch = assemble(net, terms, opts, np.flatnonzero(terms.modes))
-    assert batch.size >= _SPLIT_MIN and batch.b.shape[1] > 2
-    x1, z1, f1 = _solve_split(batch, net.max_speed)
-    x2, z2, f2 = solve_batch_box(batch.u_nom, batch.A, batch.b, net.max_speed)
+    views = perfect_views(net, sc.initial_positions())
+    batch = assemble(net, team_terms(net, views, opts.gain), opts, views)
+    counts = (batch.kinds[:, :-1] >= 0).sum(axis=1)
+    assert batch.size >= exact.SPLIT_MIN and batch.h.shape[1] > 2 and (counts <= 1).any()
+    x1, z1, f1 = exact.solve_many(None, batch.u_nom, batch.gx, batch.gy, batch.h, counts)
+    x2, z2, f2 = exact.solve_batch_box(batch.u_nom, batch.A, batch.h, np.inf)
     np.testing.assert_array_equal(f1, f2)
     np.testing.assert_allclose(x1[f1], x2[f2], rtol=0, atol=1e-12)
     np.testing.assert_allclose(z1[f1], z2[f2], rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("n,jitter", [(12, 0.6), (200, 0.3), (1500, 0.3)])
-def test_exact_fast_path_gives_the_general_paths_answer(monkeypatch, n, jitter):
-    """The fused one-pass step of the exact backend against assemble + batch solve."""
-    import warnings
+class _OneByOne:
+    """The exact backend without its vectorised path: one pure-Python solve per robot."""
 
-    from qpformation.controllers.base import perfect_views
-    from qpformation.controllers.qp_filter import QPSafetyFilter
+    name = "exact-one-by-one"
+
+    def __init__(self):
+        from qpformation.qp.exact import ExactBackend
+        self._be = ExactBackend()
+
+    def solve(self, P, q, A, b, key=None):
+        return self._be.solve(P, q, A, b, key)
+
+
+@pytest.mark.parametrize("safety", ["paper", "sampled"])
+@pytest.mark.parametrize("n,jitter", [(12, 0.6), (200, 0.3), (1500, 0.3)])
+def test_exact_fast_path_gives_the_general_paths_answer(n, jitter, safety):
+    """The exact backend's vectorised step against the same rows solved robot by robot."""
+    import warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", qf.UnsafeStartWarning)
         sc = qf.scenarios.random_tree(n, seed=n, jitter=jitter)
     net = sc.network
     views = perfect_views(net, sc.initial_positions())
-    fast = QPSafetyFilter(backend="exact")
+    fast = qf.QPSafetyFilter(backend="exact", safety=safety)
     fast.reset(net, sc.dt)
-    taken = []
-    fused = QPSafetyFilter._fused_exact
-    monkeypatch.setattr(QPSafetyFilter, "_fused_exact",
-                        lambda self, *args: taken.append(fused(self, *args)) or taken[-1])
     a = fast.compute(net, views)
-    assert taken == [True] and (a.info["status"] == 1).sum() > 0
-    monkeypatch.setattr(QPSafetyFilter, "_fused_exact", lambda self, *args: False)
-    slow = QPSafetyFilter(backend="exact")
+    assert (a.info["status"] == 1).sum() > 0
+    slow = qf.QPSafetyFilter(backend="exact", safety=safety)
     slow.reset(net, sc.dt)
+    slow._backend = _OneByOne()
     b = slow.compute(net, views)
     np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(a.modes, b.modes)
-    np.testing.assert_allclose(a.alpha, b.alpha, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.alpha, b.alpha, rtol=0, atol=1e-9)
     for key in ("status", "rows", "relaxed", "stopped"):
         np.testing.assert_array_equal(a.info[key], b.info[key])

@@ -2,7 +2,8 @@
 
 from .base import Controller, ControlOutput, Views, control_step, perfect_views
 from .closed_form import ClosedFormSwitching
+from .qp_filter import QPSafetyFilter
 from .registry import controller_names, make_controller, register_controller
 
 __all__ = ["ClosedFormSwitching", "ControlOutput", "Controller", "Views", "control_step",
-           "controller_names", "make_controller", "perfect_views", "register_controller"]
+           "controller_names", "make_controller", "perfect_views", "QPSafetyFilter", "register_controller"]

@@ -41,6 +41,10 @@ class Views:
         Each follower's estimate of its leader's velocity [m/s] (feedforward).
     source_velocity : ndarray (m, 2) or None
         Each target's estimate of its source's velocity [m/s].
+    target : ndarray (m, 2) or None
+        For each constraint edge, the source's view of the target's position [m]
+        (what a controller that shares each constraint between its two robots
+        needs; see ``QPSafetyFilter(safety="sampled")``).
     """
 
     t: float
@@ -49,6 +53,7 @@ class Views:
     source: FloatArray
     leader_velocity: FloatArray | None = None
     source_velocity: FloatArray | None = None
+    target: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -106,7 +111,7 @@ def perfect_views(network: Network, positions: FloatArray, t: float = 0.0,
         lv = velocities[network.leader]
         sv = velocities[network.source]
     return Views(float(t), positions, positions[network.leader], positions[network.source],
-                 lv, sv)
+                 lv, sv, positions[network.target])
 
 
 def _check_array(a: Any, shape: tuple[int, int], what: str, names: tuple[str, ...]) -> FloatArray:

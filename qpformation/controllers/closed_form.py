@@ -8,9 +8,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
-from ..errors import InvalidInputError
-from ..modes import Mode, classify
-from ..potentials import gradients
+from ..errors import InvalidInputError, InvalidTypeError
+from ..laws import team_terms
+from ..modes import Mode
 from ..scenario import Network
 from .base import ControlOutput, Views
 
@@ -105,6 +105,12 @@ class ClosedFormSwitching:
         if self.alpha not in ("bound", "minimal"):
             raise InvalidInputError(
                 f"ClosedFormSwitching.alpha must be 'bound' or 'minimal', got {self.alpha!r}")
+        if not isinstance(self.feedforward, bool):
+            raise InvalidTypeError(
+                f"ClosedFormSwitching.feedforward must be a bool, got {self.feedforward!r}")
+        if not isinstance(self.name, str) or not self.name:
+            raise InvalidTypeError(
+                f"ClosedFormSwitching.name must be a non-empty string, got {self.name!r}")
 
     def reset(self, network: Network, dt: float) -> None:
         """Nothing to prepare: the law is memoryless."""
@@ -113,14 +119,9 @@ class ClosedFormSwitching:
         """Eqs. 3–6 for every robot at once."""
         net, k = network, self.gain
         n = net.n
-        own = views.own
-        grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead)
-        g, _, grad_g = net.evaluate(views.source, own[net.target])
-        modes, active = classify(g, net.delta, net.target, n)
-        u_nom = -k * grad_phi                                                  # eq. 3
-        if self.feedforward and views.leader_velocity is not None:
-            ff = np.where(net.is_lead[:, None], 0.0, views.leader_velocity)
-            u_nom = u_nom + ff
+        terms = team_terms(net, views, k, self.feedforward)                    # eq. 3
+        grad_phi, u_nom, g, grad_g = terms.grad_phi, terms.u_nom, terms.g, terms.grad_target
+        modes, active = terms.modes, terms.active
         ga = np.where(active[:, None], grad_g, 0.0)
         sum_g = sum_per_robot(ga, net.target, n)
         if self.critical == "sum" or net.m == 0:

@@ -10,16 +10,22 @@ from __future__ import annotations
 
 import importlib
 import time
+from collections.abc import Callable, Sequence
+from contextlib import nullcontext
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
-from .problem import QPProblem, relax
+from ..scenario import Network
+from .problem import QPBatch, QPProblem, relax, relax_positivity, relax_rates
 from .solution import QPResult
+from .status import QPStatus, RowKind
 
-__all__ = ["Backend", "available_backends", "make_backend", "solve"]
+__all__ = ["Backend", "BatchSolution", "available_backends", "infeasible_error",
+           "make_backend", "solve", "solve_batch", "solve_with"]
 
 FloatArray = NDArray[np.float64]
 
@@ -30,13 +36,18 @@ POLICIES = ("relax", "raise", "stop", "none")
 
 
 class Backend(Protocol):
-    """A QP backend: solves ``min ½uᵀPu + qᵀu  s.t.  A u ≤ b`` for one robot."""
+    """A QP backend: solves ``min ½uᵀPu + qᵀu  s.t.  A u ≤ b`` for one robot.
+
+    A backend may also have ``solve_many(P, u0, gx, gy, h, keys, counts)`` for a whole
+    batch at once (the exact backend's vectorised closed form); the others are called
+    robot by robot by :func:`solve_batch`.
+    """
 
     name: str
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
-              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Return ``(x, z, status)``, status ``"optimal"`` or ``"infeasible"``.
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+        """Return ``(x, z, status)``, status ``QPStatus.OPTIMAL`` or ``INFEASIBLE``.
 
         ``key`` names the robot whose persistent solver objects (if any) to use.
         """
@@ -112,56 +123,236 @@ def available_backends(solvers: bool = False) -> list[str]:
     return out
 
 
-def _attempt(be: Backend, prob: QPProblem, key: Any
-             ) -> tuple[FloatArray | None, FloatArray | None, str]:
-    try:
-        return be.solve(prob.P, prob.q, prob.A, prob.b, key=key)
-    except (SolverError, InvalidInputError):
-        raise
-    except Exception as exc:  # a backend's own exception, wrapped and chained
-        raise SolverError(f"backend {be.name!r} failed on robot {prob.robot!r}: {exc}"
-                          ) from exc
+@dataclass(frozen=True)
+class BatchSolution:
+    """What :func:`solve_batch` found for every robot of a :class:`QPBatch`.
+
+    Attributes
+    ----------
+    x : ndarray (k, 2)
+        Commands [m/s] (zero when stopped, NaN when left infeasible).
+    z : ndarray (k, g)
+        Duals ``λ ≥ 0`` of the batch's rows (0 for a relaxed positivity row).
+    status : ndarray of int8 (k,)
+        :class:`~qpformation.qp.QPStatus` of each robot.
+    solve_time : ndarray (k,)
+        Wall time [s] (a vectorised stage's time shared equally by its robots).
+    """
+
+    x: FloatArray
+    z: FloatArray
+    status: NDArray[np.int8]
+    solve_time: FloatArray
+
+
+def _names(batch: QPBatch, network: Network | None) -> list[str]:
+    if network is None:
+        return [f"row {int(r)}" for r in batch.rows_of]
+    return [network.robots[int(r)] for r in batch.rows_of]
+
+
+def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray,
+               gy: FloatArray, h: FloatArray, keys: Sequence[Any], names: Sequence[str]
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+    """One backend call per robot, padding rows (``0·u ≤ h``, ``h > 0``) dropped."""
+    k, width = h.shape
+    x = np.full((k, 2), np.nan)
+    z = np.zeros((k, width))
+    found = np.zeros(k, dtype=bool)
+    times = np.zeros(k)
+    real = (gx != 0) | (gy != 0) | (h <= 0)
+    with getattr(be, "silenced", nullcontext)():
+        for j in range(k):
+            t0 = time.perf_counter()
+            rows = np.flatnonzero(real[j])
+            A = np.stack([gx[j, rows], gy[j, rows]], axis=-1)
+            Pj = np.eye(2) if P is None else np.array(P[j], dtype=float)
+            try:
+                xj, zj, st = be.solve(Pj, -u0[j], A, h[j, rows].copy(), key=keys[j])
+            except (SolverError, InvalidInputError) as exc:
+                raise type(exc)(f"robot {names[j]!r}: {exc}") from exc
+            except Exception as exc:  # a backend's own exception, wrapped and chained
+                raise SolverError(f"backend {be.name!r} failed on robot {names[j]!r}: {exc}"
+                                  ) from exc
+            if st == QPStatus.OPTIMAL and xj is not None:
+                x[j] = xj
+                if zj is not None:
+                    z[j, rows] = zj
+                found[j] = True
+            times[j] = time.perf_counter() - t0
+    return x, z, found, times
+
+
+def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatArray,
+          h: FloatArray, keys: Sequence[Any], names: Sequence[str],
+          counts: NDArray[np.intp] | None = None
+          ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+    many = getattr(be, "solve_many", None)
+    if many is None:
+        return _loop_many(be, P, u0, gx, gy, h, keys, names)
+    t0 = time.perf_counter()
+    x, z, found = many(P, u0, gx, gy, h, keys, counts)
+    k = len(h)
+    return x, z, found, np.full(k, (time.perf_counter() - t0) / max(k, 1))
+
+
+def infeasible_error(problem: QPProblem) -> InfeasibleQP:
+    """The one :class:`~qpformation.InfeasibleQP` of the solve path, naming robot and rows."""
+    hard = problem.kinds != RowKind.POSITIVITY
+    rows = problem.row_labels(hard)
+    return InfeasibleQP(
+        f"robot {problem.robot!r}: its QP is infeasible even with the positivity row relaxed; "
+        f"hard rows {list(rows)} with b = {np.round(problem.b[hard], 6).tolist()} (use "
+        "on_infeasible='relax' or 'stop', or a larger max_speed)",
+        robot=problem.robot, rows=rows)
+
+
+def _unnamed_problem(batch: QPBatch, j: int) -> QPProblem:
+    keep = batch.kinds[j] >= 0
+    kinds = batch.kinds[j][keep]
+    labels = tuple("positivity" if kd == RowKind.POSITIVITY else f"row {i}"
+                   for i, kd in zip(np.flatnonzero(keep), kinds))
+    return QPProblem(f"row {int(batch.rows_of[j])}", batch.Pfull[j].copy(), -batch.u_nom[j],
+                     np.stack([batch.gx[j][keep], batch.gy[j][keep]], axis=-1),
+                     batch.h[j][keep].copy(), kinds, batch.edges[j][keep], labels,
+                     int(batch.modes[j]), batch.u_nom[j].copy())
+
+
+def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
+                slack_weight: float = 1e4, network: Network | None = None,
+                problem_of: Callable[[int], QPProblem] | None = None) -> BatchSolution:
+    """Solve every robot's QP of a batch, with the one relaxation ladder.
+
+    The order is: the problems as built; for the robots left infeasible, the
+    positivity row relaxed to a slack of weight ``slack_weight``
+    (:func:`~qpformation.qp.relax_positivity`; every policy but ``"none"``); for those
+    still infeasible, under ``"relax"``, the negative rates relaxed to 0
+    (:func:`~qpformation.qp.relax_rates`: ``u = 0`` is then feasible); ``"stop"``
+    commands them zero; ``"raise"`` raises :class:`~qpformation.InfeasibleQP` naming
+    the robot and its rows; ``"none"`` leaves them unsolved (``INFEASIBLE``, x NaN).
+
+    Parameters
+    ----------
+    batch : QPBatch
+    backend : Backend
+        From :func:`make_backend` (robots are its ``key``s: their network rows).
+    on_infeasible : {"relax", "raise", "stop", "none"}
+    slack_weight : float
+        ``w`` of the positivity slack [dimensionless].
+    network : Network, optional
+        Names the robots and rows in errors.
+    problem_of : callable, optional
+        ``j -> QPProblem`` for the error of robot ``j`` (default: from ``network``).
+
+    Returns
+    -------
+    BatchSolution
+    """
+    if on_infeasible not in POLICIES:
+        raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
+    k = batch.size
+    keys = batch.rows_of.tolist()
+    names = _names(batch, network) if (getattr(backend, "solve_many", None) is None
+                                       or network is None) else [""] * k
+    # rows before the last slot (the positivity slot in the filter's layout)
+    counts = np.asarray((batch.kinds[:, :-1] >= 0).sum(axis=1), dtype=np.intp)
+    x, z, found, times = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy, batch.h,
+                               keys, names, counts)
+    status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
+    if found.all() or on_infeasible == "none":
+        return BatchSolution(x, z, status, times)
+    if not names[0]:
+        names = _names(batch, network)
+    miss = np.flatnonzero(~found)
+    # 1. the positivity row relaxed to a slack (robots that have one)
+    pm = miss[(batch.kinds[miss] == RowKind.POSITIVITY).any(axis=1)]
+    if len(pm):
+        P = None if batch.P is None else batch.P[pm]
+        Pr, gx, gy, h = relax_positivity(P, batch.gx[pm], batch.gy[pm], batch.h[pm],
+                                         batch.kinds[pm], slack_weight)
+        xr, zr, fr, tr = _many(backend, Pr, batch.u_nom[pm], gx, gy, h,
+                               [keys[i] for i in pm], [names[i] for i in pm])
+        ok = pm[fr]
+        x[ok], z[ok], times[pm] = xr[fr], zr[fr], times[pm] + tr
+        z[ok] = np.where(batch.kinds[ok] == RowKind.POSITIVITY, 0.0, z[ok])
+        status[ok] = QPStatus.RELAXED_POSITIVITY
+        found[ok] = True
+    miss = np.flatnonzero(~found)
+    if len(miss) == 0:
+        return BatchSolution(x, z, status, times)
+    if on_infeasible == "raise":
+        j = int(miss[0])
+        if problem_of is None:
+            problem_of = ((lambda i: batch.problem(i, network, slack_weight))
+                          if network is not None else (lambda i: _unnamed_problem(batch, i)))
+        raise infeasible_error(problem_of(j))
+    if on_infeasible == "stop":
+        x[miss], z[miss] = 0.0, 0.0
+        status[miss] = QPStatus.STOPPED
+        return BatchSolution(x, z, status, times)
+    # 2. the negative rates relaxed to 0: u = 0 is feasible
+    P = None if batch.P is None else batch.P[miss]
+    h = relax_rates(batch.h[miss], batch.kinds[miss])
+    xr, zr, fr, tr = _many(backend, P, batch.u_nom[miss], batch.gx[miss], batch.gy[miss], h,
+                           [keys[i] for i in miss], [names[i] for i in miss])
+    if not fr.all():
+        raise SolverError(f"backend {backend.name!r} found no optimum for robot "
+                          f"{names[int(miss[~fr][0])]!r} of a relaxed QP that u = 0 satisfies")
+    x[miss], z[miss], times[miss] = xr, zr, times[miss] + tr
+    status[miss] = QPStatus.RELAXED_RATES
+    return BatchSolution(x, z, status, times)
+
+
+def _batch_of(problem: QPProblem) -> QPBatch:
+    """A batch of one from a :class:`QPProblem` (its rows, then an empty slot)."""
+    r = problem.rows
+    width = r + 1
+    gx, gy = np.zeros((1, width)), np.zeros((1, width))
+    h = np.ones((1, width))
+    kinds = np.full((1, width), int(RowKind.PADDING), dtype=np.int8)
+    edges = np.full((1, width), -1, dtype=np.intp)
+    gx[0, :r], gy[0, :r] = problem.A[:, 0], problem.A[:, 1]
+    h[0, :r] = problem.b
+    kinds[0, :r] = problem.kinds
+    edges[0, :r] = problem.edges
+    P = None if np.array_equal(problem.P, np.eye(2)) else np.asarray(problem.P)[None]
+    return QPBatch(np.zeros(1, dtype=np.intp), -np.asarray(problem.q, dtype=float)[None],
+                   gx, gy, h, kinds, edges, np.zeros((1, width)),
+                   np.zeros((1, width), dtype=bool), np.array([problem.mode], dtype=np.int8),
+                   P)
 
 
 def solve_with(be: Backend, problem: QPProblem, on_infeasible: str = "relax",
                key: Any = None, build_time: float | None = None) -> QPResult:
-    """Solve with an existing backend object, applying the infeasibility policy.
+    """Solve one problem with an existing backend object: :func:`solve_batch` on a batch of one.
 
-    The order is: the problem as built; then the positivity row relaxed (a slack,
-    every policy but ``"none"``); then, under ``"relax"``, the rates relaxed
-    (always feasible). ``"raise"`` raises :class:`~qpformation.InfeasibleQP` naming
-    the robot and its rows; ``"stop"`` returns ``x = 0`` with status ``"stopped"``.
+    ``key`` is the persistent-solver key the backend uses for this robot.
     """
+    if not isinstance(problem, QPProblem):
+        raise InvalidInputError(f"qp.solve takes a QPProblem, got {type(problem).__name__}")
     if on_infeasible not in POLICIES:
         raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
-    if build_time is None:
-        build_time = problem.build_time
+    batch = _batch_of(problem)
+    if key is not None:
+        batch = replace(batch, rows_of=np.array([key]))
     t0 = time.perf_counter()
-    x, z, st = _attempt(be, problem, key)
-    solved = problem
-    if st != "optimal" and on_infeasible != "none":
-        solved = relax(problem, "positivity")
-        if solved.rows != problem.rows:
-            x, z, st = _attempt(be, solved, key)
-        if st != "optimal" and on_infeasible == "relax":
-            solved = relax(problem, "rates")
-            x, z, st = _attempt(be, solved, key)
+    sol = solve_batch(batch, be, on_infeasible, problem.slack_weight,
+                      problem_of=lambda j: problem)
     dt = time.perf_counter() - t0
-    if st == "optimal":
-        status = "optimal" if solved.relaxed == "none" else "relaxed"
-        return QPResult(problem, solved, x, z, True, status, solved.relaxed, be.name,
-                        build_time, dt)
-    if on_infeasible == "raise":
-        rows = problem.row_labels(problem.kinds != 1)
-        raise InfeasibleQP(f"robot {problem.robot!r}: its QP is infeasible even with the "
-                           f"positivity row relaxed; hard rows {list(rows)} with b = "
-                           f"{problem.b[problem.kinds != 1].round(6).tolist()}",
-                           robot=problem.robot, rows=rows)
-    if on_infeasible == "stop":
-        return QPResult(problem, solved, np.zeros(2), None, False, "stopped", solved.relaxed,
-                        be.name, build_time, dt)
-    return QPResult(problem, solved, None, None, False, "infeasible", solved.relaxed, be.name,
-                    build_time, dt)
+    st = QPStatus(int(sol.status[0]))
+    level = {QPStatus.RELAXED_POSITIVITY: "positivity",
+             QPStatus.RELAXED_RATES: "rates"}.get(st, "none")
+    solved = problem if level == "none" else relax(problem, level)
+    r = problem.rows
+    if st == QPStatus.INFEASIBLE:
+        return QPResult(problem, solved, None, None, False, st, level, be.name,
+                        problem.build_time if build_time is None else build_time, dt)
+    z = sol.z[0, :r]
+    if level == "positivity":
+        z = z[problem.kinds != RowKind.POSITIVITY]
+    return QPResult(problem, solved, sol.x[0].copy(), None if st == QPStatus.STOPPED else z,
+                    st != QPStatus.STOPPED, st, level, be.name,
+                    problem.build_time if build_time is None else build_time, dt)
 
 
 _CACHE: dict[tuple[str, str | None], Backend] = {}

@@ -5,7 +5,7 @@
 robots have active constraints):
 
 - the closed-form law's team step and the ``exact`` filter's team step at every size,
-  and their ratio (target: within 2× at 1,000 and 10,000 robots; the team step at
+  and their ratio (target: within 1.5× at 1,000 and 10,000 robots; the team step at
   100 robots under 1 ms);
 - each per-robot backend's team step and per-robot cost (the mean wrapper time of a
   robot's solve, ``info["solve_time"]``), beside the raw solver on the very same
@@ -34,9 +34,10 @@ import numpy as np
 from ..controllers.base import perfect_views
 from ..controllers.closed_form import ClosedFormSwitching
 from ..errors import BackendNotAvailable, QPFormationWarning
+from ..laws import team_terms
 from .backends import available_backends
 from .exact import solve_single
-from .problem import FilterOptions, QPBatch, assemble, team_terms
+from .problem import FilterOptions, QPBatch, assemble
 
 __all__ = ["bench_rows"]
 
@@ -86,7 +87,7 @@ def _scenario(n: int, seed: int, jitter: float) -> Any:
 
 def _problems(batch: QPBatch) -> list[tuple[Any, Any, Any, Any]]:
     """Each robot's compact problem ``(P, q, A, b)`` from a batch (padding dropped)."""
-    A, b, kinds, _ = batch.full
+    A, b, kinds = batch.A, batch.h, batch.kinds
     out = []
     for j in range(batch.size):
         keep = kinds[j] >= 0
@@ -221,27 +222,32 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
                 break
         seed_note = f"seed {s}" if s != seed else ""
         cf = ClosedFormSwitching()
-        t_cf, t_ex = _best([partial(cf.compute, net, views), partial(ex.compute, net, views)],
-                           repeats, min_time)
+        sx = QPSafetyFilter(backend="exact", safety="sampled")
+        sx.reset(net, sc.dt)
+        t_cf, t_ex, t_sx = _best([partial(cf.compute, net, views),
+                                  partial(ex.compute, net, views),
+                                  partial(sx.compute, net, views)], repeats, min_time)
         rows.append(_row(size=float(n), row="closed-form team step", team_step_ms=t_cf * 1e3,
                          per_robot_us=t_cf / n * 1e6, qp_robots=0.0, note=seed_note))
         rows.append(_row(size=float(n), row="qp-exact team step", team_step_ms=t_ex * 1e3,
                          per_robot_us=t_ex / n * 1e6, qp_robots=float(k),
                          ratio=t_ex / t_cf,
-                         target="ratio ≤ 2 (n ≥ 1000); < 1 ms at n = 100",
+                         target="ratio ≤ 1.5 (n ≥ 1000); < 1 ms at n = 100",
                          note="ratio = exact / closed-form team step"))
+        rows.append(_row(size=float(n), row="qp-exact sampled team step",
+                         team_step_ms=t_sx * 1e3, per_robot_us=t_sx / n * 1e6,
+                         ratio=t_sx / t_cf, note="safety='sampled'; ratio to closed-form"))
         opts = FilterOptions()
-        terms = team_terms(net, views, opts)
-        qp_rows = np.flatnonzero(terms.modes)
-        batch = assemble(net, terms, opts, qp_rows)
+        terms = team_terms(net, views, opts.gain)
+        batch = assemble(net, terms, opts, views)
         if k:
-            from .exact import solve_batch_box
+            from .exact import solve_many
 
-            (t_vec,) = _best([partial(solve_batch_box, batch.u_nom, batch.A, batch.b,
-                                      batch.vmax)], repeats, min_time)
+            (t_vec,) = _best([partial(solve_many, None, batch.u_nom, batch.gx, batch.gy,
+                                      batch.h)], repeats, min_time)
             rows.append(_row(size=float(n), row="raw exact vectorised solve",
                              per_robot_us=t_vec / k * 1e6, qp_robots=float(k),
-                             note="solve_batch_box per QP robot"))
+                             note="exact.solve_many per QP robot"))
         if n not in loop_sizes or not k:
             continue
         probs = _problems(batch)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BackendNotAvailable, SolverError
+from .status import QPStatus
 
 __all__ = ["CvxpyBackend"]
 
@@ -85,8 +86,8 @@ class CvxpyBackend:
             self._attempts.append({**_CLARABEL_FALLBACK, "warm_start": False})
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
-              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``OPTIMAL`` or ``INFEASIBLE``."""
         r = len(b)
         M = np.asarray(P, dtype=float) - np.eye(2)
         w, V = np.linalg.eigh(M)
@@ -117,7 +118,7 @@ class CvxpyBackend:
         if st in _OK:
             z = np.maximum(np.asarray(prm.cons[0].dual_value, dtype=float), 0.0) if r \
                 else np.zeros(0)
-            return np.asarray(prm.u.value, dtype=float), z, "optimal"
+            return np.asarray(prm.u.value, dtype=float), z, QPStatus.OPTIMAL
         if st in _INFEASIBLE:
-            return None, None, "infeasible"
+            return None, None, QPStatus.INFEASIBLE
         raise SolverError(f"cvxpy/{self.solver} did not solve problem {key!r}: status {st!r}")

@@ -11,9 +11,10 @@ infeasible.
 
 :func:`solve_batch` does this for many robots at once on padded arrays
 (stage by stage, each stage only on the robots the previous ones left unsolved);
-:func:`solve_batch_box` is the filter's fast path (``P = I``, the box in closed form),
-with :func:`solve_box_xy` its form on the rows' component arrays (what the filter's
-fused build-and-solve step writes directly); :func:`solve_single` is the pure-Python
+:func:`solve_batch_box` is the fast path for ``P = I`` (a box, if any, in closed form),
+with :func:`solve_box_xy` its form on the rows' component arrays (the form
+:class:`~qpformation.qp.QPBatch` keeps); :func:`solve_many` is what the one solve path
+(:func:`~qpformation.qp.solve_batch`) calls; :func:`solve_single` is the pure-Python
 version for one problem.
 """
 
@@ -25,7 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_box_xy", "solve_single"]
+from .status import QPStatus
+
+__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_box_xy", "solve_many",
+           "solve_single"]
 
 FloatArray = NDArray[np.float64]
 
@@ -369,6 +373,76 @@ def solve_single(P: Any, q: Any, A: Any, b: Any
     return None, z, False
 
 
+#: From this many robots on, :func:`solve_many` solves the robots with at most one
+#: constraint row in a batch two columns wide and the others apart.
+SPLIT_MIN = 512
+
+
+def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray,
+              counts: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`solve_box_xy` without a box, a large batch split by row width.
+
+    The padded width is that of the robot with the most rows; with many robots the
+    work grows with it (``k·g²``), so the robots with at most one constraint row
+    (``counts`` (k,), packed first, the positivity slot last) are solved two columns
+    wide (their row and the positivity slot), the others apart.
+    """
+    k, g = h.shape
+    inf = math.inf
+    if k < SPLIT_MIN or g <= 2:
+        return solve_box_xy(u0, gx, gy, h, inf)
+    narrow = counts <= 1
+    if narrow.all() or not narrow.any():
+        return solve_box_xy(u0, gx, gy, h, inf)
+    cols = np.array([0, g - 1])
+    nr, wr = np.flatnonzero(narrow), np.flatnonzero(~narrow)
+    x = np.empty((k, 2))
+    z = np.zeros((k, g))
+    found = np.empty(k, dtype=bool)
+    xn, zn, fn = solve_box_xy(u0[nr], gx[nr][:, cols], gy[nr][:, cols], h[nr][:, cols], inf)
+    x[nr], found[nr] = xn, fn
+    z[nr[:, None], cols] = zn
+    xw, zw, fw = solve_box_xy(u0[wr], gx[wr], gy[wr], h[wr], inf)
+    x[wr], z[wr], found[wr] = xw, zw, fw
+    return x, z, found
+
+
+def solve_many(P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatArray,
+               h: FloatArray, counts: NDArray[np.intp] | None = None
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """``k`` problems ``min ½ uᵀPu − u0ᵀu  s.t.  gx·u_x + gy·u_y ≤ h`` at once.
+
+    With ``P`` None (the identity, the filter's own problems) the projections are
+    found by :func:`solve_box_xy` (split by width, see :func:`_split_xy`), and the
+    robots it leaves unresolved (degenerate vertices) by the general enumeration
+    :func:`solve_batch`; with a ``P`` (k, 2, 2), by :func:`solve_batch` alone.
+
+    Returns
+    -------
+    x : ndarray (k, 2)
+        Optima [m/s] (NaN where infeasible).
+    z : ndarray (k, g)
+        Duals ``λ ≥ 0``.
+    found : ndarray of bool (k,)
+        False where the rows are infeasible.
+    """
+    k = len(h)
+    if P is None:
+        if counts is None:
+            counts = np.asarray((np.abs(gx) + np.abs(gy) > 0).sum(axis=1), dtype=np.intp)
+        x, z, found = _split_xy(u0, gx, gy, h, counts)
+        if found.all():
+            return x, z, found
+        miss = np.flatnonzero(~found)
+        I2 = np.broadcast_to(np.eye(2), (len(miss), 2, 2))
+        A = np.stack([gx[miss], gy[miss]], axis=-1)
+        xm, zm, fm = solve_batch(I2, -u0[miss], A, h[miss])
+        x[miss], z[miss], found[miss] = xm, zm, fm
+        return x, z, found
+    A = np.stack([gx, gy], axis=-1)
+    return solve_batch(np.asarray(P, dtype=float).reshape(k, 2, 2), -u0, A, h)
+
+
 class ExactBackend:
     """The exact backend behind the common interface (no options, no state)."""
 
@@ -380,9 +454,16 @@ class ExactBackend:
             raise InvalidInputError(f"the exact backend takes no options, got {sorted(options)}")
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
-              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Solve one problem; status ``"optimal"`` or ``"infeasible"``."""
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+        """Solve one problem; status ``OPTIMAL`` or ``INFEASIBLE``."""
         x, z, found = solve_single(P, q, A, b)
         if not found or x is None:
-            return None, None, "infeasible"
-        return np.array(x), np.array(z), "optimal"
+            return None, None, QPStatus.INFEASIBLE
+        return np.array(x), np.array(z), QPStatus.OPTIMAL
+
+    def solve_many(self, P: FloatArray | None, u0: FloatArray, gx: FloatArray,
+                   gy: FloatArray, h: FloatArray, keys: Any = None,
+                   counts: NDArray[np.intp] | None = None
+                   ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """All problems at once (:func:`solve_many`); ``keys`` are not needed."""
+        return solve_many(P, u0, gx, gy, h, counts)

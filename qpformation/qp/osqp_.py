@@ -38,6 +38,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError, SolverError
+from .status import QPStatus
 
 __all__ = ["DEFAULTS", "OSQPBackend"]
 
@@ -128,8 +129,8 @@ class OSQPBackend:
         return entry
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
-              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``.
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``OPTIMAL`` or ``INFEASIBLE``.
 
         ``key=None`` is a one-off problem: a fresh solver, not kept. A solve that
         stops without a verdict (iteration limit) is repeated once on a fresh solver
@@ -146,9 +147,9 @@ class OSQPBackend:
             self._solvers.pop(None, None)
         st = res.info.status_val
         if st in _SOLVED:
-            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), "optimal"
+            return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), QPStatus.OPTIMAL
         if st in _INFEASIBLE:
-            return None, None, "infeasible"
+            return None, None, QPStatus.INFEASIBLE
         raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
                           f"after {res.info.iter} iterations")
 

@@ -3,38 +3,58 @@
 Every robot ``i`` solves, from its local view only,
 
 .. math::
-    \\min_u \\tfrac12 \\|u - u_{nom}\\|^2 \\quad\\text{s.t.}\\quad
-    \\nabla g_c\\cdot u \\le b_c \\;(c \\text{ active}),\\quad
-    \\hat a_\\phi\\cdot u \\le 0 \\;(\\text{CRITICAL}),\\quad
-    |u_x|, |u_y| \\le v_{max} \\;(\\text{box}),
+    \\min_u \\tfrac12 \\|u - u_0\\|^2 \\quad\\text{s.t.}\\quad
+    a_c\\cdot u \\le b_c \\;(\\text{its constraint rows}),\\quad
+    \\hat a_\\phi\\cdot u \\le 0 \\;(\\text{CRITICAL, eq. 6}),
 
-written as ``min ½ uᵀPu + qᵀu  s.t.  A u ≤ b`` with ``P = I`` and ``q = −u_nom``.
+written as ``min ½ uᵀPu + qᵀu  s.t.  A u ≤ b`` with ``P = I`` and ``q = −u_0``. The
+rows depend on ``FilterOptions.safety``:
 
-- ``u_nom`` is the SAFE law, eq. 3 (``−k∇φ``, plus the leader's estimated velocity
-  when ``feedforward`` is on).
-- Constraint rows: ``ġ_c ≤ 0`` (DESIGN §4). ``b_c = 0`` with the neighbour held still
-  (``neighbour_motion="static"``, the paper's reading); ``"estimate"`` subtracts the
-  neighbour's own contribution, ``b_c = −∂g/∂q_source · v̂_source``; a violated
-  constraint (``g_c ≥ 0``) adds the recovery rate, ``b_c −= κ g_c``.
-- The positivity row is eq. 6's bound ``∇φ·u ≤ 0`` (so ``φ̇ ≤ 0``), normalised to a
-  unit row ``â_φ = ∇φ/‖∇φ‖`` for conditioning. It is present only for CRITICAL robots:
-  in UNSAFE the paper's eq. 4 ignores ``φ``, and a SAFE robot has nothing to filter.
-- The box rows bound each axis by ``max_speed`` (optional).
+``"paper"`` (the paper's continuous-time condition)
+    ``u_0 = u_nom``, the SAFE law of eq. 3 (``−k∇φ``, plus the leader's estimated
+    velocity with feedforward). A row ``∇g_c·u ≤ b_c`` (``ġ_c ≤ b_c``) for every
+    active constraint on the robot (``g_c ≥ δ_c``): ``b_c = 0`` with the neighbour
+    held still (``neighbour_motion="static"``); ``"estimate"`` subtracts the
+    neighbour's own contribution, ``b_c = −∂g/∂q_source · v̂_source``; a violated
+    constraint adds the recovery rate, ``b_c −= κ g_c``.
 
-A robot with no active constraint (SAFE) has only the box rows, whose optimum is the
-clipped ``u_nom`` in closed form; the filter does not call a solver for it.
+``"sampled"`` (safe for the sampled, saturated single integrator)
+    Each constraint is shared by its two robots; each keeps, as if it alone moved
+    twice its step with the other still,
 
-Relaxation (never silent, see :func:`relax`): first the positivity row becomes a
-penalty ``(w/2)(â_φ·u)²`` (a slack of weight ``w`` that is exact when the hard rows
-leave ``â_φ·u > 0`` everywhere), then the negative rates ``b_c < 0`` are relaxed to
-``0``, the paper's static ``ġ_c ≤ 0``, which ``u = 0`` always satisfies.
+    .. math:: g(q_i + 2\\,dt\\,u, \\hat q_j) \\le T_c = \\min\\big(0, (1-\\gamma)\\hat g\\big)
+              - \\epsilon_{num},
+
+    and bounds the second-order term with the speed limit ``v`` and the curvature
+    bound ``L`` of ``g`` (``∇²g ⪯ L I``; 2 for a range constraint):
+    ``g(q + 2dt u) ≤ ĝ + 2dt ∇ĝ·u + 2L dt² ‖u‖²``, so for ``‖u‖ ≤ v`` the row
+
+    .. math:: \\nabla\\hat g\\cdot u \\le b_c = \\frac{T_c - \\hat g}{2\\,dt} - L\\,dt\\,v^2
+
+    implies it. A row enters only where it can bind within the speed disk
+    (``b_c < ‖∇ĝ‖ v``); ``u_0`` is the SAFE law saturated to ``v`` by norm (the motion
+    the law would make). With ``margin = ε`` a range constraint's ``ĝ`` is taken
+    with radius ``r − ε``. The filter then scales the solution back along its ray
+    so that the exact condition holds (:func:`sampled_scale`); see
+    :class:`~qpformation.QPSafetyFilter` for the guarantee.
+
+The positivity row is eq. 6's bound ``∇φ·u ≤ 0`` (so ``φ̇ ≤ 0``) normalised to a
+unit row ``â_φ = ∇φ/‖∇φ‖``, for CRITICAL robots that have a constraint row (in UNSAFE
+the paper's eq. 4 ignores ``φ``). A robot with no row has nothing to filter: its
+command is ``u_nom`` and no solver is called. There is no speed row: the robot model
+saturates by norm, which keeps the direction of the command and keeps every row
+with ``b_c ≥ 0`` (``a·(su) = s(a·u) ≤ s b ≤ b`` for ``s ∈ [0, 1]``).
+
+Relaxation (never silent; :func:`relax`, applied by
+:func:`~qpformation.qp.solve_batch`): first the positivity row becomes a penalty
+``(w/2)(â_φ·u)²`` (a slack of weight ``w``), then the negative rates ``b_c < 0`` are
+relaxed to ``0``, which ``u = 0`` always satisfies.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -42,38 +62,38 @@ from numpy.typing import NDArray
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
-from ..modes import Mode, classify
-from ..potentials import gradients
+from ..laws import TeamTerms, team_terms
+from ..modes import Mode
 from ..scenario import Network
+from .status import RowKind
 
 __all__ = [
-    "ROW_BOX",
-    "ROW_CONSTRAINT",
-    "ROW_POSITIVITY",
+    "SAFETY",
     "FilterOptions",
     "QPBatch",
     "QPProblem",
-    "TeamTerms",
+    "SampledRows",
+    "assemble",
     "build",
     "build_batch",
     "relax",
-    "team_terms",
+    "relax_positivity",
+    "relax_rates",
+    "sampled_scale",
 ]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-#: Row kind: ``ġ_c ≤ b_c`` of an active constraint edge.
-ROW_CONSTRAINT = 0
-#: Row kind: eq. 6's positivity bound ``â_φ·u ≤ 0``.
-ROW_POSITIVITY = 1
-#: Row kind: one side of the speed box ``±u_x, ±u_y ≤ v_max``.
-ROW_BOX = 2
-_KIND_NAMES = {ROW_CONSTRAINT: "constraint", ROW_POSITIVITY: "positivity", ROW_BOX: "box"}
-_BOX_A = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-_BOX_NAMES = ("box:+x", "box:-x", "box:+y", "box:-y")
+#: The two conditions a filter can enforce (see the module docstring).
+SAFETY = ("paper", "sampled")
 _EPS_GRAD = 1e-12
+#: ``ε_num`` [constraint units]: the sampled bound keeps ``g ≤ −ε_num`` after a step, so
+#: floating-point rounding cannot carry ``g`` above 0.
+NUMERIC_MARGIN = 1e-10
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
+_CONSTRAINT = int(RowKind.CONSTRAINT)
+_POSITIVITY = int(RowKind.POSITIVITY)
 
 
 @dataclass(frozen=True)
@@ -84,13 +104,19 @@ class FilterOptions:
     ----------
     gain : float
         ``k`` [1/s] of the SAFE law (eq. 3).
-    box : bool
-        Add the box rows ``|u_x|, |u_y| ≤ max_speed``.
+    safety : {"paper", "sampled"}
+        The paper's ``ġ ≤ 0`` on active constraints, or the sampled-time condition.
+    gamma : float
+        ``γ ∈ (0, 1]`` of the sampled condition ``g(k+1) ≤ (1−γ)g(k)``
+        [dimensionless].
+    margin : float
+        ``ε ≥ 0`` [m]: with ``safety="sampled"``, range constraints are kept with
+        radius ``r − ε`` in each robot's view.
     neighbour_motion : {"static", "estimate"}
         ``"static"``: ``b_c = 0`` (neighbour held still, the paper's ``ġ ≤ 0``).
-        ``"estimate"``: ``b_c = −∂g/∂q_source · v̂_source`` from ``views.source_velocity``.
+        ``"estimate"``: ``b_c = −∂g/∂q_source · v̂_source``. ``safety="paper"`` only.
     recovery_rate : float
-        ``κ`` [1/s]: a violated constraint (``g ≥ 0``) gets ``b_c −= κ g_c``.
+        ``κ`` [1/s]: a violated constraint gets ``b_c −= κ g_c`` (``safety="paper"``).
     feedforward : bool
         Add the leader's estimated velocity to ``u_nom`` (§III).
     slack_weight : float
@@ -98,7 +124,9 @@ class FilterOptions:
     """
 
     gain: float = 1.0
-    box: bool = True
+    safety: str = "paper"
+    gamma: float = 0.5
+    margin: float = 0.0
     neighbour_motion: str = "static"
     recovery_rate: float = 1.0
     feedforward: bool = False
@@ -108,12 +136,23 @@ class FilterOptions:
         v.real(self.gain, "gain", positive=True)
         v.real(self.recovery_rate, "recovery_rate", nonnegative=True)
         v.real(self.slack_weight, "slack_weight", positive=True)
-        for name in ("box", "feedforward"):
-            if not isinstance(getattr(self, name), bool):
-                raise InvalidTypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        v.real(self.margin, "margin", nonnegative=True)
+        gm = v.real(self.gamma, "gamma", positive=True)
+        if gm > 1:
+            raise InvalidInputError(f"gamma (γ) must be in (0, 1], got {gm}")
+        if not isinstance(self.feedforward, bool):
+            raise InvalidTypeError(f"feedforward must be a bool, got {self.feedforward!r}")
+        if self.safety not in SAFETY:
+            raise InvalidInputError(f"safety must be 'paper' or 'sampled', got {self.safety!r}")
         if self.neighbour_motion not in ("static", "estimate"):
             raise InvalidInputError("neighbour_motion must be 'static' or 'estimate', got "
                                     f"{self.neighbour_motion!r}")
+        if self.safety == "sampled" and self.neighbour_motion != "static":
+            raise InvalidInputError(
+                "neighbour_motion='estimate' applies to safety='paper' only: the sampled "
+                "rows share each constraint between its two robots instead")
+        if self.safety == "paper" and self.margin > 0:
+            raise InvalidInputError("margin applies to safety='sampled' only")
 
 
 @dataclass(frozen=True)
@@ -127,23 +166,26 @@ class QPProblem:
     P : ndarray (2, 2)
         Hessian [dimensionless] (identity unless the positivity row was relaxed).
     q : ndarray (2,)
-        Linear term ``−u_nom`` [m/s].
+        Linear term ``−u_0`` [m/s].
     A : ndarray (r, 2)
         Row normals (constraint rows: ``∂g/∂q_robot`` [constraint units / m]).
     b : ndarray (r,)
-        Right-hand sides [constraint units / s; m/s for box rows].
-    kinds : ndarray of int (r,)
-        :data:`ROW_CONSTRAINT`, :data:`ROW_POSITIVITY` or :data:`ROW_BOX` per row.
+        Right-hand sides [constraint units / s].
+    kinds : ndarray of int8 (r,)
+        :class:`~qpformation.qp.RowKind` of each row.
     edges : ndarray of int (r,)
         Constraint-edge column of each constraint row (-1 for the others).
     labels : tuple of str
-        A name per row (``"R2->R1"``, ``"positivity"``, ``"box:+x"``...).
+        A name per row (``"R2->R1"``; ``"R2->R1 (source)"`` for the source's share
+        of a sampled constraint; ``"positivity"``).
     mode : int
         The robot's :class:`~qpformation.Mode`.
     u_nom : ndarray (2,)
-        The SAFE law (eq. 3) [m/s].
+        The nominal ``u_0`` the robot projects [m/s].
     relaxed : str
         ``"none"``, ``"positivity"`` or ``"rates"`` (see :func:`relax`).
+    slack_weight : float
+        ``w`` of the positivity slack when relaxed.
     build_time : float
         Wall time [s] :func:`build` took (0 when built otherwise).
     """
@@ -177,122 +219,124 @@ class QPProblem:
         return tuple(lab for lab, m in zip(self.labels, np.asarray(mask)) if m)
 
 
+def relax_positivity(P: FloatArray | None, gx: FloatArray, gy: FloatArray, h: FloatArray,
+                     kinds: NDArray[np.int8], weight: float
+                     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Rows (k, g) with the positivity row turned into the penalty ``(w/2)(â_φ·u)²``.
+
+    Returns ``(P, gx, gy, h)``: ``P ← P + w â_φ â_φᵀ`` (k, 2, 2) and the positivity
+    slot made padding (``0·u ≤ 1``). Where the hard rows force ``â_φ·u > 0`` (the only
+    case it is used) this is the slack formulation ``min ½‖u−u_0‖² + (w/2)s²``,
+    ``â_φ·u ≤ s``.
+    """
+    k = len(h)
+    pos = kinds == _POSITIVITY
+    ax = np.where(pos, gx, 0.0).sum(axis=1)
+    ay = np.where(pos, gy, 0.0).sum(axis=1)
+    base = np.broadcast_to(np.eye(2), (k, 2, 2)) if P is None else P
+    Pr = base + weight * np.stack([np.stack([ax * ax, ax * ay], -1),
+                                   np.stack([ax * ay, ay * ay], -1)], -2)
+    return Pr, np.where(pos, 0.0, gx), np.where(pos, 0.0, gy), np.where(pos, 1.0, h)
+
+
+def relax_rates(h: FloatArray, kinds: NDArray[np.int8]) -> FloatArray:
+    """Right-hand sides (k, g) with every negative constraint rate raised to 0 (``u = 0`` feasible)."""
+    return np.where(kinds == _CONSTRAINT, np.maximum(h, 0.0), h)
+
+
 def relax(problem: QPProblem, level: str) -> QPProblem:
-    """The problem with its positivity row or its rates relaxed.
+    """The problem with its positivity row or its rates relaxed (as the solve does).
 
     Parameters
     ----------
     problem : QPProblem
     level : {"positivity", "rates"}
-        ``"positivity"``: the positivity row is removed and its slack penalty
-        ``(w/2)(â_φ·u)²`` enters the Hessian, ``P ← P + w â_φ â_φᵀ``. Where the hard
-        rows force ``â_φ·u > 0`` (the only case it is used) this is the slack
-        formulation ``min ½‖u−u_nom‖² + (w/2)s²``, ``â_φ·u ≤ s``.
-        ``"rates"``: every constraint row's negative ``b_c`` becomes ``0``
-        (the paper's static ``ġ ≤ 0``); ``u = 0`` is then feasible, positivity hard.
+        ``"positivity"``: :func:`relax_positivity`, the row removed.
+        ``"rates"``: :func:`relax_rates` (positivity kept hard).
     """
+    kinds = problem.kinds[None]
     if level == "positivity":
-        pos = problem.kinds == ROW_POSITIVITY
+        pos = problem.kinds == _POSITIVITY
         if not pos.any():
             return replace(problem, relaxed="positivity")
-        a = problem.A[pos][0]
+        P, _, _, _ = relax_positivity(problem.P[None], problem.A[None, :, 0],
+                                      problem.A[None, :, 1], problem.b[None], kinds,
+                                      problem.slack_weight)
         keep = ~pos
-        return replace(problem, P=problem.P + problem.slack_weight * np.outer(a, a),
-                       A=problem.A[keep], b=problem.b[keep], kinds=problem.kinds[keep],
-                       edges=problem.edges[keep],
+        return replace(problem, P=P[0], A=problem.A[keep], b=problem.b[keep],
+                       kinds=problem.kinds[keep], edges=problem.edges[keep],
                        labels=tuple(lab for lab, k in zip(problem.labels, keep) if k),
                        relaxed="positivity")
     if level == "rates":
-        b = np.where(problem.kinds == ROW_CONSTRAINT, np.maximum(problem.b, 0.0), problem.b)
-        return replace(problem, b=b, relaxed="rates")
+        return replace(problem, b=relax_rates(problem.b[None], kinds)[0], relaxed="rates")
     raise InvalidInputError(f"relax: level must be 'positivity' or 'rates', got {level!r}")
 
 
 @dataclass(frozen=True)
-class TeamTerms:
-    """The team's vectorised terms of one step (every robot, from its own view).
+class SampledRows:
+    """What the sampled filter's scale-back needs of each constraint row (k, g).
 
     Attributes
     ----------
-    u_nom : ndarray (n, 2)
-        SAFE law, eq. 3 [m/s].
-    grad_phi : ndarray (n, 2)
-        ``∇φ`` [m].
-    g : ndarray (m,)
-        Constraint values as the targets see them.
-    grad_target : ndarray (m, 2)
-        ``∂g/∂q_target`` of each edge.
-    rate : ndarray (m,)
-        ``b_c`` of each edge (meaningful where active).
-    modes : ndarray of int8 (n,)
-    active : ndarray of bool (m,)
+    bound : ndarray (k, g)
+        ``T_c`` (``+inf`` on rows that are not constraint rows).
+    curvature : ndarray (k, g)
+        ``L`` of the row's constraint.
+    dt : float
+        Control period [s].
     """
 
-    u_nom: FloatArray
-    grad_phi: FloatArray
-    g: FloatArray
-    grad_target: FloatArray
-    rate: FloatArray
-    modes: NDArray[np.int8]
-    active: NDArray[np.bool_]
-
-
-def team_terms(network: Network, views: Any, opts: FilterOptions) -> TeamTerms:
-    """Eq. 3 and the constraint rows for every robot at once (from ``views`` only)."""
-    net, k = network, opts.gain
-    own = views.own
-    grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead)
-    g, grad_s, grad_t = net.evaluate(views.source, own[net.target])
-    modes, active = classify(g, net.delta, net.target, net.n)
-    u_nom = -k * grad_phi                                                   # eq. 3
-    if opts.feedforward and views.leader_velocity is not None:
-        u_nom = u_nom + np.where(net.is_lead[:, None], 0.0, views.leader_velocity)
-    rate = np.zeros(net.m)
-    if opts.neighbour_motion == "estimate" and views.source_velocity is not None:
-        # ġ = ∂g/∂q_t·u + ∂g/∂q_s·v̂_s ≤ 0  ⇔  ∂g/∂q_t·u ≤ −∂g/∂q_s·v̂_s
-        rate = -np.einsum("ij,ij->i", grad_s, views.source_velocity)
-    if opts.recovery_rate > 0:
-        rate = rate - opts.recovery_rate * np.maximum(g, 0.0)               # ġ ≤ −κ g
-    return TeamTerms(u_nom, grad_phi, g, grad_t, rate, modes, active)
+    bound: FloatArray
+    curvature: FloatArray
+    dt: float
 
 
 @dataclass(frozen=True)
 class QPBatch:
-    """The QPs of several robots, padded to a common number of rows.
+    """The QPs of several robots, padded to a common number of rows ``g``.
 
-    The general rows (constraint rows first, then the positivity slot) are padded to
-    ``g`` slots with ``0·u ≤ 1`` (never active); the box, the same for every robot, is
-    kept as its half-width ``vmax`` and appended as four rows by :attr:`full`.
+    Constraint rows come first, then padding (``0·u ≤ 1``, never active), and the
+    last slot is the positivity row (or padding). Rows are kept by their components
+    (``gx``, ``gy``), the form the exact backend works on.
 
     Attributes
     ----------
     rows_of : ndarray of int (k,)
         Network row of each robot in the batch.
-    q : ndarray (k, 2)
-        ``−u_nom`` [m/s].
-    A : ndarray (k, g, 2)
-        General rows.
-    b : ndarray (k, g)
+    u_nom : ndarray (k, 2)
+        The nominal ``u_0`` each robot projects [m/s].
+    gx, gy : ndarray (k, g)
+        Row normals' components.
+    h : ndarray (k, g)
+        Right-hand sides.
     kinds : ndarray of int8 (k, g)
-        Row kinds (-1 for padding).
+        :class:`~qpformation.qp.RowKind` values.
     edges : ndarray of int (k, g)
         Constraint-edge column of constraint rows (-1 otherwise).
+    gval : ndarray (k, g)
+        ``g`` of each constraint row's edge in the robot's view (with the sampled
+        filter's margin), 0 elsewhere [constraint units].
+    source_side : ndarray of bool (k, g)
+        The row is the source's share of a constraint (sampled filter).
     modes : ndarray of int8 (k,)
-    u_nom : ndarray (k, 2)
-        The SAFE law (eq. 3) [m/s].
-    vmax : float
-        Box half-width [m/s] (``inf``: no box rows).
+    P : ndarray (k, 2, 2) or None
+        Hessians; None is the identity.
+    sampled : SampledRows or None
+        The sampled condition's data (``safety="sampled"``).
     """
 
     rows_of: IntArray
-    q: FloatArray
-    A: FloatArray
-    b: FloatArray
+    u_nom: FloatArray
+    gx: FloatArray
+    gy: FloatArray
+    h: FloatArray
     kinds: NDArray[np.int8]
     edges: IntArray
+    gval: FloatArray
+    source_side: NDArray[np.bool_]
     modes: NDArray[np.int8]
-    u_nom: FloatArray
-    vmax: float = np.inf
+    P: FloatArray | None = None
+    sampled: SampledRows | None = None
 
     @property
     def size(self) -> int:
@@ -300,95 +344,232 @@ class QPBatch:
         return int(len(self.rows_of))
 
     @property
-    def P(self) -> FloatArray:
-        """Hessians (k, 2, 2): the identity."""
-        return np.broadcast_to(np.eye(2), (self.size, 2, 2))
+    def q(self) -> FloatArray:
+        """Linear terms ``−u_0`` (k, 2) [m/s]."""
+        return -self.u_nom
 
-    @cached_property
-    def full(self) -> tuple[FloatArray, FloatArray, NDArray[np.int8], IntArray]:
-        """``(A, b, kinds, edges)`` with the four box rows appended (if any)."""
-        if not np.isfinite(self.vmax):
-            return self.A, self.b, self.kinds, self.edges
-        k = self.size
-        A = np.concatenate([self.A, np.broadcast_to(_BOX_A, (k, 4, 2))], axis=1)
-        b = np.concatenate([self.b, np.full((k, 4), self.vmax)], axis=1)
-        kinds = np.concatenate([self.kinds, np.full((k, 4), ROW_BOX, dtype=np.int8)], axis=1)
-        edges = np.concatenate([self.edges, np.full((k, 4), -1, dtype=np.intp)], axis=1)
-        return A, b, kinds, edges
+    @property
+    def A(self) -> FloatArray:
+        """Rows (k, g, 2)."""
+        return np.stack([self.gx, self.gy], axis=-1)
+
+    @property
+    def b(self) -> FloatArray:
+        """Right-hand sides (k, g)."""
+        return self.h
+
+    @property
+    def Pfull(self) -> FloatArray:
+        """Hessians (k, 2, 2), the identity where ``P`` is None."""
+        return np.broadcast_to(np.eye(2), (self.size, 2, 2)) if self.P is None else self.P
+
+    def row_counts(self) -> NDArray[np.intp]:
+        """Rows (constraint and positivity) of each robot (k,)."""
+        return np.asarray((self.kinds >= 0).sum(axis=1), dtype=np.intp)
+
+    def nearest_dual(self, z: FloatArray) -> FloatArray:
+        """The dual (k,) of each robot's constraint row with the largest ``g``.
+
+        The nearest boundary, as eq. 5's ``g*`` (the first such row on ties); 0 where a
+        robot has no constraint row. ``g`` is the edge's value in the robot's view
+        (:attr:`gval`).
+        """
+        k, width = self.h.shape
+        if width == 2:                                     # one constraint slot at most
+            return np.where(self.kinds[:, 0] == _CONSTRAINT, z[:, 0], 0.0)
+        gr = np.where(self.kinds == _CONSTRAINT, self.gval, -np.inf)
+        return np.asarray(z[np.arange(k), np.argmax(gr, axis=1)])
 
     def problem(self, j: int, network: Network, slack_weight: float = 1e4) -> QPProblem:
         """Robot ``j`` of the batch as a :class:`QPProblem` (padding dropped)."""
-        A, b, kinds_all, edges_all = self.full
-        keep = kinds_all[j] >= 0
-        edges = edges_all[j][keep]
-        kinds = kinds_all[j][keep]
+        keep = self.kinds[j] >= 0
+        edges = self.edges[j][keep]
+        kinds = self.kinds[j][keep]
+        side = self.source_side[j][keep]
         named = []
-        box_k = 0
-        for e, kd in zip(edges, kinds):
-            if kd == ROW_CONSTRAINT:
-                named.append(network.constraints[int(e)].label)
-            elif kd == ROW_POSITIVITY:
+        for e, kd, s in zip(edges, kinds, side):
+            if kd == _CONSTRAINT:
+                lab = network.constraints[int(e)].label
+                named.append(f"{lab} (source)" if s else lab)
+            elif kd == _POSITIVITY:
                 named.append("positivity")
             else:
-                named.append(_BOX_NAMES[box_k])
-                box_k += 1
-        return QPProblem(network.robots[int(self.rows_of[j])], np.eye(2),
-                         self.q[j].copy(), A[j][keep].copy(), b[j][keep].copy(),
-                         kinds, edges, tuple(named), int(self.modes[j]),
-                         self.u_nom[j].copy(), slack_weight=slack_weight)
+                named.append("row")
+        A = np.stack([self.gx[j][keep], self.gy[j][keep]], axis=-1)
+        return QPProblem(network.robots[int(self.rows_of[j])], self.Pfull[j].copy(),
+                         -self.u_nom[j], A, self.h[j][keep].copy(), kinds, edges,
+                         tuple(named), int(self.modes[j]), self.u_nom[j].copy(),
+                         slack_weight=slack_weight)
 
 
-def assemble(network: Network, terms: TeamTerms, opts: FilterOptions,
-             robots: IntArray, by_target: IntArray | None = None,
-             every_active: bool = False) -> QPBatch:
-    """Pad the rows of ``robots`` (network rows) into a :class:`QPBatch`.
+def row_order(network: Network, safety: str) -> IntArray:
+    """The candidate rows of a step sorted (stably) by the robot that keeps them.
+
+    Candidates are the ``m`` edges' target rows (``"paper"``), then also their ``m``
+    source rows (``"sampled"``: indices ``m + e``). Cached by the filter per network.
+    """
+    keeper = network.target if safety == "paper" else np.concatenate(
+        [network.target, network.source])
+    return np.argsort(keeper, kind="stable")
+
+
+def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: bool
+          ) -> tuple[IntArray, IntArray, IntArray, IntArray, int]:
+    """Slots of the chosen candidates: ``(chosen, slot, rank, counts, width)``."""
+    k = len(robots)
+    slot_of = np.full(n, -1, dtype=np.intp)
+    slot_of[robots] = np.arange(k)
+    slot = slot_of[keeper[chosen]]
+    if not every:
+        keep = slot >= 0
+        chosen, slot = chosen[keep], slot[keep]
+    counts = np.bincount(slot, minlength=k)
+    rank = np.arange(len(chosen)) - (np.cumsum(counts) - counts)[slot]
+    width = (int(counts.max()) if len(chosen) else 0) + 1
+    return chosen, slot, rank, counts, width
+
+
+def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any = None,
+             dt: float | None = None, robots: IntArray | None = None,
+             order: IntArray | None = None) -> QPBatch:
+    """The rows of one step (see the module docstring), packed into a :class:`QPBatch`.
 
     Parameters
     ----------
     network : Network
     terms : TeamTerms
+        From :func:`~qpformation.laws.team_terms` (the same terms the closed-form law
+        uses).
     opts : FilterOptions
-    robots : ndarray of int (k,)
-        Network rows of the robots to build, in increasing order.
-    by_target : ndarray of int (m,), optional
-        The edges sorted by target (stable), to skip a sort per step.
-    every_active : bool
-        ``robots`` holds every robot with an active constraint (the filter's case),
-        so no active edge needs filtering out.
+    views : Views, optional
+        Needed by ``"estimate"`` (``source_velocity``) and by ``"sampled"``
+        (``own`` and ``target``, each source's view of its target).
+    dt : float, optional
+        Control period [s]; required by ``"sampled"``.
+    robots : ndarray of int, optional
+        Network rows to build, increasing (default: every robot that has a row).
+    order : ndarray of int, optional
+        :func:`row_order` of the network, to skip a sort per step.
     """
     net = network
+    m = net.m
+    if order is None:
+        order = row_order(net, opts.safety)
+    sampled = None
+    if opts.safety == "paper":
+        keeper = net.target
+        gval = terms.g
+        nx, ny = terms.grad_target[:, 0], terms.grad_target[:, 1]
+        rate = np.zeros(m)
+        if (opts.neighbour_motion == "estimate" and views is not None
+                and views.source_velocity is not None):
+            # ġ = ∂g/∂q_t·u + ∂g/∂q_s·v̂_s ≤ 0  ⇔  ∂g/∂q_t·u ≤ −∂g/∂q_s·v̂_s
+            rate = -np.einsum("ij,ij->i", terms.grad_source, views.source_velocity)
+        if opts.recovery_rate > 0:
+            rate = rate - opts.recovery_rate * np.maximum(terms.g, 0.0)       # ġ ≤ −κ g
+        include = terms.active
+        if robots is None:
+            robots = np.flatnonzero(terms.modes)          # every robot with an active edge
+            every = True
+        else:
+            every = False
+        u0 = terms.u_nom
+    else:
+        if dt is None or views is None or views.target is None:
+            raise InvalidInputError("the sampled rows need dt and views with each "
+                                    "source's view of its target (Views.target)")
+        own = views.own
+        g_s, grad_ss, _ = net.evaluate(own[net.source], views.target)
+        keeper = np.concatenate([net.target, net.source])
+        gval = np.concatenate([terms.g, g_s])
+        nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
+        ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
+        if opts.margin > 0:
+            r = net.range_radius
+            eps = opts.margin
+            gval = gval + np.tile(2.0 * r * eps - eps * eps, 2)  # radius r − ε
+        curv = np.tile(net.curvature, 2)
+        vmax = net.max_speed
+        bound = np.minimum(0.0, (1.0 - opts.gamma) * gval) - NUMERIC_MARGIN
+        rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
+        include = rate < np.sqrt(nx * nx + ny * ny) * vmax          # can bind within v
+        every = robots is None
+        if robots is None:
+            hit = np.zeros(net.n, dtype=bool)
+            hit[keeper[include]] = True
+            robots = np.flatnonzero(hit)
+        speed = np.sqrt(np.einsum("ij,ij->i", terms.u_nom, terms.u_nom))
+        u0 = terms.u_nom * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+        sampled = (bound, curv)
+    chosen = order[include[order]]
+    chosen, slot, rank, counts, width = _pack(keeper, chosen, robots, net.n, every)
     k = len(robots)
-    slot_of = np.full(net.n, -1, dtype=np.intp)
-    slot_of[robots] = np.arange(k)
-    if by_target is None:
-        by_target = np.argsort(net.target, kind="stable")
-    act = by_target[terms.active[by_target]]              # active edges, by target
-    tj = slot_of[net.target[act]]
-    if not every_active:
-        keep = tj >= 0
-        act, tj = act[keep], tj[keep]
-    counts = np.bincount(tj, minlength=k)
-    cmax = int(counts.max()) if len(act) else 0
-    rank = np.arange(len(act)) - (np.cumsum(counts) - counts)[tj]
-    g = cmax + 1
-    A = np.zeros((k, g, 2))
-    b = np.ones((k, g))
-    kinds = np.full((k, g), -1, dtype=np.int8)
-    edges = np.full((k, g), -1, dtype=np.intp)
-    A[tj, rank] = terms.grad_target[act]
-    b[tj, rank] = terms.rate[act]
-    kinds[tj, rank] = ROW_CONSTRAINT
-    edges[tj, rank] = act
+    gx = np.zeros((k, width))
+    gy = np.zeros((k, width))
+    h = np.ones((k, width))                                   # padding: 0·u ≤ 1
+    kinds = np.full((k, width), int(RowKind.PADDING), dtype=np.int8)
+    edges = np.full((k, width), -1, dtype=np.intp)
+    gx[slot, rank] = nx[chosen]                               # the constraint rows
+    gy[slot, rank] = ny[chosen]
+    h[slot, rank] = rate[chosen]
+    kinds[slot, rank] = _CONSTRAINT
+    edges[slot, rank] = chosen % m if m else chosen
+    side = np.zeros((k, width), dtype=bool)
+    if opts.safety == "sampled":
+        side[slot, rank] = chosen >= m
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
-    pos = (modes == _CRITICAL) & (norm > _EPS_GRAD)
-    A[:, cmax] = gp * (pos / np.where(pos, norm, 1.0))[:, None]             # eq. 6
-    b[:, cmax] = ~pos
-    kinds[:, cmax] = 2 * pos.view(np.int8) - 1                              # 1 or -1
-    u_nom = terms.u_nom[robots]
-    return QPBatch(np.asarray(robots, dtype=np.intp), -u_nom, A, b, kinds, edges, modes,
-                   u_nom, net.max_speed if opts.box else np.inf)
+    pos = (modes == _CRITICAL) & (norm > _EPS_GRAD) & (counts > 0)
+    scale = pos / np.where(pos, norm, 1.0)
+    last = width - 1
+    gx[:, last] = gp[:, 0] * scale                            # eq. 6: â_φ·u ≤ 0
+    gy[:, last] = gp[:, 1] * scale
+    h[:, last] = ~pos
+    kinds[:, last] = np.where(pos, _POSITIVITY, kinds[:, last])
+    rows_sampled = None
+    gfull = np.zeros((k, width))
+    gfull[slot, rank] = gval[chosen]
+    if sampled is not None:
+        bnd = np.full((k, width), np.inf)
+        cv = np.zeros((k, width))
+        bnd[slot, rank] = sampled[0][chosen]
+        cv[slot, rank] = sampled[1][chosen]
+        rows_sampled = SampledRows(bnd, cv, float(dt))  # type: ignore[arg-type]
+    return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
+                   gfull, side, modes, None, rows_sampled)
+
+
+def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
+    """The largest ``s ∈ [0, 1]`` (k,) for which ``s·x`` keeps every sampled condition.
+
+    For each constraint row, with ``a = ∇ĝ·x`` and ``w = ‖x‖²``, the bound
+    ``ĝ + 2dt·s·a + 2L·dt²·s²·w ≤ T_c`` (exact for a range constraint) is a quadratic
+    in ``s`` that holds at ``s = 0`` whenever ``ĝ ≤ T_c``; ``s`` is its largest root
+    capped at 1 (0 where even ``s = 0`` fails, so the robot stops).
+    """
+    rows = batch.sampled
+    if rows is None:
+        raise InvalidInputError("sampled_scale needs a batch built with safety='sampled'")
+    dt = rows.dt
+    con = batch.kinds == _CONSTRAINT
+    a = batch.gx * x[:, 0:1] + batch.gy * x[:, 1:2]
+    w = np.einsum("ij,ij->i", x, x)[:, None]
+    qa = 2.0 * rows.curvature * dt * dt * w
+    qb = 2.0 * dt * a
+    qc = np.where(con, batch.gval - rows.bound, -1.0)
+    at_one = qa + qb + qc <= 0.0
+    disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+    # the positive root, in the form that does not cancel: 2(−c)/(b + √Δ) for b > 0
+    pos_b = qb > 0
+    den = np.where(pos_b, qb + disc, 2.0 * qa)
+    num = np.where(pos_b, -2.0 * qc, disc - qb)
+    root = np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+    s = np.where(at_one, 1.0, np.clip(root, 0.0, 1.0))
+    s = np.where(qc > 0, 0.0, s)
+    s = np.where(con, s, 1.0)
+    out: FloatArray = s.min(axis=1) if s.shape[1] else np.ones(len(x))
+    return out
 
 
 def _options(kw: dict[str, Any]) -> FilterOptions:
@@ -398,7 +579,8 @@ def _options(kw: dict[str, Any]) -> FilterOptions:
         raise InvalidInputError(f"qp.build: {exc}") from None
 
 
-def build_batch(network: Network, views: Any, **options: Any) -> QPBatch:
+def build_batch(network: Network, views: Any, dt: float | None = None, **options: Any
+                ) -> QPBatch:
     """Every robot's QP of one step, padded into a :class:`QPBatch`.
 
     Parameters
@@ -406,15 +588,18 @@ def build_batch(network: Network, views: Any, **options: Any) -> QPBatch:
     network : Network
     views : Views
         The robots' local views.
+    dt : float, optional
+        Control period [s] (``safety="sampled"``).
     **options
         Fields of :class:`FilterOptions`.
     """
     opts = _options(options)
-    terms = team_terms(network, views, opts)
-    return assemble(network, terms, opts, np.arange(network.n))
+    terms = team_terms(network, views, opts.gain, opts.feedforward)
+    return assemble(network, terms, opts, views, dt, np.arange(network.n))
 
 
-def build(network: Network, views: Any, robot: str | int, **options: Any) -> QPProblem:
+def build(network: Network, views: Any, robot: str | int, dt: float | None = None,
+          **options: Any) -> QPProblem:
     """One robot's QP of one step (DESIGN §4), built from its local view.
 
     Parameters
@@ -424,9 +609,12 @@ def build(network: Network, views: Any, robot: str | int, **options: Any) -> QPP
         The robots' local views (only ``robot``'s rows enter its problem).
     robot : str or int
         The robot, by name or row.
+    dt : float, optional
+        Control period [s] (``safety="sampled"``).
     **options
-        Fields of :class:`FilterOptions` (``gain``, ``box``, ``neighbour_motion``,
-        ``recovery_rate``, ``feedforward``, ``slack_weight``).
+        Fields of :class:`FilterOptions` (``gain``, ``safety``, ``gamma``,
+        ``margin``, ``neighbour_motion``, ``recovery_rate``, ``feedforward``,
+        ``slack_weight``).
 
     Returns
     -------
@@ -442,12 +630,7 @@ def build(network: Network, views: Any, robot: str | int, **options: Any) -> QPP
             raise InvalidInputError(f"qp.build: robot row {i} out of range 0..{network.n - 1}")
     else:
         raise InvalidTypeError(f"qp.build: robot must be a name or a row, got {robot!r}")
-    terms = team_terms(network, views, opts)
-    batch = assemble(network, terms, opts, np.array([i], dtype=np.intp))
+    terms = team_terms(network, views, opts.gain, opts.feedforward)
+    batch = assemble(network, terms, opts, views, dt, np.array([i], dtype=np.intp))
     prob = batch.problem(0, network, opts.slack_weight)
     return replace(prob, build_time=time.perf_counter() - t0)
-
-
-def kind_name(kind: int) -> str:
-    """Human name of a row kind."""
-    return _KIND_NAMES.get(int(kind), "padding")

@@ -19,6 +19,7 @@ import qpsolvers
 from numpy.typing import NDArray
 
 from ..errors import BackendNotAvailable, InvalidInputError, SolverError
+from .status import QPStatus
 
 __all__ = ["QPSolversBackend", "REFUSED"]
 
@@ -61,8 +62,8 @@ class QPSolversBackend:
         self._sparse = solver not in qpsolvers.dense_solvers
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,
-              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, str]:
-        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``"optimal"`` or ``"infeasible"``."""
+              key: Any = None) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+        """Solve ``min ½uᵀPu + qᵀu, A u ≤ b``; status ``OPTIMAL`` or ``INFEASIBLE``."""
         G, h = (A, b) if len(b) else (None, None)
         if self._sparse:
             import scipy.sparse as sp
@@ -76,6 +77,6 @@ class QPSolversBackend:
             raise SolverError(f"qpsolvers/{self.solver} failed on problem {key!r}: {exc}"
                               ) from exc
         if not sol.found or sol.x is None:
-            return None, None, "infeasible"
+            return None, None, QPStatus.INFEASIBLE
         z = np.zeros(len(b)) if sol.z is None else np.maximum(np.asarray(sol.z), 0.0)
-        return np.asarray(sol.x, dtype=float), z, "optimal"
+        return np.asarray(sol.x, dtype=float), z, QPStatus.OPTIMAL

@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .problem import QPProblem
+from .status import QPStatus
 
 __all__ = ["QPResult"]
 
@@ -30,8 +31,9 @@ class QPResult:
         Duals ``λ ≥ 0`` of the rows of ``solved`` [(m/s) / row units].
     found : bool
         Whether a solution of ``solved`` was found.
-    status : str
-        ``"optimal"``, ``"relaxed"``, ``"stopped"`` or ``"infeasible"``.
+    status : QPStatus
+        ``OPTIMAL``, ``RELAXED_POSITIVITY``, ``RELAXED_RATES``, ``STOPPED`` or
+        ``INFEASIBLE``.
     relaxed : str
         ``"none"``, ``"positivity"`` or ``"rates"``.
     backend : str
@@ -46,7 +48,7 @@ class QPResult:
     x: FloatArray | None
     z: FloatArray | None
     found: bool
-    status: str
+    status: QPStatus
     relaxed: str
     backend: str
     build_time: float = 0.0

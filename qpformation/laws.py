@@ -1,0 +1,80 @@
+"""The team's terms of one control step, computed once for every law (paper §III–V).
+
+Both the closed-form switched law and the QP safety filter start from the same
+quantities, evaluated for every robot at once from its own view only: ``∇φ``
+(§III), the SAFE command of eq. 3 (with the leader's estimated velocity when
+feedforward is on), the constraint values and gradients as each target sees them
+(§IV) and the modes (§V). :func:`team_terms` is the one place they are computed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .modes import classify
+from .potentials import gradients
+from .scenario import Network
+
+__all__ = ["TeamTerms", "team_terms"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TeamTerms:
+    """The team's vectorised terms of one step (every robot, from its own view).
+
+    Attributes
+    ----------
+    grad_phi : ndarray (n, 2)
+        ``∇φ`` of each robot's potential [m] (§III).
+    u_nom : ndarray (n, 2)
+        The SAFE law, eq. 3, ``−k∇φ`` (plus the leader's estimated velocity with
+        feedforward) [m/s].
+    g : ndarray (m,)
+        Constraint values as the targets see them [constraint units; m² for range].
+    grad_source, grad_target : ndarray (m, 2)
+        ``∂g/∂q_source`` and ``∂g/∂q_target`` of each edge [constraint units / m].
+    modes : ndarray of int8 (n,)
+        :class:`~qpformation.Mode` of each robot.
+    active : ndarray of bool (m,)
+        ``g >= δ``.
+    """
+
+    grad_phi: FloatArray
+    u_nom: FloatArray
+    g: FloatArray
+    grad_source: FloatArray
+    grad_target: FloatArray
+    modes: NDArray[np.int8]
+    active: NDArray[np.bool_]
+
+
+def team_terms(network: Network, views: Any, gain: float, feedforward: bool = False
+               ) -> TeamTerms:
+    """Eq. 3, the constraints and the modes for every robot at once.
+
+    Parameters
+    ----------
+    network : Network
+    views : Views
+        The robots' local views (``own``, ``leader``, ``source``, and
+        ``leader_velocity`` for feedforward).
+    gain : float
+        ``k`` [1/s].
+    feedforward : bool
+        Add each follower's estimate of its leader's velocity to eq. 3 (§III).
+    """
+    net = network
+    own = views.own
+    grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead)
+    g, grad_s, grad_t = net.evaluate(views.source, own[net.target])
+    modes, active = classify(g, net.delta, net.target, net.n)
+    u_nom = -gain * grad_phi                                                # eq. 3
+    if feedforward and views.leader_velocity is not None:
+        u_nom = u_nom + np.where(net.is_lead[:, None], 0.0, views.leader_velocity)
+    return TeamTerms(grad_phi, u_nom, g, grad_s, grad_t, modes, active)

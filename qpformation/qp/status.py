@@ -1,0 +1,36 @@
+"""The two vocabularies of the QP layer: what a row is, and how a solve ended."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+__all__ = ["QPStatus", "RowKind"]
+
+
+class RowKind(IntEnum):
+    """What a row of a robot's QP is (``PADDING``: an unused slot, ``0·u ≤ 1``)."""
+
+    PADDING = -1
+    #: ``∇g_c·u ≤ b_c`` of a constraint edge (``ġ_c ≤ b_c``, or its sampled-time form).
+    CONSTRAINT = 0
+    #: Eq. 6's positivity bound ``â_φ·u ≤ 0``.
+    POSITIVITY = 1
+    #: A generic row of a user's own problem (not built by the filter).
+    OTHER = 2
+
+
+class QPStatus(IntEnum):
+    """How one robot's step ended (``info["status"]``, :class:`QPResult`, the backends)."""
+
+    #: No row: the command is the nominal one and no solver was called.
+    SKIPPED = 0
+    #: The QP as built was solved.
+    OPTIMAL = 1
+    #: Infeasible as built; solved with the positivity row relaxed to a slack.
+    RELAXED_POSITIVITY = 2
+    #: Still infeasible; solved with the negative rates relaxed to 0 (``"relax"``).
+    RELAXED_RATES = 3
+    #: Infeasible; the robot was commanded zero (``"stop"``).
+    STOPPED = 4
+    #: Infeasible and left unsolved (``on_infeasible="none"``; a backend's verdict).
+    INFEASIBLE = 5
