@@ -249,18 +249,20 @@ def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3)
     for name, p in (("fail_share", fail_share), ("sensing_share", sensing_share)):
         if not 0.0 <= v.real(p, f"random_faulted_tree: {name}") <= 1.0:
             raise InvalidInputError(f"random_faulted_tree: {name} must be in [0, 1], got {p}")
+    w0, w1 = (float(x) for x in fault_window)
+    d0, d1 = (float(x) for x in fault_duration)
     rng = np.random.default_rng([int(seed), 7])
     names = [f"R{k}" for k in range(n)]
     drawn: list[Fault] = []
     transient = [k for k in kinds if k != "fail"]
     for _ in range(int(rng.integers(lo, hi + 1))):
         who = names[int(rng.integers(0, n))]
-        start = float(rng.uniform(*fault_window))
+        start = float(rng.uniform(w0, w1))
         if "fail" in kinds and (not transient or rng.random() < fail_share):
             drawn.append(Fail(names[int(rng.integers(1, n))], at=round(start, 2)))
             continue
         kind = transient[int(rng.integers(0, len(transient)))]
-        length = round(float(rng.uniform(*fault_duration)), 2)
+        length = round(float(rng.uniform(d0, d1)), 2)
         if kind == "stop":
             drawn.append(Stop(who, start=round(start, 2), duration=length))
         else:

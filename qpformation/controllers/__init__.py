@@ -5,5 +5,6 @@ from .closed_form import ClosedFormSwitching
 from .qp_filter import QPSafetyFilter
 from .registry import controller_names, make_controller, register_controller
 
-__all__ = ["ClosedFormSwitching", "ControlOutput", "Controller", "Views", "control_step",
-           "controller_names", "make_controller", "perfect_views", "QPSafetyFilter", "register_controller"]
+__all__ = ["ClosedFormSwitching", "ControlOutput", "Controller", "QPSafetyFilter", "Views",
+           "control_step", "controller_names", "make_controller", "perfect_views",
+           "register_controller"]

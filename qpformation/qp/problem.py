@@ -240,7 +240,7 @@ def relax_positivity(P: FloatArray | None, gx: FloatArray, gy: FloatArray, h: Fl
 
 
 def relax_rates(h: FloatArray, kinds: NDArray[np.int8]) -> FloatArray:
-    """Right-hand sides (k, g) with every negative constraint rate raised to 0 (``u = 0`` feasible)."""
+    """Right-hand sides (k, g), every negative constraint rate raised to 0 (``u = 0`` feasible)."""
     return np.where(kinds == _CONSTRAINT, np.maximum(h, 0.0), h)
 
 
