@@ -12,6 +12,9 @@ done at every sample, independently of the controller's code:
   ``∇φ·∇g* < 0``; NaN outside CRITICAL;
 - the command itself: eq. 3 (SAFE), eq. 4 (UNSAFE, sum of active gradients),
   eq. 5 (CRITICAL, nearest boundary ``g*``).
+
+A second checker, :func:`check_sampled`, asserts the sampled QP filter's invariant
+(``g ≤ 0`` at every sample) and that the robots it leaves alone get eq. 3.
 """
 
 from __future__ import annotations
@@ -138,6 +141,54 @@ def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
             "eq. 5 with a nearest active constraint and an α obeying eq. 6")
     counts = {m.name: int(np.sum(modes == m)) for m in qf.Mode}
     return LawReport(T, counts, float(descent[ok].max()) if ok.any() else -np.inf, margin)
+
+
+@dataclass(frozen=True)
+class SafetyReport:
+    """Facts measured by :func:`check_sampled` on one run."""
+
+    steps: int
+    max_g: float                      # largest g over every edge and sample
+    filtered: int                     # robot-samples that had a QP
+    scaled: int                       # robot-samples the scale-back shortened
+
+
+def check_sampled(result: qf.SimResult, gain: float = 1.0, exact_views: bool | None = None
+                  ) -> SafetyReport:
+    """Assert the sampled filter's guarantee and its SAFE-law fidelity at every sample.
+
+    From the result alone: every constraint that starts with ``g ≤ 0`` has ``g ≤ 0`` at
+    every later sample (the true ``g``, whatever the faults); a robot the filter did
+    not touch (status SKIPPED) was commanded eq. 3, ``−k∇φ``, exactly as the
+    closed-form law would command it (checked where the views are exact: perfect
+    sensing and no fault that touches sensing, unless ``exact_views`` says otherwise).
+    """
+    if exact_views is None:
+        exact_views = (result.meta["scenario"].get("sensing") is None and not any(
+            f["type"] in ("Fail", "SensorDropout") for f in result.faults))
+    g = result.constraint_values
+    start_ok = g[0] <= 0
+    bad = np.argwhere(g[:, start_ok] > 0)
+    assert len(bad) == 0, (
+        f"g > 0 on {result.constraint_labels[int(np.flatnonzero(start_ok)[bad[0][1]])]} "
+        f"at t = {result.t[bad[0][0]]}: {g[bad[0][0], np.flatnonzero(start_ok)[bad[0][1]]]}")
+    status = result.info["status"]
+    skipped = status == int(qf.qp.QPStatus.SKIPPED)
+    assert result.meta["controller"]["params"].get("feedforward", False) is False
+    if exact_views:
+        np.testing.assert_allclose(result.commands[skipped],
+                                   -gain * potential_gradients(result)[skipped],
+                                   rtol=RTOL, atol=1e-12)
+    scale = result.info.get("scale")
+    scaled = int((scale < 1).sum()) if scale is not None else 0
+    return SafetyReport(len(result.t), float(g.max()) if g.size else -np.inf,
+                        int((~skipped).sum()), scaled)
+
+
+@pytest.fixture(scope="session")
+def safety_checker() -> Callable[..., SafetyReport]:
+    """The sampled filter's invariant checker (see :func:`check_sampled`)."""
+    return check_sampled
 
 
 @pytest.fixture(scope="session")

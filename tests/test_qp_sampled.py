@@ -1,0 +1,272 @@
+"""The sampled-time QP filter: its one-step guarantee, runs that keep it, and its limits.
+
+The guarantee (``QPSafetyFilter`` Notes, ``docs/design.md``): single-integrator robots,
+jointly convex constraints with a curvature bound; if every constraint has ``g ≤ 0``
+at step ``k``, every one has ``g ≤ 0`` at step ``k+1``, whatever subset of robots is
+stopped, slowed or failed, with exact views, or with view errors up to ``margin``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from qp_problems import BACKENDS, installed
+
+import qpformation as qf
+from qpformation.controllers import Views, perfect_views
+from qpformation.laws import team_terms
+from qpformation.qp.problem import FilterOptions, assemble, sampled_scale
+
+
+def _weighted_range(source, target, a, b, r):
+    """A convex ellipse range ``g = a d_x² + b d_y² − r²`` (``∇²g = 2 diag(a, b)``)."""
+    W = np.array([a, b])
+
+    def g(qs, qt):
+        d = qt - qs
+        return float(np.sum(W * d * d) - r * r)
+
+    return qf.ConvexConstraint(source, target, g=g,
+                               grad_source=lambda qs, qt: -2.0 * W * (qt - qs),
+                               grad_target=lambda qs, qt: 2.0 * W * (qt - qs),
+                               threshold=-0.3 * r * r, curvature=2.0 * max(a, b))
+
+
+def _random_team(rng, n, ellipses=False):
+    """A random team whose constraints all hold (g ≤ 0), many of them near the boundary.
+
+    Positions are a random walk of steps near the range; every pair closer than the
+    range may carry a constraint (several per robot); the formation is a random tree
+    whose set-points are the positions plus noise (condition (1) may then fail: the
+    caller drops such draws).
+    """
+    r = float(rng.uniform(1.0, 2.0))
+    names = [f"R{k}" for k in range(n)]
+    q = np.zeros((n, 2))
+    parents = [int(rng.integers(0, k)) for k in range(1, n)]
+    for k, p in enumerate(parents, start=1):
+        ang = rng.uniform(-np.pi, np.pi)
+        q[k] = q[p] + r * rng.uniform(0.7, 1.0) * np.array([np.cos(ang), np.sin(ang)])
+    cons = []
+    for i in range(n):
+        for j in range(n):
+            d = np.linalg.norm(q[i] - q[j])
+            if i != j and d < r and (j == parents[i - 1] if i else False or rng.random() < 0.3):
+                if ellipses and rng.random() < 0.3:
+                    a, b = rng.uniform(0.5, 1.0, size=2)
+                    if a * (q[i] - q[j])[0] ** 2 + b * (q[i] - q[j])[1] ** 2 < r * r:
+                        cons.append(_weighted_range(names[j], names[i], a, b, r))
+                    continue
+                cons.append(qf.RangeConstraint(names[j], names[i], radius=r,
+                                               critical_radius=r * rng.uniform(0.6, 0.95)))
+    offsets = [(names[p], names[k], tuple(q[k] - q[p] + rng.normal(0, 0.2, 2)))
+               for k, p in enumerate(parents, start=1)]
+    goal = tuple(q[0] + rng.normal(0, 5.0, 2))
+    return names, q, cons, offsets, goal, r
+
+
+@st.composite
+def _step_case(draw):
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 12))
+    names, q, cons, offsets, goal, r = _random_team(rng, n, ellipses=draw(st.booleans()))
+    assume(cons)
+    vmax = float(rng.uniform(0.05, 2.0))
+    dt = float(rng.choice([0.01, 0.05, 0.2, 0.5]))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", qf.QPFormationWarning)
+            sc = qf.Scenario(formation=qf.FormationGraph(lead="R0", goal=goal, edges=offsets),
+                             constraints=qf.ConstraintGraph(cons),
+                             initial={nm: tuple(p) for nm, p in zip(names, q)},
+                             robot=qf.SingleIntegrator(vmax), duration=10.0, dt=dt)
+    except qf.ConditionOneError:
+        assume(False)
+    # speed factors of the faults: stopped (0), slowed, or free (1)
+    factor = rng.choice([0.0, 1.0, -1.0], size=n)
+    factor = np.where(factor < 0, rng.uniform(0, 1, size=n), factor)
+    gain = float(rng.uniform(0.2, 5.0))
+    gamma = float(rng.choice([1.0, 0.5, 0.1, rng.uniform(0.01, 1.0)]))
+    return sc, factor, gain, gamma, rng
+
+
+def _next_g(sc, u, factor, q):
+    st_ = sc.robot.step(q.copy(), u, sc.dt, factor)
+    return sc.network.constraint_values(st_.state[:, :2])
+
+
+@settings(max_examples=400)
+@given(_step_case())
+def test_one_step_keeps_every_constraint_whatever_is_stopped_or_slowed(case):
+    sc, factor, gain, gamma, _ = case
+    q = sc.initial_positions()
+    g0 = sc.network.constraint_values(q)
+    assume((g0 <= 0).all())
+    out = qf.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
+    g1 = _next_g(sc, out.u, factor, q)
+    assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
+    # with every robot free, the sampled condition g(k+1) ≤ (1 − γ)g(k) holds too
+    g_free = _next_g(sc, out.u, np.ones(len(q)), q)
+    assert (g_free <= np.minimum(0.0, (1 - gamma) * g0) + 1e-9).all()
+
+
+@settings(max_examples=200)
+@given(_step_case(), st.floats(0.001, 0.05))
+def test_margin_covers_view_errors_up_to_it(case, eps):
+    sc, factor, gain, gamma, rng = case
+    net = sc.network
+    assume(all(isinstance(c, qf.RangeConstraint) for c in net.constraints))
+    assume((net.range_radius > 4 * eps).all())
+    q = sc.initial_positions()
+    assume((net.constraint_values(q) <= 0).all())
+
+    def seen(rows):
+        e = rng.normal(size=(len(rows), 2))
+        e *= (eps * rng.uniform(0, 1, size=len(rows)) / np.linalg.norm(e, axis=1))[:, None]
+        return q[rows] + e
+
+    views = Views(0.0, q, seen(net.leader), seen(net.source), None, None, seen(net.target))
+    ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, margin=eps)
+    ctrl.reset(net, sc.dt)
+    out = ctrl.compute(net, views)
+    g1 = _next_g(sc, out.u, factor, q)
+    assert (g1 <= 0).all()
+
+
+def test_without_the_margin_view_errors_do_break_it():
+    """The margin is needed: view errors without it break a constraint (R2 stopped)."""
+    rng = np.random.default_rng(0)
+    broken = 0
+    for _ in range(300):
+        sc = qf.scenarios.paper_line(n=2, stop_robot=None)
+        net = sc.network
+        q = np.array([[0.0, 0.0], [0.0, -1.5999]])
+        e = 0.05 * rng.normal(size=(net.m, 2))
+        views = Views(0.0, q, q[net.leader], q[net.source] + e, None, None, q[net.target] - e)
+        ctrl = qf.QPSafetyFilter(safety="sampled")
+        ctrl.reset(net, sc.dt)
+        u = ctrl.compute(net, views).u
+        broken += int((_next_g(sc, u, np.array([1.0, 0.0]), q) > 0).any())   # R2 stopped
+    assert broken > 50
+
+
+def test_scale_back_lands_on_the_exact_condition():
+    rng = np.random.default_rng(4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        sc = qf.scenarios.random_tree(60, seed=4, spacing=1.55, jitter=0.05)
+    net = sc.network
+    views = perfect_views(net, sc.initial_positions())
+    opts = FilterOptions(safety="sampled", gamma=0.5)
+    batch = assemble(net, team_terms(net, views, 1.0), opts, views, sc.dt)
+    assert batch.size > 5
+    for _ in range(20):
+        x = rng.normal(size=(batch.size, 2)) * rng.uniform(0.01, 3.0)
+        s = sampled_scale(batch, x)
+        assert ((s >= 0) & (s <= 1)).all()
+        xs = x * s[:, None]
+        con = batch.kinds == qf.qp.RowKind.CONSTRAINT
+        dt = sc.dt
+        a = batch.gx * xs[:, :1] + batch.gy * xs[:, 1:]
+        w = np.einsum("ij,ij->i", xs, xs)[:, None]
+        G = batch.gval + 2 * dt * a + 4 * dt * dt * w           # range: exact
+        hopeless = (con & (batch.gval > batch.sampled.bound)).any(axis=1)   # even u = 0 fails
+        assert (s[hopeless] == 0).all() and hopeless.sum() < batch.size
+        ok = con & ~hopeless[:, None]
+        assert (G[ok] <= batch.sampled.bound[ok] + 1e-12).all()
+        # and nothing shorter than needed: where s < 1 some row is tight
+        short = s < 1
+        gap = np.where(con, batch.sampled.bound - G, np.inf).min(axis=1)
+        assert (gap[short & (s > 0)] < 1e-9).all()
+
+
+def _faulted_runs(count, seed, sizes=(4, 14), duration=40.0, **kw):
+    rng = np.random.default_rng(seed)
+    for i in range(count):
+        n = int(rng.integers(sizes[0], sizes[1] + 1))
+        yield qf.scenarios.random_faulted_tree(n, seed=seed + i, goal_distance=8.0,
+                                               duration=duration, jitter=0.05, **kw)
+
+
+def test_simulated_faulted_runs_keep_every_constraint(safety_checker):
+    """Random trees with stops, slow robots and failures: g ≤ 0 at every sample."""
+    filtered = scaled = 0
+    for sc in _faulted_runs(12, 500):
+        run = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+        rep = safety_checker(run)
+        filtered += rep.filtered
+        scaled += rep.scaled
+    assert filtered > 1000          # the filter had work to do
+
+
+@pytest.mark.parametrize("backend", [pytest.param(b, marks=pytest.mark.skipif(
+    not installed(b), reason=f"QP backend {b!r} is not installed")) for b in BACKENDS[1:]])
+def test_every_backend_keeps_the_guarantee(backend, safety_checker):
+    for sc in _faulted_runs(2, 900, sizes=(5, 8), duration=25.0):
+        run = qf.simulate(sc, qf.QPSafetyFilter(backend=backend, safety="sampled"))
+        safety_checker(run)
+        ref = qf.simulate(sc, qf.QPSafetyFilter(backend="exact", safety="sampled"))
+        np.testing.assert_allclose(run.positions, ref.positions, rtol=0, atol=1e-5)
+
+
+def test_the_paper_filter_breaks_constraints_the_sampled_one_keeps():
+    """The measured failure of the paper's condition, and its cure, on one tree."""
+    sc = qf.scenarios.random_tree(8, seed=511821, goal_distance=8, duration=60, jitter=0.05,
+                                  faults=[qf.Stop("R6", 5.4507, 9.5892)])
+    paper = qf.simulate(sc, qf.QPSafetyFilter())
+    sampled = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+    assert paper.edge_distances().max() > 1.65
+    assert sampled.constraint_values.max() <= 0
+    assert np.isfinite(qf.metrics.summary(sampled)["lead_time_to_goal"])
+
+
+def test_no_row_means_the_closed_form_command():
+    """Fig. 1 with no fault: no row ever binds, so both filters run eq. 3 exactly."""
+    sc = qf.scenarios.paper_fig1()
+    cf = qf.simulate(sc, qf.ClosedFormSwitching())
+    for safety in ("paper", "sampled"):
+        run = qf.simulate(sc, qf.QPSafetyFilter(safety=safety))
+        np.testing.assert_allclose(run.positions, cf.positions, rtol=0, atol=1e-12)
+        assert qf.metrics.summary(run)["mode_switches"] == qf.metrics.summary(cf)["mode_switches"]
+        s, c = qf.metrics.summary(run), qf.metrics.summary(cf)
+        assert s["lead_time_to_goal"] == c["lead_time_to_goal"]
+
+
+def test_sensing_noise_with_a_margin_keeps_the_paper_line(safety_checker):
+    """§VI with noise σ = 5 mm and latency 50 ms: a margin of 2 cm covers both."""
+    noisy = qf.Sensing(noise_std=0.005, latency=0.05)
+    sc = qf.scenarios.paper_line(sensing=noisy)
+    for seed in range(3):
+        run = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", margin=0.02), seed=seed)
+        safety_checker(run, exact_views=False)
+
+
+def test_what_the_guarantee_does_not_cover_is_refused():
+    car = qf.scenarios.paper_line(robot=qf.CarLike())
+    with pytest.raises(qf.InvalidInputError, match="SingleIntegrator.*CarLike"):
+        qf.simulate(car, qf.QPSafetyFilter(safety="sampled"))
+    uni = qf.scenarios.paper_line(robot=qf.Unicycle())
+    with pytest.raises(qf.InvalidInputError, match="Unicycle"):
+        qf.control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
+    sc = qf.scenarios.paper_line(n=2, stop_robot=None)
+    r = 1.6
+    mine = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.sum((a - b) ** 2) - r * r),
+                               grad_source=lambda a, b: 2 * (a - b),
+                               grad_target=lambda a, b: 2 * (b - a), threshold=-0.5)
+    custom = sc.replace(constraints=qf.ConstraintGraph([mine]))
+    with pytest.raises(qf.InvalidInputError, match="R2->R1 has no curvature bound"):
+        qf.simulate(custom, qf.QPSafetyFilter(safety="sampled"))
+    bounded = sc.replace(constraints=qf.ConstraintGraph([
+        qf.ConvexConstraint("R2", "R1", g=mine.g, grad_source=mine.grad_source,
+                            grad_target=mine.grad_target, threshold=-0.5, curvature=2.0)]))
+    qf.simulate(bounded.replace(duration=1.0), qf.QPSafetyFilter(safety="sampled"))
+    with pytest.raises(qf.InvalidInputError, match="range constraints only"):
+        qf.simulate(bounded, qf.QPSafetyFilter(safety="sampled", margin=0.01))
+    with pytest.raises(qf.InvalidInputError, match="curvature"):
+        qf.ConvexConstraint("R2", "R1", g=mine.g, grad_source=mine.grad_source,
+                            grad_target=mine.grad_target, curvature=-1.0)
