@@ -76,6 +76,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     dict
         ``max_g`` (largest g over all edges), ``max_distance`` [m] (largest
         constraint-edge distance), ``unsafe_steps`` (samples × edges with g ≥ 0),
+        ``violation_steps`` (samples × edges with g > 0: the constraint broken),
+        ``max_distance_ratio`` (largest range-edge distance over its radius
+        [dimensionless]; NaN without range constraints),
         ``unsafe_time`` [s] (edge-seconds with g ≥ 0), ``entered_unsafe`` (1 if any
         robot was ever UNSAFE), ``time_safe/critical/unsafe`` [robot-s],
         ``mode_switches``, ``chattering_rate`` [1/s] (switches per second while any
@@ -100,6 +103,13 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["max_g"] = float(g.max()) if g.size else float("nan")
     out["max_distance"] = float(dist.max()) if dist.size else float("nan")
     out["unsafe_steps"] = int(np.count_nonzero(g >= 0))
+    out["violation_steps"] = int(np.count_nonzero(g > 0))
+    radius = np.array([c.get("radius", np.nan) if c.get("type") == "RangeConstraint" else np.nan
+                       for c in result.meta.get("scenario", {}).get("constraints", [])],
+                      dtype=float)
+    ranged = np.isfinite(radius) if len(radius) == dist.shape[1] else np.zeros(0, dtype=bool)
+    out["max_distance_ratio"] = (float((dist[:, ranged] / radius[ranged]).max())
+                                 if ranged.any() and len(dist) else float("nan"))
     out["unsafe_time"] = float(np.count_nonzero(g[held] >= 0) * dt)
     out["entered_unsafe"] = int(bool((result.modes == Mode.UNSAFE).any()))
     for m in Mode:
