@@ -100,8 +100,11 @@ BUILTIN_SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_line": scenarios.paper_line,
     "paper_fig1": scenarios.paper_fig1,
     "random_tree": scenarios.random_tree,
+    "random_faulted_tree": scenarios.random_faulted_tree,
 }
 """Built-in scenarios by experiment name (keyword overrides go to these functions)."""
+
+_RANDOM_TEAMS = ("random_tree", "random_faulted_tree")
 
 _TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
 _EXPERIMENT_KEYS = {"name", "seed", "description"}
@@ -484,9 +487,9 @@ def _parse_sweep(ck: _Checker, value: Any, scen: Mapping[str, Any]) -> _Sweep:
     instances = ck.integer(tab.get("instances", 1), "sweep.instances", minimum=1)
     robots = None
     if "robots" in tab:
-        if scen.get("builtin") != "random_tree":
+        if scen.get("builtin") not in _RANDOM_TEAMS:
             raise ck.fail("sweep.robots", "a team-size range needs scenario.builtin = "
-                                          "\"random_tree\"")
+                                          "\"random_tree\" or \"random_faulted_tree\"")
         if "n" in scen:
             raise ck.fail("scenario.n", "give either scenario.n or sweep.robots, not both")
         robots = ck.int_interval(tab["robots"], "sweep.robots", minimum=1)
@@ -769,7 +772,7 @@ def _build_scenario(ck: _Checker, scen_v: Any, sweep: _Sweep, rng: np.random.Gen
         fn = BUILTIN_SCENARIOS[builtin]
         kw = _builtin_overrides(ck, scen, fn, builtin)
         kw.update(_common(ck, scen, None))
-        if builtin == "random_tree":
+        if builtin in _RANDOM_TEAMS:
             if sweep.robots is not None:
                 kw["n"] = int(rng.integers(sweep.robots[0], sweep.robots[1] + 1))
             elif "n" not in kw:
@@ -777,7 +780,7 @@ def _build_scenario(ck: _Checker, scen_v: Any, sweep: _Sweep, rng: np.random.Gen
             if "seed" not in kw:
                 kw["seed"] = seed
             if "name" not in kw:
-                kw["name"] = f"random_tree_{kw['n']}_{instance}"
+                kw["name"] = f"{builtin}_{kw['n']}_{instance}"
         faults_v = scen.get("faults")
         if faults_v is not None:
             kw["faults"] = []  # checked against the robots once they are known

@@ -195,17 +195,22 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
 FAULT_KINDS = ("stop", "slow", "fail")
 
 
-def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3),
+def random_faulted_tree(n: int, *, seed: int = 0, fault_count: Sequence[int] = (1, 3),
                         kinds: Sequence[str] = FAULT_KINDS, fail_share: float = 0.25,
                         sensing_share: float = 0.0, noise_std: float = 0.01,
                         latency: float = 0.1, loss_probability: float = 0.1,
                         fault_window: Sequence[float] = (2.0, 30.0),
                         fault_duration: Sequence[float] = (2.0, 12.0),
-                        **kwargs: Any) -> Scenario:
+                        spacing: float = 1.0, radius: float = 1.6,
+                        critical_radius: float = 1.3, both_directions: bool = False,
+                        goal_distance: float = 10.0, max_speed: float = 0.2,
+                        robot: RobotModel | None = None, jitter: float = 0.0,
+                        duration: float = 60.0, dt: float = 0.05, name: str | None = None
+                        ) -> Scenario:
     """A :func:`random_tree` with random faults of every kind and, at random, imperfect sensing.
 
     From ``seed`` alone: the tree (as :func:`random_tree`), then a number of faults
-    drawn uniformly in ``faults`` (inclusive), each on a uniformly drawn robot (the
+    drawn uniformly in ``fault_count`` (inclusive), each on a uniformly drawn robot (the
     lead included); a fault is a permanent :class:`~qpformation.Fail` of a follower
     with probability ``fail_share`` (when ``"fail"`` is in ``kinds``), otherwise a
     :class:`~qpformation.Stop` or a :class:`~qpformation.Slow` (factor in
@@ -219,7 +224,7 @@ def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3)
         Number of robots (>= 2).
     seed : int
         Seed of the generator.
-    faults : (int, int)
+    fault_count : (int, int)
         Least and most faults per scenario.
     kinds : sequence of {"stop", "slow", "fail"}
         Fault kinds to draw from.
@@ -231,24 +236,26 @@ def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3)
         The imperfect sensing: [m], [s], probability.
     fault_window, fault_duration : (float, float)
         Ranges of the transient faults' start and length [s].
-    **kwargs
-        Passed to :func:`random_tree` (``goal_distance``, ``duration``, ``jitter``...).
+    spacing, radius, critical_radius, both_directions, goal_distance, max_speed, robot, \
+jitter, duration, dt, name
+        As :func:`random_tree` [m, m/s, s].
     """
     from .sensing import Sensing
 
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise InvalidInputError(f"random_faulted_tree: n must be an integer >= 2, got {n!r}")
-    lo, hi = (int(x) for x in faults)
+    lo, hi = (int(x) for x in fault_count)
     if not 0 <= lo <= hi:
-        raise InvalidInputError(f"random_faulted_tree: faults must be (least, most) with "
-                                f"0 <= least <= most, got {tuple(faults)!r}")
+        raise InvalidInputError(f"random_faulted_tree: fault_count must be (least, most) "
+                                f"with 0 <= least <= most, got {tuple(fault_count)!r}")
     bad = [k for k in kinds if k not in FAULT_KINDS]
     if bad or not kinds:
         raise InvalidInputError(f"random_faulted_tree: kinds must be some of {FAULT_KINDS}, "
                                 f"got {tuple(kinds)!r}")
-    for name, p in (("fail_share", fail_share), ("sensing_share", sensing_share)):
-        if not 0.0 <= v.real(p, f"random_faulted_tree: {name}") <= 1.0:
-            raise InvalidInputError(f"random_faulted_tree: {name} must be in [0, 1], got {p}")
+    for field_name, p in (("fail_share", fail_share), ("sensing_share", sensing_share)):
+        if not 0.0 <= v.real(p, f"random_faulted_tree: {field_name}") <= 1.0:
+            raise InvalidInputError(
+                f"random_faulted_tree: {field_name} must be in [0, 1], got {p}")
     w0, w1 = (float(x) for x in fault_window)
     d0, d1 = (float(x) for x in fault_duration)
     rng = np.random.default_rng([int(seed), 7])
@@ -272,5 +279,8 @@ def random_faulted_tree(n: int, *, seed: int = 0, faults: Sequence[int] = (1, 3)
     if rng.random() < sensing_share:
         sensing = Sensing(noise_std=noise_std, latency=latency,
                           loss_probability=loss_probability)
-    kwargs.setdefault("name", f"random_faulted_tree_{n}_{seed}")
-    return random_tree(n, seed=seed, faults=drawn, sensing=sensing, **kwargs)
+    return random_tree(n, seed=seed, faults=drawn, sensing=sensing, spacing=spacing,
+                       radius=radius, critical_radius=critical_radius,
+                       both_directions=both_directions, goal_distance=goal_distance,
+                       max_speed=max_speed, robot=robot, jitter=jitter, duration=duration,
+                       dt=dt, name=name or f"random_faulted_tree_{n}_{seed}")
