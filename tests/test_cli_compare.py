@@ -44,12 +44,11 @@ def _short_paper(tmp_path: Path, duration: float = 25.0) -> tuple[Path, list[str
 def test_every_paper_controller_is_registered() -> None:
     missing = [n for n in ("qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp")
                if not _registered(n)]
-    if missing:
-        pytest.skip(f"not registered yet (qp_filter has not landed): {missing}")
+    assert not missing, f"controllers of paper.toml not registered: {missing}"
     ex = load_experiment(PAPER)
     assert [c.name for c in ex.controllers][:5] == [
         "closed-form", "qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp"]
-    assert [c.label for c in ex.controllers][5:] == ["qp-exact+estimate"]
+    assert [c.label for c in ex.controllers][5:] == ["qp-exact+estimate", "qp-exact:sampled"]
 
 
 def test_compare_paper_writes_every_file_and_agrees_with_metrics(
@@ -148,8 +147,7 @@ def test_unknown_controller(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_unknown_backend(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    if not _registered("qp-qpsolvers"):
-        pytest.skip("qp-qpsolvers is not registered yet (qp_filter has not landed)")
+    assert _registered("qp-qpsolvers")
     p, line = _run_bad(tmp_path, capsys, GOOD.replace('name = "closed-form"',
                                                       'name = "qp-qpsolvers:nosuchsolver"'))
     assert line.startswith(f"qpformation: error: {p}: controllers[0].name: ")

@@ -103,9 +103,7 @@ def test_shipped_experiments_load(name: str) -> None:
     kinds = {line.split('"')[1].partition(":")[0] for line in text.splitlines()
              if line.strip().startswith("name = \"") and "qp" in line}
     missing = kinds - _controller_kinds()
-    if missing:
-        pytest.skip(f"controllers {sorted(missing)} are not registered yet "
-                    "(qpformation.controllers.qp_filter has not landed)")
+    assert not missing, f"controllers {sorted(missing)} of {name}.toml are not registered"
     ex = load_experiment(path)
     assert ex.name == name
     assert ex.scenario(0).network.n >= 3
@@ -410,8 +408,7 @@ def test_malformed_experiments_name_the_file_and_key(case: str, text: str, messa
 
 
 def test_unknown_qp_backend_is_an_experiment_error() -> None:
-    if "qp-qpsolvers" not in controller_names():
-        pytest.skip("qp-qpsolvers is not registered yet (qp_filter has not landed)")
+    assert "qp-qpsolvers" in controller_names()
     text = PAPER_FULL.replace('name = "closed-form"', 'name = "qp-qpsolvers:nosuchsolver"')
     with pytest.raises(qf.ExperimentError, match=r"bad.toml: controllers\[0\]"):
         parse_experiment(text, source="bad.toml")

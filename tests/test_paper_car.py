@@ -18,9 +18,7 @@ BLIND = 2.0          # [m] the robots are blind beyond 2 m (§VI)
 
 
 def _controller(name):
-    if name.partition(":")[0] not in controller_names():
-        pytest.skip(f"controller {name!r} is not registered (qpformation.controllers.qp_filter "
-                    "has not landed)")
+    assert name.partition(":")[0] in controller_names(), f"{name!r} is not registered"
     return make_controller(name, gain=1.0)
 
 
