@@ -270,3 +270,51 @@ def test_what_the_guarantee_does_not_cover_is_refused():
     with pytest.raises(qf.InvalidInputError, match="curvature"):
         qf.ConvexConstraint("R2", "R1", g=mine.g, grad_source=mine.grad_source,
                             grad_target=mine.grad_target, curvature=-1.0)
+
+
+def _away_from_leader(scenario):
+    """A nominal that drives every robot straight away from its leader at full speed."""
+    net = scenario.network
+    v = scenario.robot.max_speed
+
+    def nominal(views, t):
+        d = views.own - views.leader
+        d[net.is_lead] = np.array([1.0, 0.0])
+        return v * d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+    return nominal
+
+
+def test_any_nominal_keeps_the_sampled_guarantee(safety_checker):
+    for sc in _faulted_runs(4, 40, sizes=(4, 10), duration=30.0):
+        hostile = qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc))
+        run = qf.simulate(sc, hostile)
+        g = run.constraint_values
+        assert (g <= 0).all()
+        assert (run.info["status"] > 0).any()        # the shield had to act
+        rng = np.random.default_rng(0)
+        noisy_safe = qf.QPSafetyFilter(
+            safety="sampled",
+            nominal=lambda views, t, sc=sc: -(views.own - views.leader - sc.network.offset)
+            * np.where(sc.network.is_lead[:, None], 0.0, 1.0) + rng.normal(0, 0.1, (sc.network.n, 2)))
+        assert (qf.simulate(sc, noisy_safe).constraint_values <= 0).all()
+    # the modes and rows do not depend on the nominal: without it the same rows arise
+    sc = next(_faulted_runs(1, 41))
+    q = sc.initial_positions()
+    a = qf.control_step(sc, qf.QPSafetyFilter(safety="sampled"), q)
+    b = qf.control_step(sc, qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc)), q)
+    np.testing.assert_array_equal(a.modes, b.modes)
+
+
+def test_a_bad_nominal_is_named():
+    sc = qf.scenarios.paper_line()
+    q = sc.initial_positions()
+    with pytest.raises(qf.InvalidInputError, match="shape \\(3, 2\\)"):
+        qf.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: np.zeros((2, 2))), q)
+    with pytest.raises(qf.InvalidInputError, match="robot 'R2' is not finite"):
+        qf.control_step(sc, qf.QPSafetyFilter(
+            nominal=lambda v, t: np.array([[0, 0], [np.nan, 0], [0, 0]])), q)
+    with pytest.raises(qf.InvalidInputError, match="raised ZeroDivisionError"):
+        qf.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
+    with pytest.raises(qf.InvalidInputError, match="callable"):
+        qf.QPSafetyFilter(nominal=3)

@@ -20,6 +20,8 @@ rate ``κ`` while still following its potential as far as the rows allow.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -87,6 +89,10 @@ class QPSafetyFilter:
         naming the robot and rows (``"raise"``), or commands zero (``"stop"``).
     feedforward : bool
         Add the leader's estimated velocity to ``u_nom``.
+    nominal : callable, optional
+        ``nominal(views, t) -> (n, 2)`` commands [m/s] to filter in place of the SAFE
+        law (a learned policy, a planner, a joystick). Modes, rows and both
+        guarantees are unchanged: the rows do not depend on the nominal.
     name : str, optional
         Label (default ``"qp-BACKEND"``).
     **solver_options
@@ -139,7 +145,8 @@ class QPSafetyFilter:
                  safety: str = "paper", gamma: float = 0.5, margin: float = 0.0,
                  neighbour_motion: str = "static", recovery_rate: float = 1.0,
                  slack_weight: float = 1e4, on_infeasible: str = "relax",
-                 feedforward: bool = False, name: str | None = None, **solver_options: Any):
+                 feedforward: bool = False, nominal: Callable[..., Any] | None = None,
+                 name: str | None = None, **solver_options: Any):
         if "box" in solver_options:
             raise InvalidInputError(
                 "QPSafetyFilter: there is no box option; the speed limit is the robot "
@@ -160,6 +167,10 @@ class QPSafetyFilter:
         if name is not None and (not isinstance(name, str) or not name):
             raise InvalidInputError(f"QPSafetyFilter.name must be a non-empty string, "
                                     f"got {name!r}")
+        if nominal is not None and not callable(nominal):
+            raise InvalidInputError(f"QPSafetyFilter.nominal must be a callable "
+                                    f"nominal(views, t) -> (n, 2), got {nominal!r}")
+        self.nominal = nominal
         kind, _, suffix = backend.partition(":")
         self.backend = kind
         self.solver = solver if solver is not None else (suffix or None)
@@ -190,6 +201,8 @@ class QPSafetyFilter:
                 "neighbour_motion": o.neighbour_motion, "recovery_rate": o.recovery_rate,
                 "slack_weight": o.slack_weight, "on_infeasible": self.on_infeasible,
                 "feedforward": o.feedforward,
+                "nominal": None if self.nominal is None else getattr(
+                    self.nominal, "__name__", type(self.nominal).__name__),
                 "solver_options": {k: val for k, val in self.solver_options.items()
                                    if isinstance(val, (int, float, str, bool))}}
 
@@ -222,6 +235,8 @@ class QPSafetyFilter:
         if self._net is not network:
             self.reset(network, self._dt if self._dt is not None else 1.0)
         terms = team_terms(net, views, opts.gain, opts.feedforward)
+        if self.nominal is not None:
+            terms = replace(terms, u_nom=_nominal(self.nominal, net, views))
         batch = assemble(net, terms, opts, views, self._dt, order=self._order)
         n = net.n
         u = terms.u_nom.copy()
@@ -250,6 +265,30 @@ class QPSafetyFilter:
         if scale is not None:
             info["scale"] = scale
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+
+def _nominal(fn: Callable[..., Any], network: Network, views: Views) -> FloatArray:
+    """The user's nominal commands (n, 2) [m/s], checked, naming the culprit."""
+    try:
+        raw = fn(views, views.t)
+    except Exception as exc:
+        raise InvalidInputError(f"QPSafetyFilter.nominal raised {type(exc).__name__}: "
+                                f"{exc}") from exc
+    try:
+        u = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError("QPSafetyFilter.nominal must return numbers of shape "
+                                f"({network.n}, 2), got {raw!r:.80}") from None
+    if u.shape != (network.n, 2):
+        raise InvalidInputError(f"QPSafetyFilter.nominal must return shape ({network.n}, 2),"
+                                f" got {u.shape}")
+    bad = ~np.isfinite(u).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidInputError(f"QPSafetyFilter.nominal: the command of robot "
+                                f"{network.robots[i]!r} is not finite at t = {views.t}: "
+                                f"{u[i].tolist()}")
+    return u
 
 
 def _check_sampled(network: Network, opts: FilterOptions) -> None:
