@@ -285,18 +285,27 @@ def _away_from_leader(scenario):
     return nominal
 
 
-def test_any_nominal_keeps_the_sampled_guarantee(safety_checker):
+def _safe_law_plus_noise(scenario, std=0.1):
+    """Eq. 3 (k = 1) from the views, plus Gaussian noise of ``std`` [m/s] per axis."""
+    net = scenario.network
+    rng = np.random.default_rng(0)
+
+    def nominal(views, t):
+        from qpformation.potentials import gradients
+        grad = gradients(views.own, views.leader, net.offset, net.goal, net.is_lead)
+        return -grad + rng.normal(0.0, std, size=grad.shape)
+
+    return nominal
+
+
+def test_any_nominal_keeps_the_sampled_guarantee():
     for sc in _faulted_runs(4, 40, sizes=(4, 10), duration=30.0):
         hostile = qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc))
         run = qf.simulate(sc, hostile)
         g = run.constraint_values
         assert (g <= 0).all()
         assert (run.info["status"] > 0).any()        # the shield had to act
-        rng = np.random.default_rng(0)
-        noisy_safe = qf.QPSafetyFilter(
-            safety="sampled",
-            nominal=lambda views, t, sc=sc: -(views.own - views.leader - sc.network.offset)
-            * np.where(sc.network.is_lead[:, None], 0.0, 1.0) + rng.normal(0, 0.1, (sc.network.n, 2)))
+        noisy_safe = qf.QPSafetyFilter(safety="sampled", nominal=_safe_law_plus_noise(sc))
         assert (qf.simulate(sc, noisy_safe).constraint_values <= 0).all()
     # the modes and rows do not depend on the nominal: without it the same rows arise
     sc = next(_faulted_runs(1, 41))
