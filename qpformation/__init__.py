@@ -23,6 +23,8 @@ from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
     BackendNotAvailable,
     ConditionOneError,
+    ConstraintFunctionError,
+    ConstraintFunctionTypeError,
     CriticalSetpointWarning,
     ExperimentError,
     GraphError,
@@ -47,6 +49,8 @@ __all__ = [
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",
+    "ConstraintFunctionError",
+    "ConstraintFunctionTypeError",
     "ConstraintGraph",
     "ControlOutput",
     "Controller",

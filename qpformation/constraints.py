@@ -13,7 +13,6 @@ and a constraint is *active* when ``g >= delta``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,7 +21,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from .errors import InvalidInputError, InvalidTypeError
+from .errors import (
+    ConstraintFunctionError,
+    ConstraintFunctionTypeError,
+    InvalidInputError,
+    InvalidTypeError,
+)
 
 __all__ = [
     "Constraint",
@@ -245,19 +249,56 @@ class ConvexConstraint(Constraint):
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Call the user's functions row by row."""
+        """Call the user's functions row by row, checking what they return.
+
+        Raises
+        ------
+        ConstraintFunctionError
+            A function raised (its exception is chained), or returned a value of the
+            wrong shape or a non-finite one; the message names the edge, the function
+            and the positions [m]. A value that is not numbers at all raises the
+            :class:`ConstraintFunctionTypeError` subclass (also a ``TypeError``).
+        """
         k = len(q_source)
         g = np.empty(k)
         gs = np.empty((k, 2))
         gt = np.empty((k, 2))
         for e in range(k):
-            val = float(self.g(q_source[e], q_target[e]))
-            if not math.isfinite(val):
-                raise InvalidInputError(f"constraint {self.label}: g returned {val}")
-            g[e] = val
-            gs[e] = np.asarray(self.grad_source(q_source[e], q_target[e]), dtype=float)
-            gt[e] = np.asarray(self.grad_target(q_source[e], q_target[e]), dtype=float)
+            qs, qt = q_source[e], q_target[e]
+            g[e] = self._call("g", qs, qt, ())[()]
+            gs[e] = self._call("grad_source", qs, qt, (2,))
+            gt[e] = self._call("grad_target", qs, qt, (2,))
         return g, gs, gt
+
+    def _call(self, fname: str, qs: FloatArray, qt: FloatArray,
+              shape: tuple[int, ...]) -> FloatArray:
+        """``self.<fname>(qs, qt)`` as a finite float array of ``shape``, else a named error."""
+        def where() -> str:
+            return (f"constraint {self.label}: {fname}(q_source={qs.tolist()}, "
+                    f"q_target={qt.tolist()})")
+        what = "a number" if shape == () else "2 numbers (an array of shape (2,))"
+        try:
+            value = getattr(self, fname)(qs.copy(), qt.copy())
+        except Exception as exc:
+            raise ConstraintFunctionError(f"{where()} raised {type(exc).__name__}: {exc}",
+                                          self.label, fname) from exc
+        try:
+            raw = np.asarray(value)
+        except Exception:                # a ragged sequence, or an object numpy refuses
+            raw = np.asarray(None)
+        if raw.dtype.kind not in "iuf":
+            raise ConstraintFunctionTypeError(
+                f"{where()} returned {value!r}; it must return {what}", self.label, fname)
+        arr = raw.astype(float)
+        if arr.size != int(np.prod(shape)) or (shape == () and arr.ndim > 1):
+            raise ConstraintFunctionError(
+                f"{where()} returned shape {arr.shape}; it must return {what}",
+                self.label, fname)
+        arr = arr.reshape(shape)
+        if not np.isfinite(arr).all():
+            raise ConstraintFunctionError(
+                f"{where()} returned {arr.tolist()}, which is not finite", self.label, fname)
+        return arr
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (the functions themselves are not serialised)."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 __all__ = [
     "BackendNotAvailable",
     "ConditionOneError",
+    "ConstraintFunctionError",
+    "ConstraintFunctionTypeError",
     "CriticalSetpointWarning",
     "ExperimentError",
     "GraphError",
@@ -41,6 +43,31 @@ class GraphError(InvalidInputError):
 
 class ConditionOneError(InvalidInputError):
     """The formation set-points violate condition (1) of the paper."""
+
+
+class ConstraintFunctionError(InvalidInputError):
+    """A user constraint's function raised, or returned something other than numbers.
+
+    The message names the constraint edge, the function (``g``, ``grad_source``
+    or ``grad_target``) and the positions it was called at; an exception the
+    function itself raised is chained as ``__cause__``.
+
+    Attributes
+    ----------
+    constraint : str
+        Label ``'source->target'`` of the constraint edge.
+    function : str
+        Name of the function at fault.
+    """
+
+    def __init__(self, message: str, constraint: str = "", function: str = ""):
+        super().__init__(message)
+        self.constraint = constraint
+        self.function = function
+
+
+class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
+    """A user constraint's function returned a value of the wrong type (not numbers)."""
 
 
 class ExperimentError(InvalidInputError):
