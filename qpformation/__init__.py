@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import metrics, qp, scenarios
+from . import limits, metrics, qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -33,6 +33,8 @@ from .errors import (
     InvalidTypeError,
     QPFormationError,
     QPFormationWarning,
+    ResourceLimitError,
+    ResultFileError,
     SolverError,
     UnsafeStartWarning,
 )
@@ -71,6 +73,8 @@ __all__ = [
     "QPFormationWarning",
     "QPSafetyFilter",
     "RangeConstraint",
+    "ResourceLimitError",
+    "ResultFileError",
     "Region",
     "RobotModel",
     "Scenario",
@@ -87,6 +91,7 @@ __all__ = [
     "__version__",
     "control_step",
     "formation_graph_h",
+    "limits",
     "qp",
     "region",
     "scenarios",

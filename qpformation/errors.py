@@ -20,6 +20,8 @@ __all__ = [
     "InvalidTypeError",
     "QPFormationError",
     "QPFormationWarning",
+    "ResourceLimitError",
+    "ResultFileError",
     "SolverError",
     "UnsafeStartWarning",
 ]
@@ -72,6 +74,27 @@ class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
 
 class ExperimentError(InvalidInputError):
     """An experiment file is malformed (the message names the file and key)."""
+
+
+class ResultFileError(InvalidInputError):
+    """A result file is unreadable, truncated, corrupt or not a qpformation result.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    """
+
+    def __init__(self, message: str, path: str = ""):
+        super().__init__(message)
+        self.path = path
+
+
+class ResourceLimitError(InvalidInputError):
+    """A request would take more memory or steps than the budget of :mod:`qpformation.limits`.
+
+    The message gives the size asked for, the limit, and the name of the limit.
+    """
 
 
 class InfeasibleQP(QPFormationError):

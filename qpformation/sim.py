@@ -18,9 +18,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from . import __version__
+from . import __version__, _resultfile
+from ._io import atomic_write
 from .controllers.base import Controller
-from .errors import InvalidInputError, InvalidTypeError
+from .errors import InvalidTypeError
 from .modes import Mode
 from .scenario import Scenario
 from .sensing import PerfectSensing
@@ -28,9 +29,6 @@ from .sensing import PerfectSensing
 __all__ = ["SimResult", "simulate"]
 
 FloatArray = NDArray[np.float64]
-
-_FORMAT = "qpformation-result"
-_FORMAT_VERSION = 1
 
 
 @dataclass(eq=False)
@@ -188,38 +186,42 @@ class SimResult:
         })
 
     def save(self, path: str | Path) -> Path:
-        """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly."""
+        """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly.
+
+        The file is written to a temporary name and renamed, so a crash never leaves
+        a half-written file under ``path``.
+        """
         path = Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         for k, a in self.info.items():
             arrays[f"info.{k}"] = np.asarray(a)
-        meta = {"format": _FORMAT, "format_version": _FORMAT_VERSION,
+        meta = {"format": _resultfile.FORMAT, "format_version": _resultfile.FORMAT_VERSION,
                 "robots": list(self.robots), "constraint_labels": list(self.constraint_labels),
                 "faults": self.faults, "meta": self.meta}
         arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+        atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays),  # type: ignore[arg-type]
+                     mode="wb")
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
-        """Read a file written by :meth:`save`."""
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise InvalidInputError(f"{path}: not a qpformation result file ({exc})") from None
-        if "__meta__" not in data:
-            raise InvalidInputError(f"{path}: not a qpformation result file (no metadata)")
-        meta = json.loads(data.pop("__meta__").tobytes().decode())
-        if meta.get("format") != _FORMAT:
-            raise InvalidInputError(f"{path}: not a qpformation result file")
-        info = {k[5:]: data.pop(k) for k in list(data) if k.startswith("info.")}
-        return cls(robots=tuple(meta["robots"]),
-                   constraint_labels=tuple(meta["constraint_labels"]),
-                   info=info, faults=meta["faults"], meta=meta["meta"],
-                   **{k: data[k] for k in cls._ARRAYS})
+        """Read a file written by :meth:`save`.
+
+        Every member is checked (shapes against the robots, edges and samples the
+        metadata names; values: finite where a run's are, modes that are
+        :class:`~qpformation.Mode` values, rows that are robots) so that what loads
+        can be summarised and plotted.
+
+        Raises
+        ------
+        ResultFileError
+            The file is missing, empty, truncated or corrupt, is not a result file,
+            its metadata is not JSON or lacks a key, a member array is missing or has
+            the wrong shape or values, or its arrays exceed
+            :data:`qpformation.limits.MEMORY_BUDGET`; the message names the file and
+            what is wrong.
+        """
+        return cls(**_resultfile.read(Path(path), cls._ARRAYS))
 
 
 def _controller_meta(controller: Controller) -> dict[str, Any]:
