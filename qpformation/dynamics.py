@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import limits
 from .errors import InvalidInputError
 
 __all__ = [
@@ -322,7 +323,7 @@ class _ReferencePointModel:
         mean reference-point velocity over the period and ``inputs`` the mean of the
         model's inputs over its sub-steps.
         """
-        n_sub = max(1, int(np.ceil(dt / self.substep - 1e-9)))
+        n_sub = limits.check_substeps(self, dt, self.substep)
         h = dt / n_sub
         ell = self.reference_distance
         w, limited = saturate(np.asarray(u, dtype=float), self.max_speed)

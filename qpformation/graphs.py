@@ -41,6 +41,9 @@ class FormationGraph:
     lead: str
     goal: tuple[float, float]
     edges: Sequence[tuple[str, str, tuple[float, float]]] = field(default=())
+    _robots: tuple[str, ...] = field(init=False, repr=False, compare=False)
+    _leader: dict[str, str] = field(init=False, repr=False, compare=False)
+    _order: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         v.name(self.lead, "FormationGraph.lead")
@@ -76,58 +79,56 @@ class FormationGraph:
                 f"two lead robots: {self.lead!r} and {others[0]!r} ({others[0]!r} has no "
                 "leader); exactly one robot may have no leader")
         # in-degree 1 everywhere but the lead: a robot not reached from the lead is on a cycle
+        children: dict[str, list[int]] = {}
+        for k, (a, _, _) in enumerate(edges):
+            children.setdefault(a, []).append(k)
         reached = {self.lead}
+        order: list[int] = []                  # edges, each after its leader's own edge
         frontier = [self.lead]
-        children: dict[str, list[str]] = {}
-        for a, b, _ in edges:
-            children.setdefault(a, []).append(b)
         while frontier:
             r = frontier.pop()
-            for c in children.get(r, []):
-                reached.add(c)
-                frontier.append(c)
+            for k in children.get(r, ()):
+                b = edges[k][1]
+                reached.add(b)
+                order.append(k)
+                frontier.append(b)
         if len(reached) != len(robots):
             start = sorted(robots - reached)[0]
             cycle = [start]
+            seen = {start}
             r = leader_of[start]
-            while r != start and r not in cycle:
+            while r not in seen:
                 cycle.append(r)
+                seen.add(r)
                 r = leader_of[r]
             raise GraphError(
                 "cycle in the formation control graph: "
                 + " -> ".join(reversed(cycle + [cycle[0]])) + " (Assumption 3: acyclic)")
+        names = dict.fromkeys([self.lead])
+        for a, b, _ in edges:
+            names.setdefault(a)
+            names.setdefault(b)
+        object.__setattr__(self, "_robots", tuple(names))
+        object.__setattr__(self, "_leader", leader_of)
+        object.__setattr__(self, "_order", tuple(order))
 
     @property
     def robots(self) -> tuple[str, ...]:
         """The robots of ``G_f``, the lead first, then in order of the edges."""
-        out = [self.lead]
-        for a, b, _ in self.edges:
-            for r in (a, b):
-                if r not in out:
-                    out.append(r)
-        return tuple(out)
+        return self._robots
 
     def leader_of(self, robot: str) -> str | None:
         """The leader of ``robot`` (``None`` for the lead)."""
-        for a, b, _ in self.edges:
-            if b == robot:
-                return a
-        return None
+        return self._leader.get(robot)
 
     def setpoints(self, lead_position: Sequence[float] | None = None
                   ) -> dict[str, NDArray[np.float64]]:
         """Every robot's set-point [m] with the lead at ``lead_position`` (default: goal)."""
         pos = {self.lead: np.asarray(self.goal if lead_position is None else lead_position,
                                      dtype=float)}
-        pending = list(self.edges)
-        while pending:
-            rest = []
-            for a, b, off in pending:
-                if a in pos:
-                    pos[b] = pos[a] + np.asarray(off)
-                else:
-                    rest.append((a, b, off))
-            pending = rest
+        for k in self._order:                  # each edge after its leader's own
+            a, b, off = self.edges[k]
+            pos[b] = pos[a] + np.asarray(off)
         return pos
 
     def to_networkx(self) -> nx.DiGraph:

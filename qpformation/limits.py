@@ -14,14 +14,46 @@ Attributes
 MEMORY_BUDGET : int
     Largest memory [bytes] one run's arrays (the result, a sensor's latency
     buffer) or one result file's arrays may take: 4 GiB.
+MAX_STEPS : int
+    Most control periods one run may have (``duration / dt``): 10⁷, about ten
+    minutes of the fastest controller on one core.
+MAX_SUBSTEPS : int
+    Most low-level sub-steps of a non-holonomic model in one run
+    (control periods × ``ceil(dt / substep)``), and in one call of its ``step``: 10⁷.
+
+Notes
+-----
+A run's memory is estimated as its result's arrays (:class:`~qpformation.SimResult`:
+positions, commands, velocities, modes, α, constraint values, fault factors,
+states, inputs, limits, times) plus :data:`INFO_BYTES` per robot and sample for the
+controller's own facts; a sensor's latency buffer holds ``latency / dt + 2``
+copies of the team's positions.
 """
 
 from __future__ import annotations
 
-__all__ = ["MEMORY_BUDGET", "format_bytes"]
+import math
+from typing import TYPE_CHECKING, Any
+
+from .errors import ResourceLimitError
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+__all__ = ["INFO_BYTES", "MAX_STEPS", "MAX_SUBSTEPS", "MEMORY_BUDGET", "check_latency_buffer",
+           "check_scenario", "check_substeps", "format_bytes", "result_bytes", "substeps"]
 
 MEMORY_BUDGET: int = 4 * 2**30
 """Largest memory [bytes] of one run's arrays or of one result file's arrays (4 GiB)."""
+
+MAX_STEPS: int = 10**7
+"""Most control periods of one run."""
+
+MAX_SUBSTEPS: int = 10**7
+"""Most sub-steps of a robot model's low-level loop in one run, and in one ``step`` call."""
+
+INFO_BYTES: int = 16
+"""Allowance [bytes] per robot and sample for a controller's facts (``SimResult.info``)."""
 
 
 def format_bytes(n: float) -> str:
@@ -31,3 +63,108 @@ def format_bytes(n: float) -> str:
             return f"{n:.4g} {unit}"
         n /= 1024
     return f"{n:.4g} PiB"  # pragma: no cover
+
+
+def result_bytes(samples: int, n: int, m: int, states: int = 2, inputs: int = 2) -> int:
+    """Estimated memory [bytes] of a run's result.
+
+    Parameters
+    ----------
+    samples : int
+        ``T``, control periods + 1.
+    n, m : int
+        Robots and constraint edges.
+    states, inputs : int
+        The robot model's state and input columns.
+    """
+    per_robot = 8 * (2 * 3 + 1 + 1 + states + inputs) + 1 + 1 + INFO_BYTES
+    return int(samples) * (16 + n * per_robot + 8 * m)
+
+
+def _over(what: str, size: str, limit: str, name: str, fix: str) -> ResourceLimitError:
+    return ResourceLimitError(f"{what} needs {size}, over the limit of {limit} "
+                              f"(qpformation.limits.{name}); {fix}")
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Refuse a scenario whose run would exceed the budget (steps, sub-steps or memory).
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming the fields, the size asked for and the limit.
+    """
+    dt, duration = scenario.dt, scenario.duration
+    steps = scenario.steps
+    net = scenario.network
+    robot = scenario.robot
+    timing = f"Scenario duration / dt = {duration:g} s / {dt:g} s"
+    if steps > MAX_STEPS:
+        raise _over(timing, f"{steps:.4g} control steps", f"{MAX_STEPS:.4g} steps",
+                    "MAX_STEPS", "use a larger dt or a shorter duration")
+    need = result_bytes(steps + 1, net.n, net.m, len(robot.state_names),
+                        len(robot.input_names))
+    if need > MEMORY_BUDGET:
+        raise _over(f"{timing} ({steps} steps) of {net.n} robots and {net.m} constraint edges",
+                    f"about {format_bytes(need)} of results", format_bytes(MEMORY_BUDGET),
+                    "MEMORY_BUDGET", "use a larger dt or a shorter duration")
+    substep = getattr(robot, "substep", None)
+    if isinstance(substep, (int, float)) and substep > 0:
+        per = substeps(dt, float(substep))
+        if steps * per > MAX_SUBSTEPS:
+            raise _over(f"{type(robot).__name__}.substep = {substep:g} s with dt = {dt:g} s "
+                        f"and {steps} control steps", f"{steps * per:.4g} model sub-steps",
+                        f"{MAX_SUBSTEPS:.4g}", "MAX_SUBSTEPS",
+                        "use a larger substep (0.01 s is a 100 Hz loop)")
+    latency = getattr(scenario.sensing, "latency", None)
+    if isinstance(latency, (int, float)) and latency > 0:
+        check_latency_buffer(float(latency), dt, net.n, f"{type(scenario.sensing).__name__}")
+
+
+def substeps(dt: float, substep: float) -> int:
+    """Sub-steps of a model's low-level loop in one control period ``dt`` [s]."""
+    return max(1, math.ceil(dt / substep - 1e-9))
+
+
+def check_substeps(model: Any, dt: float, substep: float) -> int:
+    """Sub-steps of one ``step`` call, refused above :data:`MAX_SUBSTEPS`.
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming the model's ``substep`` and ``dt`` [s].
+    """
+    per = substeps(dt, substep)
+    if per > MAX_SUBSTEPS:
+        raise _over(f"{type(model).__name__}.substep = {substep:g} s with dt = {dt:g} s",
+                    f"{per:.4g} sub-steps per step", f"{MAX_SUBSTEPS:.4g}", "MAX_SUBSTEPS",
+                    "use a larger substep")
+    return per
+
+
+def check_latency_buffer(latency: float, dt: float, n: int, owner: str = "Sensing") -> None:
+    """Refuse a latency whose buffer of past positions exceeds :data:`MEMORY_BUDGET`.
+
+    Parameters
+    ----------
+    latency : float
+        Age of neighbour information [s].
+    dt : float
+        Control period [s].
+    n : int
+        Robots.
+    owner : str
+        Name of the sensing model, for the message.
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming ``latency``, the buffer's size and the budget.
+    """
+    frames = math.floor(round(latency / dt, 9)) + 2
+    need = frames * n * 2 * 8
+    if need > MEMORY_BUDGET:
+        raise _over(f"{owner}.latency = {latency:g} s at dt = {dt:g} s (a buffer of "
+                    f"{frames:.4g} samples of {n} robots' positions)", format_bytes(need),
+                    format_bytes(MEMORY_BUDGET), "MEMORY_BUDGET",
+                    "use a shorter latency or a larger dt")

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import limits
 from .constraints import Constraint, RangeConstraint, range_evaluate
 from .dynamics import RobotModel, SingleIntegrator
 from .errors import (
@@ -202,6 +203,9 @@ class Scenario:
     QPFormationError
         On any malformed field; the message names it. Set-points that violate
         condition (1) raise :class:`ConditionOneError` naming the edge and distance.
+        A run over the budget of :mod:`qpformation.limits` (control steps, model
+        sub-steps, memory of the result or of the sensing latency buffer) raises
+        :class:`ResourceLimitError` with the size asked for and the limit.
 
     Warns
     -----
@@ -278,6 +282,7 @@ class Scenario:
                                    f"qf.Sensing(...), got {self.sensing!r}")
         net = Network.compile(list(init), self.formation, cg, self.robot.max_speed)
         object.__setattr__(self, "network", net)
+        limits.check_scenario(self)
         self._check_condition_one()
         self._check_start()
 

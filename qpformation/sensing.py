@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import limits
 from .controllers.base import Views
 from .errors import InvalidInputError
 from .faults import Fault
@@ -266,6 +267,7 @@ class Sensing:
         """A fresh sensor for one run, seeded with ``seed``."""
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise InvalidInputError(f"Sensing: seed must be an integer, got {seed!r}")
+        limits.check_latency_buffer(float(self.latency), dt, network.n)
         sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
                          float(self.latency), float(self.loss_probability),
                          float(self.velocity_smoothing))
