@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import limits, metrics, qp, scenarios
+from . import guards, limits, metrics, qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -25,12 +25,14 @@ from .errors import (
     ConditionOneError,
     ConstraintFunctionError,
     ConstraintFunctionTypeError,
+    CriticalBandWarning,
     CriticalSetpointWarning,
     ExperimentError,
     GraphError,
     InfeasibleQP,
     InvalidInputError,
     InvalidTypeError,
+    NonFiniteError,
     QPFormationError,
     QPFormationWarning,
     ResourceLimitError,
@@ -57,6 +59,7 @@ __all__ = [
     "ControlOutput",
     "Controller",
     "ConvexConstraint",
+    "CriticalBandWarning",
     "CriticalSetpointWarning",
     "ExperimentError",
     "Fail",
@@ -68,6 +71,7 @@ __all__ = [
     "InvalidTypeError",
     "Mode",
     "Network",
+    "NonFiniteError",
     "PerfectSensing",
     "QPFormationError",
     "QPFormationWarning",
@@ -91,6 +95,7 @@ __all__ = [
     "__version__",
     "control_step",
     "formation_graph_h",
+    "guards",
     "limits",
     "qp",
     "region",

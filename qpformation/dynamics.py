@@ -87,12 +87,49 @@ class RobotModel(Protocol):
         ...
 
 
+_HUGE = 1e150
+"""Component size [m/s] above which ``‖u‖²`` could overflow float64 (``saturate``)."""
+
+
 def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction."""
-    speed = np.sqrt(np.einsum("ij,ij->i", u, u))
-    limited = speed > max_speed
+    """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction.
+
+    Overflow-safe: a row with a component above ``1e150`` (whose squared norm could
+    overflow) is divided by its largest component before its norm is taken, and a
+    row with infinite components points along their signs, so any command that is
+    not NaN becomes a finite velocity in its own direction.
+
+    Parameters
+    ----------
+    u : ndarray (n, 2)
+        Commanded velocities [m/s].
+    max_speed : float
+        Speed limit [m/s].
+
+    Returns
+    -------
+    velocity : ndarray (n, 2)
+        The saturated velocities [m/s] (NaN rows stay NaN).
+    limited : ndarray of bool (n,)
+        Whether the row was scaled down.
+    """
+    u = np.asarray(u, dtype=float)
+    mag = np.abs(u)
+    huge: NDArray[np.bool_] = np.asarray((mag > _HUGE).any(axis=1))
+    plain = np.where(huge[:, None], 0.0, u) if huge.any() else u
+    speed = np.sqrt(np.einsum("ij,ij->i", plain, plain))
+    limited: NDArray[np.bool_] = np.asarray(speed > max_speed)
     scale = np.where(limited, max_speed / np.where(limited, speed, 1.0), 1.0)
-    return u * scale[:, None], limited
+    out = u * scale[:, None]
+    if huge.any():
+        uh = u[huge]
+        top = mag[huge].max(axis=1)
+        with np.errstate(invalid="ignore"):
+            w = uh / top[:, None]                          # components in [-1, 1]
+        w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
+        out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
+        limited[huge] = True
+    return out, limited
 
 
 @dataclass(frozen=True)

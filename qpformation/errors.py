@@ -12,12 +12,14 @@ __all__ = [
     "ConditionOneError",
     "ConstraintFunctionError",
     "ConstraintFunctionTypeError",
+    "CriticalBandWarning",
     "CriticalSetpointWarning",
     "ExperimentError",
     "GraphError",
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "NonFiniteError",
     "QPFormationError",
     "QPFormationWarning",
     "ResourceLimitError",
@@ -97,6 +99,31 @@ class ResourceLimitError(InvalidInputError):
     """
 
 
+class NonFiniteError(InvalidInputError):
+    """A command, position or constraint value of a run is NaN or infinite.
+
+    Raised at the sample where it first appears, naming the robot (or the
+    constraint edge) and the time; typically a gain, a user function or a value
+    that overflows float64.
+
+    Attributes
+    ----------
+    robot : str
+        The robot (or constraint edge label) at fault.
+    t : float
+        Time [s] of the sample.
+    quantity : str
+        What is not finite (``"command"``, ``"position"``, ...).
+    """
+
+    def __init__(self, message: str, robot: str = "", t: float = float("nan"),
+                 quantity: str = ""):
+        super().__init__(message)
+        self.robot = robot
+        self.t = t
+        self.quantity = quantity
+
+
 class InfeasibleQP(QPFormationError):
     """A robot's QP has no solution that keeps its hard rows.
 
@@ -128,6 +155,14 @@ class QPFormationWarning(UserWarning):
 
 class UnsafeStartWarning(QPFormationWarning):
     """A robot starts inside the unsafe region of one of its constraints."""
+
+
+class CriticalBandWarning(QPFormationWarning):
+    """A constraint's critical band is thinner than one control period's travel.
+
+    Its robots can then cross from SAFE to UNSAFE between two samples, and the
+    CRITICAL law (eq. 5) never acts; a smaller ``dt`` or a wider band avoids it.
+    """
 
 
 class CriticalSetpointWarning(QPFormationWarning):

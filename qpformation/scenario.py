@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from . import limits
+from . import guards, limits
 from .constraints import Constraint, RangeConstraint, range_evaluate
 from .dynamics import RobotModel, SingleIntegrator
 from .errors import (
@@ -213,6 +213,9 @@ class Scenario:
         A robot starts inside the unsafe region (allowed: the UNSAFE law brings it back).
     CriticalSetpointWarning
         A set-point lies in a critical region (allowed, but the equilibrium is not clean).
+    CriticalBandWarning
+        A critical band is thinner than one control period's travel
+        (:func:`qpformation.guards.check_band`).
     """
 
     formation: FormationGraph
@@ -285,6 +288,7 @@ class Scenario:
         limits.check_scenario(self)
         self._check_condition_one()
         self._check_start()
+        guards.check_band(self, stacklevel=4)
 
     def _check_condition_one(self) -> None:
         """Condition (1): the set-points, with the lead at its goal, keep every constraint."""

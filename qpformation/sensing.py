@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from . import limits
+from . import guards, limits
 from .controllers.base import Views
 from .errors import InvalidInputError
 from .faults import Fault
@@ -105,8 +105,8 @@ class PerfectSensing:
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A perfect sensor (one that honours the sensing faults if there are any)."""
         if any(_touches_sensing(f) for f in faults):
-            return _Sensor(network, dt, seed, faults)
-        return _PerfectSensor(network, dt)
+            return guards.watch(_Sensor(network, dt, seed, faults), network)
+        return guards.watch(_PerfectSensor(network, dt), network)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
@@ -272,7 +272,7 @@ class Sensing:
                          float(self.latency), float(self.loss_probability),
                          float(self.velocity_smoothing))
         sensor.exact = self.exact and not any(_touches_sensing(f) for f in faults)
-        return sensor
+        return guards.watch(sensor, network)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""

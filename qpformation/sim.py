@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from . import __version__, _resultfile
+from . import __version__, _resultfile, guards
 from ._io import atomic_write
 from .controllers.base import Controller
 from .errors import InvalidTypeError
@@ -73,6 +73,12 @@ class SimResult:
         The fault timeline (type, robot, start, duration).
     meta : dict
         The scenario, the controller, the network's arrays, the library version.
+
+    Raises
+    ------
+    NonFiniteError
+        A position, state, command, velocity or constraint value is NaN or
+        infinite; the message names the robot (or edge) and the earliest time.
     """
 
     robots: tuple[str, ...]
@@ -97,6 +103,13 @@ class SimResult:
     _ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha",
                "constraint_values", "delta", "speed_factor", "states", "inputs", "limited",
                "control_time")
+
+    def __post_init__(self) -> None:
+        guards.check_history(
+            self.robots, self.t,
+            {"position": self.positions, "state": self.states, "command": self.commands,
+             "velocity": self.velocities},
+            self.constraint_labels, {"constraint value": self.constraint_values})
 
     @property
     def dt(self) -> float:

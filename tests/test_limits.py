@@ -8,6 +8,8 @@ warns; no non-finite number reaches a ``SimResult`` without a named error.
 
 from __future__ import annotations
 
+import math
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -120,3 +122,152 @@ def test_long_cycle_is_still_named() -> None:
     with pytest.raises(qf.GraphError, match="cycle") as info:
         qf.FormationGraph(lead="L", goal=(0.0, 0.0), edges=edges)
     assert "C0 -> C1" in str(info.value)
+# ------------------------------------------------------------------ saturate
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e150, 1e155, 1e200, 1e300, 1.7e308])
+def test_saturate_keeps_direction_without_overflow(scale: float) -> None:
+    u = np.array([[0.6, 0.8], [-1.0, 0.0], [0.6, -0.8]]) * scale
+    w, limited = qf.dynamics.saturate(u, 0.2)
+    assert np.isfinite(w).all()
+    assert np.allclose(np.linalg.norm(w, axis=1), 0.2)
+    assert np.allclose(w / 0.2, [[0.6, 0.8], [-1.0, 0.0], [0.6, -0.8]])
+    assert limited.all()
+
+
+def test_saturate_below_the_limit_is_exact() -> None:
+    u = np.array([[0.1, 0.05], [0.0, 0.0], [1e-300, -1e-300]])
+    w, limited = qf.dynamics.saturate(u, 0.2)
+    assert np.array_equal(w, u) and not limited.any()
+
+
+def test_saturate_infinite_command_keeps_its_direction() -> None:
+    u = np.array([[np.inf, 5.0], [-np.inf, np.inf], [0.0, -np.inf]])
+    w, limited = qf.dynamics.saturate(u, 0.2)
+    s = 0.2 / math.sqrt(2)
+    assert np.allclose(w, [[0.2, 0.0], [-s, s], [0.0, -0.2]]) and limited.all()
+
+
+def test_huge_gain_moves_at_full_speed() -> None:
+    s = qf.scenarios.paper_line(duration=2.0, stop_robot=None)
+    r = qf.simulate(s, qf.ClosedFormSwitching(gain=1e200))
+    assert np.isfinite(r.positions).all()
+    lead = r.robots.index("R1")
+    assert r.positions[-1, lead, 1] == pytest.approx(0.4, abs=1e-9)  # 0.2 m/s for 2 s
+
+
+def test_gain_that_overflows_is_a_named_error() -> None:
+    s = qf.scenarios.paper_line(duration=2.0, stop_robot=None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)         # numpy's overflow warning
+        with pytest.raises(qf.NonFiniteError) as info:
+            qf.simulate(s, qf.ClosedFormSwitching(gain=1.7e308))
+    err = info.value
+    assert isinstance(err, ValueError)
+    assert (err.robot, err.t, err.quantity) == ("R1", 0.0, "command")
+    assert "'R1'" in str(err) and "t = 0 s" in str(err) and "inf" in str(err)
+
+
+# ------------------------------------------------------------------ thin critical band
+
+
+def test_critical_band_thinner_than_one_step_warns() -> None:
+    with pytest.warns(qf.CriticalBandWarning, match=r"R2->R1.*1e-09 m") as rec:
+        qf.scenarios.paper_line(radius=1.6, critical_radius=1.6 - 1e-9)
+    msg = str(rec[0].message)
+    assert "0.02 m" in msg and "dt" in msg
+
+
+def test_large_dt_warns() -> None:
+    with pytest.warns(qf.CriticalBandWarning, match="R2->R1"):
+        qf.scenarios.paper_line(dt=2.0)
+
+
+def test_user_constraint_band_thinner_than_one_step_warns() -> None:
+    c = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.dot(b - a, b - a) - 2.56),
+                            grad_source=lambda a, b: -2 * (b - a),
+                            grad_target=lambda a, b: 2 * (b - a), threshold=-1e-6)
+    with pytest.warns(qf.CriticalBandWarning, match="R2->R1"):
+        qf.scenarios.paper_line().replace(constraints=[c, qf.RangeConstraint("R3", "R2")])
+
+
+def test_paper_scenarios_do_not_warn() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        qf.scenarios.paper_line()
+        qf.scenarios.paper_fig1()
+        qf.scenarios.random_tree(20)
+
+
+# ------------------------------------------------------------------ no NaN reaches a result
+
+
+class BreaksAt(qf.ClosedFormSwitching):
+    """The closed-form law, but robot ``row``'s command is NaN from ``after`` [s] on."""
+
+    def __init__(self, row: int, after: float) -> None:
+        super().__init__()
+        object.__setattr__(self, "_row", row)
+        object.__setattr__(self, "_after", after)
+
+    def compute(self, network: qf.Network, views: qf.Views) -> qf.ControlOutput:
+        out = super().compute(network, views)
+        if views.t >= self._after - 1e-9:
+            out.u[self._row] = np.nan
+        return out
+
+
+@pytest.mark.parametrize("sensing", [None, qf.Sensing(noise_std=0.01)],
+                         ids=["perfect", "noisy"])
+def test_nan_command_mid_run_names_robot_and_time(sensing: Any) -> None:
+    s = qf.scenarios.paper_line(duration=2.0, sensing=sensing)
+    with pytest.raises(qf.NonFiniteError) as info:
+        qf.simulate(s, BreaksAt(1, 0.5))
+    err = info.value
+    assert (err.robot, err.quantity) == ("R2", "position")
+    assert err.t == pytest.approx(0.55)
+    assert "'R2'" in str(err) and "t = 0.55 s" in str(err) and "t = 0.5 s" in str(err)
+
+
+def test_nan_command_at_the_last_sample_names_robot_and_time() -> None:
+    s = qf.scenarios.paper_line(duration=2.0)
+    with pytest.raises(qf.NonFiniteError) as info:
+        qf.simulate(s, BreaksAt(2, 2.0))
+    assert (info.value.robot, info.value.t, info.value.quantity) == ("R3", 2.0, "command")
+
+
+def test_result_with_nan_cannot_be_made() -> None:
+    r = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    fields = {k: getattr(r, k) for k in r.__dataclass_fields__}
+    fields["velocities"] = r.velocities.copy()
+    fields["velocities"][7, 2, 0] = np.inf
+    with pytest.raises(qf.NonFiniteError, match=r"velocity of robot 'R3' at t = 0.35 s"):
+        qf.SimResult(**fields)
+
+
+def test_result_with_nan_constraint_value_names_the_edge() -> None:
+    r = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    fields = {k: getattr(r, k) for k in r.__dataclass_fields__}
+    fields["constraint_values"] = r.constraint_values.copy()
+    fields["constraint_values"][3, 1] = np.nan
+    with pytest.raises(qf.NonFiniteError, match=r"constraint 'R3->R2' at t = 0.15 s"):
+        qf.SimResult(**fields)
+
+
+def test_check_step_for_a_simulator() -> None:
+    net = qf.scenarios.paper_line().network
+    u = np.zeros((3, 2))
+    qf.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
+    u[2, 1] = -np.inf
+    with pytest.raises(qf.NonFiniteError, match=r"command of robot 'R3' at t = 1 s"):
+        qf.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
+    q = np.zeros((3, 2))
+    q[0, 0] = np.nan
+    with pytest.raises(qf.NonFiniteError, match=r"position of robot 'R1' at t = 1 s"):
+        qf.guards.check_step(net, 1.0, u, q)
+
+
+def test_watched_sensors_keep_their_exact_flag() -> None:
+    net = qf.scenarios.paper_line().network
+    assert qf.PerfectSensing().make(net, 0.05).exact is True  # type: ignore[attr-defined]
+    assert qf.Sensing(noise_std=0.1).make(net, 0.05).exact is False  # type: ignore[attr-defined]

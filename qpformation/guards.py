@@ -1,0 +1,228 @@
+"""Numerical guards: no NaN or inf passes silently, and no step is too coarse unnoticed.
+
+- :func:`check_step` is the check of one sample of a run: the team's commands
+  and true positions, each row finite, else a :class:`~qpformation.NonFiniteError`
+  naming the robot and the time. A simulator calls it once per sample, right
+  after the controller returns.
+- :func:`check_history` makes the same check over a whole run's arrays and names
+  the earliest sample at fault (every :class:`~qpformation.SimResult` is checked
+  so when it is made).
+- :func:`watch` wraps a sensor so that non-finite true positions are refused the
+  moment the sensor is asked to observe them.
+- :func:`check_band` warns (:class:`~qpformation.CriticalBandWarning`) when a
+  constraint's critical band is thinner than what its two robots can travel in one
+  control period, so a robot could cross from SAFE to UNSAFE between two samples.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .constraints import RangeConstraint
+from .errors import CriticalBandWarning, NonFiniteError
+
+if TYPE_CHECKING:
+    from .controllers.base import Views
+    from .scenario import Network, Scenario
+
+__all__ = ["check_band", "check_finite", "check_history", "check_step", "watch"]
+
+FloatArray = NDArray[np.float64]
+
+_HINT = "(a gain, a user function or a value that overflows float64?)"
+
+
+def check_finite(values: Any, names: Sequence[str], t: float, quantity: str,
+                 unit: str = "", kind: str = "robot", cause: str = "") -> None:
+    """Refuse the first row of ``values`` that is not finite.
+
+    Parameters
+    ----------
+    values : array (len(names), ...)
+        One row per robot (or per constraint edge).
+    names : sequence of str
+        The names of the rows.
+    t : float
+        Time [s] of the sample.
+    quantity : str
+        What the values are (``"command"``), for the message.
+    unit : str
+        Their unit (``"m/s"``).
+    kind : str
+        What a row is (``"robot"`` or ``"constraint"``).
+    cause : str
+        What is known of the cause, appended to the message.
+
+    Raises
+    ------
+    NonFiniteError
+        Naming the row, the time and the values.
+    """
+    arr = np.asarray(values, dtype=float).reshape(len(names), -1)
+    ok = np.isfinite(arr).all(axis=1)
+    if ok.all():
+        return
+    i = int(np.flatnonzero(~ok)[0])
+    more = int(np.count_nonzero(~ok)) - 1
+    also = f" (and {more} more {kind}s)" if more else ""
+    shown = arr[i].tolist() if arr.shape[1] > 1 else arr[i, 0]
+    raise NonFiniteError(f"the {quantity} of {kind} {names[i]!r} at t = {t:g} s is not "
+                         f"finite: {shown}{' ' + unit if unit else ''}{also}{cause} {_HINT}",
+                         names[i], float(t), quantity)
+
+
+def check_step(network: Network, t: float, commands: Any, positions: Any = None) -> None:
+    """Check one sample of a run: commands (n, 2) [m/s] and true positions (n, 2) [m].
+
+    Raises
+    ------
+    NonFiniteError
+        The first robot whose position or command is not finite, with the time.
+    """
+    if positions is not None:
+        check_finite(positions, network.robots, t, "position", "m")
+    check_finite(commands, network.robots, t, "command", "m/s")
+
+
+def check_history(robots: Sequence[str], t: FloatArray, arrays: dict[str, FloatArray],
+                  labels: Sequence[str] = (), edge_arrays: dict[str, FloatArray] | None = None
+                  ) -> None:
+    """Check a whole run and name its earliest non-finite sample.
+
+    Parameters
+    ----------
+    robots : sequence of str
+        Robot names, the rows of each of ``arrays``.
+    t : ndarray (T,)
+        Times [s].
+    arrays : dict of str to ndarray (T, n, ...)
+        Per-robot quantities by (singular) name, in the order they arise within a
+        sample (``"command"`` before the ``"velocity"`` it causes).
+    labels : sequence of str
+        Constraint edge labels, the rows of each of ``edge_arrays``.
+    edge_arrays : dict of str to ndarray (T, m), optional
+        Per-edge quantities by name.
+
+    Raises
+    ------
+    NonFiniteError
+        Naming the robot (or edge), the time and the quantity of the earliest
+        non-finite value (ties in time go to the quantity listed first).
+    """
+    first: tuple[int, str, Sequence[str], str] | None = None
+    groups = [(arrays, robots, "robot"), (edge_arrays or {}, labels, "constraint")]
+    for group, names, kind in groups:
+        for quantity, a in group.items():
+            a = np.asarray(a)
+            if a.size == 0 or a.dtype.kind not in "fc":
+                continue
+            finite = np.isfinite(a.reshape(a.shape[0], -1))
+            rows: NDArray[np.bool_] = np.asarray(~finite.all(axis=1))
+            if rows.any():
+                k = int(np.argmax(rows))
+                if first is None or k < first[0]:
+                    first = (k, quantity, names, kind)
+    if first is None:
+        return
+    k, quantity, names, kind = first
+    a = np.asarray(({**arrays, **(edge_arrays or {})})[quantity])
+    check_finite(a[k], names, float(t[k]), quantity, _UNITS.get(quantity, ""), kind)
+
+
+_UNITS = {"command": "m/s", "velocity": "m/s", "position": "m"}
+
+
+class _Watched:
+    """A sensor that refuses non-finite true positions before it observes them."""
+
+    def __init__(self, sensor: Any, network: Network):
+        self._sensor = sensor
+        self._robots = network.robots
+        self._last: float | None = None
+
+    @property
+    def exact(self) -> bool:
+        return bool(getattr(self._sensor, "exact", False))
+
+    def observe(self, t: float, positions: FloatArray) -> Views:
+        if not np.isfinite(positions).all():
+            cause = (f"; it was finite at t = {self._last:g} s, so the command applied from "
+                     "then was not" if self._last is not None else "")
+            check_finite(positions, self._robots, t, "position", "m", cause=cause)
+        self._last = t
+        return self._sensor.observe(t, positions)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sensor, name)
+
+
+def watch(sensor: Any, network: Network) -> Any:
+    """``sensor``, refusing non-finite true positions with a :class:`NonFiniteError`.
+
+    The error names the robot and the time it is asked to observe; the rest of the
+    sensor (its ``exact`` flag, its attributes) is unchanged.
+    """
+    if isinstance(sensor, _Watched):
+        return sensor
+    return _Watched(sensor, network)
+
+
+def check_band(scenario: Scenario, stacklevel: int = 2) -> None:
+    """Warn if a constraint's critical band is thinner than one control period's travel.
+
+    In one period ``dt`` [s] each robot moves at most ``max_speed·dt`` [m], so the
+    two robots of an edge change their distance by at most ``2·max_speed·dt``. For
+    a :class:`~qpformation.RangeConstraint` the band is ``radius − critical_radius``
+    [m]; for any other constraint the change of ``g`` in one period is estimated to
+    first order, ``(‖∂g/∂q_source‖ + ‖∂g/∂q_target‖)·max_speed·dt``, from the
+    gradients at the formation set-points and at the start, and compared with
+    ``|δ|``.
+
+    Warns
+    -----
+    CriticalBandWarning
+        Naming the first such edge, its band and the travel (and how many more).
+    """
+    net = scenario.network
+    if net.m == 0:
+        return
+    travel = net.max_speed * scenario.dt
+    step = f"2 × max_speed {net.max_speed:g} m/s × dt {scenario.dt:g} s = {2 * travel:.4g} m"
+    thin: list[tuple[int, str]] = []
+    general: list[int] = []
+    for e, c in enumerate(net.constraints):
+        if isinstance(c, RangeConstraint):
+            band = c.radius - c.critical_radius
+            if band <= 2 * travel:
+                thin.append((e, f"its critical band (radius {c.radius:g} m − critical_radius "
+                                f"{c.critical_radius:.10g} m = {band:.4g} m) is not wider than "
+                                f"what its robots travel in one step ({step})"))
+        else:
+            general.append(e)
+    if general:
+        sp = scenario.formation.setpoints()
+        rows = np.array(general)
+        change = np.zeros(len(rows))
+        for q in (np.array([sp[r] for r in net.robots]), scenario.initial_positions()):
+            _, gs, gt = net.evaluate(q[net.source], q[net.target])
+            change = np.maximum(change, (np.linalg.norm(gs[rows], axis=1)
+                                         + np.linalg.norm(gt[rows], axis=1)) * travel)
+        for e, dg in zip(general, change):
+            if abs(net.delta[e]) <= dg:
+                thin.append((int(e), f"its critical band |δ| = {abs(net.delta[e]):.4g} is not "
+                                     f"wider than the change of g in one step, about {dg:.4g} "
+                                     f"(‖∇g‖ × max_speed {net.max_speed:g} m/s × dt "
+                                     f"{scenario.dt:g} s, at the set-points)"))
+    if thin:
+        thin.sort()
+        e, why = thin[0]
+        more = f" (and {len(thin) - 1} more edges)" if len(thin) > 1 else ""
+        warnings.warn(f"constraint {net.constraints[e].label}: {why}{more}; a robot can cross "
+                      "from SAFE to UNSAFE between two samples without the CRITICAL law "
+                      "acting: use a smaller dt or a wider band", CriticalBandWarning,
+                      stacklevel=stacklevel)
