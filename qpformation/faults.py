@@ -120,12 +120,28 @@ class Fail(Fault):
         The robot that fails.
     at : float
         When it fails [s].
+    start : float, optional
+        Another name of ``at`` [s].
+    duration : float
+        Only ``inf`` (the default) [s]: a failure is for good.
+
+    Raises
+    ------
+    InvalidInputError
+        A finite ``duration`` (a temporary stop is :class:`Stop`), or a bad ``at``.
     """
 
-    def __init__(self, robot: str, at: float = 0.0, *, start: float | None = None) -> None:
+    def __init__(self, robot: str, at: float = 0.0, *, start: float | None = None,
+                 duration: float = math.inf) -> None:
+        v.name(robot, "Fail.robot")
         if start is not None:
             at = start
-        v.name(robot, "Fail.robot")
+        d = v.real(duration, f"Fail({robot!r}).duration", allow_inf=True)
+        if not math.isinf(d):
+            raise InvalidInputError(
+                f"Fail({robot!r}).duration must be inf: a failure is for good, got {d}; "
+                f"for a robot that stops for {d} s and resumes use Stop({robot!r}, "
+                f"start={at!r}, duration={d})")
         at = v.real(at, f"Fail({robot!r}).at", nonnegative=True)
         object.__setattr__(self, "robot", robot)
         object.__setattr__(self, "start", at)

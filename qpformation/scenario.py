@@ -8,7 +8,7 @@ controllers and the simulator look at: robot names map to rows once, here.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -265,6 +265,11 @@ class Scenario:
                 if r not in init:
                     raise GraphError(f"constraint {c.label}: unknown robot {r!r} ({role}); "
                                      f"robots are {list(init)}")
+        if isinstance(self.faults, (Fault, str, bytes)) or not isinstance(self.faults, Iterable):
+            hint = (f"; wrap it in a list: faults=[{self.faults!r}]"
+                    if isinstance(self.faults, Fault) else "")
+            raise InvalidTypeError(f"Scenario.faults must be a list of faults, got "
+                                   f"{type(self.faults).__name__}{hint}")
         faults = tuple(self.faults)
         for f in faults:
             if not isinstance(f, Fault):
@@ -274,12 +279,17 @@ class Scenario:
                                         f"robots are {list(init)}")
         object.__setattr__(self, "faults", faults)
         if self.headings is not None:
+            if not isinstance(self.headings, Mapping):
+                raise InvalidTypeError(f"Scenario.headings must map robot names to headings "
+                                       f"[rad], got {type(self.headings).__name__}")
             hd = {}
             for r, h in dict(self.headings).items():
                 if r not in init:
                     raise InvalidInputError(f"Scenario.headings names unknown robot {r!r}")
                 hd[r] = v.real(h, f"Scenario.headings[{r!r}]")
             object.__setattr__(self, "headings", hd)
+        if not isinstance(self.name, str):
+            raise InvalidTypeError(f"Scenario.name must be a str, got {self.name!r}")
         if self.sensing is not None and not callable(getattr(self.sensing, "make", None)):
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
@@ -348,10 +358,20 @@ class Scenario:
         return np.array([h.get(r, 0.0) for r in self.network.robots], dtype=float)
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        Raises
+        ------
+        InvalidTypeError
+            A keyword that is not a field of :class:`Scenario`.
+        """
         kw = {f: getattr(self, f) for f in ("formation", "constraints", "initial", "robot",
                                              "faults", "duration", "dt", "headings",
                                              "sensing", "name")}
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise InvalidTypeError(f"Scenario.replace: unknown field {unknown[0]!r}; the fields "
+                                   f"are {sorted(kw)}")
         kw.update(changes)
         return Scenario(**kw)
 

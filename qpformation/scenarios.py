@@ -160,10 +160,39 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     n : int
         Number of robots (>= 1).
     seed : int
-        Seed of the generator; the same seed gives the same formation.
+        Seed (>= 0) of the generator; the same seed gives the same formation.
+    spacing : float
+        Distance [m] > 0 of each follower's set-point from its leader's.
+    radius, critical_radius : float
+        Range constraint radius and critical radius [m].
+    both_directions : bool
+        Also constrain each follower by its leader.
+    goal_distance : float
+        Distance [m] >= 0 of the lead's goal from the origin.
+    max_speed : float
+        Speed limit [m/s] of the default single-integrator robot.
+    robot : RobotModel, optional
+        The robot model (default ``SingleIntegrator(max_speed)``).
+    faults : sequence of Fault
+        Faults of the run.
+    jitter : float
+        Half-width [m] >= 0 of the uniform perturbation of the start positions.
+    duration, dt : float
+        Simulated time and control period [s].
+
+    Raises
+    ------
+    InvalidInputError
+        A count, seed or length out of range; the message names the argument.
     """
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
+    n = int(n)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f"random_tree: seed must be an integer >= 0, got {seed!r}")
+    v.real(spacing, "random_tree: spacing", positive=True)
+    v.real(goal_distance, "random_tree: goal_distance", nonnegative=True)
+    v.real(jitter, "random_tree: jitter", nonnegative=True)
     rng = np.random.default_rng(seed)
     names = [f"R{k}" for k in range(n)]
     heading = rng.uniform(-math.pi, math.pi)

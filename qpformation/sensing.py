@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from . import _validate as v
 from . import guards, limits
 from .controllers.base import Views
-from .errors import InvalidInputError
+from .errors import InvalidInputError, InvalidTypeError
 from .faults import Fault
 from .scenario import Network
 
@@ -104,6 +104,7 @@ class PerfectSensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A perfect sensor (one that honours the sensing faults if there are any)."""
+        _check_seed(seed)
         if any(_touches_sensing(f) for f in faults):
             return guards.watch(_Sensor(network, dt, seed, faults), network)
         return guards.watch(_PerfectSensor(network, dt), network)
@@ -111,6 +112,14 @@ class PerfectSensing:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "PerfectSensing"}
+
+
+def _check_seed(seed: Any) -> None:
+    """Refuse a seed that is not an integer >= 0 (numpy's generators need one)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidTypeError(f"seed must be an integer >= 0, got {seed!r}")
+    if seed < 0:
+        raise InvalidInputError(f"seed must be an integer >= 0, got {seed!r}")
 
 
 def _touches_sensing(fault: Any) -> bool:
@@ -265,8 +274,7 @@ class Sensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A fresh sensor for one run, seeded with ``seed``."""
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise InvalidInputError(f"Sensing: seed must be an integer, got {seed!r}")
+        _check_seed(seed)
         limits.check_latency_buffer(float(self.latency), dt, network.n)
         sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
                          float(self.latency), float(self.loss_probability),

@@ -132,3 +132,91 @@ def test_user_function_gets_copies_it_cannot_corrupt() -> None:
     s = user_scenario(g=g)
     r = qf.simulate(s, qf.ClosedFormSwitching())
     assert np.abs(r.positions).max() < 10
+
+
+# ------------------------------------------------------------------ parameters
+
+
+@pytest.mark.parametrize("field,value", [("spacing", -1.0), ("spacing", 0.0),
+                                         ("spacing", float("nan")), ("goal_distance", -1.0),
+                                         ("jitter", -0.1)])
+def test_random_tree_bad_length(field: str, value: float) -> None:
+    rejects(lambda: qf.scenarios.random_tree(5, **{field: value}), "random_tree", field)
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True], ids=["negative", "float", "bool"])
+def test_random_tree_bad_seed(seed: Any) -> None:
+    rejects(lambda: qf.scenarios.random_tree(5, seed=seed), "random_tree", "seed")
+
+
+def test_random_tree_numpy_integers_are_fine() -> None:
+    s = qf.scenarios.random_tree(np.int64(4), seed=np.int64(3))
+    assert s.robots == ("R0", "R1", "R2", "R3")
+
+
+def test_faults_given_as_one_fault() -> None:
+    rejects(lambda: scenario(faults=qf.Stop("R3", start=1.0, duration=2.0)),
+            "Scenario.faults", "list", "faults=[Stop(", kind=TypeError)
+
+
+@pytest.mark.parametrize("faults", ["R3", None, 3], ids=["str", "None", "int"])
+def test_faults_not_a_list(faults: Any) -> None:
+    rejects(lambda: scenario(faults=faults), "Scenario.faults", kind=TypeError)
+
+
+def test_replace_unknown_field() -> None:
+    rejects(lambda: scenario().replace(bogus=1), "Scenario.replace", "'bogus'", "'dt'",
+            kind=TypeError)
+
+
+def test_replace_network_is_not_a_field_to_set() -> None:
+    rejects(lambda: scenario().replace(network=None), "'network'", kind=TypeError)
+
+
+def test_scenario_name_not_a_string() -> None:
+    rejects(lambda: scenario(name=None), "Scenario.name", kind=TypeError)
+
+
+def test_headings_not_a_mapping() -> None:
+    rejects(lambda: scenario(headings="north"), "Scenario.headings", kind=TypeError)
+
+
+def test_fail_with_a_finite_duration() -> None:
+    rejects(lambda: qf.Fail("R3", 1.0, duration=2), "Fail('R3')", "duration", "Stop('R3'")
+
+
+def test_fail_for_good_accepts_duration_inf() -> None:
+    assert qf.Fail("R3", 1.0, duration=float("inf")) == qf.Fail("R3", 1.0)
+
+
+def test_fail_duration_of_wrong_type() -> None:
+    rejects(lambda: qf.Fail("R3", 1.0, duration="2"), "Fail('R3').duration", kind=TypeError)
+
+
+def test_control_step_mapping_missing_a_robot() -> None:
+    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(),
+                                    {"R1": (0.0, 0.0), "R2": (0.0, -1.0)}), "positions", "'R3'")
+
+
+def test_control_step_mapping_with_an_unknown_robot() -> None:
+    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(),
+                                    {**START, "R9": (0.0, 0.0)}), "positions", "'R9'")
+
+
+def test_control_step_mapping_in_another_order_is_fine() -> None:
+    out = qf.control_step(scenario(), qf.ClosedFormSwitching(),
+                          {"R3": (0.0, -2.0), "R1": (0.0, 0.0), "R2": (0.0, -1.0)})
+    assert out.u.shape == (3, 2)
+
+
+@pytest.mark.parametrize("sensing", [qf.Sensing(noise_std=0.01), None],
+                         ids=["noisy", "perfect"])
+def test_simulate_negative_seed(sensing: Any) -> None:
+    rejects(lambda: qf.simulate(scenario(sensing=sensing), qf.ClosedFormSwitching(), seed=-1),
+            "seed", "-1")
+
+
+@pytest.mark.parametrize("seed", [1.5, "1", True], ids=["float", "str", "bool"])
+def test_simulate_seed_of_wrong_type(seed: Any) -> None:
+    rejects(lambda: qf.simulate(scenario(sensing=qf.Sensing(noise_std=0.01)),
+                                qf.ClosedFormSwitching(), seed=seed), "seed", kind=TypeError)

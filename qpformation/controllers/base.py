@@ -8,6 +8,7 @@ robot (its own position, its view of its leader) and one row per constraint edge
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -139,7 +140,13 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
         True velocities [m/s], for feedforward / neighbour-motion estimates.
     """
     net = scenario.network
-    if isinstance(positions, dict):
+    if isinstance(positions, Mapping):
+        missing = [r for r in net.robots if r not in positions]
+        extra = [r for r in positions if r not in net._index]
+        if missing or extra:
+            what = (f"has no position for robot {missing[0]!r}" if missing
+                    else f"names unknown robot {extra[0]!r}")
+            raise InvalidInputError(f"positions {what}; robots are {list(net.robots)}")
         positions = [positions[r] for r in net.robots]
     q = _check_array(positions, (net.n, 2), "positions", net.robots)
     vel = None if velocities is None else _check_array(velocities, (net.n, 2), "velocities",
