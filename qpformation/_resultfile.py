@@ -140,10 +140,10 @@ def _metadata(raw: NDArray[Any] | None) -> dict[str, Any]:
     return doc
 
 
-def _names(value: list[Any], what: str) -> tuple[str, ...]:
+def _names(value: list[Any], what: str, unique: bool = True) -> tuple[str, ...]:
     if not all(isinstance(x, str) for x in value):
         raise _Bad(f"metadata {what!r} must be a list of names (str)")
-    if len(set(value)) != len(value):
+    if unique and len(set(value)) != len(value):
         raise _Bad(f"metadata {what!r} has a name twice")
     return tuple(value)
 
@@ -176,7 +176,7 @@ def _floats(meta: dict[str, Any], key: str, shape: tuple[int, ...]) -> None:
 def _check(members: dict[str, NDArray[Any]], doc: dict[str, Any],
            array_names: tuple[str, ...]) -> dict[str, Any]:
     robots = _names(doc["robots"], "robots")
-    labels = _names(doc["constraint_labels"], "constraint_labels")
+    labels = _names(doc["constraint_labels"], "constraint_labels", unique=False)
     if not robots:
         raise _Bad("metadata 'robots' is empty")
     if not all(isinstance(f, dict) for f in doc["faults"]):

@@ -56,7 +56,14 @@ def region(g: float, delta: float) -> str:
         Constraint value ``g(q_i, q_j)`` [constraint units, m² for range].
     delta : float
         Threshold ``δ < 0`` [same units].
+
+    Raises
+    ------
+    InvalidInputError
+        ``g`` or ``delta`` is NaN (it belongs to no region).
     """
+    if g != g or delta != delta:
+        raise InvalidInputError(f"region: g ({g}) and delta ({delta}) must be numbers, not NaN")
     if g >= 0:
         return Region.UNSAFE
     if g >= delta:
@@ -237,6 +244,9 @@ class ConvexConstraint(Constraint):
                 raise InvalidTypeError(
                     f"constraint {self.label}: {fname} must be a callable, "
                     f"got {getattr(self, fname)!r}")
+        if not isinstance(self.name, str):
+            raise InvalidTypeError(f"constraint {self.label}: name must be a str, "
+                                   f"got {self.name!r}")
         d = v.real(self.threshold, f"constraint {self.label}: threshold")
         if not d < 0:
             raise InvalidInputError(

@@ -113,6 +113,8 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
     limited : ndarray of bool (n,)
         Whether the row was scaled down.
     """
+    if not max_speed > 0:
+        raise InvalidInputError(f"saturate: max_speed must be > 0 [m/s], got {max_speed}")
     u = np.asarray(u, dtype=float)
     mag = np.abs(u)
     huge: NDArray[np.bool_] = np.asarray((mag > _HUGE).any(axis=1))
@@ -158,6 +160,7 @@ class SingleIntegrator:
     def step(self, state: FloatArray, u: FloatArray, dt: float,
              speed_factor: FloatArray) -> ModelStep:
         """Exact integration of the held, saturated command: ``q ← q + dt·sat(u)·factor``."""
+        u = _check_step(self, state, u, dt)
         vel, limited = saturate(u, self.max_speed)
         vel = vel * speed_factor[:, None]
         return ModelStep(state + dt * vel, vel, vel, limited)
@@ -165,6 +168,18 @@ class SingleIntegrator:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "SingleIntegrator", "max_speed": self.max_speed}
+
+
+def _check_step(model: Any, state: FloatArray, u: FloatArray, dt: float) -> FloatArray:
+    """``u`` as a float array (n, 2) for ``state`` (n, s), and ``dt`` > 0, else a named error."""
+    u = np.asarray(u, dtype=float)
+    n = len(state)
+    if u.shape != (n, 2):
+        raise InvalidInputError(f"{type(model).__name__}.step: the commands must have shape "
+                                f"({n}, 2), one row per robot of the state, got {u.shape}")
+    if not dt > 0:
+        raise InvalidInputError(f"{type(model).__name__}.step: dt must be > 0 [s], got {dt}")
+    return u
 
 
 def _heading_axes(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -360,6 +375,7 @@ class _ReferencePointModel:
         mean reference-point velocity over the period and ``inputs`` the mean of the
         model's inputs over its sub-steps.
         """
+        u = _check_step(self, state, u, dt)
         n_sub = limits.check_substeps(self, dt, self.substep)
         h = dt / n_sub
         ell = self.reference_distance

@@ -212,7 +212,10 @@ def formation_graph_h(formation: FormationGraph, constraints: ConstraintGraph,
     networkx.DiGraph
         Edges carry ``kind`` = ``"formation"`` or ``"constraint"``.
     """
-    g = np.asarray(g, dtype=float)
+    try:
+        g = np.asarray(g, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidTypeError(f"g must be numbers, one per constraint edge, got {g!r}") from None
     if g.shape != (len(constraints),):
         raise GraphError(f"g must have one value per constraint edge ({len(constraints)}), "
                          f"got shape {g.shape}")

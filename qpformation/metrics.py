@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InvalidInputError
+from . import _validate as v
+from .errors import InvalidInputError, InvalidTypeError
 from .modes import Mode
 from .scenario import Scenario
 from .sim import SimResult
@@ -89,6 +90,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
     """
+    if not isinstance(result, SimResult):
+        raise InvalidTypeError(f"summary() takes a SimResult, got {type(result).__name__}")
+    v.real(goal_tolerance, "summary: goal_tolerance", positive=True)
     dt = result.dt
     robots = result.robots
     labels = result.constraint_labels

@@ -16,7 +16,7 @@ import numpy as np
 from . import _validate as v
 from .constraints import Constraint, RangeConstraint
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
-from .errors import InvalidInputError
+from .errors import InvalidInputError, InvalidTypeError
 from .faults import Fault, Stop
 from .graphs import ConstraintGraph, FormationGraph
 from .scenario import Scenario
@@ -70,6 +70,7 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise InvalidInputError(f"paper_line: n must be an integer >= 2, got {n!r}")
+    _passed_on("paper_line", kwargs)
     v.real(spacing, "paper_line: spacing", positive=True)
     names = [f"R{i + 1}" for i in range(n)]
     formation = FormationGraph(
@@ -91,6 +92,15 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
 
 
 _ROBOTS = ("point", "unicycle", "car")
+_PASSED_ON = ("headings", "sensing", "name")
+
+
+def _passed_on(function: str, kwargs: dict[str, Any]) -> None:
+    """Refuse a keyword that the generator does not pass on to :class:`Scenario`."""
+    unknown = sorted(set(kwargs) - set(_PASSED_ON))
+    if unknown:
+        raise InvalidTypeError(f"{function}: unknown keyword {unknown[0]!r}; besides its own it "
+                               f"passes on {list(_PASSED_ON)} to Scenario")
 
 
 def _robot_model(robot: RobotModel | str | None, max_speed: float) -> RobotModel:
@@ -124,6 +134,7 @@ def paper_fig1(*, goal: Sequence[float] = (4.0, 6.0), radius: float = 1.6,
     condition (1) holds strictly. The robots start at their set-points with ``R3``
     at the origin.
     """
+    _passed_on("paper_fig1", kwargs)
     formation = FormationGraph(lead="R3", goal=tuple(goal), edges=(  # type: ignore[arg-type]
         ("R3", "R1", (0.0, -1.0)), ("R1", "R2", (-0.6, -0.8)), ("R1", "R4", (0.6, -0.8)),
         ("R3", "R5", (0.9, -0.8))))
@@ -188,6 +199,7 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
     n = int(n)
+    _passed_on("random_tree", kwargs)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidInputError(f"random_tree: seed must be an integer >= 0, got {seed!r}")
     v.real(spacing, "random_tree: spacing", positive=True)

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from . import __version__, _resultfile, guards
 from ._io import atomic_write
 from .controllers.base import Controller
-from .errors import InvalidTypeError
+from .errors import InvalidTypeError, ResultFileError
 from .modes import Mode
 from .scenario import Scenario
 from .sensing import PerfectSensing
@@ -203,7 +203,15 @@ class SimResult:
 
         The file is written to a temporary name and renamed, so a crash never leaves
         a half-written file under ``path``.
+
+        Raises
+        ------
+        ResultFileError
+            The file cannot be written (no such folder, a folder of that name, no
+            permission); the message names it.
         """
+        if not isinstance(path, (str, Path)):
+            raise InvalidTypeError(f"SimResult.save takes a path, got {path!r}")
         path = Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         for k, a in self.info.items():
@@ -212,8 +220,12 @@ class SimResult:
                 "robots": list(self.robots), "constraint_labels": list(self.constraint_labels),
                 "faults": self.faults, "meta": self.meta}
         arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-        atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays),  # type: ignore[arg-type]
-                     mode="wb")
+        try:
+            atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays),  # type: ignore[arg-type]
+                         mode="wb")
+        except OSError as exc:
+            raise ResultFileError(f"{path}: cannot write the result ({type(exc).__name__}: "
+                                  f"{exc.strerror or exc})", str(path)) from exc
         return path
 
     @classmethod
@@ -234,6 +246,8 @@ class SimResult:
             :data:`qpformation.limits.MEMORY_BUDGET`; the message names the file and
             what is wrong.
         """
+        if not isinstance(path, (str, Path)):
+            raise InvalidTypeError(f"SimResult.load takes a path, got {path!r}")
         return cls(**_resultfile.read(Path(path), cls._ARRAYS))
 
 

@@ -220,3 +220,62 @@ def test_simulate_negative_seed(sensing: Any) -> None:
 def test_simulate_seed_of_wrong_type(seed: Any) -> None:
     rejects(lambda: qf.simulate(scenario(sensing=qf.Sensing(noise_std=0.01)),
                                 qf.ClosedFormSwitching(), seed=seed), "seed", kind=TypeError)
+
+
+@pytest.mark.parametrize("make", [qf.scenarios.paper_line, qf.scenarios.paper_fig1,
+                                  lambda **kw: qf.scenarios.random_tree(4, **kw)],
+                         ids=["paper_line", "paper_fig1", "random_tree"])
+def test_scenario_generator_unknown_keyword(make: Callable[..., Any]) -> None:
+    rejects(lambda: make(bogus=1), "'bogus'", "unknown keyword", kind=TypeError)
+
+
+def test_user_constraint_name_not_a_string() -> None:
+    rejects(lambda: qf.ConvexConstraint("R1", "R2", g=_g, grad_source=_grad_s,
+                                        grad_target=_grad_t, name=3), "R1->R2", "name",
+            kind=TypeError)
+
+
+def test_region_of_nan() -> None:
+    rejects(lambda: qf.region(float("nan"), -1.0), "region", "NaN")
+
+
+def test_formation_graph_h_with_strings() -> None:
+    s = scenario()
+    rejects(lambda: qf.formation_graph_h(s.formation, s.constraints, ["a", "b"]), "g",
+            kind=TypeError)
+
+
+def test_control_step_not_a_scenario() -> None:
+    rejects(lambda: qf.control_step("paper", qf.ClosedFormSwitching(),  # type: ignore[arg-type]
+                                    np.zeros((3, 2))), "Scenario", kind=TypeError)
+
+
+def test_summary_of_something_else() -> None:
+    rejects(lambda: qf.metrics.summary("run.npz"), "SimResult",  # type: ignore[arg-type]
+            kind=TypeError)
+
+
+@pytest.mark.parametrize("tol", [-1.0, 0.0, float("nan")])
+def test_summary_bad_goal_tolerance(tol: float) -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: qf.metrics.summary(r, goal_tolerance=tol), "goal_tolerance")
+
+
+def test_saturate_nonpositive_limit() -> None:
+    rejects(lambda: qf.dynamics.saturate(np.ones((2, 2)), 0.0), "saturate", "max_speed")
+
+
+@pytest.mark.parametrize("model", [qf.SingleIntegrator(), qf.Unicycle(), qf.CarLike()],
+                         ids=["point", "unicycle", "car"])
+def test_model_step_commands_of_wrong_shape(model: qf.RobotModel) -> None:
+    state = model.initial_state(np.zeros((3, 2)), np.zeros(3))
+    rejects(lambda: model.step(state, np.zeros((2, 2)), 0.05, np.ones(3)),
+            f"{type(model).__name__}.step", "(3, 2)", "(2, 2)")
+
+
+@pytest.mark.parametrize("model", [qf.SingleIntegrator(), qf.Unicycle()],
+                         ids=["point", "unicycle"])
+def test_model_step_nonpositive_dt(model: qf.RobotModel) -> None:
+    state = model.initial_state(np.zeros((3, 2)), np.zeros(3))
+    rejects(lambda: model.step(state, np.zeros((3, 2)), -1.0, np.ones(3)),
+            f"{type(model).__name__}.step", "dt")

@@ -436,3 +436,40 @@ def test_property_members_of_the_right_shape_with_wild_values(
             a.flat[len(a.flat) // 2] = [-1, 3, 127][which]
         arrays[key] = a
     loads_or_refuses(write(tmp_path_factory.mktemp("wild") / "r.npz", arrays))
+
+
+# ------------------------------------------------------------------ paths
+
+
+@pytest.mark.parametrize("path", [None, 3], ids=["None", "int"])
+def test_load_of_something_not_a_path(path: Any) -> None:
+    with pytest.raises(qf.InvalidTypeError, match="SimResult.load"):
+        qf.SimResult.load(path)
+
+
+def test_save_into_a_missing_folder(good: Path, tmp_path: Path) -> None:
+    r = qf.SimResult.load(good)
+    with pytest.raises(qf.ResultFileError, match="cannot write") as info:
+        r.save(tmp_path / "nowhere" / "r.npz")
+    assert str(tmp_path / "nowhere" / "r.npz") in str(info.value)
+
+
+def test_save_onto_a_folder(good: Path, tmp_path: Path) -> None:
+    r = qf.SimResult.load(good)
+    with pytest.raises(qf.ResultFileError, match="cannot write"):
+        r.save(tmp_path)
+    assert tmp_path.is_dir()
+
+
+def test_two_constraints_on_one_pair_round_trip(tmp_path: Path) -> None:
+    """Constraint labels may repeat (a range and a user constraint on the same pair)."""
+    user = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(b[1] - a[1] - 2.0),
+                               grad_source=lambda a, b: np.array([0.0, -1.0]),
+                               grad_target=lambda a, b: np.array([0.0, 1.0]), threshold=-0.5)
+    s = qf.scenarios.paper_line(duration=1.0)
+    s = s.replace(constraints=[*s.constraints, user])
+    r = qf.simulate(s, qf.ClosedFormSwitching())
+    assert r.constraint_labels.count("R2->R1") == 2
+    back = qf.SimResult.load(r.save(tmp_path / "r.npz"))
+    assert back.constraint_labels == r.constraint_labels
+    np.testing.assert_array_equal(back.constraint_values, r.constraint_values)

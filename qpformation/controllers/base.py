@@ -139,6 +139,8 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     velocities : array (n, 2), optional
         True velocities [m/s], for feedforward / neighbour-motion estimates.
     """
+    if not isinstance(scenario, Scenario):
+        raise InvalidTypeError(f"control_step() takes a Scenario, got {type(scenario).__name__}")
     net = scenario.network
     if isinstance(positions, Mapping):
         missing = [r for r in net.robots if r not in positions]
