@@ -87,17 +87,13 @@ class RobotModel(Protocol):
         ...
 
 
-_HUGE = 1e150
-"""Component size [m/s] above which ``‖u‖²`` could overflow float64 (``saturate``)."""
-
-
 def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction.
 
-    Overflow-safe: a row with a component above ``1e150`` (whose squared norm could
-    overflow) is divided by its largest component before its norm is taken, and a
-    row with infinite components points along their signs, so any command that is
-    not NaN becomes a finite velocity in its own direction.
+    Overflow-safe: a row whose squared norm overflows float64 (components above
+    about 1.3e154) is divided by its largest component before its norm is taken,
+    and a row with infinite components points along their signs, so any command
+    that is not NaN becomes a finite velocity in its own direction.
 
     Parameters
     ----------
@@ -116,21 +112,19 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
     if not max_speed > 0:
         raise InvalidInputError(f"saturate: max_speed must be > 0 [m/s], got {max_speed}")
     u = np.asarray(u, dtype=float)
-    mag = np.abs(u)
-    huge: NDArray[np.bool_] = np.asarray((mag > _HUGE).any(axis=1))
-    plain = np.where(huge[:, None], 0.0, u) if huge.any() else u
-    speed = np.sqrt(np.einsum("ij,ij->i", plain, plain))
+    speed = np.sqrt(np.einsum("ij,ij->i", u, u))        # inf where ‖u‖² overflows
     limited: NDArray[np.bool_] = np.asarray(speed > max_speed)
     scale = np.where(limited, max_speed / np.where(limited, speed, 1.0), 1.0)
-    out = u * scale[:, None]
-    if huge.any():
+    huge = np.isinf(speed)
+    if not huge.any():
+        return u * scale[:, None], limited
+    with np.errstate(invalid="ignore"):
+        out = u * scale[:, None]                         # rows with huge speed: redone below
         uh = u[huge]
-        top = mag[huge].max(axis=1)
-        with np.errstate(invalid="ignore"):
-            w = uh / top[:, None]                          # components in [-1, 1]
-        w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
-        out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
-        limited[huge] = True
+        top = np.abs(uh).max(axis=1)
+        w = uh / top[:, None]                            # components in [-1, 1]
+    w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
+    out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
     return out, limited
 
 
