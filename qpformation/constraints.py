@@ -26,6 +26,7 @@ from .errors import (
     ConstraintFunctionTypeError,
     InvalidInputError,
     InvalidTypeError,
+    QPFormationError,
 )
 
 __all__ = [
@@ -130,14 +131,40 @@ class Constraint:
 
         The default loops over the constraints; classes with parameters that stack
         (like :class:`RangeConstraint`) override it with one vectorised call.
+
+        Raises
+        ------
+        ConstraintFunctionError
+            A constraint's :meth:`evaluate` raised something other than a
+            :class:`~qpformation.QPFormationError` (chained), or returned arrays of
+            the wrong shape or non-finite values; the message names the edge.
         """
         k = len(constraints)
         g = np.empty(k)
         gs = np.empty((k, 2))
         gt = np.empty((k, 2))
         for e, c in enumerate(constraints):
-            ge, gse, gte = c.evaluate(q_source[e:e + 1], q_target[e:e + 1])
-            g[e], gs[e], gt[e] = ge[0], gse[0], gte[0]
+            try:
+                ge, gse, gte = c.evaluate(q_source[e:e + 1], q_target[e:e + 1])
+                row = (np.asarray(ge, dtype=float).reshape(1)[0],
+                       np.asarray(gse, dtype=float).reshape(2),
+                       np.asarray(gte, dtype=float).reshape(2))
+            except QPFormationError:
+                raise
+            except Exception as exc:
+                raise ConstraintFunctionError(
+                    f"constraint {c.label}: {type(c).__name__}.evaluate(q_source="
+                    f"{q_source[e].tolist()}, q_target={q_target[e].tolist()}) failed: it must "
+                    f"return g (1,), ∂g/∂q_source and ∂g/∂q_target (1, 2) "
+                    f"({type(exc).__name__}: {exc})", c.label, "evaluate") from exc
+            if not (np.isfinite(row[0]) and np.isfinite(row[1]).all()
+                    and np.isfinite(row[2]).all()):
+                raise ConstraintFunctionError(
+                    f"constraint {c.label}: {type(c).__name__}.evaluate(q_source="
+                    f"{q_source[e].tolist()}, q_target={q_target[e].tolist()}) returned "
+                    f"values that are not finite: g = {row[0]}, ∂g/∂q_source = "
+                    f"{row[1].tolist()}, ∂g/∂q_target = {row[2].tolist()}", c.label, "evaluate")
+            g[e], gs[e], gt[e] = row
         return g, gs, gt
 
     def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:

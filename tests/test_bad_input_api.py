@@ -279,3 +279,46 @@ def test_model_step_nonpositive_dt(model: qf.RobotModel) -> None:
     state = model.initial_state(np.zeros((3, 2)), np.zeros(3))
     rejects(lambda: model.step(state, np.zeros((3, 2)), -1.0, np.ones(3)),
             f"{type(model).__name__}.step", "dt")
+
+
+# ------------------------------------------------------------------ a Constraint subclass
+
+
+class Wall(qf.Constraint):
+    """A user subclass of Constraint: ``g = y_target − 10`` (stay below y = 10 m)."""
+
+    result: Any = None
+
+    @property
+    def delta(self) -> float:
+        return -0.5
+
+    def evaluate(self, q_source: np.ndarray, q_target: np.ndarray) -> Any:
+        if self.result is not None:
+            return self.result
+        k = len(q_target)
+        return q_target[:, 1] - 10.0, np.zeros((k, 2)), np.tile([0.0, 1.0], (k, 1))
+
+
+def wall_scenario(result: Any) -> qf.Scenario:
+    wall = Wall("R2", "R1")
+    object.__setattr__(wall, "result", result)
+    return scenario(constraints=[wall, qf.RangeConstraint("R3", "R2")])
+
+
+def test_constraint_subclass_written_correctly_runs() -> None:
+    r = qf.simulate(wall_scenario(None), qf.ClosedFormSwitching())
+    assert r.constraint_values[:, 0].max() < 0
+
+
+@pytest.mark.parametrize("result", [(np.zeros(1), np.zeros(2)), "g",
+                                    (np.zeros(1), np.zeros((1, 3)), np.zeros((1, 2)))],
+                         ids=["two-arrays", "str", "wrong-shape"])
+def test_constraint_subclass_returning_the_wrong_thing(result: Any) -> None:
+    err = rejects(lambda: wall_scenario(result), "R2->R1", "Wall.evaluate")
+    assert isinstance(err, qf.ConstraintFunctionError) and err.function == "evaluate"
+
+
+def test_constraint_subclass_returning_nan() -> None:
+    rejects(lambda: wall_scenario((np.array([np.nan]), np.zeros((1, 2)), np.zeros((1, 2)))),
+            "R2->R1", "Wall.evaluate", "not finite")
