@@ -158,6 +158,8 @@ class _Watched:
         return self._sensor.observe(t, positions)
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "_sensor":     # copy and pickle look these up
+            raise AttributeError(name)
         return getattr(self._sensor, name)
 
 

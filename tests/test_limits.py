@@ -271,3 +271,18 @@ def test_watched_sensors_keep_their_exact_flag() -> None:
     net = qf.scenarios.paper_line().network
     assert qf.PerfectSensing().make(net, 0.05).exact is True  # type: ignore[attr-defined]
     assert qf.Sensing(noise_std=0.1).make(net, 0.05).exact is False  # type: ignore[attr-defined]
+
+
+def test_watched_sensor_copies_and_pickles() -> None:
+    import copy
+    import pickle
+
+    net = qf.scenarios.paper_line().network
+    sensor = qf.Sensing(noise_std=0.1).make(net, 0.05, seed=3)
+    q = qf.scenarios.paper_line().initial_positions()
+    twin = copy.deepcopy(sensor)
+    back = pickle.loads(pickle.dumps(sensor))
+    seen = sensor.observe(0.0, q).source
+    for s in (twin, back):
+        assert s.exact is False
+        np.testing.assert_array_equal(s.observe(0.0, q).source, seen)
