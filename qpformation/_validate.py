@@ -41,6 +41,9 @@ def real(value: Any, field: str, *, positive: bool = False, nonnegative: bool = 
 
 def point(value: Any, field: str) -> tuple[float, float]:
     """Return a finite planar point ``(x, y)`` [m], else raise naming ``field``."""
+    plain = plain_point(value)
+    if plain is not None:
+        return plain
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise InvalidTypeError(f"{field} must be a point (x, y), got {value!r}")
     if len(value) != 2:
@@ -48,3 +51,12 @@ def point(value: Any, field: str) -> tuple[float, float]:
     x = real(value[0], f"{field}[0]")
     y = real(value[1], f"{field}[1]")
     return (x, y)
+
+
+def plain_point(value: Any) -> tuple[float, float] | None:
+    """``value`` if it is a tuple of two finite floats (the common case, fast), else None."""
+    if type(value) is tuple and len(value) == 2:
+        x, y = value
+        if type(x) is float and type(y) is float and math.isfinite(x) and math.isfinite(y):
+            return value
+    return None

@@ -53,12 +53,16 @@ class FormationGraph:
         edges = []
         leader_of: dict[str, str] = {}
         for k, e in enumerate(self.edges):
-            if not isinstance(e, Sequence) or len(e) != 3:
-                raise InvalidTypeError(
-                    f"FormationGraph edge {k} must be (leader, follower, offset), got {e!r}")
-            a = v.name(e[0], f"FormationGraph edge {k} leader")
-            b = v.name(e[1], f"FormationGraph edge {k} follower")
-            off = v.point(e[2], f"FormationGraph edge {a}->{b} offset")
+            if type(e) is tuple and len(e) == 3 and type(e[0]) is str and type(e[1]) is str \
+                    and e[0] and e[1]:
+                a, b = e[0], e[1]                     # the common case, checked without ABCs
+            else:
+                if not isinstance(e, Sequence) or len(e) != 3:
+                    raise InvalidTypeError(
+                        f"FormationGraph edge {k} must be (leader, follower, offset), got {e!r}")
+                a = v.name(e[0], f"FormationGraph edge {k} leader")
+                b = v.name(e[1], f"FormationGraph edge {k} follower")
+            off = v.plain_point(e[2]) or v.point(e[2], f"FormationGraph edge {a}->{b} offset")
             if a == b:
                 raise GraphError(f"FormationGraph edge {a}->{b}: a robot cannot follow itself")
             if b == self.lead:
