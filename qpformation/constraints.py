@@ -13,6 +13,7 @@ and a constraint is *active* when ``g >= delta``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -91,8 +92,10 @@ class Constraint:
     target: str
 
     def __post_init__(self) -> None:
-        v.name(self.source, f"{type(self).__name__}.source")
-        v.name(self.target, f"{type(self).__name__}.target")
+        if not (type(self.source) is str and self.source and type(self.target) is str
+                and self.target):                       # else say which is wrong
+            v.name(self.source, f"{type(self).__name__}.source")
+            v.name(self.target, f"{type(self).__name__}.target")
         if self.source == self.target:
             raise InvalidInputError(
                 f"constraint {self.label}: a robot cannot constrain itself "
@@ -196,6 +199,9 @@ class RangeConstraint(Constraint):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        r, rc = self.radius, self.critical_radius
+        if type(r) is float and type(rc) is float and 0.0 < rc < r < math.inf:
+            return                                      # the common case, checked fast
         r = v.real(self.radius, f"constraint {self.label}: radius", positive=True)
         rc = v.real(self.critical_radius, f"constraint {self.label}: critical_radius",
                     positive=True)
