@@ -9,6 +9,7 @@ for one period, with its limits and the faults in force. Runs are deterministic
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -210,7 +211,7 @@ class SimResult:
             The file cannot be written (no such folder, a folder of that name, no
             permission); the message names it.
         """
-        if not isinstance(path, (str, Path)):
+        if not isinstance(path, (str, os.PathLike)):
             raise InvalidTypeError(f"SimResult.save takes a path, got {path!r}")
         path = Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
@@ -246,7 +247,7 @@ class SimResult:
             :data:`qpformation.limits.MEMORY_BUDGET`; the message names the file and
             what is wrong.
         """
-        if not isinstance(path, (str, Path)):
+        if not isinstance(path, (str, os.PathLike)):
             raise InvalidTypeError(f"SimResult.load takes a path, got {path!r}")
         return cls(**_resultfile.read(Path(path), cls._ARRAYS))
 
