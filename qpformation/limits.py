@@ -95,13 +95,14 @@ def check_scenario(scenario: Scenario) -> None:
         Naming the fields, the size asked for and the limit.
     """
     dt, duration = scenario.dt, scenario.duration
-    steps = scenario.steps
+    ratio = duration / dt
     net = scenario.network
     robot = scenario.robot
     timing = f"Scenario duration / dt = {duration:g} s / {dt:g} s"
-    if steps > MAX_STEPS:
-        raise _over(timing, f"{steps:.4g} control steps", f"{MAX_STEPS:.4g} steps",
+    if not ratio <= MAX_STEPS + 0.5:                    # also when it overflows to inf
+        raise _over(timing, f"{ratio:.4g} control steps", f"{MAX_STEPS:.4g} steps",
                     "MAX_STEPS", "use a larger dt or a shorter duration")
+    steps = scenario.steps
     need = result_bytes(steps + 1, net.n, net.m, len(robot.state_names),
                         len(robot.input_names))
     if need > MEMORY_BUDGET:

@@ -44,6 +44,11 @@ def test_too_many_control_steps() -> None:
             "1e+11 control steps", "1e+07", "MAX_STEPS")
 
 
+def test_steps_that_overflow_float64() -> None:
+    refused(lambda: qf.scenarios.paper_line(duration=1e300, dt=1e-10), "inf control steps",
+            "MAX_STEPS")
+
+
 def test_results_over_the_memory_budget() -> None:
     refused(lambda: qf.scenarios.random_tree(2000, dt=0.01, duration=1000.0), "2000 robots",
             "GiB", "4 GiB", "MEMORY_BUDGET")
