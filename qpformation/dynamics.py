@@ -176,6 +176,16 @@ def _check_step(model: Any, state: FloatArray, u: FloatArray, dt: float) -> Floa
     return u
 
 
+def _same_length(function: str, **arrays: Any) -> tuple[FloatArray, ...]:
+    """The arrays as float arrays of one shape (n,), else a named error."""
+    out = tuple(np.asarray(a, dtype=float) for a in arrays.values())
+    shapes = {k: a.shape for k, a in zip(arrays, out)}
+    if any(len(s) != 1 for s in shapes.values()) or len(set(shapes.values())) != 1:
+        raise InvalidInputError(f"{function}: {', '.join(arrays)} must be 1-d arrays of one "
+                                f"length (one value per robot), got shapes {shapes}")
+    return out
+
+
 def _heading_axes(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Body axes ``e1 = (cosθ, sinθ)`` and ``e2 = (−sinθ, cosθ)`` (n, 2) of headings (n,)."""
     c, s = np.cos(theta), np.sin(theta)
@@ -202,9 +212,9 @@ def reference_velocity(theta: FloatArray, v: FloatArray, omega: FloatArray,
     reference_distance : float
         ``l`` [m].
     """
-    e1, e2 = _heading_axes(np.asarray(theta, dtype=float))
-    return (np.asarray(v, dtype=float)[:, None] * e1
-            + reference_distance * np.asarray(omega, dtype=float)[:, None] * e2)
+    theta, v, omega = _same_length("reference_velocity", theta=theta, v=v, omega=omega)
+    e1, e2 = _heading_axes(theta)
+    return v[:, None] * e1 + reference_distance * omega[:, None] * e2
 
 
 def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
@@ -236,6 +246,11 @@ def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
     ndarray (n, 3)
         The state after ``t``.
     """
+    state = np.asarray(state, dtype=float)
+    if state.ndim != 2 or state.shape[1] < 3:
+        raise InvalidInputError(f"integrate_arc: state must have shape (n, 3) (x, y, theta), "
+                                f"got {state.shape}")
+    _, v, omega = _same_length("integrate_arc", theta=state[:, 2], v=v, omega=omega)
     theta0 = state[:, 2]
     half = 0.5 * omega * t
     # np.sinc(x) = sin(πx)/(πx): sin(half)/half, exact and smooth at ω = 0

@@ -122,14 +122,25 @@ class FormationGraph:
         return self._robots
 
     def leader_of(self, robot: str) -> str | None:
-        """The leader of ``robot`` (``None`` for the lead)."""
-        return self._leader.get(robot)
+        """The leader of ``robot`` (``None`` for the lead).
+
+        Raises
+        ------
+        GraphError
+            ``robot`` is not in the graph.
+        """
+        if robot in self._leader:
+            return self._leader[robot]
+        if robot == self.lead:
+            return None
+        raise GraphError(f"robot {robot!r} is not in the formation control graph")
 
     def setpoints(self, lead_position: Sequence[float] | None = None
                   ) -> dict[str, NDArray[np.float64]]:
         """Every robot's set-point [m] with the lead at ``lead_position`` (default: goal)."""
-        pos = {self.lead: np.asarray(self.goal if lead_position is None else lead_position,
-                                     dtype=float)}
+        lead = self.goal if lead_position is None else v.point(
+            lead_position, "FormationGraph.setpoints: lead_position")
+        pos = {self.lead: np.asarray(lead, dtype=float)}
         for k in self._order:                  # each edge after its leader's own
             a, b, off = self.edges[k]
             pos[b] = pos[a] + np.asarray(off)

@@ -23,8 +23,15 @@ GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
 
 
+def _result(result: Any, function: str) -> SimResult:
+    if not isinstance(result, SimResult):
+        raise InvalidTypeError(f"{function}() takes a SimResult, got {type(result).__name__}")
+    return result
+
+
 def formation_errors(result: SimResult) -> np.ndarray:
     """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal)."""
+    _result(result, "formation_errors")
     return np.asarray(np.linalg.norm(result.positions - result.setpoints(), axis=-1))
 
 
@@ -38,6 +45,10 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     """
     from .controllers.closed_form import nearest_active
 
+    _result(result, "alpha_bounds")
+    if not isinstance(scenario, Scenario):
+        raise InvalidTypeError(f"alpha_bounds() takes the run's Scenario, "
+                               f"got {type(scenario).__name__}")
     net = scenario.network
     if net.robots != result.robots:
         raise InvalidInputError(f"alpha_bounds: the scenario's robots {list(net.robots)} are "
@@ -60,6 +71,7 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
 
 def mode_switches(result: SimResult) -> np.ndarray:
     """Number of mode changes of each robot (n,)."""
+    _result(result, "mode_switches")
     return np.asarray(np.count_nonzero(np.diff(result.modes, axis=0), axis=0))
 
 
@@ -90,8 +102,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
     """
-    if not isinstance(result, SimResult):
-        raise InvalidTypeError(f"summary() takes a SimResult, got {type(result).__name__}")
+    _result(result, "summary")
     v.real(goal_tolerance, "summary: goal_tolerance", positive=True)
     dt = result.dt
     robots = result.robots

@@ -152,10 +152,16 @@ class Network:
 
     def constraint_values(self, positions: FloatArray) -> FloatArray:
         """``g`` of every edge (m,) from true positions (n, 2) [m]."""
+        if np.shape(positions) != (self.n, 2):
+            raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
+                                    f"got {np.shape(positions)}")
         return self.evaluate(positions[self.source], positions[self.target])[0]
 
     def setpoints(self, positions: FloatArray) -> FloatArray:
         """Each robot's set-point (n, 2) [m] given the true positions (the lead's is its goal)."""
+        if np.shape(positions) != (self.n, 2):
+            raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
+                                    f"got {np.shape(positions)}")
         sp = positions[self.leader] + self.offset
         sp[self.is_lead] = self.goal
         return sp

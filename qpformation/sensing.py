@@ -104,7 +104,7 @@ class PerfectSensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A perfect sensor (one that honours the sensing faults if there are any)."""
-        _check_seed(seed)
+        _check_seed(seed, dt)
         if any(_touches_sensing(f) for f in faults):
             return guards.watch(_Sensor(network, dt, seed, faults), network)
         return guards.watch(_PerfectSensor(network, dt), network)
@@ -114,8 +114,9 @@ class PerfectSensing:
         return {"type": "PerfectSensing"}
 
 
-def _check_seed(seed: Any) -> None:
-    """Refuse a seed that is not an integer >= 0 (numpy's generators need one)."""
+def _check_seed(seed: Any, dt: float) -> None:
+    """Refuse a seed that is not an integer >= 0 (numpy's generators need one), or ``dt <= 0``."""
+    v.real(dt, "sensing: dt", positive=True)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise InvalidTypeError(f"seed must be an integer >= 0, got {seed!r}")
     if seed < 0:
@@ -274,7 +275,7 @@ class Sensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A fresh sensor for one run, seeded with ``seed``."""
-        _check_seed(seed)
+        _check_seed(seed, dt)
         limits.check_latency_buffer(float(self.latency), dt, network.n)
         sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
                          float(self.latency), float(self.loss_probability),

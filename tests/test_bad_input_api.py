@@ -322,3 +322,57 @@ def test_constraint_subclass_returning_the_wrong_thing(result: Any) -> None:
 def test_constraint_subclass_returning_nan() -> None:
     rejects(lambda: wall_scenario((np.array([np.nan]), np.zeros((1, 2)), np.zeros((1, 2)))),
             "R2->R1", "Wall.evaluate", "not finite")
+
+
+# ------------------------------------------------------------------ helpers given the wrong thing
+
+
+@pytest.mark.parametrize("function", ["formation_errors", "mode_switches", "summary"])
+def test_metrics_of_something_not_a_result(function: str) -> None:
+    rejects(lambda: getattr(qf.metrics, function)("run.npz"), f"{function}()", "SimResult",
+            kind=TypeError)
+
+
+def test_alpha_bounds_without_a_scenario() -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: qf.metrics.alpha_bounds(r, "paper"),  # type: ignore[arg-type]
+            "alpha_bounds()", "Scenario", kind=TypeError)
+
+
+def test_control_step_without_a_controller() -> None:
+    rejects(lambda: qf.control_step(scenario(), None, np.zeros((3, 2))),  # type: ignore[arg-type]
+            "control_step()", "controller", kind=TypeError)
+
+
+@pytest.mark.parametrize("sensing", [qf.PerfectSensing(), qf.Sensing(latency=0.1)],
+                         ids=["perfect", "latency"])
+def test_sensor_made_with_nonpositive_dt(sensing: Any) -> None:
+    rejects(lambda: sensing.make(scenario().network, 0.0), "dt")
+
+
+@pytest.mark.parametrize("lead", ["ab", (0.0, 1.0, 2.0)], ids=["str", "3-tuple"])
+def test_setpoints_with_a_bad_lead_position(lead: Any) -> None:
+    rejects(lambda: scenario().formation.setpoints(lead), "lead_position",
+            kind=TypeError if isinstance(lead, str) else ValueError)
+
+
+def test_leader_of_a_robot_not_in_the_graph() -> None:
+    f = scenario().formation
+    assert f.leader_of("R1") is None and f.leader_of("R3") == "R2"
+    rejects(lambda: f.leader_of("R9"), "'R9'")
+
+
+@pytest.mark.parametrize("method", ["constraint_values", "setpoints"])
+def test_network_given_positions_of_wrong_shape(method: str) -> None:
+    rejects(lambda: getattr(scenario().network, method)(np.zeros((2, 2))), "positions",
+            "(3, 2)", "(2, 2)")
+
+
+def test_integrate_arc_of_a_point_state() -> None:
+    rejects(lambda: qf.dynamics.integrate_arc(np.zeros((3, 2)), np.zeros(3), np.zeros(3), 0.1,
+                                              0.15), "integrate_arc", "(3, 2)")
+
+
+def test_reference_velocity_of_mismatched_lengths() -> None:
+    rejects(lambda: qf.dynamics.reference_velocity(np.zeros(3), np.zeros(2), np.zeros(3), 0.15),
+            "reference_velocity", "(2,)")

@@ -141,6 +141,8 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"control_step() takes a Scenario, got {type(scenario).__name__}")
+    if not isinstance(controller, Controller):
+        raise InvalidTypeError(f"control_step() takes a controller, got {controller!r}")
     net = scenario.network
     if isinstance(positions, Mapping):
         missing = [r for r in net.robots if r not in positions]
