@@ -145,10 +145,6 @@ class _Watched:
         self._robots = network.robots
         self._last: float | None = None
 
-    @property
-    def exact(self) -> bool:
-        return bool(getattr(self._sensor, "exact", False))
-
     def observe(self, t: float, positions: FloatArray) -> Views:
         if not np.isfinite(positions).all():
             cause = (f"; it was finite at t = {self._last:g} s, so the command applied from "
@@ -160,14 +156,20 @@ class _Watched:
     def __getattr__(self, name: str) -> Any:
         if name.startswith("__") or name == "_sensor":     # copy and pickle look these up
             raise AttributeError(name)
-        return getattr(self._sensor, name)
+        return getattr(self._sensor, name)                 # ``exact`` and the rest
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name.startswith("_"):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._sensor, name, value)
 
 
 def watch(sensor: Any, network: Network) -> Any:
     """``sensor``, refusing non-finite true positions with a :class:`NonFiniteError`.
 
     The error names the robot and the time it is asked to observe; the rest of the
-    sensor (its ``exact`` flag, its attributes) is unchanged.
+    sensor (its ``exact`` flag, its other attributes, read or set) is the sensor's.
     """
     if isinstance(sensor, _Watched):
         return sensor

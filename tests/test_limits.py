@@ -275,7 +275,10 @@ def test_check_step_for_a_simulator() -> None:
 def test_watched_sensors_keep_their_exact_flag() -> None:
     net = qf.scenarios.paper_line().network
     assert qf.PerfectSensing().make(net, 0.05).exact is True  # type: ignore[attr-defined]
-    assert qf.Sensing(noise_std=0.1).make(net, 0.05).exact is False  # type: ignore[attr-defined]
+    sensor = qf.Sensing(noise_std=0.1).make(net, 0.05)
+    assert sensor.exact is False  # type: ignore[attr-defined]
+    sensor.exact = np.array([True, False])  # type: ignore[attr-defined]
+    assert sensor._sensor.exact.tolist() == [True, False]  # type: ignore[attr-defined]
 
 
 def test_watched_sensor_copies_and_pickles() -> None:
