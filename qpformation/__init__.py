@@ -9,7 +9,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-from . import metrics, qp, scenarios
+from . import guards, limits, metrics, qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -23,14 +23,20 @@ from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
     BackendNotAvailable,
     ConditionOneError,
+    ConstraintFunctionError,
+    ConstraintFunctionTypeError,
+    CriticalBandWarning,
     CriticalSetpointWarning,
     ExperimentError,
     GraphError,
     InfeasibleQP,
     InvalidInputError,
     InvalidTypeError,
+    NonFiniteError,
     QPFormationError,
     QPFormationWarning,
+    ResourceLimitError,
+    ResultFileError,
     SolverError,
     UnsafeStartWarning,
 )
@@ -47,10 +53,13 @@ __all__ = [
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",
+    "ConstraintFunctionError",
+    "ConstraintFunctionTypeError",
     "ConstraintGraph",
     "ControlOutput",
     "Controller",
     "ConvexConstraint",
+    "CriticalBandWarning",
     "CriticalSetpointWarning",
     "ExperimentError",
     "Fail",
@@ -62,11 +71,14 @@ __all__ = [
     "InvalidTypeError",
     "Mode",
     "Network",
+    "NonFiniteError",
     "PerfectSensing",
     "QPFormationError",
     "QPFormationWarning",
     "QPSafetyFilter",
     "RangeConstraint",
+    "ResourceLimitError",
+    "ResultFileError",
     "Region",
     "RobotModel",
     "Scenario",
@@ -83,6 +95,8 @@ __all__ = [
     "__version__",
     "control_step",
     "formation_graph_h",
+    "guards",
+    "limits",
     "qp",
     "region",
     "scenarios",

@@ -22,7 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from .errors import InvalidInputError, InvalidTypeError
+from .errors import (
+    ConstraintFunctionError,
+    ConstraintFunctionTypeError,
+    InvalidInputError,
+    InvalidTypeError,
+    QPFormationError,
+)
 
 __all__ = [
     "Constraint",
@@ -52,7 +58,14 @@ def region(g: float, delta: float) -> str:
         Constraint value ``g(q_i, q_j)`` [constraint units, m² for range].
     delta : float
         Threshold ``δ < 0`` [same units].
+
+    Raises
+    ------
+    InvalidInputError
+        ``g`` or ``delta`` is NaN (it belongs to no region).
     """
+    if g != g or delta != delta:
+        raise InvalidInputError(f"region: g ({g}) and delta ({delta}) must be numbers, not NaN")
     if g >= 0:
         return Region.UNSAFE
     if g >= delta:
@@ -79,8 +92,10 @@ class Constraint:
     target: str
 
     def __post_init__(self) -> None:
-        v.name(self.source, f"{type(self).__name__}.source")
-        v.name(self.target, f"{type(self).__name__}.target")
+        if not (type(self.source) is str and self.source and type(self.target) is str
+                and self.target):                       # else say which is wrong
+            v.name(self.source, f"{type(self).__name__}.source")
+            v.name(self.target, f"{type(self).__name__}.target")
         if self.source == self.target:
             raise InvalidInputError(
                 f"constraint {self.label}: a robot cannot constrain itself "
@@ -129,14 +144,40 @@ class Constraint:
 
         The default loops over the constraints; classes with parameters that stack
         (like :class:`RangeConstraint`) override it with one vectorised call.
+
+        Raises
+        ------
+        ConstraintFunctionError
+            A constraint's :meth:`evaluate` raised something other than a
+            :class:`~qpformation.QPFormationError` (chained), or returned arrays of
+            the wrong shape or non-finite values; the message names the edge.
         """
         k = len(constraints)
         g = np.empty(k)
         gs = np.empty((k, 2))
         gt = np.empty((k, 2))
         for e, c in enumerate(constraints):
-            ge, gse, gte = c.evaluate(q_source[e:e + 1], q_target[e:e + 1])
-            g[e], gs[e], gt[e] = ge[0], gse[0], gte[0]
+            try:
+                ge, gse, gte = c.evaluate(q_source[e:e + 1], q_target[e:e + 1])
+                row = (np.asarray(ge, dtype=float).reshape(1)[0],
+                       np.asarray(gse, dtype=float).reshape(2),
+                       np.asarray(gte, dtype=float).reshape(2))
+            except QPFormationError:
+                raise
+            except Exception as exc:
+                raise ConstraintFunctionError(
+                    f"constraint {c.label}: {type(c).__name__}.evaluate(q_source="
+                    f"{q_source[e].tolist()}, q_target={q_target[e].tolist()}) failed: it must "
+                    f"return g (1,), ∂g/∂q_source and ∂g/∂q_target (1, 2) "
+                    f"({type(exc).__name__}: {exc})", c.label, "evaluate") from exc
+            if not (np.isfinite(row[0]) and np.isfinite(row[1]).all()
+                    and np.isfinite(row[2]).all()):
+                raise ConstraintFunctionError(
+                    f"constraint {c.label}: {type(c).__name__}.evaluate(q_source="
+                    f"{q_source[e].tolist()}, q_target={q_target[e].tolist()}) returned "
+                    f"values that are not finite: g = {row[0]}, ∂g/∂q_source = "
+                    f"{row[1].tolist()}, ∂g/∂q_target = {row[2].tolist()}", c.label, "evaluate")
+            g[e], gs[e], gt[e] = row
         return g, gs, gt
 
     def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:
@@ -168,6 +209,9 @@ class RangeConstraint(Constraint):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        r, rc = self.radius, self.critical_radius
+        if type(r) is float and type(rc) is float and 0.0 < rc < r < math.inf:
+            return                                      # the common case, checked fast
         r = v.real(self.radius, f"constraint {self.label}: radius", positive=True)
         rc = v.real(self.critical_radius, f"constraint {self.label}: critical_radius",
                     positive=True)
@@ -253,6 +297,9 @@ class ConvexConstraint(Constraint):
                 raise InvalidTypeError(
                     f"constraint {self.label}: {fname} must be a callable, "
                     f"got {getattr(self, fname)!r}")
+        if not isinstance(self.name, str):
+            raise InvalidTypeError(f"constraint {self.label}: name must be a str, "
+                                   f"got {self.name!r}")
         d = v.real(self.threshold, f"constraint {self.label}: threshold")
         if not d < 0:
             raise InvalidInputError(
@@ -272,19 +319,56 @@ class ConvexConstraint(Constraint):
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Call the user's functions row by row."""
+        """Call the user's functions row by row, checking what they return.
+
+        Raises
+        ------
+        ConstraintFunctionError
+            A function raised (its exception is chained), or returned a value of the
+            wrong shape or a non-finite one; the message names the edge, the function
+            and the positions [m]. A value that is not numbers at all raises the
+            :class:`ConstraintFunctionTypeError` subclass (also a ``TypeError``).
+        """
         k = len(q_source)
         g = np.empty(k)
         gs = np.empty((k, 2))
         gt = np.empty((k, 2))
         for e in range(k):
-            val = float(self.g(q_source[e], q_target[e]))
-            if not math.isfinite(val):
-                raise InvalidInputError(f"constraint {self.label}: g returned {val}")
-            g[e] = val
-            gs[e] = np.asarray(self.grad_source(q_source[e], q_target[e]), dtype=float)
-            gt[e] = np.asarray(self.grad_target(q_source[e], q_target[e]), dtype=float)
+            qs, qt = q_source[e], q_target[e]
+            g[e] = self._call("g", qs, qt, ())[()]
+            gs[e] = self._call("grad_source", qs, qt, (2,))
+            gt[e] = self._call("grad_target", qs, qt, (2,))
         return g, gs, gt
+
+    def _call(self, fname: str, qs: FloatArray, qt: FloatArray,
+              shape: tuple[int, ...]) -> FloatArray:
+        """``self.<fname>(qs, qt)`` as a finite float array of ``shape``, else a named error."""
+        def where() -> str:
+            return (f"constraint {self.label}: {fname}(q_source={qs.tolist()}, "
+                    f"q_target={qt.tolist()})")
+        what = "a number" if shape == () else "2 numbers (an array of shape (2,))"
+        try:
+            value = getattr(self, fname)(qs.copy(), qt.copy())
+        except Exception as exc:
+            raise ConstraintFunctionError(f"{where()} raised {type(exc).__name__}: {exc}",
+                                          self.label, fname) from exc
+        try:
+            raw = np.asarray(value)
+        except Exception:                # a ragged sequence, or an object numpy refuses
+            raw = np.asarray(None)
+        if raw.dtype.kind not in "iuf":
+            raise ConstraintFunctionTypeError(
+                f"{where()} returned {value!r}; it must return {what}", self.label, fname)
+        arr = raw.astype(float)
+        if arr.size != int(np.prod(shape)) or (shape == () and arr.ndim > 1):
+            raise ConstraintFunctionError(
+                f"{where()} returned shape {arr.shape}; it must return {what}",
+                self.label, fname)
+        arr = arr.reshape(shape)
+        if not np.isfinite(arr).all():
+            raise ConstraintFunctionError(
+                f"{where()} returned {arr.tolist()}, which is not finite", self.label, fname)
+        return arr
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (the functions themselves are not serialised)."""

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import limits
 from .errors import InvalidInputError
 
 __all__ = [
@@ -87,11 +88,44 @@ class RobotModel(Protocol):
 
 
 def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction."""
-    speed = np.sqrt(np.einsum("ij,ij->i", u, u))
-    limited = speed > max_speed
+    """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction.
+
+    Overflow-safe: a row whose squared norm overflows float64 (components above
+    about 1.3e154) is divided by its largest component before its norm is taken,
+    and a row with infinite components points along their signs, so any command
+    that is not NaN becomes a finite velocity in its own direction.
+
+    Parameters
+    ----------
+    u : ndarray (n, 2)
+        Commanded velocities [m/s].
+    max_speed : float
+        Speed limit [m/s].
+
+    Returns
+    -------
+    velocity : ndarray (n, 2)
+        The saturated velocities [m/s] (NaN rows stay NaN).
+    limited : ndarray of bool (n,)
+        Whether the row was scaled down.
+    """
+    if not max_speed > 0:
+        raise InvalidInputError(f"saturate: max_speed must be > 0 [m/s], got {max_speed}")
+    u = np.asarray(u, dtype=float)
+    speed = np.sqrt(np.einsum("ij,ij->i", u, u))        # inf where ‖u‖² overflows
+    limited: NDArray[np.bool_] = np.asarray(speed > max_speed)
     scale = np.where(limited, max_speed / np.where(limited, speed, 1.0), 1.0)
-    return u * scale[:, None], limited
+    huge = np.isinf(speed)
+    if not huge.any():
+        return u * scale[:, None], limited
+    with np.errstate(invalid="ignore"):
+        out = u * scale[:, None]                         # rows with huge speed: redone below
+        uh = u[huge]
+        top = np.abs(uh).max(axis=1)
+        w = uh / top[:, None]                            # components in [-1, 1]
+    w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
+    out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
+    return out, limited
 
 
 @dataclass(frozen=True)
@@ -120,6 +154,7 @@ class SingleIntegrator:
     def step(self, state: FloatArray, u: FloatArray, dt: float,
              speed_factor: FloatArray) -> ModelStep:
         """Exact integration of the held, saturated command: ``q ← q + dt·sat(u)·factor``."""
+        u = _check_step(self, state, u, dt)
         vel, limited = saturate(u, self.max_speed)
         vel = vel * speed_factor[:, None]
         return ModelStep(state + dt * vel, vel, vel, limited)
@@ -127,6 +162,28 @@ class SingleIntegrator:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "SingleIntegrator", "max_speed": self.max_speed}
+
+
+def _check_step(model: Any, state: FloatArray, u: FloatArray, dt: float) -> FloatArray:
+    """``u`` as a float array (n, 2) for ``state`` (n, s), and ``dt`` > 0, else a named error."""
+    u = np.asarray(u, dtype=float)
+    n = len(state)
+    if u.shape != (n, 2):
+        raise InvalidInputError(f"{type(model).__name__}.step: the commands must have shape "
+                                f"({n}, 2), one row per robot of the state, got {u.shape}")
+    if not dt > 0:
+        raise InvalidInputError(f"{type(model).__name__}.step: dt must be > 0 [s], got {dt}")
+    return u
+
+
+def _same_length(function: str, **arrays: Any) -> tuple[FloatArray, ...]:
+    """The arrays as float arrays of one shape (n,), else a named error."""
+    out = tuple(np.asarray(a, dtype=float) for a in arrays.values())
+    shapes = {k: a.shape for k, a in zip(arrays, out)}
+    if any(len(s) != 1 for s in shapes.values()) or len(set(shapes.values())) != 1:
+        raise InvalidInputError(f"{function}: {', '.join(arrays)} must be 1-d arrays of one "
+                                f"length (one value per robot), got shapes {shapes}")
+    return out
 
 
 def _heading_axes(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -155,9 +212,9 @@ def reference_velocity(theta: FloatArray, v: FloatArray, omega: FloatArray,
     reference_distance : float
         ``l`` [m].
     """
-    e1, e2 = _heading_axes(np.asarray(theta, dtype=float))
-    return (np.asarray(v, dtype=float)[:, None] * e1
-            + reference_distance * np.asarray(omega, dtype=float)[:, None] * e2)
+    theta, v, omega = _same_length("reference_velocity", theta=theta, v=v, omega=omega)
+    e1, e2 = _heading_axes(theta)
+    return v[:, None] * e1 + reference_distance * omega[:, None] * e2
 
 
 def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
@@ -189,6 +246,11 @@ def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
     ndarray (n, 3)
         The state after ``t``.
     """
+    state = np.asarray(state, dtype=float)
+    if state.ndim != 2 or state.shape[1] < 3:
+        raise InvalidInputError(f"integrate_arc: state must have shape (n, 3) (x, y, theta), "
+                                f"got {state.shape}")
+    _, v, omega = _same_length("integrate_arc", theta=state[:, 2], v=v, omega=omega)
     theta0 = state[:, 2]
     half = 0.5 * omega * t
     # np.sinc(x) = sin(πx)/(πx): sin(half)/half, exact and smooth at ω = 0
@@ -322,7 +384,8 @@ class _ReferencePointModel:
         mean reference-point velocity over the period and ``inputs`` the mean of the
         model's inputs over its sub-steps.
         """
-        n_sub = max(1, int(np.ceil(dt / self.substep - 1e-9)))
+        u = _check_step(self, state, u, dt)
+        n_sub = limits.check_substeps(self, dt, self.substep)
         h = dt / n_sub
         ell = self.reference_distance
         w, limited = saturate(np.asarray(u, dtype=float), self.max_speed)

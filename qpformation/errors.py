@@ -10,14 +10,20 @@ from __future__ import annotations
 __all__ = [
     "BackendNotAvailable",
     "ConditionOneError",
+    "ConstraintFunctionError",
+    "ConstraintFunctionTypeError",
+    "CriticalBandWarning",
     "CriticalSetpointWarning",
     "ExperimentError",
     "GraphError",
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "NonFiniteError",
     "QPFormationError",
     "QPFormationWarning",
+    "ResourceLimitError",
+    "ResultFileError",
     "SolverError",
     "UnsafeStartWarning",
 ]
@@ -43,8 +49,79 @@ class ConditionOneError(InvalidInputError):
     """The formation set-points violate condition (1) of the paper."""
 
 
+class ConstraintFunctionError(InvalidInputError):
+    """A user constraint's function raised, or returned something other than numbers.
+
+    The message names the constraint edge, the function (``g``, ``grad_source``
+    or ``grad_target``) and the positions it was called at; an exception the
+    function itself raised is chained as ``__cause__``.
+
+    Attributes
+    ----------
+    constraint : str
+        Label ``'source->target'`` of the constraint edge.
+    function : str
+        Name of the function at fault.
+    """
+
+    def __init__(self, message: str, constraint: str = "", function: str = ""):
+        super().__init__(message)
+        self.constraint = constraint
+        self.function = function
+
+
+class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
+    """A user constraint's function returned a value of the wrong type (not numbers)."""
+
+
 class ExperimentError(InvalidInputError):
     """An experiment file is malformed (the message names the file and key)."""
+
+
+class ResultFileError(InvalidInputError):
+    """A result file is unreadable, truncated, corrupt or not a qpformation result.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    """
+
+    def __init__(self, message: str, path: str = ""):
+        super().__init__(message)
+        self.path = path
+
+
+class ResourceLimitError(InvalidInputError):
+    """A request would take more memory or steps than the budget of :mod:`qpformation.limits`.
+
+    The message gives the size asked for, the limit, and the name of the limit.
+    """
+
+
+class NonFiniteError(InvalidInputError):
+    """A command, position or constraint value of a run is NaN or infinite.
+
+    Raised at the sample where it first appears, naming the robot (or the
+    constraint edge) and the time; typically a gain, a user function or a value
+    that overflows float64.
+
+    Attributes
+    ----------
+    robot : str
+        The robot (or constraint edge label) at fault.
+    t : float
+        Time [s] of the sample.
+    quantity : str
+        What is not finite (``"command"``, ``"position"``, ...).
+    """
+
+    def __init__(self, message: str, robot: str = "", t: float = float("nan"),
+                 quantity: str = ""):
+        super().__init__(message)
+        self.robot = robot
+        self.t = t
+        self.quantity = quantity
 
 
 class InfeasibleQP(QPFormationError):
@@ -78,6 +155,14 @@ class QPFormationWarning(UserWarning):
 
 class UnsafeStartWarning(QPFormationWarning):
     """A robot starts inside the unsafe region of one of its constraints."""
+
+
+class CriticalBandWarning(QPFormationWarning):
+    """A constraint's critical band is thinner than one control period's travel.
+
+    Its robots can then cross from SAFE to UNSAFE between two samples, and the
+    CRITICAL law (eq. 5) never acts; a smaller ``dt`` or a wider band avoids it.
+    """
 
 
 class CriticalSetpointWarning(QPFormationWarning):

@@ -8,7 +8,7 @@ controllers and the simulator look at: robot names map to rows once, here.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import guards, limits
 from .constraints import Constraint, RangeConstraint, range_evaluate
 from .dynamics import RobotModel, SingleIntegrator
 from .errors import (
@@ -168,10 +169,16 @@ class Network:
 
     def constraint_values(self, positions: FloatArray) -> FloatArray:
         """``g`` of every edge (m,) from true positions (n, 2) [m]."""
+        if np.shape(positions) != (self.n, 2):
+            raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
+                                    f"got {np.shape(positions)}")
         return self.evaluate(positions[self.source], positions[self.target])[0]
 
     def setpoints(self, positions: FloatArray) -> FloatArray:
         """Each robot's set-point (n, 2) [m] given the true positions (the lead's is its goal)."""
+        if np.shape(positions) != (self.n, 2):
+            raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
+                                    f"got {np.shape(positions)}")
         sp = positions[self.leader] + self.offset
         sp[self.is_lead] = self.goal
         return sp
@@ -219,6 +226,9 @@ class Scenario:
     QPFormationError
         On any malformed field; the message names it. Set-points that violate
         condition (1) raise :class:`ConditionOneError` naming the edge and distance.
+        A run over the budget of :mod:`qpformation.limits` (control steps, model
+        sub-steps, memory of the result or of the sensing latency buffer) raises
+        :class:`ResourceLimitError` with the size asked for and the limit.
 
     Warns
     -----
@@ -226,6 +236,9 @@ class Scenario:
         A robot starts inside the unsafe region (allowed: the UNSAFE law brings it back).
     CriticalSetpointWarning
         A set-point lies in a critical region (allowed, but the equilibrium is not clean).
+    CriticalBandWarning
+        A critical band is thinner than one control period's travel
+        (:func:`qpformation.guards.check_band`).
     """
 
     formation: FormationGraph
@@ -275,6 +288,11 @@ class Scenario:
                 if r not in init:
                     raise GraphError(f"constraint {c.label}: unknown robot {r!r} ({role}); "
                                      f"robots are {list(init)}")
+        if isinstance(self.faults, (Fault, str, bytes)) or not isinstance(self.faults, Iterable):
+            hint = (f"; wrap it in a list: faults=[{self.faults!r}]"
+                    if isinstance(self.faults, Fault) else "")
+            raise InvalidTypeError(f"Scenario.faults must be a list of faults, got "
+                                   f"{type(self.faults).__name__}{hint}")
         faults = tuple(self.faults)
         for f in faults:
             if not isinstance(f, Fault):
@@ -284,20 +302,27 @@ class Scenario:
                                         f"robots are {list(init)}")
         object.__setattr__(self, "faults", faults)
         if self.headings is not None:
+            if not isinstance(self.headings, Mapping):
+                raise InvalidTypeError(f"Scenario.headings must map robot names to headings "
+                                       f"[rad], got {type(self.headings).__name__}")
             hd = {}
             for r, h in dict(self.headings).items():
                 if r not in init:
                     raise InvalidInputError(f"Scenario.headings names unknown robot {r!r}")
                 hd[r] = v.real(h, f"Scenario.headings[{r!r}]")
             object.__setattr__(self, "headings", hd)
+        if not isinstance(self.name, str):
+            raise InvalidTypeError(f"Scenario.name must be a str, got {self.name!r}")
         if self.sensing is not None and not callable(getattr(self.sensing, "make", None)):
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
         net = Network.compile(list(init), self.formation, cg, self.robot.max_speed,
                               type(self.robot).__name__)
         object.__setattr__(self, "network", net)
+        limits.check_scenario(self)
         self._check_condition_one()
         self._check_start()
+        guards.check_band(self, stacklevel=4)
 
     def _check_condition_one(self) -> None:
         """Condition (1): the set-points, with the lead at its goal, keep every constraint."""
@@ -357,10 +382,20 @@ class Scenario:
         return np.array([h.get(r, 0.0) for r in self.network.robots], dtype=float)
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again).
+
+        Raises
+        ------
+        InvalidTypeError
+            A keyword that is not a field of :class:`Scenario`.
+        """
         kw = {f: getattr(self, f) for f in ("formation", "constraints", "initial", "robot",
                                              "faults", "duration", "dt", "headings",
                                              "sensing", "name")}
+        unknown = sorted(set(changes) - set(kw))
+        if unknown:
+            raise InvalidTypeError(f"Scenario.replace: unknown field {unknown[0]!r}; the fields "
+                                   f"are {sorted(kw)}")
         kw.update(changes)
         return Scenario(**kw)
 

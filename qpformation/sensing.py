@@ -27,8 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from . import guards, limits
 from .controllers.base import Views
-from .errors import InvalidInputError
+from .errors import InvalidInputError, InvalidTypeError
 from .faults import Fault
 from .scenario import Network
 
@@ -105,13 +106,23 @@ class PerfectSensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A perfect sensor (one that honours the sensing faults if there are any)."""
+        _check_seed(seed, dt)
         if any(_touches_sensing(f) for f in faults):
-            return _Sensor(network, dt, seed, faults)
-        return _PerfectSensor(network, dt)
+            return guards.watch(_Sensor(network, dt, seed, faults), network)
+        return guards.watch(_PerfectSensor(network, dt), network)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
         return {"type": "PerfectSensing"}
+
+
+def _check_seed(seed: Any, dt: float) -> None:
+    """Refuse a seed that is not an integer >= 0 (numpy's generators need one), or ``dt <= 0``."""
+    v.real(dt, "sensing: dt", positive=True)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidTypeError(f"seed must be an integer >= 0, got {seed!r}")
+    if seed < 0:
+        raise InvalidInputError(f"seed must be an integer >= 0, got {seed!r}")
 
 
 def _touches_sensing(fault: Any) -> bool:
@@ -272,13 +283,13 @@ class Sensing:
     def make(self, network: Network, dt: float, seed: int = 0,
              faults: tuple[Any, ...] = ()) -> Sensor:
         """A fresh sensor for one run, seeded with ``seed``."""
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-            raise InvalidInputError(f"Sensing: seed must be an integer, got {seed!r}")
+        _check_seed(seed, dt)
+        limits.check_latency_buffer(float(self.latency), dt, network.n)
         sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
                          float(self.latency), float(self.loss_probability),
                          float(self.velocity_smoothing))
         sensor.exact = self.exact and not any(_touches_sensing(f) for f in faults)
-        return sensor
+        return guards.watch(sensor, network)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
