@@ -32,7 +32,7 @@ from ..errors import InvalidInputError
 from ..laws import team_terms
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
-from ..qp.problem import FilterOptions, assemble, row_order, sampled_scale
+from ..qp.problem import FilterOptions, RowPlan, assemble, row_plan, sampled_scale
 from ..qp.status import QPStatus
 from ..scenario import Network
 from .base import ControlOutput, Views
@@ -181,7 +181,7 @@ class QPSafetyFilter:
         self._backend: Backend = make_backend(kind, self.solver, **self.solver_options)
         self._net: Network | None = None
         self._dt: float | None = None
-        self._order: NDArray[np.intp] | None = None
+        self._plan: RowPlan | None = None
 
     @property
     def gain(self) -> float:
@@ -225,7 +225,7 @@ class QPSafetyFilter:
         if self.options.safety == "sampled":
             _check_sampled(network, self.options)
         self._net = network
-        self._order = row_order(network, self.options.safety)
+        self._plan = row_plan(network, self.options)
         if self.backend != "exact":
             self._backend = make_backend(self.backend, self.solver, **self.solver_options)
 
@@ -237,7 +237,7 @@ class QPSafetyFilter:
         terms = team_terms(net, views, opts.gain, opts.feedforward)
         if self.nominal is not None:
             terms = replace(terms, u_nom=_nominal(self.nominal, net, views))
-        batch = assemble(net, terms, opts, views, self._dt, order=self._order)
+        batch = assemble(net, terms, opts, views, self._dt, plan=self._plan)
         n = net.n
         u = terms.u_nom.copy()
         status = np.zeros(n, dtype=np.int8)

@@ -72,6 +72,7 @@ __all__ = [
     "FilterOptions",
     "QPBatch",
     "QPProblem",
+    "RowPlan",
     "SampledRows",
     "assemble",
     "build",
@@ -79,6 +80,7 @@ __all__ = [
     "relax",
     "relax_positivity",
     "relax_rates",
+    "row_plan",
     "sampled_scale",
 ]
 
@@ -402,15 +404,42 @@ class QPBatch:
                          slack_weight=slack_weight)
 
 
-def row_order(network: Network, safety: str) -> IntArray:
-    """The candidate rows of a step sorted (stably) by the robot that keeps them.
+@dataclass(frozen=True)
+class RowPlan:
+    """What the rows of a network need step after step (computed once per network).
 
-    Candidates are the ``m`` edges' target rows (``"paper"``), then also their ``m``
-    source rows (``"sampled"``: indices ``m + e``). Cached by the filter per network.
+    Attributes
+    ----------
+    keeper : ndarray of int (c,)
+        The robot that keeps each candidate row: the ``m`` edges' targets, then
+        (``"sampled"``) their sources (candidate ``m + e``).
+    order : ndarray of int (c,)
+        The candidates sorted (stably) by keeper.
+    curvature : ndarray (c,) or None
+        ``L`` of each candidate's constraint (``"sampled"``).
+    margin_g : ndarray (c,) or None
+        What the margin adds to each candidate's ``ĝ``: ``2rε − ε²`` for a range
+        constraint, whose radius it shrinks to ``r − ε`` [m²] (``"sampled"``).
     """
-    keeper = network.target if safety == "paper" else np.concatenate(
-        [network.target, network.source])
-    return np.argsort(keeper, kind="stable")
+
+    keeper: IntArray
+    order: IntArray
+    curvature: FloatArray | None = None
+    margin_g: FloatArray | None = None
+
+
+def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
+    """The :class:`RowPlan` of a network under ``opts`` (cached by the filter per network)."""
+    if opts.safety == "paper":
+        keeper = network.target
+        return RowPlan(keeper, np.argsort(keeper, kind="stable"))
+    keeper = np.concatenate([network.target, network.source])
+    margin_g = None
+    if opts.margin > 0:
+        eps = opts.margin
+        margin_g = np.tile(2.0 * network.range_radius * eps - eps * eps, 2)
+    return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
+                   margin_g)
 
 
 def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: bool
@@ -431,7 +460,7 @@ def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: b
 
 def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any = None,
              dt: float | None = None, robots: IntArray | None = None,
-             order: IntArray | None = None) -> QPBatch:
+             plan: RowPlan | None = None) -> QPBatch:
     """The rows of one step (see the module docstring), packed into a :class:`QPBatch`.
 
     Parameters
@@ -448,16 +477,16 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         Control period [s]; required by ``"sampled"``.
     robots : ndarray of int, optional
         Network rows to build, increasing (default: every robot that has a row).
-    order : ndarray of int, optional
-        :func:`row_order` of the network, to skip a sort per step.
+    plan : RowPlan, optional
+        :func:`row_plan` of the network, to skip its per-network work every step.
     """
     net = network
     m = net.m
-    if order is None:
-        order = row_order(net, opts.safety)
+    if plan is None:
+        plan = row_plan(net, opts)
+    order, keeper = plan.order, plan.keeper
     sampled = None
     if opts.safety == "paper":
-        keeper = net.target
         gval = terms.g
         nx, ny = terms.grad_target[:, 0], terms.grad_target[:, 1]
         rate = np.zeros(m)
@@ -480,15 +509,12 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
                                     "source's view of its target (Views.target)")
         own = views.own
         g_s, grad_ss, _ = net.evaluate(own[net.source], views.target)
-        keeper = np.concatenate([net.target, net.source])
         gval = np.concatenate([terms.g, g_s])
         nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
         ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
-        if opts.margin > 0:
-            r = net.range_radius
-            eps = opts.margin
-            gval = gval + np.tile(2.0 * r * eps - eps * eps, 2)  # radius r − ε
-        curv = np.tile(net.curvature, 2)
+        if plan.margin_g is not None:
+            gval = gval + plan.margin_g                                    # radius r − ε
+        curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
         vmax = net.max_speed
         bound = np.minimum(0.0, (1.0 - opts.gamma) * gval) - NUMERIC_MARGIN
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
