@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -44,14 +44,18 @@ class Network:
     robots : tuple of str
         Robot names in row order.
     lead : int
-        Row of the lead robot.
+        Row of the lead robot (in a union of teams, :meth:`union`: the first team's
+        lead; ``is_lead`` marks them all).
     leader : ndarray of int (n,)
         Row of each robot's leader (the lead's own row for the lead).
     is_lead : ndarray of bool (n,)
+        Which rows are leads (one per team).
     offset : ndarray (n, 2)
         Set-point offset from the leader [m] (zero for the lead).
-    goal : ndarray (2,)
-        The lead's goal [m].
+    goal : ndarray (2,) or (L, 2)
+        The lead's goal [m]; in a union of ``L > 1`` teams, one row per lead in row
+        order, so that ``goal`` is what ``is_lead`` selects
+        (``positions[is_lead] - goal``).
     source, target : ndarray of int (m,)
         Rows of each constraint edge's source and target.
     delta : ndarray (m,)
@@ -60,24 +64,33 @@ class Network:
         The edges themselves, in column order.
     max_speed : float
         The robots' speed limit [m/s].
+
+    Notes
+    -----
+    Each field's ``metadata["union"]`` says how :meth:`union` joins it across teams
+    (see :data:`UNION_RULES`); a field without one is joined by what it holds
+    (arrays of numbers or flags with one row per robot or per edge: concatenated;
+    numbers and strings: equal in every team), and an integer array without one is
+    refused, since it may hold rows that need offsets.
     """
 
-    robots: tuple[str, ...]
-    lead: int
-    leader: IntArray
-    is_lead: NDArray[np.bool_]
-    offset: FloatArray
-    goal: FloatArray
-    source: IntArray
-    target: IntArray
-    delta: FloatArray
-    constraints: tuple[Constraint, ...]
-    max_speed: float
-    _range_rows: IntArray = field(repr=False)
-    _range_r2: FloatArray = field(repr=False)
+    robots: tuple[str, ...] = field(metadata={"union": "names"})
+    lead: int = field(metadata={"union": "first_lead"})
+    leader: IntArray = field(metadata={"union": "robot_rows"})
+    is_lead: NDArray[np.bool_] = field(metadata={"union": "concat"})
+    offset: FloatArray = field(metadata={"union": "concat"})
+    goal: FloatArray = field(metadata={"union": "goals"})
+    source: IntArray = field(metadata={"union": "robot_rows"})
+    target: IntArray = field(metadata={"union": "robot_rows"})
+    delta: FloatArray = field(metadata={"union": "concat"})
+    constraints: tuple[Constraint, ...] = field(metadata={"union": "concat"})
+    max_speed: float = field(metadata={"union": "same"})
+    _range_rows: IntArray = field(repr=False, metadata={"union": "edge_rows"})
+    _range_r2: FloatArray = field(repr=False, metadata={"union": "concat"})
     _other: tuple[tuple[type[Constraint], IntArray, tuple[Constraint, ...]], ...] = field(
-        repr=False)
-    _index: dict[str, int] = field(repr=False, default_factory=dict)
+        repr=False, metadata={"union": "edge_groups"})
+    _index: dict[str, int] = field(repr=False, default_factory=dict,
+                                   metadata={"union": "index"})
 
     @property
     def n(self) -> int:
@@ -88,6 +101,11 @@ class Network:
     def m(self) -> int:
         """Number of constraint edges."""
         return len(self.constraints)
+
+    @property
+    def leads(self) -> IntArray:
+        """Rows of the lead robots (one per team; one unless a :meth:`union`)."""
+        return np.flatnonzero(self.is_lead)
 
     def index(self, robot: str) -> int:
         """Row of ``robot``."""
@@ -127,6 +145,106 @@ class Network:
                    np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
                    float(max_speed), range_rows, r2, other, idx)
 
+    @classmethod
+    def union(cls, parts: Sequence[Network], prefixes: Sequence[str] | None = None
+              ) -> Network:
+        """The disjoint union of several teams: one network, rows and edges stacked.
+
+        Team ``j``'s robots take rows ``R_j .. R_j + n_j`` and its edges columns
+        ``E_j .. E_j + m_j``, in order (``R_j``, ``E_j``: the robots and edges of the
+        teams before it). Row indices (``leader``, ``source``, ``target``) are
+        shifted by ``R_j`` and edge indices by ``E_j``, so every per-robot and
+        per-edge computation on the union gives, on a team's rows, what it gives
+        on that team alone.
+
+        Parameters
+        ----------
+        parts : sequence of Network
+            The teams (at least one), with the same ``max_speed`` [m/s].
+        prefixes : sequence of str, optional
+            A label per team; robot ``r`` of team ``j`` is named ``f"{prefixes[j]}/{r}"``
+            (default: ``j``), so that names stay unique.
+
+        Returns
+        -------
+        Network
+            ``goal`` is (2,) for one lead, else (L, 2) (one row per lead).
+
+        Raises
+        ------
+        InvalidInputError
+            No team, prefixes of the wrong length, teams that differ in a field that
+            must be equal (``max_speed``), or a field the union cannot join; the
+            message names the field.
+        """
+        parts = list(parts)
+        if not parts:
+            raise InvalidInputError("Network.union: no network given")
+        for j, p in enumerate(parts):
+            if not isinstance(p, Network):
+                raise InvalidTypeError(f"Network.union: part {j} is a {type(p).__name__}, "
+                                       "not a Network")
+        if prefixes is None:
+            prefixes = [str(j) for j in range(len(parts))]
+        prefixes = list(prefixes)
+        if len(prefixes) != len(parts):
+            raise InvalidInputError(f"Network.union: {len(prefixes)} prefixes for "
+                                    f"{len(parts)} networks")
+        ns = np.array([p.n for p in parts], dtype=np.intp)
+        ms = np.array([p.m for p in parts], dtype=np.intp)
+        row0 = np.concatenate([[0], np.cumsum(ns)[:-1]]).astype(np.intp)
+        edge0 = np.concatenate([[0], np.cumsum(ms)[:-1]]).astype(np.intp)
+        kw: dict[str, Any] = {}
+        names: tuple[str, ...] = ()
+        for f in fields(cls):
+            values = [getattr(p, f.name) for p in parts]
+            rule = f.metadata.get("union") or _infer_rule(f.name, values, ns, ms)
+            if rule == "names":
+                names = tuple(f"{pre}/{r}" for pre, val in zip(prefixes, values) for r in val)
+                kw[f.name] = names
+            elif rule == "first_lead":
+                kw[f.name] = int(values[0])
+            elif rule == "robot_rows":
+                kw[f.name] = np.concatenate([np.asarray(val, dtype=np.intp) + o
+                                             for val, o in zip(values, row0)])
+            elif rule == "edge_rows":
+                kw[f.name] = np.concatenate([np.asarray(val, dtype=np.intp) + o
+                                             for val, o in zip(values, edge0)])
+            elif rule == "concat":
+                if isinstance(values[0], tuple):
+                    kw[f.name] = tuple(x for val in values for x in val)
+                else:
+                    kw[f.name] = np.concatenate(values)
+            elif rule == "goals":
+                goals = np.concatenate([np.asarray(val, dtype=float).reshape(-1, 2)
+                                        for val in values])
+                kw[f.name] = goals[0].copy() if len(goals) == 1 else goals
+            elif rule == "same":
+                for j, other in enumerate(values[1:], 1):
+                    if other != values[0]:
+                        raise InvalidInputError(
+                            f"Network.union: field {f.name!r} differs between teams "
+                            f"({values[0]!r} in team 0, {other!r} in team {j}); it must be "
+                            "equal")
+                kw[f.name] = values[0]
+            elif rule == "edge_groups":
+                groups: dict[Any, tuple[list[IntArray], list[Constraint]]] = {}
+                for val, o in zip(values, edge0):
+                    for kind, rows, items in val:
+                        g = groups.setdefault(kind, ([], []))
+                        g[0].append(np.asarray(rows, dtype=np.intp) + o)
+                        g[1].extend(items)
+                kw[f.name] = tuple((kind, np.concatenate(r), tuple(items))
+                                   for kind, (r, items) in groups.items())
+            elif rule == "index":
+                continue
+            else:
+                raise InvalidInputError(f"Network.union: field {f.name!r} has an unknown "
+                                        f"union rule {rule!r}; the rules are "
+                                        f"{sorted(UNION_RULES)}")
+        kw["_index"] = {r: k for k, r in enumerate(names)}
+        return cls(**kw)
+
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Every constraint edge at once: ``g`` (m,), ``∂g/∂q_source``, ``∂g/∂q_target`` (m, 2).
@@ -158,6 +276,44 @@ class Network:
         sp = positions[self.leader] + self.offset
         sp[self.is_lead] = self.goal
         return sp
+
+
+#: How :meth:`Network.union` joins a field across teams (``field.metadata["union"]``).
+UNION_RULES = {
+    "names": "robot names, prefixed by their team's label",
+    "first_lead": "the first team's lead row",
+    "robot_rows": "robot rows, concatenated and shifted by the team's first row",
+    "edge_rows": "edge columns, concatenated and shifted by the team's first edge",
+    "concat": "arrays or tuples concatenated in team order",
+    "goals": "each team's lead goals stacked (L, 2); (2,) for one lead",
+    "same": "equal in every team",
+    "edge_groups": "constraint groups by type, edge columns shifted",
+    "index": "rebuilt from the names",
+}
+
+
+def _infer_rule(name: str, values: list[Any], ns: NDArray[np.intp],
+                ms: NDArray[np.intp]) -> str:
+    """The union rule of a field that does not declare one (see :class:`Network`)."""
+    first = values[0]
+    if isinstance(first, np.ndarray):
+        if np.issubdtype(first.dtype, np.integer):
+            raise InvalidInputError(
+                f"Network.union: field {name!r} is an integer array without a union rule: "
+                f"declare field(metadata={{'union': ...}}), one of {sorted(UNION_RULES)}")
+        per_part = all(isinstance(v, np.ndarray) and v.ndim >= 1
+                       and v.shape[0] in (n, m) for v, n, m in zip(values, ns, ms))
+        if per_part:
+            return "concat"
+    elif isinstance(first, tuple):
+        if all(isinstance(v, tuple) and len(v) in (n, m) for v, n, m in zip(values, ns, ms)):
+            return "concat"
+    elif isinstance(first, (bool, int, float, str, np.number)) or first is None:
+        return "same"
+    raise InvalidInputError(
+        f"Network.union: cannot tell how to join field {name!r} "
+        f"({type(first).__name__}): declare field(metadata={{'union': ...}}), one of "
+        f"{sorted(UNION_RULES)}")
 
 
 def _as_positions(initial: Any, field_name: str) -> dict[str, tuple[float, float]]:
