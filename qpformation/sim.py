@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,9 +21,11 @@ from numpy.typing import NDArray
 
 from . import __version__
 from .controllers.base import Controller
+from .dynamics import RobotModel
 from .errors import InvalidInputError, InvalidTypeError
+from .faults import Fault
 from .modes import Mode
-from .scenario import Scenario
+from .scenario import Network, Scenario
 from .sensing import PerfectSensing
 
 __all__ = ["SimResult", "simulate"]
@@ -236,6 +239,157 @@ def _controller_meta(controller: Controller) -> dict[str, Any]:
     return out
 
 
+@dataclass(eq=False)
+class _Record:
+    """The arrays one run of the step loop recorded (a team, or a union of teams)."""
+
+    t: FloatArray
+    positions: FloatArray
+    commands: FloatArray
+    velocities: FloatArray
+    modes: NDArray[np.int8]
+    alpha: FloatArray
+    gvals: FloatArray
+    factor: FloatArray
+    states: FloatArray
+    inputs: FloatArray
+    limited: NDArray[np.bool_]
+    ctime: FloatArray
+    info: dict[str, NDArray[Any]]
+
+
+class _FaultPlan:
+    """The speed factors of the faults, per step.
+
+    Faults that keep :meth:`Fault.active` are checked all at once; with any other
+    fault, every fault is checked one by one in the given order (the product of
+    several factors on one robot is then taken in that order, as it is otherwise).
+    """
+
+    def __init__(self, fault_rows: Sequence[tuple[Fault, int]]):
+        self.loop = list(fault_rows)
+        self.rows: NDArray[np.intp] | None = None
+        if self.loop and all(type(f).active is Fault.active for f, _ in self.loop):
+            self.rows = np.array([row for _, row in self.loop], dtype=np.intp)
+            self.start = np.array([f.start for f, _ in self.loop], dtype=float)
+            self.end = np.array([f.end for f, _ in self.loop], dtype=float)
+            self.factor = np.array([f.speed_factor() for f, _ in self.loop], dtype=float)
+
+    def apply(self, t: float, factor: FloatArray) -> None:
+        """Multiply ``factor`` (n,) by the factors of the faults active at ``t`` [s]."""
+        if self.rows is not None:
+            on = (self.start <= t) & (t < self.end)
+            if on.any():
+                np.multiply.at(factor, self.rows[on], self.factor[on])
+            return
+        for f, row in self.loop:
+            if f.active(t):
+                factor[row] *= f.speed_factor()
+
+
+def _step_loop(net: Network, model: RobotModel, sensor: Any, controller: Controller,
+               state: FloatArray, dt: float, steps: int, faults: _FaultPlan,
+               exact: bool | NDArray[np.bool_], bar: Any = None) -> _Record:
+    """Sample and hold for ``steps`` periods of ``dt`` [s] from ``state``: the recording.
+
+    ``exact`` says, for the whole team or per constraint edge, whether the views are
+    the true positions, so that the ``g`` the controller saw is the true one.
+    """
+    n, m = net.n, net.m
+    T = steps + 1
+    s = state.shape[1]
+    k_in = len(model.input_names)
+    t_arr = np.arange(T, dtype=np.float64) * dt
+    positions = np.empty((T, n, 2))
+    commands = np.empty((T, n, 2))
+    velocities = np.zeros((T, n, 2))
+    modes = np.empty((T, n), dtype=np.int8)
+    alpha = np.empty((T, n))
+    gvals = np.empty((T, m))
+    factor = np.ones((T, n))
+    states = np.empty((T, n, s))
+    inputs = np.zeros((T, n, k_in))
+    limited = np.zeros((T, n), dtype=bool)
+    ctime = np.empty(T)
+    info: dict[str, NDArray[Any]] = {}
+    every = isinstance(exact, (bool, np.bool_))
+    if not every:
+        mask = np.asarray(exact, dtype=bool)
+        if mask.all() or not mask.any():
+            every, exact = True, bool(mask.all())
+    for k in range(T):
+        t = float(t_arr[k])
+        q = state[:, :2]
+        views = sensor.observe(t, q)
+        t0 = time.perf_counter()
+        out = controller.compute(net, views)
+        ctime[k] = time.perf_counter() - t0
+        positions[k] = q
+        states[k] = state
+        commands[k] = out.u
+        modes[k] = out.modes
+        alpha[k] = out.alpha
+        if every:
+            gvals[k] = out.g if exact else net.constraint_values(q)
+        else:
+            gvals[k] = np.where(mask, out.g, net.constraint_values(q))
+        for key, val in out.info.items():
+            arr = info.get(key)
+            if arr is None:
+                val = np.asarray(val)
+                arr = info[key] = np.zeros((T,) + val.shape, dtype=val.dtype)
+            arr[k] = val
+        if k < steps:
+            faults.apply(t, factor[k])
+            st = model.step(state, out.u, dt, factor[k])
+            state = st.state
+            velocities[k] = st.velocity
+            inputs[k] = st.inputs
+            limited[k] = st.limited
+        if bar is not None:
+            bar.update(1)
+    return _Record(t_arr, positions, commands, velocities, modes, alpha, gvals, factor,
+                   states, inputs, limited, ctime, info)
+
+
+def _progress_bar(controller: Controller, total: int) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=f"{getattr(controller, 'name', 'controller')}", unit="step")
+
+
+def _make_sensor(scenario: Scenario, seed: int) -> Any:
+    """A fresh sensor for one run of ``scenario`` seeded with ``seed``."""
+    sensing = scenario.sensing if scenario.sensing is not None else PerfectSensing()
+    return sensing.make(scenario.network, scenario.dt, seed, tuple(scenario.faults))
+
+
+def _result(scenario: Scenario, controller: Controller, seed: int, rec: _Record,
+            timing: dict[str, Any]) -> SimResult:
+    """The run's :class:`SimResult` from its recording (``rec``: this team's rows only)."""
+    net = scenario.network
+    model = scenario.robot
+    meta = {
+        "version": __version__, "dt": scenario.dt, "duration": scenario.duration,
+        "scenario": scenario.to_dict(), "controller": _controller_meta(controller),
+        "lead": net.lead, "leader": net.leader.tolist(), "offset": net.offset.tolist(),
+        "goal": net.goal.tolist(), "source": net.source.tolist(),
+        "target": net.target.tolist(), "is_range": [type(c).__name__ == "RangeConstraint"
+                                                    for c in net.constraints],
+        "state_names": list(model.state_names), "input_names": list(model.input_names),
+        "seed": seed,
+        "timing": timing,
+    }
+    return SimResult(
+        robots=net.robots, t=rec.t, positions=rec.positions, commands=rec.commands,
+        velocities=rec.velocities, modes=rec.modes, alpha=rec.alpha,
+        constraint_values=rec.gvals,
+        constraint_labels=tuple(c.label for c in net.constraints), delta=net.delta.copy(),
+        speed_factor=rec.factor, states=rec.states, inputs=rec.inputs, limited=rec.limited,
+        control_time=rec.ctime, info=rec.info,
+        faults=[f.to_dict() for f in scenario.faults], meta=meta)
+
+
 def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
              progress: bool = False) -> SimResult:
     """Run ``controller`` on ``scenario``.
@@ -253,6 +407,12 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     Returns
     -------
     SimResult
+        ``meta["timing"]`` holds the wall times [s] of the set-up (``"setup"``) and
+        of the step loop (``"loop"``).
+
+    See Also
+    --------
+    simulate_batch : many scenarios stepped together, each with this result.
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
@@ -260,88 +420,21 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
     t_setup = time.perf_counter()
     net = scenario.network
-    n, m, dt = net.n, net.m, scenario.dt
-    steps = scenario.steps
-    T = steps + 1
+    sensor = _make_sensor(scenario, seed)
+    controller.reset(net, scenario.dt)
     model = scenario.robot
-    sensing = scenario.sensing if scenario.sensing is not None else PerfectSensing()
-    sensor = sensing.make(net, dt, seed, tuple(scenario.faults))
-    controller.reset(net, dt)
     state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
-    s = state.shape[1]
-    k_in = len(model.input_names)
-
-    t_arr = np.arange(T, dtype=np.float64) * dt
-    positions = np.empty((T, n, 2))
-    commands = np.empty((T, n, 2))
-    velocities = np.zeros((T, n, 2))
-    modes = np.empty((T, n), dtype=np.int8)
-    alpha = np.empty((T, n))
-    gvals = np.empty((T, m))
-    factor = np.ones((T, n))
-    states = np.empty((T, n, s))
-    inputs = np.zeros((T, n, k_in))
-    limited = np.zeros((T, n), dtype=bool)
-    ctime = np.empty(T)
-    info: dict[str, NDArray[Any]] = {}
-    fault_rows = [(f, net.index(f.robot)) for f in scenario.faults]
+    plan = _FaultPlan([(f, net.index(f.robot)) for f in scenario.faults])
     # record the true g unless the sensor promises its views are the true positions
-    perfect = bool(getattr(sensor, "exact", False))
-
+    exact = bool(getattr(sensor, "exact", False))
     t_loop = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-        bar = tqdm(total=T, desc=f"{getattr(controller, 'name', 'controller')}", unit="step")
-    for k in range(T):
-        t = float(t_arr[k])
-        q = state[:, :2]
-        views = sensor.observe(t, q)
-        t0 = time.perf_counter()
-        out = controller.compute(net, views)
-        ctime[k] = time.perf_counter() - t0
-        positions[k] = q
-        states[k] = state
-        commands[k] = out.u
-        modes[k] = out.modes
-        alpha[k] = out.alpha
-        gvals[k] = out.g if perfect else net.constraint_values(q)
-        for key, val in out.info.items():
-            arr = info.get(key)
-            if arr is None:
-                val = np.asarray(val)
-                arr = info[key] = np.zeros((T,) + val.shape, dtype=val.dtype)
-            arr[k] = val
-        if k < steps:
-            for f, row in fault_rows:
-                if f.active(t):
-                    factor[k, row] *= f.speed_factor()
-            st = model.step(state, out.u, dt, factor[k])
-            state = st.state
-            velocities[k] = st.velocity
-            inputs[k] = st.inputs
-            limited[k] = st.limited
+    bar = _progress_bar(controller, scenario.steps + 1) if progress else None
+    try:
+        rec = _step_loop(net, model, sensor, controller, state, scenario.dt, scenario.steps,
+                         plan, exact, bar)
+    finally:
         if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+            bar.close()
     t_done = time.perf_counter()
-
-    meta = {
-        "version": __version__, "dt": dt, "duration": scenario.duration,
-        "scenario": scenario.to_dict(), "controller": _controller_meta(controller),
-        "lead": net.lead, "leader": net.leader.tolist(), "offset": net.offset.tolist(),
-        "goal": net.goal.tolist(), "source": net.source.tolist(),
-        "target": net.target.tolist(), "is_range": [type(c).__name__ == "RangeConstraint"
-                                                    for c in net.constraints],
-        "state_names": list(model.state_names), "input_names": list(model.input_names),
-        "seed": seed,
-        "timing": {"setup": t_loop - t_setup, "loop": t_done - t_loop},
-    }
-    return SimResult(
-        robots=net.robots, t=t_arr, positions=positions, commands=commands,
-        velocities=velocities, modes=modes, alpha=alpha, constraint_values=gvals,
-        constraint_labels=tuple(c.label for c in net.constraints), delta=net.delta.copy(),
-        speed_factor=factor, states=states, inputs=inputs, limited=limited,
-        control_time=ctime, info=info, faults=[f.to_dict() for f in scenario.faults],
-        meta=meta)
+    return _result(scenario, controller, seed, rec,
+                   {"setup": t_loop - t_setup, "loop": t_done - t_loop})
