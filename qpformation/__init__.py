@@ -10,6 +10,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from . import metrics, qp, scenarios
+from .batch import simulate_batch, simulate_batch_iter
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (
     ClosedFormSwitching,
@@ -22,6 +23,7 @@ from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
     BackendNotAvailable,
+    BatchError,
     ConditionOneError,
     CriticalSetpointWarning,
     ExperimentError,
@@ -43,6 +45,7 @@ from .sim import SimResult, simulate
 
 __all__ = [
     "BackendNotAvailable",
+    "BatchError",
     "CarLike",
     "ClosedFormSwitching",
     "ConditionOneError",
@@ -89,6 +92,8 @@ __all__ = [
     "metrics",
     "plot",
     "simulate",
+    "simulate_batch",
+    "simulate_batch_iter",
 ]
 
 _LAZY = ("plot",)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 __all__ = [
     "BackendNotAvailable",
+    "BatchError",
     "ConditionOneError",
     "CriticalSetpointWarning",
     "ExperimentError",
@@ -45,6 +46,10 @@ class ConditionOneError(InvalidInputError):
 
 class ExperimentError(InvalidInputError):
     """An experiment file is malformed (the message names the file and key)."""
+
+
+class BatchError(InvalidInputError):
+    """Scenarios (or their networks) cannot be simulated together; the message says why."""
 
 
 class InfeasibleQP(QPFormationError):

@@ -19,6 +19,7 @@ from . import _validate as v
 from .constraints import Constraint, RangeConstraint, range_evaluate
 from .dynamics import RobotModel, SingleIntegrator
 from .errors import (
+    BatchError,
     ConditionOneError,
     CriticalSetpointWarning,
     GraphError,
@@ -172,14 +173,14 @@ class Network:
 
         Raises
         ------
-        InvalidInputError
+        BatchError
             No team, prefixes of the wrong length, teams that differ in a field that
             must be equal (``max_speed``), or a field the union cannot join; the
             message names the field.
         """
         parts = list(parts)
         if not parts:
-            raise InvalidInputError("Network.union: no network given")
+            raise BatchError("Network.union: no network given")
         for j, p in enumerate(parts):
             if not isinstance(p, Network):
                 raise InvalidTypeError(f"Network.union: part {j} is a {type(p).__name__}, "
@@ -188,8 +189,8 @@ class Network:
             prefixes = [str(j) for j in range(len(parts))]
         prefixes = list(prefixes)
         if len(prefixes) != len(parts):
-            raise InvalidInputError(f"Network.union: {len(prefixes)} prefixes for "
-                                    f"{len(parts)} networks")
+            raise BatchError(f"Network.union: {len(prefixes)} prefixes for "
+                             f"{len(parts)} networks")
         ns = np.array([p.n for p in parts], dtype=np.intp)
         ms = np.array([p.m for p in parts], dtype=np.intp)
         row0 = np.concatenate([[0], np.cumsum(ns)[:-1]]).astype(np.intp)
@@ -222,7 +223,7 @@ class Network:
             elif rule == "same":
                 for j, other in enumerate(values[1:], 1):
                     if other != values[0]:
-                        raise InvalidInputError(
+                        raise BatchError(
                             f"Network.union: field {f.name!r} differs between teams "
                             f"({values[0]!r} in team 0, {other!r} in team {j}); it must be "
                             "equal")
@@ -239,9 +240,9 @@ class Network:
             elif rule == "index":
                 continue
             else:
-                raise InvalidInputError(f"Network.union: field {f.name!r} has an unknown "
-                                        f"union rule {rule!r}; the rules are "
-                                        f"{sorted(UNION_RULES)}")
+                raise BatchError(f"Network.union: field {f.name!r} has an unknown "
+                                 f"union rule {rule!r}; the rules are "
+                                 f"{sorted(UNION_RULES)}")
         kw["_index"] = {r: k for k, r in enumerate(names)}
         return cls(**kw)
 
@@ -298,7 +299,7 @@ def _infer_rule(name: str, values: list[Any], ns: NDArray[np.intp],
     first = values[0]
     if isinstance(first, np.ndarray):
         if np.issubdtype(first.dtype, np.integer):
-            raise InvalidInputError(
+            raise BatchError(
                 f"Network.union: field {name!r} is an integer array without a union rule: "
                 f"declare field(metadata={{'union': ...}}), one of {sorted(UNION_RULES)}")
         per_part = all(isinstance(v, np.ndarray) and v.ndim >= 1
@@ -310,7 +311,7 @@ def _infer_rule(name: str, values: list[Any], ns: NDArray[np.intp],
             return "concat"
     elif isinstance(first, (bool, int, float, str, np.number)) or first is None:
         return "same"
-    raise InvalidInputError(
+    raise BatchError(
         f"Network.union: cannot tell how to join field {name!r} "
         f"({type(first).__name__}): declare field(metadata={{'union': ...}}), one of "
         f"{sorted(UNION_RULES)}")
