@@ -12,11 +12,18 @@ robots is CRITICAL or UNSAFE) it measures, in one run:
 
 Times are medians over repeats, per step and per robot. The QP filter's rows come
 from :mod:`qpformation.qp.benchmarks`.
+
+With ``batch=True`` (``qpformation bench --batch``) it times instead one sweep of
+random tree formations (:func:`batch_sweep`: 4–30 robots, one :class:`~qpformation.Stop`
+each) run one by one with :func:`~qpformation.simulate` and batched with
+:func:`~qpformation.simulate_batch_iter`, for each controller, in one run, and prints
+the ratio (:func:`batch_rows`).
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import statistics
 import time
 import warnings
@@ -25,13 +32,18 @@ from typing import Any
 
 import numpy as np
 
+from .batch import simulate_batch_iter
 from .controllers.base import perfect_views
 from .controllers.closed_form import ClosedFormSwitching
+from .controllers.registry import make_controller
 from .errors import UnsafeStartWarning
+from .faults import Stop
+from .scenario import Scenario
 from .scenarios import random_tree
-from .sim import simulate
+from .sim import SimResult, simulate
 
-__all__ = ["bench_scenario", "closed_form_rows", "main", "time_call"]
+__all__ = ["batch_rows", "batch_sweep", "bench_scenario", "closed_form_rows", "main",
+           "time_call"]
 
 
 def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
@@ -93,6 +105,100 @@ def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[d
     return rows
 
 
+def batch_sweep(instances: int = 1000, *, seed: int = 0, duration: float = 10.0,
+                sizes: tuple[int, int] = (4, 30), jitter: float = 0.35) -> list[Scenario]:
+    """The sweep of the batch benchmark: random trees, one stop each.
+
+    Instance ``k`` is ``random_tree(n_k, seed=seed + k, jitter=jitter)`` with ``n_k``
+    drawn uniformly in ``sizes`` (inclusive) and one :class:`~qpformation.Stop` of a
+    random follower, starting uniformly in the first half of the run and lasting
+    uniformly 1 s to half the run.
+
+    Parameters
+    ----------
+    instances : int
+        Number of scenarios.
+    seed : int
+        Seed of the draws.
+    duration : float
+        Simulated time of every instance [s] (control period 0.05 s).
+    sizes : (int, int)
+        Smallest and largest team.
+    jitter : float
+        Uniform jitter of the start positions [m] (some robots start CRITICAL or
+        UNSAFE; the warning is silenced).
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnsafeStartWarning)
+        for k in range(int(instances)):
+            n = int(rng.integers(sizes[0], sizes[1] + 1))
+            stop = Stop(f"R{int(rng.integers(1, n))}", float(rng.uniform(0.0, duration / 2)),
+                        float(rng.uniform(1.0, max(duration / 2, 1.0))))
+            out.append(random_tree(n, seed=seed + k, jitter=jitter, duration=duration,
+                                   dt=0.05, faults=[stop], name=f"sweep_{k}"))
+    return out
+
+
+def _digest(result: SimResult) -> bytes:
+    h = hashlib.sha1(result.positions.tobytes())
+    h.update(result.modes.tobytes())
+    return h.digest()
+
+
+def batch_rows(instances: int = 1000, controllers: Sequence[str] = ("closed-form", "qp-exact"),
+               *, seed: int = 0, duration: float = 10.0, batch_size: int | None = None
+               ) -> list[dict[str, Any]]:
+    """Time one sweep (:func:`batch_sweep`) run one by one and batched, per controller.
+
+    One by one: :func:`~qpformation.simulate` on every instance with a fresh controller.
+    Batched: :func:`~qpformation.simulate_batch_iter` on the whole sweep. Both produce
+    every :class:`~qpformation.SimResult` (only a digest of each is kept, so memory
+    stays small), and the row says whether the two agree bit for bit on every
+    instance's positions and modes.
+
+    Parameters
+    ----------
+    instances : int
+        Scenarios in the sweep.
+    controllers : sequence of str
+        Experiment names of the controllers.
+    seed, duration
+        As :func:`batch_sweep`.
+    batch_size : int, optional
+        Passed to the batched run (default: from the memory budget).
+
+    Returns
+    -------
+    list of dict
+        One row per controller: wall times [s] one by one and batched, their ratio
+        (target: >= 10), the mean time per instance [ms] and whether they agree.
+    """
+    sweep = batch_sweep(instances, seed=seed, duration=duration)
+    robots = sum(sc.network.n for sc in sweep)
+    rows = []
+    for name in controllers:
+        t0 = time.perf_counter()
+        lone = [_digest(simulate(sc, make_controller(name))) for sc in sweep]
+        t_lone = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        batched: dict[int, bytes] = {}
+        for j, res in simulate_batch_iter(sweep, make_controller(name),
+                                          batch_size=batch_size):
+            batched[j] = _digest(res)
+        t_batch = time.perf_counter() - t0
+        same = all(batched[j] == d for j, d in enumerate(lone))
+        rows.append({
+            "controller": name, "instances": len(sweep), "robots": robots,
+            "steps": sweep[0].steps, "one by one [s]": t_lone, "batched [s]": t_batch,
+            "ratio": t_lone / t_batch, "target": "ratio >= 10",
+            "per instance [ms]": t_batch / len(sweep) * 1e3,
+            "equal": "bit for bit" if same else "DIFFERENT",
+        })
+    return rows
+
+
 def _print_rows(rows: list[dict[str, Any]], title: str) -> None:
     if not rows:
         return
@@ -113,8 +219,16 @@ def _print_rows(rows: list[dict[str, Any]], title: str) -> None:
 
 
 def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = None,
-         qp: bool = True) -> list[dict[str, Any]]:
-    """Run the benchmarks, print their tables and return every row."""
+         qp: bool = True, batch: bool = False) -> list[dict[str, Any]]:
+    """Run the benchmarks, print their tables and return every row.
+
+    ``batch=True``: only the batch sweep (:func:`batch_rows`, 1,000 instances, the
+    closed-form law and the ``exact`` QP filter).
+    """
+    if batch:
+        brows = batch_rows()
+        _print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")
+        return brows
     rows = closed_form_rows(sizes, repeats)
     _print_rows(rows, "closed-form law and simulator (median per step):")
     if qp:

@@ -4,7 +4,8 @@
   law; prints the summary and writes Fig. 7, Fig. 6 and the mode timeline as PNGs.
 - ``qpformation run EXPERIMENT.toml``: one configuration of an experiment file.
 - ``qpformation compare EXPERIMENT.toml --out DIR``: every controller of an experiment.
-- ``qpformation bench``: timings of the control laws and the simulator.
+- ``qpformation bench``: timings of the control laws and the simulator
+  (``--batch``: a sweep run one by one and batched).
 
 Bad input ends with a one-line error on stderr and exit status 2.
 """
@@ -85,7 +86,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
-    bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp)
+    bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp, batch=args.batch)
     return 0
 
 
@@ -114,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="team sizes (default 10 100 1000 10000)")
     b.add_argument("--repeats", type=int, default=None, help="timed repeats per size")
     b.add_argument("--no-qp", action="store_true", help="only the closed-form law")
+    b.add_argument("--batch", action="store_true",
+                   help="time a 1,000-instance sweep one by one and batched (simulate_batch)")
     b.set_defaults(func=_cmd_bench)
     return p
 
