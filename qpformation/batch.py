@@ -186,15 +186,17 @@ def _chunks(group: list[_Item], batch_size: int | None, budget: int) -> list[lis
     return chunks
 
 
-def _concat_views(parts: Sequence[Views]) -> Views:
+def _concat_views(parts: Sequence[Views], labels: Sequence[int]) -> Views:
     """The views of several teams as those of their union (field by field).
 
     Array fields are concatenated along their first axis (per-robot fields: team by
     team, as the union's rows; per-edge fields: as its columns); other fields (the
     time) must be equal; a field that is None in one team must be None in all.
+    ``labels`` name the teams in errors (their indices in the call's scenarios).
     """
+    cls = type(parts[0])
     kw: dict[str, Any] = {}
-    for f in fields(Views):
+    for f in fields(cls):
         if not f.init:
             continue
         values = [getattr(p, f.name) for p in parts]
@@ -202,33 +204,35 @@ def _concat_views(parts: Sequence[Views]) -> Views:
         if all(nones):
             kw[f.name] = None
         elif any(nones):
-            j = nones.index(True)
-            raise BatchError(f"simulate_batch: the sensor of scenario {j} of the batch gives "
-                             f"no Views.{f.name} while another gives one; their views "
-                             "cannot be joined")
+            j = labels[nones.index(True)]
+            k = labels[nones.index(False)]
+            raise BatchError(f"simulate_batch: the sensor of scenarios[{j}] gives no "
+                             f"Views.{f.name} while that of scenarios[{k}] gives one; their "
+                             "views cannot be joined")
         elif isinstance(values[0], np.ndarray):
             kw[f.name] = np.concatenate(values, axis=0)
         else:
             for j, v in enumerate(values[1:], 1):
                 if v != values[0]:
                     raise BatchError(f"simulate_batch: Views.{f.name} differs between "
-                                     f"scenarios of a batch ({values[0]!r}, {v!r} in "
-                                     f"scenario {j})")
+                                     f"scenarios[{labels[0]}] ({values[0]!r}) and "
+                                     f"scenarios[{labels[j]}] ({v!r})")
             kw[f.name] = values[0]
-    return Views(**kw)
+    return cls(**kw)
 
 
 class _ConcatSensor:
     """Every scenario's own sensor, each on its own rows; their views concatenated."""
 
-    def __init__(self, sensors: list[Any], rows: list[tuple[int, int]]):
+    def __init__(self, sensors: list[Any], rows: list[tuple[int, int]], labels: list[int]):
         self.sensors = sensors
         self.rows = rows
+        self.labels = labels
 
     def observe(self, t: float, positions: FloatArray) -> Views:
         """The union's views at ``t`` [s] from the true positions (N, 2) [m]."""
         return _concat_views([s.observe(t, positions[a:b])
-                              for s, (a, b) in zip(self.sensors, self.rows)])
+                              for s, (a, b) in zip(self.sensors, self.rows)], self.labels)
 
 
 def _renamed(fault: Any, robot: str) -> Any:
@@ -290,7 +294,7 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
         sensor: Any = shared.make(net, dt, 0, faults)
     else:
         sensor = _ConcatSensor(own, [(int(row0[j]), int(row0[j + 1]))
-                                     for j in range(len(chunk))])
+                                     for j in range(len(chunk))], [it.index for it in chunk])
     # record what the controller saw where the scenario's own sensor is exact
     exact = np.repeat(np.array([bool(getattr(s, "exact", False)) for s in own], dtype=bool),
                       ms)

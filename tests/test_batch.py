@@ -1,0 +1,390 @@
+"""simulate_batch: every result equals its lone run; grouping, chunks and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+import qpformation as qf
+from qpformation import batch as qb
+from qpformation.controllers.base import Views
+from qpformation.scenario import Network
+
+ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha", "constraint_values",
+          "delta", "speed_factor", "states", "inputs", "limited")
+WALL_CLOCK = {"solve_time"}
+
+
+def _tree(k: int, n: int, duration: float, sensing=None, robot=None, jitter: float = 0.4,
+          **kw) -> qf.Scenario:
+    rng = np.random.default_rng(1000 + k)
+    faults = [qf.Stop(f"R{int(rng.integers(1, n))}", float(rng.uniform(0, duration / 2)),
+                      float(rng.uniform(0.1, max(duration / 2, 0.2))))]
+    if k % 3 == 0:
+        faults.append(qf.Slow(f"R{int(rng.integers(0, n))}", 0.0, duration / 3, factor=0.4))
+    if k % 4 == 1:
+        faults.append(qf.Fail(f"R{int(rng.integers(1, n))}", float(rng.uniform(0, duration))))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        return qf.scenarios.random_tree(n, seed=k, jitter=jitter, duration=duration,
+                                        faults=faults, sensing=sensing, robot=robot,
+                                        both_directions=k % 2 == 1, **kw)
+
+
+def _replace(sc: qf.Scenario, **changes) -> qf.Scenario:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        return sc.replace(**changes)
+
+
+def _noisy(k: int) -> qf.Sensing:
+    return qf.Sensing(noise_std=0.01 * (1 + k % 3), latency=0.03 * (k % 4),
+                      loss_probability=0.05 * (k % 3), velocity_smoothing=0.1 * (k % 2))
+
+
+def _sweep(count: int = 10, noisy: bool = True) -> list[qf.Scenario]:
+    sizes = [2, 9, 4, 15, 7, 3, 12, 5, 20, 6, 8, 11]
+    durations = [2.0, 3.5, 1.0, 3.0, 2.5]
+    return [_tree(k, sizes[k % len(sizes)], durations[k % len(durations)],
+                  sensing=_noisy(k) if noisy and k % 2 == 0 else None)
+            for k in range(count)]
+
+
+def assert_same(batched: qf.SimResult, lone: qf.SimResult) -> None:
+    """Bit for bit equal, apart from wall-clock quantities."""
+    assert batched.robots == lone.robots
+    assert batched.constraint_labels == lone.constraint_labels
+    for name in ARRAYS:
+        a, b = getattr(batched, name), getattr(lone, name)
+        assert a.dtype == b.dtype, name
+        assert a.shape == b.shape, name
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+    assert batched.info.keys() == lone.info.keys()
+    for key in lone.info:
+        if key not in WALL_CLOCK:
+            assert np.array_equal(batched.info[key], lone.info[key]), key
+    assert batched.faults == lone.faults
+    timing_free = ({k: v for k, v in r.meta.items() if k != "timing"} for r in (batched, lone))
+    assert next(timing_free) == next(timing_free)
+    assert batched.control_time.shape == lone.control_time.shape
+    s1, s2 = qf.metrics.summary(batched), qf.metrics.summary(lone)
+    for key in s2:
+        if "time" in key and "control" in key:
+            continue
+        v1, v2 = s1[key], s2[key]
+        assert v1 == v2 or (isinstance(v2, float) and math.isnan(v1) and math.isnan(v2)), key
+
+
+CONTROLLERS = {
+    "closed-form": lambda: qf.ClosedFormSwitching(),
+    "closed-form-ff-sum": lambda: qf.ClosedFormSwitching(critical="sum", alpha="minimal",
+                                                         feedforward=True),
+    "qp-exact": lambda: qf.QPSafetyFilter(backend="exact"),
+    "qp-exact-estimate": lambda: qf.QPSafetyFilter(backend="exact",
+                                                   neighbour_motion="estimate",
+                                                   feedforward=True),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_every_result_equals_its_lone_run(name: str) -> None:
+    scs = _sweep()
+    seeds = [7 * k + 3 for k in range(len(scs))]
+    make = CONTROLLERS[name]
+    # small chunks: several chunks, each with several durations and sensing seeds
+    results = qf.simulate_batch(scs, make(), seeds=seeds, batch_size=4)
+    assert len(results) == len(scs)
+    modes = np.concatenate([r.modes.ravel() for r in results])
+    assert (modes == qf.Mode.CRITICAL).any() and (modes == qf.Mode.UNSAFE).any()
+    for sc, seed, res in zip(scs, seeds, results):
+        assert res.meta["seed"] == seed
+        assert len(res.t) == sc.steps + 1
+        assert_same(res, qf.simulate(sc, make(), seed=seed))
+
+
+def test_the_relaxation_ladder_is_the_same_in_a_batch() -> None:
+    scs = _sweep(8)
+    make = CONTROLLERS["qp-exact-estimate"]
+    results = qf.simulate_batch(scs, make())
+    status = np.concatenate([r.info["status"].ravel() for r in results])
+    # the general path with relaxations ran in the union (statuses 2 and 3)
+    assert {1, 3} <= set(status.tolist())
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, make()))
+
+
+def test_osqp_filter_keeps_one_warm_started_solver_per_robot() -> None:
+    pytest.importorskip("osqp")
+    scs = [_tree(k, n, 1.5) for k, n in enumerate((4, 9, 6))]
+    results = qf.simulate_batch(scs, qf.QPSafetyFilter(backend="osqp"))
+    assert sum(int((r.modes > 0).sum()) for r in results) > 0
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, qf.QPSafetyFilter(backend="osqp")))
+
+
+def test_many_qp_robots_in_one_step_take_the_split_solve_and_agree() -> None:
+    # the union has more QP robots per step than the filter's split threshold
+    scs = [_tree(k, 30, 0.2, jitter=0.6) for k in range(60)]
+    results = qf.simulate_batch(scs, qf.QPSafetyFilter())
+    from qpformation.controllers.qp_filter import _SPLIT_MIN
+    assert sum(int((r.modes[0] > 0).sum()) for r in results) >= _SPLIT_MIN
+    assert all(int((r.modes > 0).sum(axis=1).max()) < _SPLIT_MIN for r in results)
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, qf.QPSafetyFilter()))
+
+
+@pytest.mark.parametrize("robot", [qf.CarLike(), qf.Unicycle()], ids=["car", "unicycle"])
+def test_models_with_headings(robot) -> None:
+    scs = [_tree(k, n, 2.0, robot=robot,
+                 headings={f"R{i}": 0.4 * i - 1.0 for i in range(n)})
+           for k, n in enumerate((3, 8, 5))]
+    results = qf.simulate_batch(scs, qf.ClosedFormSwitching())
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, qf.ClosedFormSwitching()))
+
+
+def test_shared_sensor_with_sensing_faults() -> None:
+    # perfect and exact sensing share one sensor on the union; Fail and SensorDropout
+    # make some of the lone sensors inexact, others stay exact
+    smooth = qf.Sensing(velocity_smoothing=0.2)
+    scs = [
+        _tree(1, 6, 2.0),
+        _replace(_tree(2, 5, 2.0), faults=[qf.SensorDropout("R2", 0.3, 0.8)]),
+        _tree(3, 7, 1.5),
+        _tree(4, 4, 2.0, sensing=smooth),
+        _replace(_tree(5, 6, 2.0, sensing=smooth), faults=[qf.Fail("R1", 0.5)]),
+    ]
+    ctrl = CONTROLLERS["closed-form-ff-sum"]
+    results = qf.simulate_batch(scs, ctrl())
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, ctrl()))
+    sizes = [r.meta["timing"]["batch"] for r in results]
+    assert sizes == [3, 3, 3, 2, 2]        # two sensing models: two groups
+
+
+def test_grouping_by_control_period_model_and_sensing() -> None:
+    base = [_tree(k, 5 + k, 1.0) for k in range(6)]
+    scs = [base[0], _replace(base[1], dt=0.1), base[2],
+           _replace(base[3], robot=qf.SingleIntegrator(0.3)),
+           _replace(base[4], sensing=_noisy(0)),
+           _replace(base[5], dt=0.1)]
+    groups = qb._groups(qb._check(scs, qf.ClosedFormSwitching(), None, None))
+    assert [[it.index for it in g] for g in groups] == [[0, 2], [1, 5], [3], [4]]
+    results = qf.simulate_batch(scs, qf.ClosedFormSwitching())
+    assert [r.meta["timing"]["batch"] for r in results] == [2, 2, 2, 1, 1, 2]
+    for sc, res in zip(scs, results):
+        assert res.dt == sc.dt
+        assert_same(res, qf.simulate(sc, qf.ClosedFormSwitching()))
+
+
+def test_noisy_sensing_of_any_parameters_shares_a_batch() -> None:
+    scs = [_tree(k, 4 + k, 1.0, sensing=_noisy(k)) for k in range(4)]
+    assert len(qb._groups(qb._check(scs, qf.ClosedFormSwitching(), None, None))) == 1
+
+
+def test_iterator_yields_each_index_once_and_memory_budget_chunks() -> None:
+    scs = _sweep(6, noisy=False)
+    pairs = list(qf.simulate_batch_iter(scs, qf.ClosedFormSwitching(), memory_budget=1))
+    assert sorted(j for j, _ in pairs) == list(range(len(scs)))
+    assert all(r.meta["timing"]["batch"] == 1 for _, r in pairs)
+    big = list(qf.simulate_batch_iter(scs, qf.ClosedFormSwitching()))
+    assert all(r.meta["timing"]["batch"] == len(scs) for _, r in big)
+    small, whole = dict(pairs), dict(big)
+    for j in range(len(scs)):
+        assert_same(small[j], whole[j])
+
+
+def test_chunk_bytes_bounds_ten_thousand_instances_of_thirty_robots() -> None:
+    sc = _tree(0, 30, 60.0)
+    per = qb.chunk_bytes(sc)
+    assert per == 2 * 1201 * (30 * (3 * 16 + 1 + 8 + 8 + 16 + 16 + 1 + qb.INFO_BYTES) + 29 * 8)
+    chunks = qb._chunks([qb._Item(j, sc, 0) for j in range(10_000)], None, qb.MEMORY_BUDGET)
+    assert max(len(c) for c in chunks) * per <= qb.MEMORY_BUDGET
+    assert sum(len(c) for c in chunks) == 10_000
+
+
+def test_same_scenario_with_other_seeds() -> None:
+    sc = _tree(2, 6, 1.5, sensing=_noisy(1))
+    results = qf.simulate_batch([sc, sc, sc], qf.ClosedFormSwitching(), seeds=[1, 2, 1])
+    assert_same(results[0], results[2])
+    assert not np.array_equal(results[0].positions, results[1].positions)
+    for seed, res in zip([1, 2, 1], results):
+        assert_same(res, qf.simulate(sc, qf.ClosedFormSwitching(), seed=seed))
+
+
+class _FailsLate:
+    """Closed-form law that raises once t > 1 s while robot '0/R1' is in its network."""
+
+    name = "fails-late"
+
+    def __init__(self, always: bool = False):
+        self.law = qf.ClosedFormSwitching()
+        self.always = always
+
+    def reset(self, network, dt):
+        self.law.reset(network, dt)
+
+    def compute(self, network, views):
+        if self.always or (views.t > 1.0 and "0/R1" in network.robots):
+            raise qf.InfeasibleQP("robot '0/R1' past its end", robot="0/R1")
+        return self.law.compute(network, views)
+
+
+def test_an_error_past_a_scenarios_end_does_not_fail_it() -> None:
+    scs = [_tree(0, 4, 1.0), _tree(1, 5, 2.0)]
+    results = qf.simulate_batch(scs, _FailsLate())
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, _FailsLate()))
+    with pytest.raises(qf.InfeasibleQP):
+        qf.simulate_batch(scs, _FailsLate(always=True))
+
+
+# -- the union of networks and of views ----------------------------------------------------
+def test_union_of_networks_offsets_rows_and_edges() -> None:
+    a, b = _tree(0, 4, 1.0), qf.scenarios.paper_fig1()
+    u = Network.union([a.network, b.network], ["a", "b"])
+    assert u.robots[:4] == tuple(f"a/{r}" for r in a.robots)
+    assert u.index("b/R3") == 4 + b.network.index("R3")
+    assert u.leads.tolist() == [a.network.lead, 4 + b.network.lead]
+    assert u.lead == a.network.lead
+    np.testing.assert_array_equal(u.goal, [a.network.goal, b.network.goal])
+    np.testing.assert_array_equal(u.leader, np.r_[a.network.leader, b.network.leader + 4])
+    np.testing.assert_array_equal(u.target, np.r_[a.network.target, b.network.target + 4])
+    assert u.constraints == a.network.constraints + b.network.constraints
+    q = np.r_[a.initial_positions(), b.initial_positions()]
+    np.testing.assert_array_equal(u.constraint_values(q), np.r_[
+        a.network.constraint_values(a.initial_positions()),
+        b.network.constraint_values(b.initial_positions())])
+    np.testing.assert_array_equal(u.setpoints(q), np.r_[a.network.setpoints(q[:4]),
+                                                        b.network.setpoints(q[4:])])
+
+
+def test_union_of_one_network_is_that_network() -> None:
+    net = _tree(3, 7, 1.0).network
+    u = Network.union([net])
+    for f in dataclasses.fields(Network):
+        x, y = getattr(u, f.name), getattr(net, f.name)
+        if f.name == "robots":
+            assert x == tuple(f"0/{r}" for r in y)
+        elif isinstance(y, np.ndarray):
+            assert x.shape == y.shape and np.array_equal(x, y), f.name
+        elif f.name not in ("_index", "_other"):
+            assert x == y, f.name
+
+
+def test_every_network_field_declares_or_infers_its_union_rule() -> None:
+    for f in dataclasses.fields(Network):
+        rule = f.metadata.get("union")
+        assert rule is None or rule in qf.scenario.UNION_RULES, f.name
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Curved(Network):
+    curvature: np.ndarray | None = None
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Indexed(Network):
+    mirror: np.ndarray | None = None
+
+
+def _extend(cls, net: Network, **extra) -> Network:
+    return cls(**{f.name: getattr(net, f.name) for f in dataclasses.fields(Network)}, **extra)
+
+
+def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> None:
+    a, b = _tree(0, 4, 1.0).network, _tree(1, 6, 1.0).network
+    ca = _extend(_Curved, a, curvature=np.full(a.m, 2.0))
+    cb = _extend(_Curved, b, curvature=np.full(b.m, 3.0))
+    u = _Curved.union([ca, cb])
+    np.testing.assert_array_equal(u.curvature, np.r_[np.full(a.m, 2.0), np.full(b.m, 3.0)])
+    ia = _extend(_Indexed, a, mirror=np.arange(a.n))
+    ib = _extend(_Indexed, b, mirror=np.arange(b.n))
+    with pytest.raises(qf.BatchError, match="'mirror'"):
+        _Indexed.union([ia, ib])
+
+
+def test_union_refuses_different_speed_limits() -> None:
+    a = _tree(0, 4, 1.0)
+    b = _replace(_tree(1, 4, 1.0), robot=qf.SingleIntegrator(0.5))
+    with pytest.raises(qf.BatchError, match="max_speed"):
+        Network.union([a.network, b.network])
+    with pytest.raises(qf.BatchError, match="no network"):
+        Network.union([])
+    with pytest.raises(qf.InvalidTypeError, match="part 1"):
+        Network.union([a.network, a])  # type: ignore[list-item]
+
+
+@dataclasses.dataclass(frozen=True)
+class _TargetViews(Views):
+    target: np.ndarray | None = None
+
+
+def test_views_are_joined_field_by_field() -> None:
+    v1 = _TargetViews(0.5, np.zeros((2, 2)), np.ones((2, 2)), np.full((1, 2), 2.0),
+                      target=np.full((1, 2), 3.0))
+    v2 = _TargetViews(0.5, np.ones((3, 2)), np.zeros((3, 2)), np.full((2, 2), 4.0),
+                      target=np.full((2, 2), 5.0))
+    u = qb._concat_views([v1, v2], [0, 1])
+    assert isinstance(u, _TargetViews) and u.t == 0.5
+    assert u.own.shape == (5, 2) and u.leader_velocity is None
+    np.testing.assert_array_equal(u.target[:, 0], [3.0, 5.0, 5.0])
+    with pytest.raises(qf.BatchError, match=r"scenarios\[7\] gives no Views.leader_velocity"):
+        qb._concat_views([v1, dataclasses.replace(v2, leader_velocity=np.zeros((3, 2)))],
+                         [7, 8])
+
+
+# -- bad input -------------------------------------------------------------------------------
+def test_bad_input_is_a_named_error() -> None:
+    sc = _tree(0, 3, 0.5)
+    ctrl = qf.ClosedFormSwitching()
+    with pytest.raises(qf.InvalidInputError, match="empty"):
+        qf.simulate_batch([], ctrl)
+    with pytest.raises(qf.InvalidTypeError, match=r"scenarios\[1\] is a str"):
+        qf.simulate_batch([sc, "paper"], ctrl)
+    with pytest.raises(qf.InvalidTypeError, match="one Scenario"):
+        qf.simulate_batch(sc, ctrl)  # type: ignore[arg-type]
+    with pytest.raises(qf.InvalidInputError, match="seeds has 1 entries for 2 scenarios"):
+        qf.simulate_batch([sc, sc], ctrl, seeds=[1])
+    with pytest.raises(qf.InvalidTypeError, match=r"seeds\[1\]"):
+        qf.simulate_batch([sc, sc], ctrl, seeds=[1, 2.5])
+    with pytest.raises(qf.InvalidTypeError, match=r"seeds\[0\]"):
+        qf.simulate_batch([sc], ctrl, seeds=[True])
+    for bad in (0, -3):
+        with pytest.raises(qf.InvalidInputError, match="batch_size"):
+            qf.simulate_batch([sc], ctrl, batch_size=bad)
+    with pytest.raises(qf.InvalidTypeError, match="batch_size"):
+        qf.simulate_batch([sc], ctrl, batch_size=2.0)  # type: ignore[arg-type]
+    with pytest.raises(qf.InvalidTypeError, match="controller"):
+        qf.simulate_batch([sc], object())  # type: ignore[arg-type]
+    with pytest.raises(qf.InvalidInputError, match="memory_budget"):
+        qf.simulate_batch_iter([sc], ctrl, memory_budget=0)
+    for exc in (qf.InvalidInputError, qf.InvalidTypeError, qf.BatchError):
+        assert issubclass(exc, qf.QPFormationError)
+
+
+def test_bad_input_fails_before_anything_runs() -> None:
+    calls = []
+
+    class Counting(qf.ClosedFormSwitching):
+        def compute(self, network, views):
+            calls.append(1)
+            return super().compute(network, views)
+
+    with pytest.raises(qf.InvalidTypeError):
+        qf.simulate_batch_iter([_tree(0, 3, 0.5), 1], Counting())  # type: ignore[list-item]
+    assert not calls
+
+
+def test_controller_info_that_cannot_be_split_is_refused() -> None:
+    class Odd(qf.ClosedFormSwitching):
+        def compute(self, network, views):
+            out = super().compute(network, views)
+            return dataclasses.replace(out, info={"team": np.zeros(network.n + network.m + 1)})
+
+    with pytest.raises(qf.BatchError, match="'team'"):
+        qf.simulate_batch([_tree(0, 3, 0.5), _tree(1, 4, 0.5)], Odd())
