@@ -388,3 +388,14 @@ def test_controller_info_that_cannot_be_split_is_refused() -> None:
 
     with pytest.raises(qf.BatchError, match="'team'"):
         qf.simulate_batch([_tree(0, 3, 0.5), _tree(1, 4, 0.5)], Odd())
+
+
+def test_bench_batch_rows_check_the_sweep_bit_for_bit() -> None:
+    from qpformation import bench, cli
+
+    rows = bench.batch_rows(6, duration=1.0)
+    assert [r["controller"] for r in rows] == ["closed-form", "qp-exact"]
+    assert all(r["equal"] == "bit for bit" and r["instances"] == 6 for r in rows)
+    sweep = bench.batch_sweep(6, duration=1.0)
+    assert all(4 <= sc.network.n <= 30 and len(sc.faults) == 1 for sc in sweep)
+    assert cli.build_parser().parse_args(["bench", "--batch"]).batch
