@@ -473,13 +473,15 @@ def simulate_batch(scenarios: Sequence[Scenario], controller: Controller, *,
 
     **Where bit equality is not promised.** (1) Wall-clock quantities:
     ``control_time``, ``meta["timing"]`` and the filter's ``info["solve_time"]``.
-    (2) A team-level choice of the controller that depends on the whole team, not
-    on a robot's rows, can differ between the union and a lone team: the ``exact``
-    filter's one-pass path is taken only when every robot's QP is solved as built,
-    and it splits large steps by row count; both choices give the same bits per
-    robot today (the same rows reach the same elementwise solver; padding rows
-    never enter a candidate), which the tests check, but a new whole-team shortcut
-    in a controller would have to keep that. (3) Backends with state per robot
+    (2) A choice a controller makes for the whole team, not per robot, can differ
+    between the union and a lone team: the ``exact`` filter pads every robot's
+    rows to the widest robot's, solves a step with many QP robots split by row
+    width (:data:`qpformation.qp.exact.SPLIT_MIN`), and runs its relaxation ladder
+    on the subset left infeasible. Each gives the same bits per robot (the same
+    rows reach the same elementwise solver, padding rows never become a
+    candidate), which the tests check with unions past the split threshold and
+    with relaxed robots; a new whole-team shortcut in a controller must keep that.
+    (3) Backends with state per robot
     (``osqp``: one solver object per robot, keyed by its row, warm-started from
     its previous solve) match because each robot keeps its own object for the
     chunk: the union is built once per chunk and never rebuilt mid-run, and

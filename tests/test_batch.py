@@ -87,6 +87,9 @@ CONTROLLERS = {
     "qp-exact-estimate": lambda: qf.QPSafetyFilter(backend="exact",
                                                    neighbour_motion="estimate",
                                                    feedforward=True),
+    "qp-sampled": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled"),
+    "qp-sampled-margin": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled",
+                                                   gamma=0.3, margin=0.05),
 }
 
 
@@ -107,12 +110,13 @@ def test_every_result_equals_its_lone_run(name: str) -> None:
 
 
 def test_the_relaxation_ladder_is_the_same_in_a_batch() -> None:
-    scs = _sweep(8)
+    scs = _sweep(12)
     make = CONTROLLERS["qp-exact-estimate"]
     results = qf.simulate_batch(scs, make())
     status = np.concatenate([r.info["status"].ravel() for r in results])
-    # the general path with relaxations ran in the union (statuses 2 and 3)
-    assert {1, 3} <= set(status.tolist())
+    # some robot's QP was relaxed in the union, while the others were solved as built
+    assert (status >= qf.qp.QPStatus.RELAXED_POSITIVITY).any()
+    assert (status == qf.qp.QPStatus.OPTIMAL).any()
     for sc, res in zip(scs, results):
         assert_same(res, qf.simulate(sc, make()))
 
@@ -130,9 +134,9 @@ def test_many_qp_robots_in_one_step_take_the_split_solve_and_agree() -> None:
     # the union has more QP robots per step than the filter's split threshold
     scs = [_tree(k, 30, 0.2, jitter=0.6) for k in range(60)]
     results = qf.simulate_batch(scs, qf.QPSafetyFilter())
-    from qpformation.controllers.qp_filter import _SPLIT_MIN
-    assert sum(int((r.modes[0] > 0).sum()) for r in results) >= _SPLIT_MIN
-    assert all(int((r.modes > 0).sum(axis=1).max()) < _SPLIT_MIN for r in results)
+    from qpformation.qp.exact import SPLIT_MIN
+    assert sum(int((r.modes[0] > 0).sum()) for r in results) >= SPLIT_MIN
+    assert all(int((r.modes > 0).sum(axis=1).max()) < SPLIT_MIN for r in results)
     for sc, res in zip(scs, results):
         assert_same(res, qf.simulate(sc, qf.QPSafetyFilter()))
 
@@ -283,8 +287,8 @@ def test_every_network_field_declares_or_infers_its_union_rule() -> None:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class _Curved(Network):
-    curvature: np.ndarray | None = None
+class _Stiff(Network):
+    stiffness: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -298,10 +302,10 @@ def _extend(cls, net: Network, **extra) -> Network:
 
 def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> None:
     a, b = _tree(0, 4, 1.0).network, _tree(1, 6, 1.0).network
-    ca = _extend(_Curved, a, curvature=np.full(a.m, 2.0))
-    cb = _extend(_Curved, b, curvature=np.full(b.m, 3.0))
-    u = _Curved.union([ca, cb])
-    np.testing.assert_array_equal(u.curvature, np.r_[np.full(a.m, 2.0), np.full(b.m, 3.0)])
+    ca = _extend(_Stiff, a, stiffness=np.full(a.m, 2.0))
+    cb = _extend(_Stiff, b, stiffness=np.full(b.m, 3.0))
+    u = _Stiff.union([ca, cb])
+    np.testing.assert_array_equal(u.stiffness, np.r_[np.full(a.m, 2.0), np.full(b.m, 3.0)])
     ia = _extend(_Indexed, a, mirror=np.arange(a.n))
     ib = _extend(_Indexed, b, mirror=np.arange(b.n))
     with pytest.raises(qf.BatchError, match="'mirror'"):
