@@ -9,6 +9,7 @@ from __future__ import annotations
 
 __all__ = [
     "BackendNotAvailable",
+    "BatchError",
     "ConditionOneError",
     "ConstraintFunctionError",
     "ConstraintFunctionTypeError",
@@ -122,6 +123,10 @@ class NonFiniteError(InvalidInputError):
         self.robot = robot
         self.t = t
         self.quantity = quantity
+
+
+class BatchError(InvalidInputError):
+    """Scenarios (or their networks) cannot be simulated together; the message says why."""
 
 
 class InfeasibleQP(QPFormationError):
