@@ -7,8 +7,6 @@
 - :func:`check_history` makes the same check over a whole run's arrays and names
   the earliest sample at fault (every :class:`~qpformation.SimResult` is checked
   so when it is made).
-- :func:`watch` wraps a sensor so that non-finite true positions are refused the
-  moment the sensor is asked to observe them.
 - :func:`check_band` warns (:class:`~qpformation.CriticalBandWarning`) when a
   constraint's critical band is thinner than what its two robots can travel in one
   control period, so a robot could cross from SAFE to UNSAFE between two samples.
@@ -27,10 +25,9 @@ from .constraints import RangeConstraint
 from .errors import CriticalBandWarning, NonFiniteError
 
 if TYPE_CHECKING:
-    from .controllers.base import Views
     from .scenario import Network, Scenario
 
-__all__ = ["check_band", "check_finite", "check_history", "check_step", "watch"]
+__all__ = ["check_band", "check_finite", "check_history", "check_step"]
 
 FloatArray = NDArray[np.float64]
 
@@ -135,45 +132,6 @@ def check_history(robots: Sequence[str], t: FloatArray, arrays: dict[str, FloatA
 
 
 _UNITS = {"command": "m/s", "velocity": "m/s", "position": "m"}
-
-
-class _Watched:
-    """A sensor that refuses non-finite true positions before it observes them."""
-
-    def __init__(self, sensor: Any, network: Network):
-        self._sensor = sensor
-        self._robots = network.robots
-        self._last: float | None = None
-
-    def observe(self, t: float, positions: FloatArray) -> Views:
-        if not np.isfinite(positions).all():
-            cause = (f"; it was finite at t = {self._last:g} s, so the command applied from "
-                     "then was not" if self._last is not None else "")
-            check_finite(positions, self._robots, t, "position", "m", cause=cause)
-        self._last = t
-        return self._sensor.observe(t, positions)
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name == "_sensor":     # copy and pickle look these up
-            raise AttributeError(name)
-        return getattr(self._sensor, name)                 # ``exact`` and the rest
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name.startswith("_"):
-            object.__setattr__(self, name, value)
-        else:
-            setattr(self._sensor, name, value)
-
-
-def watch(sensor: Any, network: Network) -> Any:
-    """``sensor``, refusing non-finite true positions with a :class:`NonFiniteError`.
-
-    The error names the robot and the time it is asked to observe; the rest of the
-    sensor (its ``exact`` flag, its other attributes, read or set) is the sensor's.
-    """
-    if isinstance(sensor, _Watched):
-        return sensor
-    return _Watched(sensor, network)
 
 
 def check_band(scenario: Scenario, stacklevel: int = 2) -> None:

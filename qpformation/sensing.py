@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from . import guards, limits
+from . import limits
 from .controllers.base import Views
 from .errors import InvalidInputError, InvalidTypeError
 from .faults import Fault
@@ -108,8 +108,8 @@ class PerfectSensing:
         """A perfect sensor (one that honours the sensing faults if there are any)."""
         _check_seed(seed, dt)
         if any(_touches_sensing(f) for f in faults):
-            return guards.watch(_Sensor(network, dt, seed, faults), network)
-        return guards.watch(_PerfectSensor(network, dt), network)
+            return _Sensor(network, dt, seed, faults)
+        return _PerfectSensor(network, dt)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
@@ -289,7 +289,7 @@ class Sensing:
                          float(self.latency), float(self.loss_probability),
                          float(self.velocity_smoothing))
         sensor.exact = self.exact and not any(_touches_sensing(f) for f in faults)
-        return guards.watch(sensor, network)
+        return sensor
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""

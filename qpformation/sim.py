@@ -354,6 +354,7 @@ def _step_loop(net: Network, model: RobotModel, sensor: Any, controller: Control
         t0 = time.perf_counter()
         out = controller.compute(net, views)
         ctime[k] = time.perf_counter() - t0
+        guards.check_step(net, t, out.u, q)          # a NaN is named where it appears
         positions[k] = q
         states[k] = state
         commands[k] = out.u

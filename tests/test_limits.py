@@ -229,9 +229,9 @@ def test_nan_command_mid_run_names_robot_and_time(sensing: Any) -> None:
     with pytest.raises(qf.NonFiniteError) as info:
         qf.simulate(s, BreaksAt(1, 0.5))
     err = info.value
-    assert (err.robot, err.quantity) == ("R2", "position")
-    assert err.t == pytest.approx(0.55)
-    assert "'R2'" in str(err) and "t = 0.55 s" in str(err) and "t = 0.5 s" in str(err)
+    assert (err.robot, err.quantity) == ("R2", "command")      # at the sample it appears
+    assert err.t == pytest.approx(0.5)
+    assert "'R2'" in str(err) and "t = 0.5 s" in str(err)
 
 
 def test_nan_command_at_the_last_sample_names_robot_and_time() -> None:
@@ -272,16 +272,7 @@ def test_check_step_for_a_simulator() -> None:
         qf.guards.check_step(net, 1.0, u, q)
 
 
-def test_watched_sensors_keep_their_exact_flag() -> None:
-    net = qf.scenarios.paper_line().network
-    assert qf.PerfectSensing().make(net, 0.05).exact is True  # type: ignore[attr-defined]
-    sensor = qf.Sensing(noise_std=0.1).make(net, 0.05)
-    assert sensor.exact is False  # type: ignore[attr-defined]
-    sensor.exact = np.array([True, False])  # type: ignore[attr-defined]
-    assert sensor._sensor.exact.tolist() == [True, False]  # type: ignore[attr-defined]
-
-
-def test_watched_sensor_copies_and_pickles() -> None:
+def test_sensors_copy_and_pickle() -> None:
     import copy
     import pickle
 
