@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import QPFormationError
+from .errors import OutputFolderError, QPFormationError
 
 __all__ = ["main"]
 
@@ -40,15 +40,15 @@ def run_paper(out: Path, controller_name: str = "closed-form") -> dict[str, obje
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import metrics, plot, scenarios
+    from . import metrics, plot, runner, scenarios
     from .controllers import make_controller
     from .sim import simulate
 
-    out.mkdir(parents=True, exist_ok=True)
     scenario = scenarios.paper_line()
     controller = make_controller(controller_name)
+    out.mkdir(parents=True, exist_ok=True)
     result = simulate(scenario, controller)
-    result.save(out / "paper.npz")
+    runner._save_result(result, out / "paper.npz")
     s = metrics.summary(result)
     keys = ["max_distance", "max_g", "entered_unsafe", "mode_switches", "chattering_rate",
             "lead_goal_distance", "lead_time_to_goal", "final_formation_error", "path_length"]
@@ -62,14 +62,18 @@ def run_paper(out: Path, controller_name: str = "closed-form") -> dict[str, obje
         "constraints.png": plot.constraint_values(result),
     }
     for name, fig in figs.items():
-        fig.savefig(out / name, dpi=120)
+        runner._save_figure(fig, out / name)
         print(f"wrote {out / name}")
     return s
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     if args.target == "paper":
-        run_paper(Path(args.out or "results/paper"), args.controller or "closed-form")
+        out = Path(args.out or "results/run-paper")
+        if out.is_dir() and any(out.iterdir()) and not (out / "paper.npz").exists():
+            raise OutputFolderError(f"--out {out}: holds other files (a compare folder?); "
+                                    "choose a new or empty folder")
+        run_paper(out, args.controller or "closed-form")
         return 0
     from . import runner
 
@@ -106,7 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="output folder")
     c.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     c.add_argument("--scheduler", default=None, help="address of a Dask distributed scheduler")
-    c.add_argument("--resume", action="store_true", help="skip runs already in --out")
+    how = c.add_mutually_exclusive_group()
+    how.add_argument("--resume", action="store_true",
+                     help="keep the runs already in --out and run the others")
+    how.add_argument("--force", action="store_true",
+                     help="move the results already in --out aside (to DIR.old-N) and start "
+                          "over")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
     b = sub.add_parser("bench", help="time the control laws and the simulator")
@@ -126,6 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except QPFormationError as exc:
         print(f"qpformation: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("qpformation: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ __all__ = [
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "OutputFolderError",
     "QPFormationError",
     "QPFormationWarning",
     "SolverError",
@@ -45,6 +46,13 @@ class ConditionOneError(InvalidInputError):
 
 class ExperimentError(InvalidInputError):
     """An experiment file is malformed (the message names the file and key)."""
+
+
+class OutputFolderError(InvalidInputError):
+    """An output folder holds files a command will not replace (the message says which).
+
+    Nothing has been written when it is raised.
+    """
 
 
 class InfeasibleQP(QPFormationError):

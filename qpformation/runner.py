@@ -27,14 +27,15 @@ derived from the experiment's seed and ``K`` only).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import re
-import shutil
+import signal
 import sys
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,8 +44,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._io import atomic_write
-from .errors import ExperimentError, InvalidInputError
+from ._io import atomic_write, is_temporary
+from .errors import (
+    ExperimentError,
+    InvalidInputError,
+    OutputFolderError,
+    QPFormationError,
+)
 from .experiments import Experiment, load_experiment
 from .sim import SimResult
 
@@ -53,14 +59,19 @@ __all__ = [
     "ID_COLUMNS",
     "TIMING_COLUMNS",
     "CompareResult",
+    "FolderState",
+    "Interrupted",
     "Run",
     "cli_compare",
     "cli_run",
     "compare",
     "comparison_table",
     "headlines",
+    "inspect_folder",
     "plan",
+    "preflight",
     "read_runs",
+    "run_folder",
     "run_one",
     "summarise",
     "summary_markdown",
@@ -178,9 +189,7 @@ def _task(experiment: Experiment, instance: int, controller: str, keep_result: b
 def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
                result: SimResult | None) -> None:
     if result is not None:
-        tmp = runs_dir / f".{run.run_id}.npz.tmp"
-        result.save(tmp)
-        os.replace(tmp, runs_dir / f"{run.run_id}.npz")
+        _save_result(result, runs_dir / f"{run.run_id}.npz")
     doc = {"format": _RUN_FORMAT, "fingerprint": fingerprint, "run_id": run.run_id,
            "row": dict(row)}
     atomic_write(runs_dir / f"{run.run_id}.json",
@@ -402,7 +411,206 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
     return f"{title}:\n" + "\n".join(lines)
 
 
+# --------------------------------------------------------------------------- output folders
+
+_COMPARE_FORMAT = "qpformation-compare"
+_TABLES = ("experiment.json", "experiment.toml", "runs.csv", "summary.csv", "summary.md",
+           "report.html")
+_FIGURE = re.compile(r"(fig7_y|constraints|modes|distributions|fig6_snapshots_[A-Za-z0-9_.+-]+"
+                     r"|worst_[A-Za-z0-9_.+-]+)\.png")
+_RUN_FILE = re.compile(r"\d{5}-\d{2}-[A-Za-z0-9_.+-]+\.(json|npz)")
+
+
+@dataclass(frozen=True)
+class FolderState:
+    """What a ``compare`` output folder holds (read without changing anything).
+
+    Attributes
+    ----------
+    path : Path
+        The folder.
+    exists : bool
+        Whether it exists (as a folder).
+    results : tuple of str
+        Its entries that ``compare`` writes (tables, figures, ``runs/``).
+    foreign : tuple of str
+        Its entries that ``compare`` does not write (relative paths).
+    experiment : str or None
+        Name of the experiment whose results it holds (``experiment.json``).
+    fingerprint : str or None
+        That experiment's fingerprint (:meth:`Experiment.fingerprint`).
+    complete : bool
+        Whether that experiment finished there: every file it listed is present.
+    run_ids : frozenset of str
+        Run files there that are finished runs of that experiment.
+    """
+
+    path: Path
+    exists: bool
+    results: tuple[str, ...] = ()
+    foreign: tuple[str, ...] = ()
+    experiment: str | None = None
+    fingerprint: str | None = None
+    complete: bool = False
+    run_ids: frozenset[str] = frozenset()
+
+
+def _read_meta(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and "fingerprint" in doc else None
+
+
+def inspect_folder(out: str | Path) -> FolderState:
+    """Classify the entries of ``out`` into results of ``compare`` and other files.
+
+    Parameters
+    ----------
+    out : str or Path
+        A folder (it need not exist).
+
+    Returns
+    -------
+    FolderState
+    """
+    out = Path(out)
+    if not out.is_dir():
+        return FolderState(out, False)
+    results: list[str] = []
+    foreign: list[str] = []
+    for p in sorted(out.iterdir()):
+        name = p.name
+        if name == "runs" and p.is_dir():
+            results.append(name)
+            for q in sorted(p.iterdir()):
+                if not (q.is_file() and (_RUN_FILE.fullmatch(q.name) or is_temporary(q.name))):
+                    foreign.append(f"runs/{q.name}")
+        elif p.is_file() and (name in _TABLES or _FIGURE.fullmatch(name)
+                              or is_temporary(name)):
+            results.append(name)
+        else:
+            foreign.append(name)
+    meta = _read_meta(out / "experiment.json")
+    if meta is None:
+        if (out / "experiment.json").exists():
+            foreign.append("experiment.json")
+            results.remove("experiment.json")
+        return FolderState(out, True, tuple(results), tuple(foreign))
+    fp = str(meta["fingerprint"])
+    run_ids = frozenset(p.stem for p in (out / "runs").glob("*.json")
+                        if _read_run(p, fp) is not None) if (out / "runs").is_dir() else frozenset()
+    listed = meta.get("files")
+    complete = bool(meta.get("complete")) and isinstance(listed, list) \
+        and all((out / str(f)).is_file() for f in listed) \
+        and len(run_ids) >= int(meta.get("runs", -1))
+    return FolderState(out, True, tuple(results), tuple(foreign), str(meta.get("experiment")),
+                       fp, complete, run_ids)
+
+
+def _aside_path(out: Path) -> Path:
+    base = out.resolve()
+    k = 1
+    while (base.parent / f"{base.name}.old-{k}").exists():
+        k += 1
+    return base.parent / f"{base.name}.old-{k}"
+
+
+def _decide(state: FolderState, experiment: Experiment, n_runs: int, resume: bool,
+            force: bool) -> str:
+    """``"fresh"``, ``"resume"``, ``"up-to-date"`` or ``"force"``; refuse with one line."""
+    out = state.path
+    if resume and force:
+        raise InvalidInputError("--resume and --force exclude each other: --resume keeps the "
+                                "runs there, --force moves them aside")
+    if not state.exists or not (state.results or state.foreign):
+        return "fresh"
+    if state.foreign:
+        shown = ", ".join(state.foreign[:3]) + (", ..." if len(state.foreign) > 3 else "")
+        raise OutputFolderError(
+            f"--out {out}: holds files that are not results of qpformation compare ({shown}); "
+            "nothing was changed; --resume and --force never touch such a folder: choose a new "
+            "or empty one")
+    fp = experiment.fingerprint()
+    if state.fingerprint == fp:
+        if force:
+            return "force"
+        if resume:
+            return "resume"
+        if state.complete:
+            return "up-to-date"
+        raise OutputFolderError(
+            f"--out {out}: holds {len(state.run_ids)} of {n_runs} runs of experiment "
+            f"{experiment.name!r} (unfinished); nothing was changed; --resume runs the other "
+            f"{n_runs - len(state.run_ids)} and keeps these, --force moves them to "
+            f"{_aside_path(out)} and starts over")
+    if force:
+        return "force"
+    what = (f"experiment {state.experiment!r}, fingerprint {state.fingerprint!r}; this one "
+            f"{fp!r}" if state.fingerprint else "no experiment.json")
+    raise OutputFolderError(
+        f"--out {out}: holds runs of another experiment definition ({what}); nothing was "
+        f"changed; --force moves them to {_aside_path(out)} and starts over, or choose "
+        "another --out")
+
+
+def _check_writable(out: Path, force: bool) -> None:
+    """Refuse an output folder this process cannot create or write (touches nothing)."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {out}: cannot write there (it is a file)")
+    p = out
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise InvalidInputError(f"--out {out}: cannot write there ({p} is a file)")
+    need = [p] + ([out.resolve().parent] if force and out.exists() else [])
+    for q in need:
+        if not os.access(q, os.W_OK | os.X_OK):
+            raise InvalidInputError(f"--out {out}: cannot write there ({q}: permission denied)")
+
+
+def _move_aside(state: FolderState) -> Path:
+    """Move every result entry of ``state.path`` into a new sibling folder; return it."""
+    aside = _aside_path(state.path)
+    aside.mkdir()
+    for name in state.results:
+        os.rename(state.path / name, aside / name)
+    return aside
+
+
+def _write_meta(out: Path, experiment: Experiment, n_runs: int, complete: bool,
+                files: Sequence[Path] = ()) -> None:
+    meta = {"format": _COMPARE_FORMAT, "experiment": experiment.name,
+            "source": experiment.source, "fingerprint": experiment.fingerprint(),
+            "seed": experiment.seed, "instances": experiment.instances,
+            "controllers": [c.label for c in experiment.controllers], "runs": n_runs,
+            "complete": complete,
+            "files": sorted(str(p.relative_to(out)) for p in files)}
+    atomic_write(out / "experiment.json", lambda fh: json.dump(meta, fh, indent=2))
+
+
 # --------------------------------------------------------------------------- executing
+
+class Interrupted(KeyboardInterrupt):
+    """A comparison stopped by Ctrl-C (or any ``KeyboardInterrupt``); finished runs are kept.
+
+    Attributes
+    ----------
+    saved : int
+        Finished runs in the output folder.
+    total : int
+        Runs of the experiment.
+    out : Path
+        The output folder.
+    """
+
+    def __init__(self, saved: int, total: int, out: Path):
+        super().__init__(f"interrupted: {saved} of {total} runs saved; rerun with --resume")
+        self.saved = saved
+        self.total = total
+        self.out = out
+
 
 @dataclass
 class CompareResult:
@@ -417,11 +625,15 @@ class CompareResult:
     summary : DataFrame
         ``summary.csv``.
     ran, skipped : int
-        Runs executed now, and runs found done (``resume``).
+        Runs executed now, and runs found done (``resume``, or an up-to-date folder).
     wall_time : float
         Wall time of the runs [s].
     files : list of Path
-        Files written (tables, figures, report).
+        Files written (tables, figures, report); empty when up to date.
+    up_to_date : bool
+        The folder already held every result of this experiment: nothing was written.
+    moved_to : Path or None
+        Where ``force`` moved the folder's previous results.
     """
 
     out: Path
@@ -431,20 +643,28 @@ class CompareResult:
     skipped: int
     wall_time: float
     files: list[Path] = field(default_factory=list)
+    up_to_date: bool = False
+    moved_to: Path | None = None
+
+
+def _ignore_sigint() -> None:
+    """Worker initialiser: Ctrl-C is the parent's to handle (no traceback per worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
-             scheduler: str | None) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
-    """Yield finished runs as they finish."""
-    if scheduler is not None:
-        yield from _execute_dask(experiment, todo, keep, scheduler)
+             client: Any) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, None]:
+    """Yield finished runs as they finish; on an early exit, stop every worker."""
+    if client is not None:
+        yield from _execute_dask(experiment, todo, keep, client)
         return
     if jobs <= 1 or len(todo) <= 1:
         for run in todo:
             row, res = _task(experiment, run.instance, run.controller, keep)
             yield run, row, res
         return
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)))
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_ignore_sigint)
+    finished = False
     try:
         pending: dict[Future[Any], Run] = {
             pool.submit(_task, experiment, r.instance, r.controller, keep): r for r in todo}
@@ -454,74 +674,101 @@ def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
                 run = pending.pop(fut)
                 row, res = fut.result()
                 yield run, row, res
+        finished = True
     finally:
-        # on an interruption, drop the queued runs: the finished ones are on disk
+        if not finished:  # interrupted: the runs in flight are dropped, the saved ones kept
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, address: str
-                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+def _connect(address: str) -> Any:
+    """A Dask client of the scheduler at ``address`` (checked before any file is written)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise InvalidInputError("--scheduler needs Dask distributed: pip install "
                                 "'qpformation[cluster]'") from None
     try:
-        client = Client(address, set_as_default=False)
+        return Client(address, set_as_default=False, timeout=10)
     except (OSError, TimeoutError, ValueError) as exc:
         raise InvalidInputError(f"--scheduler {address}: cannot connect ({exc})") from None
+
+
+def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, client: Any
+                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    from distributed import as_completed
+
+    exp = client.scatter(experiment, broadcast=True)
+    futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
+                          key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
+            for r in todo}
+    finished = False
     try:
-        exp = client.scatter(experiment, broadcast=True)
-        futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
-                              key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
-                for r in todo}
         with client.as_current():
-            finished = as_completed(list(futs))
-        for fut in finished:
+            done = as_completed(list(futs))
+        for fut in done:
             row, res = fut.result()
             yield futs[fut], row, res
+        finished = True
     finally:
-        client.close()
+        if not finished:
+            client.cancel(list(futs))
 
 
-def _prepare_out(experiment: Experiment, out: Path, resume: bool) -> dict[str, dict[str, Any]]:
-    """Create ``out``; return the rows already done (``resume``) by run id."""
-    runs_dir = out / "runs"
+def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
+    """The finished runs in ``out/runs`` by run id; remove leftover temporary files."""
     fp = experiment.fingerprint()
-    meta_path = out / "experiment.json"
-    if resume and meta_path.exists():
-        try:
-            old = json.loads(meta_path.read_text())
-        except ValueError:
-            old = {}
-        if old.get("fingerprint") != fp:
-            raise ExperimentError(
-                f"{experiment.source}: --resume into {out}: that folder holds runs of "
-                f"another experiment definition (fingerprint {old.get('fingerprint')!r}, this "
-                f"one {fp!r}); use another --out or drop --resume")
-    if not resume and runs_dir.exists():
-        shutil.rmtree(runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    meta = {"experiment": experiment.name, "source": experiment.source, "fingerprint": fp,
-            "seed": experiment.seed, "instances": experiment.instances,
-            "controllers": [c.label for c in experiment.controllers]}
-    atomic_write(meta_path, lambda fh: json.dump(meta, fh, indent=2))
-    atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
+    runs_dir = out / "runs"
     done: dict[str, dict[str, Any]] = {}
-    if resume:
-        for path in runs_dir.glob("*.json"):
-            row = _read_run(path, fp)
-            if row is not None:
-                done[path.stem] = row
-        for tmp in runs_dir.glob(".*.tmp"):
-            tmp.unlink(missing_ok=True)
+    for path in runs_dir.glob("*.json"):
+        row = _read_run(path, fp)
+        if row is not None:
+            done[path.stem] = row
+    for tmp in runs_dir.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
     return done
 
 
+def preflight(experiment: Experiment) -> None:
+    """Check everything about ``experiment`` that can fail before a run starts.
+
+    Every scenario instance builds and every controller can be made (its QP backend
+    and solver are installed).
+
+    Raises
+    ------
+    ExperimentError
+        Naming the file and the key (an instance, a controller) at fault.
+    """
+    for k in range(experiment.instances):
+        experiment.scenario(k)
+    for j, spec in enumerate(experiment.controllers):
+        try:
+            spec.make()
+        except QPFormationError as exc:
+            raise ExperimentError(f"{experiment.source}: controllers[{j}] ({spec.label}): "
+                                  f"{exc}") from None
+
+
 def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
-            scheduler: str | None = None, resume: bool = False, progress: bool = True,
-            figures: bool = True, report: bool = True) -> CompareResult:
-    """Run every controller of ``experiment`` on every scenario instance.
+            scheduler: str | None = None, resume: bool = False, force: bool = False,
+            progress: bool = True, figures: bool = True, report: bool = True) -> CompareResult:
+    """Run every controller of ``experiment`` on every scenario instance, losing nothing.
+
+    Every check (the experiment, its controllers, the folder, the scheduler) is made
+    before any file is touched. What happens to ``out``:
+
+    - new or empty: the comparison runs there;
+    - it holds every result of this same experiment (same fingerprint): it is up to
+      date; nothing is run or written (``CompareResult.up_to_date``);
+    - it holds part of this experiment's runs: ``resume`` runs the others; without
+      ``resume`` (or ``force``) it is refused;
+    - it holds another experiment's results: refused, unless ``force``;
+    - it holds files ``compare`` does not write: always refused.
+
+    ``force`` moves the folder's results into a new sibling folder ``OUT.old-N``
+    (nothing is deleted) and starts over.
 
     Parameters
     ----------
@@ -535,6 +782,8 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         Address of a Dask distributed scheduler: the runs go there instead.
     resume : bool
         Keep the runs already in ``out/runs`` and run only the others.
+    force : bool
+        Move the folder's previous results aside and run everything.
     progress : bool
         Show a progress bar on stderr (runs done, rate, time left).
     figures, report : bool
@@ -543,6 +792,13 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     Returns
     -------
     CompareResult
+
+    Raises
+    ------
+    OutputFolderError
+        ``out`` holds files this call will not replace (nothing was changed).
+    Interrupted
+        A ``KeyboardInterrupt`` during the runs; every finished run is saved.
     """
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
@@ -551,15 +807,35 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         jobs = os.cpu_count() or 1
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
-    runs_dir = out / "runs"
-    for k in range(1, experiment.instances):  # every instance builds, before any run
-        experiment.scenario(k)
-    try:
-        done = _prepare_out(experiment, out, resume)
-    except OSError as exc:
-        raise InvalidInputError(f"--out {out}: cannot write there ({exc.strerror or exc})"
-                                ) from None
+    preflight(experiment)
     all_runs = plan(experiment)
+    state = inspect_folder(out)
+    action = _decide(state, experiment, len(all_runs), resume, force)
+    _check_writable(out, action == "force")
+    labels = [c.label for c in experiment.controllers]
+    if action == "up-to-date":
+        runs = read_runs(out)
+        return CompareResult(out, runs, summarise(runs, labels), 0, len(all_runs), 0.0,
+                             up_to_date=True)
+    client = _connect(scheduler) if scheduler is not None else None
+    try:
+        return _compare(experiment, out, state, action, all_runs, jobs, client, progress,
+                        figures, report)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
+             all_runs: Sequence[Run], jobs: int, client: Any, progress: bool, figures: bool,
+             report: bool) -> CompareResult:
+    """:func:`compare` once every check has passed: the first line that writes a file."""
+    moved = _move_aside(state) if action == "force" else None
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    done = _done_rows(out, experiment) if action == "resume" else {}
+    _write_meta(out, experiment, len(all_runs), complete=False)
+    atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     todo = [r for r in all_runs if r.run_id not in done]
     keep = not experiment.is_sweep
     fp = experiment.fingerprint()
@@ -572,12 +848,15 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     t0 = time.perf_counter()
     ran = 0
     try:
-        for run, row, res in _execute(experiment, todo, keep, jobs, scheduler):
-            _write_run(runs_dir, run, fp, row, res)
-            done[run.run_id] = row
-            ran += 1
-            if bar is not None:
-                bar.update(1)
+        with contextlib.closing(_execute(experiment, todo, keep, jobs, client)) as finished:
+            for run, row, res in finished:
+                _write_run(runs_dir, run, fp, row, res)
+                done[run.run_id] = row
+                ran += 1
+                if bar is not None:
+                    bar.update(1)
+    except KeyboardInterrupt:
+        raise Interrupted(len(done), len(all_runs), out) from None
     finally:
         if bar is not None:
             bar.close()
@@ -600,7 +879,10 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
 
         files.append(write_report(out / "report.html", experiment, runs, summary, labels,
                                   fig_files))
-    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files)
+    _write_meta(out, experiment, len(all_runs), complete=True,
+                files=files + [out / "experiment.toml"])
+    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
+                         moved_to=moved)
 
 
 def _load_results(out: Path, experiment: Experiment, labels: Sequence[str]
@@ -676,18 +958,98 @@ def _figures(experiment: Experiment, out: Path, runs: pd.DataFrame, labels: Sequ
 
 # --------------------------------------------------------------------------- command line
 
+_RUN_FOLDER_FILES = frozenset({"run.json", "result.npz", "fig7_y.png", "fig6_snapshots.png",
+                               "modes.png", "constraints.png"})
+
+
+def run_folder(experiment: Experiment, label: str, instance: int,
+               out: str | Path | None = None) -> Path:
+    """The folder ``run`` writes one run into, checked before anything is written.
+
+    The default is ``results/run-NAME-LABEL-K``, a name of its own, so a run never
+    lands in a ``compare`` folder.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    label : str
+        Controller label.
+    instance : int
+        Scenario instance.
+    out : str or Path, optional
+        The folder asked for.
+
+    Raises
+    ------
+    OutputFolderError
+        ``out`` is a ``compare`` folder, holds other files, or holds another run.
+    """
+    safe = _safe(label)
+    path = Path(out) if out is not None else Path("results") / (
+        f"run-{experiment.name}-{safe}-{instance}")
+    _check_writable(path, False)
+    if not path.is_dir():
+        return path
+    names = {p.name for p in path.iterdir() if not is_temporary(p.name)}
+    if "experiment.json" in names or "runs" in names:
+        raise OutputFolderError(f"--out {path}: is a compare folder; run writes one run "
+                                "elsewhere: drop --out (default results/run-...) or choose "
+                                "another folder")
+    other = sorted(names - _RUN_FOLDER_FILES)
+    if other:
+        raise OutputFolderError(f"--out {path}: holds files run does not write "
+                                f"({', '.join(other[:3])}); choose a new or empty folder")
+    if "run.json" in names:
+        try:
+            old = json.loads((path / "run.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = {}
+        same = (old.get("experiment"), old.get("instance"), old.get("controller")) == (
+            experiment.name, instance, label)
+        if not same:
+            raise OutputFolderError(
+                f"--out {path}: holds another run ({old.get('experiment')!r}, instance "
+                f"{old.get('instance')!r}, {old.get('controller')!r}); choose another folder")
+    return path
+
+
+def _safe(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
+
+
 def _progress_default(args: argparse.Namespace) -> bool:
-    return not getattr(args, "no_progress", False) and sys.stderr.isatty()
+    return (not getattr(args, "no_progress", False) and not getattr(args, "quiet", False)
+            and sys.stderr.isatty())
 
 
 def cli_compare(args: argparse.Namespace) -> int:
-    """``qpformation compare EXPERIMENT.toml --out DIR [--jobs N] [--scheduler A] [--resume]``."""
+    """``qpformation compare EXPERIMENT --out DIR [--jobs N] [--scheduler A] [--resume|--force]``.
+
+    Returns 0, 2 (a one-line error) or 130 (interrupted: the finished runs are kept).
+    """
     experiment = load_experiment(args.experiment)
-    res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                  resume=args.resume, progress=_progress_default(args))
+    if args.scheduler is not None and args.jobs is not None:
+        raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
+                                "workers run the runs); drop one")
+    quiet = getattr(args, "quiet", False)
+    try:
+        res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                      resume=args.resume, force=getattr(args, "force", False),
+                      progress=_progress_default(args))
+    except Interrupted as exc:
+        print(f"qpformation: {exc}", file=sys.stderr)
+        return 130
+    if quiet:
+        return 0
     labels = [c.label for c in experiment.controllers]
-    print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
-          + (f" ({res.skipped} already done)" if res.skipped else ""))
+    if res.up_to_date:
+        print(f"{experiment.name}: up to date: {res.out} holds all {res.skipped} runs of this "
+              "experiment; nothing was run or written (--force reruns it, moving these aside)")
+    else:
+        if res.moved_to is not None:
+            print(f"moved the previous results of {res.out} to {res.moved_to}")
+        print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
+              + (f" ({res.skipped} already done)" if res.skipped else ""))
     print(comparison_table(res.runs, res.summary, labels, experiment.is_sweep))
     for h in headlines(res.runs, labels):
         print(f"  {h['controller']}: {h['entered_unsafe']} of {h['runs'] - h['failed']} runs "
@@ -696,6 +1058,24 @@ def cli_compare(args: argparse.Namespace) -> int:
     for p in res.files:
         print(f"wrote {p}")
     return 0
+
+
+def _save_figure(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
+    plt.close(fig)
+
+
+def _save_result(result: SimResult, path: Path) -> None:
+    """:meth:`SimResult.save` under a temporary name, then ``os.replace``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        result.save(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def cli_run(args: argparse.Namespace) -> int:
@@ -707,7 +1087,6 @@ def cli_run(args: argparse.Namespace) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from . import plot
 
@@ -722,8 +1101,7 @@ def cli_run(args: argparse.Namespace) -> int:
         label = by_name[0]
     instance = getattr(args, "instance", None) or 0
     experiment.seed_of(instance)  # checks the range
-    safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
-    out = Path(args.out or Path("results") / experiment.name / f"run-{safe}-{instance}")
+    out = run_folder(experiment, label, instance, args.out)
     out.mkdir(parents=True, exist_ok=True)
     row, result = run_one(experiment, instance, label, keep_result=True)
     atomic_write(out / "run.json",
@@ -738,7 +1116,7 @@ def cli_run(args: argparse.Namespace) -> int:
     for k in keys:
         print(f"  {k:<{width}}  {_fmt(row[k])}")
     written = [out / "result.npz"]
-    result.save(out / "result.npz")
+    _save_result(result, out / "result.npz")
     figs = {
         "fig7_y.png": lambda: plot.coordinates(result, axis="y"),
         "fig6_snapshots.png": lambda: plot.snapshots(result, times=_snapshot_times(result)),
@@ -746,9 +1124,7 @@ def cli_run(args: argparse.Namespace) -> int:
         "constraints.png": lambda: plot.constraint_values(result),
     }
     for name, make in figs.items():
-        fig = make()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        _save_figure(make(), out / name)
         written.append(out / name)
     for p in written:
         print(f"wrote {p}")

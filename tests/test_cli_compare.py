@@ -100,6 +100,11 @@ def test_compare_paper_writes_every_file_and_agrees_with_metrics(
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 3 + len(labels)
     assert len(labels) + len(dropped) == len(load_experiment(PAPER).controllers)
+    # the main job again: up to date, nothing run, nothing lost or rewritten
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert main(["compare", str(exp), "--out", str(out), "--no-progress"]) == 0
+    assert "up to date" in capsys.readouterr().out
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
 
 
 def _bad(tmp_path: Path, text: str | bytes) -> Path:

@@ -281,11 +281,14 @@ def test_resume_reruns_a_damaged_file_and_refuses_another_experiment(tmp_path: P
                          report=False)
     assert (res.ran, res.skipped) == (1, 7)
     other = parse_experiment(SWEEP.replace("seed = 3", "seed = 4"))
-    with pytest.raises(qf.ExperimentError, match="another experiment definition"):
+    with pytest.raises(qf.OutputFolderError, match="another experiment definition"):
         runner.compare(other, out, jobs=1, resume=True, progress=False)
-    # without --resume the folder starts over
-    res = runner.compare(other, out, jobs=1, progress=False, figures=False, report=False)
-    assert (res.ran, res.skipped) == (8, 0)
+    # without --resume it is refused too; --force moves the old runs aside
+    with pytest.raises(qf.OutputFolderError, match="another experiment definition"):
+        runner.compare(other, out, jobs=1, progress=False)
+    res = runner.compare(other, out, jobs=1, force=True, progress=False, figures=False,
+                         report=False)
+    assert (res.ran, res.skipped) == (8, 0) and res.moved_to == tmp_path / "out.old-1"
 
 
 def test_run_command_reruns_one_run_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]

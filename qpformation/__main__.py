@@ -1,0 +1,7 @@
+"""``python -m qpformation``: the ``qpformation`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
