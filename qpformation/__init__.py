@@ -7,8 +7,9 @@ on one simulator.
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__  # first: the modules below read it
 
+# isort: split
 from . import metrics, qp, scenarios
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
 from .controllers import (

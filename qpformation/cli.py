@@ -1,12 +1,7 @@
-"""The ``qpformation`` command.
+"""The ``qpformation`` command: compare controllers, run one run, list experiments, bench.
 
-- ``qpformation run paper --out DIR``: the paper's §VI experiment with the closed-form
-  law; prints the summary and writes Fig. 7, Fig. 6 and the mode timeline as PNGs.
-- ``qpformation run EXPERIMENT.toml``: one configuration of an experiment file.
-- ``qpformation compare EXPERIMENT.toml --out DIR``: every controller of an experiment.
-- ``qpformation bench``: timings of the control laws and the simulator.
-
-Bad input ends with a one-line error on stderr and exit status 2.
+Bad input ends with a one-line error on stderr and exit status 2; Ctrl-C with one
+line and exit status 130.
 """
 
 from __future__ import annotations
@@ -14,67 +9,27 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
-from .errors import OutputFolderError, QPFormationError
+from ._version import __version__
+from .errors import QPFormationError
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
+_EPILOG = """\
+examples:
+  qpformation compare paper --out results/paper        the paper's §VI experiment, every controller
+  qpformation compare experiments/sweep.toml --out results/sweep --jobs 2
+  qpformation compare sweep --out results/sweep --resume   finish an interrupted comparison
+  qpformation run fig1                                  one run (Fig. 1's team), its figures
+  qpformation run sweep --controller qp-exact --instance 63   replay one run of a sweep
+  qpformation list                                      shipped experiments, controllers, backends
+  qpformation bench                                     timings of the control laws
 
-def _print_table(rows: list[tuple[str, str]], title: str = "") -> None:
-    if title:
-        print(title)
-    width = max((len(k) for k, _ in rows), default=0)
-    for k, val in rows:
-        print(f"  {k:<{width}}  {val}")
-
-
-def _fmt(x: object) -> str:
-    if isinstance(x, float):
-        return f"{x:.4g}"
-    return str(x)
-
-
-def run_paper(out: Path, controller_name: str = "closed-form") -> dict[str, object]:
-    """Simulate the §VI experiment, print its summary and write its figures into ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from . import metrics, plot, runner, scenarios
-    from .controllers import make_controller
-    from .sim import simulate
-
-    scenario = scenarios.paper_line()
-    controller = make_controller(controller_name)
-    out.mkdir(parents=True, exist_ok=True)
-    result = simulate(scenario, controller)
-    runner._save_result(result, out / "paper.npz")
-    s = metrics.summary(result)
-    keys = ["max_distance", "max_g", "entered_unsafe", "mode_switches", "chattering_rate",
-            "lead_goal_distance", "lead_time_to_goal", "final_formation_error", "path_length"]
-    keys += [k for k in s if k.startswith(("time_unsafe[", "formation_error["))]
-    _print_table([(k, _fmt(s[k])) for k in keys],
-                 f"paper experiment (§VI), controller {controller.name}:")
-    figs = {
-        "fig7_y.png": plot.coordinates(result, axis="y"),
-        "fig6_snapshots.png": plot.snapshots(result, times=(0.0, 12.0, 20.0, 45.0)),
-        "modes.png": plot.mode_timeline(result),
-        "constraints.png": plot.constraint_values(result),
-    }
-    for name, fig in figs.items():
-        runner._save_figure(fig, out / name)
-        print(f"wrote {out / name}")
-    return s
+An experiment is a shipped name (see `qpformation list`) or a TOML file.
+"""
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    if args.target == "paper":
-        out = Path(args.out or "results/run-paper")
-        if out.is_dir() and any(out.iterdir()) and not (out / "paper.npz").exists():
-            raise OutputFolderError(f"--out {out}: holds other files (a compare folder?); "
-                                    "choose a new or empty folder")
-        run_paper(out, args.controller or "closed-form")
-        return 0
     from . import runner
 
     return runner.cli_run(args)
@@ -86,6 +41,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return runner.cli_compare(args)
 
 
+def _cmd_list(args: argparse.Namespace) -> int:
+    from . import runner
+
+    return runner.cli_list(args)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -95,18 +56,36 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``qpformation`` command."""
-    p = argparse.ArgumentParser(prog="qpformation", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run the paper's experiment or one experiment configuration")
-    r.add_argument("target", help="'paper' or an experiment file (TOML)")
-    r.add_argument("--out", help="output folder (default results/<name>)")
-    r.add_argument("--controller", help="controller name (default: closed-form, or the "
-                   "experiment's first)")
-    r.add_argument("--instance", type=int, default=0,
-                   help="scenario instance of a sweep to run (default 0)")
+    p = argparse.ArgumentParser(
+        prog="qpformation", epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Formation control with configuration-space constraints (Pereira, Das, "
+                    "Kumar, Campos, IROS 2003): run and compare the closed-form switched law "
+                    "and the QP safety filter on experiment files.")
+    p.add_argument("--version", action="version", version=f"qpformation {__version__}")
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument("-q", "--quiet", action="store_true",
+                       help="print nothing but errors (no progress bar, no tables)")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
+                       "and figures", description="One run of an experiment (one controller, "
+                       "one scenario instance): prints its metrics and writes its "
+                       "trajectories (result.npz), its row (run.json) and its figures.")
+    r.add_argument("target", metavar="EXPERIMENT",
+                   help="a shipped experiment's name (qpformation list) or a TOML file")
+    r.add_argument("--out", help="output folder (default results/run-NAME-LABEL-K; never a "
+                   "compare folder)")
+    r.add_argument("--controller", help="controller label or name (default: the experiment's "
+                   "first)")
+    r.add_argument("--instance", type=int, default=None,
+                   help="scenario instance of a sweep (default 0; sweeps only)")
     r.set_defaults(func=_cmd_run)
-    c = sub.add_parser("compare", help="run every controller of an experiment file")
-    c.add_argument("experiment", help="experiment file (TOML)")
+    c = sub.add_parser("compare", parents=[quiet], help="every controller of an experiment "
+                       "on every scenario instance", description="Every controller of an "
+                       "experiment on every scenario instance: runs.csv, summary.csv, "
+                       "summary.md, figures and report.html in --out. Nothing there is lost: "
+                       "a folder holding other files is refused.")
+    c.add_argument("experiment", metavar="EXPERIMENT",
+                   help="a shipped experiment's name (qpformation list) or a TOML file")
     c.add_argument("--out", required=True, help="output folder")
     c.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     c.add_argument("--scheduler", default=None, help="address of a Dask distributed scheduler")
@@ -118,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "over")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
+    lst = sub.add_parser("list", parents=[quiet], help="the shipped experiments, the "
+                         "controllers and the QP backends available here")
+    lst.set_defaults(func=_cmd_list)
     b = sub.add_parser("bench", help="time the control laws and the simulator")
     b.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000],
                    help="team sizes (default 10 100 1000 10000)")
@@ -128,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (0, 1 for a failed run, 2 bad input, 130 Ctrl-C)."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))

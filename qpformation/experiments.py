@@ -58,10 +58,12 @@ seed alone (:func:`instance_seed`), so any single run can be re-run by itself.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import inspect
 import json
 import math
+import os
 import re
 import sys
 import warnings
@@ -89,11 +91,14 @@ else:  # pragma: no cover - Python 3.10: the same parser, as a package
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "SHIPPED_DIR",
     "ControllerSpec",
     "Experiment",
+    "experiment_path",
     "instance_seed",
     "load_experiment",
     "parse_experiment",
+    "shipped_experiments",
 ]
 
 BUILTIN_SCENARIOS: dict[str, Callable[..., Scenario]] = {
@@ -394,13 +399,57 @@ class Experiment:
 
 # --------------------------------------------------------------------------- parsing
 
+SHIPPED_DIR = Path(__file__).resolve().parent / "experiment" / "data"
+"""The folder of the experiment files that ship with the package."""
+
+
+def shipped_experiments() -> dict[str, Path]:
+    """The experiment files shipped with the package, by name (the file's stem)."""
+    return {p.stem: p for p in sorted(SHIPPED_DIR.glob("*.toml"))}
+
+
+def experiment_path(target: str | Path) -> Path:
+    """The TOML file that ``target`` names.
+
+    Parameters
+    ----------
+    target : str or Path
+        A path to a TOML file, or the name of a shipped experiment (``"paper"``,
+        ``"fig1"``, ...: :func:`shipped_experiments`). A path that does not exist,
+        whose folder is named ``experiments`` and whose stem names a shipped
+        experiment (``experiments/paper.toml``, as in a checkout of the repository)
+        reads the shipped file.
+
+    Raises
+    ------
+    ExperimentError
+        ``target`` is neither a file nor a shipped name; the message lists the
+        shipped names, and the nearest one when it looks like a typo.
+    """
+    path = Path(target)
+    if path.exists():
+        return path
+    shipped = shipped_experiments()
+    text = str(target)
+    if text in shipped:
+        return shipped[text]
+    if path.suffix == ".toml" and path.parent.name == "experiments" and path.stem in shipped:
+        return shipped[path.stem]
+    if path.suffix != ".toml" and "/" not in text and os.sep not in text:
+        near = difflib.get_close_matches(text, list(shipped), n=1)
+        hint = f"did you mean {near[0]!r}? " if near else ""
+        raise ExperimentError(f"unknown experiment {text!r}; {hint}shipped: {sorted(shipped)} "
+                              "(or give a TOML file)")
+    return path
+
+
 def load_experiment(path: str | Path) -> Experiment:
-    """Read and validate an experiment file.
+    """Read and validate an experiment file, or a shipped experiment by name.
 
     Parameters
     ----------
     path : str or Path
-        A TOML file.
+        A TOML file, or a shipped experiment's name (:func:`experiment_path`).
 
     Raises
     ------
@@ -408,7 +457,7 @@ def load_experiment(path: str | Path) -> Experiment:
         The file is missing, is not TOML, or a key is missing, unknown, of the wrong
         type or out of range; the message names the file and the key.
     """
-    path = Path(path)
+    path = experiment_path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
-from . import __version__
 from ._io import atomic_write
+from ._version import __version__
 
 if TYPE_CHECKING:
     from .experiments import Experiment

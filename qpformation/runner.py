@@ -51,7 +51,7 @@ from .errors import (
     OutputFolderError,
     QPFormationError,
 )
-from .experiments import Experiment, load_experiment
+from .experiments import Experiment, load_experiment, shipped_experiments
 from .sim import SimResult
 
 __all__ = [
@@ -63,6 +63,7 @@ __all__ = [
     "Interrupted",
     "Run",
     "cli_compare",
+    "cli_list",
     "cli_run",
     "compare",
     "comparison_table",
@@ -1079,10 +1080,11 @@ def _save_result(result: SimResult, path: Path) -> None:
 
 
 def cli_run(args: argparse.Namespace) -> int:
-    """``qpformation run EXPERIMENT.toml [--controller LABEL] [--instance K] [--out DIR]``.
+    """``qpformation run EXPERIMENT [--controller LABEL] [--instance K] [--out DIR] [-q]``.
 
     Runs one configuration, prints its metrics, writes its trajectories
-    (:meth:`SimResult.save`), its ``runs.csv`` row (``run.json``) and its figures.
+    (``result.npz``, :meth:`SimResult.save`), its ``runs.csv`` row (``run.json``)
+    and its figures. Returns 0, or 1 when the run failed.
     """
     import matplotlib
 
@@ -1091,6 +1093,7 @@ def cli_run(args: argparse.Namespace) -> int:
     from . import plot
 
     experiment = load_experiment(args.target)
+    quiet = getattr(args, "quiet", False)
     label = args.controller or experiment.controllers[0].label
     labels = [c.label for c in experiment.controllers]
     if label not in labels:
@@ -1099,24 +1102,23 @@ def cli_run(args: argparse.Namespace) -> int:
             raise ExperimentError(f"{experiment.source}: --controller {label!r} is not in the "
                                   f"experiment; controllers are {labels}")
         label = by_name[0]
-    instance = getattr(args, "instance", None) or 0
+    instance = args.instance
+    if instance is not None and not experiment.is_sweep:
+        raise ExperimentError(f"{experiment.source}: --instance does not apply: experiment "
+                              f"{experiment.name!r} has one scenario instance (no [sweep]); "
+                              "drop --instance")
+    instance = instance or 0
     experiment.seed_of(instance)  # checks the range
     out = run_folder(experiment, label, instance, args.out)
     out.mkdir(parents=True, exist_ok=True)
     row, result = run_one(experiment, instance, label, keep_result=True)
     atomic_write(out / "run.json",
                   lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
-    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
-          f"{row['scenario']}, {row['robots']} robots")
     if result is None:
-        print(f"run failed: {row['error']}", file=sys.stderr)
+        print(f"qpformation: run failed: {row['error']}", file=sys.stderr)
         return 1
-    keys = [k for k in row if k not in ID_COLUMNS]
-    width = max(len(k) for k in keys)
-    for k in keys:
-        print(f"  {k:<{width}}  {_fmt(row[k])}")
-    written = [out / "result.npz"]
     _save_result(result, out / "result.npz")
+    written = [out / "run.json", out / "result.npz"]
     figs = {
         "fig7_y.png": lambda: plot.coordinates(result, axis="y"),
         "fig6_snapshots.png": lambda: plot.snapshots(result, times=_snapshot_times(result)),
@@ -1126,6 +1128,46 @@ def cli_run(args: argparse.Namespace) -> int:
     for name, make in figs.items():
         _save_figure(make(), out / name)
         written.append(out / name)
+    if quiet:
+        return 0
+    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+          f"{row['scenario']}, {row['robots']} robots")
+    keys = [k for k in row if k not in ID_COLUMNS]
+    width = max(len(k) for k in keys)
+    for k in keys:
+        print(f"  {k:<{width}}  {_fmt(row[k])}")
     for p in written:
         print(f"wrote {p}")
+    return 0
+
+
+def cli_list(args: argparse.Namespace) -> int:
+    """``qpformation list [-q]``: shipped experiments, controllers, QP backends here.
+
+    With ``-q``, the experiment names alone, one per line.
+    """
+    from .controllers import controller_names
+    from .qp import available_backends
+
+    shipped = shipped_experiments()
+    if getattr(args, "quiet", False):
+        for name in shipped:
+            print(name)
+        return 0
+    print("shipped experiments (qpformation compare NAME --out DIR; qpformation run NAME):")
+    width = max((len(n) for n in shipped), default=0)
+    for name, path in shipped.items():
+        try:
+            ex = load_experiment(path)
+        except QPFormationError as exc:
+            print(f"  {name:<{width}}  (cannot be loaded here: {exc})")
+            continue
+        runs = ex.instances * len(ex.controllers)
+        size = (f"{ex.instances} instances × {len(ex.controllers)} controllers = {runs} runs"
+                if ex.is_sweep else f"{len(ex.controllers)} controllers")
+        print(f"  {name:<{width}}  {ex.description.strip() or '-'}")
+        print(f"  {'':<{width}}  {size}: {', '.join(c.label for c in ex.controllers)}")
+    print(f"controllers: {', '.join(controller_names())} (qp-qpsolvers:SOLVER, "
+          "qp-cvxpy:SOLVER name a solver)")
+    print(f"QP backends available here: {', '.join(available_backends(solvers=True))}")
     return 0

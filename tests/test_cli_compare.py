@@ -13,10 +13,10 @@ import qpformation as qf
 from qpformation import metrics, runner
 from qpformation.cli import main
 from qpformation.controllers import controller_names
-from qpformation.experiments import load_experiment
+from qpformation.experiments import SHIPPED_DIR, load_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "experiments" / "paper.toml"
+PAPER = SHIPPED_DIR / "paper.toml"
 
 
 def _registered(name: str) -> bool:

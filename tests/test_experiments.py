@@ -12,9 +12,17 @@ import pytest
 import qpformation as qf
 from qpformation import dynamics
 from qpformation.controllers import controller_names
-from qpformation.experiments import instance_seed, load_experiment, parse_experiment
+from qpformation.experiments import (
+    SHIPPED_DIR,
+    experiment_path,
+    instance_seed,
+    load_experiment,
+    parse_experiment,
+    shipped_experiments,
+)
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS = SHIPPED_DIR
+ROOT = Path(__file__).resolve().parent.parent
 
 PAPER_FULL = """
 [experiment]
@@ -451,3 +459,29 @@ def test_paper_car_experiments_differ_only_in_sensing() -> None:
     assert b.sensing == qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
     assert noisy.instances == 20 and len({noisy.seed_of(k) for k in range(20)}) == 20
     assert [c.label for c in car.controllers] == [c.label for c in noisy.controllers]
+
+
+def test_shipped_experiments_are_found_by_name_and_by_repository_path(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    names = set(shipped_experiments())
+    assert {"paper", "fig1", "failure", "sweep", "paper_car", "paper_car_sensing"} <= names
+    monkeypatch.chdir(tmp_path)  # any folder
+    assert experiment_path("paper") == SHIPPED_DIR / "paper.toml"
+    assert experiment_path("experiments/paper.toml") == SHIPPED_DIR / "paper.toml"
+    assert load_experiment("fig1").name == "fig1"
+    own = tmp_path / "experiments"
+    own.mkdir()
+    (own / "paper.toml").write_text(PAPER_FULL)  # a file that exists is read as it is
+    assert load_experiment("experiments/paper.toml").name == "line"
+    with pytest.raises(qf.ExperimentError, match=r"unknown experiment 'papr'; did you mean "
+                                                 r"'paper'\? shipped: \["):
+        load_experiment("papr")
+    with pytest.raises(qf.ExperimentError, match="nope.toml: cannot read"):
+        load_experiment("nope.toml")
+
+
+def test_the_experiment_files_ship_as_package_data() -> None:
+    text = (ROOT / "pyproject.toml").read_text()
+    assert '"qpformation.experiment" = ["data/*.toml"]' in text
+    assert SHIPPED_DIR == ROOT / "qpformation" / "experiment" / "data"
+    assert (ROOT / "experiments" / "README.md").is_file()

@@ -16,7 +16,9 @@ def test_readme_opens_with_the_main_job_and_the_test_command():
     first, second = BLOCKS[0][1].strip(), BLOCKS[1][1].strip()
     assert first.endswith("qpformation compare experiments/paper.toml --out results/paper")
     assert "pytest" in second
-    assert (ROOT / "experiments" / "paper.toml").exists()
+    from qpformation.experiments import SHIPPED_DIR, experiment_path
+
+    assert experiment_path(ROOT / "experiments" / "paper.toml") == SHIPPED_DIR / "paper.toml"
 
 
 def test_ci_runs_the_readme_test_command_verbatim():
