@@ -89,16 +89,17 @@ __all__ = [
     "qp",
     "region",
     "scenarios",
+    "experiment",
     "metrics",
     "plot",
     "simulate",
 ]
 
-_LAZY = ("plot",)
+_LAZY = ("experiment", "plot")
 
 
 def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    """Import the heavier modules (``plot``: matplotlib) on first use."""
+    """Import the heavier modules (``plot``, ``experiment``: matplotlib) on first use."""
     if name in _LAZY:
         import importlib
 

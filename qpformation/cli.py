@@ -11,7 +11,13 @@ import sys
 from collections.abc import Sequence
 
 from ._version import __version__
-from .errors import QPFormationError
+from .controllers import controller_names
+from .errors import ExperimentError, InvalidInputError, QPFormationError
+from .experiment.build import load_experiment
+from .experiment.run import Interrupted, compare, run_single
+from .experiment.spec import shipped_experiments
+from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines
+from .qp import available_backends
 
 __all__ = ["build_parser", "main"]
 
@@ -29,22 +35,113 @@ An experiment is a shipped name (see `qpformation list`) or a TOML file.
 """
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from . import runner
+def _headless() -> None:
+    """Draw figures without a display: the command only writes PNG files."""
+    import matplotlib
 
-    return runner.cli_run(args)
+    matplotlib.use("Agg")
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and not args.quiet and sys.stderr.isatty()
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from . import runner
+    """``qpformation compare``: 0, 2 (a one-line error) or 130 (interrupted, runs kept)."""
+    _headless()
+    experiment = load_experiment(args.experiment)
+    if args.scheduler is not None and args.jobs is not None:
+        raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
+                                "workers run the runs); drop one")
+    try:
+        res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                      resume=args.resume, force=args.force, progress=_progress(args))
+    except Interrupted as exc:
+        print(f"qpformation: {exc}", file=sys.stderr)
+        return 130
+    if args.quiet:
+        return 0
+    labels = [c.label for c in experiment.controllers]
+    if res.up_to_date:
+        print(f"{experiment.name}: up to date: {res.out} holds all {res.skipped} runs of this "
+              "experiment; nothing was run or written (--force reruns it, moving these aside)")
+    else:
+        if res.moved_to is not None:
+            print(f"moved the previous results of {res.out} to {res.moved_to}")
+        print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
+              + (f" ({res.skipped} already done)" if res.skipped else ""))
+    print(comparison_table(res.runs, res.summary, labels, experiment.is_sweep))
+    for h in headlines(res.runs, labels):
+        print(f"  {h['controller']}: {h['entered_unsafe']} of {h['runs'] - h['failed']} runs "
+              f"entered the unsafe region; worst g = {format_value(h['worst_g'])}"
+              + (f"; {h['failed']} failed" if h["failed"] else ""))
+    for p in res.files:
+        print(f"wrote {p}")
+    return 0
 
-    return runner.cli_compare(args)
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    """``qpformation run``: 0, 1 (the run failed), 2 (a one-line error)."""
+    _headless()
+    experiment = load_experiment(args.target)
+    label = args.controller or experiment.controllers[0].label
+    labels = [c.label for c in experiment.controllers]
+    if label not in labels:
+        by_name = [c.label for c in experiment.controllers if c.name == label]
+        if not by_name:
+            raise ExperimentError(f"{experiment.source}: --controller {label!r} is not in the "
+                                  f"experiment; controllers are {labels}")
+        label = by_name[0]
+    if args.instance is not None and not experiment.is_sweep:
+        raise ExperimentError(f"{experiment.source}: --instance does not apply: experiment "
+                              f"{experiment.name!r} has one scenario instance (no [sweep]); "
+                              "drop --instance")
+    instance = args.instance or 0
+    done = run_single(experiment, label, instance, args.out)
+    row = done.row
+    if done.result is None:
+        print(f"qpformation: run failed: {row['error']}", file=sys.stderr)
+        return 1
+    if args.quiet:
+        return 0
+    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+          f"{row['scenario']}, {row['robots']} robots")
+    keys = [k for k in row if k not in ID_COLUMNS]
+    width = max(len(k) for k in keys)
+    for k in keys:
+        print(f"  {k:<{width}}  {format_value(row[k])}")
+    for p in done.files:
+        print(f"wrote {p}")
+    return 0
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from . import runner
+    """``qpformation list``: shipped experiments, controllers, QP backends here.
 
-    return runner.cli_list(args)
+    With ``-q``, the experiment names alone, one per line.
+    """
+    shipped = shipped_experiments()
+    if args.quiet:
+        for name in shipped:
+            print(name)
+        return 0
+    print("shipped experiments (qpformation compare NAME --out DIR; qpformation run NAME):")
+    width = max((len(n) for n in shipped), default=0)
+    for name, path in shipped.items():
+        try:
+            ex = load_experiment(path)
+        except QPFormationError as exc:
+            print(f"  {name:<{width}}  (cannot be loaded here: {exc})")
+            continue
+        runs = ex.instances * len(ex.controllers)
+        size = (f"{ex.instances} instances × {len(ex.controllers)} controllers = {runs} runs"
+                if ex.is_sweep else f"{len(ex.controllers)} controllers")
+        print(f"  {name:<{width}}  {ex.description.strip() or '-'}")
+        print(f"  {'':<{width}}  {size}: {', '.join(c.label for c in ex.controllers)}")
+    print(f"controllers: {', '.join(controller_names())} (qp-qpsolvers:SOLVER, "
+          "qp-cvxpy:SOLVER name a solver)")
+    print(f"QP backends available here: {', '.join(available_backends(solvers=True))}")
+    return 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

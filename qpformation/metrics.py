@@ -76,7 +76,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     dict
         ``max_g`` (largest g over all edges), ``max_distance`` [m] (largest
         constraint-edge distance), ``unsafe_steps`` (samples × edges with g ≥ 0),
-        ``unsafe_time`` [s] (edge-seconds with g ≥ 0), ``entered_unsafe`` (1 if any
+        ``violation_time`` [s] (edge-seconds with g ≥ 0: time a constraint was
+        violated, summed over the edges; not ``time_unsafe``, the robot-seconds in
+        the UNSAFE mode), ``entered_unsafe`` (1 if any
         robot was ever UNSAFE), ``time_safe/critical/unsafe`` [robot-s],
         ``mode_switches``, ``chattering_rate`` [1/s] (switches per second while any
         robot is CRITICAL or UNSAFE), ``lead_goal_distance`` [m] (final),
@@ -85,7 +87,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
         the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
         (controller wall time per team step); and per edge ``max_g[E]``,
-        ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
+        ``max_distance[E]``, ``violation_time[E]``, per robot ``time_safe[R]``,
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
     """
@@ -100,7 +102,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["max_g"] = float(g.max()) if g.size else float("nan")
     out["max_distance"] = float(dist.max()) if dist.size else float("nan")
     out["unsafe_steps"] = int(np.count_nonzero(g >= 0))
-    out["unsafe_time"] = float(np.count_nonzero(g[held] >= 0) * dt)
+    out["violation_time"] = float(np.count_nonzero(g[held] >= 0) * dt)
     out["entered_unsafe"] = int(bool((result.modes == Mode.UNSAFE).any()))
     for m in Mode:
         out[f"time_{m.name.lower()}"] = float(np.count_nonzero(modes == m) * dt)
@@ -127,7 +129,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     for e, lab in enumerate(labels):
         out[f"max_g[{lab}]"] = float(g[:, e].max())
         out[f"max_distance[{lab}]"] = float(dist[:, e].max())
-        out[f"unsafe_time[{lab}]"] = float(np.count_nonzero(g[held, e] >= 0) * dt)
+        out[f"violation_time[{lab}]"] = float(np.count_nonzero(g[held, e] >= 0) * dt)
     for k, r in enumerate(robots):
         for m in Mode:
             out[f"time_{m.name.lower()}[{r}]"] = float(np.count_nonzero(modes[:, k] == m) * dt)

@@ -132,12 +132,13 @@ def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
 
 
 def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | None = None,
-              trail: bool = True) -> Figure:
+              trail: bool = True, label: str | None = None) -> Figure:
     """The team at the samples nearest ``times`` [s] (Fig. 6).
 
     Robots are coloured by mode (:data:`MODE_COLORS`), with a heading arrow for models
     that have one; the dashed circles are the sensing radii of range constraints
-    around the robots that keep them; the goal is the star.
+    around the robots that keep them; the goal is the star. ``label`` names the run
+    in the title (default: the controller's name).
     """
     times = list(times)
     if not times:
@@ -160,12 +161,16 @@ def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | N
         ax.tick_params(labelsize=7)
     for j in range(len(times), nrows * ncols):
         axes[j // ncols][j % ncols].set_visible(False)
-    fig.suptitle(f"snapshots — {result.controller}", fontsize=10)
+    fig.suptitle(f"snapshots — {label or result.controller}", fontsize=10)
     return fig
 
 
-def mode_timeline(result: SimResult, ax: Axes | None = None) -> Figure:
-    """Each robot's mode (SAFE, CRITICAL, UNSAFE) against time [s]."""
+def mode_timeline(result: SimResult, ax: Axes | None = None, label: str | None = None
+                  ) -> Figure:
+    """Each robot's mode (SAFE, CRITICAL, UNSAFE) against time [s].
+
+    ``label`` names the run in the title (default: the controller's name).
+    """
     n = len(result.robots)
     fig, ax = _axes(ax, (6.0, 0.5 + 0.35 * n))
     cmap = ListedColormap([MODE_COLORS[m] for m in Mode])
@@ -175,19 +180,23 @@ def mode_timeline(result: SimResult, ax: Axes | None = None) -> Figure:
     ax.set_xlabel("t [s]")
     handles = [plt.Rectangle((0, 0), 1, 1, color=MODE_COLORS[m]) for m in Mode]
     ax.legend(handles, [m.name for m in Mode], loc="upper right", fontsize="x-small", ncols=3)
-    ax.set_title(f"modes — {result.controller}")
+    ax.set_title(f"modes — {label or result.controller}")
     return fig
 
 
-def constraint_values(result: SimResult, ax: Axes | None = None) -> Figure:
-    """Each constraint's ``g(t)`` with its threshold ``δ`` (dotted) and 0 (solid red)."""
+def constraint_values(result: SimResult, ax: Axes | None = None, label: str | None = None
+                      ) -> Figure:
+    """Each constraint's ``g(t)`` with its threshold ``δ`` (dotted) and 0 (solid red).
+
+    ``label`` names the run in the title (default: the controller's name).
+    """
     fig, ax = _axes(ax, (6.0, 3.4))
     _shade_faults(ax, result)
     for e, lab in enumerate(result.constraint_labels):
         line, = ax.plot(result.t, result.constraint_values[:, e], label=f"g[{lab}]")
         ax.axhline(result.delta[e], color=line.get_color(), ls=":", lw=1)
     ax.axhline(0.0, color="#d62728", lw=1)
-    _finish_time_axes(ax, "g", f"constraints (δ dotted, 0 red) — {result.controller}")
+    _finish_time_axes(ax, "g", f"constraints (δ dotted, 0 red) — {label or result.controller}")
     return fig
 
 

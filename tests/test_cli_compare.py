@@ -10,10 +10,10 @@ import pandas as pd
 import pytest
 
 import qpformation as qf
-from qpformation import metrics, runner
+from qpformation import metrics
 from qpformation.cli import main
 from qpformation.controllers import controller_names
-from qpformation.experiments import SHIPPED_DIR, load_experiment
+from qpformation.experiment import SHIPPED_DIR, TIMING_COLUMNS, load_experiment, read_runs
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = SHIPPED_DIR / "paper.toml"
@@ -74,7 +74,7 @@ def test_compare_paper_writes_every_file_and_agrees_with_metrics(
         path = out / name
         assert path.is_file() and path.stat().st_size > 100, name
         assert f"wrote {path}" in printed or name.startswith("experiment."), name
-    runs = runner.read_runs(out)
+    runs = read_runs(out)
     assert list(runs["controller"]) == labels
     assert (runs["status"] == "ok").all(), runs["error"].tolist()
     # runs.csv agrees with qf.metrics on the same runs simulated again
@@ -83,7 +83,7 @@ def test_compare_paper_writes_every_file_and_agrees_with_metrics(
         res = qf.simulate(ex.scenario(0), spec.make(), seed=int(row["seed"]))
         want = metrics.summary(res)
         for k, v in want.items():
-            if k in runner.TIMING_COLUMNS:
+            if k in TIMING_COLUMNS:
                 continue
             got = float(row[k])
             assert got == float(v) or (math.isnan(got) and math.isnan(float(v))), \

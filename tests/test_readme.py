@@ -16,7 +16,7 @@ def test_readme_opens_with_the_main_job_and_the_test_command():
     first, second = BLOCKS[0][1].strip(), BLOCKS[1][1].strip()
     assert first.endswith("qpformation compare experiments/paper.toml --out results/paper")
     assert "pytest" in second
-    from qpformation.experiments import SHIPPED_DIR, experiment_path
+    from qpformation.experiment import SHIPPED_DIR, experiment_path
 
     assert experiment_path(ROOT / "experiments" / "paper.toml") == SHIPPED_DIR / "paper.toml"
 

@@ -1,9 +1,101 @@
 """The experiment side: experiment files, running them, their tables, figures and report.
 
-The experiment files shipped with the package live in ``data/`` beside this file
-(:func:`qpformation.experiments.shipped_experiments`).
+The modules import one way, each only from those above it:
+
+- :mod:`.spec`: TOML text to frozen, validated specs; one registry per kind (robot
+  models, sensing, faults; controllers through
+  :func:`qpformation.controllers.controller_names`), each with "did you mean"; the
+  shipped experiment files (``data/``, :func:`shipped_experiments`);
+- :mod:`.build`: specs to scenario instances and sweeps (:class:`Experiment`);
+- :mod:`.summary`: every metric described, statistics, tables, the one value
+  formatter;
+- :mod:`.provenance`: versions, platform, git commit, command line;
+- :mod:`.figures` and :mod:`.report`: PNG figures and ``report.html``;
+- :mod:`.run`: plan, execute (serially, in processes, on Dask), run files, resume,
+  the output-folder checks (:func:`compare`, :func:`run_single`).
 """
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from .build import BUILTIN_SCENARIOS, Experiment, load_experiment, parse_experiment
+from .run import (
+    CompareResult,
+    FolderState,
+    Interrupted,
+    Run,
+    RunOutput,
+    compare,
+    inspect_folder,
+    plan,
+    preflight,
+    read_runs,
+    replay_command,
+    run_folder,
+    run_one,
+    run_single,
+)
+from .spec import (
+    FAULTS,
+    ROBOT_MODELS,
+    SENSING_MODELS,
+    SHIPPED_DIR,
+    ControllerSpec,
+    ExperimentSpec,
+    experiment_path,
+    instance_seed,
+    shipped_experiments,
+)
+from .summary import (
+    HEADLINE_METRICS,
+    ID_COLUMNS,
+    METRICS,
+    TIMING_COLUMNS,
+    Metric,
+    comparison_table,
+    format_value,
+    headlines,
+    summarise,
+    summary_markdown,
+    worst_runs,
+)
+
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "FAULTS",
+    "HEADLINE_METRICS",
+    "ID_COLUMNS",
+    "METRICS",
+    "ROBOT_MODELS",
+    "SENSING_MODELS",
+    "SHIPPED_DIR",
+    "TIMING_COLUMNS",
+    "CompareResult",
+    "ControllerSpec",
+    "Experiment",
+    "ExperimentSpec",
+    "FolderState",
+    "Interrupted",
+    "Metric",
+    "Run",
+    "RunOutput",
+    "compare",
+    "comparison_table",
+    "experiment_path",
+    "format_value",
+    "headlines",
+    "inspect_folder",
+    "instance_seed",
+    "load_experiment",
+    "parse_experiment",
+    "plan",
+    "preflight",
+    "read_runs",
+    "replay_command",
+    "run_folder",
+    "run_one",
+    "run_single",
+    "shipped_experiments",
+    "summarise",
+    "summary_markdown",
+    "worst_runs",
+]

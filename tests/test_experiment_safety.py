@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 import qpformation as qf
-from qpformation import runner
 from qpformation.cli import main
-from qpformation.experiments import parse_experiment
+from qpformation.experiment import parse_experiment
+from qpformation.experiment import run as runner
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -276,7 +276,9 @@ name = "closed-form"
     assert stderr.strip() == (f"qpformation: interrupted: {len(saved)} of 40 runs saved; "
                               "rerun with --resume")
     assert "Traceback" not in stderr + stdout
-    assert_kept({k: v for k, v in before.items() if k.startswith("out/runs/")}, tmp_path)
+    # the finished runs at the moment of Ctrl-C (not a file being written then)
+    assert_kept({k: v for k, v in before.items() if k.startswith("out/runs/")
+                 and not k.endswith(".tmp")}, tmp_path)
     for p in saved:
         assert json.loads(p.read_text())["row"]["status"] == "ok"
     assert not list(runs_dir.glob(".*.tmp")) and not (out / "runs.csv").exists()

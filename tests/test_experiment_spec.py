@@ -1,4 +1,4 @@
-"""Experiment files: parsing, validation, scenario construction, sweeps and seeds."""
+"""Experiment specs and building: parsing, validation, registries, scenarios, sweeps, seeds."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 import qpformation as qf
 from qpformation import dynamics
 from qpformation.controllers import controller_names
-from qpformation.experiments import (
+from qpformation.experiment import (
     SHIPPED_DIR,
     experiment_path,
     instance_seed,
@@ -235,7 +235,7 @@ name = "closed-form"
 
 
 @pytest.mark.parametrize("type_name", ["single-integrator", "SingleIntegrator",
-                                       "single_integrator", "singleintegrator", "point"])
+                                       "single_integrator", "singleintegrator"])
 def test_robot_type_names_map_to_the_model(type_name: str) -> None:
     text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
                               f'type = "{type_name}", max_speed = 0.3')
@@ -485,3 +485,52 @@ def test_the_experiment_files_ship_as_package_data() -> None:
     assert '"qpformation.experiment" = ["data/*.toml"]' in text
     assert SHIPPED_DIR == ROOT / "qpformation" / "experiment" / "data"
     assert (ROOT / "experiments" / "README.md").is_file()
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('type = "single-integrator"', 'type = "single-integrater"',
+     "scenario.robot.type: unknown robot model 'single-integrater'; did you mean "
+     "'single-integrator'? known: ['car', 'single-integrator', 'unicycle']"),
+    ('type = "stop"', 'type = "stpo"',
+     "scenario.faults[0].type: unknown fault 'stpo'; did you mean 'stop'? known: "),
+    ('name = "closed-form"', 'name = "closed-from"',
+     "controllers[0].name: unknown controller 'closed-from'; did you mean 'closed-form'? "
+     "known: ["),
+    ("dt = 0.05", "dtt = 0.05", "scenario.dtt: unknown key; did you mean 'dt'? expected one "
+                                "of ["),
+    ("max_speed = 0.2", "max_sped = 0.2", "scenario.robot.max_sped: SingleIntegrator takes no "
+                                          "parameter 'max_sped'; did you mean 'max_speed'?"),
+])
+def test_typos_get_the_nearest_name(old: str, new: str, message: str) -> None:
+    text = PAPER_FULL.replace(old, new, 1)
+    with pytest.raises(qf.ExperimentError) as exc:
+        parse_experiment(text, source="t.toml")
+    assert str(exc.value).startswith(f"t.toml: {message}"), str(exc.value)
+
+
+def test_one_registry_per_kind_names_every_class() -> None:
+    from qpformation.experiment import FAULTS, ROBOT_MODELS, SENSING_MODELS
+
+    assert set(ROBOT_MODELS.values()) == {qf.SingleIntegrator, qf.Unicycle, qf.CarLike}
+    assert set(FAULTS.values()) == {qf.Stop, qf.Slow, qf.Fail, qf.SensorDropout}
+    assert set(SENSING_MODELS.values()) == {qf.PerfectSensing, qf.Sensing}
+
+
+def test_the_experiment_modules_import_one_way() -> None:
+    """Each module of qpformation.experiment imports only the ones before it; none in a body."""
+    import ast
+
+    order = ["spec", "build", "summary", "provenance", "figures", "report", "run"]
+    pkg = ROOT / "qpformation" / "experiment"
+    for k, name in enumerate(order):
+        tree = ast.parse((pkg / f"{name}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+                dep = node.module.split(".")[0]
+                assert dep in order[:k], f"{name} imports .{dep}"
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.ImportFrom):
+                        assert node.level == 0 and node.module in ("tqdm.auto", "distributed"), \
+                            f"{name}.{fn.name} imports {node.module} inside a function"

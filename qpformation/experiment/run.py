@@ -13,8 +13,15 @@ file is there and re-runs none twice. At the end it assembles
   per-robot columns are the union over the runs, empty where absent);
 - ``summary.csv`` and ``summary.md``: per controller, the mean, median and worst of
   each team-wide metric over the successful runs, with how many runs entered the
-  unsafe region and the worst constraint value;
-- the figures (:mod:`qpformation.plot`) and ``report.html``.
+  unsafe region and the worst constraint value (:mod:`.summary`);
+- the figures (:mod:`.figures`) and ``report.html`` (:mod:`.report`);
+- ``experiment.json``: the experiment's fingerprint, whether the comparison
+  finished, the files written and the provenance of the results (versions,
+  platform, git commit, command line).
+
+A folder is never emptied: :func:`compare` refuses one that holds anything but
+this experiment's results (see its documentation for what ``resume`` and
+``force`` do), and checks everything before it writes the first file.
 
 Serial, local-parallel and Dask runs of one experiment give identical rows but for
 the ``control_time_*`` columns, which are wall-clock timings of the controller.
@@ -26,10 +33,8 @@ derived from the experiment's seed and ``K`` only).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
-import math
 import os
 import re
 import signal
@@ -44,64 +49,38 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ._io import atomic_write, is_temporary
-from .errors import (
+from .. import metrics
+from .._io import atomic_write, is_temporary
+from ..errors import (
     ExperimentError,
     InvalidInputError,
     OutputFolderError,
     QPFormationError,
 )
-from .experiments import Experiment, load_experiment, shipped_experiments
-from .sim import SimResult
+from ..sim import SimResult, simulate
+from .build import Experiment, load_experiment
+from .figures import comparison_figures, run_figures, safe_name, worst_run_figure
+from .provenance import provenance
+from .report import write_report
+from .spec import shipped_experiments
+from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = [
-    "HEADLINE_METRICS",
-    "ID_COLUMNS",
-    "TIMING_COLUMNS",
     "CompareResult",
     "FolderState",
     "Interrupted",
     "Run",
-    "cli_compare",
-    "cli_list",
-    "cli_run",
+    "RunOutput",
     "compare",
-    "comparison_table",
-    "headlines",
     "inspect_folder",
     "plan",
     "preflight",
     "read_runs",
+    "replay_command",
     "run_folder",
     "run_one",
-    "summarise",
-    "summary_markdown",
+    "run_single",
 ]
-
-ID_COLUMNS = ("experiment", "instance", "seed", "controller", "controller_name", "scenario",
-              "robots", "status", "error", "warnings")
-"""The columns of ``runs.csv`` before the metrics."""
-
-TIMING_COLUMNS = ("control_time_median", "control_time_max")
-"""Wall-clock columns: the only ones that differ between two executions of a run."""
-
-HEADLINE_METRICS: dict[str, tuple[str, str]] = {
-    "max_g": ("max", "largest constraint value g [m²]"),
-    "max_distance": ("max", "largest constraint-edge distance [m]"),
-    "unsafe_time": ("max", "edge-time with g >= 0 [s]"),
-    "time_unsafe": ("max", "robot-time UNSAFE [s]"),
-    "time_critical": ("max", "robot-time CRITICAL [s]"),
-    "mode_switches": ("max", "mode switches"),
-    "chattering_rate": ("max", "switches per second while CRITICAL/UNSAFE [1/s]"),
-    "lead_time_to_goal": ("max", "lead's time to goal [s] (never: inf)"),
-    "lead_goal_distance": ("max", "lead's final distance to goal [m]"),
-    "final_formation_error": ("max", "final formation error [m]"),
-    "path_length": ("max", "path length, team total [m]"),
-    "control_effort": ("max", "control effort ∫Σ‖v‖² [m²/s]"),
-    "control_time_median": ("max", "controller time per step, median [s]"),
-    "control_time_max": ("max", "controller time per step, worst [s]"),
-}
-"""Team-wide metrics of the summaries: ``name -> (worst direction, description)``."""
 
 _RUN_FORMAT = "qpformation-run"
 
@@ -129,8 +108,7 @@ class Run:
     @property
     def run_id(self) -> str:
         """File stem of the run in ``DIR/runs``."""
-        safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", self.controller)
-        return f"{self.instance:05d}-{self.index:02d}-{safe}"
+        return f"{self.instance:05d}-{self.index:02d}-{safe_name(self.controller)}"
 
 
 def plan(experiment: Experiment) -> list[Run]:
@@ -156,9 +134,6 @@ def run_one(experiment: Experiment, instance: int, controller: str,
     keep_result : bool
         Also return the :class:`~qpformation.SimResult` (None if the run failed).
     """
-    from . import metrics
-    from .sim import simulate
-
     spec = experiment.controller(controller)
     seed = experiment.seed_of(instance)
     scenario, warns = experiment._build(instance)
@@ -186,6 +161,17 @@ def _task(experiment: Experiment, instance: int, controller: str, keep_result: b
 
 
 # --------------------------------------------------------------------------- files
+
+def _save_result(result: SimResult, path: Path) -> None:
+    """:meth:`SimResult.save` under a temporary name, then ``os.replace``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        result.save(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
 
 def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
                result: SimResult | None) -> None:
@@ -220,196 +206,6 @@ def read_runs(out: str | Path) -> pd.DataFrame:
     """``runs.csv`` of a compare folder as a DataFrame."""
     return pd.read_csv(Path(out) / "runs.csv", keep_default_na=False,
                        na_values=["", "nan", "NaN"], dtype={"error": str, "warnings": str})
-
-
-def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    cols = list(ID_COLUMNS)
-    seen = set(cols)
-    team: list[str] = []
-    per: list[str] = []
-    for row in rows:
-        for k in row:
-            if k not in seen:
-                seen.add(k)
-                (per if "[" in k else team).append(k)
-    return cols + team + per
-
-
-def _frame(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
-    return pd.DataFrame(list(rows), columns=_columns(rows))
-
-
-# --------------------------------------------------------------------------- summaries
-
-def _worst(values: pd.Series, metric: str) -> float:
-    direction = HEADLINE_METRICS.get(metric, ("max", ""))[0]
-    vals = values.astype(float)
-    if metric == "lead_time_to_goal":
-        vals = vals.fillna(math.inf)
-    vals = vals.dropna()
-    if vals.empty:
-        return math.nan
-    return float(vals.max() if direction == "max" else vals.min())
-
-
-def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> pd.DataFrame:
-    """Per controller and team-wide metric: runs, mean, median and worst (long format).
-
-    Only successful runs enter the statistics; ``lead_time_to_goal`` is NaN for a
-    run whose lead never arrived: mean and median skip it, ``worst`` is ``inf``.
-
-    Returns
-    -------
-    DataFrame
-        Columns ``controller, metric, runs, mean, median, worst``.
-    """
-    if controllers is None:
-        controllers = list(dict.fromkeys(runs["controller"]))
-    metrics_ = [m for m in HEADLINE_METRICS if m in runs.columns]
-    metrics_ += [c for c in runs.columns if c not in ID_COLUMNS and "[" not in c
-                 and c not in metrics_ and c not in ("unsafe_steps",)]
-    out = []
-    for c in controllers:
-        sub = runs[(runs["controller"] == c) & (runs["status"] == "ok")]
-        for m in metrics_:
-            vals = sub[m].astype(float)
-            out.append({"controller": c, "metric": m, "runs": int(vals.notna().sum()),
-                        "mean": float(vals.mean()) if vals.notna().any() else math.nan,
-                        "median": float(vals.median()) if vals.notna().any() else math.nan,
-                        "worst": _worst(sub[m], m) if len(sub) else math.nan})
-    return pd.DataFrame(out, columns=["controller", "metric", "runs", "mean", "median", "worst"])
-
-
-def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, Any]]:
-    """Per controller: runs, failed runs, runs that entered the unsafe region, worst g.
-
-    Parameters
-    ----------
-    runs : DataFrame
-        Rows of ``runs.csv``.
-    controllers : sequence of str
-        Controller labels, in order.
-
-    Returns
-    -------
-    list of dict
-        ``controller``, ``runs``, ``failed``, ``entered_unsafe`` (runs in which some
-        robot was ever UNSAFE), ``violated`` (runs with some ``g >= 0`` sample) and
-        ``worst_g`` (largest ``g`` of any run [m²] for range constraints).
-    """
-    out = []
-    for c in controllers:
-        sub = runs[runs["controller"] == c]
-        ok = sub[sub["status"] == "ok"]
-        entered = int((ok["entered_unsafe"].astype(float) > 0).sum()) \
-            if "entered_unsafe" in ok else 0
-        violated = int((ok["unsafe_steps"].astype(float) > 0).sum()) \
-            if "unsafe_steps" in ok else 0
-        worst = float(ok["max_g"].astype(float).max()) if len(ok) and "max_g" in ok \
-            else math.nan
-        out.append({"controller": c, "runs": len(sub), "failed": int(len(sub) - len(ok)),
-                    "entered_unsafe": entered, "violated": violated, "worst_g": worst})
-    return out
-
-
-def _fmt(x: Any) -> str:
-    if isinstance(x, (float, np.floating)):
-        if math.isnan(x):
-            return "–"
-        if math.isinf(x):
-            return "never" if x > 0 else "-inf"
-        return f"{x:.4g}"
-    return str(x)
-
-
-def summary_markdown(experiment: Experiment, runs: pd.DataFrame, summary: pd.DataFrame,
-                     controllers: Sequence[str]) -> str:
-    """The text of ``summary.md``.
-
-    Parameters
-    ----------
-    experiment : Experiment
-    runs : DataFrame
-        Rows of ``runs.csv``.
-    summary : DataFrame
-        :func:`summarise` of ``runs``.
-    controllers : sequence of str
-        Controller labels, in order.
-    """
-    lines = [f"# {experiment.name}", ""]
-    if experiment.description:
-        lines += [experiment.description.strip(), ""]
-    n_inst = experiment.instances
-    lines += [f"{n_inst} scenario instance{'s' if n_inst > 1 else ''} × {len(controllers)} "
-              f"controllers = {len(runs)} runs (experiment seed {experiment.seed}).", ""]
-    lines += ["## Safety", ""]
-    for h in headlines(runs, controllers):
-        ok = h["runs"] - h["failed"]
-        lines.append(
-            f"- **{h['controller']}**: {h['entered_unsafe']} of {ok} runs entered the unsafe "
-            f"region (some robot UNSAFE; {h['violated']} with some g ≥ 0); worst constraint "
-            f"value max g = {_fmt(h['worst_g'])} m²"
-            + (f"; {h['failed']} runs failed" if h["failed"] else "") + ".")
-    lines += ["", "## Metrics (mean / median / worst over successful runs)", ""]
-    lines.append("| metric | " + " | ".join(controllers) + " |")
-    lines.append("|---|" + "---|" * len(controllers))
-    for m in dict.fromkeys(summary["metric"]):
-        cells = []
-        for c in controllers:
-            r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
-            if r.empty:
-                cells.append("–")
-                continue
-            r0 = r.iloc[0]
-            cells.append(" / ".join(_fmt(float(r0[k])) for k in ("mean", "median", "worst")))
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
-    errors = runs[runs["status"] != "ok"]
-    if len(errors):
-        lines += ["", "## Failed runs", ""]
-        for _, r in errors.head(50).iterrows():
-            lines.append(f"- instance {r['instance']}, {r['controller']}: {r['error']}")
-        if len(errors) > 50:
-            lines.append(f"- ... and {len(errors) - 50} more (runs.csv)")
-    return "\n".join(lines) + "\n"
-
-
-def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
-                     sweep: bool) -> str:
-    """The terminal's comparison table: metrics × controllers.
-
-    Parameters
-    ----------
-    runs, summary : DataFrame
-        Rows of ``runs.csv`` and their :func:`summarise`.
-    controllers : sequence of str
-        Controller labels (the columns).
-    sweep : bool
-        Show means over the runs (True) or the single run's value (False).
-    """
-    # one run: its value ("never" for a lead that never arrives)
-    stat = "mean" if sweep else "worst"
-    rows = [["metric"] + list(controllers)]
-    for h in ("runs", "failed", "entered_unsafe"):
-        hl = {x["controller"]: x for x in headlines(runs, controllers)}
-        rows.append([h] + [str(hl[c][h]) for c in controllers])
-    for m in HEADLINE_METRICS:
-        if m not in set(summary["metric"]):
-            continue
-        cells = []
-        for c in controllers:
-            r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
-            cells.append(_fmt(float(r.iloc[0][stat])) if len(r) else "–")
-        rows.append([m] + cells)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = []
-    for k, r in enumerate(rows):
-        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
-                               for i, (cell, w) in enumerate(zip(r, widths))))
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    title = (f"mean over {summary['runs'].max() if len(summary) else 0} runs per controller"
-             if sweep else "one run per controller")
-    return f"{title}:\n" + "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- output folders
@@ -587,7 +383,8 @@ def _write_meta(out: Path, experiment: Experiment, n_runs: int, complete: bool,
             "seed": experiment.seed, "instances": experiment.instances,
             "controllers": [c.label for c in experiment.controllers], "runs": n_runs,
             "complete": complete,
-            "files": sorted(str(p.relative_to(out)) for p in files)}
+            "files": sorted(str(p.relative_to(out)) for p in files),
+            "provenance": provenance()}
     atomic_write(out / "experiment.json", lambda fh: json.dump(meta, fh, indent=2))
 
 
@@ -863,7 +660,7 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
             bar.close()
     wall = time.perf_counter() - t0
     rows = [done[r.run_id] for r in all_runs]
-    runs = _frame(rows)
+    runs = runs_frame(rows)
     labels = [c.label for c in experiment.controllers]
     summary = summarise(runs, labels)
     files = [out / "runs.csv", out / "summary.csv", out / "summary.md"]
@@ -872,22 +669,25 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
     md = summary_markdown(experiment, runs, summary, labels)
     atomic_write(files[2], lambda fh: fh.write(md))
     fig_files: list[tuple[str, Path]] = []
+    worst: dict[str, pd.DataFrame] = worst_runs(runs, labels) if experiment.is_sweep else {}
     if figures:
-        fig_files = _figures(experiment, out, runs, labels)
+        results = {} if experiment.is_sweep else _load_results(out, labels)
+        fig_files = comparison_figures(results, out, runs, labels, experiment.is_sweep)
+        fig_files += _worst_figures(experiment, out, worst)
         files += [p for _, p in fig_files]
     if report:
-        from .report import write_report
-
+        commands = {c: [replay_command(experiment, c, int(k)) for k in rows["instance"]]
+                    for c, rows in worst.items()}
         files.append(write_report(out / "report.html", experiment, runs, summary, labels,
-                                  fig_files))
+                                  fig_files, worst=worst, commands=commands))
     _write_meta(out, experiment, len(all_runs), complete=True,
                 files=files + [out / "experiment.toml"])
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
                          moved_to=moved)
 
 
-def _load_results(out: Path, experiment: Experiment, labels: Sequence[str]
-                  ) -> dict[str, SimResult]:
+def _load_results(out: Path, labels: Sequence[str]) -> dict[str, SimResult]:
+    """The stored trajectories of instance 0 by label (those that load)."""
     results = {}
     for j, c in enumerate(labels):
         npz = out / "runs" / f"{Run(0, c, j).run_id}.npz"
@@ -899,65 +699,33 @@ def _load_results(out: Path, experiment: Experiment, labels: Sequence[str]
     return results
 
 
-def _snapshot_times(result: SimResult) -> tuple[float, ...]:
-    end = float(result.t[-1])
-    times = {0.0, end}
-    for f in result.faults:
-        start = float(f["start"])
-        dur = f.get("duration")
-        if start < end:
-            times.add(round(start, 6))
-            if dur is not None and start + dur < end:
-                times.add(round(start + dur, 6))
-    ts = sorted(times)
-    if len(ts) < 4:
-        ts = sorted(set(ts) | {round(end / 3, 6), round(2 * end / 3, 6)})
-    return tuple(ts[:6])
-
-
-def _figures(experiment: Experiment, out: Path, runs: pd.DataFrame, labels: Sequence[str]
-             ) -> list[tuple[str, Path]]:
-    """Write the experiment's figures; return ``(caption, path)`` pairs."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from . import plot
-
-    written: list[tuple[str, Path]] = []
-
-    def save(fig: Any, name: str, caption: str) -> None:
-        path = out / name
-        atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
-        plt.close(fig)
-        written.append((caption, path))
-
-    if experiment.is_sweep:
-        ok = runs[runs["status"] == "ok"]
-        if len(ok):
-            fig = plot.metric_distributions(ok, [m for m in HEADLINE_METRICS if m in ok],
-                                            controllers=labels)
-            save(fig, "distributions.png",
-                 "Distribution of each headline metric per controller over the sweep's runs.")
-        return written
-    results = _load_results(out, experiment, labels)
-    if not results:
-        return written
-    save(plot.compare_coordinates(results, axis="y"), "fig7_y.png",
-         "Fig. 7: each robot's y coordinate against time, per controller (faults shaded).")
-    save(plot.compare_constraints(results), "constraints.png",
-         "Each constraint's g(t) per controller, with its δ (critical) and 0 (unsafe) lines.")
-    save(plot.compare_modes(results), "modes.png",
-         "Each robot's mode (SAFE / CRITICAL / UNSAFE) against time, per controller.")
-    for label, res in results.items():
-        safe = re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
-        save(plot.snapshots(res, times=_snapshot_times(res)), f"fig6_snapshots_{safe}.png",
-             f"Fig. 6: snapshots of the team, {label}.")
+def _worst_figures(experiment: Experiment, out: Path, worst: Mapping[str, pd.DataFrame]
+                   ) -> list[tuple[str, Path]]:
+    """Fig. 6 of each controller's worst run of a sweep, simulated again from its seed."""
+    written = []
+    for label, rows in worst.items():
+        if rows.empty:
+            continue
+        k = int(rows.iloc[0]["instance"])
+        _, res = run_one(experiment, k, label, keep_result=True)
+        if res is not None:
+            written.append(worst_run_figure(res, out, label, k, replay_command(experiment,
+                                                                              label, k)))
     return written
 
 
-# --------------------------------------------------------------------------- command line
+def replay_command(experiment: Experiment, label: str, instance: int) -> str:
+    """The command that runs instance ``instance`` of controller ``label`` alone.
+
+    A shipped experiment is named by its name, any other by its file.
+    """
+    shipped = shipped_experiments().get(experiment.name)
+    target = experiment.name if shipped is not None and \
+        Path(experiment.source).resolve() == shipped.resolve() else experiment.source
+    return f"qpformation run {target} --controller {label} --instance {instance}"
+
+
+# --------------------------------------------------------------------------- one run alone
 
 _RUN_FOLDER_FILES = frozenset({"run.json", "result.npz", "fig7_y.png", "fig6_snapshots.png",
                                "modes.png", "constraints.png"})
@@ -985,7 +753,7 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     OutputFolderError
         ``out`` is a ``compare`` folder, holds other files, or holds another run.
     """
-    safe = _safe(label)
+    safe = safe_name(label)
     path = Path(out) if out is not None else Path("results") / (
         f"run-{experiment.name}-{safe}-{instance}")
     _check_writable(path, False)
@@ -1014,160 +782,52 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     return path
 
 
-def _safe(label: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.+-]", "_", label)
+@dataclass
+class RunOutput:
+    """What :func:`run_single` did.
 
-
-def _progress_default(args: argparse.Namespace) -> bool:
-    return (not getattr(args, "no_progress", False) and not getattr(args, "quiet", False)
-            and sys.stderr.isatty())
-
-
-def cli_compare(args: argparse.Namespace) -> int:
-    """``qpformation compare EXPERIMENT --out DIR [--jobs N] [--scheduler A] [--resume|--force]``.
-
-    Returns 0, 2 (a one-line error) or 130 (interrupted: the finished runs are kept).
+    Attributes
+    ----------
+    row : dict
+        The run's ``runs.csv`` row.
+    result : SimResult or None
+        Its trajectories (None if the run failed).
+    out : Path
+        The folder written.
+    files : list of Path
+        Files written.
     """
-    experiment = load_experiment(args.experiment)
-    if args.scheduler is not None and args.jobs is not None:
-        raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
-                                "workers run the runs); drop one")
-    quiet = getattr(args, "quiet", False)
-    try:
-        res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                      resume=args.resume, force=getattr(args, "force", False),
-                      progress=_progress_default(args))
-    except Interrupted as exc:
-        print(f"qpformation: {exc}", file=sys.stderr)
-        return 130
-    if quiet:
-        return 0
-    labels = [c.label for c in experiment.controllers]
-    if res.up_to_date:
-        print(f"{experiment.name}: up to date: {res.out} holds all {res.skipped} runs of this "
-              "experiment; nothing was run or written (--force reruns it, moving these aside)")
-    else:
-        if res.moved_to is not None:
-            print(f"moved the previous results of {res.out} to {res.moved_to}")
-        print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
-              + (f" ({res.skipped} already done)" if res.skipped else ""))
-    print(comparison_table(res.runs, res.summary, labels, experiment.is_sweep))
-    for h in headlines(res.runs, labels):
-        print(f"  {h['controller']}: {h['entered_unsafe']} of {h['runs'] - h['failed']} runs "
-              f"entered the unsafe region; worst g = {_fmt(h['worst_g'])}"
-              + (f"; {h['failed']} failed" if h["failed"] else ""))
-    for p in res.files:
-        print(f"wrote {p}")
-    return 0
+
+    row: dict[str, Any]
+    result: SimResult | None
+    out: Path
+    files: list[Path]
 
 
-def _save_figure(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
+def run_single(experiment: Experiment, label: str, instance: int = 0,
+               out: str | Path | None = None) -> RunOutput:
+    """Simulate one run and write ``run.json``, ``result.npz`` and its figures.
 
-    atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), "wb")
-    plt.close(fig)
-
-
-def _save_result(result: SimResult, path: Path) -> None:
-    """:meth:`SimResult.save` under a temporary name, then ``os.replace``."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        result.save(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def cli_run(args: argparse.Namespace) -> int:
-    """``qpformation run EXPERIMENT [--controller LABEL] [--instance K] [--out DIR] [-q]``.
-
-    Runs one configuration, prints its metrics, writes its trajectories
-    (``result.npz``, :meth:`SimResult.save`), its ``runs.csv`` row (``run.json``)
-    and its figures. Returns 0, or 1 when the run failed.
+    Parameters
+    ----------
+    experiment : Experiment
+    label : str
+        Controller label.
+    instance : int
+        Scenario instance.
+    out : str or Path, optional
+        Output folder (:func:`run_folder`; checked before anything is written).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-
-    from . import plot
-
-    experiment = load_experiment(args.target)
-    quiet = getattr(args, "quiet", False)
-    label = args.controller or experiment.controllers[0].label
-    labels = [c.label for c in experiment.controllers]
-    if label not in labels:
-        by_name = [c.label for c in experiment.controllers if c.name == label]
-        if not by_name:
-            raise ExperimentError(f"{experiment.source}: --controller {label!r} is not in the "
-                                  f"experiment; controllers are {labels}")
-        label = by_name[0]
-    instance = args.instance
-    if instance is not None and not experiment.is_sweep:
-        raise ExperimentError(f"{experiment.source}: --instance does not apply: experiment "
-                              f"{experiment.name!r} has one scenario instance (no [sweep]); "
-                              "drop --instance")
-    instance = instance or 0
     experiment.seed_of(instance)  # checks the range
-    out = run_folder(experiment, label, instance, args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    experiment.controller(label)
+    folder = run_folder(experiment, label, instance, out)
+    folder.mkdir(parents=True, exist_ok=True)
     row, result = run_one(experiment, instance, label, keep_result=True)
-    atomic_write(out / "run.json",
-                  lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
-    if result is None:
-        print(f"qpformation: run failed: {row['error']}", file=sys.stderr)
-        return 1
-    _save_result(result, out / "result.npz")
-    written = [out / "run.json", out / "result.npz"]
-    figs = {
-        "fig7_y.png": lambda: plot.coordinates(result, axis="y"),
-        "fig6_snapshots.png": lambda: plot.snapshots(result, times=_snapshot_times(result)),
-        "modes.png": lambda: plot.mode_timeline(result),
-        "constraints.png": lambda: plot.constraint_values(result),
-    }
-    for name, make in figs.items():
-        _save_figure(make(), out / name)
-        written.append(out / name)
-    if quiet:
-        return 0
-    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
-          f"{row['scenario']}, {row['robots']} robots")
-    keys = [k for k in row if k not in ID_COLUMNS]
-    width = max(len(k) for k in keys)
-    for k in keys:
-        print(f"  {k:<{width}}  {_fmt(row[k])}")
-    for p in written:
-        print(f"wrote {p}")
-    return 0
-
-
-def cli_list(args: argparse.Namespace) -> int:
-    """``qpformation list [-q]``: shipped experiments, controllers, QP backends here.
-
-    With ``-q``, the experiment names alone, one per line.
-    """
-    from .controllers import controller_names
-    from .qp import available_backends
-
-    shipped = shipped_experiments()
-    if getattr(args, "quiet", False):
-        for name in shipped:
-            print(name)
-        return 0
-    print("shipped experiments (qpformation compare NAME --out DIR; qpformation run NAME):")
-    width = max((len(n) for n in shipped), default=0)
-    for name, path in shipped.items():
-        try:
-            ex = load_experiment(path)
-        except QPFormationError as exc:
-            print(f"  {name:<{width}}  (cannot be loaded here: {exc})")
-            continue
-        runs = ex.instances * len(ex.controllers)
-        size = (f"{ex.instances} instances × {len(ex.controllers)} controllers = {runs} runs"
-                if ex.is_sweep else f"{len(ex.controllers)} controllers")
-        print(f"  {name:<{width}}  {ex.description.strip() or '-'}")
-        print(f"  {'':<{width}}  {size}: {', '.join(c.label for c in ex.controllers)}")
-    print(f"controllers: {', '.join(controller_names())} (qp-qpsolvers:SOLVER, "
-          "qp-cvxpy:SOLVER name a solver)")
-    print(f"QP backends available here: {', '.join(available_backends(solvers=True))}")
-    return 0
+    atomic_write(folder / "run.json",
+                 lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
+    files = [folder / "run.json"]
+    if result is not None:
+        _save_result(result, folder / "result.npz")
+        files.append(folder / "result.npz")
+        files += [p for _, p in run_figures(result, folder, label)]
+    return RunOutput(row, result, folder, files)

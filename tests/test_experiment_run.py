@@ -1,4 +1,4 @@
-"""The runner: rows, failed runs, summaries, parallel and Dask identity, resume after a kill."""
+"""Running experiments: rows, failed runs, summaries, parallel and Dask identity, resume."""
 
 from __future__ import annotations
 
@@ -18,10 +18,11 @@ import pandas as pd
 import pytest
 
 import qpformation as qf
-from qpformation import metrics, runner
+from qpformation import metrics
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
-from qpformation.experiments import Experiment, parse_experiment
+from qpformation.experiment import Experiment, parse_experiment, summary
+from qpformation.experiment import run as runner
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -64,7 +65,7 @@ def _write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
 
 def _stable(df: pd.DataFrame) -> pd.DataFrame:
     """Every column but the wall-clock ones."""
-    return df.drop(columns=[c for c in runner.TIMING_COLUMNS if c in df.columns])
+    return df.drop(columns=[c for c in summary.TIMING_COLUMNS if c in df.columns])
 
 
 @dataclass
@@ -102,7 +103,7 @@ def test_run_one_row_is_the_metrics_summary_of_the_run() -> None:
     again = qf.simulate(scen, ClosedFormSwitching(alpha="minimal"), seed=ex.seed_of(2))
     want = metrics.summary(again)
     for k, v in want.items():
-        if k in runner.TIMING_COLUMNS:
+        if k in summary.TIMING_COLUMNS:
             continue
         assert row[k] == v or (math.isnan(v) and math.isnan(row[k])), k
     assert row["status"] == "ok" and row["error"] == ""
@@ -125,7 +126,7 @@ def test_failed_runs_are_rows_not_crashes(tmp_path: Path) -> None:
     assert bad["max_g"].isna().all()
     good = runs[runs["controller"] == "closed-form"]
     assert (good["status"] == "ok").all() and good["max_g"].notna().all()
-    hl = {h["controller"]: h for h in runner.headlines(runs, ["closed-form", "test-fail"])}
+    hl = {h["controller"]: h for h in summary.headlines(runs, ["closed-form", "test-fail"])}
     assert hl["test-fail"]["failed"] == 4 and hl["closed-form"]["failed"] == 0
     md = (tmp_path / "out" / "summary.md").read_text()
     assert "## Failed runs" in md and "4 runs failed" in md
@@ -153,7 +154,7 @@ def test_summary_statistics_match_the_rows(tmp_path: Path) -> None:
     assert per and runs[per].isna().any().any()
     assert not any("[" in m for m in summ["metric"])
     md = (tmp_path / "out" / "summary.md").read_text()
-    for h in runner.headlines(res.runs, ["closed-form", "cf-minimal"]):
+    for h in summary.headlines(res.runs, ["closed-form", "cf-minimal"]):
         assert (f"**{h['controller']}**: {h['entered_unsafe']} of 4 runs entered the unsafe "
                 "region") in md
         assert f"max g = {h['worst_g']:.4g} m²" in md
@@ -163,7 +164,7 @@ def test_lead_that_never_arrives_is_worst_inf() -> None:
     runs = pd.DataFrame({"controller": ["a", "a", "a"], "status": ["ok"] * 3,
                          "lead_time_to_goal": [10.0, float("nan"), 20.0],
                          "max_g": [-1.0, -0.5, -2.0]})
-    s = runner.summarise(runs, ["a"])
+    s = summary.summarise(runs, ["a"])
     t = s[s["metric"] == "lead_time_to_goal"].iloc[0]
     assert t["mean"] == 15.0 and t["median"] == 15.0 and math.isinf(t["worst"])
     assert t["runs"] == 2
@@ -186,7 +187,7 @@ def test_serial_local_parallel_and_dask_rows_are_identical(tmp_path: Path) -> No
     a, b, c = (_stable(runner.read_runs(tmp_path / d)) for d in ("serial", "par", "dask"))
     pd.testing.assert_frame_equal(a, b)
     pd.testing.assert_frame_equal(a, c)
-    assert set(runner.TIMING_COLUMNS) <= set(runner.read_runs(tmp_path / "par").columns)
+    assert set(summary.TIMING_COLUMNS) <= set(runner.read_runs(tmp_path / "par").columns)
 
 
 def test_resume_after_an_injected_crash_reruns_nothing_twice(
@@ -235,7 +236,7 @@ name = "closed-form"
     exp = _write(tmp_path, text)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "qpformation.cli", "compare", str(exp),
+    proc = subprocess.Popen([sys.executable, "-m", "qpformation", "compare", str(exp),
                              "--out", str(out), "--jobs", "1", "--no-progress"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     runs_dir = out / "runs"
@@ -306,7 +307,7 @@ def test_run_command_reruns_one_run_alone(tmp_path: Path, capsys: pytest.Capture
     want = res.runs[(res.runs["instance"] == 2) & (res.runs["controller"] == "cf-minimal")]
     want_row = want.iloc[0].to_dict()
     for k, v in row.items():
-        if k in runner.TIMING_COLUMNS:
+        if k in summary.TIMING_COLUMNS:
             continue
         w = want_row[k]
         assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
@@ -332,8 +333,11 @@ def test_sweep_figures_and_report(tmp_path: Path) -> None:
     names = {p.name for p in res.files}
     assert {"runs.csv", "summary.csv", "summary.md", "distributions.png",
             "report.html"} <= names
+    assert {"worst_closed-form.png", "worst_cf-minimal.png"} <= names
     html = (tmp_path / "out" / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 1
+    assert html.count("data:image/png;base64,") == 1 + 2  # distributions, a worst run each
+    assert "<h2>Worst runs</h2>" in html
+    assert "--controller cf-minimal --instance" in html
     assert "<script" not in html and "<link" not in html and 'src="http' not in html
     assert "entered unsafe region" in html
 

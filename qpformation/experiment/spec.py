@@ -1,0 +1,643 @@
+"""Experiment specifications: TOML text to frozen, validated specs.
+
+An experiment file has four tables (every key is checked; an error names the file
+and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``)::
+
+    [experiment]            # name, seed, description
+    name = "paper"
+    seed = 0
+
+    [scenario]              # a built-in by name with keyword overrides ...
+    builtin = "paper_line"
+    duration = 45.0
+    dt = 0.05
+    robot = {type = "single-integrator", max_speed = 0.2}
+    [[scenario.faults]]
+    type = "stop"
+    robot = "R3"
+    start = 15.0
+    duration = 7.0
+
+    # ... or a full definition: [scenario.formation] (lead, goal, edges =
+    # [[leader, follower, [dx, dy]], ...]), [scenario.initial] (robot = [x, y]),
+    # [[scenario.constraints]] (type = "range", source, target, radius,
+    # critical_radius), robot, faults, duration, dt, headings, sensing.
+
+    [[controllers]]         # the controllers to compare, with their parameters
+    name = "closed-form"
+    gain = 1.0
+    [[controllers]]
+    name = "qp-osqp"
+    label = "qp-osqp"       # optional: the run's label (default: the name)
+
+    [sweep]                 # optional: many scenario instances
+    instances = 200
+    robots = [4, 20]        # random_tree only: team size drawn per instance
+    perturb = 0.05          # uniform jitter of every initial position [m]
+    [sweep.faults]          # random faults per instance
+    type = "stop"           # any fault of qpformation.faults: stop, slow, fail, ...
+    count = 1               # or [lo, hi]
+    robots = "followers"    # "followers", "all" or a list of names
+    start = [5.0, 30.0]     # uniform [s]
+    duration = [2.0, 10.0]  # uniform [s]; "inf" for good
+
+Faults (``[[scenario.faults]]``) name a class of :mod:`qpformation.faults` by
+``type`` (``stop``, ``slow``, ``fail``, ``sensor-dropout``) and give its keywords
+(``robot``, ``start``, ``duration``, ``factor``; ``fail`` takes ``at``); a
+``duration`` of ``"inf"`` (the default) lasts for good.
+
+Types are looked up in one registry per kind, :data:`ROBOT_MODELS`
+(``single-integrator``, ``unicycle``, ``car``), :data:`SENSING_MODELS` (``perfect``,
+``noisy``) and :data:`FAULTS` (``stop``, ``slow``, ``fail``, ``sensor-dropout``);
+a class name (``CarLike``) and any spelling of a name that differs only in case,
+``-`` and ``_`` are accepted; the remaining keys are the constructor's keywords. A
+typo is answered with the nearest name ("did you mean").
+
+Every scenario instance ``k`` gets its own seed, derived from the experiment's
+seed alone (:func:`instance_seed`), so any single run can be re-run by itself.
+Turning a spec into scenario instances is :mod:`qpformation.experiment.build`'s job.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..controllers.base import Controller
+from ..controllers.registry import controller_names, make_controller
+from ..dynamics import CarLike, SingleIntegrator, Unicycle
+from ..errors import ExperimentError, QPFormationError
+from ..faults import Fail, Fault, SensorDropout, Slow, Stop
+from ..sensing import PerfectSensing, Sensing
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10: the same parser, as a package
+    import tomli as tomllib
+
+__all__ = [
+    "FAULTS",
+    "ROBOT_MODELS",
+    "SENSING_MODELS",
+    "SHIPPED_DIR",
+    "ControllerSpec",
+    "ExperimentSpec",
+    "SweepFaults",
+    "SweepSpec",
+    "experiment_path",
+    "instance_seed",
+    "lookup",
+    "parse_spec",
+    "read_experiment",
+    "shipped_experiments",
+]
+
+ROBOT_MODELS: dict[str, type] = {
+    "single-integrator": SingleIntegrator,
+    "unicycle": Unicycle,
+    "car": CarLike,
+}
+"""Robot models by experiment name (``scenario.robot.type``)."""
+
+SENSING_MODELS: dict[str, type] = {
+    "perfect": PerfectSensing,
+    "noisy": Sensing,
+}
+"""Sensing models by experiment name (``scenario.sensing.type``)."""
+
+FAULTS: dict[str, type[Fault]] = {
+    "stop": Stop,
+    "slow": Slow,
+    "fail": Fail,
+    "sensor-dropout": SensorDropout,
+}
+"""Faults by experiment name (``scenario.faults[k].type``, ``sweep.faults.type``)."""
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", name.lower())
+
+
+def did_you_mean(name: str, known: Sequence[str]) -> str:
+    """``"did you mean 'x'? "`` for the known name nearest to ``name``, or ``""``."""
+    near = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f"did you mean {near[0]!r}? " if near else ""
+
+
+def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
+    """The entry of ``registry`` that ``name`` names.
+
+    ``name`` is a key, or a key or the entry's class name spelled with another case
+    or ``-``/``_``.
+
+    Parameters
+    ----------
+    registry : mapping
+        One of :data:`ROBOT_MODELS`, :data:`SENSING_MODELS`, :data:`FAULTS`.
+    name : str
+        The name in the experiment file.
+    what : str
+        What the registry holds, for the message (``"robot model"``).
+
+    Raises
+    ------
+    ExperimentError
+        ``name`` names nothing; the message gives the nearest name and every name.
+    """
+    if name in registry:
+        return registry[name]
+    want = _norm(name)
+    for key, entry in registry.items():
+        if want in (_norm(key), _norm(getattr(entry, "__name__", key))):
+            return entry
+    raise ExperimentError(f"unknown {what} {name!r}; {did_you_mean(name, list(registry))}"
+                          f"known: {sorted(registry)}")
+
+_TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
+_EXPERIMENT_KEYS = {"name", "seed", "description"}
+_COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings"}
+_FULL_SCENARIO_KEYS = _COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
+_SWEEP_KEYS = {"instances", "robots", "perturb", "faults"}
+_SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}
+
+
+# --------------------------------------------------------------------------- checks
+
+class Checker:
+    """Raises :class:`ExperimentError` naming the file and the key."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, key: str, message: str) -> ExperimentError:
+        """An :class:`ExperimentError` that names the file and ``key``."""
+        where = f"{self.source}: {key}: " if key else f"{self.source}: "
+        return ExperimentError(where + message)
+
+    def table(self, value: Any, key: str) -> dict[str, Any]:
+        """``value`` as a table."""
+        if not isinstance(value, Mapping):
+            raise self.fail(key, f"expected a table, got {_show(value)}")
+        return dict(value)
+
+    def keys(self, table: Mapping[str, Any], allowed: set[str], key: str) -> None:
+        """Refuse a key of ``table`` that is not in ``allowed`` (with the nearest one)."""
+        for k in table:
+            if k not in allowed:
+                raise self.fail(_join(key, k), f"unknown key; {did_you_mean(k, sorted(allowed))}"
+                                               f"expected one of {sorted(allowed)}")
+
+    def required(self, table: Mapping[str, Any], k: str, key: str) -> Any:
+        """``table[k]``, or a "missing key" error."""
+        if k not in table:
+            raise self.fail(_join(key, k), "missing key")
+        return table[k]
+
+    def number(self, value: Any, key: str, *, positive: bool = False,
+               nonnegative: bool = False, allow_inf: bool = False) -> float:
+        """``value`` as a float (``"inf"`` allowed with ``allow_inf``)."""
+        if allow_inf and isinstance(value, str) and value.lower() in ("inf", "infinity"):
+            return math.inf
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"expected a number, got {_show(value)}")
+        x = float(value)
+        if math.isnan(x) or (math.isinf(x) and not allow_inf):
+            raise self.fail(key, f"expected a finite number, got {x}")
+        if positive and not x > 0:
+            raise self.fail(key, f"must be > 0, got {value}")
+        if nonnegative and not x >= 0:
+            raise self.fail(key, f"must be >= 0, got {value}")
+        return x
+
+    def integer(self, value: Any, key: str, *, minimum: int | None = None) -> int:
+        """``value`` as an int (not a bool)."""
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"expected an integer, got {_show(value)}")
+        if minimum is not None and value < minimum:
+            raise self.fail(key, f"must be >= {minimum}, got {value}")
+        return value
+
+    def string(self, value: Any, key: str) -> str:
+        """``value`` as a non-empty str."""
+        if not isinstance(value, str) or not value:
+            raise self.fail(key, f"expected a non-empty string, got {_show(value)}")
+        return value
+
+    def point(self, value: Any, key: str) -> tuple[float, float]:
+        """``value`` as a point ``[x, y]``."""
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(key, f"expected a point [x, y], got {_show(value)}")
+        return (self.number(value[0], f"{key}[0]"), self.number(value[1], f"{key}[1]"))
+
+    def interval(self, value: Any, key: str, *, positive: bool = False,
+                 nonnegative: bool = False, allow_inf: bool = False) -> tuple[float, float]:
+        """A number ``x`` (the interval ``[x, x]``) or ``[lo, hi]``."""
+        if isinstance(value, list):
+            if len(value) != 2:
+                raise self.fail(key, f"expected a number or [low, high], got {_show(value)}")
+            lo = self.number(value[0], f"{key}[0]", positive=positive,
+                             nonnegative=nonnegative, allow_inf=allow_inf)
+            hi = self.number(value[1], f"{key}[1]", positive=positive,
+                             nonnegative=nonnegative, allow_inf=allow_inf)
+            if hi < lo:
+                raise self.fail(key, f"expected low <= high, got {value}")
+            return (lo, hi)
+        x = self.number(value, key, positive=positive, nonnegative=nonnegative,
+                        allow_inf=allow_inf)
+        return (x, x)
+
+    def int_interval(self, value: Any, key: str, minimum: int) -> tuple[int, int]:
+        """An integer ``n`` (``[n, n]``) or ``[lo, hi]``."""
+        if isinstance(value, list):
+            if len(value) != 2:
+                raise self.fail(key, f"expected an integer or [low, high], got {_show(value)}")
+            lo = self.integer(value[0], f"{key}[0]", minimum=minimum)
+            hi = self.integer(value[1], f"{key}[1]", minimum=minimum)
+            if hi < lo:
+                raise self.fail(key, f"expected low <= high, got {value}")
+            return (lo, hi)
+        x = self.integer(value, key, minimum=minimum)
+        return (x, x)
+
+
+def _show(value: Any) -> str:
+    kind = {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+    return f"{kind} {value!r}"
+
+
+def _join(key: str, k: str | int) -> str:
+    if isinstance(k, int):
+        return f"{key}[{k}]"
+    return f"{key}.{k}" if key else k
+
+
+def lookup_at(ck: Checker, registry: Mapping[str, Any], value: Any, key: str, what: str
+              ) -> Any:
+    """:func:`lookup` of the name at ``key``, its error naming the file and the key."""
+    name = ck.string(value, key)
+    try:
+        return lookup(registry, name, what)
+    except ExperimentError as exc:
+        raise ck.fail(key, str(exc)) from None
+
+
+# --------------------------------------------------------------------------- specs
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One controller of an experiment.
+
+    Attributes
+    ----------
+    label : str
+        The run's label in tables and file names (unique in the experiment).
+    name : str
+        The controller's experiment name (``closed-form``, ``qp-osqp``, ...).
+    params : dict
+        Keyword parameters of the controller.
+    """
+
+    label: str
+    name: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def make(self) -> Controller:
+        """A fresh controller."""
+        return make_controller(self.name, **self.params)
+
+
+@dataclass(frozen=True)
+class SweepFaults:
+    """The random faults of a sweep (``[sweep.faults]``); ranges are ``(low, high)``.
+
+    Attributes
+    ----------
+    kind : type
+        The fault class (:data:`FAULTS`).
+    count : (int, int)
+        Faults per instance.
+    robots : str or tuple of str
+        ``"followers"``, ``"all"`` or robot names.
+    start, duration : (float, float)
+        Start [s] and duration [s] (``inf``: for good).
+    factor : (float, float)
+        Speed factor of a ``slow`` fault [dimensionless].
+    """
+
+    kind: type[Fault]
+    count: tuple[int, int]
+    robots: str | tuple[str, ...]
+    start: tuple[float, float]
+    duration: tuple[float, float]
+    factor: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A sweep (``[sweep]``): many scenario instances.
+
+    Attributes
+    ----------
+    instances : int
+        Scenario instances.
+    robots : (int, int) or None
+        Team-size range of ``random_tree`` instances.
+    perturb : float
+        Uniform jitter of every initial position [m].
+    faults : SweepFaults or None
+        Random faults per instance.
+    """
+
+    instances: int = 1
+    robots: tuple[int, int] | None = None
+    perturb: float = 0.0
+    faults: SweepFaults | None = None
+
+
+def instance_seed(seed: int, instance: int) -> int:
+    """The seed of scenario instance ``instance`` of an experiment with seed ``seed``.
+
+    It is the first word of ``numpy.random.SeedSequence(seed, spawn_key=(instance,))``
+    (the ``instance``-th child of ``SeedSequence(seed).spawn``), so it depends on
+    nothing but the two integers.
+    """
+    ss = np.random.SeedSequence(seed, spawn_key=(instance,))
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """A validated experiment file: a scenario recipe, controllers and a sweep.
+
+    :func:`parse_spec` makes one; :class:`qpformation.experiment.build.Experiment`
+    adds the scenario instances. It holds only plain data (it pickles to worker
+    processes and Dask workers).
+
+    Attributes
+    ----------
+    name : str
+        The experiment's name (``[experiment] name``, default the file's stem).
+    seed : int
+        The experiment's seed; instance seeds derive from it (:func:`instance_seed`).
+    description : str
+    controllers : tuple of ControllerSpec
+    instances : int
+        Number of scenario instances (1 without a sweep).
+    source : str
+        Where it was read from (used in messages).
+    data : dict
+        The parsed TOML document.
+    """
+
+    name: str
+    seed: int
+    description: str
+    controllers: tuple[ControllerSpec, ...]
+    source: str
+    data: dict[str, Any]
+    _sweep: SweepSpec = field(repr=False)
+
+    @property
+    def instances(self) -> int:
+        """Number of scenario instances."""
+        return self._sweep.instances
+
+    @property
+    def is_sweep(self) -> bool:
+        """Whether the experiment has more than one scenario instance."""
+        return self._sweep.instances > 1
+
+    @property
+    def text(self) -> str:
+        """The file's text (as parsed), for reports."""
+        return str(self.data.get("__text__", ""))
+
+    def fingerprint(self) -> str:
+        """A hash of the definition (resuming into a folder checks it)."""
+        doc = {k: v for k, v in self.data.items() if k != "__text__"}
+        blob = json.dumps(doc, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def controller(self, label: str) -> ControllerSpec:
+        """The controller spec labelled ``label``."""
+        for c in self.controllers:
+            if c.label == label:
+                return c
+        raise ExperimentError(f"{self.source}: no controller {label!r} in the experiment; "
+                              f"controllers are {[c.label for c in self.controllers]}")
+
+    def seed_of(self, instance: int) -> int:
+        """The seed of scenario instance ``instance``."""
+        self._check_instance(instance)
+        return instance_seed(self.seed, instance)
+
+    def _check_instance(self, instance: int) -> None:
+        """Refuse an instance index out of range."""
+        if isinstance(instance, bool) or not isinstance(instance, (int, np.integer)) \
+                or not 0 <= instance < self.instances:
+            raise ExperimentError(f"{self.source}: instance must be an integer in "
+                                  f"[0, {self.instances - 1}], got {instance!r}")
+
+
+# --------------------------------------------------------------------------- files
+
+SHIPPED_DIR = Path(__file__).resolve().parent / "data"
+"""The folder of the experiment files that ship with the package."""
+
+
+def shipped_experiments() -> dict[str, Path]:
+    """The experiment files shipped with the package, by name (the file's stem)."""
+    return {p.stem: p for p in sorted(SHIPPED_DIR.glob("*.toml"))}
+
+
+def experiment_path(target: str | Path) -> Path:
+    """The TOML file that ``target`` names.
+
+    Parameters
+    ----------
+    target : str or Path
+        A path to a TOML file, or the name of a shipped experiment (``"paper"``,
+        ``"fig1"``, ...: :func:`shipped_experiments`). A path that does not exist,
+        whose folder is named ``experiments`` and whose stem names a shipped
+        experiment (``experiments/paper.toml``, as in a checkout of the repository)
+        reads the shipped file.
+
+    Raises
+    ------
+    ExperimentError
+        ``target`` is neither a file nor a shipped name; the message lists the
+        shipped names, and the nearest one when it looks like a typo.
+    """
+    path = Path(target)
+    if path.exists():
+        return path
+    shipped = shipped_experiments()
+    text = str(target)
+    if text in shipped:
+        return shipped[text]
+    if path.suffix == ".toml" and path.parent.name == "experiments" and path.stem in shipped:
+        return shipped[path.stem]
+    if path.suffix != ".toml" and "/" not in text and os.sep not in text:
+        raise ExperimentError(f"unknown experiment {text!r}; {did_you_mean(text, list(shipped))}"
+                              f"shipped: {sorted(shipped)} (or give a TOML file)")
+    return path
+
+
+def read_experiment(path: str | Path) -> tuple[str, Path]:
+    """The text of the experiment file that ``path`` names, and its path.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML file or a shipped experiment's name (:func:`experiment_path`).
+
+    Raises
+    ------
+    ExperimentError
+        The file cannot be read or is not UTF-8 text.
+    """
+    path = experiment_path(path)
+    try:
+        return path.read_text(encoding="utf-8"), path
+    except OSError as exc:
+        raise ExperimentError(f"{path}: cannot read the experiment file ({exc.strerror})"
+                              ) from None
+    except UnicodeDecodeError:
+        raise ExperimentError(f"{path}: not a TOML file (not UTF-8 text)") from None
+
+
+def parse_spec(text: str, source: str = "<experiment>",
+               default_name: str = "experiment") -> ExperimentSpec:
+    """Validate the tables of an experiment given as TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document.
+    source : str
+        Where it was read from (the messages start with it).
+    default_name : str
+        The experiment's name when ``[experiment] name`` is absent.
+
+    Raises
+    ------
+    ExperimentError
+        Naming ``source`` and the key at fault. The scenario table is checked when
+        an instance is built (:mod:`qpformation.experiment.build`).
+    """
+    ck = Checker(source)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentError(f"{source}: not a TOML file ({exc})") from None
+    ck.keys(doc, _TOP_KEYS, "")
+    exp = ck.table(doc.get("experiment", {}), "experiment")
+    ck.keys(exp, _EXPERIMENT_KEYS, "experiment")
+    name = ck.string(exp.get("name", default_name), "experiment.name")
+    seed = ck.integer(exp.get("seed", 0), "experiment.seed", minimum=0)
+    description = exp.get("description", "")
+    if not isinstance(description, str):
+        raise ck.fail("experiment.description", f"expected a string, got {_show(description)}")
+    scen = ck.table(ck.required(doc, "scenario", ""), "scenario")
+    controllers = _parse_controllers(ck, ck.required(doc, "controllers", ""))
+    sweep = _parse_sweep(ck, doc.get("sweep"), scen)
+    data = dict(doc)
+    data["__text__"] = text
+    return ExperimentSpec(name=name, seed=seed, description=description,
+                          controllers=controllers, source=source, data=data, _sweep=sweep)
+
+
+def _parse_controllers(ck: Checker, value: Any) -> tuple[ControllerSpec, ...]:
+    if not isinstance(value, list) or not value:
+        raise ck.fail("controllers", f"expected a non-empty array of tables or names, "
+                                     f"got {_show(value)}")
+    specs: list[ControllerSpec] = []
+    for k, item in enumerate(value):
+        key = f"controllers[{k}]"
+        if isinstance(item, str):
+            item = {"name": item}
+        tab = ck.table(item, key)
+        name = ck.string(ck.required(tab, "name", key), f"{key}.name")
+        label = ck.string(tab.get("label", name), f"{key}.label")
+        if not re.fullmatch(r"[A-Za-z0-9_.:+-]+", label):
+            raise ck.fail(f"{key}.label", f"only letters, digits and _.:+- are allowed, "
+                                          f"got {label!r}")
+        params = {p: val for p, val in tab.items() if p not in ("name", "label")}
+        kind = name.partition(":")[0]
+        if kind not in controller_names():
+            raise ck.fail(f"{key}.name", f"unknown controller {name!r}; "
+                                         f"{did_you_mean(kind, controller_names())}known: "
+                                         f"{controller_names()}")
+        try:
+            make_controller(name, **params)
+        except QPFormationError as exc:
+            raise ck.fail(f"{key}.name", str(exc)) from None
+        except (TypeError, ValueError) as exc:
+            raise ck.fail(key, f"controller {name!r}: {exc}") from None
+        if any(s.label == label for s in specs):
+            raise ck.fail(f"{key}.label", f"duplicate controller label {label!r}; give each "
+                                          "controller a distinct label")
+        specs.append(ControllerSpec(label, name, params))
+    return tuple(specs)
+
+
+def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
+    if value is None:
+        return SweepSpec()
+    tab = ck.table(value, "sweep")
+    ck.keys(tab, _SWEEP_KEYS, "sweep")
+    instances = ck.integer(tab.get("instances", 1), "sweep.instances", minimum=1)
+    robots = None
+    if "robots" in tab:
+        if scen.get("builtin") != "random_tree":
+            raise ck.fail("sweep.robots", "a team-size range needs scenario.builtin = "
+                                          "\"random_tree\"")
+        if "n" in scen:
+            raise ck.fail("scenario.n", "give either scenario.n or sweep.robots, not both")
+        robots = ck.int_interval(tab["robots"], "sweep.robots", minimum=1)
+    perturb = ck.number(tab.get("perturb", 0.0), "sweep.perturb", nonnegative=True)
+    faults = None
+    if "faults" in tab:
+        ft = ck.table(tab["faults"], "sweep.faults")
+        ck.keys(ft, _SWEEP_FAULT_KEYS, "sweep.faults")
+        kind = lookup_at(ck, FAULTS, ft.get("type", "stop"), "sweep.faults.type", "fault")
+        count = ck.int_interval(ft.get("count", 1), "sweep.faults.count", minimum=0)
+        who = ft.get("robots", "followers")
+        rob: str | tuple[str, ...]
+        if isinstance(who, str):
+            if who not in ("followers", "all"):
+                raise ck.fail("sweep.faults.robots", f"expected \"followers\", \"all\" or a "
+                                                     f"list of robot names, got {who!r}")
+            rob = who
+        elif isinstance(who, list) and who:
+            rob = tuple(ck.string(r, f"sweep.faults.robots[{i}]") for i, r in enumerate(who))
+        else:
+            raise ck.fail("sweep.faults.robots", f"expected \"followers\", \"all\" or a list "
+                                                 f"of robot names, got {_show(who)}")
+        start = ck.interval(ck.required(ft, "start", "sweep.faults"), "sweep.faults.start",
+                            nonnegative=True)
+        dur = ck.interval(ft.get("duration", "inf"), "sweep.faults.duration", positive=True,
+                          allow_inf=True)
+        if math.isinf(dur[1]) and dur[0] != dur[1]:
+            raise ck.fail("sweep.faults.duration", "a range cannot end at \"inf\"; give "
+                                                   "\"inf\" alone for faults for good")
+        factor = ck.interval(ft.get("factor", 0.5), "sweep.faults.factor", nonnegative=True)
+        if factor[1] > 1:
+            raise ck.fail("sweep.faults.factor", f"must be in [0, 1], got {ft.get('factor')}")
+        if "factor" in ft and not issubclass(kind, Slow):
+            raise ck.fail("sweep.faults.factor", "only a \"slow\" fault takes a factor")
+        faults = SweepFaults(kind, count, rob, start, dur, factor)
+    return SweepSpec(instances, robots, perturb, faults)
+

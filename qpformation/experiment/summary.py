@@ -1,0 +1,370 @@
+"""The tables of a comparison: every metric described, the statistics, their text.
+
+:data:`METRICS` describes every column :func:`qpformation.metrics.summary` writes
+(its unit and which direction is worse); :func:`summarise` turns the rows of
+``runs.csv`` into per-controller statistics; :func:`summary_markdown` and
+:func:`comparison_table` render them; :func:`format_value` is the one way a number
+is shown, in every table, text and page.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .spec import ExperimentSpec
+
+__all__ = [
+    "HEADLINE_METRICS",
+    "ID_COLUMNS",
+    "METRICS",
+    "TIMING_COLUMNS",
+    "Metric",
+    "comparison_table",
+    "describe",
+    "format_value",
+    "headlines",
+    "metric_label",
+    "runs_frame",
+    "summarise",
+    "summary_markdown",
+    "worst_runs",
+]
+
+ID_COLUMNS = ("experiment", "instance", "seed", "controller", "controller_name", "scenario",
+              "robots", "status", "error", "warnings")
+"""The columns of ``runs.csv`` before the metrics."""
+
+TIMING_COLUMNS = ("control_time_median", "control_time_max")
+"""Wall-clock columns: the only ones that differ between two executions of a run."""
+
+
+@dataclass(frozen=True)
+class Metric:
+    """What a metric column measures.
+
+    Attributes
+    ----------
+    description : str
+        One line a reader understands.
+    unit : str
+        Its unit (``"m"``, ``"s"``, ``"m²"``, ``"1/s"``; ``""`` for a count).
+    worse : str
+        ``"max"`` if a larger value is worse, ``"min"`` if a smaller one is.
+    """
+
+    description: str
+    unit: str
+    worse: str = "max"
+
+
+METRICS: dict[str, Metric] = {
+    "max_g": Metric("largest constraint value g over the run (g ≥ 0: violated)", "m²"),
+    "max_distance": Metric("largest distance between the robots of a constraint edge", "m"),
+    "violation_time": Metric("time some constraint was violated (g ≥ 0), summed over the "
+                             "edges", "edge·s"),
+    "unsafe_steps": Metric("samples with g ≥ 0, summed over the edges", "samples"),
+    "entered_unsafe": Metric("1 if some robot was ever in the UNSAFE mode, else 0", ""),
+    "time_safe": Metric("time in the SAFE mode, summed over the robots", "robot·s", "min"),
+    "time_critical": Metric("time in the CRITICAL mode, summed over the robots", "robot·s"),
+    "time_unsafe": Metric("time in the UNSAFE mode, summed over the robots", "robot·s"),
+    "mode_switches": Metric("mode changes, summed over the robots", ""),
+    "chattering_rate": Metric("mode changes per second while some robot is CRITICAL or "
+                              "UNSAFE", "1/s"),
+    "lead_goal_distance": Metric("the lead's final distance to its goal", "m"),
+    "lead_time_to_goal": Metric("the lead's first time within 1 cm of its goal (never: "
+                                "\"never\")", "s"),
+    "final_formation_error": Metric("largest final distance of a follower to its "
+                                    "set-point", "m"),
+    "path_length": Metric("distance travelled, summed over the robots", "m"),
+    "control_effort": Metric("∫ Σ‖v‖² dt of the applied velocities", "m²/s"),
+    "control_time_median": Metric("controller wall time per team step, median", "s"),
+    "control_time_max": Metric("controller wall time per team step, worst", "s"),
+}
+"""Every team-wide column of ``runs.csv`` after :data:`ID_COLUMNS`."""
+
+_PER_ITEM: dict[str, Metric] = {
+    "max_g": Metric("largest g of edge {}", "m²"),
+    "max_distance": Metric("largest distance of edge {}", "m"),
+    "violation_time": Metric("time edge {} was violated (g ≥ 0)", "s"),
+    "time_safe": Metric("time robot {} was SAFE", "s", "min"),
+    "time_critical": Metric("time robot {} was CRITICAL", "s"),
+    "time_unsafe": Metric("time robot {} was UNSAFE", "s"),
+    "mode_switches": Metric("mode changes of robot {}", ""),
+    "formation_error": Metric("final distance of robot {} to its set-point", "m"),
+    "path_length": Metric("distance travelled by robot {}", "m"),
+}
+
+HEADLINE_METRICS = ("max_g", "max_distance", "violation_time", "time_unsafe", "time_critical",
+                    "mode_switches", "chattering_rate", "lead_time_to_goal",
+                    "lead_goal_distance", "final_formation_error", "path_length",
+                    "control_effort", "control_time_median", "control_time_max")
+"""The team-wide metrics of the summaries, in order."""
+
+
+def describe(column: str) -> Metric:
+    """The :class:`Metric` of a ``runs.csv`` column (per-edge ``key[E]`` included).
+
+    Raises
+    ------
+    KeyError
+        ``column`` is not a metric column.
+    """
+    if column in METRICS:
+        return METRICS[column]
+    key, _, rest = column.partition("[")
+    if rest.endswith("]") and key in _PER_ITEM:
+        m = _PER_ITEM[key]
+        return Metric(m.description.format(rest[:-1]), m.unit, m.worse)
+    raise KeyError(column)
+
+
+def format_value(x: Any) -> str:
+    """A value as every table shows it: 4 significant digits, ``–`` for NaN, ``never`` for +inf.
+
+    Integers (and floats that are whole numbers in integer columns) print as integers.
+    """
+    if isinstance(x, (bool, np.bool_)):
+        return str(int(x))
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (float, np.floating)):
+        if math.isnan(x):
+            return "–"
+        if math.isinf(x):
+            return "never" if x > 0 else "-inf"
+        return f"{x:.4g}"
+    return str(x)
+
+
+def runs_frame(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
+    """The rows as a DataFrame: :data:`ID_COLUMNS`, team-wide metrics, then per-edge/robot.
+
+    Per-edge and per-robot columns are the union over the rows (empty where absent).
+    """
+    cols = list(ID_COLUMNS)
+    seen = set(cols)
+    team: list[str] = []
+    per: list[str] = []
+    for row in rows:
+        for k in row:
+            if k not in seen:
+                seen.add(k)
+                (per if "[" in k else team).append(k)
+    return pd.DataFrame(list(rows), columns=cols + team + per)
+
+
+def _worst(values: pd.Series, metric: str) -> float:
+    worse = METRICS[metric].worse if metric in METRICS else "max"
+    vals = values.astype(float)
+    if metric == "lead_time_to_goal":
+        vals = vals.fillna(math.inf)
+    vals = vals.dropna()
+    if vals.empty:
+        return math.nan
+    return float(vals.max() if worse == "max" else vals.min())
+
+
+def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> pd.DataFrame:
+    """Per controller and team-wide metric: runs, mean, median and worst (long format).
+
+    Only successful runs enter the statistics; ``lead_time_to_goal`` is NaN for a
+    run whose lead never arrived: mean and median skip it, ``worst`` is ``inf``.
+
+    Parameters
+    ----------
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    controllers : sequence of str, optional
+        Controller labels, in order (default: order of appearance).
+
+    Returns
+    -------
+    DataFrame
+        Columns ``controller, metric, runs, mean, median, worst``.
+    """
+    if controllers is None:
+        controllers = list(dict.fromkeys(runs["controller"]))
+    metrics_ = [m for m in HEADLINE_METRICS if m in runs.columns]
+    metrics_ += [c for c in runs.columns if c not in ID_COLUMNS and "[" not in c
+                 and c not in metrics_ and c != "unsafe_steps"]
+    out = []
+    for c in controllers:
+        sub = runs[(runs["controller"] == c) & (runs["status"] == "ok")]
+        for m in metrics_:
+            vals = sub[m].astype(float)
+            out.append({"controller": c, "metric": m, "runs": int(vals.notna().sum()),
+                        "mean": float(vals.mean()) if vals.notna().any() else math.nan,
+                        "median": float(vals.median()) if vals.notna().any() else math.nan,
+                        "worst": _worst(sub[m], m) if len(sub) else math.nan})
+    return pd.DataFrame(out, columns=["controller", "metric", "runs", "mean", "median", "worst"])
+
+
+def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, Any]]:
+    """Per controller: runs, failed runs, runs that entered the unsafe region, worst g.
+
+    Parameters
+    ----------
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    controllers : sequence of str
+        Controller labels, in order.
+
+    Returns
+    -------
+    list of dict
+        ``controller``, ``runs``, ``failed``, ``entered_unsafe`` (runs in which some
+        robot was ever UNSAFE), ``violated`` (runs with some ``g >= 0`` sample) and
+        ``worst_g`` (largest ``g`` of any run [m²] for range constraints).
+    """
+    out = []
+    for c in controllers:
+        sub = runs[runs["controller"] == c]
+        ok = sub[sub["status"] == "ok"]
+        entered = int((ok["entered_unsafe"].astype(float) > 0).sum()) \
+            if "entered_unsafe" in ok else 0
+        violated = int((ok["unsafe_steps"].astype(float) > 0).sum()) \
+            if "unsafe_steps" in ok else 0
+        worst = float(ok["max_g"].astype(float).max()) if len(ok) and "max_g" in ok \
+            else math.nan
+        out.append({"controller": c, "runs": len(sub), "failed": int(len(sub) - len(ok)),
+                    "entered_unsafe": entered, "violated": violated, "worst_g": worst})
+    return out
+
+
+def worst_runs(runs: pd.DataFrame, controllers: Sequence[str], metric: str = "max_g",
+               count: int = 3) -> dict[str, pd.DataFrame]:
+    """Per controller, its ``count`` worst successful runs by ``metric`` (worst first).
+
+    Parameters
+    ----------
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    controllers : sequence of str
+        Controller labels.
+    metric : str
+        A column of :data:`METRICS` (default ``max_g``: nearest to, or furthest past,
+        a constraint's boundary).
+    count : int
+        Runs per controller.
+    """
+    worse = METRICS[metric].worse if metric in METRICS else "max"
+    out = {}
+    for c in controllers:
+        ok = runs[(runs["controller"] == c) & (runs["status"] == "ok")]
+        if metric not in ok or ok.empty:
+            continue
+        vals = ok[metric].astype(float)
+        order = vals.sort_values(ascending=(worse == "min"), na_position="last").index
+        out[c] = ok.loc[order[:count]]
+    return out
+
+
+def _cell(summary: pd.DataFrame, controller: str, metric: str, single: bool) -> str:
+    r = summary[(summary["controller"] == controller) & (summary["metric"] == metric)]
+    if r.empty:
+        return "–"
+    r0 = r.iloc[0]
+    if single or int(r0["runs"]) <= 1:
+        return format_value(float(r0["worst"]))
+    return " / ".join(format_value(float(r0[k])) for k in ("mean", "median", "worst"))
+
+
+def metric_label(metric: str) -> str:
+    """``"name [unit]"`` (no brackets for a count)."""
+    unit = METRICS[metric].unit if metric in METRICS else ""
+    return f"{metric} [{unit}]" if unit else metric
+
+
+def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd.DataFrame,
+                     controllers: Sequence[str]) -> str:
+    """The text of ``summary.md``.
+
+    A single-instance experiment shows each run's value; a sweep shows mean / median
+    / worst over its successful runs.
+
+    Parameters
+    ----------
+    experiment : ExperimentSpec
+    runs : DataFrame
+        Rows of ``runs.csv``.
+    summary : DataFrame
+        :func:`summarise` of ``runs``.
+    controllers : sequence of str
+        Controller labels, in order.
+    """
+    lines = [f"# {experiment.name}", ""]
+    if experiment.description:
+        lines += [experiment.description.strip(), ""]
+    n_inst = experiment.instances
+    lines += [f"{n_inst} scenario instance{'s' if n_inst > 1 else ''} × {len(controllers)} "
+              f"controllers = {len(runs)} runs (experiment seed {experiment.seed}).", ""]
+    lines += ["## Safety", ""]
+    for h in headlines(runs, controllers):
+        ok = h["runs"] - h["failed"]
+        lines.append(
+            f"- **{h['controller']}**: {h['entered_unsafe']} of {ok} runs entered the unsafe "
+            f"region (some robot UNSAFE; {h['violated']} with some g ≥ 0); worst constraint "
+            f"value max g = {format_value(h['worst_g'])} m²"
+            + (f"; {h['failed']} runs failed" if h["failed"] else "") + ".")
+    single = not experiment.is_sweep
+    lines += ["", "## Metrics (the run's value)" if single else
+              "## Metrics (mean / median / worst over successful runs)", ""]
+    lines.append("| metric | " + " | ".join(controllers) + " | what it measures |")
+    lines.append("|---|" + "---|" * len(controllers) + "---|")
+    for m in dict.fromkeys(summary["metric"]):
+        cells = [_cell(summary, c, m, single) for c in controllers]
+        desc = METRICS[m].description if m in METRICS else ""
+        lines.append(f"| {metric_label(m)} | " + " | ".join(cells) + f" | {desc} |")
+    errors = runs[runs["status"] != "ok"]
+    if len(errors):
+        lines += ["", "## Failed runs", ""]
+        for _, r in errors.head(50).iterrows():
+            lines.append(f"- instance {r['instance']}, {r['controller']}: {r['error']}")
+        if len(errors) > 50:
+            lines.append(f"- ... and {len(errors) - 50} more (runs.csv)")
+    return "\n".join(lines) + "\n"
+
+
+def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
+                     sweep: bool) -> str:
+    """The terminal's comparison table: metrics × controllers.
+
+    Parameters
+    ----------
+    runs, summary : DataFrame
+        Rows of ``runs.csv`` and their :func:`summarise`.
+    controllers : sequence of str
+        Controller labels (the columns).
+    sweep : bool
+        Show means over the runs (True) or the single run's value (False).
+    """
+    stat = "mean" if sweep else "worst"  # one run: its value (a lead never there: "never")
+    rows = [["metric"] + list(controllers)]
+    hl = {x["controller"]: x for x in headlines(runs, controllers)}
+    for h in ("runs", "failed", "entered_unsafe"):
+        rows.append([h] + [str(hl[c][h]) for c in controllers])
+    present = set(summary["metric"])
+    for m in HEADLINE_METRICS:
+        if m not in present:
+            continue
+        cells = []
+        for c in controllers:
+            r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
+            cells.append(format_value(float(r.iloc[0][stat])) if len(r) else "–")
+        rows.append([m] + cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = []
+    for k, r in enumerate(rows):
+        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
+                               for i, (cell, w) in enumerate(zip(r, widths))))
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    title = (f"mean over {summary['runs'].max() if len(summary) else 0} runs per controller"
+             if sweep else "one run per controller")
+    return f"{title}:\n" + "\n".join(lines)
