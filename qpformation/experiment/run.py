@@ -659,7 +659,21 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    rows = [done[r.run_id] for r in all_runs]
+    try:
+        runs, summary, files = _write_tables(experiment, out,
+                                             [done[r.run_id] for r in all_runs], figures, report)
+    except KeyboardInterrupt:  # every run is saved: --resume writes the tables again
+        raise Interrupted(len(done), len(all_runs), out) from None
+    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
+                         moved_to=moved)
+
+
+def _write_tables(experiment: Experiment, out: Path, rows: Sequence[Mapping[str, Any]],
+                  figures: bool, report: bool) -> tuple[pd.DataFrame, pd.DataFrame, list[Path]]:
+    """Write the tables, figures, report and the finished ``experiment.json``.
+
+    Returns ``runs.csv`` and ``summary.csv`` as DataFrames and the files written.
+    """
     runs = runs_frame(rows)
     labels = [c.label for c in experiment.controllers]
     summary = summarise(runs, labels)
@@ -676,14 +690,13 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
         fig_files += _worst_figures(experiment, out, worst)
         files += [p for _, p in fig_files]
     if report:
-        commands = {c: [replay_command(experiment, c, int(k)) for k in rows["instance"]]
-                    for c, rows in worst.items()}
+        commands = {c: [replay_command(experiment, c, int(k)) for k in sub["instance"]]
+                    for c, sub in worst.items()}
         files.append(write_report(out / "report.html", experiment, runs, summary, labels,
                                   fig_files, worst=worst, commands=commands))
-    _write_meta(out, experiment, len(all_runs), complete=True,
+    _write_meta(out, experiment, len(rows), complete=True,
                 files=files + [out / "experiment.toml"])
-    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
-                         moved_to=moved)
+    return runs, summary, files
 
 
 def _load_results(out: Path, labels: Sequence[str]) -> dict[str, SimResult]:
