@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from ._version import __version__
 from .controllers import controller_names
@@ -17,6 +18,7 @@ from .experiment.build import load_experiment
 from .experiment.run import Interrupted, compare, run_single
 from .experiment.spec import shipped_experiments
 from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines
+from .plot import animate, check_video_path
 from .qp import available_backends
 
 __all__ = ["build_parser", "main"]
@@ -27,6 +29,7 @@ examples:
   qpformation compare experiments/sweep.toml --out results/sweep --jobs 2
   qpformation compare sweep --out results/sweep --resume   finish an interrupted comparison
   qpformation run fig1                                  one run (Fig. 1's team), its figures
+  qpformation run paper --video paper.gif               ... and its animation (.mp4: video extra)
   qpformation run sweep --controller qp-exact --instance 63   replay one run of a sweep
   qpformation list                                      shipped experiments, controllers, backends
   qpformation bench                                     timings of the control laws
@@ -97,11 +100,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
                               f"{experiment.name!r} has one scenario instance (no [sweep]); "
                               "drop --instance")
     instance = args.instance or 0
+    if args.video is not None:
+        check_video_path(args.video)  # before the run: a wrong suffix or no ffmpeg
     done = run_single(experiment, label, instance, args.out)
     row = done.row
     if done.result is None:
         print(f"qpformation: run failed: {row['error']}", file=sys.stderr)
         return 1
+    if args.video is not None:
+        animate(done.result, label=label).save(args.video)
+        done.files.append(Path(args.video))
     if args.quiet:
         return 0
     print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
@@ -175,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "first)")
     r.add_argument("--instance", type=int, default=None,
                    help="scenario instance of a sweep (default 0; sweeps only)")
+    r.add_argument("--video", metavar="FILE", help="also write the run as an animation: a "
+                   ".gif (Pillow) or an .mp4 (needs the video extra: pip install "
+                   "'qpformation[video]')")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("compare", parents=[quiet], help="every controller of an experiment "
                        "on every scenario instance", description="Every controller of an "

@@ -16,6 +16,7 @@ __all__ = [
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "MissingExtraError",
     "OutputFolderError",
     "QPFormationError",
     "QPFormationWarning",
@@ -78,6 +79,10 @@ class SolverError(QPFormationError):
 
 class BackendNotAvailable(QPFormationError, ImportError):
     """A QP backend or solver was asked for but is not installed."""
+
+
+class MissingExtraError(QPFormationError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
 
 
 class QPFormationWarning(UserWarning):

@@ -82,3 +82,15 @@ def test_bench_rows_report_positive_times_for_each_size():
     for r in rows:
         assert r["step [µs]"] > 0 and r["sim step [µs]"] > 0
         assert r["per robot [µs]"] == pytest.approx(r["step [µs]"] / r["robots"])
+
+
+def test_run_writes_a_video_and_refuses_a_bad_one_before_running(tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "paper", "--out", "one", "--video", "paper.avi"]) == 2
+    assert "give a .gif or .mp4" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    assert cli.main(["run", "paper", "--out", "one", "--video", "paper.gif", "-q"]) == 0
+    with Image.open(tmp_path / "paper.gif") as im:
+        assert im.n_frames > 50

@@ -117,3 +117,51 @@ def test_alpha_bound_draws_alpha_under_the_eq6_bound(paper_result):
     plt.close(fig)
     with pytest.raises(qf.QPFormationError, match="robots"):
         qf.metrics.alpha_bounds(paper_result, qf.scenarios.paper_fig1())
+
+
+def test_animate_moves_its_artists_instead_of_redrawing_the_axes(paper_result, tmp_path):
+    from PIL import Image
+
+    anim = plot.animate(paper_result, every=100, label="mine")
+    ax = anim.figure.axes[0]
+    before = list(ax.get_children())
+    anim.draw_frame(len(paper_result.t) - 1)
+    assert list(ax.get_children()) == before  # the same artists, moved
+    assert ax.get_title() == f"mine — t = {paper_result.t[-1]:.1f} s"
+    frames = list(anim.frames_rgba())
+    assert len(frames) == len(list(anim.new_frame_seq())) and frames[0].shape[2] == 4
+    assert not np.array_equal(frames[0], frames[-1])
+    anim.save(tmp_path / "run.gif")
+    with Image.open(tmp_path / "run.gif") as im:
+        assert im.n_frames == len(frames) and im.info["duration"] == 50
+    assert [p.name for p in tmp_path.iterdir()] == ["run.gif"]  # no temporary file left
+    plt.close(anim.figure)
+
+
+def test_mp4_needs_the_video_extra_and_says_so(paper_result, tmp_path, monkeypatch):
+    import shutil
+    import sys
+
+    anim = plot.animate(paper_result, every=200)
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # not installed
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(qf.MissingExtraError, match=r"pip install 'qpformation\[video\]'"):
+        anim.save(tmp_path / "run.mp4")
+    with pytest.raises(qf.InvalidInputError, match="give a .gif or .mp4"):
+        anim.save(tmp_path / "run.avi")
+    assert list(tmp_path.iterdir()) == []
+    anim.save(tmp_path / "run.gif")  # a GIF needs nothing more
+    plt.close(anim.figure)
+
+
+def test_mp4_through_ffmpeg(paper_result, tmp_path):
+    import importlib.util
+    import shutil
+
+    if importlib.util.find_spec("imageio_ffmpeg") is None and shutil.which("ffmpeg") is None:
+        pytest.skip("no ffmpeg: pip install 'qpformation[video]' to run this test")
+    anim = plot.animate(paper_result, every=50)
+    anim.save(tmp_path / "run.mp4")
+    head = (tmp_path / "run.mp4").read_bytes()[:12]
+    assert head[4:8] == b"ftyp"
+    plt.close(anim.figure)
