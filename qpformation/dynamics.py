@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,8 +106,8 @@ class SingleIntegrator:
     """
 
     max_speed: float = 0.2
-    state_names: tuple[str, ...] = ("x", "y")
-    input_names: tuple[str, ...] = ("vx", "vy")
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y")
+    input_names: ClassVar[tuple[str, ...]] = ("vx", "vy")
 
     def __post_init__(self) -> None:
         v.real(self.max_speed, "SingleIntegrator.max_speed", positive=True)
@@ -224,8 +224,8 @@ class _ReferencePointModel:
     reference_distance: float
     max_speed: float
     substep: float
-    state_names: tuple[str, ...] = ("x", "y", "theta")
-    input_names: tuple[str, ...]
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
+    input_names: ClassVar[tuple[str, ...]]
 
     def _limit(self, a: FloatArray, b: FloatArray
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
@@ -392,8 +392,8 @@ class Unicycle(_ReferencePointModel):
     max_speed: float = 0.2
     max_turn_rate: float = 1.0
     substep: float = 0.01
-    state_names: tuple[str, ...] = ("x", "y", "theta")
-    input_names: tuple[str, ...] = ("v", "omega")
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
+    input_names: ClassVar[tuple[str, ...]] = ("v", "omega")
 
     def __post_init__(self) -> None:
         v.real(self.reference_distance, "Unicycle.reference_distance", positive=True)
@@ -464,8 +464,8 @@ class CarLike(_ReferencePointModel):
     max_speed: float = 0.2
     max_steering_angle: float = 0.6
     substep: float = 0.01
-    state_names: tuple[str, ...] = ("x", "y", "theta")
-    input_names: tuple[str, ...] = ("v", "steering")
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y", "theta")
+    input_names: ClassVar[tuple[str, ...]] = ("v", "steering")
 
     def __post_init__(self) -> None:
         v.real(self.wheelbase, "CarLike.wheelbase", positive=True)

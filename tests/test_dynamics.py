@@ -361,3 +361,11 @@ def test_nan_heading_rejected():
     with pytest.raises(qf.QPFormationError, match=r"headings\['R2'\]") as exc:
         qf.scenarios.paper_line(robot="car", headings={"R1": 0.0, "R2": float("nan")})
     assert isinstance(exc.value, ValueError)
+
+
+@pytest.mark.parametrize("model", [qf.SingleIntegrator, qf.Unicycle, qf.CarLike])
+def test_state_and_input_names_belong_to_the_model_not_its_arguments(model) -> None:
+    names = model.state_names
+    with pytest.raises(TypeError, match="state_names"):
+        model(state_names=("a", "b", "c"))
+    assert model().state_names == names and model().input_names == model.input_names

@@ -131,7 +131,7 @@ def _build_model(ck: Checker, value: Any, key: str, registry: Mapping[str, type]
     takes_kw = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
     for k in params:
         if k not in sig.parameters and not takes_kw:
-            known = [p for p in sig.parameters if p not in ("state_names", "input_names")]
+            known = list(sig.parameters)
             raise ck.fail(f"{key}.{k}", f"{cls.__name__} takes no parameter {k!r}; "
                                         f"{did_you_mean(k, known)}it takes {known}")
     try:
