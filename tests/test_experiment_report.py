@@ -118,10 +118,34 @@ window.addEventListener("load", () => {
 """
 
 
+SWEEP = """
+[experiment]
+name = "sweep"
+seed = 1
+[scenario]
+builtin = "random_tree"
+duration = 3.0
+goal_distance = 1.5
+[sweep]
+instances = 4
+robots = [8, 12]
+[[controllers]]
+name = "closed-form"
+[[controllers]]
+name = "closed-form"
+label = "closed-form-with-a-long-label+minimal"
+alpha = "minimal"
+"""
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="no headless browser: apt-get install chromium "
                                              "(Debian) to run this test")
-def test_the_page_in_a_headless_browser(done: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("kind", ["single", "sweep"])
+def test_the_page_in_a_headless_browser(done: Path, tmp_path: Path, kind: str) -> None:
     """Offline, every image decodes, no sideways scrolling of the page at 1280 px."""
+    if kind == "sweep":  # a wide Runs table: 8 runs with per-edge columns
+        done = tmp_path / "sweep"
+        compare(parse_experiment(SWEEP), done, jobs=1, progress=False)
     page = tmp_path / "report.html"
     page.write_text((done / "report.html").read_text().replace("</body>", _PROBE + "</body>"))
     proc = subprocess.run(
@@ -131,6 +155,7 @@ def test_the_page_in_a_headless_browser(done: Path, tmp_path: Path) -> None:
     found = re.search(r'<pre id="probe">(.*?)</pre>', proc.stdout, re.S)
     assert found, proc.stderr[-2000:]
     probe = json.loads(found.group(1).replace("&quot;", '"'))
-    assert probe["images"] == 3 + 2 and probe["undecoded"] == []
+    assert probe["images"] == (3 + 2 if kind == "single" else 1 + 2)
+    assert probe["undecoded"] == []
     assert probe["external"] == []
     assert probe["scrollWidth"] <= probe["clientWidth"] <= 1280, probe

@@ -31,7 +31,7 @@ table { border-collapse: collapse; font-size: 0.85rem; }
 th, td { border: 1px solid #ccc; padding: 0.25rem 0.5rem; text-align: right;
          white-space: nowrap; }
 th:first-child, td:first-child { text-align: left; }
-td.text { text-align: left; white-space: normal; min-width: 12rem; }
+td.text, th.text { text-align: left; white-space: normal; min-width: 12rem; }
 thead th { background: #f3f3f3; position: sticky; top: 0; }
 figure { margin: 1.5rem 0; } figure img { max-width: 100%; height: auto; }
 figcaption { font-size: 0.9rem; color: #555; }
@@ -53,7 +53,10 @@ class _Text(str):
 
 
 def _table(header: Sequence[str], rows: Any) -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    rows = [list(r) for r in rows]
+    prose = {j for r in rows[:1] for j, c in enumerate(r) if isinstance(c, _Text)}
+    head = "".join(f"<th class='text'>{html.escape(h)}</th>" if j in prose else
+                   f"<th>{html.escape(h)}</th>" for j, h in enumerate(header))
     body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows)
     return f"<div class='scroll'><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody>" \
            "</table></div>"
