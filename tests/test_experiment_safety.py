@@ -293,7 +293,9 @@ def test_run_never_writes_into_a_compare_folder(
     exp, out, before = done
     code = main(["run", str(exp), "--instance", "1", "--out", str(out)])
     one_line_error(capsys, code, "is a compare folder")
-    assert snapshot(tmp_path) == before
+    code = main(["run", str(exp), "--instance", "1", "--out", str(out / "one")])
+    one_line_error(capsys, code, "is inside the compare folder")
+    assert snapshot(tmp_path) == before and not (out / "one").exists()
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(exp), "--instance", "1"]) == 0
     written = tmp_path / "results" / "run-small-sweep-closed-form-1"

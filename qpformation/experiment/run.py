@@ -764,12 +764,18 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     Raises
     ------
     OutputFolderError
-        ``out`` is a ``compare`` folder, holds other files, or holds another run.
+        ``out`` is (or is inside) a ``compare`` folder, holds other files, or holds
+        another run.
     """
     safe = safe_name(label)
     path = Path(out) if out is not None else Path("results") / (
         f"run-{experiment.name}-{safe}-{instance}")
     _check_writable(path, False)
+    for parent in path.resolve().parents:
+        if _read_meta(parent / "experiment.json") is not None:
+            raise OutputFolderError(f"--out {path}: is inside the compare folder {parent}; run "
+                                    "writes one run elsewhere: drop --out (default "
+                                    "results/run-...) or choose another folder")
     if not path.is_dir():
         return path
     names = {p.name for p in path.iterdir() if not is_temporary(p.name)}
