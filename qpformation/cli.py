@@ -25,16 +25,19 @@ __all__ = ["build_parser", "main"]
 
 _EPILOG = """\
 examples:
-  qpformation compare paper --out results/paper        the paper's §VI experiment, every controller
-  qpformation compare experiments/sweep.toml --out results/sweep --jobs 2
-  qpformation compare sweep --out results/sweep --resume   finish an interrupted comparison
-  qpformation run fig1                                  one run (Fig. 1's team), its figures
-  qpformation run paper --video paper.gif               ... and its animation (.mp4: video extra)
-  qpformation run sweep --controller qp-exact --instance 63   replay one run of a sweep
-  qpformation list                                      shipped experiments, controllers, backends
-  qpformation bench                                     timings of the control laws
+  qpformation compare paper --out results/paper
+      the paper's §VI experiment under every controller (tables, figures, report.html)
+  qpformation compare sweep --out results/sweep --jobs 2
+      200 random formations; add --resume to finish an interrupted one
+  qpformation run sweep --controller qp-exact --instance 63
+      one run of the sweep alone, with its figures
+  qpformation run paper --video paper.gif
+      one run and its animation (.mp4 needs: pip install 'qpformation[video]')
+  qpformation list
+      the shipped experiments, the controllers and the QP backends installed here
 
-An experiment is a shipped name (see `qpformation list`) or a TOML file.
+An experiment is a shipped name (qpformation list) or a TOML file. Nothing in an
+output folder is ever replaced silently: see qpformation compare --help.
 """
 
 
@@ -190,8 +193,12 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", parents=[quiet], help="every controller of an experiment "
                        "on every scenario instance", description="Every controller of an "
                        "experiment on every scenario instance: runs.csv, summary.csv, "
-                       "summary.md, figures and report.html in --out. Nothing there is lost: "
-                       "a folder holding other files is refused.")
+                       "summary.md, figures, report.html and experiment.json in --out. "
+                       "Nothing there is lost: a folder that already holds all of this "
+                       "experiment's results is up to date and left alone; part of them needs "
+                       "--resume; another experiment's results need --force, which moves them "
+                       "to OUT.old-N; a folder holding other files is refused. Ctrl-C keeps "
+                       "every finished run.")
     c.add_argument("experiment", metavar="EXPERIMENT",
                    help="a shipped experiment's name (qpformation list) or a TOML file")
     c.add_argument("--out", required=True, help="output folder")
