@@ -313,3 +313,14 @@ def test_no_temporary_file_is_left_behind(
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith(".tmp")]
     meta = json.loads((out / "experiment.json").read_text())
     assert meta["complete"] is True and "report.html" in meta["files"]
+
+
+def test_a_start_killed_before_its_first_file_leaves_a_folder_that_is_reused(
+        tmp_path: Path) -> None:
+    exp = write(tmp_path, SWEEP, "sweep.toml")
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / ".experiment.json.abc.tmp").write_text("{")
+    assert runner.inspect_folder(out).results == ()
+    res = runner.compare(exp, out, jobs=1, progress=False, figures=False, report=False)
+    assert res.ran == 3

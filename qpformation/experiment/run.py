@@ -294,6 +294,9 @@ def inspect_folder(out: str | Path) -> FolderState:
         if (out / "experiment.json").exists():
             foreign.append("experiment.json")
             results.remove("experiment.json")
+        if all(is_temporary(n) or (n == "runs" and not any((out / n).iterdir()))
+               for n in results):
+            results = []  # what a start killed before its first file leaves: nothing to keep
         return FolderState(out, True, tuple(results), tuple(foreign))
     fp = str(meta["fingerprint"])
     run_ids = frozenset(p.stem for p in (out / "runs").glob("*.json")
@@ -629,10 +632,11 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
              report: bool) -> CompareResult:
     """:func:`compare` once every check has passed: the first line that writes a file."""
     moved = _move_aside(state) if action == "force" else None
+    out.mkdir(parents=True, exist_ok=True)
+    _write_meta(out, experiment, len(all_runs), complete=False)  # first: the folder is ours
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir.mkdir(exist_ok=True)
     done = _done_rows(out, experiment) if action == "resume" else {}
-    _write_meta(out, experiment, len(all_runs), complete=False)
     atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     todo = [r for r in all_runs if r.run_id not in done]
     keep = not experiment.is_sweep
