@@ -7,8 +7,9 @@ on one simulator.
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__  # first: the modules below read it
 
+# isort: split
 from . import guards, limits, metrics, qp, scenarios
 from .batch import simulate_batch, simulate_batch_iter
 from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
@@ -34,7 +35,9 @@ from .errors import (
     InfeasibleQP,
     InvalidInputError,
     InvalidTypeError,
+    MissingExtraError,
     NonFiniteError,
+    OutputFolderError,
     QPFormationError,
     QPFormationWarning,
     ResourceLimitError,
@@ -72,9 +75,11 @@ __all__ = [
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "MissingExtraError",
     "Mode",
     "Network",
     "NonFiniteError",
+    "OutputFolderError",
     "PerfectSensing",
     "QPFormationError",
     "QPFormationWarning",
@@ -103,6 +108,7 @@ __all__ = [
     "qp",
     "region",
     "scenarios",
+    "experiment",
     "metrics",
     "plot",
     "simulate",
@@ -110,11 +116,11 @@ __all__ = [
     "simulate_batch_iter",
 ]
 
-_LAZY = ("plot",)
+_LAZY = ("experiment", "plot")
 
 
 def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    """Import the heavier modules (``plot``: matplotlib) on first use."""
+    """Import the heavier modules (``plot``, ``experiment``: matplotlib) on first use."""
     if name in _LAZY:
         import importlib
 

@@ -1,13 +1,7 @@
-"""The ``qpformation`` command.
+"""The ``qpformation`` command: compare controllers, run one run, list experiments, bench.
 
-- ``qpformation run paper --out DIR``: the paper's §VI experiment with the closed-form
-  law; prints the summary and writes Fig. 7, Fig. 6 and the mode timeline as PNGs.
-- ``qpformation run EXPERIMENT.toml``: one configuration of an experiment file.
-- ``qpformation compare EXPERIMENT.toml --out DIR``: every controller of an experiment.
-- ``qpformation bench``: timings of the control laws and the simulator
-  (``--batch``: a sweep run one by one and batched).
-
-Bad input ends with a one-line error on stderr and exit status 2.
+Bad input ends with a one-line error on stderr and exit status 2; Ctrl-C with one
+line and exit status 130.
 """
 
 from __future__ import annotations
@@ -17,70 +11,148 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import QPFormationError
+from ._version import __version__
+from .controllers import controller_names
+from .errors import ExperimentError, InvalidInputError, QPFormationError
+from .experiment.build import load_experiment
+from .experiment.run import Interrupted, compare, run_single
+from .experiment.spec import shipped_experiments
+from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines
+from .plot import animate, check_video_path
+from .qp import available_backends
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
+
+_EPILOG = """\
+examples:
+  qpformation compare paper --out results/paper
+      the paper's §VI experiment under every controller (tables, figures, report.html)
+  qpformation compare sweep --out results/sweep --jobs 2
+      200 random formations; add --resume to finish an interrupted one
+  qpformation run sweep --controller qp-exact --instance 63
+      one run of the sweep alone, with its figures
+  qpformation run paper --video paper.gif
+      one run and its animation (.mp4 needs: pip install 'qpformation[video]')
+  qpformation list
+      the shipped experiments, the controllers and the QP backends installed here
+
+An experiment is a shipped name (qpformation list) or a TOML file. Nothing in an
+output folder is ever replaced silently: see qpformation compare --help.
+"""
 
 
-def _print_table(rows: list[tuple[str, str]], title: str = "") -> None:
-    if title:
-        print(title)
-    width = max((len(k) for k, _ in rows), default=0)
-    for k, val in rows:
-        print(f"  {k:<{width}}  {val}")
-
-
-def _fmt(x: object) -> str:
-    if isinstance(x, float):
-        return f"{x:.4g}"
-    return str(x)
-
-
-def run_paper(out: Path, controller_name: str = "closed-form") -> dict[str, object]:
-    """Simulate the §VI experiment, print its summary and write its figures into ``out``."""
+def _headless() -> None:
+    """Draw figures without a display: the command only writes PNG files."""
     import matplotlib
 
     matplotlib.use("Agg")
-    from . import metrics, plot, scenarios
-    from .controllers import make_controller
-    from .sim import simulate
-
-    out.mkdir(parents=True, exist_ok=True)
-    scenario = scenarios.paper_line()
-    controller = make_controller(controller_name)
-    result = simulate(scenario, controller)
-    result.save(out / "paper.npz")
-    s = metrics.summary(result)
-    keys = ["max_distance", "max_g", "entered_unsafe", "mode_switches", "chattering_rate",
-            "lead_goal_distance", "lead_time_to_goal", "final_formation_error", "path_length"]
-    keys += [k for k in s if k.startswith(("time_unsafe[", "formation_error["))]
-    _print_table([(k, _fmt(s[k])) for k in keys],
-                 f"paper experiment (§VI), controller {controller.name}:")
-    figs = {
-        "fig7_y.png": plot.coordinates(result, axis="y"),
-        "fig6_snapshots.png": plot.snapshots(result, times=(0.0, 12.0, 20.0, 45.0)),
-        "modes.png": plot.mode_timeline(result),
-        "constraints.png": plot.constraint_values(result),
-    }
-    for name, fig in figs.items():
-        fig.savefig(out / name, dpi=120)
-        print(f"wrote {out / name}")
-    return s
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    if args.target == "paper":
-        run_paper(Path(args.out or "results/paper"), args.controller or "closed-form")
-        return 0
-    from . import runner
-
-    return runner.cli_run(args)
+def _progress(args: argparse.Namespace) -> bool:
+    return not args.no_progress and not args.quiet and sys.stderr.isatty()
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from . import runner
+    """``qpformation compare``: 0, 2 (a one-line error) or 130 (interrupted, runs kept)."""
+    _headless()
+    experiment = load_experiment(args.experiment)
+    if args.scheduler is not None and args.jobs is not None:
+        raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
+                                "workers run the runs); drop one")
+    try:
+        res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                      resume=args.resume, force=args.force, progress=_progress(args))
+    except Interrupted as exc:
+        print(f"qpformation: {exc}", file=sys.stderr)
+        return 130
+    if args.quiet:
+        return 0
+    labels = [c.label for c in experiment.controllers]
+    if res.up_to_date:
+        print(f"{experiment.name}: up to date: {res.out} holds all {res.skipped} runs of this "
+              "experiment; nothing was run or written (--force reruns it, moving these aside)")
+    else:
+        if res.moved_to is not None:
+            print(f"moved the previous results of {res.out} to {res.moved_to}")
+        print(f"{experiment.name}: {res.ran} runs in {res.wall_time:.1f} s"
+              + (f" ({res.skipped} already done)" if res.skipped else ""))
+    print(comparison_table(res.runs, res.summary, labels, experiment.is_sweep))
+    for h in headlines(res.runs, labels):
+        print(f"  {h['controller']}: {h['entered_unsafe']} of {h['runs'] - h['failed']} runs "
+              f"entered the unsafe region; worst g = {format_value(h['worst_g'])}"
+              + (f"; {h['failed']} failed" if h["failed"] else ""))
+    for p in res.files:
+        print(f"wrote {p}")
+    return 0
 
-    return runner.cli_compare(args)
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    """``qpformation run``: 0, 1 (the run failed), 2 (a one-line error)."""
+    _headless()
+    experiment = load_experiment(args.target)
+    label = args.controller or experiment.controllers[0].label
+    labels = [c.label for c in experiment.controllers]
+    if label not in labels:
+        by_name = [c.label for c in experiment.controllers if c.name == label]
+        if not by_name:
+            raise ExperimentError(f"{experiment.source}: --controller {label!r} is not in the "
+                                  f"experiment; controllers are {labels}")
+        label = by_name[0]
+    if args.instance is not None and not experiment.is_sweep:
+        raise ExperimentError(f"{experiment.source}: --instance does not apply: experiment "
+                              f"{experiment.name!r} has one scenario instance (no [sweep]); "
+                              "drop --instance")
+    instance = args.instance or 0
+    if args.video is not None:
+        check_video_path(args.video)  # before the run: a wrong suffix or no ffmpeg
+    done = run_single(experiment, label, instance, args.out)
+    row = done.row
+    if done.result is None:
+        print(f"qpformation: run failed: {row['error']}", file=sys.stderr)
+        return 1
+    if args.video is not None:
+        animate(done.result, label=label).save(args.video)
+        done.files.append(Path(args.video))
+    if args.quiet:
+        return 0
+    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+          f"{row['scenario']}, {row['robots']} robots")
+    keys = [k for k in row if k not in ID_COLUMNS]
+    width = max(len(k) for k in keys)
+    for k in keys:
+        print(f"  {k:<{width}}  {format_value(row[k])}")
+    for p in done.files:
+        print(f"wrote {p}")
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    """``qpformation list``: shipped experiments, controllers, QP backends here.
+
+    With ``-q``, the experiment names alone, one per line.
+    """
+    shipped = shipped_experiments()
+    if args.quiet:
+        for name in shipped:
+            print(name)
+        return 0
+    print("shipped experiments (qpformation compare NAME --out DIR; qpformation run NAME):")
+    width = max((len(n) for n in shipped), default=0)
+    for name, path in shipped.items():
+        try:
+            ex = load_experiment(path)
+        except QPFormationError as exc:
+            print(f"  {name:<{width}}  (cannot be loaded here: {exc})")
+            continue
+        runs = ex.instances * len(ex.controllers)
+        size = (f"{ex.instances} instances × {len(ex.controllers)} controllers = {runs} runs"
+                if ex.is_sweep else f"{len(ex.controllers)} controllers")
+        print(f"  {name:<{width}}  {ex.description.strip() or '-'}")
+        print(f"  {'':<{width}}  {size}: {', '.join(c.label for c in ex.controllers)}")
+    print(f"controllers: {', '.join(controller_names())} (qp-qpsolvers:SOLVER, "
+          "qp-cvxpy:SOLVER name a solver)")
+    print(f"QP backends available here: {', '.join(available_backends(solvers=True))}")
+    return 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -92,24 +164,57 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``qpformation`` command."""
-    p = argparse.ArgumentParser(prog="qpformation", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run the paper's experiment or one experiment configuration")
-    r.add_argument("target", help="'paper' or an experiment file (TOML)")
-    r.add_argument("--out", help="output folder (default results/<name>)")
-    r.add_argument("--controller", help="controller name (default: closed-form, or the "
-                   "experiment's first)")
-    r.add_argument("--instance", type=int, default=0,
-                   help="scenario instance of a sweep to run (default 0)")
+    p = argparse.ArgumentParser(
+        prog="qpformation", epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Formation control with configuration-space constraints (Pereira, Das, "
+                    "Kumar, Campos, IROS 2003): run and compare the closed-form switched law "
+                    "and the QP safety filter on experiment files.")
+    p.add_argument("--version", action="version", version=f"qpformation {__version__}")
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument("-q", "--quiet", action="store_true",
+                       help="print nothing but errors (no progress bar, no tables)")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
+                       "and figures", description="One run of an experiment (one controller, "
+                       "one scenario instance): prints its metrics and writes its "
+                       "trajectories (result.npz), its row (run.json) and its figures.")
+    r.add_argument("target", metavar="EXPERIMENT",
+                   help="a shipped experiment's name (qpformation list) or a TOML file")
+    r.add_argument("--out", help="output folder (default results/run-NAME-LABEL-K; never a "
+                   "compare folder)")
+    r.add_argument("--controller", help="controller label or name (default: the experiment's "
+                   "first)")
+    r.add_argument("--instance", type=int, default=None,
+                   help="scenario instance of a sweep (default 0; sweeps only)")
+    r.add_argument("--video", metavar="FILE", help="also write the run as an animation: a "
+                   ".gif (Pillow) or an .mp4 (needs the video extra: pip install "
+                   "'qpformation[video]')")
     r.set_defaults(func=_cmd_run)
-    c = sub.add_parser("compare", help="run every controller of an experiment file")
-    c.add_argument("experiment", help="experiment file (TOML)")
+    c = sub.add_parser("compare", parents=[quiet], help="every controller of an experiment "
+                       "on every scenario instance", description="Every controller of an "
+                       "experiment on every scenario instance: runs.csv, summary.csv, "
+                       "summary.md, figures, report.html and experiment.json in --out. "
+                       "Nothing there is lost: a folder that already holds all of this "
+                       "experiment's results is up to date and left alone; part of them needs "
+                       "--resume; another experiment's results need --force, which moves them "
+                       "to OUT.old-N; a folder holding other files is refused. Ctrl-C keeps "
+                       "every finished run.")
+    c.add_argument("experiment", metavar="EXPERIMENT",
+                   help="a shipped experiment's name (qpformation list) or a TOML file")
     c.add_argument("--out", required=True, help="output folder")
     c.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     c.add_argument("--scheduler", default=None, help="address of a Dask distributed scheduler")
-    c.add_argument("--resume", action="store_true", help="skip runs already in --out")
+    how = c.add_mutually_exclusive_group()
+    how.add_argument("--resume", action="store_true",
+                     help="keep the runs already in --out and run the others")
+    how.add_argument("--force", action="store_true",
+                     help="move the results already in --out aside (to DIR.old-N) and start "
+                          "over")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare)
+    lst = sub.add_parser("list", parents=[quiet], help="the shipped experiments, the "
+                         "controllers and the QP backends available here")
+    lst.set_defaults(func=_cmd_list)
     b = sub.add_parser("bench", help="time the control laws and the simulator")
     b.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000],
                    help="team sizes (default 10 100 1000 10000)")
@@ -122,13 +227,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+    """Entry point; returns the exit status (0, 1 for a failed run, 2 bad input, 130 Ctrl-C)."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except QPFormationError as exc:
         print(f"qpformation: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("qpformation: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

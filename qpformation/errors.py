@@ -21,6 +21,8 @@ __all__ = [
     "InvalidInputError",
     "InvalidTypeError",
     "NonFiniteError",
+    "MissingExtraError",
+    "OutputFolderError",
     "QPFormationError",
     "QPFormationWarning",
     "ResourceLimitError",
@@ -129,6 +131,13 @@ class BatchError(InvalidInputError):
     """Scenarios (or their networks) cannot be simulated together; the message says why."""
 
 
+class OutputFolderError(InvalidInputError):
+    """An output folder holds files a command will not replace (the message says which).
+
+    Nothing has been written when it is raised.
+    """
+
+
 class InfeasibleQP(QPFormationError):
     """A robot's QP has no solution that keeps its hard rows.
 
@@ -152,6 +161,10 @@ class SolverError(QPFormationError):
 
 class BackendNotAvailable(QPFormationError, ImportError):
     """A QP backend or solver was asked for but is not installed."""
+
+
+class MissingExtraError(QPFormationError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
 
 
 class QPFormationWarning(UserWarning):

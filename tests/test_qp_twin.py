@@ -10,15 +10,14 @@ or is UNSAFE (where the laws differ by design: eq. 4 against the filter's recove
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.experiments import load_experiment
+from qpformation.experiment import SHIPPED_DIR, load_experiment
 
-EXPERIMENTS = sorted((Path(__file__).resolve().parent.parent / "experiments").glob("*.toml"))
+EXPERIMENTS = sorted(SHIPPED_DIR.glob("*.toml"))
 
 
 def _first_divergence(run: qf.SimResult) -> int:

@@ -135,7 +135,7 @@ for i in range(4 if SHORT else 30):
                                             duration=30.0 if SHORT else 60.0, jitter=0.05)
     for name, c in contenders.items():
         s = qf.metrics.summary(qf.simulate(tree, c))
-        rows.append({"controller": name, "broken": s["violation_steps"] > 0,
+        rows.append({"controller": name, "broken": s["broken_steps"] > 0,
                      "worst edge / radius": s["max_distance_ratio"],
                      "lead time to goal [s]": s["lead_time_to_goal"]})
 frame = pd.DataFrame(rows)

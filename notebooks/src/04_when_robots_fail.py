@@ -102,7 +102,7 @@ for name, (scenario, c) in runs.items():
     worst, unsafe = 0.0, 0
     for seed in seeds:
         s = qf.metrics.summary(qf.simulate(scenario, c, seed=seed))
-        worst, unsafe = max(worst, s["max_distance"]), unsafe + s["violation_steps"]
+        worst, unsafe = max(worst, s["max_distance"]), unsafe + s["broken_steps"]
     print(f"{name:28s} worst edge {worst:.3f} m, steps with g > 0: {unsafe} over "
           f"{len(seeds)} seeds")
 res = qf.simulate(cars, controllers["qp-exact"], seed=0)

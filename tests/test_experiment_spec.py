@@ -1,4 +1,4 @@
-"""Experiment files: parsing, validation, scenario construction, sweeps and seeds."""
+"""Experiment specs and building: parsing, validation, registries, scenarios, sweeps, seeds."""
 
 from __future__ import annotations
 
@@ -12,9 +12,17 @@ import pytest
 import qpformation as qf
 from qpformation import dynamics
 from qpformation.controllers import controller_names
-from qpformation.experiments import instance_seed, load_experiment, parse_experiment
+from qpformation.experiment import (
+    SHIPPED_DIR,
+    experiment_path,
+    instance_seed,
+    load_experiment,
+    parse_experiment,
+    shipped_experiments,
+)
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS = SHIPPED_DIR
+ROOT = Path(__file__).resolve().parent.parent
 
 PAPER_FULL = """
 [experiment]
@@ -225,7 +233,7 @@ name = "closed-form"
 
 
 @pytest.mark.parametrize("type_name", ["single-integrator", "SingleIntegrator",
-                                       "single_integrator", "singleintegrator", "point"])
+                                       "single_integrator", "singleintegrator"])
 def test_robot_type_names_map_to_the_model(type_name: str) -> None:
     text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
                               f'type = "{type_name}", max_speed = 0.3')
@@ -448,3 +456,78 @@ def test_paper_car_experiments_differ_only_in_sensing() -> None:
     assert b.sensing == qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
     assert noisy.instances == 20 and len({noisy.seed_of(k) for k in range(20)}) == 20
     assert [c.label for c in car.controllers] == [c.label for c in noisy.controllers]
+
+
+def test_shipped_experiments_are_found_by_name_and_by_repository_path(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    names = set(shipped_experiments())
+    assert {"paper", "fig1", "failure", "sweep", "paper_car", "paper_car_sensing"} <= names
+    monkeypatch.chdir(tmp_path)  # any folder
+    assert experiment_path("paper") == SHIPPED_DIR / "paper.toml"
+    assert experiment_path("experiments/paper.toml") == SHIPPED_DIR / "paper.toml"
+    assert load_experiment("fig1").name == "fig1"
+    own = tmp_path / "experiments"
+    own.mkdir()
+    (own / "paper.toml").write_text(PAPER_FULL)  # a file that exists is read as it is
+    assert load_experiment("experiments/paper.toml").name == "line"
+    with pytest.raises(qf.ExperimentError, match=r"unknown experiment 'papr'; did you mean "
+                                                 r"'paper'\? shipped: \["):
+        load_experiment("papr")
+    with pytest.raises(qf.ExperimentError, match="nope.toml: cannot read"):
+        load_experiment("nope.toml")
+
+
+def test_the_experiment_files_ship_as_package_data() -> None:
+    text = (ROOT / "pyproject.toml").read_text()
+    assert '"qpformation.experiment" = ["data/*.toml"]' in text
+    assert SHIPPED_DIR == ROOT / "qpformation" / "experiment" / "data"
+    assert (ROOT / "experiments" / "README.md").is_file()
+
+
+@pytest.mark.parametrize("old, new, message", [
+    ('type = "single-integrator"', 'type = "single-integrater"',
+     "scenario.robot.type: unknown robot model 'single-integrater'; did you mean "
+     "'single-integrator'? known: ['car', 'single-integrator', 'unicycle']"),
+    ('type = "stop"', 'type = "stpo"',
+     "scenario.faults[0].type: unknown fault 'stpo'; did you mean 'stop'? known: "),
+    ('name = "closed-form"', 'name = "closed-from"',
+     "controllers[0].name: unknown controller 'closed-from'; did you mean 'closed-form'? "
+     "known: ["),
+    ("dt = 0.05", "dtt = 0.05", "scenario.dtt: unknown key; did you mean 'dt'? expected one "
+                                "of ["),
+    ("max_speed = 0.2", "max_sped = 0.2", "scenario.robot.max_sped: SingleIntegrator takes no "
+                                          "parameter 'max_sped'; did you mean 'max_speed'?"),
+])
+def test_typos_get_the_nearest_name(old: str, new: str, message: str) -> None:
+    text = PAPER_FULL.replace(old, new, 1)
+    with pytest.raises(qf.ExperimentError) as exc:
+        parse_experiment(text, source="t.toml")
+    assert str(exc.value).startswith(f"t.toml: {message}"), str(exc.value)
+
+
+def test_one_registry_per_kind_names_every_class() -> None:
+    from qpformation.experiment import FAULTS, ROBOT_MODELS, SENSING_MODELS
+
+    assert set(ROBOT_MODELS.values()) == {qf.SingleIntegrator, qf.Unicycle, qf.CarLike}
+    assert set(FAULTS.values()) == {qf.Stop, qf.Slow, qf.Fail, qf.SensorDropout}
+    assert set(SENSING_MODELS.values()) == {qf.PerfectSensing, qf.Sensing}
+
+
+def test_the_experiment_modules_import_one_way() -> None:
+    """Each module of qpformation.experiment imports only the ones before it; none in a body."""
+    import ast
+
+    order = ["spec", "build", "summary", "provenance", "figures", "report", "run"]
+    pkg = ROOT / "qpformation" / "experiment"
+    for k, name in enumerate(order):
+        tree = ast.parse((pkg / f"{name}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+                dep = node.module.split(".")[0]
+                assert dep in order[:k], f"{name} imports .{dep}"
+        for fn in ast.walk(tree):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, ast.ImportFrom):
+                        assert node.level == 0 and node.module in ("tqdm.auto", "distributed"), \
+                            f"{name}.{fn.name} imports {node.module} inside a function"

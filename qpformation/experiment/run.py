@@ -1,0 +1,856 @@
+"""Running experiments: every controller on every scenario instance, nothing lost.
+
+:func:`compare` plans one run per (scenario instance, controller), runs them
+serially, in local worker processes (``jobs``) or as tasks on a Dask distributed
+cluster (``scheduler``), and writes each finished run at once into ``DIR/runs/``
+(one JSON row per run, plus its trajectories for single-instance experiments),
+each file written under a temporary name and ``os.replace``d into place, so a
+killed sweep never leaves a half-written run. ``resume=True`` skips the runs whose
+file is there and re-runs none twice. At the end it assembles
+
+- ``runs.csv``: one row per run (experiment, instance, seed, controller, status,
+  error, every metric of :func:`qpformation.metrics.summary`; per-edge and
+  per-robot columns are the union over the runs, empty where absent);
+- ``summary.csv`` and ``summary.md``: per controller, the mean, median and worst of
+  each team-wide metric over the successful runs, with how many runs entered the
+  unsafe region and the worst constraint value (:mod:`.summary`);
+- the figures (:mod:`.figures`) and ``report.html`` (:mod:`.report`);
+- ``experiment.json``: the experiment's fingerprint, whether the comparison
+  finished, the files written and the provenance of the results (versions,
+  platform, git commit, command line).
+
+A folder is never emptied: :func:`compare` refuses one that holds anything but
+this experiment's results (see its documentation for what ``resume`` and
+``force`` do), and checks everything before it writes the first file.
+
+Serial, local-parallel and Dask runs of one experiment give identical rows but for
+the ``control_time_*`` columns, which are wall-clock timings of the controller.
+
+Any single run can be re-run alone:
+``qpformation run EXPERIMENT.toml --controller LABEL --instance K`` (its seed is
+derived from the experiment's seed and ``K`` only).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import sys
+import time
+from collections.abc import Generator, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import metrics
+from .._io import atomic_write, is_temporary
+from ..errors import (
+    ExperimentError,
+    InvalidInputError,
+    OutputFolderError,
+    QPFormationError,
+)
+from ..sim import SimResult, simulate
+from .build import Experiment, load_experiment
+from .figures import comparison_figures, run_figures, safe_name, worst_run_figure
+from .provenance import provenance
+from .report import write_report
+from .spec import shipped_experiments
+from .summary import runs_frame, summarise, summary_markdown, worst_runs
+
+__all__ = [
+    "CompareResult",
+    "FolderState",
+    "Interrupted",
+    "Run",
+    "RunOutput",
+    "compare",
+    "inspect_folder",
+    "plan",
+    "preflight",
+    "read_runs",
+    "replay_command",
+    "run_folder",
+    "run_one",
+    "run_single",
+]
+
+_RUN_FORMAT = "qpformation-run"
+
+
+# --------------------------------------------------------------------------- one run
+
+@dataclass(frozen=True)
+class Run:
+    """One planned run: a scenario instance and a controller.
+
+    Attributes
+    ----------
+    instance : int
+        Scenario instance index.
+    controller : str
+        Controller label.
+    index : int
+        Position of the controller in the experiment (file names, ordering).
+    """
+
+    instance: int
+    controller: str
+    index: int
+
+    @property
+    def run_id(self) -> str:
+        """File stem of the run in ``DIR/runs``."""
+        return f"{self.instance:05d}-{self.index:02d}-{safe_name(self.controller)}"
+
+
+def plan(experiment: Experiment) -> list[Run]:
+    """Every run of ``experiment``, instance-major, controllers in file order."""
+    return [Run(k, c.label, j) for k in range(experiment.instances)
+            for j, c in enumerate(experiment.controllers)]
+
+
+def run_one(experiment: Experiment, instance: int, controller: str,
+            keep_result: bool = False) -> tuple[dict[str, Any], SimResult | None]:
+    """Simulate one run and return its ``runs.csv`` row (and its result if asked).
+
+    A failed run (any exception from the simulation: an infeasible QP, a solver
+    error) is a row with ``status = "error"`` and the message in ``error``.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    instance : int
+        Scenario instance index.
+    controller : str
+        Controller label.
+    keep_result : bool
+        Also return the :class:`~qpformation.SimResult` (None if the run failed).
+    """
+    spec = experiment.controller(controller)
+    seed = experiment.seed_of(instance)
+    scenario, warns = experiment._build(instance)
+    row: dict[str, Any] = {
+        "experiment": experiment.name, "instance": int(instance), "seed": seed,
+        "controller": spec.label, "controller_name": spec.name, "scenario": scenario.name,
+        "robots": scenario.network.n, "status": "ok", "error": "",
+        "warnings": " | ".join(dict.fromkeys(warns)),
+    }
+    result: SimResult | None = None
+    try:
+        result = simulate(scenario, spec.make(), seed=seed)
+        row.update(metrics.summary(result))
+    except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        result = None
+    return row, (result if keep_result else None)
+
+
+def _task(experiment: Experiment, instance: int, controller: str, keep_result: bool
+          ) -> tuple[dict[str, Any], SimResult | None]:
+    """The unit of work sent to processes and Dask workers."""
+    return run_one(experiment, instance, controller, keep_result)
+
+
+# --------------------------------------------------------------------------- files
+
+def _save_result(result: SimResult, path: Path) -> None:
+    """:meth:`SimResult.save` under a temporary name, then ``os.replace``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        result.save(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
+               result: SimResult | None) -> None:
+    if result is not None:
+        _save_result(result, runs_dir / f"{run.run_id}.npz")
+    doc = {"format": _RUN_FORMAT, "fingerprint": fingerprint, "run_id": run.run_id,
+           "row": dict(row)}
+    atomic_write(runs_dir / f"{run.run_id}.json",
+                  lambda fh: json.dump(doc, fh, allow_nan=True, default=_json_default))
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"not JSON-able: {obj!r}")
+
+
+def _read_run(path: Path, fingerprint: str) -> dict[str, Any] | None:
+    """The row of a run file, or None if it is not a finished run of this experiment."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("format") != _RUN_FORMAT \
+            or doc.get("fingerprint") != fingerprint:
+        return None
+    row = doc.get("row")
+    return row if isinstance(row, dict) else None
+
+
+def read_runs(out: str | Path) -> pd.DataFrame:
+    """``runs.csv`` of a compare folder as a DataFrame."""
+    return pd.read_csv(Path(out) / "runs.csv", keep_default_na=False,
+                       na_values=["", "nan", "NaN"], dtype={"error": str, "warnings": str})
+
+
+# --------------------------------------------------------------------------- output folders
+
+_COMPARE_FORMAT = "qpformation-compare"
+_TABLES = ("experiment.json", "experiment.toml", "runs.csv", "summary.csv", "summary.md",
+           "report.html")
+_FIGURE = re.compile(r"(fig7_y|constraints|modes|distributions|fig6_snapshots_[A-Za-z0-9_.+-]+"
+                     r"|worst_[A-Za-z0-9_.+-]+)\.png")
+_RUN_FILE = re.compile(r"\d{5}-\d{2}-[A-Za-z0-9_.+-]+\.(json|npz)")
+
+
+@dataclass(frozen=True)
+class FolderState:
+    """What a ``compare`` output folder holds (read without changing anything).
+
+    Attributes
+    ----------
+    path : Path
+        The folder.
+    exists : bool
+        Whether it exists (as a folder).
+    results : tuple of str
+        Its entries that ``compare`` writes (tables, figures, ``runs/``).
+    foreign : tuple of str
+        Its entries that ``compare`` does not write (relative paths).
+    experiment : str or None
+        Name of the experiment whose results it holds (``experiment.json``).
+    fingerprint : str or None
+        That experiment's fingerprint (:meth:`Experiment.fingerprint`).
+    complete : bool
+        Whether that experiment finished there: every file it listed is present.
+    run_ids : frozenset of str
+        Run files there that are finished runs of that experiment.
+    """
+
+    path: Path
+    exists: bool
+    results: tuple[str, ...] = ()
+    foreign: tuple[str, ...] = ()
+    experiment: str | None = None
+    fingerprint: str | None = None
+    complete: bool = False
+    run_ids: frozenset[str] = frozenset()
+
+
+def _read_meta(path: Path) -> dict[str, Any] | None:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and "fingerprint" in doc else None
+
+
+def inspect_folder(out: str | Path) -> FolderState:
+    """Classify the entries of ``out`` into results of ``compare`` and other files.
+
+    Parameters
+    ----------
+    out : str or Path
+        A folder (it need not exist).
+
+    Returns
+    -------
+    FolderState
+    """
+    out = Path(out)
+    if not out.is_dir():
+        return FolderState(out, False)
+    results: list[str] = []
+    foreign: list[str] = []
+    for p in sorted(out.iterdir()):
+        name = p.name
+        if name == "runs" and p.is_dir():
+            results.append(name)
+            for q in sorted(p.iterdir()):
+                if not (q.is_file() and (_RUN_FILE.fullmatch(q.name) or is_temporary(q.name))):
+                    foreign.append(f"runs/{q.name}")
+        elif p.is_file() and (name in _TABLES or _FIGURE.fullmatch(name)
+                              or is_temporary(name)):
+            results.append(name)
+        else:
+            foreign.append(name)
+    meta = _read_meta(out / "experiment.json")
+    if meta is None:
+        if (out / "experiment.json").exists():
+            foreign.append("experiment.json")
+            results.remove("experiment.json")
+        if all(is_temporary(n) or (n == "runs" and not any((out / n).iterdir()))
+               for n in results):
+            results = []  # what a start killed before its first file leaves: nothing to keep
+        return FolderState(out, True, tuple(results), tuple(foreign))
+    fp = str(meta["fingerprint"])
+    run_ids = frozenset(p.stem for p in (out / "runs").glob("*.json")
+                        if _read_run(p, fp) is not None) if (out / "runs").is_dir() else frozenset()
+    listed = meta.get("files")
+    complete = bool(meta.get("complete")) and isinstance(listed, list) \
+        and all((out / str(f)).is_file() for f in listed) \
+        and len(run_ids) >= int(meta.get("runs", -1))
+    return FolderState(out, True, tuple(results), tuple(foreign), str(meta.get("experiment")),
+                       fp, complete, run_ids)
+
+
+def _aside_path(out: Path) -> Path:
+    base = out.resolve()
+    k = 1
+    while (base.parent / f"{base.name}.old-{k}").exists():
+        k += 1
+    return base.parent / f"{base.name}.old-{k}"
+
+
+def _decide(state: FolderState, experiment: Experiment, n_runs: int, resume: bool,
+            force: bool) -> str:
+    """``"fresh"``, ``"resume"``, ``"up-to-date"`` or ``"force"``; refuse with one line."""
+    out = state.path
+    if resume and force:
+        raise InvalidInputError("--resume and --force exclude each other: --resume keeps the "
+                                "runs there, --force moves them aside")
+    if not state.exists or not (state.results or state.foreign):
+        return "fresh"
+    if state.foreign:
+        shown = ", ".join(state.foreign[:3]) + (", ..." if len(state.foreign) > 3 else "")
+        raise OutputFolderError(
+            f"--out {out}: holds files that are not results of qpformation compare ({shown}); "
+            "nothing was changed; --resume and --force never touch such a folder: choose a new "
+            "or empty one")
+    fp = experiment.fingerprint()
+    if state.fingerprint == fp:
+        if force:
+            return "force"
+        if resume:
+            return "resume"
+        if state.complete:
+            return "up-to-date"
+        raise OutputFolderError(
+            f"--out {out}: holds {len(state.run_ids)} of {n_runs} runs of experiment "
+            f"{experiment.name!r} (unfinished); nothing was changed; --resume runs the other "
+            f"{n_runs - len(state.run_ids)} and keeps these, --force moves them to "
+            f"{_aside_path(out)} and starts over")
+    if force:
+        return "force"
+    what = (f"experiment {state.experiment!r}, fingerprint {state.fingerprint!r}; this one "
+            f"{fp!r}" if state.fingerprint else "no experiment.json")
+    raise OutputFolderError(
+        f"--out {out}: holds runs of another experiment definition ({what}); nothing was "
+        f"changed; --force moves them to {_aside_path(out)} and starts over, or choose "
+        "another --out")
+
+
+def _check_writable(out: Path, force: bool) -> None:
+    """Refuse an output folder this process cannot create or write (touches nothing)."""
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"--out {out}: cannot write there (it is a file)")
+    p = out
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise InvalidInputError(f"--out {out}: cannot write there ({p} is a file)")
+    need = [p] + ([out.resolve().parent] if force and out.exists() else [])
+    for q in need:
+        if not os.access(q, os.W_OK | os.X_OK):
+            raise InvalidInputError(f"--out {out}: cannot write there ({q}: permission denied)")
+
+
+def _move_aside(state: FolderState) -> Path:
+    """Move every result entry of ``state.path`` into a new sibling folder; return it."""
+    aside = _aside_path(state.path)
+    aside.mkdir()
+    for name in state.results:
+        os.rename(state.path / name, aside / name)
+    return aside
+
+
+def _write_meta(out: Path, experiment: Experiment, n_runs: int, complete: bool,
+                files: Sequence[Path] = ()) -> None:
+    meta = {"format": _COMPARE_FORMAT, "experiment": experiment.name,
+            "source": experiment.source, "fingerprint": experiment.fingerprint(),
+            "seed": experiment.seed, "instances": experiment.instances,
+            "controllers": [c.label for c in experiment.controllers], "runs": n_runs,
+            "complete": complete,
+            "files": sorted(str(p.relative_to(out)) for p in files),
+            "provenance": provenance()}
+    atomic_write(out / "experiment.json", lambda fh: json.dump(meta, fh, indent=2))
+
+
+# --------------------------------------------------------------------------- executing
+
+class Interrupted(KeyboardInterrupt):
+    """A comparison stopped by Ctrl-C (or any ``KeyboardInterrupt``); finished runs are kept.
+
+    Attributes
+    ----------
+    saved : int
+        Finished runs in the output folder.
+    total : int
+        Runs of the experiment.
+    out : Path
+        The output folder.
+    """
+
+    def __init__(self, saved: int, total: int, out: Path):
+        super().__init__(f"interrupted: {saved} of {total} runs saved; rerun with --resume")
+        self.saved = saved
+        self.total = total
+        self.out = out
+
+
+@dataclass
+class CompareResult:
+    """What :func:`compare` did.
+
+    Attributes
+    ----------
+    out : Path
+        The output folder.
+    runs : DataFrame
+        ``runs.csv``.
+    summary : DataFrame
+        ``summary.csv``.
+    ran, skipped : int
+        Runs executed now, and runs found done (``resume``, or an up-to-date folder).
+    wall_time : float
+        Wall time of the runs [s].
+    files : list of Path
+        Files written (tables, figures, report); empty when up to date.
+    up_to_date : bool
+        The folder already held every result of this experiment: nothing was written.
+    moved_to : Path or None
+        Where ``force`` moved the folder's previous results.
+    """
+
+    out: Path
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    ran: int
+    skipped: int
+    wall_time: float
+    files: list[Path] = field(default_factory=list)
+    up_to_date: bool = False
+    moved_to: Path | None = None
+
+
+def _ignore_sigint() -> None:
+    """Worker initialiser: Ctrl-C is the parent's to handle (no traceback per worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
+             client: Any) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, None]:
+    """Yield finished runs as they finish; on an early exit, stop every worker."""
+    if client is not None:
+        yield from _execute_dask(experiment, todo, keep, client)
+        return
+    if jobs <= 1 or len(todo) <= 1:
+        for run in todo:
+            row, res = _task(experiment, run.instance, run.controller, keep)
+            yield run, row, res
+        return
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_ignore_sigint)
+    finished = False
+    try:
+        pending: dict[Future[Any], Run] = {
+            pool.submit(_task, experiment, r.instance, r.controller, keep): r for r in todo}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                run = pending.pop(fut)
+                row, res = fut.result()
+                yield run, row, res
+        finished = True
+    finally:
+        if not finished:  # interrupted: the runs in flight are dropped, the saved ones kept
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _connect(address: str) -> Any:
+    """A Dask client of the scheduler at ``address`` (checked before any file is written)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InvalidInputError("--scheduler needs Dask distributed: pip install "
+                                "'qpformation[cluster]'") from None
+    try:
+        return Client(address, set_as_default=False, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InvalidInputError(f"--scheduler {address}: cannot connect ({exc})") from None
+
+
+def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, client: Any
+                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    from distributed import as_completed
+
+    exp = client.scatter(experiment, broadcast=True)
+    futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
+                          key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
+            for r in todo}
+    finished = False
+    try:
+        with client.as_current():
+            done = as_completed(list(futs))
+        for fut in done:
+            row, res = fut.result()
+            yield futs[fut], row, res
+        finished = True
+    finally:
+        if not finished:
+            client.cancel(list(futs))
+
+
+def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
+    """The finished runs in ``out/runs`` by run id; remove leftover temporary files."""
+    fp = experiment.fingerprint()
+    runs_dir = out / "runs"
+    done: dict[str, dict[str, Any]] = {}
+    for path in runs_dir.glob("*.json"):
+        row = _read_run(path, fp)
+        if row is not None:
+            done[path.stem] = row
+    for tmp in runs_dir.glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+    return done
+
+
+def preflight(experiment: Experiment) -> None:
+    """Check everything about ``experiment`` that can fail before a run starts.
+
+    Every scenario instance builds and every controller can be made (its QP backend
+    and solver are installed).
+
+    Raises
+    ------
+    ExperimentError
+        Naming the file and the key (an instance, a controller) at fault.
+    """
+    for k in range(experiment.instances):
+        experiment.scenario(k)
+    for j, spec in enumerate(experiment.controllers):
+        try:
+            spec.make()
+        except QPFormationError as exc:
+            raise ExperimentError(f"{experiment.source}: controllers[{j}] ({spec.label}): "
+                                  f"{exc}") from None
+
+
+def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
+            scheduler: str | None = None, resume: bool = False, force: bool = False,
+            progress: bool = True, figures: bool = True, report: bool = True) -> CompareResult:
+    """Run every controller of ``experiment`` on every scenario instance, losing nothing.
+
+    Every check (the experiment, its controllers, the folder, the scheduler) is made
+    before any file is touched. What happens to ``out``:
+
+    - new or empty: the comparison runs there;
+    - it holds every result of this same experiment (same fingerprint): it is up to
+      date; nothing is run or written (``CompareResult.up_to_date``);
+    - it holds part of this experiment's runs: ``resume`` runs the others; without
+      ``resume`` (or ``force``) it is refused;
+    - it holds another experiment's results: refused, unless ``force``;
+    - it holds files ``compare`` does not write: always refused.
+
+    ``force`` moves the folder's results into a new sibling folder ``OUT.old-N``
+    (nothing is deleted) and starts over.
+
+    Parameters
+    ----------
+    experiment : Experiment or path
+        The experiment (or its TOML file).
+    out : str or Path
+        Output folder (created).
+    jobs : int, optional
+        Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler: the runs go there instead.
+    resume : bool
+        Keep the runs already in ``out/runs`` and run only the others.
+    force : bool
+        Move the folder's previous results aside and run everything.
+    progress : bool
+        Show a progress bar on stderr (runs done, rate, time left).
+    figures, report : bool
+        Write the figures and ``report.html``.
+
+    Returns
+    -------
+    CompareResult
+
+    Raises
+    ------
+    OutputFolderError
+        ``out`` holds files this call will not replace (nothing was changed).
+    Interrupted
+        A ``KeyboardInterrupt`` during the runs; every finished run is saved.
+    """
+    if not isinstance(experiment, Experiment):
+        experiment = load_experiment(experiment)
+    out = Path(out)
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
+    preflight(experiment)
+    all_runs = plan(experiment)
+    state = inspect_folder(out)
+    action = _decide(state, experiment, len(all_runs), resume, force)
+    _check_writable(out, action == "force")
+    labels = [c.label for c in experiment.controllers]
+    if action == "up-to-date":
+        runs = read_runs(out)
+        return CompareResult(out, runs, summarise(runs, labels), 0, len(all_runs), 0.0,
+                             up_to_date=True)
+    client = _connect(scheduler) if scheduler is not None else None
+    try:
+        return _compare(experiment, out, state, action, all_runs, jobs, client, progress,
+                        figures, report)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
+             all_runs: Sequence[Run], jobs: int, client: Any, progress: bool, figures: bool,
+             report: bool) -> CompareResult:
+    """:func:`compare` once every check has passed: the first line that writes a file."""
+    moved = _move_aside(state) if action == "force" else None
+    out.mkdir(parents=True, exist_ok=True)
+    _write_meta(out, experiment, len(all_runs), complete=False)  # first: the folder is ours
+    runs_dir = out / "runs"
+    runs_dir.mkdir(exist_ok=True)
+    done = _done_rows(out, experiment) if action == "resume" else {}
+    atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
+    todo = [r for r in all_runs if r.run_id not in done]
+    keep = not experiment.is_sweep
+    fp = experiment.fingerprint()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(all_runs), initial=len(all_runs) - len(todo), unit="run",
+                   desc=experiment.name, file=sys.stderr, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    ran = 0
+    try:
+        with contextlib.closing(_execute(experiment, todo, keep, jobs, client)) as finished:
+            for run, row, res in finished:
+                _write_run(runs_dir, run, fp, row, res)
+                done[run.run_id] = row
+                ran += 1
+                if bar is not None:
+                    bar.update(1)
+    except KeyboardInterrupt:
+        raise Interrupted(len(done), len(all_runs), out) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    try:
+        runs, summary, files = _write_tables(experiment, out,
+                                             [done[r.run_id] for r in all_runs], figures, report)
+    except KeyboardInterrupt:  # every run is saved: --resume writes the tables again
+        raise Interrupted(len(done), len(all_runs), out) from None
+    return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
+                         moved_to=moved)
+
+
+def _write_tables(experiment: Experiment, out: Path, rows: Sequence[Mapping[str, Any]],
+                  figures: bool, report: bool) -> tuple[pd.DataFrame, pd.DataFrame, list[Path]]:
+    """Write the tables, figures, report and the finished ``experiment.json``.
+
+    Returns ``runs.csv`` and ``summary.csv`` as DataFrames and the files written.
+    """
+    runs = runs_frame(rows)
+    labels = [c.label for c in experiment.controllers]
+    summary = summarise(runs, labels)
+    files = [out / "runs.csv", out / "summary.csv", out / "summary.md"]
+    atomic_write(files[0], lambda fh: runs.to_csv(fh, index=False))
+    atomic_write(files[1], lambda fh: summary.to_csv(fh, index=False))
+    md = summary_markdown(experiment, runs, summary, labels)
+    atomic_write(files[2], lambda fh: fh.write(md))
+    fig_files: list[tuple[str, Path]] = []
+    worst: dict[str, pd.DataFrame] = worst_runs(runs, labels) if experiment.is_sweep else {}
+    if figures:
+        results = {} if experiment.is_sweep else _load_results(out, labels)
+        fig_files = comparison_figures(results, out, runs, labels, experiment.is_sweep)
+        fig_files += _worst_figures(experiment, out, worst)
+        files += [p for _, p in fig_files]
+    if report:
+        commands = {c: [replay_command(experiment, c, int(k)) for k in sub["instance"]]
+                    for c, sub in worst.items()}
+        files.append(write_report(out / "report.html", experiment, runs, summary, labels,
+                                  fig_files, worst=worst, commands=commands))
+    _write_meta(out, experiment, len(rows), complete=True,
+                files=files + [out / "experiment.toml"])
+    return runs, summary, files
+
+
+def _load_results(out: Path, labels: Sequence[str]) -> dict[str, SimResult]:
+    """The stored trajectories of instance 0 by label (those that load)."""
+    results = {}
+    for j, c in enumerate(labels):
+        npz = out / "runs" / f"{Run(0, c, j).run_id}.npz"
+        if npz.exists():
+            try:
+                results[c] = SimResult.load(npz)
+            except (InvalidInputError, KeyError, ValueError):
+                continue
+    return results
+
+
+def _worst_figures(experiment: Experiment, out: Path, worst: Mapping[str, pd.DataFrame]
+                   ) -> list[tuple[str, Path]]:
+    """Fig. 6 of each controller's worst run of a sweep, simulated again from its seed."""
+    written = []
+    for label, rows in worst.items():
+        if rows.empty:
+            continue
+        k = int(rows.iloc[0]["instance"])
+        _, res = run_one(experiment, k, label, keep_result=True)
+        if res is not None:
+            written.append(worst_run_figure(res, out, label, k, replay_command(experiment,
+                                                                              label, k)))
+    return written
+
+
+def replay_command(experiment: Experiment, label: str, instance: int) -> str:
+    """The command that runs instance ``instance`` of controller ``label`` alone.
+
+    A shipped experiment is named by its name, any other by its file.
+    """
+    shipped = shipped_experiments().get(experiment.name)
+    target = experiment.name if shipped is not None and \
+        Path(experiment.source).resolve() == shipped.resolve() else experiment.source
+    return f"qpformation run {target} --controller {label} --instance {instance}"
+
+
+# --------------------------------------------------------------------------- one run alone
+
+_RUN_FOLDER_FILES = frozenset({"run.json", "result.npz", "fig7_y.png", "fig6_snapshots.png",
+                               "modes.png", "constraints.png"})
+
+
+def run_folder(experiment: Experiment, label: str, instance: int,
+               out: str | Path | None = None) -> Path:
+    """The folder ``run`` writes one run into, checked before anything is written.
+
+    The default is ``results/run-NAME-LABEL-K``, a name of its own, so a run never
+    lands in a ``compare`` folder.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    label : str
+        Controller label.
+    instance : int
+        Scenario instance.
+    out : str or Path, optional
+        The folder asked for.
+
+    Raises
+    ------
+    OutputFolderError
+        ``out`` is (or is inside) a ``compare`` folder, holds other files, or holds
+        another run.
+    """
+    safe = safe_name(label)
+    path = Path(out) if out is not None else Path("results") / (
+        f"run-{experiment.name}-{safe}-{instance}")
+    _check_writable(path, False)
+    for parent in path.resolve().parents:
+        if _read_meta(parent / "experiment.json") is not None:
+            raise OutputFolderError(f"--out {path}: is inside the compare folder {parent}; run "
+                                    "writes one run elsewhere: drop --out (default "
+                                    "results/run-...) or choose another folder")
+    if not path.is_dir():
+        return path
+    names = {p.name for p in path.iterdir() if not is_temporary(p.name)}
+    if "experiment.json" in names or "runs" in names:
+        raise OutputFolderError(f"--out {path}: is a compare folder; run writes one run "
+                                "elsewhere: drop --out (default results/run-...) or choose "
+                                "another folder")
+    other = sorted(names - _RUN_FOLDER_FILES)
+    if other:
+        raise OutputFolderError(f"--out {path}: holds files run does not write "
+                                f"({', '.join(other[:3])}); choose a new or empty folder")
+    if "run.json" in names:
+        try:
+            old = json.loads((path / "run.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = {}
+        same = (old.get("experiment"), old.get("instance"), old.get("controller")) == (
+            experiment.name, instance, label)
+        if not same:
+            raise OutputFolderError(
+                f"--out {path}: holds another run ({old.get('experiment')!r}, instance "
+                f"{old.get('instance')!r}, {old.get('controller')!r}); choose another folder")
+    return path
+
+
+@dataclass
+class RunOutput:
+    """What :func:`run_single` did.
+
+    Attributes
+    ----------
+    row : dict
+        The run's ``runs.csv`` row.
+    result : SimResult or None
+        Its trajectories (None if the run failed).
+    out : Path
+        The folder written.
+    files : list of Path
+        Files written.
+    """
+
+    row: dict[str, Any]
+    result: SimResult | None
+    out: Path
+    files: list[Path]
+
+
+def run_single(experiment: Experiment, label: str, instance: int = 0,
+               out: str | Path | None = None) -> RunOutput:
+    """Simulate one run and write ``run.json``, ``result.npz`` and its figures.
+
+    Parameters
+    ----------
+    experiment : Experiment
+    label : str
+        Controller label.
+    instance : int
+        Scenario instance.
+    out : str or Path, optional
+        Output folder (:func:`run_folder`; checked before anything is written).
+    """
+    experiment.seed_of(instance)  # checks the range
+    experiment.controller(label)
+    folder = run_folder(experiment, label, instance, out)
+    folder.mkdir(parents=True, exist_ok=True)
+    row, result = run_one(experiment, instance, label, keep_result=True)
+    atomic_write(folder / "run.json",
+                 lambda fh: json.dump(row, fh, indent=1, allow_nan=True, default=_json_default))
+    files = [folder / "run.json"]
+    if result is not None:
+        _save_result(result, folder / "result.npz")
+        files.append(folder / "result.npz")
+        files += [p for _, p in run_figures(result, folder, label)]
+    return RunOutput(row, result, folder, files)
