@@ -112,7 +112,10 @@ class Fail(Fault):
 
     From ``at`` on it does not move (speed factor 0) and sends nothing: every robot
     that observes it (its followers, the targets of the constraints it induces)
-    holds the last message it received from it (:mod:`qpformation.sensing`).
+    holds the last message it received from it (:mod:`qpformation.sensing`). In the
+    sampled simulation the robot stops at the first control sample at or after
+    ``at``; the message of that sample, which carries the position it stays at, is
+    its last, so with perfect sensing its neighbours' views of it stay exact.
 
     Parameters
     ----------

@@ -168,7 +168,9 @@ class _Sensor:
         self.k = 0
         self.held: FloatArray | None = None
         index = {r: i for i, r in enumerate(net.robots)}
-        self.silent = [(f, index[f.robot]) for f in faults
+        # a silent robot's last message is the one of the first control sample at or
+        # after its fault's start: the sample at which the simulator stops it
+        self.silent = [(f, index[f.robot], math.ceil(f.start / dt - 1e-9) * dt) for f in faults
                        if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
         self.blind = [(f, index[f.robot]) for f in faults
                       if getattr(type(f), "blind", Fault.blind) is not Fault.blind]
@@ -205,8 +207,9 @@ class _Sensor:
                 received[fw:] &= self.rng_reverse.random(rows - fw) >= self.loss
             if self.silent:
                 mute = np.zeros(n, dtype=bool)
-                for f, row in self.silent:
-                    mute[row] |= f.silent(t - self.latency)
+                sent = t - self.latency                 # when the content was sent
+                for f, row, last in self.silent:
+                    mute[row] |= f.silent(sent) and sent > last + 1e-9 * self.dt
                 received &= ~mute[self.observed]
             if self.blind:
                 frozen = np.zeros(n, dtype=bool)

@@ -57,8 +57,9 @@ def test_observers_hold_the_last_message_of_a_failed_robot(sensing):
         frozen = views[after][:, rows]
         np.testing.assert_array_equal(frozen, np.broadcast_to(frozen[0], frozen.shape))
         if isinstance(sensing, qf.PerfectSensing) or sensing.exact:
-            np.testing.assert_allclose(frozen[0], _linear(at - DT)[[r2] * len(rows)],
-                                           atol=1e-12)
+            # the last message is the sample at which it stopped: its final position
+            np.testing.assert_allclose(frozen[0], _linear(at)[[r2] * len(rows)],
+                                       atol=1e-12)
     # views of the robots that did not fail still change
     r1 = net.index("R1")
     of_r1 = np.flatnonzero(net.leader == r1)
@@ -71,10 +72,10 @@ def test_fail_with_latency_holds_the_last_message_sent_before():
     net, t, _, source = _views(qf.Sensing(latency=latency), [qf.Fail("R2", at)], 60)
     rows = np.flatnonzero(net.source == net.index("R2"))
     late = t >= at + latency - 1e-9
-    # messages sent before `at` still arrive until at + latency; the last one was sent at
-    # at − dt and shows R2 where it was then
+    # messages sent up to `at` still arrive until at + latency; the last one was sent at
+    # `at`, the sample at which R2 stopped, and shows R2 where it stays
     np.testing.assert_allclose(source[late][:, rows],
-                               np.broadcast_to(_linear(at - DT)[net.index("R2")],
+                               np.broadcast_to(_linear(at)[net.index("R2")],
                                                source[late][:, rows].shape), atol=1e-12)
     between = (t >= at) & (t < at + latency - 1e-9)
     assert between.any()
