@@ -59,9 +59,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.jobs is not None:
         raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
                                 "workers run the runs); drop one")
+    if args.no_batch and args.batch_size is not None:
+        raise InvalidInputError("--batch-size does not apply with --no-batch; drop one")
     try:
         res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                      resume=args.resume, force=args.force, progress=_progress(args))
+                      resume=args.resume, force=args.force, progress=_progress(args),
+                      batch_size=args.batch_size, batch=not args.no_batch)
     except Interrupted as exc:
         print(f"qpformation: {exc}", file=sys.stderr)
         return 130
@@ -204,6 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, help="output folder")
     c.add_argument("--jobs", type=int, default=None, help="worker processes (default: cores)")
     c.add_argument("--scheduler", default=None, help="address of a Dask distributed scheduler")
+    c.add_argument("--batch-size", type=int, default=None, metavar="N",
+                   help="instances of one controller simulated together as one batch "
+                        "(default: chosen from --jobs and the number of runs)")
+    c.add_argument("--no-batch", action="store_true", help="simulate every run alone")
     how = c.add_mutually_exclusive_group()
     how.add_argument("--resume", action="store_true",
                      help="keep the runs already in --out and run the others")

@@ -51,6 +51,7 @@ import pandas as pd
 
 from .. import metrics
 from .._io import atomic_write, is_temporary
+from ..batch import simulate_batch_iter
 from ..errors import (
     ExperimentError,
     InvalidInputError,
@@ -66,6 +67,7 @@ from .spec import shipped_experiments
 from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = [
+    "DEFAULT_BATCH",
     "CompareResult",
     "FolderState",
     "Interrupted",
@@ -77,6 +79,8 @@ __all__ = [
     "preflight",
     "read_runs",
     "replay_command",
+    "chunks",
+    "run_chunk",
     "run_folder",
     "run_one",
     "run_single",
@@ -117,6 +121,24 @@ def plan(experiment: Experiment) -> list[Run]:
             for j, c in enumerate(experiment.controllers)]
 
 
+def _row(experiment: Experiment, spec: Any, instance: int, scenario: Any,
+         warns: Sequence[str]) -> dict[str, Any]:
+    """The identifying columns of a run's row (before its metrics)."""
+    return {
+        "experiment": experiment.name, "instance": int(instance),
+        "seed": experiment.seed_of(instance), "controller": spec.label,
+        "controller_name": spec.name, "scenario": scenario.name,
+        "robots": scenario.network.n, "status": "ok", "error": "",
+        "warnings": " | ".join(dict.fromkeys(warns)),
+    }
+
+
+def _failed(row: dict[str, Any], exc: BaseException) -> dict[str, Any]:
+    row["status"] = "error"
+    row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+    return row
+
+
 def run_one(experiment: Experiment, instance: int, controller: str,
             keep_result: bool = False) -> tuple[dict[str, Any], SimResult | None]:
     """Simulate one run and return its ``runs.csv`` row (and its result if asked).
@@ -135,29 +157,76 @@ def run_one(experiment: Experiment, instance: int, controller: str,
         Also return the :class:`~qpformation.SimResult` (None if the run failed).
     """
     spec = experiment.controller(controller)
-    seed = experiment.seed_of(instance)
     scenario, warns = experiment._build(instance)
-    row: dict[str, Any] = {
-        "experiment": experiment.name, "instance": int(instance), "seed": seed,
-        "controller": spec.label, "controller_name": spec.name, "scenario": scenario.name,
-        "robots": scenario.network.n, "status": "ok", "error": "",
-        "warnings": " | ".join(dict.fromkeys(warns)),
-    }
+    row = _row(experiment, spec, instance, scenario, warns)
     result: SimResult | None = None
     try:
-        result = simulate(scenario, spec.make(), seed=seed)
+        result = simulate(scenario, spec.make(), seed=experiment.seed_of(instance))
         row.update(metrics.summary(result))
     except Exception as exc:  # noqa: BLE001 - a failed run is a row, not a crash
-        row["status"] = "error"
-        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        _failed(row, exc)
         result = None
     return row, (result if keep_result else None)
 
 
-def _task(experiment: Experiment, instance: int, controller: str, keep_result: bool
-          ) -> tuple[dict[str, Any], SimResult | None]:
-    """The unit of work sent to processes and Dask workers."""
-    return run_one(experiment, instance, controller, keep_result)
+def run_chunk(experiment: Experiment, controller: str, instances: Sequence[int],
+              keep_result: bool = False
+              ) -> list[tuple[int, dict[str, Any], SimResult | None]]:
+    """Simulate several instances of one controller as one batch (:func:`simulate_batch`).
+
+    Returns ``(instance, row, result)`` per instance, in order: the same rows as
+    :func:`run_one` (all but the wall-clock columns). Only each run's summary is kept
+    unless ``keep_result``. If the batch fails (one run's error stops the batch), the
+    chunk is run again one instance at a time, so that the failure is that run's row.
+    """
+    spec = experiment.controller(controller)
+    built = [(k, *experiment._build(k)) for k in instances]
+    rows = [_row(experiment, spec, k, sc, w) for k, sc, w in built]
+    kept: dict[int, SimResult] = {}
+    try:
+        for j, result in simulate_batch_iter([sc for _, sc, _ in built], spec.make(),
+                                             seeds=[experiment.seed_of(k) for k in instances]):
+            rows[j].update(metrics.summary(result))
+            if keep_result:
+                kept[j] = result
+    except Exception:  # noqa: BLE001 - find the run at fault: one at a time
+        return [(k, *run_one(experiment, k, controller, keep_result)) for k in instances]
+    return [(k, rows[j], kept.get(j)) for j, k in enumerate(instances)]
+
+
+def _task(experiment: Experiment, runs: Sequence[Run], keep_result: bool
+          ) -> list[tuple[Run, dict[str, Any], SimResult | None]]:
+    """The unit of work sent to processes and Dask workers.
+
+    One run, or a chunk of runs of one controller simulated as one batch.
+    """
+    if len(runs) == 1:
+        row, res = run_one(experiment, runs[0].instance, runs[0].controller, keep_result)
+        return [(runs[0], row, res)]
+    out = run_chunk(experiment, runs[0].controller, [r.instance for r in runs], keep_result)
+    return [(run, row, res) for run, (_, row, res) in zip(runs, out)]
+
+
+def chunks(todo: Sequence[Run], batch_size: int | None, jobs: int) -> list[list[Run]]:
+    """The runs grouped into work units: chunks of one controller's instances.
+
+    ``batch_size`` instances per chunk (``None``: enough chunks to keep ``jobs``
+    workers busy, at most :data:`DEFAULT_BATCH` instances each; ``1``: every run alone).
+    """
+    by_controller: dict[str, list[Run]] = {}
+    for r in todo:
+        by_controller.setdefault(r.controller, []).append(r)
+    out: list[list[Run]] = []
+    for runs in by_controller.values():
+        size = batch_size
+        if size is None:
+            size = max(1, min(DEFAULT_BATCH, -(-len(runs) // (4 * max(jobs, 1)))))
+        out += [runs[i:i + size] for i in range(0, len(runs), size)]
+    return out
+
+
+#: Most instances in one chunk when ``compare`` chooses the batch size.
+DEFAULT_BATCH = 250
 
 
 # --------------------------------------------------------------------------- files
@@ -453,28 +522,25 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _execute(experiment: Experiment, todo: Sequence[Run], keep: bool, jobs: int,
+def _execute(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool, jobs: int,
              client: Any) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, None]:
-    """Yield finished runs as they finish; on an early exit, stop every worker."""
+    """Yield finished runs as their work units finish; on an early exit, stop every worker."""
     if client is not None:
-        yield from _execute_dask(experiment, todo, keep, client)
+        yield from _execute_dask(experiment, units, keep, client)
         return
-    if jobs <= 1 or len(todo) <= 1:
-        for run in todo:
-            row, res = _task(experiment, run.instance, run.controller, keep)
-            yield run, row, res
+    if jobs <= 1 or len(units) <= 1:
+        for unit in units:
+            yield from _task(experiment, unit, keep)
         return
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(units)), initializer=_ignore_sigint)
     finished = False
     try:
-        pending: dict[Future[Any], Run] = {
-            pool.submit(_task, experiment, r.instance, r.controller, keep): r for r in todo}
+        pending: set[Future[Any]] = {pool.submit(_task, experiment, list(u), keep)
+                                     for u in units}
         while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                run = pending.pop(fut)
-                row, res = fut.result()
-                yield run, row, res
+                yield from fut.result()
         finished = True
     finally:
         if not finished:  # interrupted: the runs in flight are dropped, the saved ones kept
@@ -496,21 +562,20 @@ def _connect(address: str) -> Any:
         raise InvalidInputError(f"--scheduler {address}: cannot connect ({exc})") from None
 
 
-def _execute_dask(experiment: Experiment, todo: Sequence[Run], keep: bool, client: Any
-                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+def _execute_dask(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool,
+                  client: Any) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
     from distributed import as_completed
 
     exp = client.scatter(experiment, broadcast=True)
-    futs = {client.submit(_task, exp, r.instance, r.controller, keep, pure=False,
-                          key=f"qpformation-{experiment.fingerprint()}-{r.run_id}"): r
-            for r in todo}
+    futs = [client.submit(_task, exp, list(u), keep, pure=False,
+                          key=f"qpformation-{experiment.fingerprint()}-{u[0].run_id}-{len(u)}")
+            for u in units]
     finished = False
     try:
         with client.as_current():
-            done = as_completed(list(futs))
+            done = as_completed(futs)
         for fut in done:
-            row, res = fut.result()
-            yield futs[fut], row, res
+            yield from fut.result()
         finished = True
     finally:
         if not finished:
@@ -554,7 +619,8 @@ def preflight(experiment: Experiment) -> None:
 
 def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
             scheduler: str | None = None, resume: bool = False, force: bool = False,
-            progress: bool = True, figures: bool = True, report: bool = True) -> CompareResult:
+            progress: bool = True, figures: bool = True, report: bool = True,
+            batch_size: int | None = None, batch: bool = True) -> CompareResult:
     """Run every controller of ``experiment`` on every scenario instance, losing nothing.
 
     Every check (the experiment, its controllers, the folder, the scheduler) is made
@@ -589,6 +655,14 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         Show a progress bar on stderr (runs done, rate, time left).
     figures, report : bool
         Write the figures and ``report.html``.
+    batch_size : int, optional
+        Instances of one controller simulated together as one batch
+        (:func:`~qpformation.simulate_batch`; default: chosen from ``jobs`` and the
+        number of runs, at most :data:`DEFAULT_BATCH`). Every run's row is written,
+        atomically, as its chunk finishes; rows are the same as one run at a time
+        (all but the wall-clock columns).
+    batch : bool
+        False: every run alone (``--no-batch``).
 
     Returns
     -------
@@ -608,6 +682,11 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         jobs = os.cpu_count() or 1
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
+    if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(
+            batch_size, int) or batch_size < 1):
+        raise InvalidInputError(f"batch_size must be a positive integer, got {batch_size!r}")
+    if not batch:
+        batch_size = 1
     preflight(experiment)
     all_runs = plan(experiment)
     state = inspect_folder(out)
@@ -621,7 +700,7 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     client = _connect(scheduler) if scheduler is not None else None
     try:
         return _compare(experiment, out, state, action, all_runs, jobs, client, progress,
-                        figures, report)
+                        figures, report, batch_size)
     finally:
         if client is not None:
             client.close()
@@ -629,7 +708,7 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
 
 def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
              all_runs: Sequence[Run], jobs: int, client: Any, progress: bool, figures: bool,
-             report: bool) -> CompareResult:
+             report: bool, batch_size: int | None = None) -> CompareResult:
     """:func:`compare` once every check has passed: the first line that writes a file."""
     moved = _move_aside(state) if action == "force" else None
     out.mkdir(parents=True, exist_ok=True)
@@ -650,7 +729,8 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
     t0 = time.perf_counter()
     ran = 0
     try:
-        with contextlib.closing(_execute(experiment, todo, keep, jobs, client)) as finished:
+        units = chunks(todo, batch_size, jobs)
+        with contextlib.closing(_execute(experiment, units, keep, jobs, client)) as finished:
             for run, row, res in finished:
                 _write_run(runs_dir, run, fp, row, res)
                 done[run.run_id] = row
