@@ -37,6 +37,7 @@ from .errors import (
     QPFormationWarning,
     ResourceLimitError,
     ResultFileError,
+    SensingRangeWarning,
     SolverError,
     UnsafeStartWarning,
 )
@@ -79,6 +80,7 @@ __all__ = [
     "RangeConstraint",
     "ResourceLimitError",
     "ResultFileError",
+    "SensingRangeWarning",
     "Region",
     "RobotModel",
     "Scenario",

@@ -24,6 +24,7 @@ __all__ = [
     "QPFormationWarning",
     "ResourceLimitError",
     "ResultFileError",
+    "SensingRangeWarning",
     "SolverError",
     "UnsafeStartWarning",
 ]
@@ -167,3 +168,11 @@ class CriticalBandWarning(QPFormationWarning):
 
 class CriticalSetpointWarning(QPFormationWarning):
     """A formation set-point lies in a constraint's critical region, not its safe one."""
+
+
+class SensingRangeWarning(QPFormationWarning):
+    """A constraint's radius is beyond the robots' sensing range.
+
+    Its two robots can then be within the constraint yet unseen by each other, and
+    the constraint can be broken while each holds an old view of the other.
+    """

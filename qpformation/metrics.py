@@ -100,7 +100,12 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         never), ``final_formation_error`` [m] (largest over followers),
         ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
         the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
-        (controller wall time per team step); and per edge ``max_g[E]``,
+        (controller wall time per team step), ``out_of_sight_time`` [s]
+        (edge-seconds with the two robots of a constraint edge farther apart than
+        the scenario's ``Sensing.sensing_range``; 0 without a range),
+        ``held_views`` (samples × views at which a robot held an old view of a
+        neighbour, ``SimResult.info["seen_*"]``; 0 when the sensor does not say);
+        and per edge ``max_g[E]``,
         ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
@@ -149,6 +154,13 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["control_effort"] = float(np.einsum("tij,tij->", vel, vel) * dt)
     out["control_time_median"] = float(np.median(result.control_time))
     out["control_time_max"] = float(np.max(result.control_time))
+    sensing = result.meta.get("scenario", {}).get("sensing") or {}
+    reach = sensing.get("sensing_range") if isinstance(sensing, dict) else None
+    out["out_of_sight_time"] = (float(np.count_nonzero(dist[held] > reach) * dt)
+                                if reach is not None else 0.0)
+    out["held_views"] = int(sum(np.count_nonzero(~np.asarray(result.info[key], dtype=bool))
+                                for key in ("seen_leader", "seen_source", "seen_target")
+                                if key in result.info))
     for e, lab in enumerate(labels):
         out[f"max_g[{lab}]"] = float(g[:, e].max())
         out[f"max_distance[{lab}]"] = float(dist[:, e].max())

@@ -68,8 +68,11 @@ class SimResult:
         Whether a model limit bound.
     control_time : ndarray (T,)
         Wall time of the controller's team step [s].
-    info : dict of str to ndarray (T, n)
-        Per-robot controller facts, stacked over time.
+    info : dict of str to ndarray (T, n) or (T, m)
+        Per-robot controller facts, stacked over time; with a sensor that says
+        which views were fresh (:class:`~qpformation.Sensing`), also
+        ``seen_leader`` (T, n), ``seen_source`` and ``seen_target`` (T, m), bool
+        (:class:`~qpformation.controllers.Views`).
     faults : list of dict
         The fault timeline (type, robot, start, duration).
     meta : dict
@@ -336,7 +339,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         modes[k] = out.modes
         alpha[k] = out.alpha
         gvals[k] = out.g if perfect else net.constraint_values(q)
-        for key, val in out.info.items():
+        for key, val in (*out.info.items(), *views.seen().items()):
             arr = info.get(key)
             if arr is None:
                 val = np.asarray(val)

@@ -46,6 +46,13 @@ class Views:
         For each constraint edge, the source's view of the target's position [m]
         (what a controller that shares each constraint between its two robots
         needs; see ``QPSafetyFilter(safety="sampled")``).
+    leader_seen : ndarray of bool (n,) or None
+        Whether each follower's view of its leader is fresh at this instant (False:
+        the view is an older one, held because the leader was beyond the sensing
+        range, the message was lost, or a sensing fault was on); the lead's row is
+        True. None: every view is fresh (a sensor that does not say).
+    source_seen, target_seen : ndarray of bool (m,) or None
+        The same for ``source`` and ``target``.
     """
 
     t: float
@@ -55,6 +62,19 @@ class Views:
     leader_velocity: FloatArray | None = None
     source_velocity: FloatArray | None = None
     target: FloatArray | None = None
+    leader_seen: NDArray[np.bool_] | None = None
+    source_seen: NDArray[np.bool_] | None = None
+    target_seen: NDArray[np.bool_] | None = None
+
+    def seen(self) -> dict[str, NDArray[np.bool_]]:
+        """The freshness flags the sensor gave, by ``SimResult.info`` key.
+
+        ``{"seen_leader": (n,), "seen_source": (m,), "seen_target": (m,)}`` for the
+        flags that are not None (an empty dict for a sensor that gives none).
+        """
+        flags = (("seen_leader", self.leader_seen), ("seen_source", self.source_seen),
+                 ("seen_target", self.target_seen))
+        return {key: val for key, val in flags if val is not None}
 
 
 @dataclass(frozen=True)
