@@ -13,6 +13,14 @@ done at every sample, independently of the controller's code:
 - the command itself: eq. 3 (SAFE), eq. 4 (UNSAFE, sum of active gradients),
   eq. 5 (CRITICAL, nearest boundary ``g*``).
 
+With feedforward (perfect sensing: the estimate ``f`` of a leader's velocity is
+the finite difference of its positions, zero at the first sample) the commands are
+those plus ``f`` in SAFE and CRITICAL, except where ``info["feedforward_dropped"]``;
+eq. 6 is checked with ``‖∇φ‖² − max(0, ∇φ·f)/k`` in place of ``‖∇φ‖²``; ``∇φ·u ≤ 0``
+is checked in CRITICAL (in SAFE, §III's ``−k∇φ + f`` has no ``α``, and what is
+checked is ``∇φ·(u − f) = −k‖∇φ‖²``); a drop is checked to be needed
+(``∇φ·f ≥ k‖∇φ‖²``).
+
 A second checker, :func:`check_sampled`, asserts the sampled QP filter's invariant
 (``g ≤ 0`` at every sample) and that the robots it leaves alone get eq. 3.
 """
@@ -76,27 +84,50 @@ def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
               beta: float = 0.9) -> LawReport:
     """Assert eqs. 3–6 and ``∇φ·u ≤ 0`` at every sample of a closed-form run."""
     assert all(result.meta["is_range"]), "the checker derives ∇g for range constraints only"
-    assert result.meta["controller"]["params"].get("feedforward", False) is False
+    params = result.meta["controller"]["params"]
+    assert params.get("alpha", "bound") == "bound"
     k = gain
     modes = result.modes
     np.testing.assert_array_equal(modes, expected_modes(result))
     gphi = potential_gradients(result)
     pp = np.einsum("tij,tij->ti", gphi, gphi)
     u = result.commands
+    crit = modes == qf.Mode.CRITICAL
+    ffa = np.zeros_like(u)                      # the feedforward each command carries
+    if params.get("feedforward", False):
+        assert result.meta["scenario"].get("sensing") is None, "perfect sensing only"
+        q = result.positions
+        f = np.zeros_like(q)
+        f[1:] = (q[1:, result.leader] - q[:-1, result.leader]) / result.dt
+        f[:, result.lead] = 0.0
+        dropped = result.info["feedforward_dropped"]
+        assert not np.any(dropped & ~crit), "feedforward dropped outside CRITICAL"
+        push = np.einsum("tij,tij->ti", gphi, f)
+        assert np.all(push[dropped] >= k * pp[dropped] * (1 - RTOL)), \
+            "feedforward dropped where an α of eq. 6 keeps ∇φ·u ≤ 0 with it"
+        carries = (modes != qf.Mode.UNSAFE) & ~dropped
+        ffa[carries] = f[carries]
+    else:
+        assert "feedforward_dropped" not in result.info
+    push = np.maximum(np.einsum("tij,tij->ti", gphi, ffa), 0.0)       # max(0, ∇φ·f)
+    room = pp - push / k                        # eq. 6's ‖∇φ‖², less the feedforward's push
     descent = np.einsum("tij,tij->ti", gphi, u)
     moving = np.einsum("tij,tij->ti", gphi, result.velocities)
+    relative = np.einsum("tij,tij->ti", gphi, u - ffa)   # φ̇ if f is the leader's velocity
     ok = modes != qf.Mode.UNSAFE
+    own = crit | (ok & ~ffa.any(axis=-1))       # where ∇φ·u ≤ 0 is the law's promise
     # φ never increases through the robot's own motion (SAFE, CRITICAL)
-    assert np.all(descent[ok] <= 0.0), f"∇φ·u > 0: max {descent[ok].max()}"
-    assert np.all(moving[ok] <= 0.0), f"∇φ·v > 0: max {moving[ok].max()}"
-    # and at the rate eq. 6 with margin β guarantees: ∇φ·u ≤ −k(1−β)‖∇φ‖²
-    assert np.all(descent[ok] <= -k * (1 - beta) * pp[ok] * (1 - RTOL))
+    assert np.all(descent[own] <= 0.0), f"∇φ·u > 0: max {descent[own].max()}"
+    assert np.all(moving[own] <= 0.0), f"∇φ·v > 0: max {moving[own].max()}"
+    # and at the rate eq. 6 with margin β guarantees: ∇φ·u ≤ −(1−β)(k‖∇φ‖² − max(0, ∇φ·f))
+    assert np.all(descent[own] <= -(1 - beta) * k * room[own] * (1 - RTOL))
+    # relative to the leader's motion: ∇φ·(u − f) ≤ −k(1−β)‖∇φ‖²
+    assert np.all(relative[ok] <= -k * (1 - beta) * pp[ok] * (1 - RTOL))
 
     g, delta = result.constraint_values, result.delta
     ggrad = range_gradients(result)
     active = g >= delta
     alpha = result.alpha
-    crit = modes == qf.Mode.CRITICAL
     assert np.all(np.isnan(alpha[~crit])), "α recorded outside CRITICAL"
     a = alpha[crit]
     assert np.all(np.isfinite(a)) and np.all(a > 0) and np.all(a <= alpha_max), \
@@ -109,7 +140,7 @@ def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
         u_i = u[:, i]
         # SAFE: eq. 3
         s = modes[:, i] == qf.Mode.SAFE
-        np.testing.assert_allclose(u_i[s], -k * gphi[s, i], rtol=RTOL, atol=1e-12)
+        np.testing.assert_allclose(u_i[s], -k * gphi[s, i] + ffa[s, i], rtol=RTOL, atol=1e-12)
         if len(rows) == 0:
             assert not np.any(modes[:, i] != qf.Mode.SAFE)
             continue
@@ -127,10 +158,10 @@ def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
         for col, e in enumerate(rows):
             gs = ggrad[c, e]
             dot = np.einsum("tj,tj->t", gphi[c, i], gs)
-            law = -k * (alpha[c, i, None] * gs + gphi[c, i])
+            law = -k * (alpha[c, i, None] * gs + gphi[c, i]) + ffa[c, i]
             same = np.all(np.isclose(u_i[c], law, rtol=RTOL, atol=1e-12), axis=1)
             neg = dot < 0
-            bound = np.where(neg, pp[c, i] / np.where(neg, -dot, 1.0), np.inf)
+            bound = np.where(neg, room[c, i] / np.where(neg, -dot, 1.0), np.inf)
             obeys = alpha[c, i] < bound                                       # eq. 6
             good = nearest[:, col] & same & obeys
             fits |= good
@@ -140,7 +171,7 @@ def check_law(result: qf.SimResult, gain: float, alpha_max: float = 1.0,
             f"robot {result.robots[i]}: at t = {result.t[c[~fits]][:5]} the command is not "
             "eq. 5 with a nearest active constraint and an α obeying eq. 6")
     counts = {m.name: int(np.sum(modes == m)) for m in qf.Mode}
-    return LawReport(T, counts, float(descent[ok].max()) if ok.any() else -np.inf, margin)
+    return LawReport(T, counts, float(descent[own].max()) if own.any() else -np.inf, margin)
 
 
 @dataclass(frozen=True)

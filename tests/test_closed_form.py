@@ -195,6 +195,72 @@ def test_feedforward_not_in_unsafe_law() -> None:
     np.testing.assert_allclose(out.u[1], -2.0 * np.array([0.0, -1.8]), atol=1e-12)
 
 
+def chain() -> qf.Scenario:
+    """L (lead) → M → F one metre apart; M keeps F within 1.6 m (critical from 1.3 m)."""
+    formation = qf.FormationGraph(lead="L", goal=(0.0, 5.0), edges=[
+        ("L", "M", (0.0, -1.0)), ("M", "F", (0.0, -1.0))])
+    cons = qf.ConstraintGraph([qf.RangeConstraint("F", "M", radius=R, critical_radius=RC)])
+    return qf.Scenario(formation=formation, constraints=cons,
+                       initial={"L": (0.0, 0.0), "M": (0.0, -1.0), "F": (0.0, -2.0)})
+
+
+# M CRITICAL (1.4 m from F), 0.2 m behind its set-point: ∇φ = (0, −0.2), ∇g = (0, 2.8),
+# ∇φ·∇g = −0.56 < 0, ‖∇φ‖² = 0.04; L moves back at speed s, f = (0, −s), ∇φ·f = 0.2 s
+CHAIN_Q = np.array([[0.0, 0.2], [0.0, -1.0], [0.0, -2.4]])
+
+
+def test_feedforward_enters_the_eq6_bound() -> None:
+    k, beta = 1.0, 0.9
+    vel = np.array([[0.0, -0.1], [0.0, 0.0], [0.0, 0.0]])             # ∇φ·f = 0.02 > 0
+    out = qf.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
+                          CHAIN_Q, velocities=vel)
+    assert out.modes[1] == C
+    # α = β(‖∇φ‖² − max(0, ∇φ·f)/k)/|∇φ·∇g| = 0.9·(0.04 − 0.02)/0.56
+    alpha = beta * (0.04 - 0.02) / 0.56
+    assert out.alpha[1] == pytest.approx(alpha, rel=1e-12)
+    u = -k * (alpha * np.array([0.0, 2.8]) + np.array([0.0, -0.2])) + vel[0]
+    np.testing.assert_allclose(out.u[1], u, atol=1e-12)
+    # ∇φ·u = −(1−β)(k‖∇φ‖² − ∇φ·f) = −0.1·0.02 < 0
+    assert np.dot([0.0, -0.2], out.u[1]) == pytest.approx(-(1 - beta) * 0.02, rel=1e-9)
+    assert not out.info["feedforward_dropped"].any()
+    # eq. 6 without the feedforward term would have let φ rise: ∇φ·u = +0.016
+    old = beta * 0.04 / 0.56
+    u_old = -k * (old * np.array([0.0, 2.8]) + np.array([0.0, -0.2])) + vel[0]
+    assert np.dot([0.0, -0.2], u_old) == pytest.approx(0.016, rel=1e-9)
+
+
+def test_feedforward_that_no_alpha_can_carry_is_dropped() -> None:
+    """∇φ·f = 0.06 >= k‖∇φ‖² = 0.04: no α > 0 gives ∇φ·u <= 0 with f; eqs. 5–6 without it."""
+    k, beta = 1.0, 0.9
+    vel = np.array([[0.0, -0.3], [0.0, 0.0], [0.0, 0.0]])
+    out = qf.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
+                          CHAIN_Q, velocities=vel)
+    plain = qf.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta), CHAIN_Q,
+                            velocities=vel)
+    assert out.modes[1] == C
+    np.testing.assert_array_equal(out.info["feedforward_dropped"], [False, True, False])
+    np.testing.assert_array_equal(out.u[1], plain.u[1])
+    assert out.alpha[1] == plain.alpha[1] == pytest.approx(beta * 0.04 / 0.56, rel=1e-12)
+    assert np.dot([0.0, -0.2], out.u[1]) == pytest.approx(-(1 - beta) * 0.04, rel=1e-9)
+    # F, SAFE, keeps §III's feedforward law u = −k∇φ + f, f = M's velocity (0)
+    np.testing.assert_allclose(out.u[2], -k * np.array([0.0, -0.4]), atol=1e-12)
+    # with any α in (0, 1] the feedforward would have raised φ
+    for a in (1e-6, 0.5, 1.0):
+        u = -k * (a * np.array([0.0, 2.8]) + np.array([0.0, -0.2])) + vel[0]
+        assert np.dot([0.0, -0.2], u) > 0
+
+
+def test_feedforward_that_helps_leaves_eq6_alone() -> None:
+    """∇φ·f < 0 (the leader moves away): the bound is eq. 6's own."""
+    vel = np.array([[0.0, 0.1], [0.0, 0.0], [0.0, 0.0]])
+    ff = qf.control_step(chain(), qf.ClosedFormSwitching(feedforward=True), CHAIN_Q,
+                         velocities=vel)
+    plain = qf.control_step(chain(), qf.ClosedFormSwitching(), CHAIN_Q, velocities=vel)
+    assert ff.alpha[1] == plain.alpha[1]
+    np.testing.assert_allclose(ff.u[1], plain.u[1] + vel[0], atol=1e-15)
+    assert "feedforward_dropped" not in plain.info
+
+
 def test_gain_scales_safe_and_unsafe_commands() -> None:
     q = positions(A=(1.7, 0.0), C=(-0.8, 0.3))
     u1 = qf.control_step(star(), qf.ClosedFormSwitching(gain=1.0), q).u

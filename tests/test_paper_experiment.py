@@ -84,6 +84,40 @@ def test_paper_run_obeys_the_law(paper_run: qf.SimResult, law_checker) -> None:
     assert all(report.robot_steps[m] > 0 for m in ("SAFE", "CRITICAL", "UNSAFE"))
 
 
+def test_paper_run_with_feedforward_obeys_the_law(law_checker) -> None:
+    """Eq. 6 with the feedforward term: ∇φ·u <= 0 at every CRITICAL sample.
+
+    Eq. 6 without it (the bound on ‖∇φ‖² alone) gives ∇φ·u > 0 on CRITICAL samples
+    of this run, where the lead's estimated velocity points along ∇φ of R2.
+    """
+    r = qf.simulate(qf.scenarios.paper_line(), qf.ClosedFormSwitching(gain=1.0,
+                                                                       feedforward=True))
+    report = law_checker(r, gain=1.0)
+    assert all(report.robot_steps[m] > 0 for m in ("SAFE", "CRITICAL", "UNSAFE"))
+    assert report.max_descent <= 0
+    # the samples that matter exist: CRITICAL with ∇φ·f > 0, where eq. 6 alone is too loose
+    q = r.positions
+    f = np.zeros_like(q)
+    f[1:] = (q[1:, r.leader] - q[:-1, r.leader]) / r.dt
+    f[:, r.lead] = 0.0
+    gphi = q - q[:, r.leader] - r.offset
+    push = np.einsum("tij,tij->ti", gphi, f)
+    crit = r.modes == qf.Mode.CRITICAL
+    pushed = crit & (push > 0)
+    # R2 (one constraint, R3 -> R2): ∇φ·u had α been eq. 6's bound on ‖∇φ‖² alone
+    i, e = r.robots.index("R2"), r.constraint_labels.index("R3->R2")
+    grad_g = 2.0 * (q[:, i] - q[:, r.source[e]])
+    dot = np.einsum("tj,tj->t", gphi[:, i], grad_g)
+    pp = np.einsum("tj,tj->t", gphi[:, i], gphi[:, i])
+    old = np.where(dot < 0, np.minimum(1.0, 0.9 * pp / np.where(dot < 0, -dot, 1.0)), 1.0)
+    rise = -pp + push[:, i] - old * dot
+    broken = pushed[:, i] & (rise > 0)
+    print(f"\nCRITICAL samples {crit.sum()}, with ∇φ·f > 0: {pushed.sum()}, where eq. 6 "
+          f"alone gives ∇φ·u > 0: {broken.sum()} (up to {rise[broken].max():.4g} m²/s); "
+          f"feedforward dropped: {r.info['feedforward_dropped'].sum()}")
+    assert broken.any()
+
+
 def test_fig1_with_stop_obeys_the_law(fig1_stop_run: qf.SimResult, law_checker) -> None:
     r = fig1_stop_run
     report = law_checker(r, gain=1.0)

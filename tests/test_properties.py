@@ -112,6 +112,19 @@ def test_law_holds_from_disordered_starts(case: tuple[qf.Scenario, float, np.nda
     law_checker(result, gain=gain)
 
 
+@settings(max_examples=40)
+@given(case=disordered_trees())
+def test_law_with_feedforward_holds_from_disordered_starts(
+        case: tuple[qf.Scenario, float, np.ndarray], law_checker) -> None:
+    """Eq. 6 with the feedforward term keeps ∇φ·u <= 0 at every CRITICAL sample."""
+    scenario, gain, _ = case
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        scenario = scenario.replace(duration=3.0)
+    result = qf.simulate(scenario, qf.ClosedFormSwitching(gain=gain, feedforward=True))
+    law_checker(result, gain=gain)
+
+
 @settings(max_examples=60)
 @given(case=disordered_trees())
 def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, np.ndarray]

@@ -63,6 +63,31 @@ class ClosedFormSwitching:
 
     ``∇g`` is the gradient with respect to the robot computing its command.
 
+    **With feedforward** the command of a follower is the law above plus ``f``, its
+    estimate of its leader's velocity (§III), in SAFE and CRITICAL (not in UNSAFE,
+    eq. 4). In CRITICAL, eq. 6 is taken on the whole command: with
+    :math:`F = \\nabla\\phi\\cdot f`,
+
+    .. math:: \\alpha = \\min\\Big(\\alpha_{max},\\;
+              \\beta \\frac{\\|\\nabla\\phi\\|^2 - \\max(0, F)/k}
+              {|\\nabla\\phi\\cdot\\nabla g^*|}\\Big)
+              \\text{ if } \\nabla\\phi\\cdot\\nabla g^* < 0
+
+    (eq. 6 with the feedforward term), and ``α_max`` otherwise, which keeps both
+    :math:`\\nabla\\phi\\cdot u \\le -(1-\\beta)(k\\|\\nabla\\phi\\|^2 - \\max(0, F)) < 0`
+    (the robot's own motion does not raise ``φ``) and
+    :math:`\\nabla\\phi\\cdot(u - f) \\le -k(1-\\beta)\\|\\nabla\\phi\\|^2` (``φ̇`` when
+    ``f`` is the leader's true velocity). It is eq. 6 itself where ``F <= 0`` (the
+    feedforward does not push up ``φ``). Where ``F >= k‖∇φ‖²`` (the feedforward
+    outweighs eq. 3's descent) the bound is <= 0: no ``α`` in ``(0, α_max]`` makes
+    ``∇φ·u`` negative with the feedforward when ``∇φ·∇g* < 0`` (and the rate above
+    is void whatever the sign); there the robot drops its
+    feedforward for that step and uses eqs. 5–6 as without it;
+    ``info["feedforward_dropped"]`` (n,) says where. In SAFE the feedforward law
+    of §III is kept as the paper writes it, ``u = −k∇φ + f``, which has no ``α``:
+    there :math:`\\nabla\\phi\\cdot u = -k\\|\\nabla\\phi\\|^2 + F` can be positive,
+    and what holds is :math:`\\nabla\\phi\\cdot(u - f) = -k\\|\\nabla\\phi\\|^2`.
+
     Parameters
     ----------
     gain : float
@@ -78,9 +103,12 @@ class ClosedFormSwitching:
         makes ``ġ* ≤ 0`` with the neighbour held still,
         :math:`\\alpha^* = \\max(0, \\nabla g^*\\cdot u_{nom}) / (k\\|\\nabla g^*\\|^2)`,
         which is the QP filter's optimum with one active row (DESIGN §4); it obeys
-        eq. 6 but may be 0 or exceed ``alpha_max``.
+        eq. 6 but may be 0 or exceed ``alpha_max``. With ``feedforward`` its
+        ``u_nom`` includes the feedforward and it is not corrected as above: it may
+        then have ``∇φ·u > 0``.
     feedforward : bool
-        Add the leader's estimated velocity to the followers' SAFE and CRITICAL laws.
+        Add the leader's estimated velocity to the followers' SAFE and CRITICAL laws
+        (with eq. 6 taken on the whole command, above).
     """
 
     gain: float = 1.0
@@ -141,8 +169,36 @@ class ClosedFormSwitching:
             alpha = np.where(neg, np.minimum(self.alpha_max, bound), self.alpha_max)
         critical = modes == Mode.CRITICAL
         unsafe = modes == Mode.UNSAFE
+        info: dict[str, NDArray[np.bool_]] = {}
+        if self.feedforward and self.alpha == "bound":
+            u_nom, alpha, dropped = self._feedforward_bound(
+                grad_phi, u_nom, gstar, dot, pp, alpha, critical)
+            info["feedforward_dropped"] = dropped
         u = u_nom.copy()
         u[critical] -= k * alpha[critical, None] * gstar[critical]           # eq. 5
         u[unsafe] = -k * sum_g[unsafe]                                        # eq. 4
         alpha = np.where(critical, alpha, np.nan)
-        return ControlOutput(u, modes, alpha, g, active)
+        return ControlOutput(u, modes, alpha, g, active, info)
+
+    def _feedforward_bound(self, grad_phi: FloatArray, u_nom: FloatArray, gstar: FloatArray,
+                           dot: FloatArray, pp: FloatArray, alpha: FloatArray,
+                           critical: NDArray[np.bool_]
+                           ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Eq. 6 with the feedforward term, for CRITICAL robots (see the class notes).
+
+        Returns the nominal command (the feedforward removed where it is dropped),
+        ``α`` and where the feedforward was dropped (n,).
+        """
+        k = self.gain
+        ff = u_nom + k * grad_phi                     # the feedforward term f (0: the lead)
+        push = np.maximum(np.einsum("ij,ij->i", grad_phi, ff), 0.0)     # max(0, ∇φ·f)
+        neg = dot < 0
+        room = pp - push / k                          # ‖∇φ‖² − max(0, ∇φ·f)/k
+        bound = self.beta * room / np.where(neg, -dot, 1.0)              # eq. 6 with f
+        a_ff = np.where(neg, np.minimum(self.alpha_max, bound), self.alpha_max)
+        # no room (∇φ·f >= k‖∇φ‖²): no α gives ∇φ·u <= −(1−β)k·room < 0 with f
+        dropped = critical & ~(room > 0)
+        keep = critical & (room > 0)
+        alpha = np.where(keep, a_ff, alpha)
+        u_nom = np.where(dropped[:, None], -k * grad_phi, u_nom)                # eq. 3
+        return u_nom, alpha, dropped
