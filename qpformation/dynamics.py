@@ -485,6 +485,9 @@ class Unicycle(_ReferencePointModel):
                 "substep": self.substep}
 
 
+_STANDING = 1e-12   # speed / max_speed at or below which a car counts as standing
+
+
 @dataclass(frozen=True)
 class CarLike(_ReferencePointModel):
     """A car (kinematic bicycle) driven through the point ``l`` ahead of its rear axle.
@@ -560,8 +563,13 @@ class CarLike(_ReferencePointModel):
         return a, b, out
 
     def _inputs(self, vel: FloatArray, om: FloatArray) -> FloatArray:
-        """``(v, δ)`` with :math:`\\delta = \\arctan(\\omega L / v)` (0 when standing)."""
-        moving = vel != 0
+        """``(v, δ)`` with :math:`\\delta = \\arctan(\\omega L / v)` (0 when standing).
+
+        A car whose speed is at most ``1e-12 × max_speed`` is standing:
+        the ratio ``ω/v`` of two rounding residues (a command of norm 1e-19 m/s
+        projected onto the steering cone reads ``±δ_max``) is no steering angle.
+        """
+        moving = np.abs(vel) > _STANDING * self.max_speed
         ratio = om * self.wheelbase / np.where(moving, vel, 1.0)
         steer = np.where(moving, np.arctan(ratio), 0.0)
         return np.column_stack([vel, np.clip(steer, -self.max_steering_angle,

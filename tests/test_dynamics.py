@@ -113,6 +113,30 @@ def test_speed_limit_scales_the_command(model):
                                atol=1e-12)
 
 
+@pytest.mark.parametrize("size", [1e-19, 1e-14])
+def test_a_standing_car_records_no_steering(size):
+    """A command of rounding size, projected onto the steering cone, is no steering angle."""
+    model = qf.CarLike()
+    theta = np.zeros(3)
+    # lateral commands of norm ``size`` (outside the cone: projected onto its edge), and a
+    # small command that does move the car (1e-9 m/s, well above 1e-12 × max_speed)
+    u = np.array([[size * 0.1, size], [-size * 0.1, -size], [1e-9, 1e-9]])
+    inputs, _, _ = model.command(_state(theta), u)
+    np.testing.assert_array_equal(inputs[:2, 1], 0.0)
+    assert abs(inputs[2, 1]) == pytest.approx(0.6, rel=1e-12)   # a real, tiny motion steers
+    out = model.step(_state(theta), u, 0.05, np.ones(3))
+    np.testing.assert_array_equal(out.inputs[:2, 1], 0.0)
+
+
+def test_the_qp_filter_on_cars_records_no_steering_while_standing():
+    sc = qf.scenarios.paper_line(robot="car")
+    r = qf.simulate(sc, qf.QPSafetyFilter())
+    v, steer = r.inputs[..., 0], r.inputs[..., 1]
+    standing = np.abs(v) <= 1e-12 * sc.robot.max_speed
+    assert standing.sum() > 100                   # the QP holds cars still (R3's stop, waits)
+    assert np.abs(steer[standing]).max() < 1e-9           # was ±0.6 rad (the cone edge)
+
+
 def test_car_steering_limit_gives_the_nearest_reachable_velocity():
     rng = np.random.default_rng(5)
     L, ell, dmax = 0.3, 0.15, 0.6
