@@ -232,3 +232,70 @@ name = "closed-form"
                            for line in text.splitlines())
         with pytest.raises(qf.ExperimentError, match=f"blind.toml: {match}"):
             parse_experiment(broken, "blind.toml").scenario(0)
+
+
+# --------------------------------------------------------------------------------------
+# who loses sight, and what then happens
+
+
+def _longest_blind(seen: np.ndarray, dt: float) -> float:
+    """Longest stretch [s] over which some view was held, from a (T, k) seen flag."""
+    best = 0
+    for col in (~seen).T:
+        run = 0
+        for lost in col:
+            run = run + 1 if lost else 0
+            best = max(best, run)
+    return best * dt
+
+
+def _blind_run(controller, reach, seed):
+    sens = qf.Sensing(noise_std=0.01, noise_per_metre=0.02, sensing_range=reach)
+    sc = qf.scenarios.paper_line(stop_duration=20.0, duration=65.0, sensing=sens)
+    return qf.simulate(sc, controller, seed=seed)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_at_the_papers_2m_nobody_loses_sight(seed):
+    """paper_blind's scenario: the 1.6 m constraint keeps every edge well inside 2 m."""
+    for label, ctrl in (("closed-form", qf.ClosedFormSwitching()),
+                        ("qp-exact", qf.QPSafetyFilter()),
+                        ("qp-exact+estimate", qf.QPSafetyFilter(neighbour_motion="estimate"))):
+        r = _blind_run(ctrl, 2.0, seed)
+        s = qf.metrics.summary(r)
+        print(f"\n2 m, seed {seed}, {label}: largest edge {s['max_distance']:.3f} m, "
+              f"held views {s['held_views']}")
+        assert s["held_views"] == 0 and s["out_of_sight_time"] == 0
+        assert s["max_distance"] < 1.8
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_with_a_range_just_beyond_the_constraint_the_waiting_robot_holds_its_view(seed):
+    """Blind beyond 1.62 m: the laws that overshoot 1.62 m lose sight, wait, and recover.
+
+    While R3 is stopped its leader R2 holds R3's last view, taken at the edge of the
+    range, so R2 stays CRITICAL or UNSAFE (it waits) until R3 moves back into view;
+    the lead reaches its goal and the team its formation. qp-exact, which stays
+    inside the critical radius, never loses sight.
+    """
+    for label, ctrl, loses in (
+            ("closed-form", qf.ClosedFormSwitching(), True),
+            ("qp-exact", qf.QPSafetyFilter(), False),
+            ("qp-exact+estimate", qf.QPSafetyFilter(neighbour_motion="estimate"), True)):
+        r = _blind_run(ctrl, 1.62, seed)
+        s = qf.metrics.summary(r)
+        seen = r.info["seen_source"]
+        longest = _longest_blind(seen, r.dt)
+        target_modes = r.modes[:, r.target][~seen]
+        print(f"\n1.62 m, seed {seed}, {label}: held views {s['held_views']}, out of "
+              f"sight {s['out_of_sight_time']:.2f} edge-s, longest blind {longest:.2f} s, "
+              f"largest edge {s['max_distance']:.3f} m, modes of the blind robot "
+              f"{np.bincount(target_modes, minlength=3).tolist()} (SAFE, CRITICAL, UNSAFE); "
+              f"lead {s['lead_goal_distance']:.4f} m from its goal, formation error "
+              f"{s['final_formation_error']:.4f} m")
+        if loses:
+            assert s["held_views"] > 0 and longest > 5.0
+            assert not (target_modes == qf.Mode.SAFE).any()     # it waits, blind
+        else:
+            assert s["held_views"] == 0 and s["max_distance"] < 1.62
+        assert s["lead_goal_distance"] < 0.01 and s["final_formation_error"] < 0.02
