@@ -95,7 +95,7 @@ def _controller_kinds() -> set[str]:
 
 
 @pytest.mark.parametrize("name", ["paper", "fig1", "failure", "sweep", "paper_car",
-                                  "paper_car_sensing"])
+                                  "paper_car_sensing", "paper_blind"])
 def test_shipped_experiments_load(name: str) -> None:
     path = EXPERIMENTS / f"{name}.toml"
     text = path.read_text()
@@ -445,6 +445,7 @@ def test_paper_car_experiments_differ_only_in_sensing() -> None:
     a, b = car.scenario(0), noisy.scenario(0)
     assert type(a.robot).__name__ == "CarLike" and a.robot == b.robot
     assert a.sensing is None
-    assert b.sensing == qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
+    assert b.sensing == qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1,
+                                   sensing_range=2.0)
     assert noisy.instances == 20 and len({noisy.seed_of(k) for k in range(20)}) == 20
     assert [c.label for c in car.controllers] == [c.label for c in noisy.controllers]

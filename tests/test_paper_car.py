@@ -1,20 +1,24 @@
-"""The paper's §VI experiment with car-like (and unicycle) robots (issue 5, item 4).
+"""The paper's §VI experiment with car-like (and unicycle) robots.
 
 Run with ``-s`` to see the measured numbers.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import qpformation as qf
 from qpformation.controllers import controller_names, make_controller
+from qpformation.experiments import load_experiment
 
 CONTROLLERS = ["closed-form", "qp-exact"]
 SENSING = qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
 SEEDS = range(20)
 BLIND = 2.0          # [m] the robots are blind beyond 2 m (§VI)
+EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 
 
 def _controller(name):
@@ -90,3 +94,47 @@ def test_car_that_must_steer(name):
     assert np.isclose(np.abs(steer), dmax).any()          # the steering limit did bind
     assert (np.ptp(res.headings, axis=0) > 0.5).all()
     assert (final < 0.05).all()
+
+
+def _car_and_point(name, scenario):
+    point = scenario.replace(robot=qf.SingleIntegrator(scenario.robot.max_speed), headings=None)
+    return qf.simulate(scenario, _controller(name)), qf.simulate(point, _controller(name))
+
+
+def test_on_the_paper_line_the_car_is_the_point_robot():
+    """Goal on the axis, headings along it: the cars never steer (what paper_car was)."""
+    car, point = _car_and_point("closed-form", qf.scenarios.paper_line(robot="car"))
+    dev = np.linalg.norm(car.positions - point.positions, axis=-1).max()
+    print(f"\nclosed-form, goal (0, 6), headings +y: car - point at most {dev:.2g} m")
+    assert dev < 1e-9
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_paper_car_toml_steers_and_differs_from_the_point_robot(name):
+    """experiments/paper_car.toml: off-axis goal, headings off the path; where cars differ."""
+    exp = load_experiment(EXPERIMENTS / "paper_car.toml")
+    sc = exp.scenario(0)
+    car, point = _car_and_point(name, sc)
+    names = car.meta["input_names"]
+    steer = car.inputs[..., names.index("steering")]
+    speed = car.inputs[..., names.index("v")]
+    dmax = sc.robot.max_steering_angle
+    at_limit = np.isclose(np.abs(steer), dmax, rtol=1e-9, atol=0).sum(axis=0)
+    reverse = (speed < -1e-12 * sc.robot.max_speed).sum(axis=0)
+    dev = np.linalg.norm(car.positions - point.positions, axis=-1).max(axis=0)
+    sc_car, sc_pt = qf.metrics.summary(car), qf.metrics.summary(point)
+    print(f"\n{name}: car - point up to {dev.round(3).tolist()} m; at the steering limit "
+          f"{at_limit.tolist()} samples, reversing {reverse.tolist()}; lead at its goal "
+          f"{sc_car['lead_time_to_goal']} s (point {sc_pt['lead_time_to_goal']} s); team path "
+          f"{sc_car['path_length']:.2f} m (point {sc_pt['path_length']:.2f} m); g >= 0 on "
+          f"{sc_car['unsafe_steps']} edge-samples (point {sc_pt['unsafe_steps']})")
+    assert (np.abs(steer) <= dmax + 1e-12).all()
+    assert (at_limit > 100).all()                 # every car steers at its limit
+    assert (reverse > 0).all()                    # and backs up to turn round
+    assert (dev > 1.0).all()                      # the paths are not the point robots'
+    assert sc_car["lead_time_to_goal"] > sc_pt["lead_time_to_goal"] + 5.0
+    assert sc_car["path_length"] > sc_pt["path_length"]
+    # and still the task of §VI: the team waits for R3, nobody goes blind, all arrive
+    assert car.edge_distances().max() < BLIND
+    final = np.linalg.norm(car.positions[-1] - car.setpoints()[-1], axis=1)
+    assert (final < 0.01).all()
