@@ -42,6 +42,7 @@ from .errors import (
     QPFormationWarning,
     ResourceLimitError,
     ResultFileError,
+    SensingRangeWarning,
     SolverError,
     UnsafeStartWarning,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "RangeConstraint",
     "ResourceLimitError",
     "ResultFileError",
+    "SensingRangeWarning",
     "Region",
     "RobotModel",
     "Scenario",

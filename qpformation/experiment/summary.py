@@ -88,6 +88,11 @@ METRICS: dict[str, Metric] = {
     "control_effort": Metric("∫ Σ‖v‖² dt of the applied velocities", "m²/s"),
     "control_time_median": Metric("controller wall time per team step, median", "s"),
     "control_time_max": Metric("controller wall time per team step, worst", "s"),
+    "out_of_sight_time": Metric("time the two robots of a constraint edge were farther "
+                                "apart than the sensing range, summed over the edges",
+                                "edge·s"),
+    "held_views": Metric("views at which a robot held an old view of a neighbour "
+                         "(out of range, lost or silent)", "samples"),
 }
 """Every team-wide column of ``runs.csv`` after :data:`ID_COLUMNS`."""
 
