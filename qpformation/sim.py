@@ -72,10 +72,11 @@ class SimResult:
     control_time : ndarray (T,)
         Wall time of the controller's team step [s].
     info : dict of str to ndarray (T, n) or (T, m)
-        Per-robot controller facts, stacked over time; with a sensor that says
-        which views were fresh (:class:`~qpformation.Sensing`), also
-        ``seen_leader`` (T, n), ``seen_source`` and ``seen_target`` (T, m), bool
-        (:class:`~qpformation.controllers.Views`).
+        Per-robot controller facts, stacked over time; where the sensor held an old
+        view of a neighbour at some sample (out of range, lost, silent), also its
+        freshness flags ``seen_leader`` (T, n), ``seen_source`` and ``seen_target``
+        (T, m), bool (:class:`~qpformation.controllers.Views`); absent, every view
+        was fresh.
     faults : list of dict
         The fault timeline (type, robot, start, duration).
     meta : dict
@@ -414,14 +415,20 @@ def _result(scenario: Scenario, controller: Controller, seed: int, rec: _Record,
         "seed": seed,
         "timing": timing,
     }
+    # a run says which views were held only where one was: flags that stayed True
+    # everywhere are dropped, so a run's info does not depend on its sensor's kind
+    info = {k: a for k, a in rec.info.items() if not (k in _SEEN and a.all())}
     return SimResult(
         robots=net.robots, t=rec.t, positions=rec.positions, commands=rec.commands,
         velocities=rec.velocities, modes=rec.modes, alpha=rec.alpha,
         constraint_values=rec.gvals,
         constraint_labels=tuple(c.label for c in net.constraints), delta=net.delta.copy(),
         speed_factor=rec.factor, states=rec.states, inputs=rec.inputs, limited=rec.limited,
-        control_time=rec.ctime, info=rec.info,
+        control_time=rec.ctime, info=info,
         faults=[f.to_dict() for f in scenario.faults], meta=meta)
+
+
+_SEEN = ("seen_leader", "seen_source", "seen_target")
 
 
 def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,

@@ -5,20 +5,17 @@ Run with ``-s`` to see the measured numbers.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import qpformation as qf
 from qpformation.controllers import controller_names, make_controller
-from qpformation.experiments import load_experiment
+from qpformation.experiment import load_experiment
 
 CONTROLLERS = ["closed-form", "qp-exact"]
 SENSING = qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.1)
 SEEDS = range(20)
 BLIND = 2.0          # [m] the robots are blind beyond 2 m (§VI)
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 
 
 def _controller(name):
@@ -112,7 +109,7 @@ def test_on_the_paper_line_the_car_is_the_point_robot():
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_paper_car_toml_steers_and_differs_from_the_point_robot(name):
     """experiments/paper_car.toml: off-axis goal, headings off the path; where cars differ."""
-    exp = load_experiment(EXPERIMENTS / "paper_car.toml")
+    exp = load_experiment("paper_car")
     sc = exp.scenario(0)
     car, point = _car_and_point(name, sc)
     names = car.meta["input_names"]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.experiments import parse_experiment
+from qpformation.experiment import parse_experiment
 
 DT = 0.05
 
@@ -284,7 +284,8 @@ def test_with_a_range_just_beyond_the_constraint_the_waiting_robot_holds_its_vie
             ("qp-exact+estimate", qf.QPSafetyFilter(neighbour_motion="estimate"), True)):
         r = _blind_run(ctrl, 1.62, seed)
         s = qf.metrics.summary(r)
-        seen = r.info["seen_source"]
+        # present only where a view was held: absent means every view was fresh
+        seen = r.info.get("seen_source", np.ones(r.constraint_values.shape, dtype=bool))
         longest = _longest_blind(seen, r.dt)
         target_modes = r.modes[:, r.target][~seen]
         print(f"\n1.62 m, seed {seed}, {label}: held views {s['held_views']}, out of "

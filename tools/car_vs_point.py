@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 import qpformation as qf
-from qpformation.experiments import load_experiment
+from qpformation.experiment import load_experiment
 
 
 def compare(path: str | Path) -> dict[str, dict[str, Any]]:
