@@ -165,6 +165,7 @@ def test_scale_back_lands_on_the_exact_condition():
     opts = FilterOptions(safety="sampled", gamma=0.5)
     batch = assemble(net, team_terms(net, views, 1.0), opts, views, sc.dt)
     assert batch.size > 5
+    restored = 0
     for _ in range(20):
         x = rng.normal(size=(batch.size, 2)) * rng.uniform(0.01, 3.0)
         s = sampled_scale(batch, x)
@@ -175,14 +176,25 @@ def test_scale_back_lands_on_the_exact_condition():
         a = batch.gx * xs[:, :1] + batch.gy * xs[:, 1:]
         w = np.einsum("ij,ij->i", xs, xs)[:, None]
         G = batch.gval + 2 * dt * a + 4 * dt * dt * w           # range: exact
-        hopeless = (con & (batch.gval > batch.sampled.bound)).any(axis=1)   # even u = 0 fails
-        assert (s[hopeless] == 0).all() and hopeless.sum() < batch.size
-        ok = con & ~hopeless[:, None]
-        assert (G[ok] <= batch.sampled.bound[ok] + 1e-12).all()
+        moved = s > 0
+        assert (G[con & moved[:, None]] <= batch.sampled.bound[con & moved[:, None]]
+                + 1e-12).all()
+        # where s = 0 no point of the ray in (0, 1] keeps every row: the robot stands still
+        grid = np.linspace(1e-3, 1.0, 400)
+        for j in np.flatnonzero(~moved):
+            xs_j = grid[:, None] * x[j]
+            aj = xs_j @ np.stack([batch.gx[j], batch.gy[j]])
+            Gj = batch.gval[j] + 2 * dt * aj + 4 * dt * dt * (xs_j ** 2).sum(1)[:, None]
+            ok_j = (Gj <= batch.sampled.bound[j]) | ~con[j]
+            assert not ok_j.all(axis=1).any()
+        stop_on_ok = (~moved) & ~(con & (batch.gval > batch.sampled.bound)).any(axis=1)
+        assert not stop_on_ok.any() or (np.abs(x[stop_on_ok]).sum() == 0)
         # and nothing shorter than needed: where s < 1 some row is tight
         short = s < 1
         gap = np.where(con, batch.sampled.bound - G, np.inf).min(axis=1)
         assert (gap[short & (s > 0)] < 1e-9).all()
+        restored += int((moved & (con & (batch.gval > batch.sampled.bound)).any(axis=1)).sum())
+    assert restored > 0          # views that broke the condition and a ray that restores it
 
 
 def _faulted_runs(count, seed, sizes=(4, 14), duration=40.0, **kw):

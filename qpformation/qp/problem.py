@@ -570,9 +570,11 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     """The largest ``s ∈ [0, 1]`` (k,) for which ``s·x`` keeps every sampled condition.
 
     For each constraint row, with ``a = ∇ĝ·x`` and ``w = ‖x‖²``, the bound
-    ``ĝ + 2dt·s·a + 2L·dt²·s²·w ≤ T_c`` (exact for a range constraint) is a quadratic
-    in ``s`` that holds at ``s = 0`` whenever ``ĝ ≤ T_c``; ``s`` is its largest root
-    capped at 1 (0 where even ``s = 0`` fails, so the robot stops).
+    ``ĝ + 2dt·s·a + 2L·dt²·s²·w ≤ T_c`` (exact for a range constraint) holds on an
+    interval of ``s``: ``[0, s⁺]`` where ``ĝ ≤ T_c`` (then ``s = 0`` always works), and
+    ``[s⁻, s⁺]`` away from 0 where the view already breaks the condition (noise) and
+    moving along ``x`` restores it. ``s`` is the largest point of the intersection of the
+    rows' intervals and ``[0, 1]``; where that is empty, 0: the robot stands still.
     """
     rows = batch.sampled
     if rows is None:
@@ -584,18 +586,27 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     qa = 2.0 * rows.curvature * dt * dt * w
     qb = 2.0 * dt * a
     qc = np.where(con, batch.gval - rows.bound, -1.0)
-    at_one = qa + qb + qc <= 0.0
-    disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
-    # the positive root, in the form that does not cancel: 2(−c)/(b + √Δ) for b > 0
-    pos_b = qb > 0
-    den = np.where(pos_b, qb + disc, 2.0 * qa)
-    num = np.where(pos_b, -2.0 * qc, disc - qb)
-    root = np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
-    s = np.where(at_one, 1.0, np.clip(root, 0.0, 1.0))
-    s = np.where(qc > 0, 0.0, s)
-    s = np.where(con, s, 1.0)
-    out: FloatArray = s.min(axis=1) if s.shape[1] else np.ones(len(x))
-    return out
+    disc = qb * qb - 4.0 * qa * qc
+    real = disc >= 0.0
+    root = np.sqrt(np.where(real, disc, 0.0))
+    # the two roots in forms that do not cancel: s± = (−b ± √Δ)/(2a) = 2c/(−b ∓ √Δ)
+    big = np.where(qb > 0, -qb - root, -qb + root)          # −b ∓ √Δ, the larger in size
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.where(qa > 0, big / (2.0 * qa), np.where(qb != 0, -qc / qb, np.inf))
+        r2 = np.where(big != 0, 2.0 * qc / big, 0.0)      # big = 0: a double root at 0
+    lo_root, hi_root = np.minimum(r1, r2), np.maximum(r1, r2)
+    linear = qa <= 0.0                                       # x = 0 or L = 0: b s + c ≤ 0
+    lin_hi = np.where(qb > 0, -qc / np.where(qb > 0, qb, 1.0), np.where(qc <= 0, np.inf, -np.inf))
+    lin_lo = np.where(qb < 0, -qc / np.where(qb < 0, qb, 1.0), np.where(qc <= 0, 0.0, np.inf))
+    lo = np.where(linear, np.where(qb > 0, 0.0, lin_lo), np.where(qc <= 0, 0.0, lo_root))
+    hi = np.where(linear, np.where(qb < 0, np.inf, lin_hi), hi_root)
+    lo = np.where(real | linear, lo, np.inf)                 # no real root: never holds
+    lo = np.where(con, lo, 0.0)
+    hi = np.where(con, hi, np.inf)
+    low = lo.max(axis=1) if lo.shape[1] else np.zeros(len(x))
+    high = np.minimum(hi.min(axis=1) if hi.shape[1] else np.ones(len(x)), 1.0)
+    out: FloatArray = np.where(low <= high, high, 0.0)
+    return np.maximum(out, 0.0)
 
 
 def _options(kw: dict[str, Any]) -> FilterOptions:
