@@ -177,9 +177,32 @@ def test_osqp_settings_pass_through_and_default_tolerance_is_tight():
     assert be.settings["eps_abs"] == 1e-9 and be.settings["polishing"] is True
     loose = make_backend("osqp", eps_abs=1e-3, eps_rel=1e-3, polishing=False)
     assert loose.settings["eps_abs"] == 1e-3 and loose.settings["polishing"] is False
-    with pytest.raises(qf.InvalidInputError, match="OSQP rejected"):
-        make_backend("osqp", no_such_setting=1).solve(np.eye(2), np.zeros(2), np.zeros((0, 2)),
-                                                      np.zeros(0))
+    # checked when the backend is made, naming the setting
+    with pytest.raises(qf.InvalidInputError, match="no setting 'no_such_setting'"):
+        make_backend("osqp", no_such_setting=1)
+    with pytest.raises(qf.InvalidInputError, match="did you mean 'eps_abs'"):
+        make_backend("osqp", epsabs=1e-3)
+    with pytest.raises(qf.InvalidInputError, match="OSQP rejected the settings: eps_abs must "
+                                                  "be nonnegative"):
+        qf.QPSafetyFilter(backend="osqp", eps_abs=-1.0)
+
+
+@pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")
+def test_nearly_parallel_rows_are_merged_for_iterative_solvers():
+    from qpformation.qp.backends import _conditioned
+
+    gx = np.array([1.0, 1.0 + 1e-12, 0.0, 0.0, 3.0])
+    gy = np.array([0.0, 1e-13, 0.0, 2.0, 0.0])
+    h = np.array([0.5, 0.2, 1.0, 4.0, 3.0])
+    rows, A, b = _conditioned(gx, gy, h)
+    # the three rows along +x merge into the tightest (x ≤ 0.2), padding goes, y ≤ 2 stays
+    assert sorted(rows.tolist()) == [1, 3]
+    np.testing.assert_allclose(np.linalg.norm(A, axis=1), 1.0)
+    prob = make_problem([1.0, 5.0], np.stack([gx, gy], axis=1), h)
+    for backend in ("osqp", "exact"):
+        res = qf.qp.solve(prob, backend, on_infeasible="none")
+        np.testing.assert_allclose(res.x, [0.2, 2.0], atol=1e-7)
+        assert res.kkt_residual() < 1e-6
 
 
 @pytest.mark.skipif(not installed("cvxpy"), reason="cvxpy is not installed")
@@ -189,5 +212,7 @@ def test_cvxpy_problem_is_dpp_and_reused():
     p2 = with_box([0.0, 1.0], [[0.0, 1.0]], [0.05], 0.2)
     qf.qp.solve_with(be, p1)
     qf.qp.solve_with(be, p2)
-    assert list(be._problems) == [5]
-    assert be._problems[5].problem.is_dpp()
+    # one DPP problem serves both: 5 rows each, of which the parallel pair (the rate
+    # row and the box side along it) reach the solver merged into the tighter
+    assert list(be._problems) == [4]
+    assert be._problems[4].problem.is_dpp()

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
-from ..errors import InvalidInputError
+from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..laws import team_terms
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
@@ -247,7 +247,12 @@ class QPSafetyFilter:
         scale = np.ones(n) if opts.safety == "sampled" else None
         rows = batch.rows_of
         if batch.size:
-            sol = solve_batch(batch, self._backend, self.on_infeasible, opts.slack_weight, net)
+            try:
+                sol = solve_batch(batch, self._backend, self.on_infeasible, opts.slack_weight,
+                                  net)
+            except (SolverError, InfeasibleQP) as exc:
+                raise type(exc)(f"at t = {views.t:g} s, {exc}",
+                                **_error_fields(exc)) from exc
             x = sol.x
             if scale is not None:
                 s = sampled_scale(batch, x)
@@ -265,6 +270,13 @@ class QPSafetyFilter:
         if scale is not None:
             info["scale"] = scale
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+
+def _error_fields(exc: Exception) -> dict[str, Any]:
+    """The extra fields of an :class:`~qpformation.InfeasibleQP` (robot, rows) to keep."""
+    if isinstance(exc, InfeasibleQP):
+        return {"robot": exc.robot, "rows": exc.rows}
+    return {}
 
 
 def _nominal(fn: Callable[..., Any], network: Network, views: Views) -> FloatArray:

@@ -151,24 +151,51 @@ def _names(batch: QPBatch, network: Network | None) -> list[str]:
     return [network.robots[int(r)] for r in batch.rows_of]
 
 
+def _conditioned(gx: FloatArray, gy: FloatArray, h: FloatArray
+                 ) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    """One robot's rows as a solver should see them: unit normals, duplicates merged.
+
+    Rows are scaled to unit normals (``a/‖a‖ · u ≤ b/‖a‖``); padding (``0·u ≤ b``,
+    ``b ≥ 0``) is dropped; of rows whose normals agree to 1e-9 only the tightest is
+    kept (nearly parallel rows stall iterative solvers such as OSQP). Returns the kept
+    rows' indices, their unit rows (r, 2) and right-hand sides (r,); a kept row's dual
+    ``λ`` on the unit row is ``λ/‖a‖`` on the original one.
+    """
+    norm = np.hypot(gx, gy)
+    live = norm > 1e-12
+    keep = np.flatnonzero(live | (h < 0))                  # 0·u ≤ b < 0: infeasible, kept
+    n = np.where(live[keep], norm[keep], 1.0)
+    A = np.stack([gx[keep] / n, gy[keep] / n], axis=-1)
+    b = h[keep] / n
+    if len(keep) > 1:
+        order = np.argsort(b, kind="stable")                # tightest first
+        A, b, keep = A[order], b[order], keep[order]
+        dup = np.zeros(len(keep), dtype=bool)
+        cos = A @ A.T
+        for i in range(len(keep)):
+            if not dup[i]:
+                dup[i + 1:] |= cos[i, i + 1:] > 1.0 - 1e-9
+        A, b, keep = A[~dup], b[~dup], keep[~dup]
+    return keep, A, b
+
+
 def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray,
                gy: FloatArray, h: FloatArray, keys: Sequence[Any], names: Sequence[str]
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
-    """One backend call per robot, padding rows (``0·u ≤ h``, ``h > 0``) dropped."""
+    """One backend call per robot, on its conditioned rows (:func:`_conditioned`)."""
     k, width = h.shape
     x = np.full((k, 2), np.nan)
     z = np.zeros((k, width))
     found = np.zeros(k, dtype=bool)
     times = np.zeros(k)
-    real = (gx != 0) | (gy != 0) | (h <= 0)
+    norm = np.hypot(gx, gy)
     with getattr(be, "silenced", nullcontext)():
         for j in range(k):
             t0 = time.perf_counter()
-            rows = np.flatnonzero(real[j])
-            A = np.stack([gx[j, rows], gy[j, rows]], axis=-1)
+            rows, A, b = _conditioned(gx[j], gy[j], h[j])
             Pj = np.eye(2) if P is None else np.array(P[j], dtype=float)
             try:
-                xj, zj, st = be.solve(Pj, -u0[j], A, h[j, rows].copy(), key=keys[j])
+                xj, zj, st = be.solve(Pj, -u0[j], A, b, key=keys[j])
             except (SolverError, InvalidInputError) as exc:
                 raise type(exc)(f"robot {names[j]!r}: {exc}") from exc
             except Exception as exc:  # a backend's own exception, wrapped and chained
@@ -177,7 +204,7 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
             if st == QPStatus.OPTIMAL and xj is not None:
                 x[j] = xj
                 if zj is not None:
-                    z[j, rows] = zj
+                    z[j, rows] = zj / np.where(norm[j, rows] > 1e-12, norm[j, rows], 1.0)
                 found[j] = True
             times[j] = time.perf_counter() - t0
     return x, z, found, times

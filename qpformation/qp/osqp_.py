@@ -63,6 +63,49 @@ def _pattern(capacity: int) -> tuple[sp.csc_matrix, sp.csc_matrix]:
     return P, A
 
 
+def _check_settings(settings: dict[str, Any]) -> None:
+    """Refuse unknown setting names and values OSQP rejects, naming them, at once."""
+    import difflib
+    import io
+    import tempfile
+    from contextlib import redirect_stderr, redirect_stdout
+
+    P, A = _pattern(1)
+    plain = osqp.OSQP()
+    plain.setup(P, np.zeros(2), A, np.full(1, -_BIG), np.full(1, _BIG), verbose=False)
+    known = {k for k in dir(plain.settings) if not k.startswith("_")}
+    for key in settings:
+        if key not in known:
+            near = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise InvalidInputError(f"OSQP has no setting {key!r}{hint}")
+    s = osqp.OSQP()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    # OSQP says why through Python's sys.stdout or C's standard streams: catch all three
+    told = io.StringIO()
+    with tempfile.TemporaryFile() as err, redirect_stdout(told), redirect_stderr(told):
+        os.dup2(err.fileno(), 1)
+        os.dup2(err.fileno(), 2)
+        try:
+            s.setup(P, np.zeros(2), A, np.full(1, -_BIG), np.full(1, _BIG), **settings)
+            failure = None
+        except Exception as exc:  # OSQP says why on its C output only
+            failure = exc
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+        err.seek(0)
+        said = err.read().decode(errors="replace") + told.getvalue()
+    if failure is not None:
+        why = "; ".join(ln.split(":", 1)[-1].strip() for ln in said.splitlines()
+                        if "validate_settings" in ln) or str(failure)
+        raise InvalidInputError(f"OSQP rejected the settings: {why}")
+
+
 class OSQPBackend:
     """OSQP with one persistent, warm-started solver per key (robot).
 
@@ -84,6 +127,7 @@ class OSQPBackend:
             settings["polishing"] = settings.pop("polish")
         self.settings = {**DEFAULTS, **settings}
         self._solvers: dict[Any, tuple[Any, int]] = {}
+        _check_settings(self.settings)
 
     @contextmanager
     def silenced(self) -> Iterator[None]:
