@@ -42,6 +42,7 @@ import sys
 import time
 from collections.abc import Generator, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,6 +69,7 @@ from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = [
     "DEFAULT_BATCH",
+    "LOCK",
     "CompareResult",
     "FolderState",
     "Interrupted",
@@ -284,6 +286,8 @@ _TABLES = ("experiment.json", "experiment.toml", "runs.csv", "summary.csv", "sum
            "report.html")
 _FIGURE = re.compile(r"(fig7_y|constraints|modes|distributions|fig6_snapshots_[A-Za-z0-9_.+-]+"
                      r"|worst_[A-Za-z0-9_.+-]+)\.png")
+#: The file a running ``compare`` holds in its folder (its process id inside).
+LOCK = ".compare.lock"
 _RUN_FILE = re.compile(r"\d{5}-\d{2}-[A-Za-z0-9_.+-]+\.(json|npz)")
 
 
@@ -353,7 +357,7 @@ def inspect_folder(out: str | Path) -> FolderState:
             for q in sorted(p.iterdir()):
                 if not (q.is_file() and (_RUN_FILE.fullmatch(q.name) or is_temporary(q.name))):
                     foreign.append(f"runs/{q.name}")
-        elif p.is_file() and (name in _TABLES or _FIGURE.fullmatch(name)
+        elif p.is_file() and (name in _TABLES or name == LOCK or _FIGURE.fullmatch(name)
                               or is_temporary(name)):
             results.append(name)
         else:
@@ -532,21 +536,75 @@ def _execute(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool,
         for unit in units:
             yield from _task(experiment, unit, keep)
         return
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(units)), initializer=_ignore_sigint)
+    yield from _pool_rounds(experiment, units, keep, jobs)
+
+
+def _pool_rounds(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool,
+                 jobs: int) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    """Work units in worker processes, surviving the death of a worker.
+
+    A dead worker breaks the pool: the units it left unfinished are run again, one run
+    at a time, in a fresh pool; a run whose worker dies a second time is run in a
+    process of its own, and if that dies too it becomes a failed row that says so.
+    """
+    queue = [list(u) for u in units]
+    for attempt in range(3):
+        if not queue:
+            return
+        if attempt == 2:                        # each left-over run alone: find the culprit
+            for unit in queue:
+                yield from _isolated(experiment, unit, keep)
+            return
+        left = yield from _one_pool(experiment, queue, keep, jobs)
+        queue = [[r] for unit in left for r in unit]         # again, run by run
+
+
+def _one_pool(experiment: Experiment, queue: Sequence[list[Run]], keep: bool, jobs: int
+              ) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, list[list[Run]]]:
+    """Run ``queue`` in one pool; return the units a dead worker left unfinished."""
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(queue)), initializer=_ignore_sigint)
     finished = False
+    left: list[list[Run]] = []
     try:
-        pending: set[Future[Any]] = {pool.submit(_task, experiment, list(u), keep)
-                                     for u in units}
+        futs: dict[Future[Any], list[Run]] = {pool.submit(_task, experiment, u, keep): u
+                                              for u in queue}
+        pending = set(futs)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                yield from fut.result()
+                try:
+                    out = fut.result()
+                except BrokenProcessPool:
+                    left.append(futs[fut])
+                    continue
+                yield from out
         finished = True
     finally:
         if not finished:  # interrupted: the runs in flight are dropped, the saved ones kept
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
+    return left
+
+
+def _isolated(experiment: Experiment, unit: list[Run], keep: bool
+              ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    """One unit in a process of its own; a failed row for each run if that process dies."""
+    pool = ProcessPoolExecutor(max_workers=1, initializer=_ignore_sigint)
+    try:
+        out = pool.submit(_task, experiment, unit, keep).result()
+    except BrokenProcessPool:
+        for run in unit:
+            spec = experiment.controller(run.controller)
+            scenario, warns = experiment._build(run.instance)
+            row = _row(experiment, spec, run.instance, scenario, warns)
+            row.update(status="error", error="the worker process died (3 times) while "
+                                             "simulating this run")
+            yield run, row, None
+        return
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    yield from out
 
 
 def _connect(address: str) -> Any:
@@ -615,6 +673,49 @@ def preflight(experiment: Experiment) -> None:
         except QPFormationError as exc:
             raise ExperimentError(f"{experiment.source}: controllers[{j}] ({spec.label}): "
                                   f"{exc}") from None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def check_lock(out: Path) -> None:
+    """Refuse a folder another living ``compare`` is writing (a stale lock is ignored)."""
+    lock = out / LOCK
+    try:
+        pid = int(lock.read_text().strip() or "0")
+    except (OSError, ValueError):
+        return
+    if pid and pid != os.getpid() and _pid_alive(pid):
+        raise OutputFolderError(f"{out}: another compare (process {pid}) is writing this "
+                                f"folder; wait for it to finish, or give another --out")
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold ``out``'s lock (created exclusively; a stale one from a dead process is taken)."""
+    lock = out / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            check_lock(out)                     # raises if its holder lives
+            lock.unlink(missing_ok=True)        # a dead holder's: take it over
+    else:
+        raise OutputFolderError(f"{out}: cannot take the folder's lock {lock}")
+    try:
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
 
 
 def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
@@ -689,6 +790,7 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         batch_size = 1
     preflight(experiment)
     all_runs = plan(experiment)
+    check_lock(out)
     state = inspect_folder(out)
     action = _decide(state, experiment, len(all_runs), resume, force)
     _check_writable(out, action == "force")
@@ -712,6 +814,15 @@ def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
     """:func:`compare` once every check has passed: the first line that writes a file."""
     moved = _move_aside(state) if action == "force" else None
     out.mkdir(parents=True, exist_ok=True)
+    with _locked(out):
+        return _compare_locked(experiment, out, action, all_runs, jobs, client, progress,
+                               figures, report, batch_size, moved)
+
+
+def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Sequence[Run],
+                    jobs: int, client: Any, progress: bool, figures: bool, report: bool,
+                    batch_size: int | None, moved: Path | None) -> CompareResult:
+    """:func:`_compare` while holding the folder's lock."""
     _write_meta(out, experiment, len(all_runs), complete=False)  # first: the folder is ours
     runs_dir = out / "runs"
     runs_dir.mkdir(exist_ok=True)
