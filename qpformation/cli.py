@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from ._version import __version__
 from .controllers import controller_names
@@ -161,22 +162,37 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
+    bad = [n for n in args.sizes if n < 1]
+    if bad:
+        raise InvalidInputError(f"--sizes: team sizes must be at least 1, got {bad[0]}")
+    if args.repeats is not None and args.repeats < 1:
+        raise InvalidInputError(f"--repeats must be at least 1, got {args.repeats}")
+
     bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp, batch=args.batch)
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``qpformation COMMAND: error: MESSAGE`` (one line) and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``qpformation`` command."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="qpformation", epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Formation control with configuration-space constraints (Pereira, Das, "
                     "Kumar, Campos, IROS 2003): run and compare the closed-form switched law "
                     "and the QP safety filter on experiment files.")
     p.add_argument("--version", action="version", version=f"qpformation {__version__}")
-    quiet = argparse.ArgumentParser(add_help=False)
+    quiet = _Parser(add_help=False)
     quiet.add_argument("-q", "--quiet", action="store_true",
                        help="print nothing but errors (no progress bar, no tables)")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=_Parser)
     r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
                        "and figures", description="One run of an experiment (one controller, "
                        "one scenario instance): prints its metrics and writes its "

@@ -614,6 +614,9 @@ def _connect(address: str) -> Any:
     except ImportError:
         raise InvalidInputError("--scheduler needs Dask distributed: pip install "
                                 "'qpformation[cluster]'") from None
+    if not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?/?|[\w.-]+:\d+", address):
+        raise InvalidInputError(f"--scheduler {address!r}: not a scheduler address; give "
+                                "one like tcp://HOST:8786")
     try:
         return Client(address, set_as_default=False, timeout=10)
     except (OSError, TimeoutError, ValueError) as exc:
