@@ -321,70 +321,119 @@ class _FaultPlan:
                 factor[row] *= f.speed_factor()
 
 
-def _step_loop(net: Network, model: RobotModel, sensor: Any, controller: Controller,
-               state: FloatArray, dt: float, steps: int, faults: _FaultPlan,
-               exact: bool | NDArray[np.bool_], bar: Any = None) -> _Record:
-    """Sample and hold for ``steps`` periods of ``dt`` [s] from ``state``: the recording.
+class _Stepper:
+    """One run's sample-and-hold, one sample at a time: the simulator's only step.
 
-    ``exact`` says, for the whole team or per constraint edge, whether the views are
-    the true positions, so that the ``g`` the controller saw is the true one.
+    At sample ``k`` (``t_k = k·dt``), :meth:`observe` gives the robots' views and
+    :meth:`act` has the controller compute the team's commands from them, records
+    the sample and, unless it is the last (``k = steps``), holds the commands for one
+    period with the robot model's limits and the faults in force. ``exact`` says,
+    for the whole team or per constraint edge, whether the views are the true
+    positions, so that the ``g`` the controller saw is the true one.
     """
-    n, m = net.n, net.m
-    T = steps + 1
-    s = state.shape[1]
-    k_in = len(model.input_names)
-    t_arr = np.arange(T, dtype=np.float64) * dt
-    positions = np.empty((T, n, 2))
-    commands = np.empty((T, n, 2))
-    velocities = np.zeros((T, n, 2))
-    modes = np.empty((T, n), dtype=np.int8)
-    alpha = np.empty((T, n))
-    gvals = np.empty((T, m))
-    factor = np.ones((T, n))
-    states = np.empty((T, n, s))
-    inputs = np.zeros((T, n, k_in))
-    limited = np.zeros((T, n), dtype=bool)
-    ctime = np.empty(T)
-    info: dict[str, NDArray[Any]] = {}
-    every = isinstance(exact, (bool, np.bool_))
-    if not every:
-        mask = np.asarray(exact, dtype=bool)
-        if mask.all() or not mask.any():
-            every, exact = True, bool(mask.all())
-    for k in range(T):
-        t = float(t_arr[k])
+
+    def __init__(self, net: Network, model: RobotModel, sensor: Any, controller: Controller,
+                 state: FloatArray, dt: float, steps: int, faults: _FaultPlan,
+                 exact: bool | NDArray[np.bool_]):
+        n, m = net.n, net.m
+        T = steps + 1
+        self.net, self.model, self.sensor, self.controller = net, model, sensor, controller
+        self.state, self.dt, self.steps, self.faults = state, dt, steps, faults
+        self.k = 0
+        self.t = np.arange(T, dtype=np.float64) * dt
+        self.positions = np.empty((T, n, 2))
+        self.commands = np.empty((T, n, 2))
+        self.velocities = np.zeros((T, n, 2))
+        self.modes = np.empty((T, n), dtype=np.int8)
+        self.alpha = np.empty((T, n))
+        self.gvals = np.empty((T, m))
+        self.factor = np.ones((T, n))
+        self.states = np.empty((T, n, state.shape[1]))
+        self.inputs = np.zeros((T, n, len(model.input_names)))
+        self.limited = np.zeros((T, n), dtype=bool)
+        self.ctime = np.empty(T)
+        self.info: dict[str, NDArray[Any]] = {}
+        self.every = isinstance(exact, (bool, np.bool_))
+        self.exact = exact
+        if not self.every:
+            self.mask = np.asarray(exact, dtype=bool)
+            if self.mask.all() or not self.mask.any():
+                self.every, self.exact = True, bool(self.mask.all())
+
+    @property
+    def done(self) -> bool:
+        """Whether every sample has been recorded."""
+        return self.k > self.steps
+
+    def observe(self) -> Any:
+        """The views of sample ``k`` (the sensor advances: call once per sample)."""
+        return self.sensor.observe(float(self.t[self.k]), self.state[:, :2])
+
+    def act(self, views: Any, nominal: FloatArray | None = None) -> Any:
+        """Compute, record and hold sample ``k``'s commands; the controller's output.
+
+        ``nominal`` (n, 2) [m/s], if given, is passed to the controller's
+        ``compute(network, views, nominal=...)``.
+        """
+        k, net, state = self.k, self.net, self.state
+        t = float(self.t[k])
         q = state[:, :2]
-        views = sensor.observe(t, q)
         t0 = time.perf_counter()
-        out = controller.compute(net, views)
-        ctime[k] = time.perf_counter() - t0
+        out = (self.controller.compute(net, views) if nominal is None
+               else self.controller.compute(net, views, nominal=nominal))  # type: ignore[call-arg]
+        self.ctime[k] = time.perf_counter() - t0
         guards.check_step(net, t, out.u, q)          # a NaN is named where it appears
-        positions[k] = q
-        states[k] = state
-        commands[k] = out.u
-        modes[k] = out.modes
-        alpha[k] = out.alpha
-        if every:
-            gvals[k] = out.g if exact else net.constraint_values(q)
+        self.positions[k] = q
+        self.states[k] = state
+        self.commands[k] = out.u
+        self.modes[k] = out.modes
+        self.alpha[k] = out.alpha
+        if self.every:
+            self.gvals[k] = out.g if self.exact else net.constraint_values(q)
         else:
-            gvals[k] = np.where(mask, out.g, net.constraint_values(q))
+            self.gvals[k] = np.where(self.mask, out.g, net.constraint_values(q))
+        info = self.info
         for key, val in (*out.info.items(), *views.seen().items()):
             arr = info.get(key)
             if arr is None:
                 val = np.asarray(val)
-                arr = info[key] = np.zeros((T,) + val.shape, dtype=val.dtype)
+                arr = info[key] = np.zeros((len(self.t),) + val.shape, dtype=val.dtype)
             arr[k] = val
-        if k < steps:
-            faults.apply(t, factor[k])
-            st = model.step(state, out.u, dt, factor[k])
-            state = st.state
-            velocities[k] = st.velocity
-            inputs[k] = st.inputs
-            limited[k] = st.limited
+        if k < self.steps:
+            self.faults.apply(t, self.factor[k])
+            st = self.model.step(state, out.u, self.dt, self.factor[k])
+            self.state = st.state
+            self.velocities[k] = st.velocity
+            self.inputs[k] = st.inputs
+            self.limited[k] = st.limited
+        self.k = k + 1
+        return out
+
+    def record(self) -> _Record:
+        """The samples recorded so far (all of them once :attr:`done`)."""
+        k = self.k
+        if k == len(self.t):
+            return _Record(self.t, self.positions, self.commands, self.velocities, self.modes,
+                           self.alpha, self.gvals, self.factor, self.states, self.inputs,
+                           self.limited, self.ctime, self.info)
+        return _Record(self.t[:k].copy(), self.positions[:k].copy(), self.commands[:k].copy(),
+                       self.velocities[:k].copy(), self.modes[:k].copy(),
+                       self.alpha[:k].copy(), self.gvals[:k].copy(), self.factor[:k].copy(),
+                       self.states[:k].copy(), self.inputs[:k].copy(),
+                       self.limited[:k].copy(), self.ctime[:k].copy(),
+                       {key: a[:k].copy() for key, a in self.info.items()})
+
+
+def _step_loop(net: Network, model: RobotModel, sensor: Any, controller: Controller,
+               state: FloatArray, dt: float, steps: int, faults: _FaultPlan,
+               exact: bool | NDArray[np.bool_], bar: Any = None) -> _Record:
+    """Sample and hold for ``steps`` periods of ``dt`` [s] from ``state``: the recording."""
+    stepper = _Stepper(net, model, sensor, controller, state, dt, steps, faults, exact)
+    while not stepper.done:
+        stepper.act(stepper.observe())
         if bar is not None:
             bar.update(1)
-    return _Record(t_arr, positions, commands, velocities, modes, alpha, gvals, factor,
-                   states, inputs, limited, ctime, info)
+    return stepper.record()
 
 
 def _progress_bar(controller: Controller, total: int) -> Any:
@@ -431,6 +480,20 @@ def _result(scenario: Scenario, controller: Controller, seed: int, rec: _Record,
 _SEEN = ("seen_leader", "seen_source", "seen_target")
 
 
+def _start(scenario: Scenario, controller: Controller, seed: int) -> _Stepper:
+    """A fresh run of ``scenario``: its sensor, faults and initial state, at sample 0."""
+    net = scenario.network
+    sensor = _make_sensor(scenario, seed)
+    controller.reset(net, scenario.dt)
+    model = scenario.robot
+    state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
+    plan = _FaultPlan([(f, net.index(f.robot)) for f in scenario.faults])
+    # record the true g unless the sensor promises its views are the true positions
+    exact = bool(getattr(sensor, "exact", False))
+    return _Stepper(net, model, sensor, controller, state, scenario.dt, scenario.steps, plan,
+                    exact)
+
+
 def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
              progress: bool = False) -> SimResult:
     """Run ``controller`` on ``scenario``.
@@ -460,22 +523,17 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     if not isinstance(controller, Controller):
         raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
     t_setup = time.perf_counter()
-    net = scenario.network
-    sensor = _make_sensor(scenario, seed)
-    controller.reset(net, scenario.dt)
-    model = scenario.robot
-    state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
-    plan = _FaultPlan([(f, net.index(f.robot)) for f in scenario.faults])
-    # record the true g unless the sensor promises its views are the true positions
-    exact = bool(getattr(sensor, "exact", False))
+    stepper = _start(scenario, controller, seed)
     t_loop = time.perf_counter()
     bar = _progress_bar(controller, scenario.steps + 1) if progress else None
     try:
-        rec = _step_loop(net, model, sensor, controller, state, scenario.dt, scenario.steps,
-                         plan, exact, bar)
+        while not stepper.done:
+            stepper.act(stepper.observe())
+            if bar is not None:
+                bar.update(1)
     finally:
         if bar is not None:
             bar.close()
     t_done = time.perf_counter()
-    return _result(scenario, controller, seed, rec,
+    return _result(scenario, controller, seed, stepper.record(),
                    {"setup": t_loop - t_setup, "loop": t_done - t_loop})

@@ -229,13 +229,25 @@ class QPSafetyFilter:
         if self.backend != "exact":
             self._backend = make_backend(self.backend, self.solver, **self.solver_options)
 
-    def compute(self, network: Network, views: Views) -> ControlOutput:
-        """Each robot's QP from its local view; all robots at once with ``exact``."""
+    def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
+        """Each robot's QP from its local view; all robots at once with ``exact``.
+
+        Parameters
+        ----------
+        network : Network
+        views : Views
+        nominal : array (n, 2), optional
+            Commands [m/s] to filter at this step, in place of the filter's own
+            nominal (the SAFE law or its ``nominal`` callable).
+        """
         net, opts = network, self.options
         if self._net is not network:
             self.reset(network, self._dt if self._dt is not None else 1.0)
         terms = team_terms(net, views, opts.gain, opts.feedforward)
-        if self.nominal is not None:
+        if nominal is not None:
+            terms = replace(terms, u_nom=_checked(nominal, net, views.t,
+                                                     "QPSafetyFilter.compute: nominal must be"))
+        elif self.nominal is not None:
             terms = replace(terms, u_nom=_nominal(self.nominal, net, views))
         batch = assemble(net, terms, opts, views, self._dt, plan=self._plan)
         n = net.n
@@ -274,19 +286,23 @@ def _nominal(fn: Callable[..., Any], network: Network, views: Views) -> FloatArr
     except Exception as exc:
         raise InvalidInputError(f"QPSafetyFilter.nominal raised {type(exc).__name__}: "
                                 f"{exc}") from exc
+    return _checked(raw, network, views.t, "QPSafetyFilter.nominal must return")
+
+
+def _checked(raw: Any, network: Network, t: float, what: str) -> FloatArray:
+    """Nominal commands (n, 2) [m/s] at ``t`` [s], checked; ``what`` opens the message."""
     try:
         u = np.array(raw, dtype=float)
     except (TypeError, ValueError):
-        raise InvalidInputError("QPSafetyFilter.nominal must return numbers of shape "
-                                f"({network.n}, 2), got {raw!r:.80}") from None
+        raise InvalidInputError(f"{what} numbers of shape ({network.n}, 2), "
+                                f"got {raw!r:.80}") from None
     if u.shape != (network.n, 2):
-        raise InvalidInputError(f"QPSafetyFilter.nominal must return shape ({network.n}, 2),"
-                                f" got {u.shape}")
+        raise InvalidInputError(f"{what} shape ({network.n}, 2), got {u.shape}")
     bad = ~np.isfinite(u).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise InvalidInputError(f"QPSafetyFilter.nominal: the command of robot "
-                                f"{network.robots[i]!r} is not finite at t = {views.t}: "
+        raise InvalidInputError(f"{what} finite commands: the command of robot "
+                                f"{network.robots[i]!r} is not finite at t = {t}: "
                                 f"{u[i].tolist()}")
     return u
 
