@@ -22,6 +22,7 @@ from .controllers import (
 )
 from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
+from .env import FormationEnv
 from .errors import (
     BackendNotAvailable,
     BatchError,
@@ -42,6 +43,7 @@ from .errors import (
     QPFormationWarning,
     ResourceLimitError,
     ResultFileError,
+    RunEndedError,
     SensingRangeWarning,
     SolverError,
     UnsafeStartWarning,
@@ -71,6 +73,7 @@ __all__ = [
     "ExperimentError",
     "Fail",
     "Fault",
+    "FormationEnv",
     "FormationGraph",
     "GraphError",
     "InfeasibleQP",
@@ -88,6 +91,7 @@ __all__ = [
     "RangeConstraint",
     "ResourceLimitError",
     "ResultFileError",
+    "RunEndedError",
     "SensingRangeWarning",
     "Region",
     "RobotModel",

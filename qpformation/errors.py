@@ -27,6 +27,7 @@ __all__ = [
     "QPFormationWarning",
     "ResourceLimitError",
     "ResultFileError",
+    "RunEndedError",
     "SensingRangeWarning",
     "SolverError",
     "UnsafeStartWarning",
@@ -126,6 +127,10 @@ class NonFiniteError(InvalidInputError):
         self.robot = robot
         self.t = t
         self.quantity = quantity
+
+
+class RunEndedError(InvalidInputError):
+    """A stepped run (:class:`~qpformation.FormationEnv`) was stepped past its duration."""
 
 
 class BatchError(InvalidInputError):
