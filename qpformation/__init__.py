@@ -122,11 +122,15 @@ __all__ = [
     "simulate_batch_iter",
 ]
 
-_LAZY = ("experiment", "plot")
+_LAZY = ("experiment", "plot", "envs")
 
 
 def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    """Import the heavier modules (``plot``, ``experiment``: matplotlib) on first use."""
+    """Import the heavier modules on first use.
+
+    ``plot`` and ``experiment`` (matplotlib), and ``envs`` (PettingZoo and Gymnasium,
+    the ``envs`` extra; not in ``__all__``, so ``import *`` never imports them).
+    """
     if name in _LAZY:
         import importlib
 

@@ -1,0 +1,274 @@
+"""A scenario as a PettingZoo ``ParallelEnv``, on :class:`~qpformation.FormationEnv`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from .. import _validate as v
+from ..controllers.base import Views
+from ..controllers.qp_filter import QPSafetyFilter
+from ..env import FormationEnv
+from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
+from ..scenario import Network, Scenario
+
+__all__ = ["FormationParallelEnv", "default_reward", "parallel_env"]
+
+FloatArray = NDArray[np.float64]
+Reward = Callable[[Scenario, FloatArray, FloatArray], Any]
+
+_SHIELDS = ("sampled", "paper", None)
+
+
+def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) -> FloatArray:
+    """Progress of the lead to its goal minus each robot's formation error, per step.
+
+    .. math::
+        r_i = \\|q_\\ell(t_k) - q_g\\| - \\|q_\\ell(t_{k+1}) - q_g\\|
+              - dt\\,\\|q_i(t_{k+1}) - q_{l(i)}(t_{k+1}) - o_i\\|
+
+    with ``ℓ`` the lead, ``q_g`` its goal, ``l(i)`` robot ``i``'s leader and ``o_i`` its
+    offset (the lead's own error term is 0). Over a run the sum is the lead's progress
+    [m] minus the time integral of the robot's formation error [m·s].
+
+    Parameters
+    ----------
+    scenario : Scenario
+    before, after : ndarray (n, 2)
+        True positions [m] at the start and the end of the step.
+
+    Returns
+    -------
+    ndarray (n,)
+        One reward per robot [m].
+    """
+    net = scenario.network
+    goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
+    progress = (np.linalg.norm(before[net.lead] - goal)
+                - np.linalg.norm(after[net.lead] - goal))
+    err = np.linalg.norm(after - after[net.leader] - net.offset, axis=1)
+    err[net.is_lead] = 0.0
+    return np.asarray(progress - scenario.dt * err, dtype=float)
+
+
+def _slots(net: Network) -> list[list[tuple[str, int]]]:
+    """Each robot's constraint neighbours: ("source", e) as target of e, ("target", e)."""
+    slots: list[list[tuple[str, int]]] = [[] for _ in range(net.n)]
+    for e in range(net.m):
+        slots[int(net.target[e])].append(("source", e))
+    for e in range(net.m):
+        slots[int(net.source[e])].append(("target", e))
+    return slots
+
+
+class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
+    """One agent per robot of a scenario; see :func:`parallel_env`."""
+
+    metadata = {"name": "qpformation_formation_v0", "render_modes": [],
+                "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario, shield: str | None = "sampled",
+                 reward: Reward | None = None, seed: int = 0, gain: float = 1.0,
+                 goal_tolerance: float = 0.05):
+        if not isinstance(scenario, Scenario):
+            raise InvalidTypeError(f"parallel_env takes a Scenario, got "
+                                   f"{type(scenario).__name__}")
+        if shield not in _SHIELDS:
+            raise InvalidInputError(f"parallel_env: shield must be 'sampled', 'paper' or None, "
+                                    f"got {shield!r}")
+        if reward is not None and not callable(reward):
+            raise InvalidInputError(f"parallel_env: reward must be a callable "
+                                    f"reward(scenario, before, after) -> (n,), got {reward!r}")
+        self.goal_tolerance = v.real(goal_tolerance, "parallel_env.goal_tolerance",
+                                     nonnegative=True)
+        self.scenario = scenario
+        self.shield = shield
+        self.reward_fn: Reward = reward if reward is not None else default_reward
+        controller = (None if shield is None
+                      else QPSafetyFilter(gain=gain, backend="exact", safety=shield))
+        self.env = FormationEnv(scenario, controller, seed=seed)
+        net = self.network = scenario.network
+        self.possible_agents = list(net.robots)
+        self.agents: list[str] = []
+        self.render_mode = None
+        self._slots = _slots(net)
+        self.slots = max((len(s) for s in self._slots), default=0)
+        size = 6 + 3 * self.slots
+        low = np.full(size, -np.inf)
+        high = np.full(size, np.inf)
+        low[8::3], high[8::3] = 0.0, 1.0
+        self._obs_space = spaces.Box(low, high, shape=(size,), dtype=np.float64)
+        v_max = float(net.max_speed)
+        self._act_space = spaces.Box(-v_max, v_max, shape=(2,), dtype=np.float64)
+        self._goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
+
+    # -- spaces -----------------------------------------------------------------------
+    def observation_space(self, agent: str) -> spaces.Box:
+        """The observation space of ``agent`` (one object, the same for every robot)."""
+        self._known(agent)
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """The velocity command ``(vx, vy)`` [m/s] in ``[−max_speed, max_speed]²``."""
+        self._known(agent)
+        return self._act_space
+
+    def _known(self, agent: str) -> None:
+        if agent not in self.network._index:
+            raise InvalidInputError(f"parallel_env: unknown agent {agent!r}; agents are "
+                                    f"{self.possible_agents}")
+
+    # -- observations -----------------------------------------------------------------
+    def _observe(self, views: Views) -> dict[str, FloatArray]:
+        net = self.network
+        setpoint = views.leader + net.offset
+        setpoint[net.is_lead] = self._goal
+        out = {}
+        for i, name in enumerate(net.robots):
+            obs = np.zeros(6 + 3 * self.slots)
+            obs[0:2] = views.own[i]
+            obs[2:4] = setpoint[i]
+            obs[4:6] = views.leader[i]
+            for j, (kind, e) in enumerate(self._slots[i]):
+                seen = views.source if kind == "source" else views.target
+                if seen is None:
+                    continue
+                obs[6 + 3 * j:8 + 3 * j] = seen[e]
+                obs[8 + 3 * j] = 1.0
+            out[name] = obs
+        return out
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[dict[str, FloatArray], dict[str, dict[str, Any]]]:
+        """Start again at ``t = 0``; ``seed``: a new sensing seed (default: the same)."""
+        views = self.env.reset(seed=seed)
+        self.agents = list(self.possible_agents)
+        return self._observe(views), {a: {"t": 0.0} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict[str, FloatArray], dict[str, float],
+                                                     dict[str, bool], dict[str, bool],
+                                                     dict[str, dict[str, Any]]]:
+        """Every live robot's velocity command [m/s] for one control period.
+
+        A robot without an action (none given, or a run already over for it)
+        commands zero.
+
+        Raises
+        ------
+        RunEndedError
+            Every agent has terminated or been truncated (call :meth:`reset`).
+        QPFormationError
+            An action for an unknown agent, of the wrong shape, or not finite.
+        """
+        if not self.agents:
+            raise RunEndedError("parallel_env.step: the run is over (every agent terminated "
+                                "or truncated); call reset()")
+        if not isinstance(actions, dict):
+            raise InvalidTypeError(f"parallel_env.step takes a dict of actions by agent, got "
+                                   f"{type(actions).__name__}")
+        for a in actions:
+            self._known(a)
+        commands = {r: actions.get(r, (0.0, 0.0)) for r in self.possible_agents}
+        before = self.env.positions
+        views, info = self.env.step(commands)
+        after = info["positions"]
+        raw = self.reward_fn(self.scenario, before, after)
+        rewards = self._rewards(raw)
+        done_goal = bool(np.linalg.norm(after[self.network.lead] - self._goal)
+                         <= self.goal_tolerance)
+        out = info["output"]
+        obs = self._observe(views)
+        agents = self.agents
+        term = {a: done_goal for a in agents}
+        trunc = {a: info["done"] and not done_goal for a in agents}
+        infos = {a: {"t": info["t"] + self.scenario.dt,
+                     "mode": int(out.modes[self.network.index(a)]),
+                     "command": out.u[self.network.index(a)].copy()} for a in agents}
+        obs = {a: obs[a] for a in agents}
+        rew = {a: rewards[a] for a in agents}
+        if done_goal or info["done"]:
+            self.agents = []
+        return obs, rew, term, trunc, infos
+
+    def _rewards(self, raw: Any) -> dict[str, float]:
+        names = self.possible_agents
+        if isinstance(raw, dict):
+            vals = [raw.get(a, 0.0) for a in names]
+        else:
+            vals = raw
+        try:
+            arr = np.asarray(vals, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"parallel_env: reward must return numbers, one per "
+                                    f"robot, got {raw!r:.80}") from None
+        if arr.shape != (len(names),):
+            raise InvalidInputError(f"parallel_env: reward must return shape ({len(names)},), "
+                                    f"got {arr.shape}")
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if len(bad):
+            raise InvalidInputError(f"parallel_env: the reward of robot {names[bad[0]]!r} is "
+                                    f"not finite: {arr[bad[0]]}")
+        return {a: float(r) for a, r in zip(names, arr)}
+
+    def state(self) -> FloatArray:
+        """The true positions of every robot, flattened (2n,) [m]."""
+        return self.env.positions.reshape(-1)
+
+    def result(self) -> Any:
+        """The run so far as a :class:`~qpformation.SimResult`."""
+        return self.env.result()
+
+    def render(self) -> None:
+        """No rendering: plot :meth:`result` with :mod:`qpformation.plot`."""
+        return None
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def parallel_env(scenario: Scenario, shield: str | None = "sampled",
+                 reward: Reward | None = None, *, seed: int = 0, gain: float = 1.0,
+                 goal_tolerance: float = 0.05) -> FormationParallelEnv:
+    """A PettingZoo ``ParallelEnv`` of ``scenario``: one agent per robot.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The team, its faults and its sensing.
+    shield : {"sampled", "paper", None}
+        Filter the agents' commands through ``QPSafetyFilter(safety=shield)``
+        (``"sampled"``: ``g ≤ 0`` kept for single integrators whatever the actions);
+        None: apply them as they are.
+    reward : callable, optional
+        ``reward(scenario, before, after)`` with the true positions (n, 2) [m] before
+        and after the step, returning one reward per robot, (n,) or a dict by robot
+        name; default :func:`default_reward`.
+    seed : int
+        Sensing seed (``reset(seed=...)`` changes it).
+    gain : float
+        ``k`` [1/s] of the shield's SAFE law (used where its modes need it).
+    goal_tolerance : float
+        Distance [m] of the lead to its goal at which every agent terminates.
+
+    Returns
+    -------
+    FormationParallelEnv
+        Agents: the robot names. Observation of each (Box, float64, ``6 + 3K``):
+        its own position, its set-point (its view of its leader plus its offset; the
+        lead: its goal), its view of its leader (the lead: itself), then ``K`` slots
+        (``K``: the most constraint edges any robot has) of ``(x, y, present)``: its
+        view of the source of each constraint it is the target of, then of the
+        target of each it is the source of, padded with zeros (``present`` 0). Action:
+        its velocity command [m/s], a Box of ``±max_speed`` per axis (the robot model
+        saturates its norm). Terminations: when the lead is within
+        ``goal_tolerance`` of its goal; truncations: at the scenario's duration.
+        ``infos[agent]``: ``"t"`` [s], ``"mode"``, ``"command"`` (the shielded command
+        held, [m/s]). :meth:`FormationParallelEnv.result` gives the run's
+        :class:`~qpformation.SimResult`.
+    """
+    return FormationParallelEnv(scenario, shield, reward, seed, gain, goal_tolerance)
