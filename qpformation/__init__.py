@@ -22,6 +22,7 @@ from .controllers import (
 )
 from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
+from .env import FormationEnv
 from .errors import (
     BackendNotAvailable,
     BatchError,
@@ -42,6 +43,7 @@ from .errors import (
     QPFormationWarning,
     ResourceLimitError,
     ResultFileError,
+    RunEndedError,
     SensingRangeWarning,
     SolverError,
     UnsafeStartWarning,
@@ -71,6 +73,7 @@ __all__ = [
     "ExperimentError",
     "Fail",
     "Fault",
+    "FormationEnv",
     "FormationGraph",
     "GraphError",
     "InfeasibleQP",
@@ -88,6 +91,7 @@ __all__ = [
     "RangeConstraint",
     "ResourceLimitError",
     "ResultFileError",
+    "RunEndedError",
     "SensingRangeWarning",
     "Region",
     "RobotModel",
@@ -118,11 +122,15 @@ __all__ = [
     "simulate_batch_iter",
 ]
 
-_LAZY = ("experiment", "plot")
+_LAZY = ("experiment", "plot", "envs")
 
 
 def __getattr__(name: str):  # type: ignore[no-untyped-def]
-    """Import the heavier modules (``plot``, ``experiment``: matplotlib) on first use."""
+    """Import the heavier modules on first use.
+
+    ``plot`` and ``experiment`` (matplotlib), and ``envs`` (PettingZoo and Gymnasium,
+    the ``envs`` extra; not in ``__all__``, so ``import *`` never imports them).
+    """
     if name in _LAZY:
         import importlib
 
