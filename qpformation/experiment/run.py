@@ -614,7 +614,7 @@ def _connect(address: str) -> Any:
     except ImportError:
         raise InvalidInputError("--scheduler needs Dask distributed: pip install "
                                 "'qpformation[cluster]'") from None
-    if not re.fullmatch(r"(tcp|tls|inproc|ucx|ws|wss)://[^\s/]+(:\d+)?/?|[\w.-]+:\d+", address):
+    if not re.fullmatch(r"[a-z]+://\S+|[\w.-]+:\d+", address):
         raise InvalidInputError(f"--scheduler {address!r}: not a scheduler address; give "
                                 "one like tcp://HOST:8786")
     try:
