@@ -18,6 +18,7 @@ from .controllers import (
     Views,
     control_step,
 )
+from .controllers.central import CentralisedQP
 from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .errors import (
@@ -50,6 +51,7 @@ from .sim import SimResult, simulate
 __all__ = [
     "BackendNotAvailable",
     "CarLike",
+    "CentralisedQP",
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",

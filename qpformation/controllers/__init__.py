@@ -1,10 +1,11 @@
-"""Team controllers: the closed-form switched law and the QP safety filter."""
+"""Team controllers: the closed-form switched law, the QP safety filter, the central QP."""
 
 from .base import Controller, ControlOutput, Views, control_step, perfect_views
+from .central import CentralisedQP
 from .closed_form import ClosedFormSwitching
 from .qp_filter import QPSafetyFilter
 from .registry import controller_names, make_controller, register_controller
 
-__all__ = ["ClosedFormSwitching", "ControlOutput", "Controller", "QPSafetyFilter", "Views",
+__all__ = ["CentralisedQP", "ClosedFormSwitching", "ControlOutput", "Controller", "QPSafetyFilter", "Views",
            "control_step", "controller_names", "make_controller", "perfect_views",
            "register_controller"]

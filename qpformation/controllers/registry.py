@@ -1,7 +1,8 @@
 """Controllers by name, as experiment files name them.
 
 ``closed-form`` is registered here; the QP filter registers ``qp-exact``,
-``qp-osqp``, ``qp-cvxpy`` and ``qp-qpsolvers:SOLVER``. A name is ``KIND`` or
+``qp-osqp``, ``qp-cvxpy`` and ``qp-qpsolvers:SOLVER``; the centralised baseline
+registers ``qp-central`` (``qp-central:BACKEND``). A name is ``KIND`` or
 ``KIND:ARGUMENT``; the factory gets the argument (or ``None``) and the parameters.
 """
 
@@ -18,7 +19,7 @@ __all__ = ["controller_names", "make_controller", "register_controller"]
 
 Factory = Callable[[str | None, dict[str, Any]], Controller]
 _REGISTRY: dict[str, Factory] = {}
-_OPTIONAL = ("qpformation.controllers.qp_filter",)
+_OPTIONAL = ("qpformation.controllers.qp_filter", "qpformation.controllers.central")
 
 
 def register_controller(kind: str, factory: Factory) -> None:

@@ -1,0 +1,304 @@
+"""The centralised barrier-certificate baseline: one team QP per step (DESIGN §8).
+
+Not decentralised: it reads every robot's true position (``Views.own``) and decides
+every robot's command at once. It is the reference that answers what deciding per
+robot costs (:class:`~qpformation.QPSafetyFilter`): in safety, in deviation from the
+nominal command, and in time to goal.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..errors import InvalidInputError, InvalidTypeError
+from ..laws import team_terms
+from ..modes import Mode
+from ..qp.central import (
+    SPEED_LIMITS,
+    TEAM_BACKENDS,
+    CentralProblem,
+    TeamSolver,
+    build_central,
+    central_scale,
+    make_team_solver,
+    solve_central,
+)
+from ..qp.problem import SAFETY
+from ..qp.status import QPStatus
+from ..scenario import Network
+from .base import ControlOutput, Views
+from .registry import register_controller
+
+__all__ = ["CentralisedQP"]
+
+FloatArray = NDArray[np.float64]
+_CRITICAL = int(Mode.CRITICAL)
+
+
+class CentralisedQP:
+    """One QP over every robot's command per step; **not decentralised**.
+
+    .. math::
+        \\min_{u_1..u_n} \\sum_i \\tfrac12\\|u_i - \\bar u_i\\|^2 \\quad\\text{s.t.}\\quad
+        \\partial_s g_c\\cdot u_s + \\partial_t g_c\\cdot u_t \\le b_c,\\quad
+        \\hat a_{\\phi,i}\\cdot u_i \\le 0 \\;(\\text{CRITICAL}),\\quad u_i \\in V_i,
+
+    with ``ū_i`` eq. 3 (``−k∇φ_i``) saturated by norm to the speed limit ``v`` and
+    ``V_i`` the speed limit inside the QP (see :mod:`qpformation.qp.central`). It
+    reads the whole team's true positions (``Views.own``) and none of the per-robot
+    views: a central computer that knows where every robot is.
+
+    Parameters
+    ----------
+    gain : float
+        ``k`` [1/s] of eq. 3.
+    safety : {"paper", "sampled"}
+        ``"paper"``: ``ġ_c ≤ −κ g_c₊`` with both robots' terms on every active
+        constraint, and eq. 6's positivity row of every CRITICAL robot.
+        ``"sampled"``: the joint sampled-time condition
+        ``g(k+1) ≤ min(0, (1−γ)g(k)) − ε_num`` with its second-order term bounded by
+        the speed limit and the curvature bound (``Network.curvature``), then an exact
+        scale-back (see Notes).
+    backend : {"osqp", "clarabel", "cvxpy"}
+        ``"osqp"``: one sparse problem per network, set up once and updated every step,
+        warm-started (:class:`~qpformation.qp.central.OSQPTeam`). ``"clarabel"`` and
+        ``"cvxpy"`` (``"cvxpy:SOLVER"``) set up the step's compact problem each step;
+        they also take ``speed="disc"``.
+    gamma : float
+        ``γ ∈ (0, 1]`` [dimensionless] (``safety="sampled"``).
+    recovery_rate : float
+        ``κ`` [1/s] (``safety="paper"``).
+    speed : {"polygon", "disc"}
+        The speed limit in the QP: a regular ``sides``-gon inscribed in the disc of
+        radius ``v``, with a vertex on ``ū_i`` (a QP), or the disc (a cone program).
+    sides : int
+        ``N ≥ 4`` of the polygon.
+    slack_weight : float
+        ``w`` [dimensionless] of the positivity rows' penalty when relaxed.
+    on_infeasible : {"relax", "raise", "stop"}
+        The per-robot filter's policy, applied to the one team problem: after the
+        positivity rows are relaxed, ``"relax"`` raises every negative ``b_c`` to 0,
+        ``"raise"`` raises :class:`~qpformation.InfeasibleQP` naming the rows,
+        ``"stop"`` commands zero to every robot in the problem.
+    name : str, optional
+        Label (default ``"qp-central"``).
+    **solver_options
+        Passed to the backend untouched.
+
+    Notes
+    -----
+    **Guarantee** (``safety="sampled"``, :class:`~qpformation.SingleIntegrator`
+    robots, jointly convex ``g`` with ``∇²g ⪯ L I`` in each robot's position). If every
+    constraint has ``g ≤ 0`` at step ``k`` and **every robot moves as commanded**, then
+    every constraint has ``g ≤ 0`` (indeed ``g ≤ (1−γ)g(k)``) at step ``k+1``. The rows
+    and the polygon give it for the QP's optimum; the scale-back gives it for any
+    command (a relaxed step): each group of robots linked by rows is scaled by the
+    largest common ``s ∈ [0, 1]`` at which every one of its exact bounds holds, and
+    ``s = 0`` satisfies them while ``g ≤ −ε_num/γ``. A common factor keeps a joint
+    bound (``g`` is convex along the joint move). A fault that scales one robot of a
+    row and not the other does not: a joint plan may have the source close in on its
+    target so that the target can leave; if the source stops, the target still
+    leaves. Unlike the per-robot sampled filter, the guarantee does not survive
+    stops, slowdowns or failures (``docs/design.md`` §8 measures what they do).
+
+    ``ControlOutput.info`` holds per-robot arrays (n,): ``status`` (the team step's
+    :class:`~qpformation.qp.QPStatus` for robots in the problem, ``SKIPPED``
+    elsewhere), ``relaxed``, ``stopped``, ``rows`` (rows of the team problem, on
+    every robot in it), ``solve_time`` [s] (the team solve, on every robot in it),
+    ``deviation`` (``‖ū_i − u_i‖²`` [m²/s²] with ``u_i`` saturated by norm: the price
+    of safety of robot ``i``) and with ``"sampled"`` ``scale``.
+    """
+
+    def __init__(self, gain: float = 1.0, safety: str = "paper", backend: str = "osqp",
+                 gamma: float = 0.5, recovery_rate: float = 1.0, speed: str = "polygon",
+                 sides: int = 16, slack_weight: float = 1e4, on_infeasible: str = "relax",
+                 name: str | None = None, **solver_options: Any):
+        self.gain = v.real(gain, "CentralisedQP.gain", positive=True)
+        if safety not in SAFETY:
+            raise InvalidInputError(f"CentralisedQP.safety must be 'paper' or 'sampled', "
+                                    f"got {safety!r}")
+        gm = v.real(gamma, "CentralisedQP.gamma", positive=True)
+        if gm > 1:
+            raise InvalidInputError(f"CentralisedQP.gamma (γ) must be in (0, 1], got {gm}")
+        self.gamma = gm
+        self.recovery_rate = v.real(recovery_rate, "CentralisedQP.recovery_rate",
+                                    nonnegative=True)
+        self.slack_weight = v.real(slack_weight, "CentralisedQP.slack_weight", positive=True)
+        if not isinstance(backend, str):
+            raise InvalidTypeError(f"CentralisedQP.backend must be a name, got {backend!r}")
+        if backend.partition(":")[0] not in TEAM_BACKENDS:
+            raise InvalidInputError(f"CentralisedQP.backend: unknown backend {backend!r}; "
+                                    f"known: {list(TEAM_BACKENDS)}")
+        if speed not in SPEED_LIMITS:
+            raise InvalidInputError(f"CentralisedQP.speed must be 'polygon' or 'disc', "
+                                    f"got {speed!r}")
+        if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
+            raise InvalidInputError(f"CentralisedQP.sides must be an integer >= 4, "
+                                    f"got {sides!r}")
+        if on_infeasible not in ("relax", "raise", "stop"):
+            raise InvalidInputError("CentralisedQP.on_infeasible must be 'relax', 'raise' or "
+                                    f"'stop', got {on_infeasible!r}")
+        if name is not None and (not isinstance(name, str) or not name):
+            raise InvalidInputError(f"CentralisedQP.name must be a non-empty string, "
+                                    f"got {name!r}")
+        self.safety = safety
+        self.backend = backend
+        self.speed = speed
+        self.sides = int(sides)
+        self.on_infeasible = on_infeasible
+        self.solver_options = dict(solver_options)
+        self.name = name or "qp-central"
+        self._net: Network | None = None
+        self._dt: float | None = None
+        self._solver: TeamSolver | None = None
+        # fail early on a missing package or a backend that cannot take the problem
+        self._probe = make_team_solver(backend, _PROBE, self.sides, speed,
+                                       **self.solver_options)
+        self.last_problem: CentralProblem | None = None
+
+    def params(self) -> dict[str, Any]:
+        """The parameters, JSON-able (stored in a run's metadata)."""
+        return {"gain": self.gain, "safety": self.safety, "backend": self.backend,
+                "gamma": self.gamma, "recovery_rate": self.recovery_rate, "speed": self.speed,
+                "sides": self.sides, "slack_weight": self.slack_weight,
+                "on_infeasible": self.on_infeasible, "feedforward": False,
+                "decentralised": False,
+                "solver_options": {k: val for k, val in self.solver_options.items()
+                                   if isinstance(val, (int, float, str, bool))}}
+
+    def __repr__(self) -> str:
+        return f"CentralisedQP({', '.join(f'{k}={val!r}' for k, val in self.params().items())})"
+
+    @property
+    def setups(self) -> int:
+        """How many times the persistent problem was set up (``osqp``; 0 otherwise)."""
+        return int(getattr(self._solver, "setups", 0))
+
+    def reset(self, network: Network, dt: float) -> None:
+        """Prepare for a run: one team problem for a new network.
+
+        Raises
+        ------
+        QPFormationError
+            ``safety="sampled"`` on robots other than
+            :class:`~qpformation.SingleIntegrator` or with a constraint that has no
+            curvature bound; the message names it.
+        """
+        self._dt = v.real(dt, "CentralisedQP: dt", positive=True)
+        if network is self._net:
+            return
+        if self.safety == "sampled":
+            if network.model != "SingleIntegrator":
+                raise InvalidInputError(
+                    f"CentralisedQP(safety='sampled') guarantees g <= 0 for SingleIntegrator "
+                    f"robots only, not {network.model}: its reference point moves along an "
+                    "arc within a step, not along dt·u")
+            unknown = np.flatnonzero(~np.isfinite(network.curvature))
+            if len(unknown):
+                c = network.constraints[int(unknown[0])]
+                raise InvalidInputError(
+                    f"CentralisedQP(safety='sampled'): constraint {c.label} has no curvature "
+                    "bound; give ConvexConstraint(..., curvature=L) with ∇²g ⪯ L·I")
+        self._net = network
+        self._solver = make_team_solver(self.backend, network, self.sides, self.speed,
+                                        **self.solver_options)
+
+    def problem(self, network: Network, views: Views) -> CentralProblem:
+        """The team QP of one step on the team's true positions (``views.own``)."""
+        if self._net is not network:
+            self.reset(network, self._dt if self._dt is not None else 1.0)
+        terms = team_terms(network, _own(network, views), self.gain)
+        return build_central(network, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
+                             gamma=self.gamma, recovery_rate=self.recovery_rate,
+                             sides=self.sides, speed=self.speed,
+                             slack_weight=self.slack_weight)
+
+    def compute(self, network: Network, views: Views) -> ControlOutput:
+        """The team's commands from one QP over every robot (true positions)."""
+        net = network
+        if self._net is not net:
+            self.reset(net, self._dt if self._dt is not None else 1.0)
+        terms = team_terms(net, _own(net, views), self.gain)
+        pr = build_central(net, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
+                           gamma=self.gamma, recovery_rate=self.recovery_rate,
+                           sides=self.sides, speed=self.speed, slack_weight=self.slack_weight)
+        self.last_problem = pr
+        sol = solve_central(pr, self._solver, self.on_infeasible, net)  # type: ignore[arg-type]
+        x = sol.u
+        n = net.n
+        inq = pr.in_qp
+        scale = None
+        if self.safety == "sampled":
+            scale = central_scale(pr, x)
+            x = x * scale[:, None]
+        u = terms.u_nom.copy()                 # robots in no row: eq. 3, as the law
+        u[inq] = x[inq]
+        status = np.where(inq, int(sol.status), int(QPStatus.SKIPPED)).astype(np.int8)
+        relaxed = (status == int(QPStatus.RELAXED_POSITIVITY)) | (
+            status == int(QPStatus.RELAXED_RATES))
+        alpha = np.full(n, np.nan)
+        info: dict[str, NDArray[Any]] = {
+            "status": status, "relaxed": relaxed,
+            "stopped": status == int(QPStatus.STOPPED),
+            "rows": np.where(inq, pr.rows, 0).astype(np.int16),
+            "solve_time": np.where(inq, sol.solve_time, 0.0),
+            "deviation": deviation(u, pr.u0, pr.vmax)}
+        if scale is not None:
+            info["scale"] = scale
+        return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+
+def deviation(u: FloatArray, u0: FloatArray, vmax: float) -> FloatArray:
+    """``‖sat(u_i) − sat(u0_i)‖²`` (n,) [m²/s²]: how far each motion is from the nominal's.
+
+    ``sat`` is the robot model's saturation by norm to ``vmax`` [m/s].
+    """
+    def sat(a: FloatArray) -> FloatArray:
+        sp = np.sqrt(np.einsum("ij,ij->i", a, a))
+        return np.asarray(a * np.minimum(1.0, vmax / np.maximum(sp, 1e-300))[:, None])
+    d = sat(u) - sat(u0)
+    return np.asarray(np.einsum("ij,ij->i", d, d))
+
+
+class _OwnViews:
+    """Only the team's true positions: what the central computer reads."""
+
+    def __init__(self, own: FloatArray, t: float):
+        self.own = own
+        self.t = t
+        self.leader = own
+        self.source = own
+        self.leader_velocity = None
+
+
+def _own(network: Network, views: Views) -> Any:
+    own = np.asarray(views.own, dtype=float)
+    out = _OwnViews(own, views.t)
+    out.leader = own[network.leader]
+    out.source = own[network.source]
+    return out
+
+
+def _probe_network() -> Network:
+    from ..constraints import RangeConstraint
+    from ..graphs import ConstraintGraph, FormationGraph
+
+    fg = FormationGraph(lead="a", goal=(0.0, 1.0), edges=[("a", "b", (0.0, -1.0))])
+    cg = ConstraintGraph([RangeConstraint("b", "a", radius=2.0, critical_radius=1.5)])
+    return Network.compile(("a", "b"), fg, cg, 1.0)
+
+
+_PROBE = _probe_network()
+
+
+def _factory(arg: str | None, params: dict[str, Any]) -> CentralisedQP:
+    if arg:
+        params = {**params, "backend": arg}
+    return CentralisedQP(**params)
+
+
+register_controller("qp-central", _factory)
