@@ -19,7 +19,7 @@ from .modes import classify
 from .potentials import gradients
 from .scenario import Network
 
-__all__ = ["TeamTerms", "team_terms"]
+__all__ = ["TeamTerms", "motion_deviation", "team_terms"]
 
 FloatArray = NDArray[np.float64]
 
@@ -78,3 +78,17 @@ def team_terms(network: Network, views: Any, gain: float, feedforward: bool = Fa
     if feedforward and views.leader_velocity is not None:
         u_nom = u_nom + np.where(net.is_lead[:, None], 0.0, views.leader_velocity)
     return TeamTerms(grad_phi, u_nom, g, grad_s, grad_t, modes, active)
+
+
+def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> FloatArray:
+    """``‖sat(u_i) − sat(u_nom,i)‖²`` of every robot (n,) [m²/s²]: the price of safety.
+
+    ``sat`` is the robot model's saturation by norm to ``max_speed`` [m/s], so the
+    figure compares the motion a controller commands with the motion eq. 3 would
+    command; it is 0 wherever the controller leaves eq. 3 alone.
+    """
+    def sat(a: FloatArray) -> FloatArray:
+        speed = np.sqrt(np.einsum("ij,ij->i", a, a))
+        return np.asarray(a * np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[:, None])
+    d = sat(np.asarray(u, dtype=float)) - sat(np.asarray(u_nom, dtype=float))
+    return np.asarray(np.einsum("ij,ij->i", d, d))

@@ -17,7 +17,8 @@ from .modes import Mode
 from .scenario import Scenario
 from .sim import SimResult
 
-__all__ = ["GOAL_TOLERANCE", "alpha_bounds", "formation_errors", "mode_switches", "summary"]
+__all__ = ["GOAL_TOLERANCE", "alpha_bounds", "formation_errors", "mode_switches",
+           "price_of_safety", "summary"]
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
@@ -69,6 +70,31 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     return out
 
 
+def price_of_safety(result: SimResult) -> np.ndarray:
+    """``Σᵢ‖sat(u_i) − sat(u_nom,i)‖²`` at every sample (T,) [m²/s²].
+
+    ``u_i`` is the recorded command, ``u_nom,i = −k∇φ_i`` eq. 3 on the true positions
+    (``k``: the controller's ``gain``, 1 if it records none) and ``sat`` the saturation
+    by norm to the robots' speed limit: how far the commanded motion is from the
+    motion eq. 3 would command, whatever the controller (the closed-form law included).
+    NaN if the run's metadata has no speed limit.
+    """
+    _result(result, "price_of_safety")
+    gain = float(result.meta.get("controller", {}).get("params", {}).get("gain", 1.0))
+    vmax = result.meta.get("scenario", {}).get("robot", {}).get("max_speed")
+    if vmax is None:
+        return np.full(len(result.t), np.nan)
+    sp = result.positions
+    grad = sp - result.setpoints()                                   # ∇φ (§III)
+    u_nom = -gain * grad                                             # eq. 3
+
+    def sat(a: np.ndarray) -> np.ndarray:
+        speed = np.linalg.norm(a, axis=-1, keepdims=True)
+        return a * np.minimum(1.0, float(vmax) / np.maximum(speed, 1e-300))
+    d = sat(result.commands) - sat(u_nom)
+    return np.asarray(np.einsum("tij,tij->t", d, d))
+
+
 def mode_switches(result: SimResult) -> np.ndarray:
     """Number of mode changes of each robot (n,)."""
     _result(result, "mode_switches")
@@ -100,7 +126,8 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         never), ``final_formation_error`` [m] (largest over followers),
         ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
         the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
-        (controller wall time per team step); and per edge ``max_g[E]``,
+        (controller wall time per team step), ``price_of_safety`` [m²/s²] (mean over
+        the steps of :func:`price_of_safety`) and ``price_of_safety_max``; and per edge ``max_g[E]``,
         ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
@@ -149,6 +176,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["control_effort"] = float(np.einsum("tij,tij->", vel, vel) * dt)
     out["control_time_median"] = float(np.median(result.control_time))
     out["control_time_max"] = float(np.max(result.control_time))
+    price = price_of_safety(result)[held]
+    out["price_of_safety"] = float(price.mean()) if len(price) else float("nan")
+    out["price_of_safety_max"] = float(price.max()) if len(price) else float("nan")
     for e, lab in enumerate(labels):
         out[f"max_g[{lab}]"] = float(g[:, e].max())
         out[f"max_distance[{lab}]"] = float(dist[:, e].max())

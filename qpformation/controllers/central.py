@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
-from ..laws import team_terms
+from ..laws import motion_deviation, team_terms
 from ..modes import Mode
 from ..qp.central import (
     SPEED_LIMITS,
@@ -33,7 +33,7 @@ from ..scenario import Network
 from .base import ControlOutput, Views
 from .registry import register_controller
 
-__all__ = ["CentralisedQP"]
+__all__ = ["CentralisedQP", "central_optimum"]
 
 FloatArray = NDArray[np.float64]
 _CRITICAL = int(Mode.CRITICAL)
@@ -109,8 +109,8 @@ class CentralisedQP:
     :class:`~qpformation.qp.QPStatus` for robots in the problem, ``SKIPPED``
     elsewhere), ``relaxed``, ``stopped``, ``rows`` (rows of the team problem, on
     every robot in it), ``solve_time`` [s] (the team solve, on every robot in it),
-    ``deviation`` (``‖ū_i − u_i‖²`` [m²/s²] with ``u_i`` saturated by norm: the price
-    of safety of robot ``i``) and with ``"sampled"`` ``scale``.
+    ``deviation`` (``‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²], saturated by norm to ``v``:
+    the price of safety of robot ``i``, :func:`~qpformation.laws.motion_deviation`) and with ``"sampled"`` ``scale``.
     """
 
     def __init__(self, gain: float = 1.0, safety: str = "paper", backend: str = "osqp",
@@ -246,22 +246,50 @@ class CentralisedQP:
             "stopped": status == int(QPStatus.STOPPED),
             "rows": np.where(inq, pr.rows, 0).astype(np.int16),
             "solve_time": np.where(inq, sol.solve_time, 0.0),
-            "deviation": deviation(u, pr.u0, pr.vmax)}
+            "deviation": motion_deviation(u, terms.u_nom, pr.vmax)}
         if scale is not None:
             info["scale"] = scale
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
 
 
-def deviation(u: FloatArray, u0: FloatArray, vmax: float) -> FloatArray:
-    """``‖sat(u_i) − sat(u0_i)‖²`` (n,) [m²/s²]: how far each motion is from the nominal's.
+def central_optimum(result: Any, scenario: Any, safety: str = "sampled", every: int = 20,
+                    **options: Any) -> tuple[NDArray[np.intp], FloatArray]:
+    """The team QP's optimal price of safety on a run's own states, every ``every`` samples.
 
-    ``sat`` is the robot model's saturation by norm to ``vmax`` [m/s].
+    Parameters
+    ----------
+    result : SimResult
+        A run of any controller on ``scenario``.
+    scenario : Scenario
+        The run's scenario.
+    safety : {"paper", "sampled"}
+        The condition of the centralised QP to evaluate.
+    every : int
+        Subsample: samples ``0, every, 2·every, …`` (the last sample excluded).
+    **options
+        Further :class:`CentralisedQP` parameters (``gain`` defaults to the run's).
+
+    Returns
+    -------
+    samples : ndarray of int (K,)
+        The sample indices.
+    price : ndarray (K,)
+        ``Σᵢ‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²] of the central optimum at those states.
     """
-    def sat(a: FloatArray) -> FloatArray:
-        sp = np.sqrt(np.einsum("ij,ij->i", a, a))
-        return np.asarray(a * np.minimum(1.0, vmax / np.maximum(sp, 1e-300))[:, None])
-    d = sat(u) - sat(u0)
-    return np.asarray(np.einsum("ij,ij->i", d, d))
+    from ..controllers.base import perfect_views
+
+    every = int(v.real(every, "central_optimum: every", positive=True))
+    params = result.meta.get("controller", {}).get("params", {})
+    options.setdefault("gain", float(params.get("gain", 1.0)))
+    ctrl = CentralisedQP(safety=safety, **options)
+    net = scenario.network
+    ctrl.reset(net, scenario.dt)
+    samples = np.arange(0, max(len(result.t) - 1, 1), every, dtype=np.intp)
+    out = np.empty(len(samples))
+    for j, k in enumerate(samples):
+        step = ctrl.compute(net, perfect_views(net, result.positions[k], float(result.t[k])))
+        out[j] = float(step.info["deviation"].sum())
+    return samples, out
 
 
 class _OwnViews:

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from .. import _validate as v
 from ..errors import InvalidInputError
-from ..laws import team_terms
+from ..laws import motion_deviation, team_terms
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
 from ..qp.problem import FilterOptions, assemble, row_order, sampled_scale
@@ -136,7 +136,9 @@ class QPSafetyFilter:
     (:class:`~qpformation.qp.QPStatus`), ``relaxed`` (bool), ``stopped`` (bool),
     ``rows`` (rows of the robot's QP), ``solve_time`` [s] (for ``exact``: the batch
     time shared equally by the robots that had a QP), and with ``"sampled"``
-    ``scale`` (the scale-back factor, 1 when the QP's optimum kept the condition).
+    ``scale`` (the scale-back factor, 1 when the QP's optimum kept the condition),
+    and ``deviation``, ``‖sat(u) − sat(u_nom)‖²`` [m²/s²] (saturated by norm to the
+    speed limit: the price of safety of the robot's motion).
     ``ControlOutput.alpha`` is ``λ/k`` of the nearest constraint row's dual for
     CRITICAL robots (eq. 5's ``α*`` with ``"paper"``), NaN otherwise.
     """
@@ -261,7 +263,8 @@ class QPSafetyFilter:
             crit = batch.modes == _CRITICAL
             alpha[rows[crit]] = batch.nearest_dual(sol.z)[crit] / opts.gain
         info = {"status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
-                "stopped": status == int(QPStatus.STOPPED), "rows": nrows, "solve_time": stime}
+                "stopped": status == int(QPStatus.STOPPED), "rows": nrows, "solve_time": stime,
+                "deviation": motion_deviation(u, terms.u_nom, net.max_speed)}
         if scale is not None:
             info["scale"] = scale
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)

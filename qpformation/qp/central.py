@@ -308,6 +308,9 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         b = (bound - g) / dt - 2.0 * curv * dt * vmax * vmax
         reach = (np.sqrt(np.einsum("ij,ij->i", gs, gs))
                  + np.sqrt(np.einsum("ij,ij->i", gt, gt))) * vmax
+        # a violated constraint's recovery asks at most half the closing speed the
+        # speed limits allow, so that its row alone stays feasible
+        b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
         row_on = b < reach                                          # can bind within v
     in_qp = np.zeros(net.n, dtype=bool)
     in_qp[net.source[row_on]] = True
