@@ -43,6 +43,7 @@ problem.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import sys
 import time
@@ -397,7 +398,7 @@ class OSQPTeam:
         self._perm_P = np.asarray(ptag.data, dtype=np.intp) - 1
         ptag.data = np.tile([1.0, 0.0, 1.0], n)[self._perm_P]      # explicit zeros kept
         self._P_pattern = ptag
-        self._solver: Any = None
+        self._solver: Any = self._setup()          # bad settings are named here
 
     def _setup(self, retry: bool = False) -> Any:
         import osqp
@@ -466,6 +467,9 @@ class OSQPTeam:
                           f"{res.info.iter} iterations")
 
 
+_LIBC = ctypes.CDLL(None)
+
+
 @contextmanager
 def _quiet() -> Iterator[None]:
     """Silence C-level standard output (OSQP prints "Polishing not needed" from C)."""
@@ -477,6 +481,7 @@ def _quiet() -> Iterator[None]:
     try:
         yield
     finally:
+        _LIBC.fflush(None)                        # C's buffer, before stdout comes back
         os.dup2(saved, 1)
         os.close(saved)
 

@@ -1,0 +1,284 @@
+"""The centralised team QP: against references, its rows, its guarantee, its faults, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import warnings
+
+import numpy as np
+import pytest
+from conftest import check_sampled
+
+import qpformation as qf
+from qpformation.controllers import perfect_views
+from qpformation.controllers.central import central_optimum
+from qpformation.laws import team_terms
+from qpformation.qp.central import build_central, make_team_solver, solve_central
+
+QP = qf.qp.QPStatus
+
+
+def _tree(n, seed, jitter=0.3, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        return qf.scenarios.random_tree(n, seed=seed, jitter=jitter, **kw)
+
+
+def _states(count=12, jitter=0.3):
+    """Random trees of 4-25 robots at jittered positions that put some constraints in a row."""
+    out = []
+    for seed in range(200):
+        n = 4 + seed % 22
+        sc = _tree(n, seed, jitter)
+        views = perfect_views(sc.network, sc.initial_positions())
+        out.append((sc, views))
+        if len(out) == count:
+            break
+    return out
+
+
+@pytest.mark.parametrize("safety", ["paper", "sampled"])
+def test_osqp_matches_clarabel_and_cvxpy_and_holds_every_row(safety):
+    compared = 0
+    for sc, views in _states(30, jitter=0.3 if safety == "paper" else 0.45):
+        net = sc.network
+        sol = {}
+        for be in ("osqp", "clarabel", "cvxpy"):
+            c = qf.CentralisedQP(safety=safety, backend=be)
+            c.reset(net, sc.dt)
+            pr = c.problem(net, views)
+            res = solve_central(pr, c._solver, "relax", net)
+            sol[be] = (pr, res)
+        pr, res = sol["osqp"]
+        if res.status == QP.SKIPPED:
+            continue
+        compared += 1
+        # its rows hold after the step, to 1e-9
+        assert res.solved.violation(res.u) <= 1e-9
+        for be in ("clarabel", "cvxpy"):
+            pr_b, res_b = sol[be]
+            assert res_b.status == res.status
+            assert res_b.solved.violation(res_b.u) <= 1e-9
+            # interior-point references approach a vertex optimum (ū on a polygon
+            # vertex) to about the square root of their tolerance
+            np.testing.assert_allclose(res.u, res_b.u, atol=1e-4)
+            fo, fb = res.solved.objective(res.u), res_b.solved.objective(res_b.u)
+            assert fo <= fb + 1e-10
+            assert fb - fo <= 1e-8
+    assert compared >= 6
+
+
+def _fences(seed, n=6, vmax=100.0):
+    """Robots each kept inside a disc around a fixed point: g depends on the target only."""
+    rng = np.random.default_rng(seed)
+    names = [f"R{k}" for k in range(n)]
+    edges = [(names[k - 1], names[k], (0.0, -1.0)) for k in range(1, n)]
+    fg = qf.FormationGraph(lead=names[0], goal=(0.0, 3.0), edges=edges)
+    cons = []
+    centres = {}
+    for k in range(n):
+        c = np.array([0.0, 3.0 - k]) + rng.uniform(-0.3, 0.3, size=2)   # around its set-point
+        centres[names[k]] = c
+        cons.append(qf.ConvexConstraint(
+            names[(k + 1) % n], names[k],
+            g=lambda qs, qt, c=c: float(np.sum((qt - c) ** 2) - 1.0),
+            grad_source=lambda qs, qt: np.zeros(2),
+            grad_target=lambda qs, qt, c=c: 2.0 * (qt - c),
+            threshold=-0.6, curvature=2.0))
+    q = {r: centres[r] + rng.uniform(-0.95, 0.95, size=2) / np.sqrt(2) for r in names}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        try:
+            sc = qf.Scenario(formation=fg, constraints=qf.ConstraintGraph(cons), initial=q,
+                             robot=qf.SingleIntegrator(max_speed=vmax), duration=1.0,
+                             dt=0.05)
+        except qf.QPFormationError:
+            return None, None
+    return sc, np.array([q[r] for r in names])
+
+
+def test_reduces_to_the_per_robot_filter_when_no_robot_shares_a_row():
+    """With ∂g/∂q_source = 0 on every constraint and no binding speed limit, the team QP
+    separates into the per-robot paper filter's QPs."""
+    checked = 0
+    for seed in range(40):
+        sc, q = _fences(seed)
+        if sc is None:
+            continue
+        out_c = qf.control_step(sc, qf.CentralisedQP(), q)
+        out_p = qf.control_step(sc, qf.QPSafetyFilter(backend="exact"), q)
+        if not (out_c.info["status"] != int(QP.SKIPPED)).any():
+            continue
+        checked += 1
+        np.testing.assert_allclose(out_c.u, out_p.u, atol=1e-7)
+    assert checked >= 5
+
+
+def test_cost_not_above_the_per_robot_sampled_commands_where_they_are_feasible():
+    """Per-robot sampled commands within the speed disc, from QPs solved as built, keep
+    every joint row (a joint row is the sum of the two per-robot rows), so the central
+    optimum with the disc as its speed limit costs no more."""
+    feasible = 0
+    for sc, views in _states(80, jitter=0.3):
+        net = sc.network
+        dec = qf.QPSafetyFilter(backend="exact", safety="sampled")
+        dec.reset(net, sc.dt)
+        out = dec.compute(net, views)
+        cen = qf.CentralisedQP(safety="sampled", backend="clarabel", speed="disc")
+        cen.reset(net, sc.dt)
+        pr = cen.problem(net, views)
+        if not pr.in_qp.any():
+            continue
+        res = solve_central(pr, cen._solver, "relax", net)
+        inq = out.info["status"] != int(QP.SKIPPED)
+        speed_ok = np.all(np.linalg.norm(out.u[inq], axis=1) <= net.max_speed * (1 + 1e-9))
+        as_built = np.isin(out.info["status"], [int(QP.SKIPPED), int(QP.OPTIMAL)]).all()
+        sat = out.u * np.minimum(1.0, net.max_speed / np.maximum(
+            np.linalg.norm(out.u, axis=1), 1e-300))[:, None]
+        if as_built and speed_ok and (out.info["scale"] == 1).all():
+            assert pr.violation(sat) <= 1e-9
+            assert res.status == QP.OPTIMAL
+            assert pr.objective(res.u) <= pr.objective(sat) + 1e-8
+            feasible += 1
+    assert feasible >= 4
+
+
+def test_sampled_guarantee_with_every_robot_free():
+    runs = 0
+    filtered = 0
+    for seed in range(40):
+        sc = _tree(8, seed, jitter=0.35, duration=10.0)
+        if (sc.network.constraint_values(sc.initial_positions()) > 0).any():
+            continue
+        res = qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
+        rep = check_sampled(res)          # g <= 0 at every sample; eq. 3 where skipped
+        if rep.filtered:
+            runs += 1
+            filtered += rep.filtered
+        if runs == 5:
+            break
+    assert runs >= 3 and filtered > 0
+
+
+def test_joint_rows_hold_on_the_applied_motion_with_every_robot_free():
+    """The speed polygon keeps the QP's commands within the limit: the model does not
+    rescale them, so every joint row holds for the motion itself."""
+    sc = _tree(15, 3, jitter=0.25, duration=5.0)
+    c = qf.CentralisedQP(safety="paper")
+    res = qf.simulate(sc, c)
+    inq = res.info["status"][:-1] != int(QP.SKIPPED)
+    assert inq.any()
+    np.testing.assert_allclose(res.velocities[:-1][inq], res.commands[:-1][inq], atol=1e-12)
+    assert c.setups == 1                 # one problem for the whole run, updated each step
+
+
+def test_faults_break_the_joint_plan_on_the_papers_line():
+    """Measured: with R3 stopped for 7 s the central plan (which has R3 close in) breaks
+    R3's range constraint under both conditions; the per-robot sampled filter does not."""
+    sc = qf.scenarios.paper_line()
+    central = qf.metrics.summary(qf.simulate(sc, qf.CentralisedQP(safety="sampled")))
+    paper = qf.metrics.summary(qf.simulate(sc, qf.CentralisedQP(safety="paper")))
+    per_robot = qf.metrics.summary(qf.simulate(sc, qf.QPSafetyFilter(safety="sampled")))
+    assert central["max_g"] > 0 and central["violation_steps"] > 0
+    assert paper["max_g"] > 0
+    assert per_robot["max_g"] <= 0
+    # and with no fault every controller keeps every constraint
+    free = dataclasses.replace(sc, faults=[])
+    for safety in ("paper", "sampled"):
+        assert qf.metrics.summary(qf.simulate(free, qf.CentralisedQP(safety=safety)))[
+            "max_g"] <= 0
+
+
+def test_a_common_slowdown_keeps_the_sampled_guarantee():
+    """Every robot slowed by the same factor scales the joint move alike: still safe."""
+    base = _tree(10, 1, jitter=0.2, duration=10.0)
+    faults = [qf.Slow(r, start=1.0, duration=5.0, factor=0.4) for r in base.robots]
+    sc = dataclasses.replace(base, faults=faults)
+    res = qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
+    assert (res.constraint_values <= 0).all()
+
+
+def _violated():
+    fg = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
+    cg = qf.ConstraintGraph([qf.RangeConstraint("B", "A", radius=1.6, critical_radius=1.3)])
+    sc = qf.Scenario(formation=fg, constraints=cg, initial={"A": (0.0, 0.0), "B": (0.0, -1.0)},
+                     robot=qf.SingleIntegrator(max_speed=0.01), duration=1.0, dt=0.05)
+    return sc, np.array([[0.0, 0.0], [0.0, -2.0]])
+
+
+def test_infeasible_policies():
+    sc, q = _violated()
+    with pytest.raises(qf.InfeasibleQP, match="B->A"):
+        qf.control_step(sc, qf.CentralisedQP(on_infeasible="raise"), q)
+    out = qf.control_step(sc, qf.CentralisedQP(on_infeasible="stop"), q)
+    assert (out.info["status"] == int(QP.STOPPED)).all() and out.info["stopped"].all()
+    np.testing.assert_array_equal(out.u, 0.0)
+    out = qf.control_step(sc, qf.CentralisedQP(on_infeasible="relax"), q)
+    assert (out.info["status"] == int(QP.RELAXED_RATES)).all() and out.info["relaxed"].all()
+    # the relaxed rows (ġ ≤ 0) hold: the pair does not drift further apart
+    d = q[0] - q[1]
+    assert 2 * d @ (out.u[0] - out.u[1]) <= 1e-9
+
+
+def test_experiment_name_and_params():
+    c = qf.controllers.make_controller("qp-central", safety="sampled")
+    assert isinstance(c, qf.CentralisedQP) and c.safety == "sampled" and c.name == "qp-central"
+    c = qf.controllers.make_controller("qp-central:clarabel", speed="disc")
+    assert c.backend == "clarabel"
+    assert c.params()["decentralised"] is False
+
+
+def test_central_optimum_on_a_runs_states():
+    sc = qf.scenarios.paper_line()
+    res = qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
+    k, opt = central_optimum(res, sc, "sampled", every=50)
+    # on its own states the central optimum is the run's own price
+    np.testing.assert_allclose(opt, qf.metrics.price_of_safety(res)[k], atol=1e-9)
+    np.testing.assert_allclose(res.info["deviation"].sum(axis=1),
+                               qf.metrics.price_of_safety(res), atol=1e-12)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"backend": "gurobi"}, "backend: unknown backend 'gurobi'"),
+    ({"backend": 3}, "backend must be a name"),
+    ({"safety": "robust"}, "safety must be 'paper' or 'sampled', got 'robust'"),
+    ({"speed": "disc", "backend": "osqp"}, "backend 'osqp' solves QPs only; speed='disc'"),
+    ({"speed": "box"}, "speed must be 'polygon' or 'disc'"),
+    ({"sides": 3}, "sides must be an integer >= 4"),
+    ({"gamma": 1.5}, "gamma"),
+    ({"on_infeasible": "ignore"}, "on_infeasible"),
+    ({"gain": -1.0}, "gain"),
+])
+def test_bad_input_is_named(kw, match):
+    with pytest.raises(qf.QPFormationError, match=match):
+        qf.CentralisedQP(**kw)
+
+
+def test_bad_input_from_the_scenario_and_the_registry():
+    with pytest.raises(qf.QPFormationError, match="speed_limit"):
+        qf.controllers.make_controller("qp-central", speed_limit=1)
+    sc = qf.scenarios.paper_line(robot=qf.Unicycle(max_speed=0.2))
+    with pytest.raises(qf.InvalidInputError, match="SingleIntegrator robots only, not Unicycle"):
+        qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
+    with pytest.raises(qf.InvalidInputError, match="unknown team QP backend"):
+        make_team_solver("mosek", sc.network, 16, "polygon")
+
+
+def test_missing_package_gives_the_install_command(monkeypatch):
+    monkeypatch.setitem(sys.modules, "clarabel", None)
+    with pytest.raises(qf.BackendNotAvailable, match="pip install clarabel"):
+        qf.CentralisedQP(backend="clarabel")
+
+
+def test_build_central_rows_are_the_sum_of_the_per_robot_rows():
+    """The sampled joint row's bound is the sum of the per-robot filter's two bounds."""
+    sc, views = _states(3)[2]
+    net = sc.network
+    terms = team_terms(net, views, 1.0)
+    pr = build_central(net, terms, "sampled", sc.dt)
+    L, v, dt = net.curvature, net.max_speed, sc.dt
+    T = np.minimum(0.0, 0.5 * pr.g) - 1e-10
+    single = (T - pr.g) / (2 * dt) - L * dt * v * v
+    ok = pr.g <= 0
+    np.testing.assert_allclose(pr.b[ok], 2 * single[ok], rtol=1e-12)
