@@ -48,7 +48,8 @@ def test_every_paper_controller_is_registered() -> None:
     ex = load_experiment(PAPER)
     assert [c.name for c in ex.controllers][:5] == [
         "closed-form", "qp-exact", "qp-osqp", "qp-cvxpy", "qp-qpsolvers:daqp"]
-    assert [c.label for c in ex.controllers][5:] == ["qp-exact+estimate", "qp-exact:sampled"]
+    assert [c.label for c in ex.controllers][5:] == ["qp-exact+estimate", "qp-exact:sampled",
+                                                     "qp-central:paper", "qp-central:sampled"]
 
 
 def test_compare_paper_writes_every_file_and_agrees_with_metrics(
