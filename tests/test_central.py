@@ -199,26 +199,46 @@ def test_a_common_slowdown_keeps_the_sampled_guarantee():
     assert (res.constraint_values <= 0).all()
 
 
-def _violated():
+def _fence(source, target, centre, r):
+    c = np.asarray(centre, dtype=float)
+    return qf.ConvexConstraint(source, target,
+                               g=lambda qs, qt: float(np.sum((qt - c) ** 2) - r * r),
+                               grad_source=lambda qs, qt: np.zeros(2),
+                               grad_target=lambda qs, qt: 2.0 * (qt - c),
+                               threshold=-0.1, curvature=2.0)
+
+
+def _torn():
+    """B outside two disjoint fences at once: the recovery rows pull it both ways.
+
+    (Condition (1) cannot hold for such a team, so the network is compiled directly.)
+    """
     fg = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
-    cg = qf.ConstraintGraph([qf.RangeConstraint("B", "A", radius=1.6, critical_radius=1.3)])
-    sc = qf.Scenario(formation=fg, constraints=cg, initial={"A": (0.0, 0.0), "B": (0.0, -1.0)},
-                     robot=qf.SingleIntegrator(max_speed=0.01), duration=1.0, dt=0.05)
-    return sc, np.array([[0.0, 0.0], [0.0, -2.0]])
+    cg = qf.ConstraintGraph([_fence("A", "B", (0.0, 0.0), 0.5),
+                             _fence("A", "B", (2.0, 0.0), 0.5)])
+    net = qf.Network.compile(("A", "B"), fg, cg, 0.2)
+    return net, perfect_views(net, np.array([[0.0, 3.0], [1.0, 0.0]]))
+
+
+def _step(net, views, **kw):
+    c = qf.CentralisedQP(**kw)
+    c.reset(net, 0.05)
+    return c.compute(net, views)
 
 
 def test_infeasible_policies():
-    sc, q = _violated()
-    with pytest.raises(qf.InfeasibleQP, match="B->A"):
-        qf.control_step(sc, qf.CentralisedQP(on_infeasible="raise"), q)
-    out = qf.control_step(sc, qf.CentralisedQP(on_infeasible="stop"), q)
-    assert (out.info["status"] == int(QP.STOPPED)).all() and out.info["stopped"].all()
-    np.testing.assert_array_equal(out.u, 0.0)
-    out = qf.control_step(sc, qf.CentralisedQP(on_infeasible="relax"), q)
-    assert (out.info["status"] == int(QP.RELAXED_RATES)).all() and out.info["relaxed"].all()
-    # the relaxed rows (ġ ≤ 0) hold: the pair does not drift further apart
-    d = q[0] - q[1]
-    assert 2 * d @ (out.u[0] - out.u[1]) <= 1e-9
+    net, views = _torn()
+    with pytest.raises(qf.InfeasibleQP, match=r"A->B"):
+        _step(net, views, on_infeasible="raise")
+    out = _step(net, views, on_infeasible="stop")
+    assert out.info["status"][1] == int(QP.STOPPED) and out.info["stopped"][1]
+    np.testing.assert_array_equal(out.u[1], 0.0)
+    assert out.info["status"][0] == int(QP.SKIPPED)       # A is in no row
+    out = _step(net, views, on_infeasible="relax")
+    assert out.info["status"][1] == int(QP.RELAXED_RATES) and out.info["relaxed"][1]
+    # the relaxed rows (ġ ≤ 0 for both fences) hold: B does not drift further out
+    for c in ((0.0, 0.0), (2.0, 0.0)):
+        assert 2 * (views.own[1] - np.array(c)) @ out.u[1] <= 1e-9
 
 
 def test_experiment_name_and_params():

@@ -4,6 +4,9 @@
 (:func:`qpformation.scenarios.random_tree` with jitter, so that a realistic share of the
 robots have active constraints):
 
+- the centralised team QP's step (``qp-central``, OSQP set up once and updated) at
+  3 to 1,000 robots, its ratio to the per-robot ``exact`` team step on the same state
+  and to the Robotarium simulator's centralised QP (:data:`ROBOTARIUM_MS`);
 - the closed-form law's team step and the ``exact`` filter's team step at every size,
   and their ratio (target: within 1.5× at 1,000 and 10,000 robots; the team step at
   100 robots under 1 ms);
@@ -39,7 +42,7 @@ from .backends import available_backends
 from .exact import solve_single
 from .problem import FilterOptions, QPBatch, assemble
 
-__all__ = ["bench_rows"]
+__all__ = ["ROBOTARIUM_MS", "bench_rows"]
 
 NAN = float("nan")
 _COLUMNS = ("size", "row", "team_step_ms", "per_robot_us", "qp_robots", "raw_us", "ratio",
@@ -171,7 +174,8 @@ def _raw_exact_single(probs: list[tuple[Any, Any, Any, Any]]) -> Callable[[], No
 
 def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = 5, *,
                seed: int = 0, jitter: float = 0.3, loop_sizes: Sequence[int] = (10, 100),
-               min_time: float = 0.02, backends: Sequence[str] | None = None
+               min_time: float = 0.02, backends: Sequence[str] | None = None,
+               central_sizes: Sequence[int] = (3, 10, 30, 100, 1000)
                ) -> list[dict[str, Any]]:
     """Measure the filter's team step and its backends; one dict per table row.
 
@@ -194,6 +198,10 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
     backends : sequence of str, optional
         Per-robot backends to measure (default: the installed ones of ``osqp``,
         ``cvxpy``, ``qpsolvers``).
+    central_sizes : sequence of int
+        Team sizes for the centralised team QP (``qp-central``, OSQP, both conditions),
+        beside the per-robot ``exact`` team step on the same state and the Robotarium
+        reference (:data:`ROBOTARIUM_MS`).
 
     Returns
     -------
@@ -257,7 +265,59 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
         for name in backends:
             rows += _bench_backend(name, n, net, views, batch, probs, k, repeats, min_time,
                                    QPSafetyFilter)
+    for n in central_sizes:
+        rows += _bench_central(int(n), seed, jitter, repeats, min_time, QPSafetyFilter)
     return rows
+
+
+#: Team step [ms] of the Robotarium simulator's centralised barrier-certificate QP
+#: (cvxopt), measured on the project's benchmark machine, by team size.
+ROBOTARIUM_MS = {3: 0.63, 10: 1.5, 30: 9.0, 100: 270.0}
+
+
+def _bench_central(n: int, seed: int, jitter: float, repeats: int, min_time: float,
+                   factory: Any) -> list[dict[str, Any]]:
+    """The centralised team QP's step (OSQP, updated) at one size, both conditions."""
+    from ..controllers.central import CentralisedQP
+
+    for s in range(seed, seed + 200):
+        sc = _scenario(n, s, jitter)
+        net = sc.network
+        views = perfect_views(net, sc.initial_positions())
+        probe = CentralisedQP(safety="sampled")       # a state with rows of both kinds
+        probe.reset(net, sc.dt)
+        if probe.problem(net, views).in_qp.any():
+            break
+    note = f"seed {s}; " if s != seed else ""
+    ex = factory(backend="exact")
+    ex.reset(net, sc.dt)
+    ctrls = []
+    for safety in ("paper", "sampled"):
+        c = CentralisedQP(safety=safety)
+        c.reset(net, sc.dt)
+        c.compute(net, views)                           # set up once, then updated
+        ctrls.append(c)
+    with _quiet_stdout(True):
+        t_ex, t_p, t_s = _best([partial(ex.compute, net, views)]
+                               + [partial(c.compute, net, views) for c in ctrls],
+                               repeats, min_time)
+    ref = ROBOTARIUM_MS.get(n)
+    out = []
+    for c, t in zip(ctrls, (t_p, t_s)):
+        pr = c.last_problem
+        k = float(pr.in_qp.sum()) if pr is not None else NAN
+        rows_ = pr.rows if pr is not None else 0
+        r = _row(size=float(n), row=f"qp-central {c.safety} team step", team_step_ms=t * 1e3,
+                 per_robot_us=t / n * 1e6, qp_robots=k, ratio=t / t_ex,
+                 note=f"{note}{rows_} rows; ratio = central / qp-exact team step "
+                      f"({t_ex * 1e3:.3g} ms)"
+                      + (f"; Robotarium {ref} ms: {ref / (t * 1e3):.0f}× faster" if ref else ""))
+        if c.safety == "paper" and n == 100:
+            r.update(target="≤ 2.7 ms at n = 100 (100× the Robotarium)")
+        if c.safety == "paper" and n == 1000:
+            r.update(target="< 30 ms at n = 1000")
+        out.append(r)
+    return out
 
 
 def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,

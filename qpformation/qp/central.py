@@ -20,7 +20,9 @@ the row.
 
 ``safety="paper"``
     A row for every active constraint (``g_c ≥ δ_c``): ``ġ_c ≤ b_c`` with both
-    robots' terms, ``b_c = −κ max(g_c, 0)`` (recovery of a violated constraint).
+    robots' terms, ``b_c = max(−κ max(g_c, 0), −ρ_c/2)`` (recovery of a violated
+    constraint, capped at half the closing rate ``ρ_c = (‖∂_s g‖ + ‖∂_t g‖) v`` the
+    speed limits allow, so that the row alone is feasible).
 ``safety="sampled"``
     The joint sampled-time condition ``g(k+1) ≤ T_c = min(0, (1−γ)g_c) − ε_num``.
     With ``∇²g ⪯ L I`` in each robot's position, the joint Hessian is ``⪯ 2L I`` (for
@@ -29,7 +31,9 @@ the row.
     for a range constraint's worst case, ``L = 2``). With both speeds ``≤ v`` the row
     ``∂_s g·u_s + ∂_t g·u_t ≤ b_c = (T_c − g_c)/dt − 2L dt v²`` implies it; it is
     live where it can bind within the speed limits, ``b_c < (‖∂_s g‖ + ‖∂_t g‖) v``.
-    The sum of the per-robot filter's two rows of a constraint is this row.
+    The sum of the per-robot filter's two rows of a constraint is this row. A
+    violated constraint (possible only after a fault) is asked to recover,
+    ``T_c = (1−γ)g_c``, with ``b_c`` capped at ``−ρ_c/2`` as for ``"paper"``.
 
 Eq. 6's positivity row ``â_φ·u_i ≤ 0`` (``â_φ = ∇φ/‖∇φ‖``) enters for every
 CRITICAL robot that is in a row. Robots in no row are not in the problem (their
@@ -222,9 +226,12 @@ class CentralProblem:
         e = np.flatnonzero(self.row_on)
         r_e = np.arange(len(e))
         cs, ct = 2 * col[self.source[e]], 2 * col[self.target[e]]
-        rows = [np.repeat(r_e, 4)]
-        cols = [np.stack([cs, cs + 1, ct, ct + 1], axis=1).ravel()]
-        vals = [np.concatenate([self.grad_source[e], self.grad_target[e]], axis=1).ravel()]
+        ce = np.stack([cs, cs + 1, ct, ct + 1], axis=1).ravel()
+        keep = ce >= 0                           # a robot out of the problem: zero gradient
+        rows = [np.repeat(r_e, 4)[keep]]
+        cols = [ce[keep]]
+        vals = [np.concatenate([self.grad_source[e], self.grad_target[e]],
+                               axis=1).ravel()[keep]]
         bs = [self.b[e]]
         nr = len(e)
         pos = np.flatnonzero(self.pos_on)
@@ -296,8 +303,13 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     vmax = float(net.max_speed)
     g = terms.g
     gs, gt = terms.grad_source, terms.grad_target
+    # the fastest a row's two robots can close in within their speed limits
+    reach = (np.sqrt(np.einsum("ij,ij->i", gs, gs))
+             + np.sqrt(np.einsum("ij,ij->i", gt, gt))) * vmax
     if safety == "paper":
-        b = -recovery_rate * np.maximum(g, 0.0)                               # ġ ≤ −κ g₊
+        # ġ ≤ −κ g₊, the recovery capped at half the closing rate the speed limits allow
+        # so that a violated constraint's row alone stays feasible
+        b = np.maximum(-recovery_rate * np.maximum(g, 0.0), -0.5 * reach)
         row_on = np.asarray(terms.active, dtype=bool)
         bound = np.full(net.m, np.inf)
     else:
@@ -307,15 +319,13 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         bound = np.where(g > 0, (1.0 - gamma) * g,
                          np.minimum(0.0, (1.0 - gamma) * g) - NUMERIC_MARGIN)
         b = (bound - g) / dt - 2.0 * curv * dt * vmax * vmax
-        reach = (np.sqrt(np.einsum("ij,ij->i", gs, gs))
-                 + np.sqrt(np.einsum("ij,ij->i", gt, gt))) * vmax
         # a violated constraint's recovery asks at most half the closing speed the
         # speed limits allow, so that its row alone stays feasible
         b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
         row_on = b < reach                                          # can bind within v
-    in_qp = np.zeros(net.n, dtype=bool)
-    in_qp[net.source[row_on]] = True
-    in_qp[net.target[row_on]] = True
+    in_qp = np.zeros(net.n, dtype=bool)          # robots whose command enters a row
+    in_qp[net.source[row_on & (np.abs(gs).max(axis=1) > _EPS_GRAD)]] = True
+    in_qp[net.target[row_on & (np.abs(gt).max(axis=1) > _EPS_GRAD)]] = True
     gp = terms.grad_phi
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
     pos_on = in_qp & (terms.modes == _CRITICAL) & (norm > _EPS_GRAD)
