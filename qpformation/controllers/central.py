@@ -79,6 +79,10 @@ class CentralisedQP:
         ``N ≥ 4`` of the polygon.
     slack_weight : float
         ``w`` [dimensionless] of the positivity rows' penalty when relaxed.
+    fault_tolerant : bool
+        ``safety="sampled"`` only: add each constraint's two one-robot rows (the
+        condition with the other robot stopped), so the step is safe whatever factor
+        in ``[0, 1]`` a stop, slowdown or failure applies to any robot (see Notes).
     on_infeasible : {"relax", "raise", "stop"}
         The per-robot filter's policy, applied to the one team problem: after the
         positivity rows are relaxed, ``"relax"`` raises every negative ``b_c`` to 0,
@@ -104,6 +108,9 @@ class CentralisedQP:
     target so that the target can leave; if the source stops, the target still
     leaves. Unlike the per-robot sampled filter, the guarantee does not survive
     stops, slowdowns or failures (``docs/design.md`` §8 measures what they do).
+    With ``fault_tolerant=True`` it does: each constraint's condition also holds with
+    either robot stopped, and ``g`` along the two robots' scaled moves is convex in
+    their two factors, so it holds for any pair of factors in ``[0, 1]``.
 
     ``ControlOutput.info`` holds per-robot arrays (n,): ``status`` (the team step's
     :class:`~qpformation.qp.QPStatus` for robots in the problem, ``SKIPPED``
@@ -116,7 +123,8 @@ class CentralisedQP:
     def __init__(self, gain: float = 1.0, safety: str = "paper", backend: str = "osqp",
                  gamma: float = 0.5, recovery_rate: float = 1.0, speed: str = "polygon",
                  sides: int = 16, slack_weight: float = 1e4, on_infeasible: str = "relax",
-                 name: str | None = None, **solver_options: Any):
+                 fault_tolerant: bool = False, name: str | None = None,
+                 **solver_options: Any):
         self.gain = v.real(gain, "CentralisedQP.gain", positive=True)
         if safety not in SAFETY:
             raise InvalidInputError(f"CentralisedQP.safety must be 'paper' or 'sampled', "
@@ -145,6 +153,13 @@ class CentralisedQP:
         if name is not None and (not isinstance(name, str) or not name):
             raise InvalidInputError(f"CentralisedQP.name must be a non-empty string, "
                                     f"got {name!r}")
+        if not isinstance(fault_tolerant, bool):
+            raise InvalidTypeError(f"CentralisedQP.fault_tolerant must be a bool, "
+                                   f"got {fault_tolerant!r}")
+        if fault_tolerant and safety != "sampled":
+            raise InvalidInputError("CentralisedQP.fault_tolerant applies to "
+                                    "safety='sampled' only")
+        self.fault_tolerant = fault_tolerant
         self.safety = safety
         self.backend = backend
         self.speed = speed
@@ -165,7 +180,8 @@ class CentralisedQP:
         return {"gain": self.gain, "safety": self.safety, "backend": self.backend,
                 "gamma": self.gamma, "recovery_rate": self.recovery_rate, "speed": self.speed,
                 "sides": self.sides, "slack_weight": self.slack_weight,
-                "on_infeasible": self.on_infeasible, "feedforward": False,
+                "on_infeasible": self.on_infeasible, "fault_tolerant": self.fault_tolerant,
+                "feedforward": False,
                 "decentralised": False,
                 "solver_options": {k: val for k, val in self.solver_options.items()
                                    if isinstance(val, (int, float, str, bool))}}
@@ -215,7 +231,8 @@ class CentralisedQP:
         return build_central(network, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
                              gamma=self.gamma, recovery_rate=self.recovery_rate,
                              sides=self.sides, speed=self.speed,
-                             slack_weight=self.slack_weight)
+                             slack_weight=self.slack_weight,
+                             fault_tolerant=self.fault_tolerant)
 
     def compute(self, network: Network, views: Views) -> ControlOutput:
         """The team's commands from one QP over every robot (true positions)."""
@@ -225,7 +242,8 @@ class CentralisedQP:
         terms = team_terms(net, _own(net, views), self.gain)
         pr = build_central(net, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
                            gamma=self.gamma, recovery_rate=self.recovery_rate,
-                           sides=self.sides, speed=self.speed, slack_weight=self.slack_weight)
+                           sides=self.sides, speed=self.speed, slack_weight=self.slack_weight,
+                           fault_tolerant=self.fault_tolerant)
         self.last_problem = pr
         sol = solve_central(pr, self._solver, self.on_infeasible, net)  # type: ignore[arg-type]
         x = sol.u

@@ -35,6 +35,16 @@ the row.
     violated constraint (possible only after a fault) is asked to recover,
     ``T_c = (1−γ)g_c``, with ``b_c`` capped at ``−ρ_c/2`` as for ``"paper"``.
 
+``fault_tolerant=True`` (``"sampled"`` only)
+    Each edge also gets its two one-robot rows, the condition with the other robot
+    stopped: ``∂_s g·u_s ≤ (T_c − g_c)/dt − ½L dt v²`` (``g(q_s + dt u_s, q_t) ≤ T_c``)
+    and the same for the target. ``g`` along ``(q_s + σ_s dt u_s, q_t + σ_t dt u_t)``
+    is convex in ``(σ_s, σ_t)``, so its largest value on the square ``[0, 1]²`` is at
+    a corner: the corners are ``g_c ≤ T_c`` (both still), the two one-robot rows and the
+    joint row. So the step keeps ``g ≤ 0`` whatever factor in ``[0, 1]`` a fault
+    applies to either robot. The per-robot filter asks each robot for the same with
+    its step doubled (``(T_c − g_c)/(2dt) − L dt v²``), a smaller set.
+
 Eq. 6's positivity row ``â_φ·u_i ≤ 0`` (``â_φ = ∇φ/‖∇φ‖``) enters for every
 CRITICAL robot that is in a row. Robots in no row are not in the problem (their
 command is eq. 3).
@@ -129,6 +139,11 @@ class CentralProblem:
     dt : float
         Control period [s].
     safety : {"paper", "sampled"}
+    single_b : ndarray (m, 2)
+        Right-hand sides of each edge's one-robot rows ``∂_s g·u_s ≤ β_s`` and
+        ``∂_t g·u_t ≤ β_t`` (``fault_tolerant``) [constraint units / s].
+    single_on : ndarray of bool (m, 2)
+        Which one-robot rows are in the problem (none unless ``fault_tolerant``).
     relaxed : str
         ``"none"``, ``"positivity"`` (the positivity rows turned into a penalty of
         weight ``slack_weight``) or ``"rates"`` (also every negative ``b_c`` raised to 0).
@@ -155,6 +170,8 @@ class CentralProblem:
     curvature: FloatArray
     dt: float
     safety: str
+    single_b: FloatArray
+    single_on: NDArray[np.bool_]
     relaxed: str = "none"
     slack_weight: float = 1e4
 
@@ -167,7 +184,7 @@ class CentralProblem:
     def rows(self) -> int:
         """Rows in the problem: joint, positivity and (polygon) speed rows."""
         speed = self.sides * int(self.in_qp.sum()) if self.speed == "polygon" else 0
-        return int(self.row_on.sum() + self.pos_on.sum()) + speed
+        return int(self.row_on.sum() + self.single_on.sum() + self.pos_on.sum()) + speed
 
     def polygon(self) -> tuple[FloatArray, float]:
         """Normals (n, N, 2) and offset ``v cos(π/N)`` [m/s] of the speed polygons."""
@@ -192,12 +209,20 @@ class CentralProblem:
         return np.asarray(np.einsum("ij,ij->i", self.grad_source, x[self.source])
                           + np.einsum("ij,ij->i", self.grad_target, x[self.target]))
 
+    def single(self, u: Any) -> FloatArray:
+        """``(∂_s g·u_s, ∂_t g·u_t)`` of every edge (m, 2) at the team's commands ``u``."""
+        x = np.asarray(u, dtype=float)
+        return np.stack([np.einsum("ij,ij->i", self.grad_source, x[self.source]),
+                         np.einsum("ij,ij->i", self.grad_target, x[self.target])], axis=1)
+
     def violation(self, u: Any) -> float:
         """The largest violation ``max(row − bound)₊`` of the rows in the problem at ``u``."""
         x = np.asarray(u, dtype=float)
         worst = 0.0
         if self.row_on.any():
             worst = max(worst, float(np.max((self.joint(x) - self.b)[self.row_on])))
+        if self.single_on.any():
+            worst = max(worst, float(np.max((self.single(x) - self.single_b)[self.single_on])))
         if self.relaxed == "none" and self.pos_on.any():
             worst = max(worst, float(np.max(np.einsum("ij,ij->i", self.pos_a, x)[self.pos_on])))
         if self.in_qp.any():
@@ -234,6 +259,17 @@ class CentralProblem:
                                axis=1).ravel()[keep]]
         bs = [self.b[e]]
         nr = len(e)
+        for side, (who, grad) in enumerate(((self.source, self.grad_source),
+                                             (self.target, self.grad_target))):
+            es = np.flatnonzero(self.single_on[:, side])
+            cw = 2 * col[who[es]]
+            ok = cw >= 0
+            es, cw = es[ok], cw[ok]
+            rows.append(np.repeat(nr + np.arange(len(es)), 2))
+            cols.append(np.stack([cw, cw + 1], axis=1).ravel())
+            vals.append(grad[es].ravel())
+            bs.append(self.single_b[es, side])
+            nr += len(es)
         pos = np.flatnonzero(self.pos_on)
         if self.relaxed == "none" and len(pos):
             rp = nr + np.arange(len(pos))
@@ -276,7 +312,8 @@ def _saturated(u: FloatArray, vmax: float) -> FloatArray:
 
 def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
                   gamma: float = 0.5, recovery_rate: float = 1.0, sides: int = 16,
-                  speed: str = "polygon", slack_weight: float = 1e4) -> CentralProblem:
+                  speed: str = "polygon", slack_weight: float = 1e4,
+                  fault_tolerant: bool = False) -> CentralProblem:
     """The team QP of one step from the team's terms (see the module docstring).
 
     Parameters
@@ -296,6 +333,9 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     speed : {"polygon", "disc"}
     slack_weight : float
         ``w`` of the positivity penalty when relaxed.
+    fault_tolerant : bool
+        ``"sampled"`` only: also each robot's one-robot row of every constraint, the
+        condition with the other robot stopped (see the module docstring).
     """
     if safety not in SAFETY:
         raise InvalidInputError(f"safety must be 'paper' or 'sampled', got {safety!r}")
@@ -323,9 +363,23 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         # speed limits allow, so that its row alone stays feasible
         b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
         row_on = b < reach                                          # can bind within v
+    single_b = np.full((net.m, 2), np.inf)
+    single_on = np.zeros((net.m, 2), dtype=bool)
+    if fault_tolerant:
+        if safety != "sampled":
+            raise InvalidInputError("fault_tolerant applies to safety='sampled' only")
+        # g(q_s + dt·u_s, q_t) ≤ T_c and g(q_s, q_t + dt·u_t) ≤ T_c (the other stopped)
+        ok = g <= 0
+        for side, grad in enumerate((gs, gt)):
+            bb = (bound - g) / dt - 0.5 * curv * dt * vmax * vmax
+            norm = np.sqrt(np.einsum("ij,ij->i", grad, grad))
+            single_b[:, side] = bb
+            single_on[:, side] = ok & (bb < norm * vmax) & (norm > _EPS_GRAD)
     in_qp = np.zeros(net.n, dtype=bool)          # robots whose command enters a row
     in_qp[net.source[row_on & (np.abs(gs).max(axis=1) > _EPS_GRAD)]] = True
     in_qp[net.target[row_on & (np.abs(gt).max(axis=1) > _EPS_GRAD)]] = True
+    in_qp[net.source[single_on[:, 0]]] = True
+    in_qp[net.target[single_on[:, 1]]] = True
     gp = terms.grad_phi
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
     pos_on = in_qp & (terms.modes == _CRITICAL) & (norm > _EPS_GRAD)
@@ -335,7 +389,7 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     return CentralProblem(u0, gs, gt, b, row_on, pos_a, pos_on, in_qp, heading, int(sides),
                           speed, vmax, net.source, net.target, g, bound,
                           np.asarray(net.curvature, dtype=float), float(dt), safety,
-                          slack_weight=float(slack_weight))
+                          single_b, single_on, slack_weight=float(slack_weight))
 
 
 def relax_central(problem: CentralProblem, level: str) -> CentralProblem:
@@ -343,7 +397,8 @@ def relax_central(problem: CentralProblem, level: str) -> CentralProblem:
     if level == "positivity":
         return replace(problem, relaxed="positivity")
     if level == "rates":
-        return replace(problem, relaxed="rates", b=np.maximum(problem.b, 0.0))
+        return replace(problem, relaxed="rates", b=np.maximum(problem.b, 0.0),
+                       single_b=np.maximum(problem.single_b, 0.0))
     raise InvalidInputError(f"relax_central: level must be 'positivity' or 'rates', "
                             f"got {level!r}")
 
@@ -361,9 +416,9 @@ class TeamSolver(Protocol):
 class OSQPTeam:
     """OSQP on one sparse problem per network, set up once and updated every step.
 
-    The pattern holds every edge's joint row (4 entries), every robot's positivity
-    row (2) and every robot's ``N`` polygon rows (2 each), and a 2×2 block of ``P``
-    per robot. A step changes only numbers: ``q``, ``Px``, ``Ax`` and the bounds; a
+    The pattern holds every edge's joint row (4 entries) and its two one-robot rows
+    (2 each; used by ``fault_tolerant``), every robot's positivity row (2) and every
+    robot's ``N`` polygon rows (2 each), and a 2×2 block of ``P`` per robot. A step changes only numbers: ``q``, ``Px``, ``Ax`` and the bounds; a
     row that is not in the step's problem (an inactive edge, a robot that is not
     CRITICAL or in no row) gets ``u = +∞``. The step's active set therefore changes
     no structure; OSQP refactors its KKT matrix when ``Ax`` or the set of bounded
@@ -388,13 +443,18 @@ class OSQPTeam:
         src, tgt = network.source, network.target
         er = np.repeat(np.arange(m), 4)
         ec = np.stack([2 * src, 2 * src + 1, 2 * tgt, 2 * tgt + 1], axis=1).ravel()
-        pr = m + np.repeat(np.arange(n), 2)
+        # one-robot rows of every edge: source's (m..2m), target's (2m..3m)
+        osr = m + np.repeat(np.arange(m), 2)
+        osc = np.stack([2 * src, 2 * src + 1], axis=1).ravel()
+        otr = 2 * m + np.repeat(np.arange(m), 2)
+        otc = np.stack([2 * tgt, 2 * tgt + 1], axis=1).ravel()
+        pr = 3 * m + np.repeat(np.arange(n), 2)
         pc = np.stack([2 * np.arange(n), 2 * np.arange(n) + 1], axis=1).ravel()
-        sr = m + n + np.repeat(np.arange(n * N), 2)
+        sr = 3 * m + n + np.repeat(np.arange(n * N), 2)
         sc = np.broadcast_to(pc.reshape(n, 1, 2), (n, N, 2)).ravel()
-        rows = np.concatenate([er, pr, sr])
-        cols = np.concatenate([ec, pc, sc])
-        self.nrows = m + n + n * N
+        rows = np.concatenate([er, osr, otr, pr, sr])
+        cols = np.concatenate([ec, osc, otc, pc, sc])
+        self.nrows = 3 * m + n + n * N
         tag = sp.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)),
                             shape=(self.nrows, 2 * n))
         self._perm_A = np.asarray(tag.data, dtype=np.intp) - 1
@@ -430,12 +490,15 @@ class OSQPTeam:
         n, m = self.n, self.m
         normals, off = pr.polygon()
         Acoo = np.concatenate([np.concatenate([pr.grad_source, pr.grad_target], axis=1).ravel(),
+                               pr.grad_source.ravel(), pr.grad_target.ravel(),
                                pr.pos_a.ravel(), normals.ravel()])
         u = np.full(self.nrows, np.inf)
         u[:m] = np.where(pr.row_on, pr.b, np.inf)
+        u[m:2 * m] = np.where(pr.single_on[:, 0], pr.single_b[:, 0], np.inf)
+        u[2 * m:3 * m] = np.where(pr.single_on[:, 1], pr.single_b[:, 1], np.inf)
         if pr.relaxed == "none":
-            u[m:m + n] = np.where(pr.pos_on, 0.0, np.inf)
-        u[m + n:] = np.repeat(np.where(pr.in_qp, off, np.inf), self.sides)
+            u[3 * m:3 * m + n] = np.where(pr.pos_on, 0.0, np.inf)
+        u[3 * m + n:] = np.repeat(np.where(pr.in_qp, off, np.inf), self.sides)
         a = pr.pos_a
         w = np.where(pr.pos_on & (pr.relaxed != "none"), pr.slack_weight, 0.0)
         Pcoo = np.stack([1.0 + w * a[:, 0] ** 2, w * a[:, 0] * a[:, 1], 1.0 + w * a[:, 1] ** 2],
@@ -712,15 +775,21 @@ def central_scale(problem: CentralProblem, u: FloatArray) -> FloatArray:
     n = problem.n
     out = np.ones(n)
     e = np.flatnonzero(problem.row_on)
-    if not len(e):
+    es, et = np.flatnonzero(problem.single_on[:, 0]), np.flatnonzero(problem.single_on[:, 1])
+    if not (len(e) or len(es) or len(et)):
         return out
     dt = problem.dt
-    a = problem.joint(u)[e]
     src, tgt = problem.source[e], problem.target[e]
     w = (np.einsum("ij,ij->i", u[src], u[src]) + np.einsum("ij,ij->i", u[tgt], u[tgt]))
-    qa = problem.curvature[e] * dt * dt * w
-    qb = dt * a
-    qc = problem.g[e] - problem.bound[e]
+    L = problem.curvature
+    us, ut = u[problem.source[es]], u[problem.target[et]]
+    one = problem.single(u)
+    # joint bounds, then the one-robot bounds g + dt·s·(∂g·u) + ½L dt² s² ‖u‖² ≤ T_c
+    qa = np.concatenate([L[e] * dt * dt * w, 0.5 * L[es] * dt * dt * np.einsum(
+        "ij,ij->i", us, us), 0.5 * L[et] * dt * dt * np.einsum("ij,ij->i", ut, ut)])
+    qb = dt * np.concatenate([problem.joint(u)[e], one[es, 0], one[et, 1]])
+    qc = np.concatenate([problem.g[e] - problem.bound[e], problem.g[es] - problem.bound[es],
+                         problem.g[et] - problem.bound[et]])
     at_one = qa + qb + qc <= 0.0
     disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
     pos_b = qb > 0
@@ -734,7 +803,8 @@ def central_scale(problem: CentralProblem, u: FloatArray) -> FloatArray:
     graph = sp.coo_matrix((np.ones(len(e)), (src, tgt)), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     group = np.ones(int(label.max()) + 1)
-    np.minimum.at(group, label[src], s)
+    np.minimum.at(group, label[np.concatenate([src, problem.source[es], problem.target[et]])],
+                  s)
     touched = problem.in_qp
     out[touched] = group[label[touched]]
     return out
