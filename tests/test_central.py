@@ -302,3 +302,95 @@ def test_build_central_rows_are_the_sum_of_the_per_robot_rows():
     single = (T - pr.g) / (2 * dt) - L * dt * v * v
     ok = pr.g <= 0
     np.testing.assert_allclose(pr.b[ok], 2 * single[ok], rtol=1e-12)
+
+
+def _sampled_states(count):
+    """Jittered trees whose constraints all hold (g <= 0) and that have sampled rows."""
+    out = []
+    for seed in range(400):
+        sc = _tree(4 + seed % 22, seed, 0.35)
+        q = sc.initial_positions()
+        if (sc.network.constraint_values(q) > 0).any():
+            continue
+        c = qf.CentralisedQP(safety="sampled")
+        c.reset(sc.network, sc.dt)
+        views = perfect_views(sc.network, q)
+        if c.problem(sc.network, views).in_qp.any():
+            out.append((sc, views))
+        if len(out) == count:
+            break
+    return out
+
+
+def _sat(u, v):
+    speed = np.linalg.norm(u, axis=1)
+    return u * np.minimum(1.0, v / np.maximum(speed, 1e-300))[:, None]
+
+
+def test_fault_tolerant_one_step_under_any_stop_or_slowdown():
+    """With each constraint's one-robot rows, any factors in [0, 1] keep g <= 0."""
+    rng = np.random.default_rng(7)
+    cases = 0
+    for sc, views in _sampled_states(15):
+        net = sc.network
+        c = qf.CentralisedQP(safety="sampled", fault_tolerant=True)
+        c.reset(net, sc.dt)
+        u = _sat(c.compute(net, views).u, net.max_speed)
+        sigmas = [rng.choice([0.0, 1.0, rng.uniform()], size=net.n) for _ in range(20)]
+        sigmas += [np.where(np.arange(net.n) == i, 0.0, 1.0) for i in range(net.n)]
+        for sigma in sigmas:
+            g1 = net.constraint_values(views.own + sc.dt * sigma[:, None] * u)
+            assert g1.max() <= 0.0
+            cases += 1
+    assert cases >= 300
+
+
+def test_a_stopped_robot_breaks_the_plain_joint_plan_but_not_the_fault_tolerant_one():
+    """On the states of the paper's line under the plain central plan, with R3 stopped:
+    one step of the plain plan breaks R3's constraint at some state (measured), one
+    step of the fault-tolerant plan never does."""
+    sc = qf.scenarios.paper_line()
+    net = sc.network
+    res = qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
+    sigma = np.array([1.0, 1.0, 0.0])
+    ctrls = {ft: qf.CentralisedQP(safety="sampled", fault_tolerant=ft) for ft in (False, True)}
+    for c in ctrls.values():
+        c.reset(net, sc.dt)
+    broken = {False: 0, True: 0}
+    checked = 0
+    for k in range(0, len(res.t) - 1, 5):
+        q = res.positions[k]
+        if (net.constraint_values(q) > 0).any():
+            continue
+        checked += 1
+        for ft, c in ctrls.items():
+            u = _sat(c.compute(net, perfect_views(net, q, float(res.t[k]))).u, net.max_speed)
+            broken[ft] += int(net.constraint_values(q + sc.dt * sigma[:, None] * u).max() > 0)
+    assert checked > 100
+    assert broken[False] > 0
+    assert broken[True] == 0
+
+
+def test_fault_tolerant_keeps_the_papers_line_and_matches_clarabel():
+    sc = qf.scenarios.paper_line()
+    res = qf.simulate(sc, qf.CentralisedQP(safety="sampled", fault_tolerant=True))
+    rep = check_sampled(res)
+    assert rep.max_g <= 0 and rep.filtered > 0
+    for sc, views in _sampled_states(6):
+        net = sc.network
+        sol = []
+        for be in ("osqp", "clarabel"):
+            c = qf.CentralisedQP(safety="sampled", fault_tolerant=True, backend=be)
+            c.reset(net, sc.dt)
+            pr = c.problem(net, views)
+            sol.append(solve_central(pr, c._solver, "relax", net))
+        assert sol[0].solved.violation(sol[0].u) <= 1e-9
+        np.testing.assert_allclose(sol[0].u, sol[1].u, atol=1e-4)
+        assert sol[0].solved.objective(sol[0].u) <= sol[1].solved.objective(sol[1].u) + 1e-10
+
+
+def test_fault_tolerant_needs_the_sampled_condition():
+    with pytest.raises(qf.InvalidInputError, match="fault_tolerant applies to safety='sampled'"):
+        qf.CentralisedQP(fault_tolerant=True)
+    with pytest.raises(qf.InvalidTypeError, match="fault_tolerant must be a bool"):
+        qf.CentralisedQP(safety="sampled", fault_tolerant="yes")
