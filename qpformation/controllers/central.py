@@ -194,6 +194,11 @@ class CentralisedQP:
         """How many times the persistent problem was set up (``osqp``; 0 otherwise)."""
         return int(getattr(self._solver, "setups", 0))
 
+    @property
+    def fallbacks(self) -> int:
+        """Steps that OSQP left unsolved and Clarabel solved (``osqp``; 0 otherwise)."""
+        return int(getattr(self._solver, "fallbacks", 0))
+
     def reset(self, network: Network, dt: float) -> None:
         """Prepare for a run: one team problem for a new network.
 

@@ -310,6 +310,17 @@ def _saturated(u: FloatArray, vmax: float) -> FloatArray:
     return np.asarray(u * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None])
 
 
+def _snap(b: FloatArray, dt: float) -> FloatArray:
+    """Right-hand sides within ``ε_num/(2dt)`` below 0 taken as 0.
+
+    At the fixed point of a row (``g`` where ``b = 0``) rounding leaves ``b`` a hair
+    below 0, so that ``u = 0`` is infeasible by ~1e-11 and OSQP stalls (measured on
+    random faulted trees). Raising ``b`` by at most ``ε_num/(2dt)`` raises the bound
+    on ``g(k+1)`` by at most ``ε_num/2``: ``g(k+1) ≤ −ε_num/2`` still.
+    """
+    return np.asarray(np.where((b < 0) & (b >= -NUMERIC_MARGIN / (2.0 * dt)), 0.0, b))
+
+
 def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
                   gamma: float = 0.5, recovery_rate: float = 1.0, sides: int = 16,
                   speed: str = "polygon", slack_weight: float = 1e4,
@@ -362,6 +373,7 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         # a violated constraint's recovery asks at most half the closing speed the
         # speed limits allow, so that its row alone stays feasible
         b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
+        b = _snap(b, dt)
         row_on = b < reach                                          # can bind within v
     single_b = np.full((net.m, 2), np.inf)
     single_on = np.zeros((net.m, 2), dtype=bool)
@@ -371,7 +383,7 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         # g(q_s + dt·u_s, q_t) ≤ T_c and g(q_s, q_t + dt·u_t) ≤ T_c (the other stopped)
         ok = g <= 0
         for side, grad in enumerate((gs, gt)):
-            bb = (bound - g) / dt - 0.5 * curv * dt * vmax * vmax
+            bb = _snap((bound - g) / dt - 0.5 * curv * dt * vmax * vmax, dt)
             norm = np.sqrt(np.einsum("ij,ij->i", grad, grad))
             single_b[:, side] = bb
             single_on[:, side] = ok & (bb < norm * vmax) & (norm > _EPS_GRAD)
@@ -413,19 +425,29 @@ class TeamSolver(Protocol):
         ...
 
 
+#: The settings :class:`OSQPTeam` uses over :data:`qpformation.qp.osqp_.DEFAULTS`.
+TEAM_OSQP: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 20000}
+
+
 class OSQPTeam:
     """OSQP on one sparse problem per network, set up once and updated every step.
 
     The pattern holds every edge's joint row (4 entries) and its two one-robot rows
     (2 each; used by ``fault_tolerant``), every robot's positivity row (2) and every
-    robot's ``N`` polygon rows (2 each), and a 2×2 block of ``P`` per robot. A step changes only numbers: ``q``, ``Px``, ``Ax`` and the bounds; a
-    row that is not in the step's problem (an inactive edge, a robot that is not
-    CRITICAL or in no row) gets ``u = +∞``. The step's active set therefore changes
-    no structure; OSQP refactors its KKT matrix when ``Ax`` or the set of bounded
+    robot's ``N`` polygon rows (2 each), and a 2×2 block of ``P`` per robot. A step
+    changes only numbers: ``q``, ``Px``, ``Ax`` and the bounds; a row that is not in
+    the step's problem (an inactive edge, a robot that is not CRITICAL or in no row)
+    gets ``u = +∞``. The step's active set therefore changes no structure; OSQP refactors its KKT matrix when ``Ax`` or the set of bounded
     rows changes (an update, not a new set-up) and warm-starts from the last step.
-    The problem is set up again only for a new network (and once on a fresh solver
-    after a stalled solve). Settings: :data:`qpformation.qp.osqp_.DEFAULTS` unless
-    overridden.
+    The problem is set up only once per network. Settings:
+    :data:`qpformation.qp.osqp_.DEFAULTS` with :data:`TEAM_OSQP` unless overridden:
+    ADMM to ``1e-5``, then polishing, which solves the KKT system of the active set
+    it found (residuals ~1e-16 when it succeeds); a step whose polish fails goes on
+    to ``1e-9`` (straight to ``1e-9``, ADMM stalled at 20,000 iterations on team
+    problems of faulted trees that the polished ``1e-5`` solve settles in 300). A
+    step that still ends without a verdict is solved by :class:`ClarabelTeam` when
+    Clarabel is installed (counted in ``fallbacks``), else raises
+    :class:`~qpformation.SolverError`.
     """
 
     name = "osqp"
@@ -434,10 +456,12 @@ class OSQPTeam:
         from . import osqp_
 
         self._osqp = osqp_
-        self.settings = {**osqp_.DEFAULTS, **settings}
+        self.settings = {**osqp_.DEFAULTS, **TEAM_OSQP, **settings}
         self.network = network
         self.sides = int(sides)
         self.setups = 0
+        self.fallbacks = 0
+        self._fallback: Any = None
         n, m, N = network.n, network.m, self.sides
         self.n, self.m = n, m
         src, tgt = network.source, network.target
@@ -507,7 +531,14 @@ class OSQPTeam:
         return Acoo[self._perm_A], Pcoo[self._perm_P], q, u
 
     def solve(self, problem: CentralProblem) -> tuple[FloatArray | None, float]:
-        """Update the numbers, solve (warm-started); ``None`` when primal infeasible."""
+        """Update the numbers, solve (warm-started); ``None`` when primal infeasible.
+
+        Stages: ADMM to ``TEAM_OSQP``'s tolerance and polishing, accepted when the
+        polish succeeds (the active set's KKT system solved exactly), or when it finds
+        no active row and ``ū`` itself keeps every row; otherwise ADMM goes on to
+        ``1e-9`` from there; a step that still ends without a verdict goes to
+        Clarabel (if installed).
+        """
         if problem.speed != "polygon":
             raise InvalidInputError(
                 "backend 'osqp' solves QPs only; speed='disc' is a second-order cone "
@@ -518,26 +549,48 @@ class OSQPTeam:
         Ax, Px, q, u = self._data(problem)
         infeasible = {osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                       osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE}
-        for attempt in range(2):
-            if self._solver is None:
-                self._solver = self._setup(retry=attempt > 0)
-            s = self._solver
-            try:
-                s.update(q=q, u=u, Px=Px, Ax=Ax)
-                with _quiet():
-                    res = s.solve(raise_error=False)
-            except Exception as exc:
-                raise SolverError(f"OSQP failed on the team QP: {exc}") from exc
+        s = self._solver
+        try:
+            s.update(q=q, u=u, Px=Px, Ax=Ax)
+            with _quiet():
+                res = s.solve(raise_error=False)
             st = res.info.status_val
-            if st == osqp.SolverStatus.OSQP_SOLVED:
-                x = np.array(res.x).reshape(self.n, 2)
-                x[~problem.in_qp] = problem.u0[~problem.in_qp]
-                return x, time.perf_counter() - t0
             if st in infeasible:
                 return None, time.perf_counter() - t0
-            self._solver = None                       # stalled: once more, fresh
-        raise SolverError(f"OSQP did not solve the team QP: status {res.info.status!r} after "
-                          f"{res.info.iter} iterations")
+            if st == osqp.SolverStatus.OSQP_SOLVED:
+                if res.info.status_polish == 1:                   # exact on its active set
+                    return self._out(problem, res.x), time.perf_counter() - t0
+                if res.info.status_polish == 2 and problem.relaxed == "none" and (
+                        problem.violation(problem.u0) <= 1e-12):   # no row binds: ū
+                    return problem.u0.copy(), time.perf_counter() - t0
+            s.update_settings(eps_abs=1e-9, eps_rel=1e-9)
+            try:
+                with _quiet():
+                    res = s.solve(raise_error=False)
+            finally:
+                s.update_settings(eps_abs=self.settings["eps_abs"],
+                                  eps_rel=self.settings["eps_rel"])
+        except Exception as exc:
+            raise SolverError(f"OSQP failed on the team QP: {exc}") from exc
+        st = res.info.status_val
+        if st == osqp.SolverStatus.OSQP_SOLVED:
+            return self._out(problem, res.x), time.perf_counter() - t0
+        if st in infeasible:
+            return None, time.perf_counter() - t0
+        try:
+            if self._fallback is None:
+                self._fallback = ClarabelTeam()
+        except ImportError:
+            raise SolverError(f"OSQP did not solve the team QP: status {res.info.status!r} "
+                              f"after {res.info.iter} iterations") from None
+        self.fallbacks += 1
+        x, _ = self._fallback.solve(problem)
+        return x, time.perf_counter() - t0
+
+    def _out(self, problem: CentralProblem, xr: Any) -> FloatArray:
+        x = np.array(xr).reshape(self.n, 2)
+        x[~problem.in_qp] = problem.u0[~problem.in_qp]
+        return x
 
 
 _LIBC = ctypes.CDLL(None)
