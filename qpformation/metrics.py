@@ -127,8 +127,8 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
         the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
         (controller wall time per team step), ``price_of_safety`` [m²/s²] (mean over
-        the steps of :func:`price_of_safety`) and ``price_of_safety_max``; and per edge ``max_g[E]``,
-        ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
+        the steps of :func:`price_of_safety`) and ``price_of_safety_max``; and per edge
+        ``max_g[E]``, ``max_distance[E]``, ``unsafe_time[E]``, per robot ``time_safe[R]``,
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
     """

@@ -6,6 +6,6 @@ from .closed_form import ClosedFormSwitching
 from .qp_filter import QPSafetyFilter
 from .registry import controller_names, make_controller, register_controller
 
-__all__ = ["CentralisedQP", "ClosedFormSwitching", "ControlOutput", "Controller", "QPSafetyFilter", "Views",
-           "control_step", "controller_names", "make_controller", "perfect_views",
-           "register_controller"]
+__all__ = ["CentralisedQP", "ClosedFormSwitching", "ControlOutput", "Controller",
+           "QPSafetyFilter", "Views", "control_step", "controller_names", "make_controller",
+           "perfect_views", "register_controller"]

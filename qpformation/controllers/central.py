@@ -117,7 +117,8 @@ class CentralisedQP:
     elsewhere), ``relaxed``, ``stopped``, ``rows`` (rows of the team problem, on
     every robot in it), ``solve_time`` [s] (the team solve, on every robot in it),
     ``deviation`` (``‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²], saturated by norm to ``v``:
-    the price of safety of robot ``i``, :func:`~qpformation.laws.motion_deviation`) and with ``"sampled"`` ``scale``.
+    the price of safety of robot ``i``, :func:`~qpformation.laws.motion_deviation`)
+    and with ``"sampled"`` ``scale``.
     """
 
     def __init__(self, gain: float = 1.0, safety: str = "paper", backend: str = "osqp",

@@ -236,7 +236,7 @@ class CentralProblem:
         return max(worst, 0.0)
 
     def compact(self) -> tuple[NDArray[np.intp], FloatArray, sp.csc_matrix, FloatArray,
-                               sp.csc_matrix, FloatArray]:
+                               sp.csc_matrix, NDArray[np.intp]]:
         """The problem over the robots in it: ``(robots, q, A, b, P, pos_rows)``.
 
         Variables are ``(u_r1x, u_r1y, u_r2x, …)`` for ``robots`` (increasing network
@@ -437,8 +437,9 @@ class OSQPTeam:
     robot's ``N`` polygon rows (2 each), and a 2×2 block of ``P`` per robot. A step
     changes only numbers: ``q``, ``Px``, ``Ax`` and the bounds; a row that is not in
     the step's problem (an inactive edge, a robot that is not CRITICAL or in no row)
-    gets ``u = +∞``. The step's active set therefore changes no structure; OSQP refactors its KKT matrix when ``Ax`` or the set of bounded
-    rows changes (an update, not a new set-up) and warm-starts from the last step.
+    gets ``u = +∞``. The step's active set therefore changes no structure; OSQP
+    refactors its KKT matrix when ``Ax`` or the set of bounded rows changes (an
+    update, not a new set-up) and warm-starts from the last step.
     The problem is set up only once per network. Settings:
     :data:`qpformation.qp.osqp_.DEFAULTS` with :data:`TEAM_OSQP` unless overridden:
     ADMM to ``1e-5``, then polishing, which solves the KKT system of the active set
