@@ -394,3 +394,14 @@ def test_fault_tolerant_needs_the_sampled_condition():
         qf.CentralisedQP(fault_tolerant=True)
     with pytest.raises(qf.InvalidTypeError, match="fault_tolerant must be a bool"):
         qf.CentralisedQP(safety="sampled", fault_tolerant="yes")
+
+
+def test_bench_rows_of_the_team_qp():
+    from qpformation.qp.benchmarks import bench_rows
+
+    rows = bench_rows(sizes=(), repeats=1, min_time=1e-4, central_sizes=(3, 30))
+    names = [(r["size"], r["row"]) for r in rows]
+    assert names == [(3.0, "qp-central paper team step"), (3.0, "qp-central sampled team step"),
+                     (30.0, "qp-central paper team step"), (30.0, "qp-central sampled team step")]
+    for r in rows:
+        assert r["qp_robots"] > 0 and r["ratio"] > 0 and "Robotarium" in r["note"]
