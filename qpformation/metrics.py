@@ -84,15 +84,14 @@ def price_of_safety(result: SimResult) -> np.ndarray:
     vmax = result.meta.get("scenario", {}).get("robot", {}).get("max_speed")
     if vmax is None:
         return np.full(len(result.t), np.nan)
-    sp = result.positions
-    grad = sp - result.setpoints()                                   # ∇φ (§III)
-    u_nom = -gain * grad                                             # eq. 3
-
     def sat(a: np.ndarray) -> np.ndarray:
         speed = np.linalg.norm(a, axis=-1, keepdims=True)
         return a * np.minimum(1.0, float(vmax) / np.maximum(speed, 1e-300))
-    d = sat(result.commands) - sat(u_nom)
-    return np.asarray(np.einsum("tij,tij->t", d, d))
+
+    with np.errstate(over="ignore", invalid="ignore"):    # a loaded file's wild values
+        u_nom = -gain * (result.positions - result.setpoints())       # eq. 3, ∇φ of §III
+        d = sat(result.commands) - sat(u_nom)
+        return np.asarray(np.einsum("tij,tij->t", d, d))
 
 
 def mode_switches(result: SimResult) -> np.ndarray:

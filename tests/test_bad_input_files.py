@@ -65,7 +65,7 @@ def refused(path: Path, *names: str) -> str:
 def test_good_file_loads_and_summarises(good: Path) -> None:
     r = qf.SimResult.load(good)
     assert qf.metrics.summary(r)["max_g"] < 0
-    assert set(r.info) == {"status", "relaxed", "stopped", "rows", "solve_time"}
+    assert set(r.info) == {"status", "relaxed", "stopped", "rows", "solve_time", "deviation"}
 
 
 def test_save_leaves_no_temporary_file(good: Path) -> None:

@@ -66,6 +66,12 @@ def main(count: int) -> None:
                 if np.isfinite(s["lead_time_to_goal"]):
                     r["ttg"].append(s["lead_time_to_goal"])
         print(f"instance {seed + 1}/{count} done", file=sys.stderr, flush=True)
+        if (seed + 1) % 10 == 0 or seed + 1 == count:
+            _table(rows, seed + 1)
+
+
+def _table(rows: dict[str, dict[str, list[float]]], done: int) -> None:
+    print(f"after {done} instances:")
     head = ("controller", "runs g>0", "worst g", "price/step", "ratio pooled",
             "ratio median", "arrived", "time to goal")
     print(" | ".join(head))
@@ -78,6 +84,7 @@ def main(count: int) -> None:
               f"{med:.3g} ({len(r['ratio'])} runs) | "
               f"{int(sum(r['arrived']))}/{len(r['arrived'])} | "
               f"{np.mean(r['ttg']) if r['ttg'] else float('nan'):.1f} s")
+    print(flush=True)
 
 
 if __name__ == "__main__":

@@ -197,8 +197,18 @@ class CentralisedQP:
 
     @property
     def fallbacks(self) -> int:
-        """Steps that OSQP left unsolved and Clarabel solved (``osqp``; 0 otherwise)."""
+        """Solves that OSQP left without a verdict, passed to Clarabel (``osqp``)."""
         return int(getattr(self._solver, "fallbacks", 0))
+
+    @property
+    def unpolished(self) -> int:
+        """OSQP solves kept unpolished, their rows within ``ROW_TOLERANCE`` (``osqp``)."""
+        return int(getattr(self._solver, "unpolished", 0))
+
+    @property
+    def stalls(self) -> int:
+        """Of those, the ones Clarabel did not settle either, taken as infeasible."""
+        return int(getattr(self._solver, "stalls", 0))
 
     def reset(self, network: Network, dt: float) -> None:
         """Prepare for a run: one team problem for a new network.

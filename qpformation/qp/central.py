@@ -425,6 +425,9 @@ class TeamSolver(Protocol):
         ...
 
 
+#: Largest row violation [row units] :class:`OSQPTeam` accepts from an unpolished
+#: ADMM solution (the sampled filter's scale-back then restores the exact bound).
+ROW_TOLERANCE = 1e-7
 #: The settings :class:`OSQPTeam` uses over :data:`qpformation.qp.osqp_.DEFAULTS`.
 TEAM_OSQP: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 20000}
 
@@ -443,12 +446,15 @@ class OSQPTeam:
     The problem is set up only once per network. Settings:
     :data:`qpformation.qp.osqp_.DEFAULTS` with :data:`TEAM_OSQP` unless overridden:
     ADMM to ``1e-5``, then polishing, which solves the KKT system of the active set
-    it found (residuals ~1e-16 when it succeeds); a step whose polish fails goes on
-    to ``1e-9`` (straight to ``1e-9``, ADMM stalled at 20,000 iterations on team
-    problems of faulted trees that the polished ``1e-5`` solve settles in 300). A
+    it found (residuals ~1e-16 when it succeeds); a step whose polish fails is kept
+    if its rows hold to :data:`ROW_TOLERANCE` (counted in ``unpolished``), else ADMM
+    goes on to ``1e-9`` (straight to ``1e-9``, ADMM stalled at 20,000 iterations on
+    team problems of faulted trees that the polished ``1e-5`` solve settles in 300). A
     step that still ends without a verdict is solved by :class:`ClarabelTeam` when
     Clarabel is installed (counted in ``fallbacks``), else raises
-    :class:`~qpformation.SolverError`.
+    :class:`~qpformation.SolverError`; one that Clarabel does not settle either
+    (nearly infeasible, counted in ``stalls``) is reported infeasible, so the
+    relaxation ladder goes on.
     """
 
     name = "osqp"
@@ -462,6 +468,8 @@ class OSQPTeam:
         self.sides = int(sides)
         self.setups = 0
         self.fallbacks = 0
+        self.stalls = 0
+        self.unpolished = 0
         self._fallback: Any = None
         n, m, N = network.n, network.m, self.sides
         self.n, self.m = n, m
@@ -535,9 +543,10 @@ class OSQPTeam:
         """Update the numbers, solve (warm-started); ``None`` when primal infeasible.
 
         Stages: ADMM to ``TEAM_OSQP``'s tolerance and polishing, accepted when the
-        polish succeeds (the active set's KKT system solved exactly), or when it finds
-        no active row and ``ū`` itself keeps every row; otherwise ADMM goes on to
-        ``1e-9`` from there; a step that still ends without a verdict goes to
+        polish succeeds (the active set's KKT system solved exactly), when it finds
+        no active row and ``ū`` itself keeps every row, or when ADMM's solution keeps
+        every row to :data:`ROW_TOLERANCE`; otherwise ADMM goes on to ``1e-9`` from
+        there; a step that still ends without a verdict goes to
         Clarabel (if installed).
         """
         if problem.speed != "polygon":
@@ -564,6 +573,10 @@ class OSQPTeam:
                 if res.info.status_polish == 2 and problem.relaxed == "none" and (
                         problem.violation(problem.u0) <= 1e-12):   # no row binds: ū
                     return problem.u0.copy(), time.perf_counter() - t0
+                x = self._out(problem, res.x)
+                if problem.violation(x) <= ROW_TOLERANCE:          # polish failed: ADMM's
+                    self.unpolished += 1
+                    return x, time.perf_counter() - t0
             s.update_settings(eps_abs=1e-9, eps_rel=1e-9)
             try:
                 with _quiet():
@@ -585,7 +598,11 @@ class OSQPTeam:
             raise SolverError(f"OSQP did not solve the team QP: status {res.info.status!r} "
                               f"after {res.info.iter} iterations") from None
         self.fallbacks += 1
-        x, _ = self._fallback.solve(problem)
+        try:
+            x, _ = self._fallback.solve(problem)
+        except SolverError:                 # nearly infeasible: neither solver settles it
+            self.stalls += 1
+            x = None
         return x, time.perf_counter() - t0
 
     def _out(self, problem: CentralProblem, xr: Any) -> FloatArray:
@@ -775,8 +792,10 @@ def solve_central(problem: CentralProblem, solver: TeamSolver, on_infeasible: st
 
     As built; if infeasible, the positivity rows become a penalty of weight
     ``slack_weight``; if still infeasible: ``"relax"`` raises every negative ``b_c``
-    to 0 (``u = 0`` is then feasible), ``"stop"`` commands zero to every robot in the
-    problem, ``"raise"`` raises :class:`~qpformation.InfeasibleQP` naming the rows.
+    to 0 (``u = 0`` is then feasible; should the solver still find nothing, the robots
+    in the problem are commanded zero, ``STOPPED``), ``"stop"`` commands zero to every
+    robot in the problem, ``"raise"`` raises :class:`~qpformation.InfeasibleQP`
+    naming the rows.
     """
     if on_infeasible not in ("relax", "raise", "stop"):
         raise InvalidInputError(f"on_infeasible must be 'relax', 'raise' or 'stop', "
@@ -809,9 +828,10 @@ def solve_central(problem: CentralProblem, solver: TeamSolver, on_infeasible: st
     rates = relax_central(problem, "rates")
     x, t = solver.solve(rates)
     total += t
-    if x is None:
-        raise SolverError(f"backend {solver.name!r} found no optimum of the relaxed team QP, "
-                          "which u = 0 satisfies")
+    if x is None:        # u = 0 is feasible here: only a solver that stalls gets here
+        u = problem.u0.copy()
+        u[problem.in_qp] = 0.0
+        return CentralSolution(u, QPStatus.STOPPED, rates, total)
     return CentralSolution(x, QPStatus.RELAXED_RATES, rates, total)
 
 
