@@ -196,18 +196,13 @@ class CentralisedQP:
         return int(getattr(self._solver, "setups", 0))
 
     @property
-    def fallbacks(self) -> int:
-        """Solves that OSQP left without a verdict, passed to Clarabel (``osqp``)."""
-        return int(getattr(self._solver, "fallbacks", 0))
-
-    @property
     def unpolished(self) -> int:
         """OSQP solves kept unpolished, their rows within ``ROW_TOLERANCE`` (``osqp``)."""
         return int(getattr(self._solver, "unpolished", 0))
 
     @property
     def stalls(self) -> int:
-        """Of those, the ones Clarabel did not settle either, taken as infeasible."""
+        """OSQP solves without a verdict or off their rows, taken as infeasible (``osqp``)."""
         return int(getattr(self._solver, "stalls", 0))
 
     def reset(self, network: Network, dt: float) -> None:

@@ -427,7 +427,9 @@ class TeamSolver(Protocol):
 
 #: Largest row violation [row units] :class:`OSQPTeam` accepts from an unpolished
 #: ADMM solution (the sampled filter's scale-back then restores the exact bound).
-ROW_TOLERANCE = 1e-7
+ROW_TOLERANCE = 1e-6
+#: ADMM iterations of :class:`OSQPTeam`'s second, ``1e-9`` stage.
+TIGHT_ITER = 4000
 #: The settings :class:`OSQPTeam` uses over :data:`qpformation.qp.osqp_.DEFAULTS`.
 TEAM_OSQP: dict[str, Any] = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 20000}
 
@@ -446,15 +448,16 @@ class OSQPTeam:
     The problem is set up only once per network. Settings:
     :data:`qpformation.qp.osqp_.DEFAULTS` with :data:`TEAM_OSQP` unless overridden:
     ADMM to ``1e-5``, then polishing, which solves the KKT system of the active set
-    it found (residuals ~1e-16 when it succeeds); a step whose polish fails is kept
-    if its rows hold to :data:`ROW_TOLERANCE` (counted in ``unpolished``), else ADMM
-    goes on to ``1e-9`` (straight to ``1e-9``, ADMM stalled at 20,000 iterations on
-    team problems of faulted trees that the polished ``1e-5`` solve settles in 300). A
-    step that still ends without a verdict is solved by :class:`ClarabelTeam` when
-    Clarabel is installed (counted in ``fallbacks``), else raises
-    :class:`~qpformation.SolverError`; one that Clarabel does not settle either
-    (nearly infeasible, counted in ``stalls``) is reported infeasible, so the
-    relaxation ladder goes on.
+    it found (residuals ~1e-16 when it succeeds). A solution is kept when its rows
+    hold to :data:`ROW_TOLERANCE` (a kept solution whose polish failed is counted in
+    ``unpolished``); otherwise ADMM goes on to ``1e-9`` for at most :data:`TIGHT_ITER`
+    iterations (straight to ``1e-9``, ADMM
+    stalled at 20,000 iterations on team problems of faulted trees that the polished
+    ``1e-5`` solve settles in 300). A solve that still fails the test, or ends
+    without a verdict, is reported infeasible (counted in ``stalls``): on random
+    faulted trees these are problems infeasible by a few 1e-6 (a polished solution
+    that misses its rows by 5e-6, Clarabel at its iteration limit), and the
+    relaxation ladder's next rung settles them.
     """
 
     name = "osqp"
@@ -467,10 +470,8 @@ class OSQPTeam:
         self.network = network
         self.sides = int(sides)
         self.setups = 0
-        self.fallbacks = 0
         self.stalls = 0
         self.unpolished = 0
-        self._fallback: Any = None
         n, m, N = network.n, network.m, self.sides
         self.n, self.m = n, m
         src, tgt = network.source, network.target
@@ -542,12 +543,11 @@ class OSQPTeam:
     def solve(self, problem: CentralProblem) -> tuple[FloatArray | None, float]:
         """Update the numbers, solve (warm-started); ``None`` when primal infeasible.
 
-        Stages: ADMM to ``TEAM_OSQP``'s tolerance and polishing, accepted when the
-        polish succeeds (the active set's KKT system solved exactly), when it finds
-        no active row and ``ū`` itself keeps every row, or when ADMM's solution keeps
-        every row to :data:`ROW_TOLERANCE`; otherwise ADMM goes on to ``1e-9`` from
-        there; a step that still ends without a verdict goes to
-        Clarabel (if installed).
+        Stages: ADMM to ``TEAM_OSQP``'s tolerance and polishing, accepted when its
+        rows hold to :data:`ROW_TOLERANCE` (or, no active row found, ``ū`` itself keeps
+        every row); otherwise ADMM goes on to ``1e-9`` from there, accepted on the same
+        test; a solve that still fails it, or ends without a verdict, is reported
+        infeasible (``stalls``) so that the relaxation ladder goes on.
         """
         if problem.speed != "polygon":
             raise InvalidInputError(
@@ -568,42 +568,31 @@ class OSQPTeam:
             if st in infeasible:
                 return None, time.perf_counter() - t0
             if st == osqp.SolverStatus.OSQP_SOLVED:
-                if res.info.status_polish == 1:                   # exact on its active set
-                    return self._out(problem, res.x), time.perf_counter() - t0
                 if res.info.status_polish == 2 and problem.relaxed == "none" and (
                         problem.violation(problem.u0) <= 1e-12):   # no row binds: ū
                     return problem.u0.copy(), time.perf_counter() - t0
                 x = self._out(problem, res.x)
-                if problem.violation(x) <= ROW_TOLERANCE:          # polish failed: ADMM's
-                    self.unpolished += 1
+                if problem.violation(x) <= ROW_TOLERANCE:
+                    self.unpolished += int(res.info.status_polish != 1)
                     return x, time.perf_counter() - t0
-            s.update_settings(eps_abs=1e-9, eps_rel=1e-9)
+            s.update_settings(eps_abs=1e-9, eps_rel=1e-9, max_iter=TIGHT_ITER)
             try:
                 with _quiet():
                     res = s.solve(raise_error=False)
             finally:
                 s.update_settings(eps_abs=self.settings["eps_abs"],
-                                  eps_rel=self.settings["eps_rel"])
+                                  eps_rel=self.settings["eps_rel"],
+                                  max_iter=self.settings["max_iter"])
         except Exception as exc:
             raise SolverError(f"OSQP failed on the team QP: {exc}") from exc
         st = res.info.status_val
         if st == osqp.SolverStatus.OSQP_SOLVED:
-            return self._out(problem, res.x), time.perf_counter() - t0
-        if st in infeasible:
-            return None, time.perf_counter() - t0
-        try:
-            if self._fallback is None:
-                self._fallback = ClarabelTeam()
-        except ImportError:
-            raise SolverError(f"OSQP did not solve the team QP: status {res.info.status!r} "
-                              f"after {res.info.iter} iterations") from None
-        self.fallbacks += 1
-        try:
-            x, _ = self._fallback.solve(problem)
-        except SolverError:                 # nearly infeasible: neither solver settles it
-            self.stalls += 1
-            x = None
-        return x, time.perf_counter() - t0
+            x = self._out(problem, res.x)
+            if problem.violation(x) <= ROW_TOLERANCE:
+                return x, time.perf_counter() - t0
+        if st not in infeasible:
+            self.stalls += 1           # no verdict, or rows it cannot hold: nearly infeasible
+        return None, time.perf_counter() - t0
 
     def _out(self, problem: CentralProblem, xr: Any) -> FloatArray:
         x = np.array(xr).reshape(self.n, 2)
