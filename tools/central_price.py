@@ -13,6 +13,11 @@ transient, how many reach the goal and their mean time to goal. The paper-condit
 controllers and the closed-form law are set beside the paper-condition optimum, the
 sampled ones beside the sampled optimum. Run it from the repository root as
 ``PYTHONPATH=. python tools/central_price.py``.
+
+``python tools/central_price.py --fault-tolerant-optimum N`` prints instead the per-robot
+sampled filter's price over the fault-tolerant team optimum
+(``CentralisedQP(safety="sampled", fault_tolerant=True)``) on the filter's own states:
+the team QP whose feasible set holds the filter's commands.
 """
 
 from __future__ import annotations
@@ -87,5 +92,27 @@ def _table(rows: dict[str, dict[str, list[float]]], done: int) -> None:
     print(flush=True)
 
 
+def fault_tolerant_optimum(count: int) -> None:
+    num = den = 0.0
+    ratios = []
+    for seed in range(count):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", qf.QPFormationWarning)
+            sc = qf.scenarios.random_faulted_tree(4 + seed % 27, seed=seed, goal_distance=8.0,
+                                                  jitter=0.05, duration=60.0)
+        res = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+        k, opt = central_optimum(res, sc, "sampled", every=EVERY, fault_tolerant=True)
+        price = qf.metrics.price_of_safety(res)[k]
+        num += float(price.sum())
+        den += float(opt.sum())
+        if opt.sum() > 0:
+            ratios.append(float(price.sum() / opt.sum()))
+    print(f"qp-exact:sampled / fault-tolerant team optimum on its states: pooled "
+          f"{num / den:.3g}, median {np.median(ratios):.3g} ({len(ratios)} runs)")
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 50)
+    if len(sys.argv) > 1 and sys.argv[1] == "--fault-tolerant-optimum":
+        fault_tolerant_optimum(int(sys.argv[2]) if len(sys.argv) > 2 else 20)
+    else:
+        main(int(sys.argv[1]) if len(sys.argv) > 1 else 50)
