@@ -20,6 +20,7 @@ from .controllers import (
     Views,
     control_step,
 )
+from .controllers.central import CentralisedQP
 from .controllers.qp_filter import QPSafetyFilter
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
 from .env import FormationEnv
@@ -59,6 +60,7 @@ __all__ = [
     "BackendNotAvailable",
     "BatchError",
     "CarLike",
+    "CentralisedQP",
     "ClosedFormSwitching",
     "ConditionOneError",
     "Constraint",
