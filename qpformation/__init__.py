@@ -36,6 +36,7 @@ from .errors import (
     InvalidInputError,
     InvalidTypeError,
     MissingExtraError,
+    NavigationFunctionError,
     NonFiniteError,
     OutputFolderError,
     QPFormationError,
@@ -52,6 +53,7 @@ from .modes import Mode
 from .scenario import Network, Scenario
 from .sensing import PerfectSensing, Sensing
 from .sim import SimResult, simulate
+from .world import DEFAULT_KAPPA, NavigationFunction, SphereWorld, smallest_kappa
 
 __all__ = [
     "BackendNotAvailable",
@@ -78,6 +80,8 @@ __all__ = [
     "InvalidTypeError",
     "MissingExtraError",
     "Mode",
+    "NavigationFunction",
+    "NavigationFunctionError",
     "Network",
     "NonFiniteError",
     "OutputFolderError",
@@ -97,11 +101,13 @@ __all__ = [
     "SimResult",
     "SingleIntegrator",
     "Slow",
+    "SphereWorld",
     "SolverError",
     "Stop",
     "Unicycle",
     "UnsafeStartWarning",
     "Views",
+    "DEFAULT_KAPPA",
     "__version__",
     "control_step",
     "formation_graph_h",
@@ -116,6 +122,7 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "simulate_batch_iter",
+    "smallest_kappa",
 ]
 
 _LAZY = ("experiment", "plot")

@@ -20,6 +20,7 @@ __all__ = [
     "InfeasibleQP",
     "InvalidInputError",
     "InvalidTypeError",
+    "NavigationFunctionError",
     "NonFiniteError",
     "MissingExtraError",
     "OutputFolderError",
@@ -76,6 +77,10 @@ class ConstraintFunctionError(InvalidInputError):
 
 class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
     """A user constraint's function returned a value of the wrong type (not numbers)."""
+
+
+class NavigationFunctionError(InvalidInputError):
+    """``κ`` is too small for a sphere world's function to be a navigation function."""
 
 
 class ExperimentError(InvalidInputError):

@@ -1,0 +1,326 @@
+"""Sphere worlds and their navigation functions (paper §III, ref. [9]).
+
+The paper gives the lead robot "a navigation function [9]" and then uses the
+quadratic one of free space. This module gives the lead the navigation function
+of Rimon and Koditschek for a *sphere world*: a disk of bounds with disjoint disk
+obstacles inside it. With ``γ = ‖q − q_goal‖²`` and the obstacle functions
+
+.. math::
+    \\beta_0 = r_0^2 - \\|q - c_0\\|^2 \\;\\text{(bounds)}, \\qquad
+    \\beta_i = \\|q - c_i\\|^2 - r_i^2 \\;\\text{(obstacle } i\\text{)}, \\qquad
+    \\beta = \\prod_{i=0}^{M} \\beta_i,
+
+the navigation function and its gradient are
+
+.. math::
+    \\varphi = \\frac{\\gamma}{(\\gamma^\\kappa + \\beta)^{1/\\kappa}}, \\qquad
+    \\nabla\\varphi = (\\gamma^\\kappa + \\beta)^{-1/\\kappa - 1}
+    \\Big(\\beta\\,\\nabla\\gamma - \\frac{\\gamma}{\\kappa}\\nabla\\beta\\Big),
+
+with ``∇γ = 2(q − q_goal)`` and ``∇β = Σ_i ∇β_i Π_{j≠i} β_j``. The formula is evaluated
+in the world's normalised coordinates ``q̃ = (q − c_0)/r_0`` (bounds: the unit disk), so
+that ``γ ≤ 4`` and ``φ`` does not flatten to 1 in large worlds; the gradient is taken
+with respect to ``q`` (``∇_q φ = ∇_q̃ φ / r_0``). ``φ`` is 0 at the goal,
+1 on the boundary of free space, and for ``κ`` large enough its only critical points
+in free space are the goal (a minimum) and saddles. :meth:`NavigationFunction.check`
+samples the free space for other minima; :func:`smallest_kappa` finds the smallest
+adequate ``κ`` on a grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _validate as v
+from .errors import InvalidInputError, InvalidTypeError, NavigationFunctionError
+
+__all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "smallest_kappa"]
+
+FloatArray = NDArray[np.float64]
+
+#: The ``κ`` used when none is given; :func:`smallest_kappa` on the shipped worlds
+#: is below it (``tests/test_world.py`` checks it).
+DEFAULT_KAPPA = 6.0
+
+
+def _disk(value: Any, what: str) -> tuple[tuple[float, float], float]:
+    """``((x, y), r)`` from a ``(center, radius)`` pair, else an error naming ``what``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) \
+            or len(value) != 2:
+        raise InvalidTypeError(f"{what} must be a pair (center, radius), got {value!r}")
+    c = v.point(value[0], f"{what} center")
+    r = v.real(value[1], f"{what} radius", positive=True)
+    return c, r
+
+
+@dataclass(frozen=True)
+class SphereWorld:
+    """A disk of bounds with disjoint disk obstacles inside it.
+
+    Parameters
+    ----------
+    bounds : (center, radius)
+        The world's disk: center ``(x, y)`` [m], radius [m].
+    obstacles : sequence of (center, radius)
+        Disk obstacles [m]; each lies strictly inside the bounds and they are disjoint
+        (closed disks that do not touch).
+    name : str
+        A label for error messages and figures.
+
+    Raises
+    ------
+    InvalidInputError
+        An obstacle outside (or touching) the bounds, or overlapping (touching)
+        another; the message names the world and the obstacles.
+    """
+
+    bounds: tuple[tuple[float, float], float]
+    obstacles: Sequence[tuple[tuple[float, float], float]] = ()
+    name: str = "world"
+    centers: FloatArray = field(init=False, repr=False, compare=False)
+    radii: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise InvalidTypeError(f"SphereWorld.name must be a str, got {self.name!r}")
+        b = _disk(self.bounds, f"world {self.name!r}: bounds")
+        if isinstance(self.obstacles, (str, bytes)) or not isinstance(
+                self.obstacles, (Sequence, np.ndarray)):
+            raise InvalidTypeError(f"world {self.name!r}: obstacles must be a list of "
+                                   f"(center, radius) pairs, got {self.obstacles!r}")
+        obs = tuple(_disk(o, f"world {self.name!r}: obstacle {k}")
+                    for k, o in enumerate(self.obstacles))
+        (bx, by), br = b
+        for k, ((x, y), r) in enumerate(obs):
+            if np.hypot(x - bx, y - by) + r >= br:
+                raise InvalidInputError(
+                    f"world {self.name!r}: obstacle {k} (center ({x}, {y}), radius {r}) is "
+                    f"not strictly inside the bounds (center ({bx}, {by}), radius {br})")
+        for a in range(len(obs)):
+            for k in range(a + 1, len(obs)):
+                (xa, ya), ra = obs[a]
+                (xk, yk), rk = obs[k]
+                if np.hypot(xa - xk, ya - yk) <= ra + rk:
+                    raise InvalidInputError(
+                        f"world {self.name!r}: obstacles {a} and {k} overlap or touch "
+                        f"(centers {np.hypot(xa - xk, ya - yk):.4g} m apart, radii {ra} + "
+                        f"{rk}); a sphere world needs disjoint obstacles")
+        object.__setattr__(self, "bounds", b)
+        object.__setattr__(self, "obstacles", obs)
+        object.__setattr__(self, "centers", np.array(
+            [b[0]] + [c for c, _ in obs], dtype=float).reshape(-1, 2))
+        object.__setattr__(self, "radii", np.array([br] + [r for _, r in obs], dtype=float))
+
+    def beta_terms(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Each obstacle function ``β_i`` (k, M+1) [m²] and its gradient (k, M+1, 2) [m].
+
+        Column 0 is the bounds (``β_0 = r_0² − ‖q − c_0‖²``), column ``i`` obstacle
+        ``i − 1`` (``β_i = ‖q − c_i‖² − r_i²``); ``q`` is (k, 2) [m].
+        """
+        d = q[:, None, :] - self.centers[None, :, :]
+        sign = np.ones(len(self.radii))
+        sign[0] = -1.0
+        b = sign * (np.einsum("kij,kij->ki", d, d) - self.radii**2)
+        return b, 2.0 * sign[None, :, None] * d
+
+    def clearance(self, q: FloatArray) -> FloatArray:
+        """Signed distance [m] (k,) from each point of ``q`` (k, 2) to free space's boundary.
+
+        Negative inside an obstacle or outside the bounds.
+        """
+        q = np.asarray(q, dtype=float).reshape(-1, 2)
+        dist = np.linalg.norm(q[:, None, :] - self.centers[None], axis=-1)
+        s = dist - self.radii
+        s[:, 0] = -s[:, 0]
+        return np.asarray(s.min(axis=1))
+
+    def is_free(self, q: FloatArray) -> NDArray[np.bool_]:
+        """Whether each point of ``q`` (k, 2) [m] is in the open free space."""
+        return np.asarray(self.clearance(q) > 0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        (c, r) = self.bounds
+        return {"name": self.name, "bounds": [list(c), r],
+                "obstacles": [[list(oc), orad] for oc, orad in self.obstacles]}
+
+
+def _as_points(q: Any) -> tuple[FloatArray, bool]:
+    arr = np.asarray(q, dtype=float)
+    if arr.shape == (2,):
+        return arr.reshape(1, 2), True
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InvalidInputError(f"NavigationFunction: points must have shape (n, 2), "
+                                f"got {arr.shape}")
+    return arr, False
+
+
+@dataclass(frozen=True)
+class NavigationFunction:
+    """The Rimon–Koditschek navigation function of a sphere world to a goal.
+
+    Parameters
+    ----------
+    world : SphereWorld
+    goal : (x, y)
+        Destination [m], in the world's free space.
+    kappa : float, default :data:`DEFAULT_KAPPA`
+        ``κ > 0`` [dimensionless]; large enough, ``φ`` has no local minimum but the
+        goal (:meth:`check`).
+
+    Raises
+    ------
+    InvalidInputError
+        ``κ <= 0``, or a goal outside the free space (inside an obstacle or outside
+        the bounds); the message names the world.
+
+    Notes
+    -----
+    Outside free space (``β < 0``) ``β`` is clipped to 0, so ``φ = 1`` there and
+    ``−∇φ`` still points out of the obstacle (along ``∇β``).
+    """
+
+    world: SphereWorld
+    goal: tuple[float, float]
+    kappa: float = DEFAULT_KAPPA
+    _unit: SphereWorld | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.world, SphereWorld):
+            raise InvalidTypeError(f"NavigationFunction.world must be a SphereWorld, "
+                                   f"got {type(self.world).__name__}")
+        goal = v.point(self.goal, "NavigationFunction.goal")
+        k = v.real(self.kappa, f"world {self.world.name!r}: kappa", positive=True)
+        if not self.world.is_free(np.array([goal]))[0]:
+            raise InvalidInputError(
+                f"world {self.world.name!r}: goal {goal} is not in the free space "
+                "(inside an obstacle or outside the bounds)")
+        object.__setattr__(self, "goal", goal)
+        object.__setattr__(self, "kappa", k)
+
+    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+                                             FloatArray]:
+        """``d, γ, β, ∇β, β⁺`` in the world's normalised coordinates."""
+        w = self.world
+        (c0, r0) = w.bounds
+        unit = SphereWorld(((0.0, 0.0), 1.0), [(((c[0] - c0[0]) / r0, (c[1] - c0[1]) / r0),
+                                                r / r0)
+                                               for c, r in w.obstacles], w.name) \
+            if self._unit is None else self._unit
+        object.__setattr__(self, "_unit", unit)
+        qn = (q - np.asarray(c0)) / r0
+        d = qn - (np.asarray(self.goal) - np.asarray(c0)) / r0
+        gamma = np.einsum("ij,ij->i", d, d)
+        b, db = unit.beta_terms(qn)
+        # Π_{j≠i} β_j without dividing: prefix and suffix products
+        ones = np.ones((len(q), 1))
+        pre = np.cumprod(np.hstack([ones, b[:, :-1]]), axis=1)
+        suf = np.cumprod(np.hstack([ones, b[:, :0:-1]]), axis=1)[:, ::-1]
+        beta = pre[:, -1] * b[:, -1]
+        grad_beta = np.einsum("ki,kij->kj", pre * suf, db)
+        return d, gamma, beta, grad_beta, np.maximum(beta, 0.0)
+
+    def value(self, q: FloatArray) -> FloatArray:
+        """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,)."""
+        pts, one = _as_points(q)
+        _, gamma, _, _, beta = self._parts(pts)
+        k = self.kappa
+        out = np.asarray(gamma / (gamma**k + beta) ** (1.0 / k))
+        return out[0] if one else out
+
+    def gradient(self, q: FloatArray) -> FloatArray:
+        """``∇φ`` [1/m] at the points ``q`` (n, 2) [m], shape (n, 2) (§III)."""
+        pts, one = _as_points(q)
+        d, gamma, _, grad_beta, beta = self._parts(pts)
+        k = self.kappa
+        s = gamma**k + beta
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(s > 0, s ** (-1.0 / k - 1.0), 0.0)
+        g = f[:, None] * (beta[:, None] * 2.0 * d - (gamma / k)[:, None] * grad_beta)
+        g = g / self.world.bounds[1]                             # chain rule: q̃ = (q − c_0)/r_0
+        return g[0] if one else g
+
+    def spurious_minima(self, resolution: int = 201) -> FloatArray:
+        """Local minima of ``φ`` (k, 2) [m] found on a grid of free space, but the goal.
+
+        The bounds' square is sampled at ``resolution × resolution`` points; a free
+        point whose 8 neighbours are free and all have a larger ``φ`` is a local
+        minimum of the sampled function. The goal's cell (within one grid step) is
+        left out; saddles are not minima and are not reported.
+        """
+        (cx, cy), r = self.world.bounds
+        n = int(resolution)
+        if n < 5:
+            raise InvalidInputError(f"spurious_minima: resolution must be >= 5, got {n}")
+        xs = np.linspace(cx - r, cx + r, n)
+        ys = np.linspace(cy - r, cy + r, n)
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        pts = np.column_stack([X.ravel(), Y.ravel()])
+        free = self.world.is_free(pts).reshape(n, n)
+        phi = np.where(free.ravel(), self.value(pts), np.inf).reshape(n, n)
+        c = phi[1:-1, 1:-1]
+        is_min = free[1:-1, 1:-1].copy()
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                if dx == 0 and dy == 0:
+                    continue
+                nb = phi[1 + dx:n - 1 + dx, 1 + dy:n - 1 + dy]
+                is_min &= np.isfinite(nb) & (nb > c)
+        ii, jj = np.nonzero(is_min)
+        found = np.column_stack([xs[ii + 1], ys[jj + 1]])
+        step = 2.0 * r / (n - 1)
+        far = np.linalg.norm(found - np.asarray(self.goal), axis=1) > 1.5 * step
+        return np.asarray(found[far])
+
+    def check(self, resolution: int = 201) -> None:
+        """Raise if :meth:`spurious_minima` finds a local minimum other than the goal.
+
+        Raises
+        ------
+        NavigationFunctionError
+            ``κ`` is too small for this world and goal; the message names the world,
+            ``κ``, the first minimum found, and :func:`smallest_kappa`.
+        """
+        found = self.spurious_minima(resolution)
+        if len(found):
+            x, y = found[0]
+            raise NavigationFunctionError(
+                f"world {self.world.name!r}: kappa = {self.kappa:g} is too small for a "
+                f"navigation function to goal {self.goal}: phi has a local minimum at "
+                f"({x:.3f}, {y:.3f}) (and {len(found) - 1} more); raise kappa "
+                "(qf.smallest_kappa finds the smallest adequate one)")
+
+
+def smallest_kappa(world: SphereWorld, goal: tuple[float, float],
+                   kappas: Sequence[float] | None = None, resolution: int = 201) -> float:
+    """The smallest ``κ`` of a grid for which ``φ`` has no spurious minimum.
+
+    Parameters
+    ----------
+    world : SphereWorld
+    goal : (x, y)
+        Destination [m].
+    kappas : sequence of float, optional
+        Candidates, tried in increasing order (default 1, 1.5, 2, ..., 20).
+    resolution : int
+        Grid of :meth:`NavigationFunction.spurious_minima`.
+
+    Raises
+    ------
+    NavigationFunctionError
+        No candidate is adequate; the message names the world and the largest tried.
+    """
+    grid = sorted(float(k) for k in (np.arange(1.0, 20.01, 0.5) if kappas is None else kappas))
+    if not grid:
+        raise InvalidInputError("smallest_kappa: no candidate kappa given")
+    for k in grid:
+        if not len(NavigationFunction(world, goal, k).spurious_minima(resolution)):
+            return k
+    raise NavigationFunctionError(
+        f"world {world.name!r}: no kappa up to {grid[-1]:g} gives a navigation function "
+        f"to goal {tuple(goal)}; try larger candidates")

@@ -1,0 +1,95 @@
+"""Sphere worlds and the navigation function of ref. [9]."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import qpformation as qf
+
+CORRIDOR = qf.SphereWorld(bounds=((0.0, 3.0), 8.0),
+                          obstacles=[((-1.3, 3.0), 0.8), ((1.3, 3.0), 0.8)], name="corridor")
+
+
+def _free_points(world: qf.SphereWorld, k: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    (cx, cy), r = world.bounds
+    pts = rng.uniform(-r, r, size=(20 * k, 2)) + (cx, cy)
+    return pts[world.clearance(pts) > 0.05][:k]
+
+
+@pytest.mark.parametrize("kappa", [1.0, 2.5, qf.DEFAULT_KAPPA])
+def test_gradient_matches_finite_differences(kappa: float) -> None:
+    nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0), kappa)
+    q = _free_points(CORRIDOR, 200, seed=1)
+    grad = nf.gradient(q)
+    h = 1e-6
+    fd = np.column_stack([(nf.value(q + h * e) - nf.value(q - h * e)) / (2 * h)
+                          for e in np.eye(2)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8)
+
+
+def test_value_is_zero_at_goal_and_one_on_the_boundary() -> None:
+    nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
+    assert nf.value(np.array([[0.0, 8.0]]))[0] == 0.0
+    edge = np.array([[1.3 + 0.8, 3.0], [0.0, 3.0 - 8.0], [-2.1, 3.0]])
+    np.testing.assert_allclose(nf.value(edge), 1.0, atol=1e-12)
+    inside = _free_points(CORRIDOR, 100, seed=2)
+    assert np.all((nf.value(inside) >= 0) & (nf.value(inside) < 1))
+
+
+def test_single_point_shapes() -> None:
+    nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
+    assert nf.gradient(np.array([1.0, 1.0])).shape == (2,)
+    assert nf.gradient(np.zeros((3, 2))).shape == (3, 2)
+    with pytest.raises(qf.InvalidInputError, match="shape"):
+        nf.value(np.zeros((3, 3)))
+
+
+def test_default_kappa_is_adequate_on_the_shipped_world() -> None:
+    qf.NavigationFunction(CORRIDOR, (0.0, 8.0)).check()
+    assert qf.smallest_kappa(CORRIDOR, (0.0, 8.0)) <= qf.DEFAULT_KAPPA
+
+
+def test_too_small_kappa_is_named() -> None:
+    world = qf.SphereWorld(bounds=((0.0, 0.0), 10.0),
+                           obstacles=[((-2.0, 3.0), 1.2), ((2.0, 3.0), 1.2)], name="wide")
+    nf = qf.NavigationFunction(world, (0.0, 8.0), kappa=1.0)
+    assert len(nf.spurious_minima())
+    with pytest.raises(qf.NavigationFunctionError, match="'wide'.*kappa = 1 is too small"):
+        nf.check()
+    k = qf.smallest_kappa(world, (0.0, 8.0))
+    assert k > 1.0
+    qf.NavigationFunction(world, (0.0, 8.0), k).check()
+
+
+def test_negative_gradient_descends_to_the_goal() -> None:
+    nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
+    q = np.array([[0.2, -2.0], [-3.0, 0.0], [3.0, 1.0]])
+    for _ in range(4000):
+        g = nf.gradient(q)
+        step = 0.02 * g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+        q = q - np.where(np.linalg.norm(g, axis=1, keepdims=True) > 1e-9, step, 0.0)
+        assert np.all(CORRIDOR.is_free(q))
+    assert np.all(np.linalg.norm(q - (0.0, 8.0), axis=1) < 0.05)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"bounds": ((0, 0), 5), "obstacles": [((4.5, 0), 1)]}, "obstacle 0 .*not strictly inside"),
+    ({"bounds": ((0, 0), 5), "obstacles": [((0, 0), 1), ((1.5, 0), 1)]},
+     "obstacles 0 and 1 overlap"),
+    ({"bounds": ((0, 0), -5)}, "bounds radius must be > 0"),
+    ({"bounds": ((0, 0), 5), "obstacles": [((0, 0), 0)]}, "obstacle 0 radius"),
+])
+def test_bad_worlds_are_named(kwargs: dict, match: str) -> None:
+    with pytest.raises(qf.InvalidInputError, match=match):
+        qf.SphereWorld(name="w", **kwargs)
+
+
+def test_bad_goal_and_kappa_are_named() -> None:
+    with pytest.raises(qf.InvalidInputError, match="'corridor'.*goal .* not in the free space"):
+        qf.NavigationFunction(CORRIDOR, (1.3, 3.0))
+    with pytest.raises(qf.InvalidInputError, match="'corridor': kappa must be > 0"):
+        qf.NavigationFunction(CORRIDOR, (0.0, 8.0), kappa=0.0)
+    with pytest.raises(qf.InvalidTypeError, match="SphereWorld"):
+        qf.NavigationFunction("corridor", (0.0, 8.0))  # type: ignore[arg-type]
