@@ -71,7 +71,8 @@ def team_terms(network: Network, views: Any, gain: float, feedforward: bool = Fa
     """
     net = network
     own = views.own
-    grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead)
+    grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead,
+                         net.navigation)
     g, grad_s, grad_t = net.evaluate(views.source, own[net.target])
     modes, active = classify(g, net.delta, net.target, net.n)
     u_nom = -gain * grad_phi                                                # eq. 3

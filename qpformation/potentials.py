@@ -4,6 +4,11 @@ Lead robot, quadratic navigation function:
 
 .. math:: \\phi = \\tfrac12 \\|q - q_{goal}\\|^2, \\qquad \\nabla\\phi = q - q_{goal}.
 
+In a sphere world (``Scenario(world=...)``) the lead's potential is instead the
+world's navigation function to its goal, scaled to match the quadratic one at the goal
+(:attr:`~qpformation.NavigationFunction.scale` ``· φ``, ref. [9]); every law takes its
+``∇φ`` from :func:`gradients`.
+
 Follower ``i`` of leader ``j``, with ``q̄ = q_j − q_i`` and ``q̄^d = −offset``:
 
 .. math:: \\phi_i = \\tfrac12 \\|\\bar q^d - \\bar q\\|^2, \\qquad
@@ -12,6 +17,9 @@ Follower ``i`` of leader ``j``, with ``q̄ = q_j − q_i`` and ``q̄^d = −offs
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,7 +54,8 @@ def follower_gradient(q: FloatArray, q_leader: FloatArray, offset: FloatArray) -
 
 
 def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
-              goal: FloatArray, is_lead: NDArray[np.bool_]) -> FloatArray:
+              goal: FloatArray, is_lead: NDArray[np.bool_],
+              navigation: Sequence[Any] = ()) -> FloatArray:
     """Every robot's ``∇φ`` [m] at once.
 
     Parameters
@@ -60,14 +69,27 @@ def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
     goal : ndarray (2,)
         The lead's goal [m].
     is_lead : ndarray of bool (n,)
+    navigation : sequence of NavigationFunction or None, optional
+        One per lead (in row order): where given, that lead's ``∇φ`` is
+        ``s·∇φ_nav`` of the world's navigation function (``s``: its ``scale``) [m].
     """
     grad = own - leader_seen - offset
     grad[is_lead] = own[is_lead] - goal
+    if any(nf is not None for nf in navigation):
+        leads = np.flatnonzero(is_lead)
+        for row, nf in zip(leads, navigation):
+            if nf is not None:
+                grad[row] = nf.scale * nf.gradient(own[row])
     return grad
 
 
 def potentials(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
-               goal: FloatArray, is_lead: NDArray[np.bool_]) -> FloatArray:
+               goal: FloatArray, is_lead: NDArray[np.bool_],
+               navigation: Sequence[Any] = ()) -> FloatArray:
     """Every robot's ``φ`` [m²] at once (same arguments as :func:`gradients`)."""
     e = gradients(own, leader_seen, offset, goal, is_lead)
-    return np.asarray(0.5 * np.einsum("ij,ij->i", e, e))
+    phi = np.asarray(0.5 * np.einsum("ij,ij->i", e, e))
+    for row, nf in zip(np.flatnonzero(is_lead), navigation):
+        if nf is not None:
+            phi[row] = nf.scale * nf.value(own[row])
+    return phi

@@ -30,6 +30,7 @@ from .errors import (
 )
 from .faults import Fault
 from .graphs import ConstraintGraph, FormationGraph
+from .world import NavigationFunction, SphereWorld
 
 __all__ = ["Network", "Scenario"]
 
@@ -71,6 +72,9 @@ class Network:
     curvature : ndarray (m,)
         Each edge's :attr:`~qpformation.Constraint.curvature_bound` ``L``
         (NaN where unknown).
+    navigation : tuple of NavigationFunction or None
+        One per lead, in row order: the lead's navigation function in a sphere world
+        (``Scenario(world=...)``), None for the quadratic potential of free space.
 
     Notes
     -----
@@ -101,6 +105,7 @@ class Network:
     model: str = field(default="SingleIntegrator", metadata={"union": "same"})
     curvature: FloatArray = field(default_factory=lambda: np.zeros(0),
                                   metadata={"union": "concat"})
+    navigation: tuple[Any, ...] = field(default=(None,), metadata={"union": "concat"})
 
     @property
     def n(self) -> int:
@@ -135,8 +140,12 @@ class Network:
     @classmethod
     def compile(cls, robots: Sequence[str], formation: FormationGraph,
                 constraints: ConstraintGraph, max_speed: float,
-                model: str = "SingleIntegrator") -> Network:
-        """Compile validated graphs into arrays (``model``: the robot model's class name)."""
+                model: str = "SingleIntegrator", navigation: Any = None) -> Network:
+        """Compile validated graphs into arrays.
+
+        ``model``: the robot model's class name; ``navigation``: the lead's
+        :class:`~qpformation.NavigationFunction` (None: quadratic potential).
+        """
         idx = {r: k for k, r in enumerate(robots)}
         n = len(robots)
         leader = np.arange(n)
@@ -163,7 +172,7 @@ class Network:
                    np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
                    float(max_speed), range_rows, r2, other, idx, model,
                    np.array([np.nan if c.curvature_bound is None else c.curvature_bound
-                             for c in cs], dtype=float))
+                             for c in cs], dtype=float), (navigation,))
 
     @classmethod
     def union(cls, parts: Sequence[Network], prefixes: Sequence[str] | None = None
@@ -378,6 +387,12 @@ class Scenario:
         perfect and instantaneous.
     name : str
         A label for tables and figures.
+    world : SphereWorld or NavigationFunction, optional
+        A sphere world: the lead's potential becomes the world's navigation function
+        to the formation's goal (ref. [9]; κ = :data:`~qpformation.DEFAULT_KAPPA`, or
+        the one of a :class:`~qpformation.NavigationFunction` given here), for every
+        law. Obstacles bind only the lead's potential; add
+        :class:`~qpformation.ObstacleConstraint` edges to keep the followers out.
 
     Raises
     ------
@@ -409,6 +424,7 @@ class Scenario:
     headings: Mapping[str, float] | None = None
     sensing: Any = None
     name: str = "scenario"
+    world: Any = None
     network: Network = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -474,13 +490,40 @@ class Scenario:
         if self.sensing is not None and not callable(getattr(self.sensing, "make", None)):
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
+        nav = self._navigation(init)
         net = Network.compile(list(init), self.formation, cg, self.robot.max_speed,
-                              type(self.robot).__name__)
+                              type(self.robot).__name__, nav)
         object.__setattr__(self, "network", net)
         limits.check_scenario(self)
         self._check_condition_one()
         self._check_start()
         guards.check_band(self, stacklevel=4)
+
+    def _navigation(self, init: Mapping[str, tuple[float, float]]) -> Any:
+        """The lead's navigation function of ``world`` (None without one), checked."""
+        w = self.world
+        if w is None:
+            return None
+        if isinstance(w, SphereWorld):
+            nav = NavigationFunction(w, self.formation.goal)
+        elif isinstance(w, NavigationFunction):
+            nav = w
+            if tuple(nav.goal) != tuple(self.formation.goal):
+                raise InvalidInputError(
+                    f"Scenario.world: the navigation function's goal {nav.goal} is not the "
+                    f"formation's goal {tuple(self.formation.goal)}")
+        else:
+            raise InvalidTypeError(f"Scenario.world must be a SphereWorld or a "
+                                   f"NavigationFunction, got {type(w).__name__}")
+        q = np.array(list(init.values()), dtype=float)
+        out = np.flatnonzero(~nav.world.is_free(q))
+        if len(out):
+            r = list(init)[int(out[0])]
+            raise InvalidInputError(
+                f"robot {r!r} starts at {init[r]}, outside the free space of world "
+                f"{nav.world.name!r} (inside an obstacle or outside the bounds)")
+        nav.check()
+        return nav
 
     def _check_condition_one(self) -> None:
         """Condition (1): the set-points, with the lead at its goal, keep every constraint."""
@@ -549,7 +592,7 @@ class Scenario:
         """
         kw = {f: getattr(self, f) for f in ("formation", "constraints", "initial", "robot",
                                              "faults", "duration", "dt", "headings",
-                                             "sensing", "name")}
+                                             "sensing", "name", "world")}
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise InvalidTypeError(f"Scenario.replace: unknown field {unknown[0]!r}; the fields "
@@ -570,6 +613,11 @@ class Scenario:
             "headings": None if self.headings is None else dict(self.headings),
             "sensing": None if self.sensing is None else getattr(
                 self.sensing, "to_dict", lambda: repr(self.sensing))(),
+            **({} if self.world is None else {"world": self._world_dict()}),
         }
+
+    def _world_dict(self) -> dict[str, Any]:
+        nav = self.network.navigation[0]
+        return {**nav.world.to_dict(), "kappa": nav.kappa}
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -224,6 +225,18 @@ class NavigationFunction:
         beta = pre[:, -1] * b[:, -1]
         grad_beta = np.einsum("ki,kij->kj", pre * suf, db)
         return d, gamma, beta, grad_beta, np.maximum(beta, 0.0)
+
+    @cached_property
+    def scale(self) -> float:
+        """``s`` [m²] with ``s·φ ≈ ½‖q − q_goal‖²`` near the goal (equal Hessians there).
+
+        Near the goal ``φ ≈ ‖q − q_goal‖² / (r_0² β̃(q_goal)^{1/κ})`` (``β̃``: normalised
+        coordinates), so ``s = ½ r_0² β̃(q_goal)^{1/κ}``. A positive multiple of a
+        navigation function is one; the lead uses ``s·φ`` so that its law near the goal
+        is the quadratic one's.
+        """
+        _, _, beta, _, _ = self._parts(np.array([self.goal], dtype=float))
+        return float(0.5 * self.world.bounds[1] ** 2 * beta[0] ** (1.0 / self.kappa))
 
     def value(self, q: FloatArray) -> FloatArray:
         """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,)."""

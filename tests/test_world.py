@@ -93,3 +93,91 @@ def test_bad_goal_and_kappa_are_named() -> None:
         qf.NavigationFunction(CORRIDOR, (0.0, 8.0), kappa=0.0)
     with pytest.raises(qf.InvalidTypeError, match="SphereWorld"):
         qf.NavigationFunction("corridor", (0.0, 8.0))  # type: ignore[arg-type]
+
+
+# --- the lead's potential in a sphere world --------------------------------------------
+
+from qpformation.controllers import perfect_views  # noqa: E402
+from qpformation.laws import team_terms  # noqa: E402
+
+BLOCKED = qf.SphereWorld(bounds=((0.0, 3.0), 6.0), obstacles=[((0.0, 3.0), 0.8)],
+                         name="blocked")
+
+
+def _lead_alone(world: object, **kw: object) -> qf.Scenario:
+    formation = qf.FormationGraph(lead="R1", goal=(0.0, 6.0), edges=[("R1", "R2", (0.0, -1.0))])
+    return qf.Scenario(formation=formation, constraints=qf.ConstraintGraph([]),
+                       initial={"R1": (0.05, 0.0), "R2": (0.05, -1.0)}, world=world,
+                       duration=120.0, **kw)
+
+
+def test_team_terms_use_the_navigation_function_for_the_lead_only() -> None:
+    sc = _lead_alone(BLOCKED)
+    net = sc.network
+    nf = net.navigation[0]
+    q = np.array([[1.0, 1.5], [2.0, 0.0]])
+    terms = team_terms(net, perfect_views(net, q), gain=2.0)
+    np.testing.assert_allclose(terms.grad_phi[0], nf.scale * nf.gradient(q[0]))
+    np.testing.assert_allclose(terms.grad_phi[1], q[1] - (q[0] + (0.0, -1.0)))
+    np.testing.assert_allclose(terms.u_nom, -2.0 * terms.grad_phi)
+    free = team_terms(_lead_alone(None).network, perfect_views(net, q), gain=2.0)
+    assert not np.allclose(free.grad_phi[0], terms.grad_phi[0])
+
+
+def test_scale_matches_the_quadratic_potential_at_the_goal() -> None:
+    nf = qf.NavigationFunction(BLOCKED, (0.0, 6.0))
+    near = np.array([[0.0, 6.0]]) + 1e-3 * np.array([[1.0, 0.0], [0.0, -1.0], [0.6, 0.8]])
+    np.testing.assert_allclose(nf.scale * nf.gradient(near), near - (0.0, 6.0), atol=2e-5)
+
+
+@pytest.mark.parametrize("controller", [
+    qf.ClosedFormSwitching(gain=1.0),
+    qf.QPSafetyFilter(gain=1.0, backend="exact"),
+    qf.QPSafetyFilter(gain=1.0, backend="exact", safety="sampled"),
+], ids=["closed-form", "qp-paper", "qp-sampled"])
+def test_every_law_takes_the_lead_around_an_obstacle(controller: qf.Controller) -> None:
+    sc = _lead_alone(BLOCKED)
+    res = qf.simulate(sc, controller)
+    lead = res.positions[:, 0]
+    assert np.all(BLOCKED.is_free(lead))                      # the straight line is blocked
+    assert np.linalg.norm(lead[-1] - (0.0, 6.0)) < 0.05
+    free = qf.simulate(_lead_alone(None), controller).positions[:, 0]
+    assert not np.all(BLOCKED.is_free(free))                   # the quadratic φ goes through
+
+
+def test_scenario_world_bad_input_is_named() -> None:
+    with pytest.raises(qf.InvalidInputError, match="robot 'R2' starts .* world 'blocked'"):
+        formation = qf.FormationGraph(lead="R1", goal=(0.0, 6.0),
+                                      edges=[("R1", "R2", (0.0, -1.0))])
+        qf.Scenario(formation=formation, constraints=[], world=BLOCKED,
+                    initial={"R1": (0.0, 0.0), "R2": (0.0, 3.2)})
+    with pytest.raises(qf.InvalidInputError, match="'blocked'.*goal .* not in the free space"):
+        formation = qf.FormationGraph(lead="R1", goal=(0.0, 3.0), edges=[])
+        qf.Scenario(formation=formation, constraints=[], world=BLOCKED,
+                    initial={"R1": (0.0, 0.0)})
+    with pytest.raises(qf.InvalidInputError, match="goal .* is not the formation's goal"):
+        _lead_alone(qf.NavigationFunction(BLOCKED, (1.0, 6.0)))
+    with pytest.raises(qf.InvalidTypeError, match="Scenario.world must be a SphereWorld"):
+        _lead_alone("blocked")
+    wide = qf.SphereWorld(bounds=((0.0, 0.0), 10.0),
+                          obstacles=[((-2.0, 3.0), 1.2), ((2.0, 3.0), 1.2)], name="wide")
+    with pytest.raises(qf.NavigationFunctionError, match="'wide'.*too small"):
+        formation = qf.FormationGraph(lead="R1", goal=(0.0, 8.0), edges=[])
+        qf.Scenario(formation=formation, constraints=[], initial={"R1": (0.0, 0.0)},
+                    world=qf.NavigationFunction(wide, (0.0, 8.0), kappa=1.0))
+
+
+def test_replace_and_to_dict_keep_the_world() -> None:
+    sc = _lead_alone(BLOCKED)
+    assert sc.replace(duration=10.0).network.navigation[0].world == BLOCKED
+    d = sc.to_dict()["world"]
+    assert d["name"] == "blocked" and d["kappa"] == qf.DEFAULT_KAPPA
+    assert "world" not in _lead_alone(None).to_dict()
+
+
+def test_batch_runs_as_lone_runs_in_a_world() -> None:
+    scs = [_lead_alone(BLOCKED, dt=0.05).replace(duration=20.0),
+           _lead_alone(None).replace(duration=20.0)]
+    ctrl = qf.ClosedFormSwitching(gain=1.0)
+    for lone, batched in zip([qf.simulate(s, ctrl) for s in scs], qf.simulate_batch(scs, ctrl)):
+        np.testing.assert_allclose(batched.positions, lone.positions, atol=1e-12)
