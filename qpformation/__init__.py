@@ -12,7 +12,15 @@ from ._version import __version__  # first: the modules below read it
 # isort: split
 from . import guards, limits, metrics, qp, scenarios
 from .batch import simulate_batch, simulate_batch_iter
-from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
+from .constraints import (
+    CollisionConstraint,
+    Constraint,
+    ConvexConstraint,
+    ObstacleConstraint,
+    RangeConstraint,
+    Region,
+    region,
+)
 from .controllers import (
     ClosedFormSwitching,
     Controller,
@@ -60,6 +68,7 @@ __all__ = [
     "BatchError",
     "CarLike",
     "ClosedFormSwitching",
+    "CollisionConstraint",
     "ConditionOneError",
     "Constraint",
     "ConstraintFunctionError",
@@ -84,6 +93,7 @@ __all__ = [
     "NavigationFunctionError",
     "Network",
     "NonFiniteError",
+    "ObstacleConstraint",
     "OutputFolderError",
     "PerfectSensing",
     "QPFormationError",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,8 +31,10 @@ from .errors import (
 )
 
 __all__ = [
+    "CollisionConstraint",
     "Constraint",
     "ConvexConstraint",
+    "ObstacleConstraint",
     "RangeConstraint",
     "Region",
     "region",
@@ -91,12 +93,19 @@ class Constraint:
     source: str
     target: str
 
+    #: A constraint of one robot (``source == target``): ``g`` depends on the target's
+    #: position only and ``∂g/∂q_source = 0``; the sampled filter gives it one row.
+    unary: ClassVar[bool] = False
+    #: Starting with ``g >= 0`` is an error, not a warning (a robot inside an obstacle
+    #: or on another robot cannot be).
+    hard_start: ClassVar[bool] = False
+
     def __post_init__(self) -> None:
         if not (type(self.source) is str and self.source and type(self.target) is str
                 and self.target):                       # else say which is wrong
             v.name(self.source, f"{type(self).__name__}.source")
             v.name(self.target, f"{type(self).__name__}.target")
-        if self.source == self.target:
+        if self.source == self.target and not self.unary:
             raise InvalidInputError(
                 f"constraint {self.label}: a robot cannot constrain itself "
                 f"(source and target are both {self.source!r})")
@@ -180,6 +189,14 @@ class Constraint:
             g[e], gs[e], gt[e] = row
         return g, gs, gt
 
+    def view_margin(self, eps: float) -> float:
+        """What a view error of ``eps`` [m] adds to ``ĝ`` to keep ``g`` on the truth.
+
+        NaN: unknown (the sampled filter's ``margin`` is defined for range, obstacle
+        and collision constraints).
+        """
+        return math.nan
+
     def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:
         """Euclidean distance [m] between source and target (for metrics)."""
         return np.asarray(np.linalg.norm(q_target - q_source, axis=-1))
@@ -230,6 +247,10 @@ class RangeConstraint(Constraint):
         """``L = 2`` [dimensionless]: ``∇²g = 2I`` w.r.t. either robot's position."""
         return 2.0
 
+    def view_margin(self, eps: float) -> float:
+        """``2rε − ε²`` [m²]: keeps the radius ``r − ε`` in the view, ``r`` on the truth."""
+        return float(2.0 * self.radius * eps - eps * eps)
+
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``g = ‖d‖² − r²``, ``∂g/∂q_target = 2d``, ``∂g/∂q_source = −2d``, ``d = q_t − q_s``."""
@@ -246,6 +267,187 @@ class RangeConstraint(Constraint):
         """A JSON-able description."""
         return {**super().to_dict(), "radius": self.radius,
                 "critical_radius": self.critical_radius}
+
+
+@dataclass(frozen=True, init=False)
+class ObstacleConstraint(Constraint):
+    """A disk obstacle kept out by one robot: ``g = r² − ‖q − c‖²``.
+
+    A constraint of one robot: its edge has ``source == target == robot`` (the
+    obstacle, a fixed part of the world, is the source) and ``∂g/∂q_source = 0``.
+    ``g`` is concave (``∇²g = −2I``), outside the paper's convex framework; see
+    ``docs/design.md`` for what its guarantees become.
+
+    Parameters
+    ----------
+    robot : str
+        The robot that keeps out of the obstacle.
+    center : (x, y)
+        The obstacle's center [m].
+    radius : float
+        Its radius ``r`` [m]; the constraint is violated inside it.
+    critical_radius : float
+        ``r_c > r`` [m]: the critical region begins within ``r_c`` of the center,
+        ``δ = r² − r_c²`` [m²].
+
+    Raises
+    ------
+    InvalidInputError
+        A non-positive radius or ``critical_radius <= radius``, naming the robot.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    critical_radius: float
+
+    unary: ClassVar[bool] = True
+    hard_start: ClassVar[bool] = True
+
+    def __init__(self, robot: str, center: tuple[float, float], radius: float,
+                 critical_radius: float) -> None:
+        object.__setattr__(self, "source", robot)
+        object.__setattr__(self, "target", robot)
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "critical_radius", critical_radius)
+        self.__post_init__()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        who = f"ObstacleConstraint of robot {self.source!r}"
+        object.__setattr__(self, "center", v.point(self.center, f"{who}: center"))
+        r = v.real(self.radius, f"{who}: radius", positive=True)
+        rc = v.real(self.critical_radius, f"{who}: critical_radius", positive=True)
+        if rc <= r:
+            raise InvalidInputError(f"{who}: critical_radius ({rc}) must be larger than "
+                                    f"radius ({r}): the critical region lies outside the "
+                                    "obstacle")
+        object.__setattr__(self, "radius", r)
+        object.__setattr__(self, "critical_radius", rc)
+
+    @property
+    def robot(self) -> str:
+        """The robot that keeps the constraint."""
+        return self.target
+
+    @property
+    def label(self) -> str:
+        """``'robot|obstacle(x, y)'``."""
+        return f"{self.target}|obstacle({self.center[0]:g}, {self.center[1]:g})"
+
+    @property
+    def delta(self) -> float:
+        """``δ = r² − r_c²`` [m²]."""
+        return float(self.radius**2 - self.critical_radius**2)
+
+    @property
+    def curvature_bound(self) -> float:
+        """``L = 0``: ``∇²g = −2I ⪯ 0`` (concave; the tangent plane bounds ``g`` above)."""
+        return 0.0
+
+    def view_margin(self, eps: float) -> float:
+        """0: the robot's own position is exact."""
+        return 0.0
+
+    def evaluate(self, q_source: FloatArray, q_target: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``g = r² − ‖q_t − c‖²``, ``∂g/∂q_t = −2(q_t − c)``, ``∂g/∂q_s = 0``."""
+        return self.evaluate_many([self] * len(q_target), q_source, q_target)
+
+    @classmethod
+    def evaluate_many(cls, constraints: Sequence[Constraint], q_source: FloatArray,
+                      q_target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Vectorised over the stacked centers and radii."""
+        obs = [k for k in constraints if isinstance(k, ObstacleConstraint)]
+        c: FloatArray = np.array([k.center for k in obs], dtype=float).reshape(-1, 2)
+        r2 = np.array([k.radius**2 for k in obs])
+        d = np.asarray(q_target, dtype=float) - c
+        return r2 - np.einsum("ij,ij->i", d, d), np.zeros_like(d), -2.0 * d
+
+    def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:
+        """Distance [m] from the robot to the obstacle's center."""
+        return np.asarray(np.linalg.norm(q_target - np.asarray(self.center), axis=-1))
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {"type": type(self).__name__, "robot": self.target,
+                "center": list(self.center), "radius": self.radius,
+                "critical_radius": self.critical_radius}
+
+
+@dataclass(frozen=True)
+class CollisionConstraint(Constraint):
+    """Two robots of the team keep apart: ``g = d² − ‖q_a − q_b‖²``.
+
+    Shared by both robots: its edge is ``(source a, target b)``; the paper's laws
+    (closed form, ``safety="paper"``) have the target keep it, like every edge, and
+    ``safety="sampled"`` has both keep it. ``g`` is concave (``∇²g = −2I`` in either
+    robot's position); see ``docs/design.md``.
+
+    Parameters
+    ----------
+    source, target : str
+        The robots ``a`` and ``b``.
+    min_distance : float
+        ``d`` [m]: the constraint is violated closer than ``d``.
+    critical_distance : float
+        ``d_c > d`` [m]: the critical region begins closer than ``d_c``,
+        ``δ = d² − d_c²`` [m²].
+
+    Raises
+    ------
+    InvalidInputError
+        A non-positive distance or ``critical_distance <= min_distance``, naming the edge.
+    """
+
+    min_distance: float = 0.3
+    critical_distance: float = 0.5
+
+    hard_start: ClassVar[bool] = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        d = v.real(self.min_distance, f"constraint {self.label}: min_distance", positive=True)
+        dc = v.real(self.critical_distance, f"constraint {self.label}: critical_distance",
+                    positive=True)
+        if dc <= d:
+            raise InvalidInputError(
+                f"constraint {self.label}: critical_distance ({dc}) must be larger than "
+                f"min_distance ({d}): the critical region lies outside the collision disk")
+        object.__setattr__(self, "min_distance", d)
+        object.__setattr__(self, "critical_distance", dc)
+
+    @property
+    def delta(self) -> float:
+        """``δ = d² − d_c²`` [m²]."""
+        return float(self.min_distance**2 - self.critical_distance**2)
+
+    @property
+    def curvature_bound(self) -> float:
+        """``L = 0``: ``∇²g = −2I ⪯ 0`` (concave; the tangent plane bounds ``g`` above)."""
+        return 0.0
+
+    def view_margin(self, eps: float) -> float:
+        """``2dε + ε²`` [m²]: keeps the distance ``d + ε`` in the view, ``d`` on the truth."""
+        return float(2.0 * self.min_distance * eps + eps * eps)
+
+    def evaluate(self, q_source: FloatArray, q_target: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``g = d² − ‖e‖²``, ``∂g/∂q_t = −2e``, ``∂g/∂q_s = 2e``, ``e = q_t − q_s``."""
+        return self.evaluate_many([self] * len(q_source), q_source, q_target)
+
+    @classmethod
+    def evaluate_many(cls, constraints: Sequence[Constraint], q_source: FloatArray,
+                      q_target: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Vectorised over the stacked distances."""
+        d2 = np.array([k.min_distance**2 for k in constraints])  # type: ignore[attr-defined]
+        e = q_target - q_source
+        return d2 - np.einsum("ij,ij->i", e, e), 2.0 * e, -2.0 * e
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {**super().to_dict(), "min_distance": self.min_distance,
+                "critical_distance": self.critical_distance}
 
 
 def range_evaluate(r2: FloatArray, q_source: FloatArray, q_target: FloatArray

@@ -403,6 +403,11 @@ class Scenario:
         sub-steps, memory of the result or of the sensing latency buffer) raises
         :class:`ResourceLimitError` with the size asked for and the limit.
 
+    InvalidInputError
+        A robot starts inside an obstacle of the world or of an
+        :class:`~qpformation.ObstacleConstraint`, or within the distance of a
+        :class:`~qpformation.CollisionConstraint`; the message names the robot.
+
     Warns
     -----
     UnsafeStartWarning
@@ -555,6 +560,14 @@ class Scenario:
 
     def _check_start(self) -> None:
         g = self.network.constraint_values(self.initial_positions())
+        hard = [e for e in np.flatnonzero(g >= 0) if self.network.constraints[e].hard_start]
+        if hard:
+            c = self.network.constraints[int(hard[0])]
+            more = f" (and {len(hard) - 1} more edges)" if len(hard) > 1 else ""
+            raise InvalidInputError(
+                f"robot {c.target!r} starts inside constraint {c.label} (g = "
+                f"{g[hard[0]]:.4g} >= 0){more}: a robot cannot start inside an obstacle or "
+                "closer to another than the collision distance")
         bad = np.flatnonzero(g >= 0)
         if len(bad):
             c = self.network.constraints[int(bad[0])]

@@ -418,14 +418,20 @@ class RowPlan:
     curvature : ndarray (c,) or None
         ``L`` of each candidate's constraint (``"sampled"``).
     margin_g : ndarray (c,) or None
-        What the margin adds to each candidate's ``ĝ``: ``2rε − ε²`` for a range
-        constraint, whose radius it shrinks to ``r − ε`` [m²] (``"sampled"``).
+        What the margin adds to each candidate's ``ĝ``
+        (:meth:`~qpformation.Constraint.view_margin`: ``2rε − ε²`` for a range
+        constraint, whose radius it shrinks to ``r − ε``) [m²] (``"sampled"``).
+    live : ndarray of bool (c,) or None
+        Which candidates can be rows: not the source side of a constraint of one
+        robot (:attr:`~qpformation.Constraint.unary`), which is its target side
+        (``"sampled"``; None: all).
     """
 
     keeper: IntArray
     order: IntArray
     curvature: FloatArray | None = None
     margin_g: FloatArray | None = None
+    live: NDArray[np.bool_] | None = None
 
 
 def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
@@ -437,9 +443,12 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
     margin_g = None
     if opts.margin > 0:
         eps = opts.margin
-        margin_g = np.tile(2.0 * network.range_radius * eps - eps * eps, 2)
+        margin_g = np.tile(np.array([c.view_margin(eps) for c in network.constraints],
+                                    dtype=float), 2)
+    unary = np.array([c.unary for c in network.constraints], dtype=bool)
+    live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
-                   margin_g)
+                   margin_g, live)
 
 
 def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: bool
@@ -519,6 +528,8 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         bound = np.minimum(0.0, (1.0 - opts.gamma) * gval) - NUMERIC_MARGIN
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
         include = rate < np.sqrt(nx * nx + ny * ny) * vmax          # can bind within v
+        if plan.live is not None:
+            include &= plan.live                      # a one-robot constraint: one row
         every = robots is None
         if robots is None:
             hit = np.zeros(net.n, dtype=bool)
