@@ -21,12 +21,13 @@ from typing import Any
 import numpy as np
 
 from .. import scenarios
-from ..constraints import Constraint, RangeConstraint
+from ..constraints import CollisionConstraint, Constraint, ObstacleConstraint, RangeConstraint
 from ..dynamics import RobotModel
 from ..errors import QPFormationError, QPFormationWarning
 from ..faults import Fail, Fault, Slow
 from ..graphs import ConstraintGraph, FormationGraph
 from ..scenario import Scenario
+from ..world import DEFAULT_KAPPA, NavigationFunction, SphereWorld
 from .spec import (
     _COMMON_SCENARIO_KEYS,
     _FULL_SCENARIO_KEYS,
@@ -233,9 +234,13 @@ def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
         key = f"scenario.constraints[{k}]"
         tab = ck.table(c, key)
         kind = ck.string(tab.get("type", "range"), f"{key}.type")
+        if kind in ("obstacle", "collision"):
+            cons.append(_geometric_constraint(ck, tab, kind, key, robots))
+            continue
         if kind != "range":
             raise ck.fail(f"{key}.type", f"unknown constraint {kind!r}; experiment files "
-                                         "support \"range\" (user constraints need Python)")
+                                         "support \"range\", \"obstacle\" and \"collision\" "
+                                         "(user constraints need Python)")
         ck.keys(tab, {"type", "source", "target", "radius", "critical_radius"}, key)
         src = ck.string(ck.required(tab, "source", key), f"{key}.source")
         tgt = ck.string(ck.required(tab, "target", key), f"{key}.target")
@@ -251,6 +256,69 @@ def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
             raise ck.fail(key, str(exc)) from None
     return {"formation": formation, "constraints": ConstraintGraph(tuple(cons)),
             "initial": init}
+
+
+def _geometric_constraint(ck: Checker, tab: Mapping[str, Any], kind: str, key: str,
+                          robots: Sequence[str]) -> Constraint:
+    """An ``obstacle`` or ``collision`` constraint table."""
+    names = ("robot",) if kind == "obstacle" else ("source", "target")
+    params = (("center", "radius", "critical_radius") if kind == "obstacle"
+              else ("min_distance", "critical_distance"))
+    ck.keys(tab, {"type", *names, *params}, key)
+    who = []
+    for role in names:
+        r = ck.string(ck.required(tab, role, key), f"{key}.{role}")
+        if r not in robots:
+            raise ck.fail(f"{key}.{role}", f"unknown robot {r!r}; robots are {list(robots)}")
+        who.append(r)
+    try:
+        if kind == "obstacle":
+            return ObstacleConstraint(
+                who[0], ck.point(ck.required(tab, "center", key), f"{key}.center"),
+                ck.number(ck.required(tab, "radius", key), f"{key}.radius", positive=True),
+                ck.number(ck.required(tab, "critical_radius", key), f"{key}.critical_radius",
+                          positive=True))
+        return CollisionConstraint(
+            who[0], who[1],
+            ck.number(ck.required(tab, "min_distance", key), f"{key}.min_distance",
+                      positive=True),
+            ck.number(ck.required(tab, "critical_distance", key), f"{key}.critical_distance",
+                      positive=True))
+    except QPFormationError as exc:
+        raise ck.fail(key, str(exc)) from None
+
+
+def _world(ck: Checker, value: Any, base: Scenario) -> Scenario:
+    """``base`` in the world of ``[scenario.world]`` (and its keep-out constraints)."""
+    key = "scenario.world"
+    tab = ck.table(value, key)
+    ck.keys(tab, {"name", "bounds", "obstacles", "kappa", "keep_out"}, key)
+
+    def disk(v: Any, k: str) -> tuple[tuple[float, float], float]:
+        if not isinstance(v, list) or len(v) != 2:
+            raise ck.fail(k, f"expected [[x, y], radius], got {_show(v)}")
+        return ck.point(v[0], f"{k}[0]"), ck.number(v[1], f"{k}[1]", positive=True)
+
+    bounds = disk(ck.required(tab, "bounds", key), f"{key}.bounds")
+    obs_v = tab.get("obstacles", [])
+    if not isinstance(obs_v, list):
+        raise ck.fail(f"{key}.obstacles", f"expected an array of [[x, y], radius], got "
+                                          f"{_show(obs_v)}")
+    obstacles = [disk(o, f"{key}.obstacles[{k}]") for k, o in enumerate(obs_v)]
+    name = ck.string(tab["name"], f"{key}.name") if "name" in tab else base.name
+    kappa = (ck.number(tab["kappa"], f"{key}.kappa", positive=True) if "kappa" in tab
+             else DEFAULT_KAPPA)
+    try:
+        world = SphereWorld(bounds=bounds, obstacles=obstacles, name=name)
+        nav = NavigationFunction(world, base.formation.goal, kappa)
+    except QPFormationError as exc:
+        raise ck.fail(key, str(exc)) from None
+    cons = list(base.constraints)
+    if "keep_out" in tab:
+        band = ck.number(tab["keep_out"], f"{key}.keep_out", positive=True)
+        cons += [ObstacleConstraint(r, c, rad, rad + band)
+                 for r in base.robots for c, rad in world.obstacles]
+    return _replace(ck, base, world=nav, constraints=ConstraintGraph(tuple(cons)))
 
 
 def _common(ck: Checker, scen: Mapping[str, Any], robots: Sequence[str] | None
@@ -372,6 +440,8 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
             base = Scenario(**kw)
         except QPFormationError as exc:
             raise ck.fail("scenario", str(exc)) from None
+    if "world" in scen:
+        base = _world(ck, scen["world"], base)
     return _randomise(ck, base, sweep, rng)
 
 

@@ -20,8 +20,17 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
 
     # ... or a full definition: [scenario.formation] (lead, goal, edges =
     # [[leader, follower, [dx, dy]], ...]), [scenario.initial] (robot = [x, y]),
-    # [[scenario.constraints]] (type = "range", source, target, radius,
-    # critical_radius), robot, faults, duration, dt, headings, sensing.
+    # [[scenario.constraints]] (type = "range": source, target, radius,
+    # critical_radius; type = "obstacle": robot, center, radius, critical_radius;
+    # type = "collision": source, target, min_distance, critical_distance),
+    # robot, faults, duration, dt, headings, sensing, world.
+
+    [scenario.world]        # optional, with either form: a sphere world; the lead's
+    bounds = [[0.0, 3.0], 8.0]                    # potential is its navigation function
+    obstacles = [[[-1.3, 3.0], 0.8], [[1.3, 3.0], 0.8]]   # [[x, y], radius] [m]
+    kappa = 6.0             # optional (default qpformation.DEFAULT_KAPPA)
+    keep_out = 0.3          # optional: every robot keeps out of every obstacle, an
+                            # obstacle constraint with critical_radius = radius + 0.3
 
     [[controllers]]         # the controllers to compare, with their parameters
     name = "closed-form"
@@ -169,7 +178,8 @@ def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
 
 _TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
 _EXPERIMENT_KEYS = {"name", "seed", "description"}
-_COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings"}
+_COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings",
+                         "world"}
 _FULL_SCENARIO_KEYS = _COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
 _SWEEP_KEYS = {"instances", "robots", "perturb", "faults"}
 _SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}
