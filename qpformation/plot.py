@@ -105,22 +105,59 @@ def _radii(result: SimResult) -> dict[int, float]:
     out: dict[int, float] = {}
     cons = result.meta.get("scenario", {}).get("constraints", [])
     for c, tgt in zip(cons, result.target):
-        if "radius" in c:
+        if c.get("type") == "RangeConstraint" and "radius" in c:
             out[int(tgt)] = max(out.get(int(tgt), 0.0), float(c["radius"]))
     return out
+
+
+def _obstacles(result: SimResult) -> list[tuple[tuple[float, float], float, float | None]]:
+    """``(center, radius, critical_radius)`` [m] of every obstacle of the run.
+
+    The world's obstacles (``Scenario(world=...)``, no critical radius) and those of
+    :class:`~qpformation.ObstacleConstraint` edges (with theirs), each disk once.
+    """
+    scen = result.meta.get("scenario", {})
+    found: dict[tuple[float, float, float], float | None] = {}
+    for c, r in (scen.get("world") or {}).get("obstacles", []):
+        found.setdefault((float(c[0]), float(c[1]), float(r)), None)
+    for c in scen.get("constraints", []):
+        if c.get("type") == "ObstacleConstraint":
+            key = (float(c["center"][0]), float(c["center"][1]), float(c["radius"]))
+            rc = float(c["critical_radius"])
+            found[key] = max(rc, found.get(key) or rc)
+    return [((x, y), r, rc) for (x, y, r), rc in found.items()]
+
+
+def _draw_obstacles(ax: Axes, result: SimResult) -> None:
+    """Obstacles as grey disks, their critical radius dotted; the world's bounds a line."""
+    for c, r, rc in _obstacles(result):
+        ax.add_patch(Circle(c, r, color="0.55", zorder=0))
+        if rc is not None:
+            ax.add_patch(Circle(c, rc, fill=False, ls=":", lw=0.8, color="0.45", zorder=0))
+    world = result.meta.get("scenario", {}).get("world")
+    if world:
+        (c, r) = world["bounds"]
+        ax.add_patch(Circle(tuple(c), r, fill=False, lw=1.2, color="0.3", zorder=0))
 
 
 def _extent(result: SimResult, radii: dict[int, float]) -> tuple[Any, Any]:
     """Lower-left and upper-right corners [m] that hold the whole run, goal and circles."""
     pad = max(radii.values(), default=0.5)
     pos = result.positions
-    return (np.minimum(pos.min(axis=(0, 1)), result.goal) - pad,
-            np.maximum(pos.max(axis=(0, 1)), result.goal) + pad)
+    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
+    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    for c, r, rc in _obstacles(result):           # obstacles near the run, whole
+        near = np.all((np.asarray(c) + r + 0.5 > lo) & (np.asarray(c) - r - 0.5 < hi))
+        if near:
+            lo = np.minimum(lo, np.asarray(c) - (rc or r))
+            hi = np.maximum(hi, np.asarray(c) + (rc or r))
+    return lo, hi
 
 
 def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
                trail: bool = True) -> None:
     q = result.positions[k]
+    _draw_obstacles(ax, result)
     if trail:
         for i in range(len(result.robots)):
             ax.plot(result.positions[: k + 1, i, 0], result.positions[: k + 1, i, 1],
@@ -146,7 +183,9 @@ def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | N
 
     Robots are coloured by mode (:data:`MODE_COLORS`), with a heading arrow for models
     that have one; the dashed circles are the sensing radii of range constraints
-    around the robots that keep them; the goal is the star. ``label`` names the run
+    around the robots that keep them; the goal is the star. Obstacles (of the world
+    and of obstacle constraints) are grey disks, their critical radius dotted, and
+    the world's bounds a solid circle. ``label`` names the run
     in the title (default: the controller's name).
     """
     times = list(times)
@@ -285,6 +324,7 @@ class _Team:
     def __init__(self, ax: Axes, result: SimResult, radii: dict[int, float]):
         self.result = result
         q = result.positions[0]
+        _draw_obstacles(ax, result)
         self.trails = [ax.plot(q[i:i + 1, 0], q[i:i + 1, 1], color="0.7", lw=0.8,
                                zorder=1)[0] for i in range(len(result.robots))]
         self.circles = {i: Circle(tuple(q[i]), rad, fill=False, ls="--", lw=0.8, color="0.4")

@@ -186,7 +186,7 @@ def corridor(**kw) -> qf.Scenario:
     cons.append(qf.CollisionConstraint("R2", "R3", 0.4, 0.6))
     return qf.Scenario(formation=f, constraints=cons, world=CORRIDOR,
                        initial={"R1": (0.0, -1.0), "R2": (-0.8, -1.8), "R3": (0.8, -1.8)},
-                       duration=60.0, **kw)
+                       **{"duration": 60.0, **kw})
 
 
 @pytest.mark.parametrize("backend", ["exact", "osqp"])
