@@ -47,9 +47,11 @@ def test_paper_filter_is_the_minimal_alpha_law_while_one_row_at_most(path):
         np.testing.assert_allclose(qp.positions[:k + 1], cf.positions[:k + 1], rtol=0,
                                    atol=1e-9, err_msg=f"{path.stem} instance {i}")
         np.testing.assert_array_equal(qp.modes[:k + 1], cf.modes[:k + 1])
-        crit = qp.modes[:k + 1] == qf.Mode.CRITICAL
+        # positions and modes at sample k come from the commands before it; the
+        # commands (and α) at k are those of the divergence itself, different by design
+        crit = qp.modes[:k] == qf.Mode.CRITICAL
         critical += int(crit.sum())
-        np.testing.assert_allclose(qp.alpha[:k + 1][crit], cf.alpha[:k + 1][crit],
+        np.testing.assert_allclose(qp.alpha[:k][crit], cf.alpha[:k][crit],
                                    rtol=0, atol=1e-9)
     # the stretch compared is not only SAFE samples, in the line experiments at least
     if path.stem in ("paper", "failure", "paper_car", "paper_car_sensing"):
