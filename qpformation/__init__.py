@@ -12,7 +12,15 @@ from ._version import __version__  # first: the modules below read it
 # isort: split
 from . import guards, limits, metrics, qp, scenarios
 from .batch import simulate_batch, simulate_batch_iter
-from .constraints import Constraint, ConvexConstraint, RangeConstraint, Region, region
+from .constraints import (
+    CollisionConstraint,
+    Constraint,
+    ConvexConstraint,
+    ObstacleConstraint,
+    RangeConstraint,
+    Region,
+    region,
+)
 from .controllers import (
     ClosedFormSwitching,
     Controller,
@@ -38,6 +46,7 @@ from .errors import (
     InvalidInputError,
     InvalidTypeError,
     MissingExtraError,
+    NavigationFunctionError,
     NonFiniteError,
     OutputFolderError,
     QPFormationError,
@@ -55,6 +64,7 @@ from .modes import Mode
 from .scenario import Network, Scenario
 from .sensing import PerfectSensing, Sensing
 from .sim import SimResult, simulate
+from .world import DEFAULT_KAPPA, NavigationFunction, SphereWorld, smallest_kappa
 
 __all__ = [
     "BackendNotAvailable",
@@ -62,6 +72,7 @@ __all__ = [
     "CarLike",
     "CentralisedQP",
     "ClosedFormSwitching",
+    "CollisionConstraint",
     "ConditionOneError",
     "Constraint",
     "ConstraintFunctionError",
@@ -83,8 +94,11 @@ __all__ = [
     "InvalidTypeError",
     "MissingExtraError",
     "Mode",
+    "NavigationFunction",
+    "NavigationFunctionError",
     "Network",
     "NonFiniteError",
+    "ObstacleConstraint",
     "OutputFolderError",
     "PerfectSensing",
     "QPFormationError",
@@ -103,11 +117,13 @@ __all__ = [
     "SimResult",
     "SingleIntegrator",
     "Slow",
+    "SphereWorld",
     "SolverError",
     "Stop",
     "Unicycle",
     "UnsafeStartWarning",
     "Views",
+    "DEFAULT_KAPPA",
     "__version__",
     "control_step",
     "formation_graph_h",
@@ -122,6 +138,7 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "simulate_batch_iter",
+    "smallest_kappa",
 ]
 
 _LAZY = ("experiment", "plot", "envs")
