@@ -180,7 +180,7 @@ def test_faults_break_the_joint_plan_on_the_papers_line():
     central = qf.metrics.summary(qf.simulate(sc, qf.CentralisedQP(safety="sampled")))
     paper = qf.metrics.summary(qf.simulate(sc, qf.CentralisedQP(safety="paper")))
     per_robot = qf.metrics.summary(qf.simulate(sc, qf.QPSafetyFilter(safety="sampled")))
-    assert central["max_g"] > 0 and central["violation_steps"] > 0
+    assert central["max_g"] > 0 and central["broken_steps"] > 0
     assert paper["max_g"] > 0
     assert per_robot["max_g"] <= 0
     # and with no fault every controller keeps every constraint

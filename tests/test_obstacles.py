@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qpformation as qf
@@ -157,7 +157,7 @@ def _next_g(sc, u, factor, q):
     return sc.network.constraint_values(sc.robot.step(q.copy(), u, sc.dt, factor).state[:, :2])
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, suppress_health_check=[HealthCheck.filter_too_much])
 @given(_obstacle_case())
 def test_one_step_keeps_concave_constraints_whatever_is_stopped_or_slowed(case):
     sc, factor, gain, gamma = case

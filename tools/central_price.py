@@ -59,7 +59,7 @@ def main(count: int) -> None:
             k, opt = central_optimum(res, sc, cond, every=EVERY)
             r = rows.setdefault(label, {key: [] for key in (
                 "violated", "max_g", "price", "num", "den", "ratio", "arrived", "ttg")})
-            r["violated"].append(float(s["violation_steps"] > 0))
+            r["violated"].append(float(s["broken_steps"] > 0))
             r["max_g"].append(s["max_g"])
             r["price"].append(s["price_of_safety"])
             r["num"].append(float(price[k].sum()))

@@ -91,6 +91,9 @@ METRICS: dict[str, Metric] = {
     "out_of_sight_time": Metric("time the two robots of a constraint edge were farther "
                                 "apart than the sensing range, summed over the edges",
                                 "edge·s"),
+    "price_of_safety": Metric("Σ over the robots of ‖u − u_nom‖², the commands' deviation "
+                              "from eq. 3, mean over the steps", "m²/s²"),
+    "price_of_safety_max": Metric("the same, largest over the steps", "m²/s²"),
     "held_views": Metric("views at which a robot held an old view of a neighbour "
                          "(out of range, lost or silent)", "samples"),
 }
