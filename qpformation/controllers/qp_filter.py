@@ -279,9 +279,12 @@ class QPSafetyFilter:
             # α* = λ/k of the nearest constraint row (largest g) for CRITICAL robots (eq. 5)
             crit = batch.modes == _CRITICAL
             alpha[rows[crit]] = batch.nearest_dual(sol.z)[crit] / opts.gain
+        deviation = np.zeros(n)                  # 0 exactly where eq. 3 is left alone
+        if batch.size:
+            deviation[rows] = motion_deviation(u[rows], terms.u_nom[rows], net.max_speed)
         info = {"status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
                 "stopped": status == int(QPStatus.STOPPED), "rows": nrows, "solve_time": stime,
-                "deviation": motion_deviation(u, terms.u_nom, net.max_speed)}
+                "deviation": deviation}
         if scale is not None:
             info["scale"] = scale
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
