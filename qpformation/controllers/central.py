@@ -27,7 +27,7 @@ from ..qp.central import (
     make_team_solver,
     solve_central,
 )
-from ..qp.problem import SAFETY
+from ..qp.problem import SAFETY, check_sampled_scope
 from ..qp.status import QPStatus
 from ..scenario import Network
 from .base import ControlOutput, Views
@@ -219,17 +219,7 @@ class CentralisedQP:
         if network is self._net:
             return
         if self.safety == "sampled":
-            if network.model != "SingleIntegrator":
-                raise InvalidInputError(
-                    f"CentralisedQP(safety='sampled') guarantees g <= 0 for SingleIntegrator "
-                    f"robots only, not {network.model}: its reference point moves along an "
-                    "arc within a step, not along dt·u")
-            unknown = np.flatnonzero(~np.isfinite(network.curvature))
-            if len(unknown):
-                c = network.constraints[int(unknown[0])]
-                raise InvalidInputError(
-                    f"CentralisedQP(safety='sampled'): constraint {c.label} has no curvature "
-                    "bound; give ConvexConstraint(..., curvature=L) with ∇²g ⪯ L·I")
+            check_sampled_scope(network, "CentralisedQP")
         self._net = network
         self._solver = make_team_solver(self.backend, network, self.sides, self.speed,
                                         **self.solver_options)

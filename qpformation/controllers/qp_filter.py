@@ -32,7 +32,14 @@ from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..laws import motion_deviation, team_terms
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
-from ..qp.problem import FilterOptions, RowPlan, assemble, row_plan, sampled_scale
+from ..qp.problem import (
+    FilterOptions,
+    RowPlan,
+    assemble,
+    check_sampled_scope,
+    row_plan,
+    sampled_scale,
+)
 from ..qp.status import QPStatus
 from ..scenario import Network
 from .base import ControlOutput, Views
@@ -327,18 +334,7 @@ def _checked(raw: Any, network: Network, t: float, what: str) -> FloatArray:
 
 def _check_sampled(network: Network, opts: FilterOptions) -> None:
     """Refuse what the sampled guarantee does not cover, naming the culprit."""
-    if network.model != "SingleIntegrator":
-        raise InvalidInputError(
-            f"QPSafetyFilter(safety='sampled') guarantees g <= 0 for SingleIntegrator "
-            f"robots only, not {network.model}: a {network.model}'s reference point moves "
-            "along an arc within a step, not along dt·u, so the sampled rows do not bound "
-            "its next position")
-    unknown = np.flatnonzero(~np.isfinite(network.curvature))
-    if len(unknown):
-        c = network.constraints[int(unknown[0])]
-        raise InvalidInputError(
-            f"QPSafetyFilter(safety='sampled'): constraint {c.label} has no curvature "
-            "bound; give ConvexConstraint(..., curvature=L) with ∇²g ⪯ L·I")
+    check_sampled_scope(network, "QPSafetyFilter")
     if opts.margin > 0:
         other = np.flatnonzero(~np.isfinite(network.range_radius))
         if len(other):

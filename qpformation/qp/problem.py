@@ -77,6 +77,7 @@ __all__ = [
     "assemble",
     "build",
     "build_batch",
+    "check_sampled_scope",
     "relax",
     "relax_positivity",
     "relax_rates",
@@ -618,6 +619,27 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     high = np.minimum(hi.min(axis=1) if hi.shape[1] else np.ones(len(x)), 1.0)
     out: FloatArray = np.where(low <= high, high, 0.0)
     return np.maximum(out, 0.0)
+
+
+def check_sampled_scope(network: Network, who: str) -> None:
+    """Refuse what the sampled-time guarantee does not cover, naming the culprit.
+
+    ``who`` names the controller in the message (``"QPSafetyFilter"``...). The
+    guarantee is for :class:`~qpformation.SingleIntegrator` robots and constraints with
+    a curvature bound (docs/design.md §5).
+    """
+    if network.model != "SingleIntegrator":
+        raise InvalidInputError(
+            f"{who}(safety='sampled') guarantees g <= 0 for SingleIntegrator robots only, "
+            f"not {network.model}: a {network.model}'s reference point moves along an arc "
+            "within a step, not along dt·u, so the sampled rows do not bound its next "
+            "position")
+    unknown = np.flatnonzero(~np.isfinite(network.curvature))
+    if len(unknown):
+        c = network.constraints[int(unknown[0])]
+        raise InvalidInputError(
+            f"{who}(safety='sampled'): constraint {c.label} has no curvature bound; give "
+            "ConvexConstraint(..., curvature=L) with ∇²g ⪯ L·I")
 
 
 def _options(kw: dict[str, Any]) -> FilterOptions:
