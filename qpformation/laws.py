@@ -88,8 +88,9 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> Floa
     figure compares the motion a controller commands with the motion eq. 3 would
     command; it is 0 wherever the controller leaves eq. 3 alone.
     """
-    def sat(a: FloatArray) -> FloatArray:
-        speed = np.sqrt(np.einsum("ij,ij->i", a, a))
-        return np.asarray(a * np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[:, None])
-    d = sat(np.asarray(u, dtype=float)) - sat(np.asarray(u_nom, dtype=float))
+    k = len(u)
+    both = np.concatenate([np.asarray(u, dtype=float), np.asarray(u_nom, dtype=float)])
+    speed = np.sqrt(np.einsum("ij,ij->i", both, both))
+    both *= np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[:, None]   # sat, both
+    d = both[:k] - both[k:]
     return np.asarray(np.einsum("ij,ij->i", d, d))

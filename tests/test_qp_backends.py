@@ -79,6 +79,37 @@ def test_exact_batch_matches_single():
         assert np.all(z[j, p.rows:] == 0)
 
 
+def test_projection_fast_path_matches_single():
+    # P = I problems (the filter's own), padded to one width, rows in shuffled slots:
+    # the vectorised projection (one-row and vertex stages) against the pure-Python solve
+    rng = np.random.default_rng(11)
+    probs = [p for p in (random_problem(rng) for _ in range(1500))
+             if np.array_equal(p.P, np.eye(2))]
+    R = max(p.rows for p in probs) + 1
+    k = len(probs)
+    gx, gy, h = np.zeros((k, R)), np.zeros((k, R)), np.ones((k, R))
+    slots = []
+    for j, p in enumerate(probs):
+        s = rng.permutation(R)[:p.rows]
+        gx[j, s], gy[j, s], h[j, s] = p.A[:, 0], p.A[:, 1], p.b
+        slots.append(s)
+    u0 = -np.stack([p.q for p in probs])
+    x, z, found = exact.project_xy(u0, gx, gy, h)
+    vertices = 0
+    for j, p in enumerate(probs):
+        xs, zs, ok = exact.solve_single(p.P, p.q, p.A, p.b)
+        assert ok and found[j]
+        np.testing.assert_allclose(x[j], xs, atol=1e-12)
+        zj = z[j, slots[j]]                    # duals: KKT (several may fit a vertex)
+        assert np.all(zj >= 0) and np.all(np.delete(z[j], slots[j]) == 0)
+        np.testing.assert_allclose(p.A.T @ zj, u0[j] - x[j], atol=1e-9)
+        assert np.all(zj * (p.A @ x[j] - p.b) > -1e-9)
+        if np.count_nonzero(np.abs(p.A @ xs - p.b) < 1e-9) <= 2:   # unique duals
+            np.testing.assert_allclose(zj, zs, atol=1e-9)
+        vertices += int(np.count_nonzero(np.asarray(zs) > 1e-12) == 2)
+    assert vertices > 50                       # the vertex stage is exercised
+
+
 @pytest.mark.parametrize("backend", ALL)
 def test_infeasible_is_reported(backend):
     # x ≤ −1 and −x ≤ −1 (x ≥ 1)

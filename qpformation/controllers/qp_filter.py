@@ -51,6 +51,7 @@ FloatArray = NDArray[np.float64]
 
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
 _RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))
+_STOPPED = int(QPStatus.STOPPED)
 
 
 class QPSafetyFilter:
@@ -265,6 +266,7 @@ class QPSafetyFilter:
         nrows = np.zeros(n, dtype=np.int16)
         stime = np.zeros(n)
         alpha = np.full(n, np.nan)
+        deviation = np.zeros(n)                  # 0 exactly where eq. 3 is left alone
         scale = np.ones(n) if opts.safety == "sampled" else None
         rows = batch.rows_of
         if batch.size:
@@ -284,13 +286,11 @@ class QPSafetyFilter:
             nrows[rows] = batch.row_counts()
             stime[rows] = sol.solve_time
             # α* = λ/k of the nearest constraint row (largest g) for CRITICAL robots (eq. 5)
-            crit = batch.modes == _CRITICAL
+            crit = np.flatnonzero(batch.modes == _CRITICAL)
             alpha[rows[crit]] = batch.nearest_dual(sol.z)[crit] / opts.gain
-        deviation = np.zeros(n)                  # 0 exactly where eq. 3 is left alone
-        if batch.size:
-            deviation[rows] = motion_deviation(u[rows], terms.u_nom[rows], net.max_speed)
+            deviation[rows] = motion_deviation(x, terms.u_nom[rows], net.max_speed)
         info = {"status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
-                "stopped": status == int(QPStatus.STOPPED), "rows": nrows, "solve_time": stime,
+                "stopped": status == _STOPPED, "rows": nrows, "solve_time": stime,
                 "deviation": deviation}
         if scale is not None:
             info["scale"] = scale

@@ -282,11 +282,13 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     names = _names(batch, network) if (getattr(backend, "solve_many", None) is None
                                        or network is None) else [""] * k
     # rows before the last slot (the positivity slot in the filter's layout)
-    counts = np.asarray((batch.kinds[:, :-1] >= 0).sum(axis=1), dtype=np.intp)
+    counts = batch.constraint_counts()
     x, z, found, times = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy, batch.h,
                                keys, names, counts)
+    if found.all():
+        return BatchSolution(x, z, np.full(k, int(QPStatus.OPTIMAL), dtype=np.int8), times)
     status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
-    if found.all() or on_infeasible == "none":
+    if on_infeasible == "none":
         return BatchSolution(x, z, status, times)
     if not names[0]:
         names = _names(batch, network)

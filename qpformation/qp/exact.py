@@ -11,8 +11,8 @@ infeasible.
 
 :func:`solve_batch` does this for many robots at once on padded arrays
 (stage by stage, each stage only on the robots the previous ones left unsolved);
-:func:`solve_batch_box` is the fast path for ``P = I`` (a box, if any, in closed form),
-with :func:`solve_box_xy` its form on the rows' component arrays (the form
+:func:`project` is the fast path for ``P = I`` (a projection), with
+:func:`project_xy` its form on the rows' component arrays (the form
 :class:`~qpformation.qp.QPBatch` keeps); :func:`solve_many` is what the one solve path
 (:func:`~qpformation.qp.solve_batch`) calls; :func:`solve_single` is the pure-Python
 version for one problem.
@@ -20,7 +20,6 @@ version for one problem.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -28,8 +27,7 @@ from numpy.typing import NDArray
 
 from .status import QPStatus
 
-__all__ = ["ExactBackend", "solve_batch", "solve_batch_box", "solve_box_xy", "solve_many",
-           "solve_single"]
+__all__ = ["ExactBackend", "project", "project_xy", "solve_batch", "solve_many", "solve_single"]
 
 FloatArray = NDArray[np.float64]
 
@@ -131,18 +129,15 @@ def solve_batch(P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray
     return x, z, found
 
 
-def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
-                    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Projections of ``u0`` onto ``{G u ≤ h, |u_x|, |u_y| ≤ vmax}`` for ``k`` robots at once.
+def project(u0: FloatArray, G: FloatArray, h: FloatArray
+            ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Projections of ``u0`` onto ``{G u ≤ h}`` for ``k`` robots at once (``P = I``).
 
-    The fast path of the filter's own QPs (``P = I``): the box is handled in closed
-    form instead of as four more rows. The active sets among the ``G`` rows are
-    enumerated (∅, one row, two rows); for each, the box's part is exact: ∅ → the
-    box projection (clip), one row → the line's parameter clipped to the interval
-    the box leaves on it, two rows → a vertex that must lie in the box. The first
-    candidate that satisfies the KKT conditions (box multipliers included) is the
-    optimum. Degenerate cases (a box corner on a row) may leave a robot unresolved
-    (``found = False``); callers pass those to :func:`solve_batch`.
+    The fast path of the filter's own QPs, ``min ½‖u − u0‖²``: the active sets are
+    enumerated (∅, one row, two rows) and the first candidate that satisfies the KKT
+    conditions is the optimum. A speed box, if wanted, is four more rows. Degenerate
+    vertices may leave a robot unresolved (``found = False``); :func:`solve_many`
+    passes those to :func:`solve_batch`.
 
     Parameters
     ----------
@@ -151,27 +146,27 @@ def solve_batch_box(u0: FloatArray, G: FloatArray, h: FloatArray, vmax: float
     G : ndarray (k, g, 2)
         Rows (padding: zero rows with ``h > 0``).
     h : ndarray (k, g)
-    vmax : float
-        Box half-width [m/s] (``inf``: no box).
 
     Returns
     -------
     x : ndarray (k, 2)
+        Projections [m/s] (NaN where unresolved).
     z : ndarray (k, g)
         Duals of the ``G`` rows.
     found : ndarray of bool (k,)
     """
-    k, R = h.shape
-    if k == 0 or R == 0:
-        return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
     # contiguous components: every later elementwise op runs on plain (k, g) arrays
-    return solve_box_xy(u0, np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1]),
-                        h, vmax)
+    return project_xy(u0, np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1]), h)
 
 
-def solve_box_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, vmax: float
-                 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """:func:`solve_batch_box` with the rows given by their components.
+def project_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`project` with the rows given by their components.
+
+    For one active row ``j`` the projection is ``u0 − λ_j a_j`` with
+    ``λ_j = (a_j·u0 − h_j)/‖a_j‖²``, and it keeps row ``l`` iff
+    ``(a_l·u0 − h_l) − λ_j (a_l·a_j) ≤ tol`` (the rows' Gram matrix), so every
+    single-row candidate of every robot is checked in one pass.
 
     Parameters
     ----------
@@ -180,125 +175,80 @@ def solve_box_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray, 
     gx, gy : ndarray (k, g)
         First and second components of the rows (padding: 0 with ``h > 0``).
     h : ndarray (k, g)
-    vmax : float
-        Box half-width [m/s] (``inf``: no box).
 
     Returns
     -------
     x, z, found
-        As :func:`solve_batch_box`.
+        As :func:`project`.
     """
     k, R = h.shape
     if k == 0 or R == 0:
-        return np.clip(u0, -vmax, vmax), np.zeros((k, R)), np.ones(k, dtype=bool)
-    tol = _TOL * (1.0 + np.abs(h))
-    box = math.isfinite(vmax)
-    btol = _TOL * (1.0 + vmax) if box else np.inf
-    # ∅: the box projection
-    c = np.minimum(np.maximum(u0, -vmax), vmax)
-    ux, uy = u0[:, 0:1], u0[:, 1:2]
-    ht = h + tol                                                  # a·u ≤ h + tol: feasible
-    ok: NDArray[np.bool_] = np.asarray((gx * c[:, 0:1] + gy * c[:, 1:2] <= ht).all(axis=1))
+        return u0.copy(), np.zeros((k, R)), np.ones(k, dtype=bool)
+    # slot-major copies (R, k): reductions over the few slots of each robot then run
+    # along contiguous memory, which is several times faster for narrow batches
+    GX, GY, H = gx.T.copy(), gy.T.copy(), h.T.copy()
+    tolT = _TOL * (1.0 + np.abs(H))
+    viol = GX * u0[:, 0]
+    viol += GY * u0[:, 1]
+    viol -= H                                                     # a·u0 − h
+    ok: NDArray[np.bool_] = np.asarray((viol <= tolT).all(axis=0))
     if ok.all():
-        return c, np.zeros((k, R)), ok
-    # one row j: x(s) = p0 + s t on a_j·x = h_j, t = (−a_y, a_x) ⟂ a_j, s clipped to the
-    # interval the box leaves on the line (every robot at once: no subset indexing).
-    # Divisions by a zero component are avoided by adding ±1e-300 (finite results, and
-    # the candidates they could affect are rejected by the checks on |a|).
-    nn = gx * gx + gy * gy
+        return u0.copy(), np.zeros((k, R)), ok
+    nn = GX * GX
+    nn += GY * GY
     good = nn > _EPS
-    inv = 1.0 / (nn + ~good)
-    hn = h * inv
-    px = gx * hn
-    py = gy * hn
-    s0 = (gx * uy - gy * ux) * inv
-    sgx = gx + np.copysign(1e-300, gx)
-    sgy = gy + np.copysign(1e-300, gy)
-    if box:
-        # |p + s t| ≤ v on each axis: s ∈ [−p/t − v/|t|, −p/t + v/|t|]; an axis the
-        # line is parallel to (t = 0, made 1e-300) bounds nothing if |p| ≤ v
-        itx = -1.0 / sgy                                          # 1/t_x, t_x = −a_y
-        ity = 1.0 / sgx                                           # 1/t_y, t_y = a_x
-        zgy = np.abs(gy) <= _EPS
-        zgx = np.abs(gx) <= _EPS
-        mx = -px * itx
-        rx_ = np.abs(itx) * np.where(zgy, vmax + btol, vmax)
-        my = -py * ity
-        ry_ = np.abs(ity) * np.where(zgx, vmax + btol, vmax)
-        lo = np.maximum(mx - rx_, my - ry_)
-        hi = np.minimum(mx + rx_, my + ry_)
-        sc = np.minimum(np.maximum(s0, lo), hi)
-        inside = lo <= hi
-    else:
-        sc = s0
-        inside = good
-    X = px - sc * gy
-    Y = py + sc * gx
-    rx, ry = ux - X, uy - Y                                      # = λ a_j (+ μ σ e_axis)
-    lam = (rx * gx + ry * gy) * inv
-    if box:
-        clipped = sc != s0
-        on_x = np.abs(X) >= np.abs(Y)                            # the clipped axis
-        # r = λ a + μ σ e_axis: the other axis gives λ, the clipped one μ σ
-        lam_x = ry / sgy
-        lam_y = rx / sgx
-        lam_c = np.where(on_x, lam_x, lam_y)
-        mu = np.where(on_x, (rx - lam_x * gx) * np.sign(X), (ry - lam_y * gy) * np.sign(Y))
-        lam = np.where(clipped, lam_c, lam)
-        ot_ok = ~np.where(on_x, zgy, zgx)
-        dual_ok = (lam >= -_TOL) & (~clipped | (ot_ok & (mu >= -_TOL)))
-    else:
-        dual_ok = lam >= -_TOL
-    # V[k, c, l]: row l at candidate c
-    V = gx[:, None, :] * X[:, :, None]
-    V += gy[:, None, :] * Y[:, :, None]
-    feas = good & inside & dual_ok & (V <= ht[:, None, :]).all(axis=2)
-    feas &= ~ok[:, None]
-    hit = feas.any(axis=1)
-    j = np.argmax(feas, axis=1)
+    lam = viol / np.where(good, nn, 1.0)                          # λ_j of row j alone
+    V = GX[:, None, :] * GX[None, :, :]                           # (j, l, k): a_j·a_l
+    V += GY[:, None, :] * GY[None, :, :]
+    V *= lam[:, None, :]
+    np.subtract(viol[None, :, :], V, out=V)                       # row l at candidate j
+    feas = (V <= tolT[None, :, :]).all(axis=1)
+    feas &= good
+    feas &= lam >= -_TOL
+    feas &= ~ok
+    hit = feas.any(axis=0)
+    j = np.argmax(feas, axis=0)
     ar = np.arange(k)
+    lj = np.where(hit, lam[j, ar], 0.0)                           # 0: u0 itself (ok)
     x = np.empty((k, 2))
-    x[:, 0] = np.where(hit, X[ar, j], c[:, 0])
-    x[:, 1] = np.where(hit, Y[ar, j], c[:, 1])
+    x[:, 0] = u0[:, 0] - lj * GX[j, ar]
+    x[:, 1] = u0[:, 1] - lj * GY[j, ar]
     z = np.zeros((k, R))
-    z[ar, j] = np.where(hit, np.maximum(lam[ar, j], 0.0), 0.0)
+    z[ar, j] = np.maximum(lj, 0.0)
     found = ok | hit
-    if box:
-        np.minimum(np.maximum(x, -vmax, out=x), vmax, out=x)
     if found.all():                                   # the common case: no vertex needed
         return x, z, found
     rest = np.flatnonzero(~found)
-    if len(rest) == 0 or R < 2:
-        x[~found] = np.nan
+    if R < 2:
+        x[rest] = np.nan
         return x, z, found
-    # two rows (j, l): their vertex, inside the box, λ = M⁻ᵀ (u0 − x) ≥ 0
+    # two rows (j, l): their vertex, λ = M⁻ᵀ (u0 − x) ≥ 0
     J, L = _pairs(R)
-    gxs, gys, hs, ts = gx[rest], gy[rest], h[rest], tol[rest]
+    gxs, gys, hs = gx[rest], gy[rest], h[rest]
+    ts = tolT[:, rest].T
     a1x, a1y, a2x, a2y = gxs[:, J], gys[:, J], gxs[:, L], gys[:, L]
     b1, b2 = hs[:, J], hs[:, L]
     dt = a1x * a2y - a1y * a2x
     scale = np.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
-    good = np.abs(dt) > 1e-12 * np.maximum(scale, _EPS)
-    dd = np.where(good, dt, 1.0)
+    good2 = np.abs(dt) > 1e-12 * np.maximum(scale, _EPS)
+    dd = np.where(good2, dt, 1.0)
     X = (b1 * a2y - b2 * a1y) / dd
     Y = (a1x * b2 - a2x * b1) / dd
     rx, ry = u0[rest, 0][:, None] - X, u0[rest, 1][:, None] - Y
     l1 = (rx * a2y - ry * a2x) / dd
     l2 = (a1x * ry - a1y * rx) / dd
     V = gxs[:, None, :] * X[:, :, None] + gys[:, None, :] * Y[:, :, None] - hs[:, None, :]
-    feas = good & (l1 >= -_TOL) & (l2 >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
-    if box:
-        feas &= (np.abs(X) <= vmax + btol) & (np.abs(Y) <= vmax + btol)
-    hit = feas.any(axis=1)
-    if hit.any():
-        p = np.argmax(feas[hit], axis=1)
-        hr = np.flatnonzero(hit)
-        rows = rest[hit]
+    feas2 = good2 & (l1 >= -_TOL) & (l2 >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
+    hit2 = feas2.any(axis=1)
+    if hit2.any():
+        p = np.argmax(feas2[hit2], axis=1)
+        hr = np.flatnonzero(hit2)
+        rows = rest[hit2]
         x[rows, 0], x[rows, 1] = X[hr, p], Y[hr, p]
         z[rows, J[p]] = np.maximum(l1[hr, p], 0.0)
         z[rows, L[p]] = np.maximum(l2[hr, p], 0.0)
         found[rows] = True
-    x[rest[~hit]] = np.nan
+    x[rest[~hit2]] = np.nan
     return x, z, found
 
 
@@ -380,7 +330,7 @@ SPLIT_MIN = 512
 
 def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray,
               counts: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """:func:`solve_box_xy` without a box, a large batch split by row width.
+    """:func:`project_xy` on a large batch split by row width.
 
     The padded width is that of the robot with the most rows; with many robots the
     work grows with it (``k·g²``), so the robots with at most one constraint row
@@ -388,21 +338,20 @@ def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray,
     wide (their row and the positivity slot), the others apart.
     """
     k, g = h.shape
-    inf = math.inf
     if k < SPLIT_MIN or g <= 2:
-        return solve_box_xy(u0, gx, gy, h, inf)
+        return project_xy(u0, gx, gy, h)
     narrow = counts <= 1
     if narrow.all() or not narrow.any():
-        return solve_box_xy(u0, gx, gy, h, inf)
+        return project_xy(u0, gx, gy, h)
     cols = np.array([0, g - 1])
     nr, wr = np.flatnonzero(narrow), np.flatnonzero(~narrow)
     x = np.empty((k, 2))
     z = np.zeros((k, g))
     found = np.empty(k, dtype=bool)
-    xn, zn, fn = solve_box_xy(u0[nr], gx[nr][:, cols], gy[nr][:, cols], h[nr][:, cols], inf)
+    xn, zn, fn = project_xy(u0[nr], gx[nr][:, cols], gy[nr][:, cols], h[nr][:, cols])
     x[nr], found[nr] = xn, fn
     z[nr[:, None], cols] = zn
-    xw, zw, fw = solve_box_xy(u0[wr], gx[wr], gy[wr], h[wr], inf)
+    xw, zw, fw = project_xy(u0[wr], gx[wr], gy[wr], h[wr])
     x[wr], z[wr], found[wr] = xw, zw, fw
     return x, z, found
 
@@ -413,7 +362,7 @@ def solve_many(P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatAr
     """``k`` problems ``min ½ uᵀPu − u0ᵀu  s.t.  gx·u_x + gy·u_y ≤ h`` at once.
 
     With ``P`` None (the identity, the filter's own problems) the projections are
-    found by :func:`solve_box_xy` (split by width, see :func:`_split_xy`), and the
+    found by :func:`project_xy` (split by width, see :func:`_split_xy`), and the
     robots it leaves unresolved (degenerate vertices) by the general enumeration
     :func:`solve_batch`; with a ``P`` (k, 2, 2), by :func:`solve_batch` alone.
 

@@ -326,6 +326,9 @@ class QPBatch:
         Hessians; None is the identity.
     sampled : SampledRows or None
         The sampled condition's data (``safety="sampled"``).
+    counts : ndarray of int (k,) or None
+        Constraint rows of each robot (the slots before the last); None: counted from
+        ``kinds`` when asked (:meth:`constraint_counts`).
     """
 
     rows_of: IntArray
@@ -340,6 +343,7 @@ class QPBatch:
     modes: NDArray[np.int8]
     P: FloatArray | None = None
     sampled: SampledRows | None = None
+    counts: IntArray | None = None
 
     @property
     def size(self) -> int:
@@ -366,9 +370,15 @@ class QPBatch:
         """Hessians (k, 2, 2), the identity where ``P`` is None."""
         return np.broadcast_to(np.eye(2), (self.size, 2, 2)) if self.P is None else self.P
 
-    def row_counts(self) -> NDArray[np.intp]:
+    def constraint_counts(self) -> IntArray:
+        """Constraint rows of each robot (k,): the rows before the last slot."""
+        if self.counts is not None:
+            return self.counts
+        return np.asarray((self.kinds[:, :-1] >= 0).sum(axis=1), dtype=np.intp)
+
+    def row_counts(self) -> IntArray:
         """Rows (constraint and positivity) of each robot (k,)."""
-        return np.asarray((self.kinds >= 0).sum(axis=1), dtype=np.intp)
+        return np.asarray(self.constraint_counts() + (self.kinds[:, -1] >= 0), dtype=np.intp)
 
     def nearest_dual(self, z: FloatArray) -> FloatArray:
         """The dual (k,) of each robot's constraint row with the largest ``g``.
@@ -575,7 +585,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         cv[slot, rank] = sampled[1][chosen]
         rows_sampled = SampledRows(bnd, cv, float(dt))  # type: ignore[arg-type]
     return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
-                   gfull, side, modes, None, rows_sampled)
+                   gfull, side, modes, None, rows_sampled, counts)
 
 
 def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
