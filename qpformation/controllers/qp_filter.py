@@ -286,8 +286,8 @@ class QPSafetyFilter:
             nrows[rows] = batch.row_counts()
             stime[rows] = sol.solve_time
             # α* = λ/k of the nearest constraint row (largest g) for CRITICAL robots (eq. 5)
-            crit = np.flatnonzero(batch.modes == _CRITICAL)
-            alpha[rows[crit]] = batch.nearest_dual(sol.z)[crit] / opts.gain
+            alpha[rows] = np.where(batch.modes == _CRITICAL,
+                                   batch.nearest_dual(sol.z) / opts.gain, np.nan)
             deviation[rows] = motion_deviation(x, terms.u_nom[rows], net.max_speed)
         info = {"status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
                 "stopped": status == _STOPPED, "rows": nrows, "solve_time": stime,

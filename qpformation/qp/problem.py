@@ -319,8 +319,9 @@ class QPBatch:
     gval : ndarray (k, g)
         ``g`` of each constraint row's edge in the robot's view (with the sampled
         filter's margin), 0 elsewhere [constraint units].
-    source_side : ndarray of bool (k, g)
-        The row is the source's share of a constraint (sampled filter).
+    source_side : ndarray of bool (k, g) or None
+        The row is the source's share of a constraint (sampled filter); None: no row
+        is.
     modes : ndarray of int8 (k,)
     P : ndarray (k, 2, 2) or None
         Hessians; None is the identity.
@@ -339,7 +340,7 @@ class QPBatch:
     kinds: NDArray[np.int8]
     edges: IntArray
     gval: FloatArray
-    source_side: NDArray[np.bool_]
+    source_side: NDArray[np.bool_] | None
     modes: NDArray[np.int8]
     P: FloatArray | None = None
     sampled: SampledRows | None = None
@@ -398,7 +399,8 @@ class QPBatch:
         keep = self.kinds[j] >= 0
         edges = self.edges[j][keep]
         kinds = self.kinds[j][keep]
-        side = self.source_side[j][keep]
+        side = (np.zeros(len(edges), dtype=bool) if self.source_side is None
+                else self.source_side[j][keep])
         named = []
         for e, kd, s in zip(edges, kinds, side):
             if kd == _CONSTRAINT:
@@ -562,8 +564,9 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
     h[slot, rank] = rate[chosen]
     kinds[slot, rank] = _CONSTRAINT
     edges[slot, rank] = chosen % m if m else chosen
-    side = np.zeros((k, width), dtype=bool)
+    side = None
     if opts.safety == "sampled":
+        side = np.zeros((k, width), dtype=bool)
         side[slot, rank] = chosen >= m
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
@@ -574,7 +577,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
     gx[:, last] = gp[:, 0] * scale                            # eq. 6: â_φ·u ≤ 0
     gy[:, last] = gp[:, 1] * scale
     h[:, last] = ~pos
-    kinds[:, last] = np.where(pos, _POSITIVITY, kinds[:, last])
+    kinds[pos, last] = _POSITIVITY                 # the last slot is padding otherwise
     rows_sampled = None
     gfull = np.zeros((k, width))
     gfull[slot, rank] = gval[chosen]
