@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from .controllers.base import Controller, Views
 from .errors import BatchError, InvalidInputError, InvalidTypeError
 from .scenario import Network, Scenario
-from .sensing import PerfectSensing, Sensing
+from .sensing import PerfectSensing, Sensing, join_sensors
 from .sim import (
     SimResult,
     _FaultPlan,
@@ -293,8 +293,9 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
                        for it in chunk for f in it.scenario.faults)
         sensor: Any = shared.make(net, dt, 0, faults)
     else:
-        sensor = _ConcatSensor(own, [(int(row0[j]), int(row0[j + 1]))
-                                     for j in range(len(chunk))], [it.index for it in chunk])
+        sensor = join_sensors(own, row0[:-1].tolist()) or _ConcatSensor(
+            own, [(int(row0[j]), int(row0[j + 1])) for j in range(len(chunk))],
+            [it.index for it in chunk])
     # record what the controller saw where the scenario's own sensor is exact
     exact = np.repeat(np.array([bool(getattr(s, "exact", False)) for s in own], dtype=bool),
                       ms)

@@ -39,7 +39,7 @@ from .errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
 from .faults import Fault
 from .scenario import Network
 
-__all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel"]
+__all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel", "join_sensors"]
 
 FloatArray = NDArray[np.float64]
 
@@ -246,6 +246,177 @@ class _Sensor:
         lv, sv = self.fd(leader, source)
         return Views(t, positions, leader, source, lv, sv, self.held[fw:].copy(),
                      fresh[:n].copy(), fresh[n:fw].copy(), fresh[fw:].copy())
+
+
+class _SensorUnion:
+    """Several :class:`_Sensor` runs stepped as one, each on its own rows.
+
+    What :func:`join_sensors` returns for a batch of scenarios with imperfect
+    sensing: every step's work is one pass over the union's messages, and only the
+    draws stay per run: each run's noise and losses come from its own two
+    generators, in the order its lone sensor draws them, so the views are those of
+    the runs' own sensors, bit for bit. Runs may differ in noise, range, loss,
+    latency and smoothing (per-row parameters); they share ``dt``.
+
+    Union message rows are the runs' message rows one run after the other (run
+    ``i``: its ``n_i`` leader rows, ``m_i`` source rows, ``m_i`` target rows).
+    """
+
+    exact = False
+
+    def __init__(self, sensors: Sequence[_Sensor], row0: Sequence[int]):
+        self.sensors = list(sensors)
+        self.dt = self.sensors[0].dt
+        observed, observer, is_msg, lead_rows = [], [], [], []
+        lrows, srows, trows = [], [], []
+        run_of_row, base = [], 0
+        for i, (sn, r0) in enumerate(zip(self.sensors, row0)):
+            net = sn.net
+            n, m = net.n, net.m
+            observed.append(sn.observed + r0)
+            observer.append(sn.observer + r0)
+            is_msg.append(sn.is_message)
+            lrows.append(base + np.arange(n))
+            srows.append(base + n + np.arange(m))
+            trows.append(base + n + m + np.arange(m))
+            lead_rows.append(np.flatnonzero(net.is_lead) + r0)
+            run_of_row.append(np.full(n + 2 * m, i))
+            base += n + 2 * m
+        self.observed = np.concatenate(observed)
+        self.observer = np.concatenate(observer)
+        self.is_message = np.concatenate(is_msg)
+        self.lrows, self.srows = np.concatenate(lrows), np.concatenate(srows)
+        self.trows = np.concatenate(trows)
+        self.lead = np.concatenate(lead_rows)
+        run = np.concatenate(run_of_row)
+        per = lambda name: np.array([getattr(sn, name) for sn in self.sensors])[run]  # noqa: E731
+        # latency: each robot's views come from its own run's delayed positions
+        lag_robot = np.concatenate([np.full(sn.net.n, sn.lag) for sn in self.sensors])
+        frac_robot = np.concatenate([np.full(sn.net.n, sn.frac) for sn in self.sensors])
+        self.lag, self.frac = lag_robot, frac_robot
+        self.size = int(lag_robot.max(initial=0)) + 2
+        self.any_frac = bool((frac_robot != 0).any())
+        self.buffer: FloatArray | None = None
+        self.k = 0
+        self.range = per("range")
+        self.limited = bool(np.isfinite(self.range).any())
+        self.noise_std = per("noise_std")
+        self.noise_per_metre = per("noise_per_metre")
+        self.sloped = self.noise_per_metre != 0
+        self.loss = per("loss")
+        gain = np.array([sn.fd.gain for sn in self.sensors])
+        self.gain_l = np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)])
+        self.gain_s = np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)])
+        self.smooth = bool((gain < 1.0).any())
+        self.held: FloatArray | None = None
+        self.prev: tuple[FloatArray, FloatArray] | None = None
+        self.est: tuple[FloatArray, FloatArray] | None = None
+        self.n = sum(sn.net.n for sn in self.sensors)
+        self.silent = [(f, row + r0, last, sn.latency, sn.dt)
+                       for sn, r0 in zip(self.sensors, row0) for f, row, last in sn.silent]
+        self.blind = [(f, row + r0) for sn, r0 in zip(self.sensors, row0)
+                      for f, row in sn.blind]
+        self.rows = base
+
+    def _delayed(self, positions: FloatArray) -> FloatArray:
+        """Each robot's true position its run's ``latency`` ago (as :meth:`_Sensor._delayed`)."""
+        if self.buffer is None:
+            self.buffer = np.repeat(positions[None], self.size, axis=0)
+        k, S = self.k, self.size
+        self.buffer[k % S] = positions
+        rows = np.arange(self.n)
+        a = self.buffer[np.maximum(k - self.lag, 0) % S, rows]
+        if not self.any_frac:
+            return a
+        b = self.buffer[np.maximum(k - self.lag - 1, 0) % S, rows]
+        mix = (1.0 - self.frac)[:, None] * a + self.frac[:, None] * b
+        return np.where((self.frac == 0)[:, None], a, mix)
+
+    def observe(self, t: float, positions: FloatArray) -> Views:
+        """The union's views at ``t`` [s] (called once per control step, in order)."""
+        then = self._delayed(positions)
+        content = then[self.observed]
+        distance = None
+        if self.limited or self.sloped.any():
+            distance = np.linalg.norm(content - then[self.observer], axis=1)
+        draws = []
+        for sn in self.sensors:                  # each run's noise, from its own streams
+            fw, rows = sn.forward, len(sn.observed)
+            if sn.noise_per_metre != 0:
+                draws.append(sn.rng.normal(0.0, 1.0, size=(fw, 2)))
+                draws.append(sn.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)))
+            elif sn.noise_std > 0:
+                draws.append(sn.rng.normal(0.0, sn.noise_std, size=(fw, 2)))
+                draws.append(sn.rng_reverse.normal(0.0, sn.noise_std, size=(rows - fw, 2)))
+            else:
+                draws.append(np.zeros((rows, 2)))
+        noise = np.concatenate(draws)
+        if distance is not None and self.sloped.any():
+            sigma = np.maximum(self.noise_std + self.noise_per_metre * distance, 0.0)[:, None]
+            noise = np.where(self.sloped[:, None], noise * sigma, noise)
+        content += noise
+        if self.held is None:                  # the robots start knowing each other
+            self.held = content.copy()
+            fresh = np.ones(self.rows, dtype=bool)
+        else:
+            received = self.is_message.copy()
+            if distance is not None and self.limited:
+                received &= distance <= self.range          # beyond the range: not seen
+            if (self.loss > 0).any():
+                kept = []
+                for sn in self.sensors:
+                    fw, rows = sn.forward, len(sn.observed)
+                    if sn.loss > 0:
+                        kept.append(sn.rng.random(fw) >= sn.loss)
+                        kept.append(sn.rng_reverse.random(rows - fw) >= sn.loss)
+                    else:
+                        kept.append(np.ones(rows, dtype=bool))
+                received &= np.concatenate(kept)
+            if self.silent:
+                mute = np.zeros(self.n, dtype=bool)
+                for f, row, last, latency, dt in self.silent:
+                    sent = t - latency                      # when the content was sent
+                    mute[row] |= f.silent(sent) and sent > last + 1e-9 * dt
+                received &= ~mute[self.observed]
+            if self.blind:
+                frozen = np.zeros(self.n, dtype=bool)
+                for f, row in self.blind:
+                    frozen[row] |= f.blind(t)
+                received &= ~frozen[self.observer]
+            self.held[received] = content[received]
+            fresh = received | ~self.is_message
+        self.k += 1
+        leader = self.held[self.lrows]
+        leader[self.lead] = positions[self.lead]
+        source = self.held[self.srows]
+        if self.prev is None:
+            lv, sv = np.zeros_like(leader), np.zeros_like(source)
+        else:
+            lv = (leader - self.prev[0]) / self.dt
+            sv = (source - self.prev[1]) / self.dt
+            if self.est is not None and self.smooth:
+                gl, gs = self.gain_l[:, None], self.gain_s[:, None]
+                lv = np.where(gl < 1.0, self.est[0] + gl * (lv - self.est[0]), lv)
+                sv = np.where(gs < 1.0, self.est[1] + gs * (sv - self.est[1]), sv)
+        self.prev = (leader, source)
+        self.est = (lv, sv)
+        return Views(t, positions, leader, source, lv, sv, self.held[self.trows],
+                     fresh[self.lrows], fresh[self.srows], fresh[self.trows])
+
+
+def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
+    """One sensor for several runs stepped as one team, or None if they cannot join.
+
+    ``sensors`` are the runs' own fresh sensors, run ``i`` on the union's robot rows
+    from ``row0[i]``. Runs of :class:`Sensing` (and of :class:`PerfectSensing` with
+    sensing faults) with one control period join into a :class:`_SensorUnion`, whose
+    views equal the concatenation of the runs' own views; any other sensor: None.
+    """
+    if not sensors or any(type(s) is not _Sensor for s in sensors):
+        return None
+    if len({s.dt for s in sensors}) != 1:
+        return None
+    return _SensorUnion(sensors, row0)
 
 
 @dataclass(frozen=True)

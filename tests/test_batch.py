@@ -170,6 +170,39 @@ def test_shared_sensor_with_sensing_faults() -> None:
     assert sizes == [3, 3, 3, 2, 2]        # two sensing models: two groups
 
 
+@pytest.mark.filterwarnings("ignore::qpformation.SensingRangeWarning")
+def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() -> None:
+    # one joined sensor for runs that differ in noise (flat and growing with distance),
+    # range, latency (whole and fractional steps), loss and smoothing, with Fail and
+    # SensorDropout faults: the same views as each run's own sensor, bit for bit
+    kinds = [
+        qf.Sensing(noise_std=0.02, latency=0.1, loss_probability=0.2),
+        qf.Sensing(noise_std=0.01, noise_per_metre=0.02, sensing_range=1.4),
+        qf.Sensing(latency=0.07, velocity_smoothing=0.3),
+        qf.Sensing(noise_std=0.005, sensing_range=1.2, loss_probability=0.1, latency=0.03),
+        qf.Sensing(noise_per_metre=0.01),
+        qf.Sensing(loss_probability=0.3, velocity_smoothing=0.1),
+    ]
+    scs = []
+    for k, sensing in enumerate(kinds):
+        sc = _tree(20 + k, 4 + 2 * k, 2.0 + 0.5 * (k % 3), sensing=sensing)
+        extra = [qf.Fail("R1", 0.4 + 0.1 * k)] if k % 2 else [qf.SensorDropout("R2", 0.2, 0.9)]
+        scs.append(_replace(sc, faults=list(sc.faults) + extra))
+    seeds = [11 * k + 5 for k in range(len(scs))]
+    sensors = [qb._make_sensor(sc, seed) for sc, seed in zip(scs, seeds)]
+    joined = qf.sensing.join_sensors(sensors, [0] * len(sensors))
+    assert type(joined).__name__ == "_SensorUnion"
+    for name in ("closed-form-ff-sum", "qp-sampled-margin"):   # ff: velocities matter
+        make = CONTROLLERS[name]
+        results = qf.simulate_batch(scs, make(), seeds=seeds)
+        assert {r.meta["timing"]["batch"] for r in results} == {len(scs)}
+        seen = 0
+        for sc, seed, res in zip(scs, seeds, results):
+            assert_same(res, qf.simulate(sc, make(), seed=seed))
+            seen += sum(int((~res.info[key]).sum()) for key in res.info if key.startswith("seen"))
+        assert seen > 0                        # views were held: range, loss and faults acted
+
+
 def test_grouping_by_control_period_model_and_sensing() -> None:
     base = [_tree(k, 5 + k, 1.0) for k in range(6)]
     scs = [base[0], _replace(base[1], dt=0.1), base[2],
