@@ -110,6 +110,35 @@ def test_projection_fast_path_matches_single():
     assert vertices > 50                       # the vertex stage is exercised
 
 
+def test_solve_many_with_a_hessian_matches_single(monkeypatch):
+    # a Hessian P (relaxed positivity: I + w â âᵀ, w up to 1e4, or a random SPD
+    # matrix): the projection after v = Lᵀu gives the pure-Python solve's optimum
+    rng = np.random.default_rng(5)
+    probs = [random_problem(rng) for _ in range(600)]
+    R = max(p.rows for p in probs) + 1
+    k = len(probs)
+    gx, gy, h = np.zeros((k, R)), np.zeros((k, R)), np.ones((k, R))
+    P = np.empty((k, 2, 2))
+    for j, p in enumerate(probs):
+        gx[j, :p.rows], gy[j, :p.rows], h[j, :p.rows] = p.A[:, 0], p.A[:, 1], p.b
+        B = rng.normal(size=(2, 2))
+        P[j] = p.P if not np.array_equal(p.P, np.eye(2)) else B @ B.T + 0.1 * np.eye(2)
+    u0 = -np.stack([p.q for p in probs])
+    fallback = []
+    general = exact.solve_batch
+    monkeypatch.setattr(exact, "solve_batch", lambda *a: fallback.append(a) or general(*a))
+    x, z, found = exact.solve_many(P, u0, gx, gy, h)
+    assert found.all() and not fallback        # every optimum from the projection
+    for j, p in enumerate(probs):
+        xs, zs, ok = exact.solve_single(P[j], p.q, p.A, p.b)
+        assert ok
+        np.testing.assert_allclose(x[j], xs, atol=1e-9 * (1 + np.abs(xs).max()))
+        zj = z[j, :p.rows]                     # stationarity: P x − u0 + Aᵀz = 0
+        assert np.all(zj >= 0)
+        np.testing.assert_allclose(P[j] @ x[j] - u0[j] + p.A.T @ zj, 0.0,
+                                   atol=1e-7 * (1 + np.abs(zj).max(initial=0.0)))
+
+
 @pytest.mark.parametrize("backend", ALL)
 def test_infeasible_is_reported(backend):
     # x ≤ −1 and −x ≤ −1 (x ≥ 1)

@@ -145,6 +145,10 @@ class BatchSolution:
     solve_time: FloatArray
 
 
+def _pick(names: list[str] | None, rows: NDArray[np.intp]) -> list[str] | None:
+    return None if names is None else [names[i] for i in rows]
+
+
 def _names(batch: QPBatch, network: Network | None) -> list[str]:
     if network is None:
         return [f"row {int(r)}" for r in batch.rows_of]
@@ -211,12 +215,13 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
 
 
 def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatArray,
-          h: FloatArray, keys: Sequence[Any], names: Sequence[str],
+          h: FloatArray, keys: Sequence[Any], names: Sequence[str] | None,
           counts: NDArray[np.intp] | None = None
           ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
     many = getattr(be, "solve_many", None)
     if many is None:
-        return _loop_many(be, P, u0, gx, gy, h, keys, names)
+        return _loop_many(be, P, u0, gx, gy, h, keys,
+                          names if names is not None else [str(key) for key in keys])
     t0 = time.perf_counter()
     x, z, found = many(P, u0, gx, gy, h, keys, counts)
     k = len(h)
@@ -279,8 +284,8 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
         raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
     k = batch.size
     keys = batch.rows_of.tolist()
-    names = _names(batch, network) if (getattr(backend, "solve_many", None) is None
-                                       or network is None) else [""] * k
+    # robot names: per-robot backends name the robot in their errors
+    names = _names(batch, network) if getattr(backend, "solve_many", None) is None else None
     # rows before the last slot (the positivity slot in the filter's layout)
     counts = batch.constraint_counts()
     x, z, found, times = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy, batch.h,
@@ -290,8 +295,6 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
     if on_infeasible == "none":
         return BatchSolution(x, z, status, times)
-    if not names[0]:
-        names = _names(batch, network)
     miss = np.flatnonzero(~found)
     # 1. the positivity row relaxed to a slack (robots that have one)
     pm = miss[(batch.kinds[miss] == RowKind.POSITIVITY).any(axis=1)]
@@ -300,7 +303,7 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
         Pr, gx, gy, h = relax_positivity(P, batch.gx[pm], batch.gy[pm], batch.h[pm],
                                          batch.kinds[pm], slack_weight)
         xr, zr, fr, tr = _many(backend, Pr, batch.u_nom[pm], gx, gy, h,
-                               [keys[i] for i in pm], [names[i] for i in pm])
+                               [keys[i] for i in pm], _pick(names, pm))
         ok = pm[fr]
         x[ok], z[ok], times[pm] = xr[fr], zr[fr], times[pm] + tr
         z[ok] = np.where(batch.kinds[ok] == RowKind.POSITIVITY, 0.0, z[ok])
@@ -323,10 +326,11 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     P = None if batch.P is None else batch.P[miss]
     h = relax_rates(batch.h[miss], batch.kinds[miss])
     xr, zr, fr, tr = _many(backend, P, batch.u_nom[miss], batch.gx[miss], batch.gy[miss], h,
-                           [keys[i] for i in miss], [names[i] for i in miss])
+                           [keys[i] for i in miss], _pick(names, miss))
     if not fr.all():
+        name = _names(batch, network)[int(miss[~fr][0])]
         raise SolverError(f"backend {backend.name!r} found no optimum for robot "
-                          f"{names[int(miss[~fr][0])]!r} of a relaxed QP that u = 0 satisfies")
+                          f"{name!r} of a relaxed QP that u = 0 satisfies")
     x[miss], z[miss], times[miss] = xr, zr, times[miss] + tr
     status[miss] = QPStatus.RELAXED_RATES
     return BatchSolution(x, z, status, times)

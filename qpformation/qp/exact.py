@@ -135,9 +135,8 @@ def project(u0: FloatArray, G: FloatArray, h: FloatArray
 
     The fast path of the filter's own QPs, ``min ½‖u − u0‖²``: the active sets are
     enumerated (∅, one row, two rows) and the first candidate that satisfies the KKT
-    conditions is the optimum. A speed box, if wanted, is four more rows. Degenerate
-    vertices may leave a robot unresolved (``found = False``); :func:`solve_many`
-    passes those to :func:`solve_batch`.
+    conditions is the optimum. A speed box, if wanted, is four more rows. A robot with
+    no candidate has infeasible rows (``found = False``).
 
     Parameters
     ----------
@@ -150,7 +149,7 @@ def project(u0: FloatArray, G: FloatArray, h: FloatArray
     Returns
     -------
     x : ndarray (k, 2)
-        Projections [m/s] (NaN where unresolved).
+        Projections [m/s] (NaN where infeasible).
     z : ndarray (k, g)
         Duals of the ``G`` rows.
     found : ndarray of bool (k,)
@@ -361,10 +360,14 @@ def solve_many(P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatAr
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """``k`` problems ``min ½ uᵀPu − u0ᵀu  s.t.  gx·u_x + gy·u_y ≤ h`` at once.
 
-    With ``P`` None (the identity, the filter's own problems) the projections are
-    found by :func:`project_xy` (split by width, see :func:`_split_xy`), and the
-    robots it leaves unresolved (degenerate vertices) by the general enumeration
-    :func:`solve_batch`; with a ``P`` (k, 2, 2), by :func:`solve_batch` alone.
+    With ``P`` None (the identity, the filter's own problems) the optima are the
+    projections of ``u0``, found by :func:`project_xy` (split by width, see
+    :func:`_split_xy`); with a ``P`` (k, 2, 2) (the relaxed positivity row's
+    ``I + w â âᵀ``), the same projection after the change of variables ``v = Lᵀu``
+    (``P = LLᵀ``), which keeps the duals. The projection enumerates every active set
+    (∅, one row, two rows), so a robot it does not resolve has infeasible rows; only
+    a ``P`` that is not positive definite goes to the general enumeration
+    :func:`solve_batch`.
 
     Returns
     -------
@@ -376,20 +379,33 @@ def solve_many(P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatAr
         False where the rows are infeasible.
     """
     k = len(h)
+    if counts is None:
+        counts = np.asarray((np.abs(gx) + np.abs(gy) > 0).sum(axis=1), dtype=np.intp)
     if P is None:
-        if counts is None:
-            counts = np.asarray((np.abs(gx) + np.abs(gy) > 0).sum(axis=1), dtype=np.intp)
         x, z, found = _split_xy(u0, gx, gy, h, counts)
-        if found.all():
-            return x, z, found
-        miss = np.flatnonzero(~found)
-        I2 = np.broadcast_to(np.eye(2), (len(miss), 2, 2))
-        A = np.stack([gx[miss], gy[miss]], axis=-1)
-        xm, zm, fm = solve_batch(I2, -u0[miss], A, h[miss])
-        x[miss], z[miss], found[miss] = xm, zm, fm
+    else:
+        P = np.asarray(P, dtype=float).reshape(k, 2, 2)
+        # P = L Lᵀ (Cholesky, closed form), v = Lᵀu: min ½‖v − L⁻¹u0‖² s.t. (L⁻¹g)·v ≤ h,
+        # the same duals; u = L⁻ᵀ v
+        l11 = np.sqrt(P[:, 0, 0])
+        l21 = P[:, 1, 0] / l11
+        l22 = np.sqrt(P[:, 1, 1] - l21 * l21)
+        i11, i22 = 1.0 / l11, 1.0 / l22
+        i21 = -l21 * i11 * i22                                   # L⁻¹ = [[i11, 0], [i21, i22]]
+        v0 = np.stack([i11 * u0[:, 0], i21 * u0[:, 0] + i22 * u0[:, 1]], axis=1)
+        wx = gx * i11[:, None]
+        wy = gx * i21[:, None] + gy * i22[:, None]
+        v, z, found = _split_xy(v0, wx, wy, h, counts)
+        x = np.stack([i11 * v[:, 0] + i21 * v[:, 1], i22 * v[:, 1]], axis=1)
+    if found.all() or P is None:
         return x, z, found
-    A = np.stack([gx, gy], axis=-1)
-    return solve_batch(np.asarray(P, dtype=float).reshape(k, 2, 2), -u0, A, h)
+    # a P that is not positive definite (no Cholesky factor): the general enumeration
+    miss = np.flatnonzero(~found & ~(np.isfinite(l22) & (l22 > 0) & (l11 > 0)))
+    if len(miss):
+        A = np.stack([gx[miss], gy[miss]], axis=-1)
+        xm, zm, fm = solve_batch(P[miss], -u0[miss], A, h[miss])
+        x[miss], z[miss], found[miss] = xm, zm, fm
+    return x, z, found
 
 
 class ExactBackend:
