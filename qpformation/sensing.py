@@ -36,7 +36,7 @@ from . import _validate as v
 from . import limits
 from .controllers.base import Views
 from .errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
-from .faults import Fault
+from .faults import Fail, Fault, SensorDropout
 from .scenario import Network
 
 __all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel", "join_sensors"]
@@ -138,6 +138,41 @@ def _touches_sensing(fault: Any) -> bool:
             or getattr(kind, "blind", Fault.blind) is not Fault.blind)
 
 
+class _FaultMask:
+    """Which robots a list of sensing faults flags at a time (silent, or blind).
+
+    Entries are ``(fault, row, shift, after)``: robot ``row`` is flagged at ``t`` when
+    ``fault.<kind>(t − shift)`` holds and ``t − shift > after``. The built-in faults
+    (:class:`~qpformation.faults.Fail`'s ``silent``,
+    :class:`~qpformation.faults.SensorDropout`'s ``blind``: intervals of time) are
+    evaluated for every robot at once; any other fault by calling its method.
+    """
+
+    def __init__(self, n: int, entries: Sequence[tuple[Any, int, float, float]], kind: str):
+        builtin = {"silent": Fail.silent, "blind": SensorDropout.blind}[kind]
+        fast = [e for e in entries if getattr(type(e[0]), kind) is builtin]
+        self.slow = [e for e in entries if getattr(type(e[0]), kind) is not builtin]
+        self.n, self.kind = n, kind
+        self.rows = np.array([e[1] for e in fast], dtype=np.intp)
+        self.shift = np.array([e[2] for e in fast], dtype=float)
+        self.after = np.array([e[3] for e in fast], dtype=float)
+        self.lo = np.array([e[0].start for e in fast], dtype=float)
+        self.hi = np.array([math.inf if kind == "silent" else e[0].end for e in fast],
+                           dtype=float)
+        self.any = bool(entries)
+
+    def __call__(self, t: float) -> NDArray[np.bool_]:
+        """The flags (n,) at ``t`` [s]."""
+        flags = np.zeros(self.n, dtype=bool)
+        if len(self.rows):
+            at = t - self.shift
+            flags[self.rows[(self.lo <= at) & (at < self.hi) & (at > self.after)]] = True
+        for f, row, shift, after in self.slow:
+            at = t - shift
+            flags[row] |= getattr(f, self.kind)(at) and at > after
+        return flags
+
+
 class _Sensor:
     """Noisy, late, lossy messages between robots, with the sensing faults.
 
@@ -179,10 +214,14 @@ class _Sensor:
         index = {r: i for i, r in enumerate(net.robots)}
         # a silent robot's last message is the one of the first control sample at or
         # after its fault's start: the sample at which the simulator stops it
-        self.silent = [(f, index[f.robot], math.ceil(f.start / dt - 1e-9) * dt) for f in faults
+        # (robot, content sent at t − latency, muted once sent after its last message)
+        self.silent = [(f, index[f.robot], latency,
+                        math.ceil(f.start / dt - 1e-9) * dt + 1e-9 * dt) for f in faults
                        if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
-        self.blind = [(f, index[f.robot]) for f in faults
+        self.blind = [(f, index[f.robot], 0.0, -math.inf) for f in faults
                       if getattr(type(f), "blind", Fault.blind) is not Fault.blind]
+        self.mute = _FaultMask(n, self.silent, "silent")
+        self.frozen = _FaultMask(n, self.blind, "blind")
         self.fd = _FiniteDifference(dt, velocity_smoothing)
         self.exact = False
 
@@ -226,17 +265,10 @@ class _Sensor:
             if self.loss > 0:
                 received[:fw] &= self.rng.random(fw) >= self.loss
                 received[fw:] &= self.rng_reverse.random(rows - fw) >= self.loss
-            if self.silent:
-                mute = np.zeros(n, dtype=bool)
-                sent = t - self.latency                 # when the content was sent
-                for f, row, last in self.silent:
-                    mute[row] |= f.silent(sent) and sent > last + 1e-9 * self.dt
-                received &= ~mute[self.observed]
-            if self.blind:
-                frozen = np.zeros(n, dtype=bool)
-                for f, row in self.blind:
-                    frozen[row] |= f.blind(t)
-                received &= ~frozen[self.observer]
+            if self.mute.any:
+                received &= ~self.mute(t)[self.observed]
+            if self.frozen.any:
+                received &= ~self.frozen(t)[self.observer]
             self.held[received] = content[received]
             fresh = received | ~self.is_message
         self.k += 1
@@ -312,10 +344,12 @@ class _SensorUnion:
         self.prev: tuple[FloatArray, FloatArray] | None = None
         self.est: tuple[FloatArray, FloatArray] | None = None
         self.n = sum(sn.net.n for sn in self.sensors)
-        self.silent = [(f, row + r0, last, sn.latency, sn.dt)
-                       for sn, r0 in zip(self.sensors, row0) for f, row, last in sn.silent]
-        self.blind = [(f, row + r0) for sn, r0 in zip(self.sensors, row0)
-                      for f, row in sn.blind]
+        self.mute = _FaultMask(self.n, [(f, row + r0, shift, after)
+                                        for sn, r0 in zip(self.sensors, row0)
+                                        for f, row, shift, after in sn.silent], "silent")
+        self.frozen = _FaultMask(self.n, [(f, row + r0, shift, after)
+                                          for sn, r0 in zip(self.sensors, row0)
+                                          for f, row, shift, after in sn.blind], "blind")
         self.rows = base
 
     def _delayed(self, positions: FloatArray) -> FloatArray:
@@ -372,17 +406,10 @@ class _SensorUnion:
                     else:
                         kept.append(np.ones(rows, dtype=bool))
                 received &= np.concatenate(kept)
-            if self.silent:
-                mute = np.zeros(self.n, dtype=bool)
-                for f, row, last, latency, dt in self.silent:
-                    sent = t - latency                      # when the content was sent
-                    mute[row] |= f.silent(sent) and sent > last + 1e-9 * dt
-                received &= ~mute[self.observed]
-            if self.blind:
-                frozen = np.zeros(self.n, dtype=bool)
-                for f, row in self.blind:
-                    frozen[row] |= f.blind(t)
-                received &= ~frozen[self.observer]
+            if self.mute.any:
+                received &= ~self.mute(t)[self.observed]
+            if self.frozen.any:
+                received &= ~self.frozen(t)[self.observer]
             self.held[received] = content[received]
             fresh = received | ~self.is_message
         self.k += 1
