@@ -40,10 +40,16 @@ from .errors import UnsafeStartWarning
 from .faults import Stop
 from .scenario import Scenario
 from .scenarios import random_tree
+from .sensing import Sensing
 from .sim import SimResult, simulate
 
-__all__ = ["batch_rows", "batch_sweep", "bench_scenario", "closed_form_rows", "main",
+__all__ = ["NOISY", "batch_rows", "batch_sweep", "bench_scenario", "closed_form_rows", "main",
            "time_call"]
+
+
+#: The noisy sweep's sensing: 1 cm noise, 0.1 s latency, 10 % of messages lost (as
+#: the imperfect instances of the shipped ``montecarlo`` experiment).
+NOISY = Sensing(noise_std=0.01, latency=0.1, loss_probability=0.1)
 
 
 def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
@@ -106,7 +112,8 @@ def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[d
 
 
 def batch_sweep(instances: int = 1000, *, seed: int = 0, duration: float = 10.0,
-                sizes: tuple[int, int] = (4, 30), jitter: float = 0.35) -> list[Scenario]:
+                sizes: tuple[int, int] = (4, 30), jitter: float = 0.35,
+                sensing: Any = None) -> list[Scenario]:
     """The sweep of the batch benchmark: random trees, one stop each.
 
     Instance ``k`` is ``random_tree(n_k, seed=seed + k, jitter=jitter)`` with ``n_k``
@@ -127,6 +134,8 @@ def batch_sweep(instances: int = 1000, *, seed: int = 0, duration: float = 10.0,
     jitter : float
         Uniform jitter of the start positions [m] (some robots start CRITICAL or
         UNSAFE; the warning is silenced).
+    sensing : sensing model, optional
+        Every instance's :class:`~qpformation.Sensing` (default: perfect sensing).
     """
     rng = np.random.default_rng(seed)
     out = []
@@ -137,7 +146,8 @@ def batch_sweep(instances: int = 1000, *, seed: int = 0, duration: float = 10.0,
             stop = Stop(f"R{int(rng.integers(1, n))}", float(rng.uniform(0.0, duration / 2)),
                         float(rng.uniform(1.0, max(duration / 2, 1.0))))
             out.append(random_tree(n, seed=seed + k, jitter=jitter, duration=duration,
-                                   dt=0.05, faults=[stop], name=f"sweep_{k}"))
+                                   dt=0.05, faults=[stop], sensing=sensing,
+                                   name=f"sweep_{k}"))
     return out
 
 
@@ -148,8 +158,8 @@ def _digest(result: SimResult) -> bytes:
 
 
 def batch_rows(instances: int = 1000, controllers: Sequence[str] = ("closed-form", "qp-exact"),
-               *, seed: int = 0, duration: float = 10.0, batch_size: int | None = None
-               ) -> list[dict[str, Any]]:
+               *, seed: int = 0, duration: float = 10.0, batch_size: int | None = None,
+               sensing: Any = None) -> list[dict[str, Any]]:
     """Time one sweep (:func:`batch_sweep`) run one by one and batched, per controller.
 
     One by one: :func:`~qpformation.simulate` on every instance with a fresh controller.
@@ -168,6 +178,9 @@ def batch_rows(instances: int = 1000, controllers: Sequence[str] = ("closed-form
         As :func:`batch_sweep`.
     batch_size : int, optional
         Passed to the batched run (default: from the memory budget).
+    sensing : sensing model, optional
+        Every instance's sensing (:func:`batch_sweep`); instance ``k`` runs with seed
+        ``k``, alone and in the batch.
 
     Returns
     -------
@@ -175,22 +188,25 @@ def batch_rows(instances: int = 1000, controllers: Sequence[str] = ("closed-form
         One row per controller: wall times [s] one by one and batched, their ratio
         (target: >= 10), the mean time per instance [ms] and whether they agree.
     """
-    sweep = batch_sweep(instances, seed=seed, duration=duration)
+    sweep = batch_sweep(instances, seed=seed, duration=duration, sensing=sensing)
     robots = sum(sc.network.n for sc in sweep)
+    seeds = list(range(len(sweep)))
     rows = []
     for name in controllers:
         t0 = time.perf_counter()
-        lone = [_digest(simulate(sc, make_controller(name))) for sc in sweep]
+        lone = [_digest(simulate(sc, make_controller(name), seed=k))
+                for k, sc in enumerate(sweep)]
         t_lone = time.perf_counter() - t0
         t0 = time.perf_counter()
         batched: dict[int, bytes] = {}
-        for j, res in simulate_batch_iter(sweep, make_controller(name),
+        for j, res in simulate_batch_iter(sweep, make_controller(name), seeds=seeds,
                                           batch_size=batch_size):
             batched[j] = _digest(res)
         t_batch = time.perf_counter() - t0
         same = all(batched[j] == d for j, d in enumerate(lone))
         rows.append({
-            "controller": name, "instances": len(sweep), "robots": robots,
+            "controller": name, "sensing": "perfect" if sensing is None else "noisy",
+            "instances": len(sweep), "robots": robots,
             "steps": sweep[0].steps, "one by one [s]": t_lone, "batched [s]": t_batch,
             "ratio": t_lone / t_batch, "target": "ratio >= 10",
             "per instance [ms]": t_batch / len(sweep) * 1e3,
@@ -222,11 +238,12 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
          qp: bool = True, batch: bool = False) -> list[dict[str, Any]]:
     """Run the benchmarks, print their tables and return every row.
 
-    ``batch=True``: only the batch sweep (:func:`batch_rows`, 1,000 instances, the
-    closed-form law and the ``exact`` QP filter).
+    ``batch=True``: only the batch sweeps (:func:`batch_rows`, the closed-form law and
+    the ``exact`` QP filter): 1,000 instances with perfect sensing, and 200 with
+    :data:`NOISY` sensing.
     """
     if batch:
-        brows = batch_rows()
+        brows = batch_rows() + batch_rows(200, sensing=NOISY)
         _print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")
         return brows
     rows = closed_form_rows(sizes, repeats)

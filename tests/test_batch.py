@@ -430,9 +430,14 @@ def test_controller_info_that_cannot_be_split_is_refused() -> None:
 def test_bench_batch_rows_check_the_sweep_bit_for_bit() -> None:
     from qpformation import bench, cli
 
-    rows = bench.batch_rows(6, duration=1.0)
-    assert [r["controller"] for r in rows] == ["closed-form", "qp-exact"]
-    assert all(r["equal"] == "bit for bit" and r["instances"] == 6 for r in rows)
+    rows = bench.batch_rows(6, duration=1.0) + bench.batch_rows(4, duration=1.0,
+                                                                 sensing=bench.NOISY)
+    assert [r["controller"] for r in rows] == ["closed-form", "qp-exact"] * 2
+    assert [r["sensing"] for r in rows] == ["perfect"] * 2 + ["noisy"] * 2
+    assert all(r["equal"] == "bit for bit" for r in rows)
+    assert [r["instances"] for r in rows] == [6, 6, 4, 4]
+    noisy = bench.batch_sweep(4, duration=1.0, sensing=bench.NOISY)
+    assert all(sc.sensing == bench.NOISY for sc in noisy)
     sweep = bench.batch_sweep(6, duration=1.0)
     assert all(4 <= sc.network.n <= 30 and len(sc.faults) == 1 for sc in sweep)
     assert cli.build_parser().parse_args(["bench", "--batch"]).batch
