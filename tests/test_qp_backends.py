@@ -107,7 +107,7 @@ def test_projection_fast_path_matches_single():
         if np.count_nonzero(np.abs(p.A @ xs - p.b) < 1e-9) <= 2:   # unique duals
             np.testing.assert_allclose(zj, zs, atol=1e-9)
         vertices += int(np.count_nonzero(np.asarray(zs) > 1e-12) == 2)
-    assert vertices > 50                       # the vertex stage is exercised
+    assert vertices > len(probs) // 4          # the vertex stage is exercised (655)
 
 
 def test_solve_many_with_a_hessian_matches_single(monkeypatch):
