@@ -68,12 +68,16 @@ class _FiniteDifference:
     """Velocity estimates from the previous observation (zero at the first one).
 
     ``smoothing`` > 0 [s] passes the finite difference through a first-order
-    low-pass filter of that time constant.
+    low-pass filter of that time constant (gain ``dt / (smoothing + dt)``);
+    ``gains``, a pair of arrays (leader rows, source rows), gives each row its own
+    gain instead (a gain of 1: no filter).
     """
 
-    def __init__(self, dt: float, smoothing: float = 0.0):
+    def __init__(self, dt: float, smoothing: float = 0.0,
+                 gains: tuple[FloatArray, FloatArray] | None = None):
         self.dt = dt
         self.gain = dt / (smoothing + dt)
+        self.gains = None if gains is None else (gains[0][:, None], gains[1][:, None])
         self.prev: tuple[FloatArray, FloatArray] | None = None
         self.est: tuple[FloatArray, FloatArray] | None = None
 
@@ -83,7 +87,11 @@ class _FiniteDifference:
         else:
             lv = (leader - self.prev[0]) / self.dt
             sv = (source - self.prev[1]) / self.dt
-            if self.est is not None and self.gain < 1.0:
+            if self.est is not None and self.gains is not None:
+                gl, gs = self.gains
+                lv = np.where(gl < 1.0, self.est[0] + gl * (lv - self.est[0]), lv)
+                sv = np.where(gs < 1.0, self.est[1] + gs * (sv - self.est[1]), sv)
+            elif self.est is not None and self.gain < 1.0:
                 lv = self.est[0] + self.gain * (lv - self.est[0])
                 sv = self.est[1] + self.gain * (sv - self.est[1])
         self.prev = (leader, source)
@@ -168,13 +176,16 @@ class _FaultMask:
             at = t - self.shift
             flags[self.rows[(self.lo <= at) & (at < self.hi) & (at > self.after)]] = True
         for f, row, shift, after in self.slow:
-            at = t - shift
-            flags[row] |= getattr(f, self.kind)(at) and at > after
+            sent = t - shift
+            flags[row] |= getattr(f, self.kind)(sent) and sent > after
         return flags
 
 
 class _Sensor:
-    """Noisy, late, lossy messages between robots, with the sensing faults.
+    """Noisy, late, lossy messages between robots, with the sensing faults: one run.
+
+    It holds the run's parameters, its two generators and its sensing faults; the
+    stepping is :class:`_SensorUnion`'s (a union of one when the run is alone).
 
     ``exact`` is set by the sensing model that makes it (False: the views may
     differ from the true positions).
@@ -207,10 +218,6 @@ class _Sensor:
         delay = round(latency / dt, 9)
         self.lag = int(math.floor(delay))
         self.frac = delay - self.lag
-        self.size = self.lag + 2
-        self.buffer: FloatArray | None = None
-        self.k = 0
-        self.held: FloatArray | None = None
         index = {r: i for i, r in enumerate(net.robots)}
         # a silent robot's last message is the one of the first control sample at or
         # after its fault's start: the sample at which the simulator stops it
@@ -220,64 +227,19 @@ class _Sensor:
                        if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
         self.blind = [(f, index[f.robot], 0.0, -math.inf) for f in faults
                       if getattr(type(f), "blind", Fault.blind) is not Fault.blind]
-        self.mute = _FaultMask(n, self.silent, "silent")
-        self.frozen = _FaultMask(n, self.blind, "blind")
-        self.fd = _FiniteDifference(dt, velocity_smoothing)
+        self.gain = _FiniteDifference(dt, velocity_smoothing).gain   # of the velocity filter
         self.exact = False
-
-    def _delayed(self, positions: FloatArray) -> FloatArray:
-        """True positions ``latency`` ago (linear between samples; the start before t = 0)."""
-        if self.buffer is None:
-            self.buffer = np.repeat(positions[None], self.size, axis=0)
-        k = self.k
-        self.buffer[k % self.size] = positions
-        a = self.buffer[max(k - self.lag, 0) % self.size]
-        if self.frac == 0.0:
-            return a
-        b = self.buffer[max(k - self.lag - 1, 0) % self.size]
-        return (1.0 - self.frac) * a + self.frac * b
+        self._run: _SensorUnion | None = None
 
     def observe(self, t: float, positions: FloatArray) -> Views:
-        """The views at ``t`` [s] (called once per control step, in order)."""
-        net = self.net
-        n = net.n
-        rows, fw = len(self.observed), self.forward
-        then = self._delayed(positions)
-        content = then[self.observed]
-        limited = math.isfinite(self.range)
-        distance = (np.linalg.norm(content - then[self.observer], axis=1)
-                    if self.noise_per_metre != 0 or limited else None)
-        if distance is not None and self.noise_per_metre != 0:
-            # σ(d) = σ0 + σ1·d, d: how far the observed robot was from its observer
-            sigma = np.maximum(self.noise_std + self.noise_per_metre * distance, 0.0)[:, None]
-            content[:fw] += self.rng.normal(0.0, 1.0, size=(fw, 2)) * sigma[:fw]
-            content[fw:] += self.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)) * sigma[fw:]
-        elif self.noise_std > 0:
-            content[:fw] += self.rng.normal(0.0, self.noise_std, size=(fw, 2))
-            content[fw:] += self.rng_reverse.normal(0.0, self.noise_std, size=(rows - fw, 2))
-        if self.held is None:                  # the robots start knowing each other
-            self.held = content.copy()
-            fresh = np.ones(rows, dtype=bool)
-        else:
-            received = self.is_message.copy()
-            if distance is not None and limited:
-                received &= distance <= self.range          # beyond the range: not seen
-            if self.loss > 0:
-                received[:fw] &= self.rng.random(fw) >= self.loss
-                received[fw:] &= self.rng_reverse.random(rows - fw) >= self.loss
-            if self.mute.any:
-                received &= ~self.mute(t)[self.observed]
-            if self.frozen.any:
-                received &= ~self.frozen(t)[self.observer]
-            self.held[received] = content[received]
-            fresh = received | ~self.is_message
-        self.k += 1
-        leader = self.held[:n].copy()
-        leader[net.is_lead] = positions[net.is_lead]
-        source = self.held[n:fw].copy()
-        lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, self.held[fw:].copy(),
-                     fresh[:n].copy(), fresh[n:fw].copy(), fresh[fw:].copy())
+        """The views at ``t`` [s] (called once per control step, in order).
+
+        The run is a :class:`_SensorUnion` of this one sensor: lone and batched runs
+        share one implementation.
+        """
+        if self._run is None:
+            self._run = _SensorUnion([self], [0])
+        return self._run.observe(t, positions)
 
 
 class _SensorUnion:
@@ -336,13 +298,11 @@ class _SensorUnion:
         self.noise_per_metre = per("noise_per_metre")
         self.sloped = self.noise_per_metre != 0
         self.loss = per("loss")
-        gain = np.array([sn.fd.gain for sn in self.sensors])
-        self.gain_l = np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)])
-        self.gain_s = np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)])
-        self.smooth = bool((gain < 1.0).any())
+        gain = np.array([sn.gain for sn in self.sensors])
+        gains = (np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)]),
+                 np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)]))
+        self.fd = _FiniteDifference(self.dt, gains=gains if (gain < 1.0).any() else None)
         self.held: FloatArray | None = None
-        self.prev: tuple[FloatArray, FloatArray] | None = None
-        self.est: tuple[FloatArray, FloatArray] | None = None
         self.n = sum(sn.net.n for sn in self.sensors)
         self.mute = _FaultMask(self.n, [(f, row + r0, shift, after)
                                         for sn, r0 in zip(self.sensors, row0)
@@ -416,17 +376,7 @@ class _SensorUnion:
         leader = self.held[self.lrows]
         leader[self.lead] = positions[self.lead]
         source = self.held[self.srows]
-        if self.prev is None:
-            lv, sv = np.zeros_like(leader), np.zeros_like(source)
-        else:
-            lv = (leader - self.prev[0]) / self.dt
-            sv = (source - self.prev[1]) / self.dt
-            if self.est is not None and self.smooth:
-                gl, gs = self.gain_l[:, None], self.gain_s[:, None]
-                lv = np.where(gl < 1.0, self.est[0] + gl * (lv - self.est[0]), lv)
-                sv = np.where(gs < 1.0, self.est[1] + gs * (sv - self.est[1]), sv)
-        self.prev = (leader, source)
-        self.est = (lv, sv)
+        lv, sv = self.fd(leader, source)
         return Views(t, positions, leader, source, lv, sv, self.held[self.trows],
                      fresh[self.lrows], fresh[self.srows], fresh[self.trows])
 
