@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _validate as v
 from .controllers.base import Controller, Views
 from .errors import BatchError, InvalidInputError, InvalidTypeError
 from .scenario import Network, Scenario
@@ -212,11 +213,11 @@ def _concat_views(parts: Sequence[Views], labels: Sequence[int]) -> Views:
         elif isinstance(values[0], np.ndarray):
             kw[f.name] = np.concatenate(values, axis=0)
         else:
-            for j, v in enumerate(values[1:], 1):
-                if v != values[0]:
+            for j, value in enumerate(values[1:], 1):
+                if value != values[0]:
                     raise BatchError(f"simulate_batch: Views.{f.name} differs between "
                                      f"scenarios[{labels[0]}] ({values[0]!r}) and "
-                                     f"scenarios[{labels[j]}] ({v!r})")
+                                     f"scenarios[{labels[j]}] ({value!r})")
             kw[f.name] = values[0]
     return cls(**kw)
 
@@ -354,6 +355,7 @@ def _run_chunk_apart(chunk: list[_Item], controller: Controller, bar: Any
         return out
 
 
+@v.checked_arguments
 def simulate_batch_iter(scenarios: Sequence[Scenario], controller: Controller, *,
                         seeds: Sequence[int] | None = None, progress: bool = False,
                         batch_size: int | None = None, memory_budget: int = MEMORY_BUDGET
@@ -385,6 +387,7 @@ def simulate_batch_iter(scenarios: Sequence[Scenario], controller: Controller, *
         As :func:`simulate_batch`, on bad input, before any scenario runs.
     """
     items = _check(scenarios, controller, seeds, batch_size)
+    v.flag(progress, "simulate_batch: progress")
     if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, np.integer)) \
             or memory_budget <= 0:
         raise InvalidInputError(f"simulate_batch: memory_budget must be a positive number "
@@ -407,6 +410,7 @@ def _iterate(chunks: list[list[_Item]], controller: Controller, progress: bool
             bar.close()
 
 
+@v.checked_arguments
 def simulate_batch(scenarios: Sequence[Scenario], controller: Controller, *,
                    seeds: Sequence[int] | None = None, progress: bool = False,
                    batch_size: int | None = None) -> list[SimResult]:

@@ -75,6 +75,7 @@ def region(g: float, delta: float) -> str:
     return Region.SAFE
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Constraint:
     """Base of the constraint edges: ``g(q_source, q_target) <= 0`` kept by ``target``.
@@ -206,6 +207,7 @@ class Constraint:
         return {"type": type(self).__name__, "source": self.source, "target": self.target}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class RangeConstraint(Constraint):
     """Sensing / communication range: ``g = ‖q_source − q_target‖² − r²`` (paper §IV).
@@ -269,6 +271,7 @@ class RangeConstraint(Constraint):
                 "critical_radius": self.critical_radius}
 
 
+@v.checked_arguments
 @dataclass(frozen=True, init=False)
 class ObstacleConstraint(Constraint):
     """A disk obstacle kept out by one robot: ``g = r² − ‖q − c‖²``.
@@ -375,6 +378,7 @@ class ObstacleConstraint(Constraint):
                 "critical_radius": self.critical_radius}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class CollisionConstraint(Constraint):
     """Two robots of the team keep apart: ``g = d² − ‖q_a − q_b‖²``.
@@ -463,6 +467,7 @@ GFunc = Callable[[FloatArray, FloatArray], float]
 GradFunc = Callable[[FloatArray, FloatArray], Any]
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class ConvexConstraint(Constraint):
     """A user-defined convex constraint ``g(q_source, q_target) <= 0``.

@@ -128,6 +128,7 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
     return out, limited
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class SingleIntegrator:
     """The holonomic point robot ``q̇ = u`` of Assumption 2, speed-limited by norm.
@@ -416,6 +417,7 @@ class _ReferencePointModel:
         return ModelStep(out, velocity, inputs_sum / n_sub, limited)
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Unicycle(_ReferencePointModel):
     """A unicycle (differential drive) driven through the point ``l`` ahead of its axle.
@@ -488,6 +490,7 @@ class Unicycle(_ReferencePointModel):
 _STANDING = 1e-12   # speed / max_speed at or below which a car counts as standing
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class CarLike(_ReferencePointModel):
     """A car (kinematic bicycle) driven through the point ``l`` ahead of its rear axle.

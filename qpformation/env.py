@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import guards
+from ._validate import checked_arguments
 from .controllers.base import Controller, ControlOutput, Views
 from .errors import InvalidInputError, InvalidTypeError, RunEndedError
 from .laws import team_terms
@@ -57,6 +58,7 @@ def _takes_nominal(controller: Any) -> bool:
     return "nominal" in params
 
 
+@checked_arguments
 class FormationEnv:
     """A scenario stepped by the caller: ``reset()``, then ``step(commands)`` per period.
 

@@ -17,6 +17,7 @@ from .errors import InvalidInputError
 __all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop"]
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Fault:
     """Base of the faults: ``robot`` is affected on ``[start, start + duration)``.
@@ -70,6 +71,7 @@ class Fault:
                 "duration": None if math.isinf(self.duration) else self.duration}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Stop(Fault):
     """The robot does not move while active (``duration=inf``: failed for good)."""
@@ -79,6 +81,7 @@ class Stop(Fault):
         return 0.0
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Slow(Fault):
     """The robot moves at ``factor`` times its commanded speed while active.
@@ -106,6 +109,7 @@ class Slow(Fault):
         return {**super().to_dict(), "factor": self.factor}
 
 
+@v.checked_arguments
 @dataclass(frozen=True, init=False)
 class Fail(Fault):
     """The robot fails for good at ``at``: it stops and stops talking.
@@ -172,6 +176,7 @@ class Fail(Fault):
         return {**super().to_dict(), "at": self.start}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class SensorDropout(Fault):
     """The robot's own sensing of the others drops out on ``[start, start + duration)``.

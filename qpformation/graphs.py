@@ -17,6 +17,7 @@ from .errors import GraphError, InvalidTypeError
 __all__ = ["ConstraintGraph", "FormationGraph", "formation_graph_h"]
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class FormationGraph:
     """The formation control graph ``G_f``: a tree with one lead robot (Assumption 3).
@@ -160,6 +161,7 @@ class FormationGraph:
                 "edges": [[a, b, list(o)] for a, b, o in self.edges]}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class ConstraintGraph:
     """The constraint graph ``G_c``: constraint edges ``(source, target)``.

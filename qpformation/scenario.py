@@ -38,6 +38,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
+@v.checked_arguments
 @dataclass(frozen=True, eq=False)
 class Network:
     """The scenario compiled to arrays (rows = robots in ``robots`` order).
@@ -359,6 +360,7 @@ def _as_positions(initial: Any, field_name: str) -> dict[str, tuple[float, float
             for r, p in initial.items()}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Scenario:
     """Everything a run needs but the controller.

@@ -105,6 +105,7 @@ class _PerfectSensor:
         return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class PerfectSensing:
     """Exact, instantaneous sensing of every neighbour (the default)."""
@@ -248,6 +249,7 @@ class _Sensor:
                      fresh[:n].copy(), fresh[n:fw].copy(), fresh[fw:].copy())
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Sensing:
     """Imperfect sensing: noise, range, latency and loss of what each robot sees of the others.

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from . import __version__, _resultfile, guards
 from ._io import atomic_write
+from ._validate import checked_arguments, flag
 from .controllers.base import Controller
 from .dynamics import RobotModel
 from .errors import InvalidTypeError, ResultFileError
@@ -35,6 +36,7 @@ __all__ = ["SimResult", "simulate"]
 FloatArray = NDArray[np.float64]
 
 
+@checked_arguments
 @dataclass(eq=False)
 class SimResult:
     """A simulated run: arrays over time plus names and metadata.
@@ -494,6 +496,7 @@ def _start(scenario: Scenario, controller: Controller, seed: int) -> _Stepper:
                     exact)
 
 
+@checked_arguments
 def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
              progress: bool = False) -> SimResult:
     """Run ``controller`` on ``scenario``.
@@ -522,6 +525,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
     if not isinstance(controller, Controller):
         raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
+    flag(progress, "simulate: progress")
     t_setup = time.perf_counter()
     stepper = _start(scenario, controller, seed)
     t_loop = time.perf_counter()

@@ -59,6 +59,7 @@ def _disk(value: Any, what: str) -> tuple[tuple[float, float], float]:
     return c, r
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class SphereWorld:
     """A disk of bounds with disjoint disk obstacles inside it.
@@ -161,6 +162,7 @@ def _as_points(q: Any) -> tuple[FloatArray, bool]:
     return arr, False
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class NavigationFunction:
     """The Rimon–Koditschek navigation function of a sphere world to a goal.

@@ -6,6 +6,7 @@ Each case raises a ``qf.QPFormationError`` that is also a ``ValueError`` (or a
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -376,3 +377,109 @@ def test_integrate_arc_of_a_point_state() -> None:
 def test_reference_velocity_of_mismatched_lengths() -> None:
     rejects(lambda: qf.dynamics.reference_velocity(np.zeros(3), np.zeros(2), np.zeros(3), 0.15),
             "reference_velocity", "(2,)")
+
+
+# ------------------------------------------------------------------ constructor arguments
+
+#: Every class of the public API a user builds (protocols, enums and namespaces aside).
+BUILT = sorted(n for n in qf.__all__ if isinstance(getattr(qf, n), type)
+               and not issubclass(getattr(qf, n), (BaseException, Warning, int))
+               and not getattr(getattr(qf, n), "_is_protocol", False) and n != "Region")
+
+
+def test_the_built_classes_are_found() -> None:
+    assert {"Stop", "Slow", "Fail", "SensorDropout", "RangeConstraint", "Scenario",
+            "QPSafetyFilter", "SimResult"} <= set(BUILT)
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_too_many_positional_arguments(name: str) -> None:
+    cls = getattr(qf, name)
+    err = rejects(lambda: cls(*range(40)), f"{name}()", "got 40", "positional", kind=TypeError)
+    assert isinstance(err, qf.InvalidTypeError)
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_unknown_keyword_argument(name: str) -> None:
+    cls = getattr(qf, name)
+    if any(p.kind is p.VAR_KEYWORD for p in inspect.signature(cls).parameters.values()):
+        pytest.raises(qf.QPFormationError, cls, bogus_keyword=1)   # a named error all the same
+        return
+    rejects(lambda: cls(bogus_keyword=1), f"{name}()", "'bogus_keyword'", kind=TypeError)
+
+
+def test_stop_with_five_positional_arguments() -> None:
+    rejects(lambda: qf.Stop("R1", 1.0, 2.0, 3.0, 4.0), "Stop()",
+            "at most 3 positional arguments (robot, start, duration), got 5", kind=TypeError)
+
+
+def test_slow_with_a_misspelt_keyword() -> None:
+    rejects(lambda: qf.Slow("R1", fator=0.5), "Slow()", "'fator'", "did you mean 'factor'",
+            kind=TypeError)
+
+
+def test_fail_with_duration_given_positionally() -> None:
+    rejects(lambda: qf.Fail("R1", 1.0, 2.0), "Fail()", "(robot, at), got 3",
+            "robot, at, start, duration", kind=TypeError)
+
+
+def test_fault_without_a_robot() -> None:
+    rejects(lambda: qf.Stop(), "Stop()", "missing the argument 'robot'", kind=TypeError)
+
+
+def test_argument_given_twice() -> None:
+    rejects(lambda: qf.Stop("R1", robot="R2"), "Stop()", "'robot' twice", kind=TypeError)
+
+
+def test_subclass_of_a_public_class_is_named_by_its_own_name() -> None:
+    class MyStop(qf.Stop):
+        pass
+
+    rejects(lambda: MyStop("R1", 1.0, 2.0, 3.0), "MyStop()", "got 4", kind=TypeError)
+
+
+def test_a_type_error_inside_a_constructor_is_not_renamed() -> None:
+    class Odd(qf.SingleIntegrator):
+        def __post_init__(self) -> None:
+            raise TypeError("my own bug")
+
+    with pytest.raises(TypeError, match="my own bug") as info:
+        Odd()
+    assert not isinstance(info.value, qf.QPFormationError)
+
+
+def test_signature_of_a_checked_class_is_its_own() -> None:
+    assert list(inspect.signature(qf.Stop).parameters) == ["robot", "start", "duration"]
+
+
+@pytest.mark.parametrize("call", ["simulate", "simulate_batch", "control_step"])
+def test_function_called_with_too_many_arguments(call: str) -> None:
+    rejects(lambda: getattr(qf, call)(*range(9)), f"{call}()", "got 9", kind=TypeError)
+
+
+# ------------------------------------------------------------------ progress flags
+
+@pytest.mark.parametrize("progress", ["yes", 1, None, "False"], ids=["yes", "1", "None", "False"])
+def test_simulate_progress_not_a_bool(progress: Any) -> None:
+    rejects(lambda: qf.simulate(scenario(), qf.ClosedFormSwitching(), progress=progress),
+            "simulate: progress", repr(progress), kind=TypeError)
+
+
+@pytest.mark.parametrize("call", ["simulate_batch", "simulate_batch_iter"])
+def test_simulate_batch_progress_not_a_bool(call: str) -> None:
+    rejects(lambda: list(getattr(qf, call)([scenario()], qf.ClosedFormSwitching(),
+                                           progress="yes")),
+            "simulate_batch: progress", "'yes'", kind=TypeError)
+
+
+def test_numpy_bool_progress_is_fine() -> None:
+    qf.simulate(scenario(), qf.ClosedFormSwitching(), progress=np.bool_(False))
+
+
+@pytest.mark.parametrize("flag", ["progress", "figures", "report", "batch", "resume", "force"])
+def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare("paper", tmp_path / "out", **{flag: "yes"}), f"compare: {flag}",
+            kind=TypeError)
+    assert not (tmp_path / "out").exists()

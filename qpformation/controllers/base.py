@@ -24,6 +24,7 @@ __all__ = ["ControlOutput", "Controller", "Views", "control_step", "perfect_view
 FloatArray = NDArray[np.float64]
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Views:
     """What every robot knows at one control instant.
@@ -77,6 +78,7 @@ class Views:
         return {key: val for key, val in flags if val is not None}
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class ControlOutput:
     """One control step of the whole team.
@@ -149,6 +151,7 @@ def _check_array(a: Any, shape: tuple[int, int], what: str, names: tuple[str, ..
     return arr
 
 
+@v.checked_arguments
 def control_step(scenario: Scenario, controller: Controller, positions: Any,
                  t: float = 0.0, velocities: Any = None) -> ControlOutput:
     """One decentralised control step from true positions, with perfect sensing.

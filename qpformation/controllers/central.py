@@ -39,6 +39,7 @@ FloatArray = NDArray[np.float64]
 _CRITICAL = int(Mode.CRITICAL)
 
 
+@v.checked_arguments
 class CentralisedQP:
     """One QP over every robot's command per step; **not decentralised**.
 

@@ -41,6 +41,7 @@ def sum_per_robot(values: FloatArray, target: NDArray[np.intp], n: int) -> Float
     return out
 
 
+@v.checked_arguments
 @dataclass
 class ClosedFormSwitching:
     """The switched law of paper §V, vectorised over the team.

@@ -53,6 +53,7 @@ _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEn
 _RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))
 
 
+@v.checked_arguments
 class QPSafetyFilter:
     """The QP safety filter: one small QP per robot per step (DESIGN §4).
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from .. import scenarios
+from .._validate import did_you_mean
 from ..constraints import CollisionConstraint, Constraint, ObstacleConstraint, RangeConstraint
 from ..dynamics import RobotModel
 from ..errors import QPFormationError, QPFormationWarning
@@ -39,7 +40,6 @@ from .spec import (
     ExperimentSpec,
     SweepSpec,
     _show,
-    did_you_mean,
     instance_seed,
     lookup_at,
     parse_spec,

@@ -52,6 +52,7 @@ import pandas as pd
 
 from .. import metrics
 from .._io import atomic_write, is_temporary
+from .._validate import checked_arguments, flag
 from ..batch import simulate_batch_iter
 from ..errors import (
     ExperimentError,
@@ -721,6 +722,7 @@ def _locked(out: Path) -> Iterator[None]:
         lock.unlink(missing_ok=True)
 
 
+@checked_arguments
 def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
             scheduler: str | None = None, resume: bool = False, force: bool = False,
             progress: bool = True, figures: bool = True, report: bool = True,
@@ -789,6 +791,9 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(
             batch_size, int) or batch_size < 1):
         raise InvalidInputError(f"batch_size must be a positive integer, got {batch_size!r}")
+    for flag_name, value in (("resume", resume), ("force", force), ("progress", progress),
+                             ("figures", figures), ("report", report), ("batch", batch)):
+        flag(value, f"compare: {flag_name}")
     if not batch:
         batch_size = 1
     preflight(experiment)

@@ -69,20 +69,20 @@ Turning a spec into scenario instances is :mod:`qpformation.experiment.build`'s 
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
 import os
 import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._validate import did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
 from ..dynamics import CarLike, SingleIntegrator, Unicycle
@@ -139,12 +139,6 @@ FAULTS: dict[str, type[Fault]] = {
 
 def _norm(name: str) -> str:
     return re.sub(r"[^a-z0-9]", "", name.lower())
-
-
-def did_you_mean(name: str, known: Sequence[str]) -> str:
-    """``"did you mean 'x'? "`` for the known name nearest to ``name``, or ``""``."""
-    near = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
-    return f"did you mean {near[0]!r}? " if near else ""
 
 
 def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
