@@ -20,6 +20,10 @@ MAX_STEPS : int
 MAX_SUBSTEPS : int
     Most low-level sub-steps of a non-holonomic model in one run
     (control periods × ``ceil(dt / substep)``), and in one call of its ``step``: 10⁷.
+MAX_INSTANCES : int
+    Most scenario instances of one experiment (``sweep.instances``): 10⁶. A
+    comparison writes one file per run and one ``runs.csv`` row per run; a million
+    instances of one controller is about 2 GB of run files.
 
 Notes
 -----
@@ -40,8 +44,9 @@ from .errors import ResourceLimitError
 if TYPE_CHECKING:
     from .scenario import Scenario
 
-__all__ = ["INFO_BYTES", "MAX_STEPS", "MAX_SUBSTEPS", "MEMORY_BUDGET", "check_latency_buffer",
-           "check_scenario", "check_substeps", "format_bytes", "result_bytes", "substeps"]
+__all__ = ["INFO_BYTES", "MAX_INSTANCES", "MAX_STEPS", "MAX_SUBSTEPS", "MEMORY_BUDGET",
+           "check_instances", "check_latency_buffer", "check_scenario", "check_substeps",
+           "format_bytes", "result_bytes", "substeps"]
 
 MEMORY_BUDGET: int = 4 * 2**30
 """Largest memory [bytes] of one run's arrays or of one result file's arrays (4 GiB)."""
@@ -51,6 +56,9 @@ MAX_STEPS: int = 10**7
 
 MAX_SUBSTEPS: int = 10**7
 """Most sub-steps of a robot model's low-level loop in one run, and in one ``step`` call."""
+
+MAX_INSTANCES: int = 10**6
+"""Most scenario instances of one experiment (``sweep.instances``)."""
 
 INFO_BYTES: int = 16
 """Allowance [bytes] per robot and sample for a controller's facts (``SimResult.info``)."""
@@ -169,3 +177,24 @@ def check_latency_buffer(latency: float, dt: float, n: int, owner: str = "Sensin
                     f"{frames:.4g} samples of {n} robots' positions)", format_bytes(need),
                     format_bytes(MEMORY_BUDGET), "MEMORY_BUDGET",
                     "use a shorter latency or a larger dt")
+
+
+def check_instances(instances: float) -> None:
+    """Refuse more scenario instances than :data:`MAX_INSTANCES`.
+
+    Parameters
+    ----------
+    instances : float
+        The number asked for (an int, or the float a file gave).
+
+    Raises
+    ------
+    ResourceLimitError
+        Giving the number and the limit.
+    """
+    if instances > MAX_INSTANCES:
+        shown = f"{instances:,}" if isinstance(instances, int) else f"{instances:,.0f}"
+        raise ResourceLimitError(
+            f"{shown} scenario instances are over the limit of {MAX_INSTANCES:,} "
+            "(qpformation.limits.MAX_INSTANCES); split the sweep into experiments with other "
+            "seeds, or raise the limit")

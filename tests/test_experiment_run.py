@@ -364,6 +364,39 @@ def test_an_instance_that_cannot_be_built_fails_before_any_run(tmp_path: Path) -
     assert not (tmp_path / "out").exists()
 
 
+def test_an_instance_outside_the_preflight_sample_that_cannot_be_built_is_a_failed_row(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runner, "PREFLIGHT_SAMPLE", 2)   # instance 0 and one drawn at random
+    text = SWEEP.replace("instances = 4", "instances = 12").replace(
+        "count = 1\n", 'count = 1\nrobots = ["R7"]\n')       # only teams of 8 have R7
+    for seed in range(300):
+        try:
+            ex = parse_experiment(text.replace("seed = 3", f"seed = {seed}"), source="s.toml")
+            runner.preflight(ex)
+        except qf.ExperimentError:
+            continue
+        break
+    else:
+        pytest.fail("no seed whose sample builds")
+    res = runner.compare(ex, tmp_path / "out", jobs=1, progress=False, figures=False,
+                         report=False)
+    runs = res.runs
+    failed = runs[runs["status"] == "error"]
+    assert len(runs) == 24 and 0 < len(failed) < 24
+    assert failed["error"].str.contains("s.toml: sweep.faults.robots: unknown robot 'R7'").all()
+    assert failed["robots"].isna().all() and (failed["scenario"] == "").all()
+    assert (runs.loc[runs["status"] == "ok", "robots"] == 8).all()
+    on_disk = runner.read_runs(tmp_path / "out")
+    assert (on_disk["status"] == "error").sum() == len(failed)
+    # run alone, such an instance is bad input: one line, exit 2, nothing written
+    bad = int(failed["instance"].iloc[0])
+    exp = _write(tmp_path, ex.text)
+    with pytest.raises(qf.ExperimentError, match="unknown robot 'R7'"):
+        runner.run_single(ex, "closed-form", bad, tmp_path / "one")
+    assert main(["run", str(exp), "--instance", str(bad), "--out", str(tmp_path / "one")]) == 2
+    assert not (tmp_path / "one").exists()
+
+
 def test_out_that_is_a_file(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     with pytest.raises(qf.InvalidInputError, match="--out .*file: cannot write there"):

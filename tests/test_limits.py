@@ -285,3 +285,95 @@ def test_sensors_copy_and_pickle() -> None:
     for s in (twin, back):
         assert s.exact is False
         np.testing.assert_array_equal(s.observe(0.0, q).source, seen)
+
+
+# ------------------------------------------------------------------ sweeps
+
+SWEEP = """
+[experiment]
+name = "big"
+[scenario]
+builtin = "random_tree"
+duration = 1.0
+dt = 0.1
+goal_distance = 1.0
+[sweep]
+instances = {instances}
+robots = [4, 8]
+[[controllers]]
+name = "closed-form"
+"""
+
+
+def _sweep(instances: str) -> Any:
+    from qpformation.experiment import parse_experiment
+
+    return parse_experiment(SWEEP.format(instances=instances), source="big.toml")
+
+
+def test_instance_limit_is_stated() -> None:
+    assert qf.limits.MAX_INSTANCES == 10**6
+
+
+@pytest.mark.parametrize("instances,shown", [("1000000000", "1,000,000,000"),
+                                             ("1e9", "1,000,000,000"),
+                                             ("1000001", "1,000,001")])
+def test_too_many_sweep_instances(instances: str, shown: str) -> None:
+    refused(lambda: _sweep(instances), "big.toml", "sweep.instances", shown,
+            "limit of 1,000,000", "MAX_INSTANCES")
+
+
+def test_instance_limit_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert _sweep("1000000").instances == 10**6
+    monkeypatch.setattr(qf.limits, "MAX_INSTANCES", 10)
+    refused(lambda: _sweep("11"), "11 scenario instances", "limit of 10")
+    monkeypatch.setattr(qf.limits, "MAX_INSTANCES", 2 * 10**6)
+    assert _sweep("2000000").instances == 2 * 10**6
+
+
+def test_preflight_of_a_million_instances_builds_a_sample(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from qpformation.experiment import Experiment
+    from qpformation.experiment import run as runner
+
+    ex = _sweep("1000000")
+    built: list[int] = []
+    real = Experiment._build
+
+    def counting(self: Experiment, instance: int) -> Any:
+        built.append(instance)
+        return real(self, instance)
+
+    monkeypatch.setattr(Experiment, "_build", counting)
+    runner.preflight(ex)
+    assert built == runner.preflight_instances(ex)
+    assert len(built) == runner.PREFLIGHT_SAMPLE
+    assert built[:32] == list(range(32)) and max(built) > 1000
+    assert runner.preflight_instances(ex) == built          # the same sample every time
+
+
+def test_first_run_of_a_million_instances_without_building_them(
+        tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    from qpformation.experiment import Experiment
+    from qpformation.experiment import run as runner
+
+    ex = _sweep("1000000")
+    built: list[int] = []
+    real_build, real_write = Experiment._build, runner._write_run
+
+    def counting(self: Experiment, instance: int) -> Any:
+        built.append(instance)
+        return real_build(self, instance)
+
+    def stop_after_one(*args: Any, **kwargs: Any) -> None:
+        if (tmp_path / "out" / "runs" / "00000-00-closed-form.json").exists():
+            raise KeyboardInterrupt
+        real_write(*args, **kwargs)
+
+    monkeypatch.setattr(Experiment, "_build", counting)
+    monkeypatch.setattr(runner, "_write_run", stop_after_one)
+    with pytest.raises(runner.Interrupted) as info:
+        runner.compare(ex, tmp_path / "out", jobs=1, batch_size=1, progress=False)
+    assert (info.value.saved, info.value.total) == (1, 10**6)
+    assert len(built) == runner.PREFLIGHT_SAMPLE + 2         # the sample, then two runs
+    assert [p.name for p in (tmp_path / "out" / "runs").iterdir()] == ["00000-00-closed-form.json"]

@@ -6,6 +6,7 @@ the name its caption and tables use, not by the controller's class name.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -26,6 +27,7 @@ FIGURE_DPI = 110
 """Resolution of every PNG written [dots per inch]."""
 
 
+@functools.lru_cache(maxsize=1024)
 def safe_name(label: str) -> str:
     """``label`` as a file-name part (anything but ``A-Za-z0-9_.+-`` becomes ``_``)."""
     return re.sub(r"[^A-Za-z0-9_.+-]", "_", label)

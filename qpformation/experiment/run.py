@@ -60,6 +60,7 @@ from ..errors import (
     OutputFolderError,
     QPFormationError,
 )
+from ..scenario import Scenario
 from ..sim import SimResult, simulate
 from .build import Experiment, load_experiment
 from .figures import comparison_figures, run_figures, safe_name, worst_run_figure
@@ -71,6 +72,7 @@ from .summary import runs_frame, summarise, summary_markdown, worst_runs
 __all__ = [
     "DEFAULT_BATCH",
     "LOCK",
+    "PREFLIGHT_SAMPLE",
     "CompareResult",
     "FolderState",
     "Interrupted",
@@ -80,6 +82,7 @@ __all__ = [
     "inspect_folder",
     "plan",
     "preflight",
+    "preflight_instances",
     "read_runs",
     "replay_command",
     "chunks",
@@ -126,13 +129,16 @@ def plan(experiment: Experiment) -> list[Run]:
 
 def _row(experiment: Experiment, spec: Any, instance: int, scenario: Any,
          warns: Sequence[str]) -> dict[str, Any]:
-    """The identifying columns of a run's row (before its metrics)."""
+    """The identifying columns of a run's row (before its metrics).
+
+    ``scenario`` is None for an instance that could not be built (no name, no robots).
+    """
     return {
         "experiment": experiment.name, "instance": int(instance),
         "seed": experiment.seed_of(instance), "controller": spec.label,
-        "controller_name": spec.name, "scenario": scenario.name,
-        "robots": scenario.network.n, "status": "ok", "error": "",
-        "warnings": " | ".join(dict.fromkeys(warns)),
+        "controller_name": spec.name, "scenario": "" if scenario is None else scenario.name,
+        "robots": None if scenario is None else scenario.network.n, "status": "ok",
+        "error": "", "warnings": " | ".join(dict.fromkeys(warns)),
     }
 
 
@@ -142,12 +148,28 @@ def _failed(row: dict[str, Any], exc: BaseException) -> dict[str, Any]:
     return row
 
 
+def _start(experiment: Experiment, spec: Any, instance: int
+           ) -> tuple[dict[str, Any], Scenario | None]:
+    """A run's row and its scenario instance, built now.
+
+    An instance that cannot be built is a failed row (``status = "error"``, the
+    reason in ``error``) and no scenario: :func:`preflight` builds a sample of a
+    large sweep's instances only, so this is where the others fail.
+    """
+    try:
+        scenario, warns = experiment._build(instance)
+    except Exception as exc:  # noqa: BLE001 - a run that cannot start is a row, not a crash
+        return _failed(_row(experiment, spec, instance, None, ()), exc), None
+    return _row(experiment, spec, instance, scenario, warns), scenario
+
+
 def run_one(experiment: Experiment, instance: int, controller: str,
             keep_result: bool = False) -> tuple[dict[str, Any], SimResult | None]:
     """Simulate one run and return its ``runs.csv`` row (and its result if asked).
 
-    A failed run (any exception from the simulation: an infeasible QP, a solver
-    error) is a row with ``status = "error"`` and the message in ``error``.
+    A failed run (an instance that cannot be built, any exception from the
+    simulation: an infeasible QP, a solver error) is a row with ``status = "error"``
+    and the message in ``error``.
 
     Parameters
     ----------
@@ -160,8 +182,9 @@ def run_one(experiment: Experiment, instance: int, controller: str,
         Also return the :class:`~qpformation.SimResult` (None if the run failed).
     """
     spec = experiment.controller(controller)
-    scenario, warns = experiment._build(instance)
-    row = _row(experiment, spec, instance, scenario, warns)
+    row, scenario = _start(experiment, spec, instance)
+    if scenario is None:
+        return row, None
     result: SimResult | None = None
     try:
         result = simulate(scenario, spec.make(), seed=experiment.seed_of(instance))
@@ -183,15 +206,18 @@ def run_chunk(experiment: Experiment, controller: str, instances: Sequence[int],
     chunk is run again one instance at a time, so that the failure is that run's row.
     """
     spec = experiment.controller(controller)
-    built = [(k, *experiment._build(k)) for k in instances]
-    rows = [_row(experiment, spec, k, sc, w) for k, sc, w in built]
+    started = [_start(experiment, spec, k) for k in instances]
+    rows = [row for row, _ in started]
+    live = [j for j, (_, sc) in enumerate(started) if sc is not None]   # the others failed
     kept: dict[int, SimResult] = {}
     try:
-        for j, result in simulate_batch_iter([sc for _, sc, _ in built], spec.make(),
-                                             seeds=[experiment.seed_of(k) for k in instances]):
-            rows[j].update(metrics.summary(result))
-            if keep_result:
-                kept[j] = result
+        if live:
+            for j, result in simulate_batch_iter(
+                    [started[j][1] for j in live], spec.make(),  # type: ignore[misc]
+                    seeds=[experiment.seed_of(instances[j]) for j in live]):
+                rows[live[j]].update(metrics.summary(result))
+                if keep_result:
+                    kept[live[j]] = result
     except Exception:  # noqa: BLE001 - find the run at fault: one at a time
         return [(k, *run_one(experiment, k, controller, keep_result)) for k in instances]
     return [(k, rows[j], kept.get(j)) for j, k in enumerate(instances)]
@@ -596,9 +622,7 @@ def _isolated(experiment: Experiment, unit: list[Run], keep: bool
         out = pool.submit(_task, experiment, unit, keep).result()
     except BrokenProcessPool:
         for run in unit:
-            spec = experiment.controller(run.controller)
-            scenario, warns = experiment._build(run.instance)
-            row = _row(experiment, spec, run.instance, scenario, warns)
+            row, _ = _start(experiment, experiment.controller(run.controller), run.instance)
             row.update(status="error", error="the worker process died (3 times) while "
                                              "simulating this run")
             yield run, row, None
@@ -658,25 +682,44 @@ def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
     return done
 
 
-def preflight(experiment: Experiment) -> None:
-    """Check everything about ``experiment`` that can fail before a run starts.
+#: Scenario instances :func:`preflight` builds: every instance of a sweep of at most
+#: this many; of a larger one, the first half of this many and as many more drawn at
+#: random from the rest (from the experiment's seed: the same ones every time).
+PREFLIGHT_SAMPLE = 64
 
-    Every scenario instance builds and every controller can be made (its QP backend
-    and solver are installed).
+
+def preflight_instances(experiment: Experiment) -> list[int]:
+    """The scenario instances :func:`preflight` builds (:data:`PREFLIGHT_SAMPLE`), in order."""
+    n = experiment.instances
+    if n <= PREFLIGHT_SAMPLE:
+        return list(range(n))
+    first = PREFLIGHT_SAMPLE // 2
+    rng = np.random.default_rng(np.random.SeedSequence(experiment.seed))
+    drawn = rng.choice(n - first, size=PREFLIGHT_SAMPLE - first, replace=False) + first
+    return list(range(first)) + sorted(int(k) for k in drawn)
+
+
+def preflight(experiment: Experiment) -> None:
+    """Check what can fail before a run starts, in a time that does not grow with the sweep.
+
+    Every controller can be made (its QP backend and solver are installed), and the
+    scenario instances of :func:`preflight_instances` build: all of a sweep of up to
+    :data:`PREFLIGHT_SAMPLE` instances, a sample of a larger one. An instance outside
+    the sample that cannot be built is a failed run (its row says why), not a crash.
 
     Raises
     ------
     ExperimentError
         Naming the file and the key (an instance, a controller) at fault.
     """
-    for k in range(experiment.instances):
-        experiment.scenario(k)
     for j, spec in enumerate(experiment.controllers):
         try:
             spec.make()
         except QPFormationError as exc:
             raise ExperimentError(f"{experiment.source}: controllers[{j}] ({spec.label}): "
                                   f"{exc}") from None
+    for k in preflight_instances(experiment):
+        experiment.scenario(k)
 
 
 def _pid_alive(pid: int) -> bool:
@@ -836,7 +879,7 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     runs_dir.mkdir(exist_ok=True)
     done = _done_rows(out, experiment) if action == "resume" else {}
     atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
-    todo = [r for r in all_runs if r.run_id not in done]
+    todo = [r for r in all_runs if r.run_id not in done] if done else list(all_runs)
     keep = not experiment.is_sweep
     fp = experiment.fingerprint()
     bar = None
@@ -1042,6 +1085,7 @@ def run_single(experiment: Experiment, label: str, instance: int = 0,
     """
     experiment.seed_of(instance)  # checks the range
     experiment.controller(label)
+    experiment.scenario(instance)  # an instance that cannot be built: before any file
     folder = run_folder(experiment, label, instance, out)
     folder.mkdir(parents=True, exist_ok=True)
     row, result = run_one(experiment, instance, label, keep_result=True)

@@ -40,7 +40,7 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     label = "qp-osqp"       # optional: the run's label (default: the name)
 
     [sweep]                 # optional: many scenario instances
-    instances = 200
+    instances = 200         # at most qpformation.limits.MAX_INSTANCES (1,000,000)
     robots = [4, 20]        # random_tree only: team size drawn per instance
     perturb = 0.05          # uniform jitter of every initial position [m]
     [sweep.faults]          # random faults per instance
@@ -64,6 +64,9 @@ typo is answered with the nearest name ("did you mean").
 
 Every scenario instance ``k`` gets its own seed, derived from the experiment's
 seed alone (:func:`instance_seed`), so any single run can be re-run by itself.
+Instances are built when their runs start; before the first run, ``compare`` builds
+a bounded sample of them (:func:`qpformation.experiment.run.preflight`), and an
+instance outside it that cannot be built is a failed run whose row says why.
 Turning a spec into scenario instances is :mod:`qpformation.experiment.build`'s job.
 """
 
@@ -82,11 +85,12 @@ from typing import Any
 
 import numpy as np
 
+from .. import limits
 from .._validate import did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
 from ..dynamics import CarLike, SingleIntegrator, Unicycle
-from ..errors import ExperimentError, QPFormationError
+from ..errors import ExperimentError, QPFormationError, ResourceLimitError
 from ..faults import Fail, Fault, SensorDropout, Slow, Stop
 from ..sensing import PerfectSensing, Sensing
 
@@ -605,7 +609,13 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
         return SweepSpec()
     tab = ck.table(value, "sweep")
     ck.keys(tab, _SWEEP_KEYS, "sweep")
-    instances = ck.integer(tab.get("instances", 1), "sweep.instances", minimum=1)
+    asked = tab.get("instances", 1)
+    if isinstance(asked, (int, float)) and not isinstance(asked, bool) and math.isfinite(asked):
+        try:
+            limits.check_instances(asked)
+        except ResourceLimitError as exc:  # a limit, named with the file and the key
+            raise ResourceLimitError(f"{ck.source}: sweep.instances: {exc}") from None
+    instances = ck.integer(asked, "sweep.instances", minimum=1)
     robots = None
     if "robots" in tab:
         if scen.get("builtin") not in RANDOM_TEAMS:
