@@ -209,11 +209,12 @@ def run_chunk(experiment: Experiment, controller: str, instances: Sequence[int],
     started = [_start(experiment, spec, k) for k in instances]
     rows = [row for row, _ in started]
     live = [j for j, (_, sc) in enumerate(started) if sc is not None]   # the others failed
+    scenarios = [sc for _, sc in started if sc is not None]
     kept: dict[int, SimResult] = {}
     try:
         if live:
             for j, result in simulate_batch_iter(
-                    [started[j][1] for j in live], spec.make(),  # type: ignore[misc]
+                    scenarios, spec.make(),
                     seeds=[experiment.seed_of(instances[j]) for j in live]):
                 rows[live[j]].update(metrics.summary(result))
                 if keep_result:
