@@ -35,6 +35,7 @@ from .env import FormationEnv
 from .errors import (
     BackendNotAvailable,
     BatchError,
+    ClusterError,
     ConditionOneError,
     ConstraintFunctionError,
     ConstraintFunctionTypeError,
@@ -69,6 +70,7 @@ from .world import DEFAULT_KAPPA, NavigationFunction, SphereWorld, smallest_kapp
 __all__ = [
     "BackendNotAvailable",
     "BatchError",
+    "ClusterError",
     "CarLike",
     "CentralisedQP",
     "ClosedFormSwitching",

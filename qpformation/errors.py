@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "BackendNotAvailable",
     "BatchError",
+    "ClusterError",
     "ConditionOneError",
     "ConstraintFunctionError",
     "ConstraintFunctionTypeError",
@@ -147,6 +148,37 @@ class OutputFolderError(InvalidInputError):
 
     Nothing has been written when it is raised.
     """
+
+
+class ClusterError(QPFormationError):
+    """A Dask cluster stopped a comparison mid-run: its scheduler was lost, or it failed a task.
+
+    Every run finished before is saved in the output folder, which stays unfinished
+    (``experiment.json`` says ``"complete": false``); the message gives the command
+    that finishes the comparison.
+
+    Attributes
+    ----------
+    address : str
+        The scheduler's address.
+    saved : int
+        Finished runs in the output folder.
+    total : int
+        Runs of the experiment.
+    out : str
+        The output folder.
+    command : str
+        The command that runs the others (``qpformation compare ... --resume``).
+    """
+
+    def __init__(self, message: str, address: str = "", saved: int = 0, total: int = 0,
+                 out: str = "", command: str = ""):
+        super().__init__(message)
+        self.address = address
+        self.saved = saved
+        self.total = total
+        self.out = out
+        self.command = command
 
 
 class InfeasibleQP(QPFormationError):

@@ -23,6 +23,7 @@ checked is ``∇φ·(u − f) = −k‖∇φ‖²``); a drop is checked to be ne
 
 A second checker, :func:`check_sampled`, asserts the sampled QP filter's invariant
 (``g ≤ 0`` at every sample) and that the robots it leaves alone get eq. 3.
+:func:`non_timing` is how the runner's tests compare two executions of an experiment.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -214,6 +216,19 @@ def check_sampled(result: qf.SimResult, gain: float = 1.0, exact_views: bool | N
     scaled = int((scale < 1).sum()) if scale is not None else 0
     return SafetyReport(len(result.t), float(g.max()) if g.size else -np.inf,
                         int((~skipped).sum()), scaled)
+
+
+def non_timing(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs.csv`` rows without the wall-clock columns, sorted by run.
+
+    The columns dropped are those that name wall-clock time
+    (:data:`qpformation.experiment.TIMING_COLUMNS`): the only ones that differ between
+    two executions of the same run.
+    """
+    from qpformation.experiment import TIMING_COLUMNS
+
+    out = runs.drop(columns=[c for c in TIMING_COLUMNS if c in runs.columns])
+    return out.sort_values(["instance", "controller"]).reset_index(drop=True)
 
 
 @pytest.fixture(scope="session")

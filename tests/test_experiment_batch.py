@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pandas as pd
 import pytest
+from conftest import non_timing
 
 import qpformation as qf
 from qpformation.cli import main
@@ -45,14 +44,6 @@ safety = "sampled"
 name = "qp-osqp"
 """
 
-WALL = ("control_time_median", "control_time_max")
-
-
-def _rows(path: Path) -> pd.DataFrame:
-    runs = pd.read_csv(path / "runs.csv").sort_values(["instance", "controller"])
-    return runs.drop(columns=list(WALL)).reset_index(drop=True)
-
-
 @pytest.fixture(scope="module")
 def experiment():
     return parse_experiment(SWEEP, source="mini.toml")
@@ -65,12 +56,14 @@ def test_batched_rows_equal_one_run_at_a_time(tmp_path, experiment):
                        progress=False, figures=False, report=False)
     assert a.ran == b.ran == 28
     assert (a.runs["status"] == "ok").all()
-    pd.testing.assert_frame_equal(_rows(tmp_path / "batched"), _rows(tmp_path / "alone"))
+    pd.testing.assert_frame_equal(non_timing(runner.read_runs(tmp_path / "batched")),
+                                  non_timing(runner.read_runs(tmp_path / "alone")))
     # and with processes, chunks of the size compare picks
     c = runner.compare(experiment, tmp_path / "procs", jobs=2, progress=False,
                        figures=False, report=False)
     assert c.ran == 28
-    pd.testing.assert_frame_equal(_rows(tmp_path / "procs"), _rows(tmp_path / "alone"))
+    pd.testing.assert_frame_equal(non_timing(runner.read_runs(tmp_path / "procs")),
+                                  non_timing(runner.read_runs(tmp_path / "alone")))
 
 
 def test_chunks_group_one_controllers_instances(experiment):
@@ -88,14 +81,14 @@ def test_resume_reruns_only_the_missing_runs_of_a_chunk(tmp_path, experiment):
     out = tmp_path / "sweep"
     runner.compare(experiment, out, jobs=1, batch_size=4, progress=False, figures=False,
                    report=False)
-    before = _rows(out)
+    before = non_timing(runner.read_runs(out))
     gone = sorted((out / "runs").glob("*.json"))[::5]
     for p in gone:
         p.unlink()
     res = runner.compare(experiment, out, jobs=1, batch_size=4, resume=True, progress=False,
                          figures=False, report=False)
     assert res.ran == len(gone) and res.skipped == 28 - len(gone)
-    pd.testing.assert_frame_equal(_rows(out), before)
+    pd.testing.assert_frame_equal(non_timing(runner.read_runs(out)), before)
 
 
 class _LargeTeamsFail(ClosedFormSwitching):

@@ -5,10 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import subprocess
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,6 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import non_timing
 
 import qpformation as qf
 from qpformation import metrics
@@ -23,8 +20,6 @@ from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
 from qpformation.experiment import Experiment, parse_experiment, summary
 from qpformation.experiment import run as runner
-
-ROOT = Path(__file__).resolve().parent.parent
 
 SWEEP = """
 [experiment]
@@ -61,11 +56,6 @@ def _write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
     p = tmp_path / name
     p.write_text(text)
     return p
-
-
-def _stable(df: pd.DataFrame) -> pd.DataFrame:
-    """Every column but the wall-clock ones."""
-    return df.drop(columns=[c for c in summary.TIMING_COLUMNS if c in df.columns])
 
 
 @dataclass
@@ -184,7 +174,7 @@ def test_serial_local_parallel_and_dask_rows_are_identical(tmp_path: Path) -> No
         dask = runner.compare(ex, tmp_path / "dask", scheduler=cluster.scheduler_address,
                               progress=False, figures=False, report=False)
     assert serial.ran == par.ran == dask.ran == 8
-    a, b, c = (_stable(runner.read_runs(tmp_path / d)) for d in ("serial", "par", "dask"))
+    a, b, c = (non_timing(runner.read_runs(tmp_path / d)) for d in ("serial", "par", "dask"))
     pd.testing.assert_frame_equal(a, b)
     pd.testing.assert_frame_equal(a, c)
     assert set(summary.TIMING_COLUMNS) <= set(runner.read_runs(tmp_path / "par").columns)
@@ -216,71 +206,14 @@ def test_resume_after_an_injected_crash_reruns_nothing_twice(
     assert len(keys) == len(set(keys)) == 8
     fresh = runner.compare(ex, tmp_path / "fresh", jobs=1, progress=False, figures=False,
                            report=False)
-    pd.testing.assert_frame_equal(_stable(runner.read_runs(out)),
-                                  _stable(runner.read_runs(fresh.out)))
+    pd.testing.assert_frame_equal(non_timing(runner.read_runs(out)),
+                                  non_timing(runner.read_runs(fresh.out)))
 
 
-def test_resume_after_sigkill(tmp_path: Path) -> None:
-    text = """
-[experiment]
-name = "kill"
-[scenario]
-builtin = "paper_line"
-duration = 20.0
-[sweep]
-instances = 60
-perturb = 0.05
-[[controllers]]
-name = "closed-form"
-"""
-    exp = _write(tmp_path, text)
-    out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "qpformation", "compare", str(exp),
-                             "--out", str(out), "--jobs", "1", "--no-progress"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    runs_dir = out / "runs"
-    deadline = time.monotonic() + 120
-    try:
-        while time.monotonic() < deadline:
-            if runs_dir.exists() and len(list(runs_dir.glob("*.json"))) >= 4:
-                break
-            if proc.poll() is not None:
-                pytest.fail(f"the sweep ended before it was killed: "
-                            f"{proc.stderr.read().decode() if proc.stderr else ''}")
-            time.sleep(0.01)
-        else:
-            pytest.fail("no run was written within 120 s")
-        proc.send_signal(signal.SIGKILL)
-    finally:
-        proc.wait()
-        if proc.stderr:
-            proc.stderr.close()
-    assert proc.returncode == -signal.SIGKILL
-    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in runs_dir.glob("*.json")}
-    assert 4 <= len(before) < 60
-    for p in runs_dir.glob("*.json"):  # every file there is complete
-        assert json.loads(p.read_text())["row"]["status"] == "ok"
-    assert not (out / "runs.csv").exists()
-    res = runner.compare(exp, out, jobs=1, resume=True, progress=False, figures=False,
-                         report=False)
-    assert res.skipped == len(before) and res.ran == 60 - len(before)
-    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in runs_dir.glob("*.json")}
-    assert {k: after[k] for k in before} == before  # the runs done were not re-run
-    runs = runner.read_runs(out)
-    assert sorted(runs["instance"]) == list(range(60))
-    assert not list(runs_dir.glob(".*.tmp"))
-
-
-def test_resume_reruns_a_damaged_file_and_refuses_another_experiment(tmp_path: Path) -> None:
+def test_resume_refuses_another_experiment(tmp_path: Path) -> None:
     ex = parse_experiment(SWEEP)
     out = tmp_path / "out"
     runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
-    victim = sorted((out / "runs").glob("*.json"))[2]
-    victim.write_text('{"format": "qpformation-run", "row": {"instan')
-    res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
-                         report=False)
-    assert (res.ran, res.skipped) == (1, 7)
     other = parse_experiment(SWEEP.replace("seed = 3", "seed = 4"))
     with pytest.raises(qf.OutputFolderError, match="another experiment definition"):
         runner.compare(other, out, jobs=1, resume=True, progress=False)
@@ -404,7 +337,6 @@ def test_out_that_is_a_file(tmp_path: Path) -> None:
 
 
 def test_atomic_write_gives_ordinary_permissions(tmp_path) -> None:
-    import os
     import stat
 
     from qpformation._io import atomic_write

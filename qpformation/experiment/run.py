@@ -37,6 +37,7 @@ import contextlib
 import json
 import os
 import re
+import shlex
 import signal
 import sys
 import time
@@ -50,15 +51,22 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: locks by process id alone
+    fcntl = None  # type: ignore[assignment]
+
 from .. import metrics
 from .._io import atomic_write, is_temporary
 from .._validate import checked_arguments, flag
 from ..batch import simulate_batch_iter
 from ..errors import (
+    ClusterError,
     ExperimentError,
     InvalidInputError,
     OutputFolderError,
     QPFormationError,
+    ResultFileError,
 )
 from ..scenario import Scenario
 from ..sim import SimResult, simulate
@@ -67,10 +75,11 @@ from .figures import comparison_figures, run_figures, safe_name, worst_run_figur
 from .provenance import provenance
 from .report import write_report
 from .spec import shipped_experiments
-from .summary import runs_frame, summarise, summary_markdown, worst_runs
+from .summary import ID_COLUMNS, describe, runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = [
     "DEFAULT_BATCH",
+    "CONNECT_TIMEOUT",
     "LOCK",
     "PREFLIGHT_SAMPLE",
     "CompareResult",
@@ -85,6 +94,7 @@ __all__ = [
     "preflight_instances",
     "read_runs",
     "replay_command",
+    "resume_command",
     "chunks",
     "run_chunk",
     "run_folder",
@@ -274,10 +284,11 @@ def _save_result(result: SimResult, path: Path) -> None:
 
 def _write_run(runs_dir: Path, run: Run, fingerprint: str, row: Mapping[str, Any],
                result: SimResult | None) -> None:
-    if result is not None:
+    doc: dict[str, Any] = {"format": _RUN_FORMAT, "fingerprint": fingerprint,
+                           "run_id": run.run_id, "row": dict(row)}
+    if result is not None:                       # first the trajectories, then the row
         _save_result(result, runs_dir / f"{run.run_id}.npz")
-    doc = {"format": _RUN_FORMAT, "fingerprint": fingerprint, "run_id": run.run_id,
-           "row": dict(row)}
+        doc["result"] = f"{run.run_id}.npz"
     atomic_write(runs_dir / f"{run.run_id}.json",
                   lambda fh: json.dump(doc, fh, allow_nan=True, default=_json_default))
 
@@ -289,22 +300,87 @@ def _json_default(obj: Any) -> Any:
 
 
 def _read_run(path: Path, fingerprint: str) -> dict[str, Any] | None:
-    """The row of a run file, or None if it is not a finished run of this experiment."""
+    """The row of a run file, or None if it is not a finished run of this experiment.
+
+    A file that does not parse, names another experiment or another run, holds a
+    row that is not one ``compare`` writes (:func:`_is_row`), or names a result file
+    (the trajectories of a single-instance experiment) that is missing or does not
+    load is not a finished run: ``resume`` runs it again and replaces its files.
+    """
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     if not isinstance(doc, dict) or doc.get("format") != _RUN_FORMAT \
-            or doc.get("fingerprint") != fingerprint:
+            or doc.get("fingerprint") != fingerprint or doc.get("run_id") != path.stem:
         return None
     row = doc.get("row")
-    return row if isinstance(row, dict) else None
+    if not _is_row(row, path.stem):
+        return None
+    if "result" in doc:
+        if doc["result"] != f"{path.stem}.npz":
+            return None
+        try:
+            SimResult.load(path.with_name(doc["result"]))
+        except QPFormationError:
+            return None
+    return row
+
+
+#: The type of each identifying column of a row (``robots``: None if not built).
+_ID_TYPES: dict[str, tuple[type, ...]] = {
+    "experiment": (str,), "instance": (int,), "seed": (int,), "controller": (str,),
+    "controller_name": (str,), "scenario": (str,), "robots": (int, type(None)),
+    "status": (str,), "error": (str,), "warnings": (str,)}
+
+
+def _is_row(row: Any, run_id: str) -> bool:
+    """Whether ``row`` is a row ``compare`` writes for the run ``run_id``.
+
+    Every identifying column is there with its type, the instance and controller are
+    the file's, the status is ``ok`` or ``error``, and every other column is a metric
+    (:func:`~qpformation.experiment.summary.describe`) holding a number.
+    """
+    if not isinstance(row, dict) or any(
+            k not in row or type(row[k]) not in t for k, t in _ID_TYPES.items()):
+        return False
+    if row["status"] not in ("ok", "error") or f"{row['instance']:05d}" != run_id[:5] \
+            or run_id[9:] != safe_name(row["controller"]):
+        return False
+    for k, value in row.items():
+        if k in _ID_TYPES:
+            continue
+        try:
+            describe(k)
+        except KeyError:
+            return False
+        if type(value) not in (int, float):
+            return False
+    return True
 
 
 def read_runs(out: str | Path) -> pd.DataFrame:
-    """``runs.csv`` of a compare folder as a DataFrame."""
-    return pd.read_csv(Path(out) / "runs.csv", keep_default_na=False,
-                       na_values=["", "nan", "NaN"], dtype={"error": str, "warnings": str})
+    """``runs.csv`` of a compare folder as a DataFrame.
+
+    Raises
+    ------
+    ResultFileError
+        The file is missing, unreadable, or not a table of runs (naming the file).
+    """
+    path = Path(out) / "runs.csv"
+    try:
+        runs = pd.read_csv(path, keep_default_na=False, na_values=["", "nan", "NaN"],
+                           dtype={"error": str, "warnings": str})
+    except FileNotFoundError:
+        raise ResultFileError(f"{path}: no such file", str(path)) from None
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise ResultFileError(f"{path}: not a table of runs ({_one_line(exc)})",
+                              str(path)) from None
+    missing = [c for c in ID_COLUMNS if c not in runs.columns]
+    if missing:
+        raise ResultFileError(f"{path}: not a table of runs (no column {missing[0]!r})",
+                              str(path))
+    return runs
 
 
 # --------------------------------------------------------------------------- output folders
@@ -395,7 +471,7 @@ def inspect_folder(out: str | Path) -> FolderState:
         if (out / "experiment.json").exists():
             foreign.append("experiment.json")
             results.remove("experiment.json")
-        if all(is_temporary(n) or (n == "runs" and not any((out / n).iterdir()))
+        if all(is_temporary(n) or n == LOCK or (n == "runs" and not any((out / n).iterdir()))
                for n in results):
             results = []  # what a start killed before its first file leaves: nothing to keep
         return FolderState(out, True, tuple(results), tuple(foreign))
@@ -472,11 +548,12 @@ def _check_writable(out: Path, force: bool) -> None:
 
 
 def _move_aside(state: FolderState) -> Path:
-    """Move every result entry of ``state.path`` into a new sibling folder; return it."""
+    """Move every result entry of ``state.path`` (not its lock) into a new sibling folder."""
     aside = _aside_path(state.path)
     aside.mkdir()
     for name in state.results:
-        os.rename(state.path / name, aside / name)
+        if name != LOCK:
+            os.rename(state.path / name, aside / name)
     return aside
 
 
@@ -555,10 +632,11 @@ def _ignore_sigint() -> None:
 
 
 def _execute(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool, jobs: int,
-             client: Any) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, None]:
+             client: Any, address: str | None = None
+             ) -> Generator[tuple[Run, dict[str, Any], SimResult | None], None, None]:
     """Yield finished runs as their work units finish; on an early exit, stop every worker."""
     if client is not None:
-        yield from _execute_dask(experiment, units, keep, client)
+        yield from _execute_dask(experiment, units, keep, client, str(address))
         return
     if jobs <= 1 or len(units) <= 1:
         for unit in units:
@@ -623,50 +701,213 @@ def _isolated(experiment: Experiment, unit: list[Run], keep: bool
         out = pool.submit(_task, experiment, unit, keep).result()
     except BrokenProcessPool:
         for run in unit:
-            row, _ = _start(experiment, experiment.controller(run.controller), run.instance)
-            row.update(status="error", error="the worker process died (3 times) while "
-                                             "simulating this run")
-            yield run, row, None
+            yield run, *_worker_died(experiment, run, "the worker process died (3 times) "
+                                                      "while simulating this run")
         return
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     yield from out
 
 
+#: Seconds a Dask scheduler has to answer (the first contact, and closing the client).
+CONNECT_TIMEOUT = 5.0
+
+
+def _one_line(exc: BaseException) -> str:
+    """``"Type: message"`` of ``exc`` on one line, at most 200 characters."""
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _refused(address: str) -> str | None:
+    """Why nothing listens at a TCP ``address`` (refused, unknown host, no answer), or None.
+
+    One plain connection, so that a port where nothing listens fails at once (Dask's
+    own connection retries until its timeout).
+    """
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme != "tcp":
+            return None
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError):
+        return None
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
+    except OSError as exc:
+        return _one_line(exc)
+    return None
+
+
+def _probe(address: str) -> str | None:
+    """Why the scheduler at ``address`` cannot be used, or None if it answered as Dask does.
+
+    One connection and handshake, in a thread of its own (``compare`` may be called
+    from a running event loop, a notebook's), within :data:`CONNECT_TIMEOUT`.
+    """
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    from distributed.comm import connect
+
+    async def handshake() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=CONNECT_TIMEOUT),
+                                      CONNECT_TIMEOUT + 1)
+        await comm.close()
+
+    with ThreadPoolExecutor(1) as pool:
+        try:
+            pool.submit(asyncio.run, handshake()).result()
+        except Exception as exc:  # noqa: BLE001 - whatever answers there, it is no scheduler
+            if isinstance(exc, (OSError, TimeoutError)):
+                return _one_line(exc)
+            return f"no Dask scheduler answered: {_one_line(exc)}"
+    return None
+
+
 def _connect(address: str) -> Any:
-    """A Dask client of the scheduler at ``address`` (checked before any file is written)."""
+    """A Dask client of the scheduler at ``address`` (checked before any file is written).
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the address: not an address, nothing answers within
+        :data:`CONNECT_TIMEOUT`, or what answers is not a Dask scheduler.
+    """
     try:
         from distributed import Client
     except ImportError:
         raise InvalidInputError("--scheduler needs Dask distributed: pip install "
                                 "'qpformation[cluster]'") from None
-    if not re.fullmatch(r"[a-z]+://\S+|[\w.-]+:\d+", address):
+    if not isinstance(address, str) or not re.fullmatch(r"[a-z]+://\S+|[\w.-]+:\d+", address):
         raise InvalidInputError(f"--scheduler {address!r}: not a scheduler address; give "
                                 "one like tcp://HOST:8786")
+    reason = _refused(address) or _probe(address)
+    if reason is None:
+        try:
+            return Client(address, set_as_default=False, timeout=CONNECT_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - any failure to connect is this one error
+            reason = _one_line(exc)
+    raise InvalidInputError(f"--scheduler {address}: cannot connect ({reason}); start a Dask "
+                            "scheduler there, or drop --scheduler to run here")
+
+
+def _close(client: Any) -> None:
+    """Close a Dask client, quietly and within :data:`CONNECT_TIMEOUT` if its scheduler is gone."""
+    with _quiet_dask():
+        try:
+            client.close(timeout=CONNECT_TIMEOUT)
+        except Exception:  # noqa: BLE001 - a client of a lost scheduler may not close cleanly
+            pass
+
+
+@contextlib.contextmanager
+def _quiet_dask() -> Iterator[None]:
+    """Silence Dask's own log records (its reconnection attempts) while a lost client closes.
+
+    :class:`~qpformation.ClusterError` says what happened, in one line.
+    """
+    import logging
+
+    loggers = [logging.getLogger(n) for n in ("distributed", "distributed.client",
+                                              "distributed.utils", "distributed.core",
+                                              "distributed.comm", "distributed.batched")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
     try:
-        return Client(address, set_as_default=False, timeout=10)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InvalidInputError(f"--scheduler {address}: cannot connect ({exc})") from None
+        yield
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+class _ClusterFailure(Exception):
+    """Why the Dask cluster cannot finish the comparison (private; see ClusterError)."""
+
+
+def _scheduler_lost(client: Any, exc: BaseException) -> bool:
+    """Whether ``exc``, raised by a task's future, means the scheduler is gone."""
+    from distributed.comm.core import CommClosedError
+
+    return client.status != "running" or isinstance(exc, (CommClosedError, OSError,
+                                                          TimeoutError)) \
+        or getattr(exc, "reason", None) == "scheduler-connection-lost"
+
+
+def _task_failure(address: str, exc: BaseException) -> str:
+    """What to say of a task the cluster at ``address`` failed (not a lost scheduler)."""
+    hint = ("; is qpformation installed on its workers?"
+            if isinstance(exc, (ImportError, AttributeError)) else "")
+    return f"the Dask cluster at {address} failed a task ({_one_line(exc)}{hint})"
 
 
 def _execute_dask(experiment: Experiment, units: Sequence[Sequence[Run]], keep: bool,
-                  client: Any) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
-    from distributed import as_completed
+                  client: Any, address: str
+                  ) -> Iterator[tuple[Run, dict[str, Any], SimResult | None]]:
+    """Work units as tasks on a Dask cluster, yielded as they finish.
 
-    exp = client.scatter(experiment, broadcast=True)
-    futs = [client.submit(_task, exp, list(u), keep, pure=False,
-                          key=f"qpformation-{experiment.fingerprint()}-{u[0].run_id}-{len(u)}")
-            for u in units]
-    finished = False
+    A unit whose worker died too often (``KilledWorker``) is run again run by run; a
+    run that kills its worker alone is a failed row that says so. A scheduler that
+    goes away, or a task the cluster cannot run, ends the loop (``_ClusterFailure``).
+    """
+    from distributed import KilledWorker, as_completed
+
+    fp = experiment.fingerprint()
+    pending: dict[str, tuple[Any, list[Run]]] = {}          # by task key: future, unit
+
+    def submit(unit: Sequence[Run]) -> Any:
+        # the experiment goes with every task (a few kB of plain data): scattered once,
+        # its only copy would die with a worker, and every task waiting on it with it
+        fut = client.submit(_task, experiment, list(unit), keep, pure=False,
+                            key=f"qpformation-{fp}-{unit[0].run_id}-{len(unit)}")
+        pending[fut.key] = (fut, list(unit))
+        return fut
+
     try:
+        futs = [submit(u) for u in units]
         with client.as_current():
             done = as_completed(futs)
+    except Exception as exc:  # noqa: BLE001 - the scheduler went before the first task
+        raise _ClusterFailure(f"lost the Dask scheduler {address} before the first run "
+                              f"({type(exc).__name__})") from None
+    finished = False
+    try:
         for fut in done:
-            yield from fut.result()
+            unit = pending.pop(fut.key)[1]
+            try:
+                out = fut.result()
+            except KilledWorker:
+                if len(unit) > 1:                       # find the run at fault: one at a time
+                    for run in unit:
+                        done.add(submit([run]))
+                    continue
+                out = [(run, *_worker_died(experiment, run, "the Dask worker died while "
+                                           "simulating this run, on every retry"))
+                       for run in unit]
+            except Exception as exc:  # noqa: BLE001 - named below, in one line
+                if _scheduler_lost(client, exc):
+                    raise _ClusterFailure(f"lost the Dask scheduler {address} mid-run "
+                                          f"({type(exc).__name__})") from None
+                raise _ClusterFailure(_task_failure(address, exc)) from None
+            yield from out
         finished = True
     finally:
-        if not finished:
-            client.cancel(list(futs))
+        if not finished and client.status == "running":
+            with contextlib.suppress(Exception):
+                client.cancel([f for f, _ in pending.values()])
+
+
+def _worker_died(experiment: Experiment, run: Run, why: str
+                 ) -> tuple[dict[str, Any], SimResult | None]:
+    """The failed row of a run whose worker process died while simulating it."""
+    row, _ = _start(experiment, experiment.controller(run.controller), run.instance)
+    row.update(status="error", error=why)
+    return row, None
 
 
 def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
@@ -733,37 +974,107 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _lock_holder(out: Path) -> int | None:
+    """The process id of the living ``compare`` holding ``out``'s lock (0: unknown), or None.
+
+    The holder keeps an exclusive ``flock`` on the lock file for as long as it runs;
+    the system drops it when the process ends, however it ends, so a lock file left
+    by a killed process is not held. Where ``flock`` does not exist, a lock is held
+    if the process id it holds is alive. Reads only.
+    """
+    try:
+        fd = os.open(out / LOCK, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            pid = int(os.read(fd, 32).decode(errors="replace").strip() or "0")
+        except ValueError:
+            pid = 0
+        if fcntl is None:  # pragma: no cover - systems without flock
+            return pid if pid and pid != os.getpid() and _pid_alive(pid) else None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return pid
+        return None
+    finally:
+        os.close(fd)
+
+
 def check_lock(out: Path) -> None:
     """Refuse a folder another living ``compare`` is writing (a stale lock is ignored)."""
-    lock = out / LOCK
-    try:
-        pid = int(lock.read_text().strip() or "0")
-    except (OSError, ValueError):
-        return
-    if pid and pid != os.getpid() and _pid_alive(pid):
-        raise OutputFolderError(f"{out}: another compare (process {pid}) is writing this "
-                                f"folder; wait for it to finish, or give another --out")
+    pid = _lock_holder(out)
+    if pid is not None:
+        raise OutputFolderError(f"{out}: another compare (process {pid or '?'}) is writing "
+                                "this folder; wait for it to finish, or give another --out")
 
 
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
-    """Hold ``out``'s lock (created exclusively; a stale one from a dead process is taken)."""
+    """Hold ``out``'s lock for the duration: an exclusive ``flock`` on ``out/.compare.lock``.
+
+    A lock file nobody holds (left by a killed process) is taken over. The file holds
+    this process's id, for the messages of the others; it is removed on the way out.
+
+    Raises
+    ------
+    OutputFolderError
+        Another living ``compare`` holds it.
+    """
     lock = out / LOCK
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            break
-        except FileExistsError:
-            check_lock(out)                     # raises if its holder lives
-            lock.unlink(missing_ok=True)        # a dead holder's: take it over
+    if fcntl is None:  # pragma: no cover - systems without flock: a file made exclusively
+        check_lock(out)
+        lock.unlink(missing_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
     else:
-        raise OutputFolderError(f"{out}: cannot take the folder's lock {lock}")
+        for _ in range(10):
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                check_lock(out)  # names the holder (it raises while the holder lives)
+                continue
+            try:
+                same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:                     # not a file its last holder removed meanwhile
+                break
+            os.close(fd)
+        else:
+            raise OutputFolderError(f"{out}: cannot take the folder's lock {lock}; another "
+                                    "compare is starting or ending there: try again")
+    _held.add(fd)
     try:
+        os.ftruncate(fd, 0)
         os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
         yield
     finally:
+        _held.discard(fd)
         lock.unlink(missing_ok=True)
+        os.close(fd)
+
+
+#: File descriptors of the locks this process holds.
+_held: set[int] = set()
+
+
+def _drop_inherited_locks() -> None:
+    """In a forked child (a worker process): close the copies of the parent's lock files.
+
+    A lock is then held by the ``compare`` process alone, and a killed ``compare``
+    leaves its folder free even while its workers finish.
+    """
+    for fd in list(_held):
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _held.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_inherited_locks)
 
 
 @checked_arguments
@@ -796,7 +1107,8 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     jobs : int, optional
         Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
     scheduler : str, optional
-        Address of a Dask distributed scheduler: the runs go there instead.
+        Address of a Dask distributed scheduler: the runs go there instead. It must
+        answer within :data:`CONNECT_TIMEOUT` [s].
     resume : bool
         Keep the runs already in ``out/runs`` and run only the others.
     force : bool
@@ -824,6 +1136,10 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         ``out`` holds files this call will not replace (nothing was changed).
     Interrupted
         A ``KeyboardInterrupt`` during the runs; every finished run is saved.
+    ClusterError
+        The Dask scheduler was lost mid-run, or its workers cannot run the tasks; every
+        run received is saved, the folder is left unfinished and the message gives
+        the command that finishes it (:func:`resume_command`).
     """
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
@@ -844,36 +1160,65 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     all_runs = plan(experiment)
     check_lock(out)
     state = inspect_folder(out)
-    action = _decide(state, experiment, len(all_runs), resume, force)
-    _check_writable(out, action == "force")
-    labels = [c.label for c in experiment.controllers]
-    if action == "up-to-date":
-        runs = read_runs(out)
-        return CompareResult(out, runs, summarise(runs, labels), 0, len(all_runs), 0.0,
-                             up_to_date=True)
-    client = _connect(scheduler) if scheduler is not None else None
     try:
-        return _compare(experiment, out, state, action, all_runs, jobs, client, progress,
-                        figures, report, batch_size)
+        action = _decide(state, experiment, len(all_runs), resume, force)
+    except OutputFolderError:
+        check_lock(out)  # another compare began writing it meanwhile: say that instead
+        raise
+    _check_writable(out, action == "force")
+    if action == "up-to-date":
+        return _up_to_date(experiment, out, len(all_runs))
+    cluster = (_connect(scheduler), scheduler) if scheduler is not None else None
+    try:
+        return _compare(experiment, out, all_runs, jobs, cluster, progress, figures, report,
+                        batch_size, resume, force)
     finally:
-        if client is not None:
-            client.close()
+        if cluster is not None:
+            _close(cluster[0])
 
 
-def _compare(experiment: Experiment, out: Path, state: FolderState, action: str,
-             all_runs: Sequence[Run], jobs: int, client: Any, progress: bool, figures: bool,
-             report: bool, batch_size: int | None = None) -> CompareResult:
-    """:func:`compare` once every check has passed: the first line that writes a file."""
-    moved = _move_aside(state) if action == "force" else None
+def _up_to_date(experiment: Experiment, out: Path, n_runs: int) -> CompareResult:
+    """The result of a folder that holds every result of ``experiment`` (nothing written).
+
+    Raises
+    ------
+    OutputFolderError
+        Its ``runs.csv`` cannot be read; ``--resume`` writes it again from the runs.
+    """
+    try:
+        runs = read_runs(out)
+    except ResultFileError as exc:
+        raise OutputFolderError(f"--out {out}: holds every run of experiment "
+                                f"{experiment.name!r} but its table is damaged ({exc}); "
+                                "--resume writes the tables again from the runs, running "
+                                "none") from None
+    labels = [c.label for c in experiment.controllers]
+    return CompareResult(out, runs, summarise(runs, labels), 0, n_runs, 0.0, up_to_date=True)
+
+
+def _compare(experiment: Experiment, out: Path, all_runs: Sequence[Run], jobs: int,
+             cluster: tuple[Any, str] | None, progress: bool, figures: bool, report: bool,
+             batch_size: int | None, resume: bool, force: bool) -> CompareResult:
+    """:func:`compare` once every check has passed: the first line that writes a file.
+
+    The folder is decided on again once its lock is held: another ``compare`` may
+    have written it between the checks and the lock. ``cluster`` is a Dask client and
+    its scheduler's address, or None.
+    """
     out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
-        return _compare_locked(experiment, out, action, all_runs, jobs, client, progress,
+        state = inspect_folder(out)
+        action = _decide(state, experiment, len(all_runs), resume, force)
+        if action == "up-to-date":
+            return _up_to_date(experiment, out, len(all_runs))
+        moved = _move_aside(state) if action == "force" else None
+        return _compare_locked(experiment, out, action, all_runs, jobs, cluster, progress,
                                figures, report, batch_size, moved)
 
 
 def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Sequence[Run],
-                    jobs: int, client: Any, progress: bool, figures: bool, report: bool,
-                    batch_size: int | None, moved: Path | None) -> CompareResult:
+                    jobs: int, cluster: tuple[Any, str] | None, progress: bool, figures: bool,
+                    report: bool, batch_size: int | None, moved: Path | None) -> CompareResult:
     """:func:`_compare` while holding the folder's lock."""
     _write_meta(out, experiment, len(all_runs), complete=False)  # first: the folder is ours
     runs_dir = out / "runs"
@@ -893,7 +1238,9 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     ran = 0
     try:
         units = chunks(todo, batch_size, jobs)
-        with contextlib.closing(_execute(experiment, units, keep, jobs, client)) as finished:
+        client, address = cluster if cluster is not None else (None, None)
+        with contextlib.closing(_execute(experiment, units, keep, jobs, client, address)
+                                ) as finished:
             for run, row, res in finished:
                 _write_run(runs_dir, run, fp, row, res)
                 done[run.run_id] = row
@@ -902,6 +1249,11 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
                     bar.update(1)
     except KeyboardInterrupt:
         raise Interrupted(len(done), len(all_runs), out) from None
+    except _ClusterFailure as exc:     # every run received is saved; the folder is unfinished
+        command = resume_command(experiment, out)
+        raise ClusterError(f"{exc}: {len(done)} of {len(all_runs)} runs are saved in {out}; "
+                           f"finish them with: {command}", str(address), len(done),
+                           len(all_runs), str(out), command) from None
     finally:
         if bar is not None:
             bar.close()
@@ -974,15 +1326,30 @@ def _worst_figures(experiment: Experiment, out: Path, worst: Mapping[str, pd.Dat
     return written
 
 
+def _target(experiment: Experiment) -> str:
+    """How a command names ``experiment``: a shipped one by its name, any other by its file."""
+    shipped = shipped_experiments().get(experiment.name)
+    if shipped is not None and Path(experiment.source).resolve() == shipped.resolve():
+        return experiment.name
+    return shlex.quote(experiment.source)
+
+
 def replay_command(experiment: Experiment, label: str, instance: int) -> str:
     """The command that runs instance ``instance`` of controller ``label`` alone.
 
     A shipped experiment is named by its name, any other by its file.
     """
-    shipped = shipped_experiments().get(experiment.name)
-    target = experiment.name if shipped is not None and \
-        Path(experiment.source).resolve() == shipped.resolve() else experiment.source
-    return f"qpformation run {target} --controller {label} --instance {instance}"
+    return (f"qpformation run {_target(experiment)} --controller {shlex.quote(label)} "
+            f"--instance {instance}")
+
+
+def resume_command(experiment: Experiment, out: str | Path) -> str:
+    """The command that finishes an unfinished comparison of ``experiment`` in ``out``.
+
+    It runs here (add ``--scheduler ADDRESS`` to use a cluster again) and keeps the
+    runs already saved (``--resume``).
+    """
+    return f"qpformation compare {_target(experiment)} --out {shlex.quote(str(out))} --resume"
 
 
 # --------------------------------------------------------------------------- one run alone
