@@ -140,11 +140,12 @@ def checked_arguments(obj: _C) -> _C:
     """Make a call with arguments ``obj`` does not take an :class:`InvalidTypeError`.
 
     ``obj`` is a class (its ``__init__`` is wrapped, for it and the subclasses that
-    do not define their own) or a function. The wrapped call runs as before; only
-    when it raises a ``TypeError`` that is not the library's own are its arguments
-    bound against the signature, and a call that does not bind (too many positional
-    arguments, an unknown keyword, a missing or doubled argument) is reported naming
-    the class or function, the count and the parameters it takes.
+    do not define their own), a function or a method (first parameter ``self`` or
+    ``cls``; under ``classmethod``, the decorator goes below it). The wrapped call
+    runs as before; only when it raises a ``TypeError`` that is not the library's own
+    are its arguments bound against the signature, and a call that does not bind (too
+    many positional arguments, an unknown keyword, a missing or doubled argument) is
+    reported naming the class or function, the count and the parameters it takes.
     """
     if isinstance(obj, type):
         init: Callable[..., None] = obj.__init__  # type: ignore[misc]
@@ -165,6 +166,8 @@ def checked_arguments(obj: _C) -> _C:
         obj.__init__ = __init__  # type: ignore[misc]
         return obj
     func = obj
+    method = next(iter(inspect.signature(func).parameters), None) in ("self", "cls")
+    who = f"{func.__qualname__ if method else func.__name__}()"
 
     @functools.wraps(func)
     def call(*args: Any, **kwargs: Any) -> Any:
@@ -173,7 +176,8 @@ def checked_arguments(obj: _C) -> _C:
         except QPFormationError:
             raise
         except TypeError:
-            problem = arguments_problem(f"{func.__name__}()", func, args, kwargs)
+            problem = arguments_problem(who, func, args[1:] if method else args, kwargs,
+                                        bound=method)
             if problem is None:
                 raise
             raise InvalidTypeError(problem) from None

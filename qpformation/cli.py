@@ -94,7 +94,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """``qpformation run``: 0, 1 (the run failed), 2 (a one-line error)."""
     _headless()
     experiment = load_experiment(args.target)
-    label = args.controller or experiment.controllers[0].label
+    label = args.controller if args.controller is not None else experiment.controllers[0].label
     labels = [c.label for c in experiment.controllers]
     if label not in labels:
         by_name = [c.label for c in experiment.controllers if c.name == label]
@@ -187,12 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Formation control with configuration-space constraints (Pereira, Das, "
                     "Kumar, Campos, IROS 2003): run and compare the closed-form switched law "
                     "and the QP safety filter on experiment files.")
-    p.add_argument("--version", action="version", version=f"qpformation {__version__}")
+    p.add_argument("--version", action="store_true",
+                   help="print the version and exit (alone: no command)")
     quiet = _Parser(add_help=False)
     quiet.add_argument("-q", "--quiet", action="store_true",
                        help="print nothing but errors (no progress bar, no tables)")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                           parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
                        "and figures", description="One run of an experiment (one controller, "
                        "one scenario instance): prints its metrics and writes its "
@@ -251,7 +251,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0, 1 for a failed run, 2 bad input, 130 Ctrl-C)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        if args.command is not None:
+            parser.error("--version takes no command")
+        print(f"qpformation {__version__}")
+        return 0
+    if args.command is None:
+        parser.error("the following arguments are required: COMMAND")
     try:
         return int(args.func(args))
     except QPFormationError as exc:

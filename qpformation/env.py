@@ -157,6 +157,7 @@ class FormationEnv:
         return self._stepper
 
     # -- the run ----------------------------------------------------------------------
+    @checked_arguments
     def reset(self, seed: int | None = None) -> Views:
         """Start the run again at ``t = 0``: fresh sensor, faults and controller state.
 
@@ -182,6 +183,7 @@ class FormationEnv:
         self._loop = 0.0
         return self._views
 
+    @checked_arguments
     def step(self, commands: Any = None) -> tuple[Views, dict[str, Any]]:
         """One control period from the current sample.
 
@@ -287,6 +289,7 @@ class FormationEnv:
                             cause=" (given to FormationEnv.step)")
         return u
 
+    @checked_arguments
     def result(self) -> SimResult:
         """The run so far: every sample whose commands are computed (all at the end).
 

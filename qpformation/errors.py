@@ -144,9 +144,11 @@ class BatchError(InvalidInputError):
 
 
 class OutputFolderError(InvalidInputError):
-    """An output folder holds files a command will not replace (the message says which).
+    """An output folder holds files a command will not replace, or cannot be written.
 
-    Nothing has been written when it is raised.
+    The message says which files. Raised by the checks before a command writes, nothing
+    has been written; raised by a write that failed mid-run (a full disk), it says
+    how many runs are saved and how to finish.
     """
 
 

@@ -20,6 +20,11 @@ MAX_STEPS : int
 MAX_SUBSTEPS : int
     Most low-level sub-steps of a non-holonomic model in one run
     (control periods × ``ceil(dt / substep)``), and in one call of its ``step``: 10⁷.
+MAX_FAULTS : int
+    Most faults a scenario generator (``random_faulted_tree``) draws for one
+    scenario: 10⁵.
+MAX_EXPERIMENT_BYTES : int
+    Largest experiment file read: 16 MiB (the shipped ones are a few kB).
 MAX_INSTANCES : int
     Most scenario instances of one experiment (``sweep.instances``): 10⁶. A
     comparison writes one file per run and one ``runs.csv`` row per run; a million
@@ -27,7 +32,9 @@ MAX_INSTANCES : int
 
 Notes
 -----
-A run's memory is estimated as its result's arrays (:class:`~qpformation.SimResult`:
+A generated team (``random_tree``) is checked before it is built: its graphs take
+:data:`TEAM_BYTES` per robot, on top of its run's result. A run's memory is
+estimated as its result's arrays (:class:`~qpformation.SimResult`:
 positions, commands, velocities, modes, α, constraint values, fault factors,
 states, inputs, limits, times) plus :data:`INFO_BYTES` per robot and sample for the
 controller's own facts; a sensor's latency buffer holds ``latency / dt + 2``
@@ -39,13 +46,14 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from .errors import ResourceLimitError
+from .errors import InvalidTypeError, ResourceLimitError
 
 if TYPE_CHECKING:
     from .scenario import Scenario
 
-__all__ = ["INFO_BYTES", "MAX_INSTANCES", "MAX_STEPS", "MAX_SUBSTEPS", "MEMORY_BUDGET",
-           "check_instances", "check_latency_buffer", "check_scenario", "check_substeps",
+__all__ = ["INFO_BYTES", "MAX_EXPERIMENT_BYTES", "MAX_FAULTS", "MAX_INSTANCES", "MAX_STEPS",
+           "MAX_SUBSTEPS", "MEMORY_BUDGET", "TEAM_BYTES", "check_instances",
+           "check_latency_buffer", "check_scenario", "check_substeps", "check_team",
            "format_bytes", "result_bytes", "substeps"]
 
 MEMORY_BUDGET: int = 4 * 2**30
@@ -62,6 +70,16 @@ MAX_INSTANCES: int = 10**6
 
 INFO_BYTES: int = 16
 """Allowance [bytes] per robot and sample for a controller's facts (``SimResult.info``)."""
+
+TEAM_BYTES: int = 2048
+"""Allowance [bytes] per robot for a team's graphs, constraints and names (about 1.2 kB
+measured on ``random_tree``)."""
+
+MAX_FAULTS: int = 10**5
+"""Most faults a scenario generator draws for one scenario."""
+
+MAX_EXPERIMENT_BYTES: int = 16 * 2**20
+"""Largest experiment file [bytes] read (16 MiB; the shipped ones are a few kB)."""
 
 
 def format_bytes(n: float) -> str:
@@ -102,6 +120,11 @@ def check_scenario(scenario: Scenario) -> None:
     ResourceLimitError
         Naming the fields, the size asked for and the limit.
     """
+    from .scenario import Scenario
+
+    if not isinstance(scenario, Scenario):
+        raise InvalidTypeError(f"check_scenario() takes a Scenario, got "
+                               f"{type(scenario).__name__}")
     dt, duration = scenario.dt, scenario.duration
     ratio = duration / dt
     net = scenario.network
@@ -198,3 +221,34 @@ def check_instances(instances: float) -> None:
             f"{shown} scenario instances are over the limit of {MAX_INSTANCES:,} "
             "(qpformation.limits.MAX_INSTANCES); split the sweep into experiments with other "
             "seeds, or raise the limit")
+
+
+def check_team(what: str, n: int, m: int, duration: Any = None, dt: Any = None) -> None:
+    """Refuse a generated team too large for :data:`MEMORY_BUDGET`, before it is built.
+
+    Parameters
+    ----------
+    what : str
+        The generator, for the message (``"random_tree"``).
+    n, m : int
+        Robots and constraint edges it would build.
+    duration, dt : float, optional
+        The run's length and control period [s]; its result counts as well when both
+        are numbers within :data:`MAX_STEPS` (else one step: the scenario checks them).
+
+    Raises
+    ------
+    ResourceLimitError
+        Giving the team size, the memory it needs and the budget.
+    """
+    try:
+        ratio = float(duration) / float(dt)
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        ratio = 1.0
+    steps = max(1, int(ratio)) if ratio <= MAX_STEPS else 1  # else the scenario says so
+    need = n * TEAM_BYTES + result_bytes(steps + 1, n, m)
+    if need > MEMORY_BUDGET:
+        raise _over(f"{what}: n = {n:,} robots ({m:,} constraint edges, {steps:,} steps)",
+                    f"about {format_bytes(need)} for its graphs and result",
+                    format_bytes(MEMORY_BUDGET), "MEMORY_BUDGET",
+                    "use fewer robots or a shorter run")

@@ -474,10 +474,17 @@ def check_video_path(path: str | Path) -> str:
     Raises
     ------
     InvalidInputError
-        Another suffix.
+        Another suffix, or a folder that does not exist or is not writable.
     MissingExtraError
         An ``.mp4`` and no ffmpeg (the ``video`` extra).
     """
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise InvalidInputError(f"animation file {str(path)!r}: its folder {str(folder)!r} "
+                                "does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InvalidInputError(f"animation file {str(path)!r}: cannot write in its folder "
+                                f"{str(folder)!r} (permission denied)")
     suffix = Path(path).suffix.lower()
     if suffix == ".gif":
         return "gif"

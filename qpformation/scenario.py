@@ -597,6 +597,7 @@ class Scenario:
         h = self.headings or {}
         return np.array([h.get(r, 0.0) for r in self.network.robots], dtype=float)
 
+    @v.checked_arguments
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (validated again).
 

@@ -14,9 +14,10 @@ from typing import Any
 import numpy as np
 
 from . import _validate as v
+from . import limits
 from .constraints import Constraint, RangeConstraint
 from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
-from .errors import InvalidInputError, InvalidTypeError
+from .errors import InvalidInputError, InvalidTypeError, ResourceLimitError
 from .faults import Fail, Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
 from .scenario import Scenario
@@ -200,6 +201,7 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
         raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
     n = int(n)
     _passed_on("random_tree", kwargs)
+    limits.check_team("random_tree", n, (n - 1) * (2 if both_directions else 1), duration, dt)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidInputError(f"random_tree: seed must be an integer >= 0, got {seed!r}")
     v.real(spacing, "random_tree: spacing", positive=True)
@@ -234,6 +236,16 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
 
 #: The fault kinds :func:`random_faulted_tree` draws from.
 FAULT_KINDS = ("stop", "slow", "fail")
+
+
+def _pair(value: Any, field: str) -> tuple[Any, Any]:
+    """``value`` as a pair ``(low, high)`` of numbers, else raise naming ``field``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) \
+            or len(value) != 2:
+        raise InvalidTypeError(f"{field} must be a pair (low, high), got {value!r}")
+    for k in (0, 1):
+        v.real(value[k], f"{field}[{k}]")
+    return value[0], value[1]
 
 
 def random_faulted_tree(n: int, *, seed: int = 0, fault_count: Sequence[int] = (1, 3),
@@ -283,12 +295,24 @@ jitter, duration, dt, name
     """
     from .sensing import Sensing
 
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise InvalidInputError(f"random_faulted_tree: n must be an integer >= 2, got {n!r}")
-    lo, hi = (int(x) for x in fault_count)
+    n = int(n)
+    limits.check_team("random_faulted_tree", n, (n - 1) * (2 if both_directions else 1),
+                      duration, dt)
+    lo, hi = _pair(fault_count, "random_faulted_tree: fault_count")
+    if any(isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer))
+           for x in (lo, hi)):
+        raise InvalidTypeError(f"random_faulted_tree: fault_count must be a pair of integers, "
+                               f"got {fault_count!r}")
+    lo, hi = int(lo), int(hi)
     if not 0 <= lo <= hi:
         raise InvalidInputError(f"random_faulted_tree: fault_count must be (least, most) "
                                 f"with 0 <= least <= most, got {tuple(fault_count)!r}")
+    if hi > limits.MAX_FAULTS:
+        raise ResourceLimitError(f"random_faulted_tree: fault_count asks for up to {hi:,} "
+                                 f"faults, over the limit of {limits.MAX_FAULTS:,} "
+                                 "(qpformation.limits.MAX_FAULTS)")
     bad = [k for k in kinds if k not in FAULT_KINDS]
     if bad or not kinds:
         raise InvalidInputError(f"random_faulted_tree: kinds must be some of {FAULT_KINDS}, "
@@ -297,8 +321,8 @@ jitter, duration, dt, name
         if not 0.0 <= v.real(p, f"random_faulted_tree: {field_name}") <= 1.0:
             raise InvalidInputError(
                 f"random_faulted_tree: {field_name} must be in [0, 1], got {p}")
-    w0, w1 = (float(x) for x in fault_window)
-    d0, d1 = (float(x) for x in fault_duration)
+    w0, w1 = (float(x) for x in _pair(fault_window, "random_faulted_tree: fault_window"))
+    d0, d1 = (float(x) for x in _pair(fault_duration, "random_faulted_tree: fault_duration"))
     rng = np.random.default_rng([int(seed), 7])
     names = [f"R{k}" for k in range(n)]
     drawn: list[Fault] = []

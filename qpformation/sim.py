@@ -178,6 +178,7 @@ class SimResult:
         d = self.positions[:, self.target] - self.positions[:, self.source]
         return np.asarray(np.linalg.norm(d, axis=-1))
 
+    @checked_arguments
     def to_frame(self) -> pd.DataFrame:
         """Long format: one row per (time, robot)."""
         T, n = self.modes.shape
@@ -208,6 +209,7 @@ class SimResult:
             "distance": self.edge_distances().ravel(),
         })
 
+    @checked_arguments
     def save(self, path: str | Path) -> Path:
         """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly.
 
@@ -220,8 +222,8 @@ class SimResult:
             The file cannot be written (no such folder, a folder of that name, no
             permission); the message names it.
         """
-        if not isinstance(path, (str, os.PathLike)):
-            raise InvalidTypeError(f"SimResult.save takes a path, got {path!r}")
+        if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+            raise InvalidTypeError(f"SimResult.save takes a file's path, got {path!r}")
         path = Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         for k, a in self.info.items():
@@ -239,6 +241,7 @@ class SimResult:
         return path
 
     @classmethod
+    @checked_arguments
     def load(cls, path: str | Path) -> SimResult:
         """Read a file written by :meth:`save`.
 

@@ -483,3 +483,96 @@ def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
     rejects(lambda: compare("paper", tmp_path / "out", **{flag: "yes"}), f"compare: {flag}",
             kind=TypeError)
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------ found by a hostile sweep
+
+@pytest.mark.parametrize("experiment", [3, None, b"paper"], ids=["int", "None", "bytes"])
+def test_compare_of_something_not_an_experiment(tmp_path: Any, experiment: Any) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare(experiment, tmp_path / "out"), "experiment", repr(experiment),
+            kind=TypeError)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("out", [3, ""], ids=["int", "empty"])
+def test_compare_into_something_not_a_folder(out: Any) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare("paper", out), "compare: out", repr(out), kind=TypeError)
+
+
+def test_compare_with_more_jobs_than_the_machine_takes(tmp_path: Any) -> None:
+    import os
+
+    from qpformation.experiment import compare
+    from qpformation.experiment.run import JOBS_PER_CORE
+
+    most = JOBS_PER_CORE * (os.cpu_count() or 1)
+    rejects(lambda: compare("paper", tmp_path / "out", jobs=most + 1), f"jobs = {most + 1}",
+            f"give at most {most}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_load_experiment_of_an_empty_name() -> None:
+    from qpformation.experiment import load_experiment
+
+    rejects(lambda: load_experiment(""), "empty name", "paper")
+
+
+def test_parse_experiment_of_bytes() -> None:
+    from qpformation.experiment import parse_experiment
+
+    rejects(lambda: parse_experiment(b"[experiment]", source="x.toml"),  # type: ignore[arg-type]
+            "x.toml", "TOML text (str)", "bytes", kind=TypeError)
+
+
+def test_check_scenario_of_something_else() -> None:
+    rejects(lambda: qf.limits.check_scenario("x"), "check_scenario()",  # type: ignore[arg-type]
+            "Scenario", "str", kind=TypeError)
+
+
+@pytest.mark.parametrize("call", ["to_frame", "save", "load"])
+def test_result_method_with_too_many_arguments(tmp_path: Any, call: str) -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: getattr(r, call)(tmp_path / "a.npz", 2, 3), f"SimResult.{call}()",
+            "positional argument", "got 3", kind=TypeError)
+
+
+def test_env_step_with_too_many_arguments() -> None:
+    env = qf.FormationEnv(scenario())
+    env.reset()
+    rejects(lambda: env.step(None, None), "FormationEnv.step()", "(commands), got 2",
+            kind=TypeError)
+
+
+def test_save_to_an_empty_path() -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: r.save(""), "SimResult.save", "''", kind=TypeError)
+
+
+@pytest.mark.parametrize("make", [qf.scenarios.random_tree, qf.scenarios.random_faulted_tree],
+                         ids=["random_tree", "random_faulted_tree"])
+def test_random_team_too_large_for_memory_is_refused_before_it_is_built(make: Any) -> None:
+    err = rejects(lambda: make(10**9), make.__name__, "1,000,000,000 robots", "MEMORY_BUDGET")
+    assert isinstance(err, qf.ResourceLimitError)
+
+
+def test_random_faulted_tree_with_too_many_faults() -> None:
+    err = rejects(lambda: qf.scenarios.random_faulted_tree(5, fault_count=(1, 10**9)),
+                  "fault_count", "1,000,000,000", "MAX_FAULTS")
+    assert isinstance(err, qf.ResourceLimitError)
+
+
+@pytest.mark.parametrize("field,value,says", [
+    ("fault_count", "ab", "fault_count must be a pair"),
+    ("fault_count", 3, "fault_count must be a pair"),
+    ("fault_count", (1.5, 2), "fault_count must be a pair of integers"),
+    ("fault_window", (0.0, "x"), "fault_window[1] must be a number"),
+    ("fault_duration", (1.0, 2.0, 3.0), "fault_duration must be a pair")],
+    ids=["str", "int", "floats", "window-str", "duration-3"])
+def test_random_faulted_tree_ranges_of_the_wrong_kind(field: str, value: Any, says: str
+                                                      ) -> None:
+    rejects(lambda: qf.scenarios.random_faulted_tree(5, **{field: value}), says,
+            kind=TypeError)

@@ -34,6 +34,17 @@ BAD = [
     (["bench", "--repeats", "0"], "--repeats must be at least 1"),
     (["bench", "--sizes", "x"], "--sizes: invalid int"),
     (["list", "--bogus"], "unrecognized arguments: --bogus"),
+    # found by a hostile sweep
+    (["compare", "paper", "--out", ""], "out must be a folder's path, got ''"),
+    (["compare", "paper", "--out", "/proc/qpformation-out"], "/proc/qpformation-out: cannot "
+                                                             "write there"),
+    (["compare", "paper", "--out", "{tmp}/a", "--jobs", "100000"],
+     "jobs = 100000: more worker processes than"),
+    (["compare", "/dev/zero", "--out", "{tmp}/a"], "/dev/zero: not a TOML file (not a regular"),
+    (["run", "paper", "--controller", ""], "--controller '' is not in the experiment"),
+    (["run", "paper", "--video", "{tmp}/nowhere/run.gif"], "nowhere' does not exist"),
+    (["--version", "extra"], "invalid choice: 'extra'"),
+    (["--version", "list"], "--version takes no command"),
 ]
 
 
@@ -49,3 +60,16 @@ def test_bad_command_line(tmp_path, args, says):
     assert err[0].startswith("qpformation")
     assert not (tmp_path / "a").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_an_experiment_file_over_the_size_limit(tmp_path, monkeypatch, capsys):
+    from qpformation.cli import main
+    from qpformation.experiment import SHIPPED_DIR
+
+    p = tmp_path / "big.toml"
+    p.write_text((SHIPPED_DIR / "paper.toml").read_text() + "#" * 4096)
+    monkeypatch.setattr("qpformation.limits.MAX_EXPERIMENT_BYTES", 4096)
+    assert main(["compare", str(p), "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "big.toml: an experiment file of more than 4 KiB" in err[0]
+    assert "MAX_EXPERIMENT_BYTES" in err[0] and not (tmp_path / "a").exists()

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -53,3 +55,81 @@ def test_only_named_errors(case):
                 exp.scenario(k)
             except qf.QPFormationError:
                 pass
+
+
+# ------------------------------------------------------------------ found by a hostile sweep
+
+TREE = """
+[experiment]
+name = "h"
+[scenario]
+builtin = "random_faulted_tree"
+duration = 2.0
+[sweep]
+instances = 2
+robots = [3, 6]
+[[controllers]]
+name = "closed-form"
+"""
+
+
+def _refused(text: str, *names: str, kind: type = qf.ExperimentError) -> str:
+    with pytest.raises(kind) as info:
+        parse_experiment(text, source="h.toml")
+    msg = str(info.value)
+    for name in ("h.toml", *names):
+        assert name in msg, f"{msg!r} does not name {name!r}"
+    return msg
+
+
+def test_experiment_name_with_a_line_break() -> None:
+    _refused(TREE.replace('name = "h"', 'name = "a\\nb"'), "experiment.name", "printable")
+
+
+def test_experiment_name_with_slashes_stays_one_folder_of_results() -> None:
+    from qpformation.experiment.run import run_folder
+
+    ex = parse_experiment(TREE.replace('name = "h"', 'name = "../../up"'))
+    path = run_folder(ex, "closed-form", 1)
+    assert path.parent == Path("results") and "/" not in path.name
+
+
+def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
+    from qpformation.experiment import load_experiment
+
+    p = tmp_path / "bom.toml"
+    p.write_text("\ufeff" + TREE, encoding="utf-8")
+    assert load_experiment(p).name == "h"
+    assert parse_experiment("\ufeff" + TREE).name == "h"
+
+
+def test_fault_kinds_are_names() -> None:
+    ex = parse_experiment(TREE.replace('duration = 2.0', 'duration = 2.0\nkinds = ["stop"]\n'
+                                       'fault_count = [2, 2]'))
+    assert {type(f).__name__ for f in ex.scenario(0).faults} == {"Stop"}
+    _refused(TREE.replace('duration = 2.0', 'duration = 2.0\nkinds = "stop"'),
+             "scenario.kinds", "array of names")
+
+
+def test_fault_ranges_of_the_wrong_shape() -> None:
+    _refused(TREE.replace('duration = 2.0', 'duration = 2.0\nfault_window = [1.0, 2.0, 3.0]'),
+             "scenario.fault_window", "[low, high]")
+    _refused(TREE.replace('duration = 2.0', 'duration = 2.0\nfault_count = [1.5, 2]'),
+             "scenario.fault_count[0]", "expected an integer")
+
+
+def test_fault_count_over_the_limit() -> None:
+    _refused(TREE.replace('duration = 2.0', 'duration = 2.0\nfault_count = [1, 1000000000]'),
+             "1,000,000,000 faults", "MAX_FAULTS")
+
+
+def test_team_sizes_over_the_memory_budget() -> None:
+    _refused(TREE.replace("robots = [3, 6]", "robots = [3, 1000000000]"), "robots",
+             "MEMORY_BUDGET")
+
+
+def test_shipped_monte_carlo_fault_counts_are_integers() -> None:
+    from qpformation.experiment import load_experiment
+
+    sc = load_experiment("montecarlo").scenario(0)
+    assert 1 <= len(sc.faults) <= 3

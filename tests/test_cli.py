@@ -57,8 +57,7 @@ def test_resume_and_force_exclude_each_other(capsys):
 
 
 def test_version_help_list_and_python_m(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        cli.main(["--version"])
+    assert cli.main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"qpformation {qpformation.__version__}"
     with pytest.raises(SystemExit):
         cli.main(["--help"])

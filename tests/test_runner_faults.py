@@ -412,6 +412,79 @@ def test_a_damaged_table_of_a_finished_folder(tmp_path: Path,
     assert (res.ran, res.skipped) == (0, 8) and (out / "runs.csv").read_text() == table
 
 
+def _small() -> Any:
+    return parse_experiment(SWEEP.replace('[[controllers]]\nname = "test-dies-on-big-teams"\n',
+                                          ""), source="faults.toml")
+
+
+@pytest.mark.parametrize("text", ["{not json", "[1, 2]"], ids=["not-json", "a-list"])
+def test_a_damaged_experiment_json_is_named_and_force_moves_it_aside(tmp_path: Path,
+                                                                     text: str) -> None:
+    ex = _small()
+    out = tmp_path / "out"
+    runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
+    (out / "experiment.json").write_text(text)
+    for resume in (False, True):
+        with pytest.raises(qf.OutputFolderError, match="its experiment.json is damaged"):
+            runner.compare(ex, out, jobs=1, resume=resume, progress=False)
+    res = runner.compare(ex, out, jobs=1, force=True, progress=False, figures=False,
+                         report=False)
+    assert res.ran == 8 and (res.moved_to / "experiment.json").read_text() == text
+
+
+def test_an_experiment_json_with_a_run_count_that_is_not_one(tmp_path: Path) -> None:
+    ex = _small()
+    out = tmp_path / "out"
+    runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
+    meta = json.loads((out / "experiment.json").read_text())
+    (out / "experiment.json").write_text(json.dumps({**meta, "runs": "x"}))
+    assert not runner.inspect_folder(out).complete          # not a ValueError
+    with pytest.raises(qf.OutputFolderError, match="holds 8 of 8 runs"):
+        runner.compare(ex, out, jobs=1, progress=False)
+    assert runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
+                          report=False).ran == 0
+
+
+def test_a_folder_named_like_the_lock(tmp_path: Path) -> None:
+    ex = _small()
+    out = tmp_path / "out"
+    (out / runner.LOCK).mkdir(parents=True)
+    with pytest.raises(qf.OutputFolderError, match=r"not results of qpformation compare "
+                                                   r"\(\.compare\.lock\)"):
+        runner.compare(ex, out, jobs=1, progress=False)
+
+
+def test_a_run_folder_whose_run_json_is_not_a_table(tmp_path: Path) -> None:
+    ex = _small()
+    (tmp_path / "one").mkdir()
+    (tmp_path / "one" / "run.json").write_text("[1, 2]")
+    with pytest.raises(qf.OutputFolderError, match="holds another run"):
+        runner.run_single(ex, "closed-form", 1, tmp_path / "one")
+
+
+def test_a_disk_that_fills_up_mid_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    ex = _small()
+    out = tmp_path / "out"
+    real = runner._write_run
+
+    def full_after_three(runs_dir: Path, *args: Any) -> None:
+        if len(list(runs_dir.glob("*.json"))) == 3:
+            raise OSError(28, "No space left on device", str(runs_dir / "x.json"))
+        real(runs_dir, *args)
+
+    monkeypatch.setattr(runner, "_write_run", full_after_three)
+    with pytest.raises(qf.OutputFolderError) as info:
+        runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
+    msg = str(info.value)
+    assert "No space left on device" in msg and "3 of 8 runs are saved" in msg
+    assert msg.endswith(f"finish with: qpformation compare faults.toml --out {out} --resume")
+    assert not (out / runner.LOCK).exists()
+    monkeypatch.setattr(runner, "_write_run", real)
+    res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
+                         report=False)
+    assert (res.ran, res.skipped) == (5, 3)
+
+
 # --------------------------------------------------------------------------- Dask
 
 @pytest.fixture

@@ -382,8 +382,19 @@ def _builtin_overrides(ck: Checker, scen: Mapping[str, Any], fn: Callable[..., S
             ck.integer(val, f"scenario.{k}")
         elif isinstance(default, float):
             ck.number(val, f"scenario.{k}")
-        elif isinstance(default, tuple):
+        elif isinstance(default, tuple) and default and all(isinstance(x, str)
+                                                              for x in default):
+            if not isinstance(val, list) or not val:
+                raise ck.fail(f"scenario.{k}", f"expected a non-empty array of names, got "
+                                               f"{_show(val)}")
+            val = tuple(ck.string(x, f"scenario.{k}[{i}]") for i, x in enumerate(val))
+        elif isinstance(default, tuple) and len(default) == 2 and all(
+                isinstance(x, int) and not isinstance(x, bool) for x in default):
+            val = ck.int_interval(val, f"scenario.{k}", minimum=0)
+        elif isinstance(default, tuple) and k == "goal":
             val = list(ck.point(val, f"scenario.{k}"))
+        elif isinstance(default, tuple):                 # a range: fault_window, ...
+            val = list(ck.interval(val, f"scenario.{k}"))
         kw[k] = val
     return kw
 

@@ -64,6 +64,7 @@ from ..errors import (
     ClusterError,
     ExperimentError,
     InvalidInputError,
+    InvalidTypeError,
     OutputFolderError,
     QPFormationError,
     ResultFileError,
@@ -79,6 +80,7 @@ from .summary import ID_COLUMNS, describe, runs_frame, summarise, summary_markdo
 
 __all__ = [
     "DEFAULT_BATCH",
+    "JOBS_PER_CORE",
     "CONNECT_TIMEOUT",
     "LOCK",
     "PREFLIGHT_SAMPLE",
@@ -267,6 +269,9 @@ def chunks(todo: Sequence[Run], batch_size: int | None, jobs: int) -> list[list[
 
 #: Most instances in one chunk when ``compare`` chooses the batch size.
 DEFAULT_BATCH = 250
+
+#: Most local worker processes per core ``compare`` starts (``jobs``).
+JOBS_PER_CORE = 4
 
 
 # --------------------------------------------------------------------------- files
@@ -467,10 +472,7 @@ def inspect_folder(out: str | Path) -> FolderState:
         else:
             foreign.append(name)
     meta = _read_meta(out / "experiment.json")
-    if meta is None:
-        if (out / "experiment.json").exists():
-            foreign.append("experiment.json")
-            results.remove("experiment.json")
+    if meta is None:               # a damaged experiment.json stays a result: --force moves it
         if all(is_temporary(n) or n == LOCK or (n == "runs" and not any((out / n).iterdir()))
                for n in results):
             results = []  # what a start killed before its first file leaves: nothing to keep
@@ -478,10 +480,10 @@ def inspect_folder(out: str | Path) -> FolderState:
     fp = str(meta["fingerprint"])
     run_ids = frozenset(p.stem for p in (out / "runs").glob("*.json")
                         if _read_run(p, fp) is not None) if (out / "runs").is_dir() else frozenset()
-    listed = meta.get("files")
-    complete = bool(meta.get("complete")) and isinstance(listed, list) \
+    listed, n_runs = meta.get("files"), meta.get("runs")
+    complete = meta.get("complete") is True and isinstance(listed, list) \
         and all((out / str(f)).is_file() for f in listed) \
-        and len(run_ids) >= int(meta.get("runs", -1))
+        and isinstance(n_runs, int) and len(run_ids) >= n_runs
     return FolderState(out, True, tuple(results), tuple(foreign), str(meta.get("experiment")),
                        fp, complete, run_ids)
 
@@ -525,7 +527,8 @@ def _decide(state: FolderState, experiment: Experiment, n_runs: int, resume: boo
     if force:
         return "force"
     what = (f"experiment {state.experiment!r}, fingerprint {state.fingerprint!r}; this one "
-            f"{fp!r}" if state.fingerprint else "no experiment.json")
+            f"{fp!r}" if state.fingerprint else "its experiment.json is damaged"
+            if (out / "experiment.json").exists() else "no experiment.json")
     raise OutputFolderError(
         f"--out {out}: holds runs of another experiment definition ({what}); nothing was "
         f"changed; --force moves them to {_aside_path(out)} and starts over, or choose "
@@ -991,6 +994,8 @@ def _lock_holder(out: Path) -> int | None:
             pid = int(os.read(fd, 32).decode(errors="replace").strip() or "0")
         except ValueError:
             pid = 0
+        except OSError:        # not a file (a folder of that name): no lock, and foreign
+            return None
         if fcntl is None:  # pragma: no cover - systems without flock
             return pid if pid and pid != os.getpid() and _pid_alive(pid) else None
         try:
@@ -1105,7 +1110,8 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     out : str or Path
         Output folder (created).
     jobs : int, optional
-        Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
+        Local worker processes (default ``os.cpu_count()``; 1 runs in this process;
+        at most :data:`JOBS_PER_CORE` per core).
     scheduler : str, optional
         Address of a Dask distributed scheduler: the runs go there instead. It must
         answer within :data:`CONNECT_TIMEOUT` [s].
@@ -1133,7 +1139,9 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     Raises
     ------
     OutputFolderError
-        ``out`` holds files this call will not replace (nothing was changed).
+        ``out`` holds files this call will not replace, or cannot be written (nothing
+        was changed); or a write failed mid-run (a full disk): the message says how
+        many runs are saved and gives the command that finishes the comparison.
     Interrupted
         A ``KeyboardInterrupt`` during the runs; every finished run is saved.
     ClusterError
@@ -1143,11 +1151,18 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
     """
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
+    if not isinstance(out, (str, os.PathLike)) or str(out) == "":
+        raise InvalidTypeError(f"compare: out must be a folder's path, got {out!r}")
     out = Path(out)
+    cores = os.cpu_count() or 1
     if jobs is None:
-        jobs = os.cpu_count() or 1
+        jobs = cores
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInputError(f"jobs must be a positive integer, got {jobs!r}")
+    if jobs > JOBS_PER_CORE * cores:
+        raise InvalidInputError(f"jobs = {jobs}: more worker processes than {JOBS_PER_CORE} "
+                                f"per core ({cores} cores here); each run takes a core: "
+                                f"give at most {JOBS_PER_CORE * cores}")
     if batch_size is not None and (isinstance(batch_size, bool) or not isinstance(
             batch_size, int) or batch_size < 1):
         raise InvalidInputError(f"batch_size must be a positive integer, got {batch_size!r}")
@@ -1205,7 +1220,10 @@ def _compare(experiment: Experiment, out: Path, all_runs: Sequence[Run], jobs: i
     have written it between the checks and the lock. ``cluster`` is a Dask client and
     its scheduler's address, or None.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputFolderError(f"--out {out}: cannot write there ({exc.strerror})") from None
     with _locked(out):
         state = inspect_folder(out)
         action = _decide(state, experiment, len(all_runs), resume, force)
@@ -1254,6 +1272,8 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
         raise ClusterError(f"{exc}: {len(done)} of {len(all_runs)} runs are saved in {out}; "
                            f"finish them with: {command}", str(address), len(done),
                            len(all_runs), str(out), command) from None
+    except OSError as exc:             # the disk is full, the folder went away, ...
+        raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
     finally:
         if bar is not None:
             bar.close()
@@ -1263,8 +1283,19 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
                                              [done[r.run_id] for r in all_runs], figures, report)
     except KeyboardInterrupt:  # every run is saved: --resume writes the tables again
         raise Interrupted(len(done), len(all_runs), out) from None
+    except OSError as exc:
+        raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
                          moved_to=moved)
+
+
+def _unwritable(experiment: Experiment, out: Path, exc: OSError, saved: int, total: int
+                ) -> OutputFolderError:
+    """The error of a write that failed mid-comparison: what failed, what is kept, what next."""
+    what = exc.filename or out
+    return OutputFolderError(f"--out {out}: cannot write {what} ({exc.strerror or exc}); "
+                             f"{saved} of {total} runs are saved there; once it can be "
+                             f"written, finish with: {resume_command(experiment, out)}")
 
 
 def _write_tables(experiment: Experiment, out: Path, rows: Sequence[Mapping[str, Any]],
@@ -1383,7 +1414,7 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     """
     safe = safe_name(label)
     path = Path(out) if out is not None else Path("results") / (
-        f"run-{experiment.name}-{safe}-{instance}")
+        f"run-{safe_name(experiment.name)}-{safe}-{instance}")
     _check_writable(path, False)
     for parent in path.resolve().parents:
         if _read_meta(parent / "experiment.json") is not None:
@@ -1405,6 +1436,8 @@ def run_folder(experiment: Experiment, label: str, instance: int,
         try:
             old = json.loads((path / "run.json").read_text(encoding="utf-8"))
         except (OSError, ValueError):
+            old = {}
+        if not isinstance(old, dict):
             old = {}
         same = (old.get("experiment"), old.get("instance"), old.get("controller")) == (
             experiment.name, instance, label)

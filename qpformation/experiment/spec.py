@@ -90,7 +90,12 @@ from .._validate import did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
 from ..dynamics import CarLike, SingleIntegrator, Unicycle
-from ..errors import ExperimentError, QPFormationError, ResourceLimitError
+from ..errors import (
+    ExperimentError,
+    InvalidTypeError,
+    QPFormationError,
+    ResourceLimitError,
+)
 from ..faults import Fail, Fault, SensorDropout, Slow, Stop
 from ..sensing import PerfectSensing, Sensing
 
@@ -491,6 +496,12 @@ def experiment_path(target: str | Path) -> Path:
         ``target`` is neither a file nor a shipped name; the message lists the
         shipped names, and the nearest one when it looks like a typo.
     """
+    if not isinstance(target, (str, os.PathLike)):
+        raise InvalidTypeError(f"experiment: expected a shipped experiment's name or a TOML "
+                               f"file, got {type(target).__name__} {target!r}")
+    if str(target) == "":
+        raise ExperimentError("experiment: empty name; give a shipped experiment's name "
+                              f"({', '.join(shipped_experiments())}) or a TOML file")
     path = Path(target)
     if path.exists():
         return path
@@ -517,14 +528,26 @@ def read_experiment(path: str | Path) -> tuple[str, Path]:
     Raises
     ------
     ExperimentError
-        The file cannot be read or is not UTF-8 text.
+        The file cannot be read, is not a regular file or is not UTF-8 text.
+    ResourceLimitError
+        It is larger than :data:`qpformation.limits.MAX_EXPERIMENT_BYTES`.
     """
     path = experiment_path(path)
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise ExperimentError(f"{path}: not a TOML file (not a regular file)")
+    limit = limits.MAX_EXPERIMENT_BYTES
     try:
-        return path.read_text(encoding="utf-8"), path
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
     except OSError as exc:
         raise ExperimentError(f"{path}: cannot read the experiment file ({exc.strerror})"
                               ) from None
+    if len(data) > limit:
+        raise ResourceLimitError(f"{path}: an experiment file of more than "
+                                 f"{limits.format_bytes(limit)}, over the limit "
+                                 "(qpformation.limits.MAX_EXPERIMENT_BYTES); is it one?")
+    try:
+        return data.decode("utf-8-sig"), path   # a byte-order mark is dropped
     except UnicodeDecodeError:
         raise ExperimentError(f"{path}: not a TOML file (not UTF-8 text)") from None
 
@@ -549,14 +572,20 @@ def parse_spec(text: str, source: str = "<experiment>",
         an instance is built (:mod:`qpformation.experiment.build`).
     """
     ck = Checker(source)
+    if not isinstance(text, str):
+        raise InvalidTypeError(f"{source}: the experiment must be TOML text (str), got "
+                               f"{type(text).__name__}")
     try:
-        doc = tomllib.loads(text)
+        doc = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{source}: not a TOML file ({exc})") from None
     ck.keys(doc, _TOP_KEYS, "")
     exp = ck.table(doc.get("experiment", {}), "experiment")
     ck.keys(exp, _EXPERIMENT_KEYS, "experiment")
     name = ck.string(exp.get("name", default_name), "experiment.name")
+    if not name.isprintable():
+        raise ck.fail("experiment.name", f"must be printable (no line breaks or control "
+                                         f"characters), got {name!r}")
     seed = ck.integer(exp.get("seed", 0), "experiment.seed", minimum=0)
     description = exp.get("description", "")
     if not isinstance(description, str):
