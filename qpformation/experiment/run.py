@@ -33,16 +33,25 @@ derived from the experiment's seed and ``K`` only).
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
+import logging
 import os
 import re
 import shlex
 import signal
+import socket
 import sys
 import time
 from collections.abc import Generator, Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    wait,
+)
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -728,15 +737,13 @@ def _refused(address: str) -> str | None:
     One plain connection, so that a port where nothing listens fails at once (Dask's
     own connection retries until its timeout).
     """
-    import socket
-
-    from distributed.comm.addressing import parse_address, parse_host_port
+    import distributed.comm.addressing as addressing
 
     try:
-        scheme, location = parse_address(address)
+        scheme, location = addressing.parse_address(address)
         if scheme != "tcp":
             return None
-        host, port = parse_host_port(location)
+        host, port = addressing.parse_host_port(location)
     except (ValueError, TypeError):
         return None
     try:
@@ -752,13 +759,10 @@ def _probe(address: str) -> str | None:
     One connection and handshake, in a thread of its own (``compare`` may be called
     from a running event loop, a notebook's), within :data:`CONNECT_TIMEOUT`.
     """
-    import asyncio
-    from concurrent.futures import ThreadPoolExecutor
-
-    from distributed.comm import connect
+    import distributed.comm
 
     async def handshake() -> None:
-        comm = await asyncio.wait_for(connect(address, timeout=CONNECT_TIMEOUT),
+        comm = await asyncio.wait_for(distributed.comm.connect(address, timeout=CONNECT_TIMEOUT),
                                       CONNECT_TIMEOUT + 1)
         await comm.close()
 
@@ -814,8 +818,6 @@ def _quiet_dask() -> Iterator[None]:
 
     :class:`~qpformation.ClusterError` says what happened, in one line.
     """
-    import logging
-
     loggers = [logging.getLogger(n) for n in ("distributed", "distributed.client",
                                               "distributed.utils", "distributed.core",
                                               "distributed.comm", "distributed.batched")]
@@ -835,10 +837,10 @@ class _ClusterFailure(Exception):
 
 def _scheduler_lost(client: Any, exc: BaseException) -> bool:
     """Whether ``exc``, raised by a task's future, means the scheduler is gone."""
-    from distributed.comm.core import CommClosedError
+    import distributed.comm.core
 
-    return client.status != "running" or isinstance(exc, (CommClosedError, OSError,
-                                                          TimeoutError)) \
+    return client.status != "running" or isinstance(
+        exc, (distributed.comm.core.CommClosedError, OSError, TimeoutError)) \
         or getattr(exc, "reason", None) == "scheduler-connection-lost"
 
 
