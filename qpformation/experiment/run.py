@@ -404,7 +404,7 @@ _TABLES = ("experiment.json", "experiment.toml", "runs.csv", "summary.csv", "sum
            "report.html")
 _FIGURE = re.compile(r"(fig7_y|constraints|modes|distributions|fig6_snapshots_[A-Za-z0-9_.+-]+"
                      r"|worst_[A-Za-z0-9_.+-]+)\.png")
-#: The file a running ``compare`` holds in its folder (its process id inside).
+#: The file a running ``compare`` holds in its folder (an ``flock``; its process id inside).
 LOCK = ".compare.lock"
 _RUN_FILE = re.compile(r"\d{5}-\d{2}-[A-Za-z0-9_.+-]+\.(json|npz)")
 
@@ -721,7 +721,7 @@ def _isolated(experiment: Experiment, unit: list[Run], keep: bool
     yield from out
 
 
-#: Seconds a Dask scheduler has to answer (the first contact, and closing the client).
+#: Time [s] a Dask scheduler has to answer (the first contact, and closing the client).
 CONNECT_TIMEOUT = 5.0
 
 
