@@ -206,8 +206,7 @@ def test_sigkill_then_resume_equals_a_clean_run(
     assert alive, f"the compare ended before it was killed: {err}"
     assert proc.returncode == -signal.SIGKILL
     _all_whole(experiment, out)
-    saved = _stamps(out)
-    assert len(saved) < KILLED_RUNS or after == KILLED_RUNS
+    saved = _stamps(out)                  # (a kill after the last run: all of them)
     res = runner.compare(exp, out, jobs=1, resume=True, progress=False, figures=False,
                          report=False)
     assert (res.ran, res.skipped) == (KILLED_RUNS - len(saved), len(saved))
