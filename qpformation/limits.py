@@ -248,7 +248,7 @@ def check_team(what: str, n: int, m: int, duration: Any = None, dt: Any = None) 
     steps = max(1, int(ratio)) if ratio <= MAX_STEPS else 1  # else the scenario says so
     need = n * TEAM_BYTES + result_bytes(steps + 1, n, m)
     if need > MEMORY_BUDGET:
-        raise _over(f"{what}: n = {n:,} robots ({m:,} constraint edges, {steps:,} steps)",
+        raise _over(f"{what}: n = {n} robots ({m} constraint edges, {steps} steps)",
                     f"about {format_bytes(need)} for its graphs and result",
                     format_bytes(MEMORY_BUDGET), "MEMORY_BUDGET",
                     "use fewer robots or a shorter run")

@@ -555,7 +555,7 @@ def test_save_to_an_empty_path() -> None:
 @pytest.mark.parametrize("make", [qf.scenarios.random_tree, qf.scenarios.random_faulted_tree],
                          ids=["random_tree", "random_faulted_tree"])
 def test_random_team_too_large_for_memory_is_refused_before_it_is_built(make: Any) -> None:
-    err = rejects(lambda: make(10**9), make.__name__, "1,000,000,000 robots", "MEMORY_BUDGET")
+    err = rejects(lambda: make(10**9), make.__name__, "1000000000 robots", "MEMORY_BUDGET")
     assert isinstance(err, qf.ResourceLimitError)
 
 
