@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import guards
+from ._validate import checked_arguments
 from .controllers.base import Controller, ControlOutput, Views
 from .errors import InvalidInputError, InvalidTypeError, RunEndedError
 from .laws import team_terms
@@ -57,6 +58,7 @@ def _takes_nominal(controller: Any) -> bool:
     return "nominal" in params
 
 
+@checked_arguments
 class FormationEnv:
     """A scenario stepped by the caller: ``reset()``, then ``step(commands)`` per period.
 
@@ -155,6 +157,7 @@ class FormationEnv:
         return self._stepper
 
     # -- the run ----------------------------------------------------------------------
+    @checked_arguments
     def reset(self, seed: int | None = None) -> Views:
         """Start the run again at ``t = 0``: fresh sensor, faults and controller state.
 
@@ -180,6 +183,7 @@ class FormationEnv:
         self._loop = 0.0
         return self._views
 
+    @checked_arguments
     def step(self, commands: Any = None) -> tuple[Views, dict[str, Any]]:
         """One control period from the current sample.
 
@@ -285,6 +289,7 @@ class FormationEnv:
                             cause=" (given to FormationEnv.step)")
         return u
 
+    @checked_arguments
     def result(self) -> SimResult:
         """The run so far: every sample whose commands are computed (all at the end).
 

@@ -113,6 +113,7 @@ class _PerfectSensor:
         return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class PerfectSensing:
     """Exact, instantaneous sensing of every neighbour (the default)."""
@@ -396,6 +397,7 @@ def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
     return _SensorUnion(sensors, row0)
 
 
+@v.checked_arguments
 @dataclass(frozen=True)
 class Sensing:
     """Imperfect sensing: noise, range, latency and loss of what each robot sees of the others.

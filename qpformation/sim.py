@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from . import __version__, _resultfile, guards
 from ._io import atomic_write
+from ._validate import checked_arguments, flag
 from .controllers.base import Controller
 from .dynamics import RobotModel
 from .errors import InvalidTypeError, ResultFileError
@@ -35,6 +36,7 @@ __all__ = ["SimResult", "simulate"]
 FloatArray = NDArray[np.float64]
 
 
+@checked_arguments
 @dataclass(eq=False)
 class SimResult:
     """A simulated run: arrays over time plus names and metadata.
@@ -176,6 +178,7 @@ class SimResult:
         d = self.positions[:, self.target] - self.positions[:, self.source]
         return np.asarray(np.linalg.norm(d, axis=-1))
 
+    @checked_arguments
     def to_frame(self) -> pd.DataFrame:
         """Long format: one row per (time, robot)."""
         T, n = self.modes.shape
@@ -206,6 +209,7 @@ class SimResult:
             "distance": self.edge_distances().ravel(),
         })
 
+    @checked_arguments
     def save(self, path: str | Path) -> Path:
         """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly.
 
@@ -218,8 +222,8 @@ class SimResult:
             The file cannot be written (no such folder, a folder of that name, no
             permission); the message names it.
         """
-        if not isinstance(path, (str, os.PathLike)):
-            raise InvalidTypeError(f"SimResult.save takes a path, got {path!r}")
+        if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+            raise InvalidTypeError(f"SimResult.save takes a file's path, got {path!r}")
         path = Path(path)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         for k, a in self.info.items():
@@ -237,6 +241,7 @@ class SimResult:
         return path
 
     @classmethod
+    @checked_arguments
     def load(cls, path: str | Path) -> SimResult:
         """Read a file written by :meth:`save`.
 
@@ -494,6 +499,7 @@ def _start(scenario: Scenario, controller: Controller, seed: int) -> _Stepper:
                     exact)
 
 
+@checked_arguments
 def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
              progress: bool = False) -> SimResult:
     """Run ``controller`` on ``scenario``.
@@ -522,6 +528,7 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
     if not isinstance(controller, Controller):
         raise InvalidTypeError(f"simulate() takes a controller, got {controller!r}")
+    flag(progress, "simulate: progress")
     t_setup = time.perf_counter()
     stepper = _start(scenario, controller, seed)
     t_loop = time.perf_counter()

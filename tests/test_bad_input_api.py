@@ -6,6 +6,7 @@ Each case raises a ``qf.QPFormationError`` that is also a ``ValueError`` (or a
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -376,3 +377,202 @@ def test_integrate_arc_of_a_point_state() -> None:
 def test_reference_velocity_of_mismatched_lengths() -> None:
     rejects(lambda: qf.dynamics.reference_velocity(np.zeros(3), np.zeros(2), np.zeros(3), 0.15),
             "reference_velocity", "(2,)")
+
+
+# ------------------------------------------------------------------ constructor arguments
+
+#: Every class of the public API a user builds (protocols, enums and namespaces aside).
+BUILT = sorted(n for n in qf.__all__ if isinstance(getattr(qf, n), type)
+               and not issubclass(getattr(qf, n), (BaseException, Warning, int))
+               and not getattr(getattr(qf, n), "_is_protocol", False) and n != "Region")
+
+
+def test_the_built_classes_are_found() -> None:
+    assert {"Stop", "Slow", "Fail", "SensorDropout", "RangeConstraint", "Scenario",
+            "QPSafetyFilter", "SimResult"} <= set(BUILT)
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_too_many_positional_arguments(name: str) -> None:
+    cls = getattr(qf, name)
+    err = rejects(lambda: cls(*range(40)), f"{name}()", "got 40", "positional", kind=TypeError)
+    assert isinstance(err, qf.InvalidTypeError)
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_unknown_keyword_argument(name: str) -> None:
+    cls = getattr(qf, name)
+    if any(p.kind is p.VAR_KEYWORD for p in inspect.signature(cls).parameters.values()):
+        pytest.raises(qf.QPFormationError, cls, bogus_keyword=1)   # a named error all the same
+        return
+    rejects(lambda: cls(bogus_keyword=1), f"{name}()", "'bogus_keyword'", kind=TypeError)
+
+
+def test_stop_with_five_positional_arguments() -> None:
+    rejects(lambda: qf.Stop("R1", 1.0, 2.0, 3.0, 4.0), "Stop()",
+            "at most 3 positional arguments (robot, start, duration), got 5", kind=TypeError)
+
+
+def test_slow_with_a_misspelt_keyword() -> None:
+    rejects(lambda: qf.Slow("R1", fator=0.5), "Slow()", "'fator'", "did you mean 'factor'",
+            kind=TypeError)
+
+
+def test_fail_with_duration_given_positionally() -> None:
+    rejects(lambda: qf.Fail("R1", 1.0, 2.0), "Fail()", "(robot, at), got 3",
+            "robot, at, start, duration", kind=TypeError)
+
+
+def test_fault_without_a_robot() -> None:
+    rejects(lambda: qf.Stop(), "Stop()", "missing the argument 'robot'", kind=TypeError)
+
+
+def test_argument_given_twice() -> None:
+    rejects(lambda: qf.Stop("R1", robot="R2"), "Stop()", "'robot' twice", kind=TypeError)
+
+
+def test_subclass_of_a_public_class_is_named_by_its_own_name() -> None:
+    class MyStop(qf.Stop):
+        pass
+
+    rejects(lambda: MyStop("R1", 1.0, 2.0, 3.0), "MyStop()", "got 4", kind=TypeError)
+
+
+def test_a_type_error_inside_a_constructor_is_not_renamed() -> None:
+    class Odd(qf.SingleIntegrator):
+        def __post_init__(self) -> None:
+            raise TypeError("my own bug")
+
+    with pytest.raises(TypeError, match="my own bug") as info:
+        Odd()
+    assert not isinstance(info.value, qf.QPFormationError)
+
+
+def test_signature_of_a_checked_class_is_its_own() -> None:
+    assert list(inspect.signature(qf.Stop).parameters) == ["robot", "start", "duration"]
+
+
+@pytest.mark.parametrize("call", ["simulate", "simulate_batch", "control_step"])
+def test_function_called_with_too_many_arguments(call: str) -> None:
+    rejects(lambda: getattr(qf, call)(*range(9)), f"{call}()", "got 9", kind=TypeError)
+
+
+# ------------------------------------------------------------------ progress flags
+
+@pytest.mark.parametrize("progress", ["yes", 1, None, "False"], ids=["yes", "1", "None", "False"])
+def test_simulate_progress_not_a_bool(progress: Any) -> None:
+    rejects(lambda: qf.simulate(scenario(), qf.ClosedFormSwitching(), progress=progress),
+            "simulate: progress", repr(progress), kind=TypeError)
+
+
+@pytest.mark.parametrize("call", ["simulate_batch", "simulate_batch_iter"])
+def test_simulate_batch_progress_not_a_bool(call: str) -> None:
+    rejects(lambda: list(getattr(qf, call)([scenario()], qf.ClosedFormSwitching(),
+                                           progress="yes")),
+            "simulate_batch: progress", "'yes'", kind=TypeError)
+
+
+def test_numpy_bool_progress_is_fine() -> None:
+    qf.simulate(scenario(), qf.ClosedFormSwitching(), progress=np.bool_(False))
+
+
+@pytest.mark.parametrize("flag", ["progress", "figures", "report", "batch", "resume", "force"])
+def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare("paper", tmp_path / "out", **{flag: "yes"}), f"compare: {flag}",
+            kind=TypeError)
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------ found by a hostile sweep
+
+@pytest.mark.parametrize("experiment", [3, None, b"paper"], ids=["int", "None", "bytes"])
+def test_compare_of_something_not_an_experiment(tmp_path: Any, experiment: Any) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare(experiment, tmp_path / "out"), "experiment", repr(experiment),
+            kind=TypeError)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("out", [3, ""], ids=["int", "empty"])
+def test_compare_into_something_not_a_folder(out: Any) -> None:
+    from qpformation.experiment import compare
+
+    rejects(lambda: compare("paper", out), "compare: out", repr(out), kind=TypeError)
+
+
+def test_compare_with_more_jobs_than_the_machine_takes(tmp_path: Any) -> None:
+    import os
+
+    from qpformation.experiment import compare
+    from qpformation.experiment.run import JOBS_PER_CORE
+
+    most = JOBS_PER_CORE * (os.cpu_count() or 1)
+    rejects(lambda: compare("paper", tmp_path / "out", jobs=most + 1), f"jobs = {most + 1}",
+            f"give at most {most}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_load_experiment_of_an_empty_name() -> None:
+    from qpformation.experiment import load_experiment
+
+    rejects(lambda: load_experiment(""), "empty name", "paper")
+
+
+def test_parse_experiment_of_bytes() -> None:
+    from qpformation.experiment import parse_experiment
+
+    rejects(lambda: parse_experiment(b"[experiment]", source="x.toml"),  # type: ignore[arg-type]
+            "x.toml", "TOML text (str)", "bytes", kind=TypeError)
+
+
+def test_check_scenario_of_something_else() -> None:
+    rejects(lambda: qf.limits.check_scenario("x"), "check_scenario()",  # type: ignore[arg-type]
+            "Scenario", "str", kind=TypeError)
+
+
+@pytest.mark.parametrize("call", ["to_frame", "save", "load"])
+def test_result_method_with_too_many_arguments(tmp_path: Any, call: str) -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: getattr(r, call)(tmp_path / "a.npz", 2, 3), f"SimResult.{call}()",
+            "positional argument", "got 3", kind=TypeError)
+
+
+def test_env_step_with_too_many_arguments() -> None:
+    env = qf.FormationEnv(scenario())
+    env.reset()
+    rejects(lambda: env.step(None, None), "FormationEnv.step()", "(commands), got 2",
+            kind=TypeError)
+
+
+def test_save_to_an_empty_path() -> None:
+    r = qf.simulate(scenario(), qf.ClosedFormSwitching())
+    rejects(lambda: r.save(""), "SimResult.save", "''", kind=TypeError)
+
+
+@pytest.mark.parametrize("make", [qf.scenarios.random_tree, qf.scenarios.random_faulted_tree],
+                         ids=["random_tree", "random_faulted_tree"])
+def test_random_team_too_large_for_memory_is_refused_before_it_is_built(make: Any) -> None:
+    err = rejects(lambda: make(10**9), make.__name__, "1000000000 robots", "MEMORY_BUDGET")
+    assert isinstance(err, qf.ResourceLimitError)
+
+
+def test_random_faulted_tree_with_too_many_faults() -> None:
+    err = rejects(lambda: qf.scenarios.random_faulted_tree(5, fault_count=(1, 10**9)),
+                  "fault_count", "1,000,000,000", "MAX_FAULTS")
+    assert isinstance(err, qf.ResourceLimitError)
+
+
+@pytest.mark.parametrize("field,value,says", [
+    ("fault_count", "ab", "fault_count must be a pair"),
+    ("fault_count", 3, "fault_count must be a pair"),
+    ("fault_count", (1.5, 2), "fault_count must be a pair of integers"),
+    ("fault_window", (0.0, "x"), "fault_window[1] must be a number"),
+    ("fault_duration", (1.0, 2.0, 3.0), "fault_duration must be a pair")],
+    ids=["str", "int", "floats", "window-str", "duration-3"])
+def test_random_faulted_tree_ranges_of_the_wrong_kind(field: str, value: Any, says: str
+                                                      ) -> None:
+    rejects(lambda: qf.scenarios.random_faulted_tree(5, **{field: value}), says,
+            kind=TypeError)

@@ -54,6 +54,7 @@ _RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))
 _STOPPED = int(QPStatus.STOPPED)
 
 
+@v.checked_arguments
 class QPSafetyFilter:
     """The QP safety filter: one small QP per robot per step (DESIGN §4).
 

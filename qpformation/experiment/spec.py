@@ -40,7 +40,7 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     label = "qp-osqp"       # optional: the run's label (default: the name)
 
     [sweep]                 # optional: many scenario instances
-    instances = 200
+    instances = 200         # at most qpformation.limits.MAX_INSTANCES (1,000,000)
     robots = [4, 20]        # random_tree only: team size drawn per instance
     perturb = 0.05          # uniform jitter of every initial position [m]
     [sweep.faults]          # random faults per instance
@@ -64,29 +64,38 @@ typo is answered with the nearest name ("did you mean").
 
 Every scenario instance ``k`` gets its own seed, derived from the experiment's
 seed alone (:func:`instance_seed`), so any single run can be re-run by itself.
+Instances are built when their runs start; before the first run, ``compare`` builds
+a bounded sample of them (:func:`qpformation.experiment.run.preflight`), and an
+instance outside it that cannot be built is a failed run whose row says why.
 Turning a spec into scenario instances is :mod:`qpformation.experiment.build`'s job.
 """
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
 import os
 import re
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import limits
+from .._validate import did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
 from ..dynamics import CarLike, SingleIntegrator, Unicycle
-from ..errors import ExperimentError, QPFormationError
+from ..errors import (
+    ExperimentError,
+    InvalidTypeError,
+    QPFormationError,
+    ResourceLimitError,
+)
 from ..faults import Fail, Fault, SensorDropout, Slow, Stop
 from ..sensing import PerfectSensing, Sensing
 
@@ -139,12 +148,6 @@ FAULTS: dict[str, type[Fault]] = {
 
 def _norm(name: str) -> str:
     return re.sub(r"[^a-z0-9]", "", name.lower())
-
-
-def did_you_mean(name: str, known: Sequence[str]) -> str:
-    """``"did you mean 'x'? "`` for the known name nearest to ``name``, or ``""``."""
-    near = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
-    return f"did you mean {near[0]!r}? " if near else ""
 
 
 def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
@@ -493,6 +496,12 @@ def experiment_path(target: str | Path) -> Path:
         ``target`` is neither a file nor a shipped name; the message lists the
         shipped names, and the nearest one when it looks like a typo.
     """
+    if not isinstance(target, (str, os.PathLike)):
+        raise InvalidTypeError(f"experiment: expected a shipped experiment's name or a TOML "
+                               f"file, got {type(target).__name__} {target!r}")
+    if str(target) == "":
+        raise ExperimentError("experiment: empty name; give a shipped experiment's name "
+                              f"({', '.join(shipped_experiments())}) or a TOML file")
     path = Path(target)
     if path.exists():
         return path
@@ -519,14 +528,26 @@ def read_experiment(path: str | Path) -> tuple[str, Path]:
     Raises
     ------
     ExperimentError
-        The file cannot be read or is not UTF-8 text.
+        The file cannot be read, is not a regular file or is not UTF-8 text.
+    ResourceLimitError
+        It is larger than :data:`qpformation.limits.MAX_EXPERIMENT_BYTES`.
     """
     path = experiment_path(path)
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise ExperimentError(f"{path}: not a TOML file (not a regular file)")
+    limit = limits.MAX_EXPERIMENT_BYTES
     try:
-        return path.read_text(encoding="utf-8"), path
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
     except OSError as exc:
         raise ExperimentError(f"{path}: cannot read the experiment file ({exc.strerror})"
                               ) from None
+    if len(data) > limit:
+        raise ResourceLimitError(f"{path}: an experiment file of more than "
+                                 f"{limits.format_bytes(limit)}, over the limit "
+                                 "(qpformation.limits.MAX_EXPERIMENT_BYTES); is it one?")
+    try:
+        return data.decode("utf-8-sig"), path   # a byte-order mark is dropped
     except UnicodeDecodeError:
         raise ExperimentError(f"{path}: not a TOML file (not UTF-8 text)") from None
 
@@ -551,14 +572,20 @@ def parse_spec(text: str, source: str = "<experiment>",
         an instance is built (:mod:`qpformation.experiment.build`).
     """
     ck = Checker(source)
+    if not isinstance(text, str):
+        raise InvalidTypeError(f"{source}: the experiment must be TOML text (str), got "
+                               f"{type(text).__name__}")
     try:
-        doc = tomllib.loads(text)
+        doc = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{source}: not a TOML file ({exc})") from None
     ck.keys(doc, _TOP_KEYS, "")
     exp = ck.table(doc.get("experiment", {}), "experiment")
     ck.keys(exp, _EXPERIMENT_KEYS, "experiment")
     name = ck.string(exp.get("name", default_name), "experiment.name")
+    if not name.isprintable():
+        raise ck.fail("experiment.name", f"must be printable (no line breaks or control "
+                                         f"characters), got {name!r}")
     seed = ck.integer(exp.get("seed", 0), "experiment.seed", minimum=0)
     description = exp.get("description", "")
     if not isinstance(description, str):
@@ -611,7 +638,13 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
         return SweepSpec()
     tab = ck.table(value, "sweep")
     ck.keys(tab, _SWEEP_KEYS, "sweep")
-    instances = ck.integer(tab.get("instances", 1), "sweep.instances", minimum=1)
+    asked = tab.get("instances", 1)
+    if isinstance(asked, (int, float)) and not isinstance(asked, bool) and math.isfinite(asked):
+        try:
+            limits.check_instances(asked)
+        except ResourceLimitError as exc:  # a limit, named with the file and the key
+            raise ResourceLimitError(f"{ck.source}: sweep.instances: {exc}") from None
+    instances = ck.integer(asked, "sweep.instances", minimum=1)
     robots = None
     if "robots" in tab:
         if scen.get("builtin") not in RANDOM_TEAMS:
