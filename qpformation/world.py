@@ -189,7 +189,12 @@ class NavigationFunction:
     world: SphereWorld
     goal: tuple[float, float]
     kappa: float = DEFAULT_KAPPA
-    _unit: SphereWorld | None = field(default=None, init=False, repr=False, compare=False)
+    _coef: FloatArray = field(init=False, repr=False, compare=False)
+    _grad: FloatArray = field(init=False, repr=False, compare=False)
+    _origin: FloatArray = field(init=False, repr=False, compare=False)
+    _goal: FloatArray = field(init=False, repr=False, compare=False)
+    _minima: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False,
+                                            compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.world, SphereWorld):
@@ -203,28 +208,74 @@ class NavigationFunction:
                 "(inside an obstacle or outside the bounds)")
         object.__setattr__(self, "goal", goal)
         object.__setattr__(self, "kappa", k)
+        # Normalised coordinates q̃ = (q − c_0)/r_0: the bounds are the unit disk. Each
+        # obstacle function is affine in (q̃_x, q̃_y, ‖q̃‖², 1):
+        #   β_0 = 1 − ‖q̃‖²,   β_i = ‖q̃‖² − 2 c̃_i·q̃ + ‖c̃_i‖² − r̃_i²,
+        # so that all of them are one matrix product; rows are obstacles (bounds first).
+        # Centred coordinates p = q − c_0 [m]; the obstacle functions of the normalised
+        # coordinates q̃ = p/r_0 (bounds: the unit disk) are affine in (p_x, p_y, ‖p‖², 1):
+        #   β_0 = (r_0² − ‖p‖²)/r_0²,   β_i = (‖p‖² − 2c_i'·p + ‖c_i'‖² − r_i²)/r_0²,
+        # c_i' = c_i − c_0, so all of them are one matrix product (rows: bounds first).
+        (c0, r0) = self.world.bounds
+        c = self.world.centers[1:] - np.asarray(c0)
+        rr = self.world.radii[1:]
+        coef = np.zeros((len(rr) + 1, 4))
+        coef[0] = (0.0, 0.0, -1.0, r0 * r0)
+        coef[1:, 0:2] = -2.0 * c
+        coef[1:, 2] = 1.0
+        coef[1:, 3] = np.einsum("ij,ij->i", c, c) - rr * rr
+        # ∇_p β_i = 2σ_i(p − c_i')/r_0² (σ_0 = −1, c_0' = 0; σ_i = 1), so
+        # Σ_i ∇β_i/β_i = (2/r_0²)(p·Σ_i σ_i/β_i − Σ_i σ_i c_i'/β_i): rows [σ_i, σ_i c_i'].
+        grad = np.zeros((len(rr) + 1, 3))
+        grad[0, 0] = -1.0
+        grad[1:, 0] = 1.0
+        grad[1:, 1:] = c
+        object.__setattr__(self, "_coef", coef / (r0 * r0))
+        object.__setattr__(self, "_grad", np.ascontiguousarray(grad.T))
+        object.__setattr__(self, "_origin", np.asarray(c0, dtype=float))
+        object.__setattr__(self, "_goal", np.asarray(goal, dtype=float))
+        object.__setattr__(self, "_minima", {})
 
-    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
-                                             FloatArray]:
-        """``d, γ, β, ∇β, β⁺`` in the world's normalised coordinates."""
-        w = self.world
-        (c0, r0) = w.bounds
-        unit = SphereWorld(((0.0, 0.0), 1.0), [(((c[0] - c0[0]) / r0, (c[1] - c0[1]) / r0),
-                                                r / r0)
-                                               for c, r in w.obstacles], w.name) \
-            if self._unit is None else self._unit
-        object.__setattr__(self, "_unit", unit)
-        qn = (q - np.asarray(c0)) / r0
-        d = qn - (np.asarray(self.goal) - np.asarray(c0)) / r0
-        gamma = np.einsum("ij,ij->i", d, d)
-        b, db = unit.beta_terms(qn)
-        # Π_{j≠i} β_j without dividing: prefix and suffix products
-        ones = np.ones((len(q), 1))
-        pre = np.cumprod(np.hstack([ones, b[:, :-1]]), axis=1)
-        suf = np.cumprod(np.hstack([ones, b[:, :0:-1]]), axis=1)[:, ::-1]
-        beta = pre[:, -1] * b[:, -1]
-        grad_beta = np.einsum("ki,kij->kj", pre * suf, db)
-        return d, gamma, beta, grad_beta, np.maximum(beta, 0.0)
+    def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``p = q − c_0`` (n, 2) [m], ``e = q − q_goal`` (n, 2) [m], ``γ`` (n,) and ``β_i``.
+
+        ``γ = ‖e‖²/r_0²`` and every obstacle function ``β_i`` (M+1, n) are those of the
+        normalised coordinates [dimensionless]; the ``β_i`` are one matrix product.
+        """
+        p = q - self._origin
+        aug = np.empty((4, len(p)))
+        aug[0] = p[:, 0]
+        aug[1] = p[:, 1]
+        aug[2] = aug[0] * aug[0] + aug[1] * aug[1]
+        aug[3] = 1.0
+        b = self._coef @ aug                                 # (M+1, n): β_0, β_1, ...
+        e = q - self._goal
+        gamma = (e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]) / (self.world.bounds[1] ** 2)
+        return p, e, gamma, b
+
+    def _grad_beta(self, p: FloatArray, b: FloatArray, beta: FloatArray) -> FloatArray:
+        """``r_0²/2 · ∇_q β`` (2, n) [m], ``∇β = Σ_i ∇β_i Π_{j≠i} β_j`` (ref. [9]).
+
+        As ``β·Σ_i ∇β_i/β_i`` (one reciprocal and one product); where some ``β_i`` is
+        exactly 0 that form is 0·∞, and those points take the products of the others
+        without division (prefix and suffix products).
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = self._grad @ (1.0 / b)                       # (3, n): Σσ_i/β_i, Σσ_i c_i'/β_i
+            gb = beta * (p.T * w[0] - w[1:])
+        bad = ~np.isfinite(gb[0] + gb[1])
+        if bad.any():
+            cols = np.flatnonzero(bad)
+            bb = b[:, cols]
+            ones = np.ones((1, len(cols)))
+            pre = np.cumprod(np.vstack([ones, bb[:-1]]), axis=0)
+            suf = np.cumprod(np.vstack([ones, bb[:0:-1]]), axis=0)[::-1]
+            others = pre * suf                               # Π_{j≠i} β_j
+            sigma = self._grad[0][:, None]
+            cen = self._grad[1:].T                           # (M+1, 2): c_i' (0: bounds)
+            dp = p[cols][None, :, :] - cen[:, None, :]       # (M+1, k, 2)
+            gb[:, cols] = np.einsum("ik,ikj->jk", sigma * others, dp)
+        return gb
 
     @cached_property
     def scale(self) -> float:
@@ -235,28 +286,40 @@ class NavigationFunction:
         navigation function is one; the lead uses ``s·φ`` so that its law near the goal
         is the quadratic one's.
         """
-        _, _, beta, _, _ = self._parts(np.array([self.goal], dtype=float))
-        return float(0.5 * self.world.bounds[1] ** 2 * beta[0] ** (1.0 / self.kappa))
+        _, _, _, b = self._betas(np.array([self.goal], dtype=float))
+        beta = float(np.prod(b[:, 0]))
+        return float(0.5 * self.world.bounds[1] ** 2 * beta ** (1.0 / self.kappa))
 
     def value(self, q: FloatArray) -> FloatArray:
-        """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,)."""
+        """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,) (ref. [9])."""
         pts, one = _as_points(q)
-        _, gamma, _, _, beta = self._parts(pts)
+        _, _, gamma, b = self._betas(pts)
+        beta = np.maximum(np.prod(b, axis=0), 0.0)           # β⁺: φ = 1 outside free space
         k = self.kappa
-        out = np.asarray(gamma / (gamma**k + beta) ** (1.0 / k))
+        out = gamma * (gamma**k + beta) ** (-1.0 / k)        # φ = γ/(γ^κ + β)^{1/κ}
         return out[0] if one else out
 
     def gradient(self, q: FloatArray) -> FloatArray:
-        """``∇φ`` [1/m] at the points ``q`` (n, 2) [m], shape (n, 2) (§III)."""
+        """``∇φ`` [1/m] at the points ``q`` (n, 2) [m], shape (n, 2) (§III, ref. [9]).
+
+        ``∇φ = (γ^κ + β)^{−1/κ−1} (β∇γ − (γ/κ)∇β)``, with ``∇_q γ = 2(q − q_goal)/r_0²``
+        and ``∇_q β`` of :meth:`_grad_beta`. Every obstacle function of every point is
+        one matrix product, ``∇β`` one more; no loop over obstacles.
+        """
         pts, one = _as_points(q)
-        d, gamma, _, grad_beta, beta = self._parts(pts)
+        p, e, gamma, b = self._betas(pts)
+        beta = np.prod(b, axis=0)
+        gb = self._grad_beta(p, b, beta)
+        beta_p = np.maximum(beta, 0.0)                       # β⁺ (−∇φ still points out)
         k = self.kappa
-        s = gamma**k + beta
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.where(s > 0, s ** (-1.0 / k - 1.0), 0.0)
-        g = f[:, None] * (beta[:, None] * 2.0 * d - (gamma / k)[:, None] * grad_beta)
-        g = g / self.world.bounds[1]                             # chain rule: q̃ = (q − c_0)/r_0
-        return g[0] if one else g
+        s = gamma**k + beta_p
+        f = (2.0 / self.world.bounds[1] ** 2) * s ** (-1.0 / k) / s   # 2(γ^κ+β)^{−1/κ−1}/r_0²
+        a = f * beta_p
+        c = f * gamma / k
+        out = np.empty((len(pts), 2))
+        out[:, 0] = a * e[:, 0] - c * gb[0]
+        out[:, 1] = a * e[:, 1] - c * gb[1]
+        return out[0] if one else out
 
     def spurious_minima(self, resolution: int = 201) -> FloatArray:
         """Local minima of ``φ`` (k, 2) [m] found on a grid of free space, but the goal.
@@ -270,6 +333,8 @@ class NavigationFunction:
         n = int(resolution)
         if n < 5:
             raise InvalidInputError(f"spurious_minima: resolution must be >= 5, got {n}")
+        if n in self._minima:                                # the object is immutable
+            return self._minima[n].copy()
         xs = np.linspace(cx - r, cx + r, n)
         ys = np.linspace(cy - r, cy + r, n)
         X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -288,7 +353,8 @@ class NavigationFunction:
         found = np.column_stack([xs[ii + 1], ys[jj + 1]])
         step = 2.0 * r / (n - 1)
         far = np.linalg.norm(found - np.asarray(self.goal), axis=1) > 1.5 * step
-        return np.asarray(found[far])
+        self._minima[n] = np.asarray(found[far])
+        return self._minima[n].copy()
 
     def check(self, resolution: int = 201) -> None:
         """Raise if :meth:`spurious_minima` finds a local minimum other than the goal.
