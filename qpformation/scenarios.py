@@ -154,8 +154,8 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
                 critical_radius: float = 1.3, both_directions: bool = False,
                 goal_distance: float = 10.0, max_speed: float = 0.2,
                 robot: RobotModel | None = None, faults: Sequence[Fault] = (),
-                jitter: float = 0.0, duration: float = 60.0, dt: float = 0.05,
-                **kwargs: Any) -> Scenario:
+                jitter: float = 0.0, min_separation: float = 0.0, duration: float = 60.0,
+                dt: float = 0.05, **kwargs: Any) -> Scenario:
     """A random tree formation with a range constraint on every tree edge.
 
     Robot ``R{k}`` (``k >= 1``) follows a uniformly drawn earlier robot at offset
@@ -164,7 +164,9 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     keeps its follower, as in §VI), and also ``RangeConstraint(leader, follower)``
     when ``both_directions``. The robots start at their set-points (plus uniform
     ``jitter`` [m]), with the lead at the origin and its goal ``goal_distance`` [m]
-    away in a random direction.
+    away in a random direction. With ``min_separation > 0`` a robot whose set-point
+    falls closer than that to an earlier robot's draws its leader and direction again
+    (after every first draw, so ``min_separation = 0`` draws what it always drew).
 
     Parameters
     ----------
@@ -188,13 +190,18 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
         Faults of the run.
     jitter : float
         Half-width [m] >= 0 of the uniform perturbation of the start positions.
+    min_separation : float
+        Least distance [m] >= 0 between any two set-points (0: none), so that
+        collision constraints of that size can hold at the set-points. Must be below
+        ``spacing``.
     duration, dt : float
         Simulated time and control period [s].
 
     Raises
     ------
     InvalidInputError
-        A count, seed or length out of range; the message names the argument.
+        A count, seed or length out of range, or a ``min_separation`` that 1,000
+        draws of a robot could not keep; the message names the argument.
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
@@ -205,6 +212,10 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     v.real(spacing, "random_tree: spacing", positive=True)
     v.real(goal_distance, "random_tree: goal_distance", nonnegative=True)
     v.real(jitter, "random_tree: jitter", nonnegative=True)
+    sep = v.real(min_separation, "random_tree: min_separation", nonnegative=True)
+    if sep >= spacing:
+        raise InvalidInputError(f"random_tree: min_separation ({sep}) must be smaller than "
+                                f"spacing ({spacing}): a follower is spacing from its leader")
     rng = np.random.default_rng(seed)
     names = [f"R{k}" for k in range(n)]
     heading = rng.uniform(-math.pi, math.pi)
@@ -212,6 +223,22 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     parents = [int(rng.integers(0, k)) for k in range(1, n)]
     angles = heading + math.pi + rng.uniform(-math.pi / 2, math.pi / 2, size=n - 1)
     offsets = spacing * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    pos = np.zeros((n, 2))
+    for k, p in enumerate(parents):
+        pos[k + 1] = pos[p] + offsets[k]
+        for _ in range(1000 if sep > 0 else 0):
+            if np.min(np.linalg.norm(pos[:k + 1] - pos[k + 1], axis=1)) >= sep:
+                break
+            parents[k] = p = int(rng.integers(0, k + 1))            # draw it again
+            ang = heading + math.pi + rng.uniform(-math.pi / 2, math.pi / 2)
+            offsets[k] = spacing * np.array([math.cos(ang), math.sin(ang)])
+            pos[k + 1] = pos[p] + offsets[k]
+        else:
+            if sep > 0:
+                raise InvalidInputError(
+                    f"random_tree: robot R{k + 1} found no set-point at least "
+                    f"min_separation = {sep} m from the {k + 1} before it in 1000 draws "
+                    f"(seed {seed}); lower min_separation")
     edges = tuple((names[p], names[k + 1], (float(offsets[k, 0]), float(offsets[k, 1])))
                   for k, p in enumerate(parents))
     formation = FormationGraph(lead=names[0], goal=tuple(goal_distance * direction), edges=edges)
@@ -220,9 +247,6 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
         cons.append(RangeConstraint(b, a, radius=radius, critical_radius=critical_radius))
         if both_directions:
             cons.append(RangeConstraint(a, b, radius=radius, critical_radius=critical_radius))
-    pos = np.zeros((n, 2))
-    for k, p in enumerate(parents):
-        pos[k + 1] = pos[p] + offsets[k]
     if jitter:
         pos[1:] += rng.uniform(-jitter, jitter, size=(n - 1, 2))
     return Scenario(formation=formation, constraints=ConstraintGraph(tuple(cons)),
