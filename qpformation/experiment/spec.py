@@ -32,6 +32,11 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     keep_out = 0.3          # optional: every robot keeps out of every obstacle, an
                             # obstacle constraint with critical_radius = radius + 0.3
 
+    [scenario.collisions]   # optional, with either form: every pair of robots at most
+    within = 1.0            # `within` [m] apart at the start (after sweep.perturb) keeps
+    min_distance = 0.3      # apart, a collision constraint (earlier robot the source)
+    critical_distance = 0.5 # [m], > min_distance; within >= critical_distance
+
     [[controllers]]         # the controllers to compare, with their parameters
     name = "closed-form"
     gain = 1.0
@@ -49,6 +54,17 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     robots = "followers"    # "followers", "all" or a list of names
     start = [5.0, 30.0]     # uniform [s]
     duration = [2.0, 10.0]  # uniform [s]; "inf" for good
+    [sweep.world]           # a random sphere world per instance (not with scenario.world)
+    obstacles = [4, 6]      # disk obstacles per instance (or one integer)
+    radius = [0.3, 0.8]     # uniform [m]
+    border = 2.0            # the bounds: the disk midway between the lead's start and goal
+                            # that holds every start and set-point at the goal, 2 m beyond
+    gap = 0.3               # least distance between obstacles, and to the bounds [m]
+    clearance = 0.6         # least distance of an obstacle from every start and set-point
+    keep_out = 0.3          # optional, as scenario.world.keep_out (< clearance)
+    kappa = 8.0             # optional (default qpformation.DEFAULT_KAPPA)
+    attempts = 50           # a world whose navigation function has a spurious minimum is
+                            # drawn again, this many worlds at most
 
 Faults (``[[scenario.faults]]``) name a class of :mod:`qpformation.faults` by
 ``type`` (``stop``, ``slow``, ``fail``, ``sensor-dropout``) and give its keywords
@@ -89,6 +105,7 @@ from ..dynamics import CarLike, SingleIntegrator, Unicycle
 from ..errors import ExperimentError, QPFormationError
 from ..faults import Fail, Fault, SensorDropout, Slow, Stop
 from ..sensing import PerfectSensing, Sensing
+from ..world import DEFAULT_KAPPA
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -104,6 +121,7 @@ __all__ = [
     "ExperimentSpec",
     "SweepFaults",
     "SweepSpec",
+    "SweepWorld",
     "experiment_path",
     "instance_seed",
     "lookup",
@@ -179,9 +197,11 @@ def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
 _TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
 _EXPERIMENT_KEYS = {"name", "seed", "description"}
 _COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings",
-                         "world"}
+                         "world", "collisions"}
 _FULL_SCENARIO_KEYS = _COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
-_SWEEP_KEYS = {"instances", "robots", "perturb", "faults"}
+_SWEEP_KEYS = {"instances", "robots", "perturb", "faults", "world"}
+_SWEEP_WORLD_KEYS = {"obstacles", "radius", "border", "gap", "clearance", "keep_out", "kappa",
+                     "attempts"}
 _SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}
 
 
@@ -358,6 +378,47 @@ class SweepFaults:
 
 
 @dataclass(frozen=True)
+class SweepWorld:
+    """A random sphere world per instance (``[sweep.world]``); ranges are ``(low, high)``.
+
+    Attributes
+    ----------
+    obstacles : (int, int)
+        Number of disk obstacles, drawn uniformly (inclusive).
+    radius : (float, float)
+        Each obstacle's radius [m], drawn uniformly.
+    border : float
+        The world's bounds: the disk centred midway between the lead's start and its
+        goal that holds every robot's start and set-point at the goal with ``border``
+        [m] to spare.
+    gap : float
+        Least distance [m] between two obstacles and between an obstacle and the bounds.
+    clearance : float
+        Least distance [m] from an obstacle to every robot's start and to every
+        set-point with the lead at its goal.
+    keep_out : float or None
+        As ``[scenario.world] keep_out``: every robot keeps out of every obstacle, critical
+        ``keep_out`` [m] from its edge (None: no obstacle constraints).
+    kappa : float
+        ``κ`` of the navigation function [dimensionless] (default
+        :data:`~qpformation.DEFAULT_KAPPA`).
+    attempts : int
+        Worlds drawn at most per instance: a world whose navigation function has a
+        minimum other than the goal (:meth:`~qpformation.NavigationFunction.check`) is
+        drawn again.
+    """
+
+    obstacles: tuple[int, int]
+    radius: tuple[float, float]
+    border: float = 2.0
+    gap: float = 0.3
+    clearance: float = 0.5
+    keep_out: float | None = None
+    kappa: float = DEFAULT_KAPPA
+    attempts: int = 20
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """A sweep (``[sweep]``): many scenario instances.
 
@@ -371,12 +432,15 @@ class SweepSpec:
         Uniform jitter of every initial position [m].
     faults : SweepFaults or None
         Random faults per instance.
+    world : SweepWorld or None
+        A random sphere world per instance.
     """
 
     instances: int = 1
     robots: tuple[int, int] | None = None
     perturb: float = 0.0
     faults: SweepFaults | None = None
+    world: SweepWorld | None = None
 
 
 def instance_seed(seed: int, instance: int) -> int:
@@ -652,5 +716,30 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
         if "factor" in ft and not issubclass(kind, Slow):
             raise ck.fail("sweep.faults.factor", "only a \"slow\" fault takes a factor")
         faults = SweepFaults(kind, count, rob, start, dur, factor)
-    return SweepSpec(instances, robots, perturb, faults)
+    world = _parse_sweep_world(ck, tab["world"], scen) if "world" in tab else None
+    return SweepSpec(instances, robots, perturb, faults, world)
+
+
+def _parse_sweep_world(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepWorld:
+    """``[sweep.world]``: a random sphere world per instance."""
+    key = "sweep.world"
+    tab = ck.table(value, key)
+    ck.keys(tab, _SWEEP_WORLD_KEYS, key)
+    if "world" in scen:
+        raise ck.fail(key, "give either scenario.world (one world) or sweep.world (a random "
+                           "world per instance), not both")
+    count = ck.int_interval(ck.required(tab, "obstacles", key), f"{key}.obstacles", minimum=0)
+    radius = ck.interval(ck.required(tab, "radius", key), f"{key}.radius", positive=True)
+    border = ck.number(tab.get("border", 2.0), f"{key}.border", positive=True)
+    gap = ck.number(tab.get("gap", 0.3), f"{key}.gap", positive=True)
+    clearance = ck.number(tab.get("clearance", 0.5), f"{key}.clearance", positive=True)
+    keep_out = (ck.number(tab["keep_out"], f"{key}.keep_out", positive=True)
+                if "keep_out" in tab else None)
+    if keep_out is not None and keep_out >= clearance:
+        raise ck.fail(f"{key}.keep_out", f"must be smaller than {key}.clearance ({clearance}), "
+                                         f"got {keep_out}: every robot must start outside "
+                                         "the critical band of every obstacle")
+    kappa = ck.number(tab.get("kappa", DEFAULT_KAPPA), f"{key}.kappa", positive=True)
+    attempts = ck.integer(tab.get("attempts", 20), f"{key}.attempts", minimum=1)
+    return SweepWorld(count, radius, border, gap, clearance, keep_out, kappa, attempts)
 
