@@ -17,11 +17,30 @@ from .modes import Mode
 from .scenario import Scenario
 from .sim import SimResult
 
-__all__ = ["GOAL_TOLERANCE", "alpha_bounds", "formation_errors", "mode_switches",
-           "price_of_safety", "summary"]
+__all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kinds",
+           "formation_errors", "mode_switches", "price_of_safety", "summary"]
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
+
+
+#: The summary's count of broken samples per constraint class: column → class name.
+CONSTRAINT_KINDS = {"range_violations": "RangeConstraint",
+                    "obstacle_hits": "ObstacleConstraint",
+                    "collisions": "CollisionConstraint"}
+
+
+def constraint_kinds(result: SimResult) -> np.ndarray:
+    """The class name of each constraint edge of a run (m,), from its metadata.
+
+    ``""`` for every edge when the metadata does not list the constraints.
+    """
+    _result(result, "constraint_kinds")
+    listed = result.meta.get("scenario", {}).get("constraints", [])
+    m = len(result.constraint_labels)
+    if len(listed) != m:
+        return np.full(m, "", dtype=object)
+    return np.array([c.get("type", "") for c in listed], dtype=object)
 
 
 def _result(result: Any, function: str) -> SimResult:
@@ -114,7 +133,14 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     dict
         ``max_g`` (largest g over all edges), ``max_distance`` [m] (largest
         constraint-edge distance), ``unsafe_steps`` (samples × edges with g ≥ 0),
-        ``broken_steps`` (samples × edges with g > 0: the constraint broken),
+        ``broken_steps`` (samples × edges with g > 0: the constraint broken), and
+        the same count for each kind of constraint: ``range_violations`` (range
+        constraints), ``obstacle_hits`` (obstacle constraints) and ``collisions``
+        (collision constraints) (:data:`CONSTRAINT_KINDS`; 0 without that kind),
+        ``min_obstacle_clearance`` [m] (smallest distance of a robot to the edge of an
+        obstacle it keeps out of; NaN without obstacle constraints),
+        ``min_pair_distance`` [m] (smallest distance between the two robots of a
+        collision constraint; NaN without),
         ``max_distance_ratio`` (largest range-edge distance over its radius
         [dimensionless]; NaN without range constraints),
         ``violation_time`` [s] (edge-seconds with g ≥ 0: time a constraint was
@@ -124,7 +150,8 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``mode_switches``, ``chattering_rate`` [1/s] (switches per second while any
         robot is CRITICAL or UNSAFE), ``lead_goal_distance`` [m] (final),
         ``lead_time_to_goal`` [s] (first time within ``goal_tolerance``, NaN if
-        never), ``final_formation_error`` [m] (largest over followers),
+        never), ``lead_at_goal`` (1 if the lead came within ``goal_tolerance`` of its
+        goal, else 0), ``final_formation_error`` [m] (largest over followers),
         ``path_length`` [m] (team total), ``control_effort`` [m²/s] (∫Σ‖v‖² dt of
         the applied velocities), ``control_time_median`` / ``control_time_max`` [s]
         (controller wall time per team step), ``out_of_sight_time`` [s]
@@ -152,6 +179,22 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["max_distance"] = float(dist.max()) if dist.size else float("nan")
     out["unsafe_steps"] = int(np.count_nonzero(g >= 0))
     out["broken_steps"] = int(np.count_nonzero(g > 0))
+    kinds = constraint_kinds(result)
+    for key, kind in CONSTRAINT_KINDS.items():
+        out[key] = int(np.count_nonzero(g[:, kinds == kind] > 0))
+    listed = result.meta.get("scenario", {}).get("constraints", [])
+    obstacle = kinds == "ObstacleConstraint"
+    edge = np.array([c.get("radius", np.nan) if o else np.nan for c, o in zip(listed, obstacle)],
+                    dtype=float)
+    if obstacle.any() and len(g):                    # g = r² − ‖q − c‖²: ‖q − c‖ = √(r² − g)
+        r = edge[obstacle]
+        far = np.sqrt(np.maximum(r * r - g[:, obstacle], 0.0))
+        out["min_obstacle_clearance"] = float((far - r).min())
+    else:
+        out["min_obstacle_clearance"] = float("nan")
+    pair = kinds == "CollisionConstraint"
+    out["min_pair_distance"] = (float(dist[:, pair].min()) if pair.any() and len(dist)
+                                else float("nan"))
     radius = np.array([c.get("radius", np.nan) if c.get("type") == "RangeConstraint" else np.nan
                        for c in result.meta.get("scenario", {}).get("constraints", [])],
                       dtype=float)
@@ -173,6 +216,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["lead_goal_distance"] = float(err[-1, lead])
     arrived = np.flatnonzero(err[:, lead] < goal_tolerance)
     out["lead_time_to_goal"] = float(result.t[arrived[0]]) if len(arrived) else float("nan")
+    out["lead_at_goal"] = int(len(arrived) > 0)
     followers = [k for k in range(len(robots)) if k != lead]
     out["final_formation_error"] = float(err[-1, followers].max()) if followers else 0.0
     steps = np.linalg.norm(np.diff(result.positions, axis=0), axis=-1)

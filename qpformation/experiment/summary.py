@@ -71,6 +71,17 @@ METRICS: dict[str, Metric] = {
     "unsafe_steps": Metric("samples with g ≥ 0, summed over the edges", "samples"),
     "broken_steps": Metric("samples with g > 0 (a constraint broken), summed over the edges",
                            "samples"),
+    "range_violations": Metric("samples with g > 0 of a range constraint, summed over the "
+                               "range edges", "samples"),
+    "obstacle_hits": Metric("samples with g > 0 of an obstacle constraint (a robot inside "
+                            "an obstacle), summed over the obstacle edges", "samples"),
+    "collisions": Metric("samples with g > 0 of a collision constraint (two robots closer "
+                         "than their collision distance), summed over the collision edges",
+                         "samples"),
+    "min_obstacle_clearance": Metric("smallest distance of a robot to the edge of an "
+                                     "obstacle it keeps out of (< 0: inside)", "m", "min"),
+    "min_pair_distance": Metric("smallest distance between the two robots of a collision "
+                                "constraint", "m", "min"),
     "max_distance_ratio": Metric("largest range-edge distance over the edge's radius", ""),
     "entered_unsafe": Metric("1 if some robot was ever in the UNSAFE mode, else 0", ""),
     "time_safe": Metric("time in the SAFE mode, summed over the robots", "robot·s", "min"),
@@ -82,6 +93,8 @@ METRICS: dict[str, Metric] = {
     "lead_goal_distance": Metric("the lead's final distance to its goal", "m"),
     "lead_time_to_goal": Metric("the lead's first time within 1 cm of its goal (never: "
                                 "\"never\")", "s"),
+    "lead_at_goal": Metric("1 if the lead came within 1 cm of its goal, else 0 (the mean: "
+                           "the share of runs)", "", "min"),
     "final_formation_error": Metric("largest final distance of a follower to its "
                                     "set-point", "m"),
     "path_length": Metric("distance travelled, summed over the robots", "m"),
@@ -112,8 +125,10 @@ _PER_ITEM: dict[str, Metric] = {
 }
 
 HEADLINE_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps",
+                    "range_violations", "obstacle_hits", "collisions",
+                    "min_obstacle_clearance", "min_pair_distance",
                     "violation_time", "time_unsafe", "time_critical",
-                    "mode_switches", "chattering_rate", "lead_time_to_goal",
+                    "mode_switches", "chattering_rate", "lead_at_goal", "lead_time_to_goal",
                     "lead_goal_distance", "final_formation_error", "path_length",
                     "control_effort", "control_time_median", "control_time_max")
 """The team-wide metrics of the summaries, in order."""
