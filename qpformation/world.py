@@ -193,6 +193,7 @@ class NavigationFunction:
     _grad: FloatArray = field(init=False, repr=False, compare=False)
     _origin: FloatArray = field(init=False, repr=False, compare=False)
     _goal: FloatArray = field(init=False, repr=False, compare=False)
+    _inv_r02: float = field(init=False, repr=False, compare=False)
     _minima: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False,
                                             compare=False)
 
@@ -234,47 +235,55 @@ class NavigationFunction:
         object.__setattr__(self, "_grad", np.ascontiguousarray(grad.T))
         object.__setattr__(self, "_origin", np.asarray(c0, dtype=float))
         object.__setattr__(self, "_goal", np.asarray(goal, dtype=float))
+        object.__setattr__(self, "_inv_r02", 1.0 / (r0 * r0))
         object.__setattr__(self, "_minima", {})
 
-    def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``p = q − c_0`` (n, 2) [m], ``e = q − q_goal`` (n, 2) [m], ``γ`` (n,) and ``β_i``.
+    def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``aug = (p_x, p_y, ‖p‖², 1)`` (4, n), ``e = q − q_goal`` (2, n) [m], ``γ`` (n,).
 
-        ``γ = ‖e‖²/r_0²`` and every obstacle function ``β_i`` (M+1, n) are those of the
-        normalised coordinates [dimensionless]; the ``β_i`` are one matrix product.
+        ``p = q − c_0`` [m]; ``γ = ‖e‖²/r_0²`` is that of the normalised coordinates
+        [dimensionless], and ``self._coef @ aug`` is every ``β_i`` (M+1, n). Only 1-D
+        arrays are combined (an operation on an (n, 2) array with a (2,) one is several
+        times slower in NumPy than on two (n,) ones).
         """
-        p = q - self._origin
-        aug = np.empty((4, len(p)))
-        aug[0] = p[:, 0]
-        aug[1] = p[:, 1]
-        aug[2] = aug[0] * aug[0] + aug[1] * aug[1]
+        x, y = q[:, 0], q[:, 1]
+        aug = np.empty((4, len(q)))
+        np.subtract(x, self._origin[0], out=aug[0])
+        np.subtract(y, self._origin[1], out=aug[1])
+        np.multiply(aug[0], aug[0], out=aug[2])
+        aug[2] += aug[1] * aug[1]
         aug[3] = 1.0
-        b = self._coef @ aug                                 # (M+1, n): β_0, β_1, ...
-        e = q - self._goal
-        gamma = (e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1]) / (self.world.bounds[1] ** 2)
-        return p, e, gamma, b
+        e = np.empty((2, len(q)))
+        np.subtract(x, self._goal[0], out=e[0])
+        np.subtract(y, self._goal[1], out=e[1])
+        gamma = (e[0] * e[0] + e[1] * e[1]) * self._inv_r02
+        return aug, e, gamma
 
-    def _grad_beta(self, p: FloatArray, b: FloatArray, beta: FloatArray) -> FloatArray:
+    def _grad_beta(self, aug: FloatArray, b: FloatArray, beta: FloatArray) -> FloatArray:
         """``r_0²/2 · ∇_q β`` (2, n) [m], ``∇β = Σ_i ∇β_i Π_{j≠i} β_j`` (ref. [9]).
 
         As ``β·Σ_i ∇β_i/β_i`` (one reciprocal and one product); where some ``β_i`` is
         exactly 0 that form is 0·∞, and those points take the products of the others
         without division (prefix and suffix products).
         """
+        gb = np.empty((2, b.shape[1]))
         with np.errstate(divide="ignore", invalid="ignore"):
             w = self._grad @ (1.0 / b)                       # (3, n): Σσ_i/β_i, Σσ_i c_i'/β_i
-            gb = beta * (p.T * w[0] - w[1:])
-        bad = ~np.isfinite(gb[0] + gb[1])
-        if bad.any():
-            cols = np.flatnonzero(bad)
+            np.multiply(aug[0], w[0], out=gb[0])
+            np.multiply(aug[1], w[0], out=gb[1])
+            gb -= w[1:]
+            gb *= beta
+        if not np.isfinite(w[0].sum()):                  # some 1/β_i is not finite
+            cols = np.flatnonzero(~np.isfinite(w[0]))
             bb = b[:, cols]
             ones = np.ones((1, len(cols)))
             pre = np.cumprod(np.vstack([ones, bb[:-1]]), axis=0)
             suf = np.cumprod(np.vstack([ones, bb[:0:-1]]), axis=0)[::-1]
             others = pre * suf                               # Π_{j≠i} β_j
             sigma = self._grad[0][:, None]
-            cen = self._grad[1:].T                           # (M+1, 2): c_i' (0: bounds)
-            dp = p[cols][None, :, :] - cen[:, None, :]       # (M+1, k, 2)
-            gb[:, cols] = np.einsum("ik,ikj->jk", sigma * others, dp)
+            cen = self._grad[1:]                             # (2, M+1): c_i' (0: bounds)
+            dp = aug[0:2, cols][:, None, :] - cen[:, :, None]    # (2, M+1, k)
+            gb[:, cols] = np.einsum("ik,jik->jk", sigma * others, dp)
         return gb
 
     @cached_property
@@ -286,15 +295,15 @@ class NavigationFunction:
         navigation function is one; the lead uses ``s·φ`` so that its law near the goal
         is the quadratic one's.
         """
-        _, _, _, b = self._betas(np.array([self.goal], dtype=float))
-        beta = float(np.prod(b[:, 0]))
+        aug, _, _ = self._betas(np.array([self.goal], dtype=float))
+        beta = float(np.prod(self._coef @ aug))
         return float(0.5 * self.world.bounds[1] ** 2 * beta ** (1.0 / self.kappa))
 
     def value(self, q: FloatArray) -> FloatArray:
         """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,) (ref. [9])."""
         pts, one = _as_points(q)
-        _, _, gamma, b = self._betas(pts)
-        beta = np.maximum(np.prod(b, axis=0), 0.0)           # β⁺: φ = 1 outside free space
+        aug, _, gamma = self._betas(pts)
+        beta = np.maximum(np.prod(self._coef @ aug, axis=0), 0.0)   # β⁺: φ = 1 outside
         k = self.kappa
         out = gamma * (gamma**k + beta) ** (-1.0 / k)        # φ = γ/(γ^κ + β)^{1/κ}
         return out[0] if one else out
@@ -307,18 +316,22 @@ class NavigationFunction:
         one matrix product, ``∇β`` one more; no loop over obstacles.
         """
         pts, one = _as_points(q)
-        p, e, gamma, b = self._betas(pts)
+        aug, e, gamma = self._betas(pts)
+        b = self._coef @ aug                                 # every β_i (M+1, n)
         beta = np.prod(b, axis=0)
-        gb = self._grad_beta(p, b, beta)
+        gb = self._grad_beta(aug, b, beta)
         beta_p = np.maximum(beta, 0.0)                       # β⁺ (−∇φ still points out)
         k = self.kappa
         s = gamma**k + beta_p
-        f = (2.0 / self.world.bounds[1] ** 2) * s ** (-1.0 / k) / s   # 2(γ^κ+β)^{−1/κ−1}/r_0²
+        f = s ** (-1.0 / k)
+        f *= 2.0 * self._inv_r02
+        f /= s                                               # 2(γ^κ + β)^{−1/κ−1}/r_0²
         a = f * beta_p
-        c = f * gamma / k
+        c = f * gamma
+        c *= 1.0 / k
         out = np.empty((len(pts), 2))
-        out[:, 0] = a * e[:, 0] - c * gb[0]
-        out[:, 1] = a * e[:, 1] - c * gb[1]
+        out[:, 0] = a * e[0] - c * gb[0]
+        out[:, 1] = a * e[1] - c * gb[1]
         return out[0] if one else out
 
     def spurious_minima(self, resolution: int = 201) -> FloatArray:

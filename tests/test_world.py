@@ -29,6 +29,47 @@ def test_gradient_matches_finite_differences(kappa: float) -> None:
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8)
 
 
+def _reference_gradient(nf: qf.NavigationFunction, q: np.ndarray) -> np.ndarray:
+    """ref. [9]'s ∇φ term by term: ∇β = Σ_i ∇β_i Π_{j≠i} β_j with no division."""
+    (c0, r0) = nf.world.bounds
+    qn = (q - c0) / r0
+    d = qn - (np.asarray(nf.goal) - c0) / r0
+    gamma = (d * d).sum(1)
+    cen = (nf.world.centers - c0) / r0
+    rad = nf.world.radii / r0
+    sign = np.r_[-1.0, np.ones(len(rad) - 1)]
+    b = sign * (((qn[:, None] - cen[None]) ** 2).sum(-1) - rad**2)          # (k, M+1)
+    grads = 2.0 * sign[None, :, None] * (qn[:, None] - cen[None])           # (k, M+1, 2)
+    others = np.stack([np.prod(np.delete(b, i, axis=1), axis=1) for i in range(len(rad))], 1)
+    beta = np.prod(b, axis=1)
+    grad_beta = (others[:, :, None] * grads).sum(1)
+    bp = np.maximum(beta, 0.0)
+    k = nf.kappa
+    f = (gamma**k + bp) ** (-1.0 / k - 1.0)
+    return f[:, None] * (bp[:, None] * 2.0 * d - (gamma / k)[:, None] * grad_beta) / r0
+
+
+def test_gradient_is_the_term_by_term_formula_everywhere() -> None:
+    """Free points, points inside obstacles and outside the bounds, and points exactly
+    on an obstacle's edge (where some β_i is 0 and the gradient takes the products of
+    the other β_j): the one-pass gradient is ref. [9]'s formula term by term."""
+    nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
+    rng = np.random.default_rng(3)
+    (cx, cy), r = CORRIDOR.bounds
+    q = rng.uniform(-1.2 * r, 1.2 * r, size=(500, 2)) + (cx, cy)
+    ang = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    rim = np.vstack([np.asarray(c) + rad * np.column_stack([np.cos(ang), np.sin(ang)])
+                     for c, rad in CORRIDOR.obstacles])
+    rim = np.vstack([rim, [[2.1, 3.0], [-2.1, 3.0], [0.5, 3.0]]])
+    pts = np.vstack([q, rim])
+    ref = _reference_gradient(nf, pts)
+    got = nf.gradient(pts)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-12 * np.abs(ref).max())
+    aug, _, _ = nf._betas(pts)
+    assert ((nf._coef @ aug) == 0.0).any()           # the exact-zero path was taken
+
+
 def test_value_is_zero_at_goal_and_one_on_the_boundary() -> None:
     nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
     assert nf.value(np.array([[0.0, 8.0]]))[0] == 0.0
