@@ -11,7 +11,10 @@ robots is CRITICAL or UNSAFE) it measures, in one run:
   inside it (sensing, robot model, faults, recording).
 
 Times are medians over repeats, per step and per robot. The QP filter's rows come
-from :mod:`qpformation.qp.benchmarks`.
+from :mod:`qpformation.qp.benchmarks`. :func:`navigation_rows` times the lead's
+potential gradient: the quadratic one (eq. 3's ``∇φ = q − q_goal``) against the
+navigation function of a sphere world (ref. [9]) on the same points, in one run, and
+prints the ratio.
 
 With ``batch=True`` (``qpformation bench --batch``) it times instead one sweep of
 random tree formations (:func:`batch_sweep`: 4–30 robots, one :class:`~qpformation.Stop`
@@ -38,12 +41,14 @@ from .controllers.closed_form import ClosedFormSwitching
 from .controllers.registry import make_controller
 from .errors import UnsafeStartWarning
 from .faults import Stop
+from .potentials import lead_gradient
 from .scenario import Scenario
 from .scenarios import random_tree
 from .sim import SimResult, simulate
+from .world import NavigationFunction, SphereWorld
 
-__all__ = ["batch_rows", "batch_sweep", "bench_scenario", "closed_form_rows", "main",
-           "time_call"]
+__all__ = ["batch_rows", "batch_sweep", "bench_scenario", "bench_world", "closed_form_rows",
+           "main", "navigation_rows", "time_call"]
 
 
 def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
@@ -103,6 +108,61 @@ def closed_form_rows(sizes: Sequence[int], repeats: int | None = None) -> list[d
             "share critical+unsafe": float(modes[1] + modes[2]),
         })
     return rows
+
+
+def bench_world(obstacles: int = 10, seed: int = 0) -> NavigationFunction:
+    """A navigation function of a 10 m sphere world with ``obstacles`` random disks.
+
+    Disks of radius 0.3–1.0 m, drawn uniformly in the bounds and kept 0.2 m from each
+    other and from the bounds; the goal is (0, 8) m (kept free).
+    """
+    rng = np.random.default_rng(seed)
+    goal = np.array([0.0, 8.0])
+    obs: list[tuple[tuple[float, float], float]] = []
+    while len(obs) < obstacles:
+        r = float(rng.uniform(0.3, 1.0))
+        c = rng.uniform(-10.0, 10.0, size=2)
+        if (np.linalg.norm(c) + r + 0.2 > 10.0 or np.linalg.norm(c - goal) < r + 0.5
+                or any(np.linalg.norm(c - np.asarray(oc)) < r + orad + 0.2
+                       for oc, orad in obs)):
+            continue
+        obs.append(((float(c[0]), float(c[1])), r))
+    world = SphereWorld(bounds=((0.0, 0.0), 10.0), obstacles=obs, name="bench")
+    return NavigationFunction(world, (0.0, 8.0))
+
+
+def navigation_rows(points: int = 1000, obstacles: int = 10, repeats: int = 15,
+                    rounds: int = 5, seed: int = 0) -> list[dict[str, Any]]:
+    """The lead's gradient per robot: quadratic against the navigation function.
+
+    ``points`` free points of :func:`bench_world` (one (n, 2) array); each round times
+    :func:`~qpformation.potentials.lead_gradient` (``q − q_goal``, eq. 3's ``∇φ``) and
+    :meth:`~qpformation.NavigationFunction.gradient` back to back (:func:`time_call`,
+    medians of ``repeats``); the row gives the medians over ``rounds`` and the ratio of
+    those medians, with the smallest and largest ratio of a round (target: 3).
+    """
+    nf = bench_world(obstacles, seed)
+    rng = np.random.default_rng(seed + 1)
+    (c0, r0) = nf.world.bounds
+    q = np.empty((0, 2))
+    while len(q) < points:
+        cand = rng.uniform(-r0, r0, size=(4 * points, 2)) + np.asarray(c0)
+        q = np.vstack([q, cand[nf.world.is_free(cand)]])
+    q = q[:points]
+    goal = np.asarray(nf.goal)
+    quad, nav = [], []
+    for _ in range(rounds):
+        quad.append(time_call(functools.partial(lead_gradient, q, goal), repeats))
+        nav.append(time_call(functools.partial(nf.gradient, q), repeats))
+    tq, tn = statistics.median(quad), statistics.median(nav)
+    ratios = [b / a for a, b in zip(quad, nav)]
+    return [{
+        "points": points, "obstacles": obstacles,
+        "quadratic per robot [ns]": tq / points * 1e9,
+        "navigation per robot [ns]": tn / points * 1e9,
+        "ratio": tn / tq, "ratio min": min(ratios), "ratio max": max(ratios),
+        "target": "ratio <= 3",
+    }]
 
 
 def batch_sweep(instances: int = 1000, *, seed: int = 0, duration: float = 10.0,
@@ -231,6 +291,9 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
         return brows
     rows = closed_form_rows(sizes, repeats)
     _print_rows(rows, "closed-form law and simulator (median per step):")
+    nrows = navigation_rows()
+    _print_rows(nrows, "the lead's gradient, quadratic and navigation function (same run):")
+    rows += nrows
     if qp:
         from .qp import benchmarks
 

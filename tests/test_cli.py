@@ -84,6 +84,17 @@ def test_bench_rows_report_positive_times_for_each_size():
         assert r["per robot [µs]"] == pytest.approx(r["step [µs]"] / r["robots"])
 
 
+def test_navigation_bench_row_times_both_gradients_on_one_world():
+    (row,) = bench.navigation_rows(points=200, obstacles=10, repeats=3, rounds=2)
+    assert row["points"] == 200 and row["obstacles"] == 10
+    assert row["quadratic per robot [ns]"] > 0 and row["navigation per robot [ns]"] > 0
+    assert row["ratio"] == pytest.approx(row["navigation per robot [ns]"]
+                                         / row["quadratic per robot [ns]"])
+    assert row["ratio min"] <= row["ratio max"]
+    nf = bench.bench_world(10)
+    assert len(nf.world.obstacles) == 10
+
+
 def test_run_writes_a_video_and_refuses_a_bad_one_before_running(tmp_path, monkeypatch, capsys):
     from PIL import Image
 
