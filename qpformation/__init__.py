@@ -19,6 +19,7 @@ from .constraints import (
     ObstacleConstraint,
     RangeConstraint,
     Region,
+    ViewMargin,
     region,
 )
 from .controllers import (
@@ -122,6 +123,7 @@ __all__ = [
     "Stop",
     "Unicycle",
     "UnsafeStartWarning",
+    "ViewMargin",
     "Views",
     "DEFAULT_KAPPA",
     "__version__",

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,7 @@ __all__ = [
     "ObstacleConstraint",
     "RangeConstraint",
     "Region",
+    "ViewMargin",
     "region",
 ]
 
@@ -73,6 +74,36 @@ def region(g: float, delta: float) -> str:
     if g >= delta:
         return Region.CRITICAL
     return Region.SAFE
+
+
+class ViewMargin(NamedTuple):
+    """How the sampled filter covers a view error of ``ε`` [m] of the other robot.
+
+    With ``ĝ`` the value in a robot's view, the row uses ``ĝ + m`` for it, with
+
+    .. math:: m = c + s\\,\\sqrt{\\max(o - \\hat g, 0)}
+
+    (``c, s, o``: ``constant``, ``slope``, ``offset``), and adds ``gradient·‖u‖`` to
+    ``∇ĝ·u``: ``m`` bounds ``g − ĝ`` and ``gradient`` bounds ``‖∇g − ∇ĝ‖`` (w.r.t. the
+    robot's own position) over every truth within ``ε`` of the view (``docs/design.md``
+    §5, §15).
+
+    Attributes
+    ----------
+    constant : float
+        [constraint units].
+    slope : float
+        [constraint units per √(constraint unit)].
+    offset : float
+        [constraint units].
+    gradient : float
+        [constraint units per m].
+    """
+
+    constant: float
+    slope: float = 0.0
+    offset: float = 0.0
+    gradient: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -189,13 +220,13 @@ class Constraint:
             g[e], gs[e], gt[e] = row
         return g, gs, gt
 
-    def view_margin(self, eps: float) -> float:
-        """What a view error of ``eps`` [m] adds to ``ĝ`` to keep ``g`` on the truth.
+    def view_margin(self, eps: float) -> ViewMargin | None:
+        """How the sampled rows cover a view error of ``eps`` [m] (:class:`ViewMargin`).
 
-        NaN: unknown (the sampled filter's ``margin`` is defined for range, obstacle
-        and collision constraints).
+        None: unknown (the sampled filter's ``margin`` is defined for range, obstacle
+        and collision constraints, and refused for others).
         """
-        return math.nan
+        return None
 
     def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:
         """Euclidean distance [m] between source and target (for metrics)."""
@@ -247,9 +278,13 @@ class RangeConstraint(Constraint):
         """``L = 2`` [dimensionless]: ``∇²g = 2I`` w.r.t. either robot's position."""
         return 2.0
 
-    def view_margin(self, eps: float) -> float:
-        """``2rε − ε²`` [m²]: keeps the radius ``r − ε`` in the view, ``r`` on the truth."""
-        return float(2.0 * self.radius * eps - eps * eps)
+    def view_margin(self, eps: float) -> ViewMargin:
+        """``m = 2rε − ε²`` [m²]: the radius ``r − ε`` in the view keeps ``r`` on the truth.
+
+        ``g`` is convex, and the single-mover bound of the sampled rows is exact for it,
+        so no gradient term is needed (``docs/design.md`` §5).
+        """
+        return ViewMargin(float(2.0 * self.radius * eps - eps * eps))
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -345,9 +380,9 @@ class ObstacleConstraint(Constraint):
         """``L = 0``: ``∇²g = −2I ⪯ 0`` (concave; the tangent plane bounds ``g`` above)."""
         return 0.0
 
-    def view_margin(self, eps: float) -> float:
-        """0: the robot's own position is exact."""
-        return 0.0
+    def view_margin(self, eps: float) -> ViewMargin:
+        """0: the robot's own position is exact and the obstacle is fixed."""
+        return ViewMargin(0.0)
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -427,9 +462,14 @@ class CollisionConstraint(Constraint):
         """``L = 0``: ``∇²g = −2I ⪯ 0`` (concave; the tangent plane bounds ``g`` above)."""
         return 0.0
 
-    def view_margin(self, eps: float) -> float:
-        """``2dε + ε²`` [m²]: keeps the distance ``d + ε`` in the view, ``d`` on the truth."""
-        return float(2.0 * self.min_distance * eps + eps * eps)
+    def view_margin(self, eps: float) -> ViewMargin:
+        """``m = 2ε‖ê‖`` [m²] with ``‖ê‖ = √(d² − ĝ)``, and ``‖∇g − ∇ĝ‖ ≤ 2ε`` [m].
+
+        For a view ``ê`` of the separation within ``ε`` of the truth ``e``,
+        ``g − ĝ = ‖ê‖² − ‖e‖² ≤ 2ε‖ê‖`` and ``∇g = ∓2e``, so the tangent-plane argument
+        of ``docs/design.md`` §15 holds on the true positions.
+        """
+        return ViewMargin(0.0, 2.0 * eps, float(self.min_distance**2), 2.0 * eps)
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:

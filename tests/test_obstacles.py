@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qpformation as qf
-from qpformation.controllers import perfect_views
+from qpformation.controllers import Views, perfect_views
 from qpformation.laws import team_terms
 from qpformation.qp.problem import FilterOptions, RowKind, assemble, row_plan
 
@@ -169,6 +169,63 @@ def test_one_step_keeps_concave_constraints_whatever_is_stopped_or_slowed(case):
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     g_free = _next_g(sc, out.u, np.ones(len(q)), q)
     assert (g_free <= np.minimum(0.0, (1 - gamma) * g0) + 1e-9).all()
+
+
+def _noisy_views(sc: qf.Scenario, q: np.ndarray, eps: float, rng: np.random.Generator
+                 ) -> Views:
+    """Every view of a neighbour off by at most ``eps`` [m] (own positions exact)."""
+    net = sc.network
+
+    def seen(rows: np.ndarray) -> np.ndarray:
+        e = rng.normal(size=(len(rows), 2))
+        e *= (eps * rng.uniform(0.5, 1.0, size=len(rows)) / np.linalg.norm(e, axis=1))[:, None]
+        return q[rows] + e
+
+    return Views(0.0, q, seen(net.leader), seen(net.source), None, None, seen(net.target))
+
+
+@settings(max_examples=200, suppress_health_check=[HealthCheck.filter_too_much])
+@given(_obstacle_case(), st.floats(0.001, 0.08), st.integers(0, 2**32 - 1))
+def test_the_margin_covers_view_errors_of_concave_constraints(case, eps, seed):
+    """§15: with margin ε and every view within ε, g ≤ 0 one step later on the truth."""
+    sc, factor, gain, gamma = case
+    q = sc.initial_positions()
+    assume((sc.network.constraint_values(q) <= 0).all())
+    views = _noisy_views(sc, q, eps, np.random.default_rng(seed))
+    ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, margin=eps)
+    ctrl.reset(sc.network, sc.dt)
+    out = ctrl.compute(sc.network, views)
+    g1 = _next_g(sc, out.u, factor, q)
+    assert (g1 <= 0).all(), f"g(k+1) = {g1.max()}"
+
+
+def _pressed_pair(ang: float) -> qf.Scenario:
+    """Two robots 1 mm outside their collision distance, each heading for the other."""
+    d = 0.4
+    e = np.array([np.cos(ang), np.sin(ang)])
+    q1 = (d + 0.001) * e
+    f = qf.FormationGraph(lead="R1", goal=(5.0 * e[0], 5.0 * e[1]),
+                          edges=[("R1", "R2", tuple(-1.5 * e))])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        return qf.Scenario(formation=f, constraints=[qf.CollisionConstraint("R1", "R2", d, 0.6)],
+                           initial={"R1": (0.0, 0.0), "R2": tuple(q1)}, duration=1.0,
+                           robot=qf.SingleIntegrator(0.5), dt=0.1)
+
+
+def test_without_the_margin_view_errors_break_a_collision_and_with_it_none() -> None:
+    rng = np.random.default_rng(5)
+    broken = {0.0: 0, 0.03: 0}
+    for k in range(200):
+        sc = _pressed_pair(rng.uniform(-np.pi, np.pi))
+        q = sc.initial_positions()
+        views = _noisy_views(sc, q, 0.03, np.random.default_rng(k))
+        for eps in broken:
+            ctrl = qf.QPSafetyFilter(safety="sampled", margin=eps)
+            ctrl.reset(sc.network, sc.dt)
+            u = ctrl.compute(sc.network, views).u
+            broken[eps] += int((_next_g(sc, u, np.ones(2), q) > 0).any())
+    assert broken[0.0] > 20 and broken[0.03] == 0
 
 
 CORRIDOR = qf.SphereWorld(bounds=((0.0, 3.0), 8.0),

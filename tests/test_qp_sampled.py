@@ -277,7 +277,8 @@ def test_what_the_guarantee_does_not_cover_is_refused():
         qf.ConvexConstraint("R2", "R1", g=mine.g, grad_source=mine.grad_source,
                             grad_target=mine.grad_target, threshold=-0.5, curvature=2.0)]))
     qf.simulate(bounded.replace(duration=1.0), qf.QPSafetyFilter(safety="sampled"))
-    with pytest.raises(qf.InvalidInputError, match="range constraints only"):
+    with pytest.raises(qf.InvalidInputError, match=r"R2->R1 \(ConvexConstraint\) does not say "
+                                                   "how a view error changes its g"):
         qf.simulate(bounded, qf.QPSafetyFilter(safety="sampled", margin=0.01))
     with pytest.raises(qf.InvalidInputError, match="curvature"):
         qf.ConvexConstraint("R2", "R1", g=mine.g, grad_source=mine.grad_source,

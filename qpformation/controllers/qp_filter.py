@@ -81,7 +81,9 @@ class QPSafetyFilter:
         [dimensionless] (``safety="sampled"``).
     margin : float
         ``ε ≥ 0`` [m] (``safety="sampled"``): range constraints are kept with radius
-        ``r − ε`` in each robot's view; covers view errors up to ``ε`` (see Notes).
+        ``r − ε`` in each robot's view, collision constraints with ``ĝ + 2ε‖ê‖`` and the
+        row ``∇ĝ·u + 2ε‖u‖`` (obstacles need nothing: own positions are exact); covers
+        view errors up to ``ε`` (see Notes).
     neighbour_motion : {"static", "estimate"}
         ``b_c = 0`` (the paper's ``ġ ≤ 0`` with the neighbour held still) or
         ``b_c = −∂g/∂q_source · v̂_source`` (its estimated velocity);
@@ -131,7 +133,9 @@ class QPSafetyFilter:
     (its command then scaled back as well, down to 0 if need be), and ``u = 0``
     satisfies the condition. **Noise:** with ``margin = ε`` and view errors of the
     neighbour's position at most ``ε`` (own positions exact, as the simulator's
-    sensing has them), the same holds: ``‖d + 2dt u‖ ≤ ‖d̂ + 2dt u‖ + ε ≤ r``. For
+    sensing has them), the same holds: ``‖d + 2dt u‖ ≤ ‖d̂ + 2dt u‖ + ε ≤ r``; for a
+    collision constraint the margin bounds the true tangent-plane rows by the viewed
+    ones (``docs/design.md`` §15). For
     Gaussian noise of standard deviation ``σ`` per coordinate, a view error exceeds
     ``ε`` with probability ``exp(−ε²/2σ²)`` per view and step (``ε = 4σ``: 3.4e-4);
     latency ``τ`` adds at most ``v·τ``. The guarantee is for
@@ -226,7 +230,8 @@ class QPSafetyFilter:
         QPFormationError
             ``safety="sampled"`` on a scenario it cannot guarantee: robots other than
             :class:`~qpformation.SingleIntegrator`, a constraint with no curvature
-            bound, or ``margin > 0`` with a constraint that is not a range constraint.
+            bound, or ``margin > 0`` with a constraint whose ``view_margin`` is unknown
+            (a user's :class:`~qpformation.ConvexConstraint`).
         """
         self._dt = v.real(dt, "QPSafetyFilter: dt", positive=True)
         if network is self._net:
@@ -336,12 +341,13 @@ def _check_sampled(network: Network, opts: FilterOptions) -> None:
     """Refuse what the sampled guarantee does not cover, naming the culprit."""
     check_sampled_scope(network, "QPSafetyFilter")
     if opts.margin > 0:
-        other = np.flatnonzero(~np.isfinite(network.range_radius))
-        if len(other):
-            c = network.constraints[int(other[0])]
-            raise InvalidInputError(
-                f"QPSafetyFilter(margin={opts.margin}): constraint {c.label} is not a range "
-                "constraint; the margin applies to range constraints only")
+        for c in network.constraints:
+            if c.view_margin(opts.margin) is None:
+                raise InvalidInputError(
+                    f"QPSafetyFilter(margin={opts.margin}): constraint {c.label} "
+                    f"({type(c).__name__}) does not say how a view error changes its g "
+                    "(Constraint.view_margin); the margin applies to range, obstacle and "
+                    "collision constraints")
         small = np.flatnonzero(network.range_radius <= opts.margin)
         if len(small):
             c = network.constraints[int(small[0])]

@@ -34,9 +34,11 @@ rows depend on ``FilterOptions.safety``:
     implies it. A row enters only where it can bind within the speed disk
     (``b_c < ‖∇ĝ‖ v``); ``u_0`` is the SAFE law saturated to ``v`` by norm (the motion
     the law would make). With ``margin = ε`` a range constraint's ``ĝ`` is taken
-    with radius ``r − ε``. The filter then scales the solution back along its ray
-    so that the exact condition holds (:func:`sampled_scale`); see
-    :class:`~qpformation.QPSafetyFilter` for the guarantee.
+    with radius ``r − ε``, a collision constraint's with ``ĝ + 2ε‖ê‖`` and the row
+    ``∇ĝ·u + 2ε‖u‖`` (``Constraint.view_margin``; an obstacle's needs none). The
+    filter then scales the solution back along its ray so that the exact condition
+    holds (:func:`sampled_scale`); see :class:`~qpformation.QPSafetyFilter` for the
+    guarantee.
 
 The positivity row is eq. 6's bound ``∇φ·u ≤ 0`` (so ``φ̇ ≤ 0``) normalised to a
 unit row ``â_φ = ∇φ/‖∇φ‖``, for CRITICAL robots that have a constraint row (in UNSAFE
@@ -287,11 +289,14 @@ class SampledRows:
         ``L`` of the row's constraint.
     dt : float
         Control period [s].
+    grad_error : ndarray (k, g) or None
+        ``λ`` of the row (:class:`RowPlan`): the scale-back keeps ``∇ĝ·x + λ‖x‖``.
     """
 
     bound: FloatArray
     curvature: FloatArray
     dt: float
+    grad_error: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -419,9 +424,17 @@ class RowPlan:
     curvature : ndarray (c,) or None
         ``L`` of each candidate's constraint (``"sampled"``).
     margin_g : ndarray (c,) or None
-        What the margin adds to each candidate's ``ĝ``
+        What the margin adds to each candidate's ``ĝ``, its constant part
         (:meth:`~qpformation.Constraint.view_margin`: ``2rε − ε²`` for a range
-        constraint, whose radius it shrinks to ``r − ε``) [m²] (``"sampled"``).
+        constraint, whose radius it shrinks to ``r − ε``) [constraint units]
+        (``"sampled"`` with ``margin > 0``).
+    margin_slope, margin_offset : ndarray (c,) or None
+        Its part that grows with the view: ``slope·√max(offset − ĝ, 0)`` (``2ε‖ê‖`` for a
+        collision constraint, ``‖ê‖² = d² − ĝ``); None where every slope is 0.
+    grad_error : ndarray (c,) or None
+        ``λ``: a bound on ``‖∇g − ∇ĝ‖`` from the view error [constraint units / m]; the
+        row keeps ``∇ĝ·u + λ‖u‖`` (``2ε`` for a collision constraint); None where every
+        ``λ`` is 0.
     live : ndarray of bool (c,) or None
         Which candidates can be rows: not the source side of a constraint of one
         robot (:attr:`~qpformation.Constraint.unary`), which is its target side
@@ -433,6 +446,9 @@ class RowPlan:
     curvature: FloatArray | None = None
     margin_g: FloatArray | None = None
     live: NDArray[np.bool_] | None = None
+    margin_slope: FloatArray | None = None
+    margin_offset: FloatArray | None = None
+    grad_error: FloatArray | None = None
 
 
 def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
@@ -441,15 +457,31 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
         keeper = network.target
         return RowPlan(keeper, np.argsort(keeper, kind="stable"))
     keeper = np.concatenate([network.target, network.source])
-    margin_g = None
+    margin_g = slope = offset = lam = None
     if opts.margin > 0:
         eps = opts.margin
-        margin_g = np.tile(np.array([c.view_margin(eps) for c in network.constraints],
-                                    dtype=float), 2)
+        vm = np.array([_view_margin(c, eps) for c in network.constraints],
+                      dtype=float).reshape(-1, 4)
+        margin_g = np.tile(vm[:, 0], 2)
+        if vm[:, 1].any():
+            slope, offset = np.tile(vm[:, 1], 2), np.tile(vm[:, 2], 2)
+        if vm[:, 3].any():
+            lam = np.tile(vm[:, 3], 2)
     unary = np.array([c.unary for c in network.constraints], dtype=bool)
     live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
-                   margin_g, live)
+                   margin_g, live, slope, offset, lam)
+
+
+def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
+    """``c.view_margin(eps)`` as four numbers, else an error naming the constraint."""
+    vm = c.view_margin(eps)
+    if vm is None:
+        raise InvalidInputError(
+            f"margin={eps}: constraint {c.label} ({type(c).__name__}) does not say how a "
+            "view error changes its g (Constraint.view_margin); the margin applies to "
+            "range, obstacle and collision constraints")
+    return (float(vm.constant), float(vm.slope), float(vm.offset), float(vm.gradient))
 
 
 def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: bool
@@ -523,11 +555,17 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
         ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
         if plan.margin_g is not None:
-            gval = gval + plan.margin_g                                    # radius r − ε
+            extra = plan.margin_g                                          # range: r − ε
+            if plan.margin_slope is not None and plan.margin_offset is not None:
+                ehat = np.sqrt(np.maximum(plan.margin_offset - gval, 0.0))  # ‖ê‖ = √(d² − ĝ)
+                extra = extra + plan.margin_slope * ehat                   # collision: 2ε‖ê‖
+            gval = gval + extra
         curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
         vmax = net.max_speed
         bound = np.minimum(0.0, (1.0 - opts.gamma) * gval) - NUMERIC_MARGIN
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
+        if plan.grad_error is not None:
+            rate = rate - plan.grad_error * vmax             # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
         include = rate < np.sqrt(nx * nx + ny * ny) * vmax          # can bind within v
         if plan.live is not None:
             include &= plan.live                      # a one-robot constraint: one row
@@ -538,7 +576,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             robots = np.flatnonzero(hit)
         speed = np.sqrt(np.einsum("ij,ij->i", terms.u_nom, terms.u_nom))
         u0 = terms.u_nom * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
-        sampled = (bound, curv)
+        sampled = (bound, curv, plan.grad_error)
     chosen = order[include[order]]
     chosen, slot, rank, counts, width = _pack(keeper, chosen, robots, net.n, every)
     k = len(robots)
@@ -573,7 +611,11 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         cv = np.zeros((k, width))
         bnd[slot, rank] = sampled[0][chosen]
         cv[slot, rank] = sampled[1][chosen]
-        rows_sampled = SampledRows(bnd, cv, float(dt))  # type: ignore[arg-type]
+        lam = None
+        if sampled[2] is not None:
+            lam = np.zeros((k, width))
+            lam[slot, rank] = sampled[2][chosen]
+        rows_sampled = SampledRows(bnd, cv, float(dt), lam)  # type: ignore[arg-type]
     return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
                    gfull, side, modes, None, rows_sampled)
 
@@ -581,7 +623,8 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
 def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     """The largest ``s ∈ [0, 1]`` (k,) for which ``s·x`` keeps every sampled condition.
 
-    For each constraint row, with ``a = ∇ĝ·x`` and ``w = ‖x‖²``, the bound
+    For each constraint row, with ``a = ∇ĝ·x`` (``+ λ‖x‖`` with a margin's gradient
+    term, :class:`RowPlan`) and ``w = ‖x‖²``, the bound
     ``ĝ + 2dt·s·a + 2L·dt²·s²·w ≤ T_c`` (exact for a range constraint) holds on an
     interval of ``s``: ``[0, s⁺]`` where ``ĝ ≤ T_c`` (then ``s = 0`` always works), and
     ``[s⁻, s⁺]`` away from 0 where the view already breaks the condition (noise) and
@@ -595,6 +638,8 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     con = batch.kinds == _CONSTRAINT
     a = batch.gx * x[:, 0:1] + batch.gy * x[:, 1:2]
     w = np.einsum("ij,ij->i", x, x)[:, None]
+    if rows.grad_error is not None:
+        a = a + rows.grad_error * np.sqrt(w)                 # ∇ĝ·x + λ‖x‖
     qa = 2.0 * rows.curvature * dt * dt * w
     qb = 2.0 * dt * a
     qc = np.where(con, batch.gval - rows.bound, -1.0)
