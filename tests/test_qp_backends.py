@@ -187,6 +187,28 @@ def test_osqp_settings_pass_through_and_default_tolerance_is_tight():
         qf.QPSafetyFilter(backend="osqp", eps_abs=-1.0)
 
 
+def test_osqp_that_ends_twice_without_a_verdict_is_decided_exactly():
+    """Two rows pulling a robot in nearly opposite directions (the sampled filter on the
+    forest experiment: cosine −0.99999997), with the positivity row relaxed; an
+    iteration limit of 1 stands for ADMM's stall there. The answer is the exact one."""
+    a = np.array([[-0.44289376, 0.8965741], [0.44267633, -0.89668148]])
+    b = np.array([-2.07463075e-05, -1.71770164e-05])
+    phi = np.array([0.68929816, -0.72447777])
+    phi /= np.linalg.norm(phi)
+    P = np.eye(2) + 1e4 * np.outer(phi, phi)
+    q = np.array([0.13785963, -0.14489555])
+    be = make_backend("osqp", max_iter=1)
+    x, z, status = be.solve(P, q, a, b, key=0)
+    want, lam, found = exact.solve_single(P, q, a, b)
+    assert found and status == qf.qp.QPStatus.OPTIMAL and be.stalls == 1
+    np.testing.assert_allclose(x, want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(z, lam, rtol=1e-12)
+    assert np.all(a @ x <= b + 1e-9)
+    ok = make_backend("osqp")                                 # a verdict: no referee
+    ok.solve(np.eye(2), q, a[:1], b[:1], key=0)
+    assert ok.stalls == 0
+
+
 @pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")
 def test_nearly_parallel_rows_are_merged_for_iterative_solvers():
     from qpformation.qp.backends import _conditioned

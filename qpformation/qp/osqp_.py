@@ -17,7 +17,12 @@ OSQP setting passes through untouched. ADMM at this tolerance stalls on rare
 instances (measured: 3 in 5,000 random ones with OSQP's default Ruiz scaling, 2 others
 without it, and a warm start from an unrelated problem makes it likelier): a solve
 that ends without a verdict is repeated once on a fresh solver with the other scaling
-(``scaling = 10`` ↔ ``0``) before a :class:`SolverError` is raised.
+(``scaling = 10`` ↔ ``0``). If that too ends without a verdict, the problem is decided
+by its exact solution (:func:`~qpformation.qp.exact.solve_single`: the problem has two
+variables) and counted in :attr:`OSQPBackend.stalls`. The sampled filter's rows stall
+ADMM where two constraints pull a robot in nearly opposite directions (rows with
+cosine −0.99999997 and duals of 5.7e5 on the ``forest`` experiment), which raised a
+:class:`SolverError` and ended the run before.
 
 OSQP 1.1 prints "Polishing not needed" from C whenever polishing finds no active row,
 whatever ``verbose`` says; with ``quiet=True`` (default) the backend sends the
@@ -38,6 +43,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError, SolverError
+from . import exact
 from .status import QPStatus
 
 __all__ = ["DEFAULTS", "OSQPBackend"]
@@ -119,7 +125,11 @@ class OSQPBackend:
 
     name = "osqp"
 
+    #: Solves that ended twice without a verdict and were decided exactly (see the module).
+    stalls: int
+
     def __init__(self, quiet: bool = True, **settings: Any):
+        self.stalls = 0
         self.quiet = bool(quiet)
         self._devnull = os.open(os.devnull, os.O_WRONLY) if self.quiet else -1
         self._silenced = False
@@ -178,7 +188,8 @@ class OSQPBackend:
 
         ``key=None`` is a one-off problem: a fresh solver, not kept. A solve that
         stops without a verdict (iteration limit) is repeated once on a fresh solver
-        with the other scaling before a :class:`SolverError` is raised.
+        with the other scaling, then decided by the exact 2-variable solution
+        (counted in :attr:`stalls`).
         """
         r = len(b)
         if key is None:
@@ -194,8 +205,11 @@ class OSQPBackend:
             return np.array(res.x), np.maximum(np.array(res.y[:r]), 0.0), QPStatus.OPTIMAL
         if st in _INFEASIBLE:
             return None, None, QPStatus.INFEASIBLE
-        raise SolverError(f"OSQP did not solve problem {key!r}: status {res.info.status!r} "
-                          f"after {res.info.iter} iterations")
+        self.stalls += 1                                     # twice without a verdict
+        x, z, found = exact.solve_single(P, q, A, b)
+        if found and x is not None:
+            return np.array(x), np.maximum(np.array(z), 0.0), QPStatus.OPTIMAL
+        return None, None, QPStatus.INFEASIBLE
 
     def _run(self, key: Any, r: int, P: FloatArray, q: FloatArray, A: FloatArray,
              b: FloatArray, retry: bool = False) -> Any:
