@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .world import gradients_of_many
+
 __all__ = ["follower_gradient", "follower_potential", "gradients", "lead_gradient",
            "lead_potential", "potentials"]
 
@@ -71,16 +73,42 @@ def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
     is_lead : ndarray of bool (n,)
     navigation : sequence of NavigationFunction or None, optional
         One per lead (in row order): where given, that lead's ``∇φ`` is
-        ``s·∇φ_nav`` of the world's navigation function (``s``: its ``scale``) [m].
+        ``s·∇φ_nav`` of the world's navigation function (``s``: its ``scale``) [m];
+        the leads of a batch, each in its own world, in one pass
+        (:func:`~qpformation.world.gradients_of_many`).
     """
     grad = own - leader_seen - offset
     grad[is_lead] = own[is_lead] - goal
     if any(nf is not None for nf in navigation):
         leads = np.flatnonzero(is_lead)
-        for row, nf in zip(leads, navigation):
-            if nf is not None:
-                grad[row] = nf.scale * nf.gradient(own[row])
+        worlds = _worlds(navigation)
+        rows = leads[worlds.index]
+        grad[rows] = worlds.scale[:, None] * gradients_of_many(worlds.navs, own[rows])
     return grad
+
+
+class _Worlds:
+    """The leads of a batch that have a navigation function: their index, ``s``, and them."""
+
+    def __init__(self, navigation: Sequence[Any]):
+        self.index = np.array([k for k, nf in enumerate(navigation) if nf is not None],
+                              dtype=np.intp)
+        self.navs = tuple(navigation[k] for k in self.index)
+        self.scale = np.array([nf.scale for nf in self.navs])
+
+
+_WORLDS: dict[int, tuple[Sequence[Any], _Worlds]] = {}
+
+
+def _worlds(navigation: Sequence[Any]) -> _Worlds:
+    """:class:`_Worlds` of ``navigation``, kept for the last few (by identity)."""
+    hit = _WORLDS.get(id(navigation))
+    if hit is None or hit[0] is not navigation:
+        if len(_WORLDS) >= 8:
+            _WORLDS.pop(next(iter(_WORLDS)))
+        hit = (navigation, _Worlds(navigation))
+        _WORLDS[id(navigation)] = hit
+    return hit[1]
 
 
 def potentials(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,

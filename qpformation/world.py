@@ -40,7 +40,8 @@ from numpy.typing import NDArray
 from . import _validate as v
 from .errors import InvalidInputError, InvalidTypeError, NavigationFunctionError
 
-__all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "smallest_kappa"]
+__all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "gradients_of_many",
+           "smallest_kappa"]
 
 FloatArray = NDArray[np.float64]
 
@@ -386,6 +387,97 @@ class NavigationFunction:
                 f"navigation function to goal {self.goal}: phi has a local minimum at "
                 f"({x:.3f}, {y:.3f}) (and {len(found) - 1} more); raise kappa "
                 "(qf.smallest_kappa finds the smallest adequate one)")
+
+
+@dataclass(frozen=True)
+class _Stack:
+    """The coefficients of ``L`` navigation functions as planes (·, M, L), padded to ``M``.
+
+    A padding row is ``β ≡ 1`` (coefficients ``(0, 0, 0, 1)``, gradient row 0): it
+    changes neither ``β`` nor ``∇β``, exactly (a product with 1, a sum with 0, both taken
+    row by row in a fixed order), so a world's gradient does not depend on the others
+    stacked with it.
+    """
+
+    coef: FloatArray        # (4, M, L): β_i = c0 p_x + c1 p_y + c2 ‖p‖² + c3
+    grad: FloatArray        # (3, M, L): σ_i, σ_i c_i'
+    origin: FloatArray      # (2, L)
+    goal: FloatArray        # (2, L)
+    inv_r02: FloatArray     # (L,)
+    kappa: FloatArray       # (L,)
+
+    @classmethod
+    def of(cls, navs: Sequence[NavigationFunction]) -> _Stack:
+        m = max(len(nf._coef) for nf in navs)
+        coef = np.zeros((4, m, len(navs)))
+        coef[3] = 1.0
+        grad = np.zeros((3, m, len(navs)))
+        for k, nf in enumerate(navs):
+            coef[:, :len(nf._coef), k] = nf._coef.T
+            grad[:, :len(nf._coef), k] = nf._grad
+        return cls(coef, grad, np.array([nf._origin for nf in navs]).T.copy(),
+                   np.array([nf._goal for nf in navs]).T.copy(),
+                   np.array([nf._inv_r02 for nf in navs]),
+                   np.array([nf.kappa for nf in navs]))
+
+
+_STACKS: dict[int, tuple[Sequence[NavigationFunction], _Stack]] = {}
+
+
+def gradients_of_many(navs: Sequence[NavigationFunction], q: FloatArray) -> FloatArray:
+    """``∇φ_l(q_l)`` [1/m] (L, 2): navigation function ``l`` at the point ``q[l]`` [m].
+
+    :meth:`NavigationFunction.gradient`'s formula (ref. [9]) for ``L`` different worlds,
+    one point each (the leads of a batch of scenarios, each in its own world), in one
+    pass with no loop over worlds or obstacles: every ``β_i`` of every world from its
+    coefficient planes, ``β`` their product, ``∇β = β·Σ_i ∇β_i/β_i``. Products and sums
+    over the obstacles run row by row in a fixed order, so the result for world ``l`` is
+    the same, bit for bit, whatever worlds are stacked with it (a lone run's lead takes
+    this path too, with ``L = 1``); it agrees with :meth:`NavigationFunction.gradient`
+    to rounding. The stacked coefficients are kept for the last few sequences ``navs``
+    (by identity: a network's own tuple). A point where some ``β_i`` is exactly 0 takes
+    its own :meth:`NavigationFunction.gradient`.
+    """
+    key = id(navs)
+    hit = _STACKS.get(key)
+    if hit is None or hit[0] is not navs:
+        if len(_STACKS) >= 8:
+            _STACKS.pop(next(iter(_STACKS)))
+        hit = (navs, _Stack.of(navs))
+        _STACKS[key] = hit
+    st = hit[1]
+    q = np.asarray(q, dtype=float)
+    px = q[:, 0] - st.origin[0]
+    py = q[:, 1] - st.origin[1]
+    pp = px * px + py * py
+    c = st.coef
+    b = c[0] * px
+    b += c[1] * py
+    b += c[2] * pp
+    b += c[3]                                                    # (M, L): every β_i
+    beta = np.multiply.reduce(b, axis=0)                         # row by row
+    g = st.grad
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = 1.0 / b
+        w0 = np.add.reduce(g[0] * r, axis=0)                     # Σσ_i/β_i
+        wx = np.add.reduce(g[1] * r, axis=0)                     # Σσ_i c_i'/β_i
+        wy = np.add.reduce(g[2] * r, axis=0)
+        gbx = (px * w0 - wx) * beta                              # r_0²/2 · ∇β
+        gby = (py * w0 - wy) * beta
+    ex = q[:, 0] - st.goal[0]
+    ey = q[:, 1] - st.goal[1]
+    gamma = (ex * ex + ey * ey) * st.inv_r02
+    beta_p = np.maximum(beta, 0.0)
+    s = gamma**st.kappa + beta_p
+    f = s ** (-1.0 / st.kappa) * (2.0 * st.inv_r02) / s          # 2(γ^κ + β)^{−1/κ−1}/r_0²
+    a = f * beta_p
+    cc = f * gamma * (1.0 / st.kappa)
+    out = np.empty((len(q), 2))
+    out[:, 0] = a * ex - cc * gbx
+    out[:, 1] = a * ey - cc * gby
+    for k in np.flatnonzero(~np.isfinite(w0)):                   # some β_i exactly 0
+        out[k] = navs[int(k)].gradient(q[k])
+    return out
 
 
 def smallest_kappa(world: SphereWorld, goal: tuple[float, float],

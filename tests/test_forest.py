@@ -203,3 +203,15 @@ def test_sampled_filter_keeps_every_kind_on_forest_instances() -> None:
     for key in ("range_violations", "obstacle_hits", "collisions", "lead_at_goal",
                 "lead_time_to_goal"):
         assert re.search(rf"^{key}\s", table, re.M), key
+
+
+def test_batched_forest_runs_equal_lone_runs_bit_for_bit() -> None:
+    """Each lead in its own world, all leads in one pass: a batch changes no bit."""
+    ex = load_experiment(FOREST)
+    scs = [ex.scenario(k).replace(duration=20.0) for k in range(3)]
+    seeds = [ex.seed_of(k) for k in range(3)]
+    for label in ("closed-form", "qp-exact:sampled"):
+        lone = [qf.simulate(s, ex.controller(label).make(), seed=sd) for s, sd in zip(scs, seeds)]
+        batch = qf.simulate_batch(scs, ex.controller(label).make(), seeds=seeds)
+        for a, b in zip(lone, batch):
+            assert np.array_equal(a.positions, b.positions) and np.array_equal(a.modes, b.modes)

@@ -70,6 +70,31 @@ def test_gradient_is_the_term_by_term_formula_everywhere() -> None:
     assert ((nf._coef @ aug) == 0.0).any()           # the exact-zero path was taken
 
 
+def test_many_worlds_at_once_are_each_world_alone() -> None:
+    """gradients_of_many: one point in each of several worlds (a batch's leads) is each
+    world's gradient, and bit for bit the same whatever worlds are stacked with it."""
+    rng = np.random.default_rng(4)
+    worlds = [CORRIDOR, qf.SphereWorld(((0.0, 0.0), 5.0), [], name="empty"),
+              qf.SphereWorld(((2.0, -1.0), 9.0), [((0.0, 0.0), 0.5), ((3.0, 1.0), 1.0),
+                                                  ((-3.0, -4.0), 0.7)], name="three")]
+    goals = [(0.0, 8.0), (1.0, 1.0), (5.0, 3.0)]
+    navs = tuple(qf.NavigationFunction(w, g, k) for w, g, k in zip(worlds, goals, [6, 2, 9]))
+    for _ in range(50):
+        q = np.array([_free_points(w, 1, int(rng.integers(1 << 30)))[0] for w in worlds])
+        many = qf.world.gradients_of_many(navs, q)
+        alone = np.array([nf.gradient(p) for nf, p in zip(navs, q)])
+        np.testing.assert_allclose(many, alone, rtol=1e-10, atol=1e-14)
+        for k in range(3):
+            mixed = navs[k:] + navs[:k]
+            again = qf.world.gradients_of_many(mixed, np.roll(q, -k, axis=0))
+            assert np.array_equal(again[0], many[k])
+            assert np.array_equal(qf.world.gradients_of_many(navs[k:k + 1], q[k:k + 1])[0],
+                                  many[k])
+    edge = np.array([[2.1, 3.0], [1.0, 1.0], [0.5, 0.0]])     # on an obstacle: β_i = 0
+    np.testing.assert_allclose(qf.world.gradients_of_many(navs, edge),
+                               [nf.gradient(p) for nf, p in zip(navs, edge)], rtol=1e-10)
+
+
 def test_value_is_zero_at_goal_and_one_on_the_boundary() -> None:
     nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0))
     assert nf.value(np.array([[0.0, 8.0]]))[0] == 0.0
