@@ -40,7 +40,8 @@ from numpy.typing import NDArray
 from . import _validate as v
 from .errors import InvalidInputError, InvalidTypeError, NavigationFunctionError
 
-__all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "smallest_kappa"]
+__all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "gradients_of_many",
+           "smallest_kappa"]
 
 FloatArray = NDArray[np.float64]
 
@@ -191,7 +192,13 @@ class NavigationFunction:
     world: SphereWorld
     goal: tuple[float, float]
     kappa: float = DEFAULT_KAPPA
-    _unit: SphereWorld | None = field(default=None, init=False, repr=False, compare=False)
+    _coef: FloatArray = field(init=False, repr=False, compare=False)
+    _grad: FloatArray = field(init=False, repr=False, compare=False)
+    _origin: FloatArray = field(init=False, repr=False, compare=False)
+    _goal: FloatArray = field(init=False, repr=False, compare=False)
+    _inv_r02: float = field(init=False, repr=False, compare=False)
+    _minima: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False,
+                                            compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.world, SphereWorld):
@@ -205,28 +212,82 @@ class NavigationFunction:
                 "(inside an obstacle or outside the bounds)")
         object.__setattr__(self, "goal", goal)
         object.__setattr__(self, "kappa", k)
+        # Normalised coordinates q̃ = (q − c_0)/r_0: the bounds are the unit disk. Each
+        # obstacle function is affine in (q̃_x, q̃_y, ‖q̃‖², 1):
+        #   β_0 = 1 − ‖q̃‖²,   β_i = ‖q̃‖² − 2 c̃_i·q̃ + ‖c̃_i‖² − r̃_i²,
+        # so that all of them are one matrix product; rows are obstacles (bounds first).
+        # Centred coordinates p = q − c_0 [m]; the obstacle functions of the normalised
+        # coordinates q̃ = p/r_0 (bounds: the unit disk) are affine in (p_x, p_y, ‖p‖², 1):
+        #   β_0 = (r_0² − ‖p‖²)/r_0²,   β_i = (‖p‖² − 2c_i'·p + ‖c_i'‖² − r_i²)/r_0²,
+        # c_i' = c_i − c_0, so all of them are one matrix product (rows: bounds first).
+        (c0, r0) = self.world.bounds
+        c = self.world.centers[1:] - np.asarray(c0)
+        rr = self.world.radii[1:]
+        coef = np.zeros((len(rr) + 1, 4))
+        coef[0] = (0.0, 0.0, -1.0, r0 * r0)
+        coef[1:, 0:2] = -2.0 * c
+        coef[1:, 2] = 1.0
+        coef[1:, 3] = np.einsum("ij,ij->i", c, c) - rr * rr
+        # ∇_p β_i = 2σ_i(p − c_i')/r_0² (σ_0 = −1, c_0' = 0; σ_i = 1), so
+        # Σ_i ∇β_i/β_i = (2/r_0²)(p·Σ_i σ_i/β_i − Σ_i σ_i c_i'/β_i): rows [σ_i, σ_i c_i'].
+        grad = np.zeros((len(rr) + 1, 3))
+        grad[0, 0] = -1.0
+        grad[1:, 0] = 1.0
+        grad[1:, 1:] = c
+        object.__setattr__(self, "_coef", coef / (r0 * r0))
+        object.__setattr__(self, "_grad", np.ascontiguousarray(grad.T))
+        object.__setattr__(self, "_origin", np.asarray(c0, dtype=float))
+        object.__setattr__(self, "_goal", np.asarray(goal, dtype=float))
+        object.__setattr__(self, "_inv_r02", 1.0 / (r0 * r0))
+        object.__setattr__(self, "_minima", {})
 
-    def _parts(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
-                                             FloatArray]:
-        """``d, γ, β, ∇β, β⁺`` in the world's normalised coordinates."""
-        w = self.world
-        (c0, r0) = w.bounds
-        unit = SphereWorld(((0.0, 0.0), 1.0), [(((c[0] - c0[0]) / r0, (c[1] - c0[1]) / r0),
-                                                r / r0)
-                                               for c, r in w.obstacles], w.name) \
-            if self._unit is None else self._unit
-        object.__setattr__(self, "_unit", unit)
-        qn = (q - np.asarray(c0)) / r0
-        d = qn - (np.asarray(self.goal) - np.asarray(c0)) / r0
-        gamma = np.einsum("ij,ij->i", d, d)
-        b, db = unit.beta_terms(qn)
-        # Π_{j≠i} β_j without dividing: prefix and suffix products
-        ones = np.ones((len(q), 1))
-        pre = np.cumprod(np.hstack([ones, b[:, :-1]]), axis=1)
-        suf = np.cumprod(np.hstack([ones, b[:, :0:-1]]), axis=1)[:, ::-1]
-        beta = pre[:, -1] * b[:, -1]
-        grad_beta = np.einsum("ki,kij->kj", pre * suf, db)
-        return d, gamma, beta, grad_beta, np.maximum(beta, 0.0)
+    def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``aug = (p_x, p_y, ‖p‖², 1)`` (4, n), ``e = q − q_goal`` (2, n) [m], ``γ`` (n,).
+
+        ``p = q − c_0`` [m]; ``γ = ‖e‖²/r_0²`` is that of the normalised coordinates
+        [dimensionless], and ``self._coef @ aug`` is every ``β_i`` (M+1, n). Only 1-D
+        arrays are combined (an operation on an (n, 2) array with a (2,) one is several
+        times slower in NumPy than on two (n,) ones).
+        """
+        x, y = q[:, 0], q[:, 1]
+        aug = np.empty((4, len(q)))
+        np.subtract(x, self._origin[0], out=aug[0])
+        np.subtract(y, self._origin[1], out=aug[1])
+        np.multiply(aug[0], aug[0], out=aug[2])
+        aug[2] += aug[1] * aug[1]
+        aug[3] = 1.0
+        e = np.empty((2, len(q)))
+        np.subtract(x, self._goal[0], out=e[0])
+        np.subtract(y, self._goal[1], out=e[1])
+        gamma = (e[0] * e[0] + e[1] * e[1]) * self._inv_r02
+        return aug, e, gamma
+
+    def _grad_beta(self, aug: FloatArray, b: FloatArray, beta: FloatArray) -> FloatArray:
+        """``r_0²/2 · ∇_q β`` (2, n) [m], ``∇β = Σ_i ∇β_i Π_{j≠i} β_j`` (ref. [9]).
+
+        As ``β·Σ_i ∇β_i/β_i`` (one reciprocal and one product); where some ``β_i`` is
+        exactly 0 that form is 0·∞, and those points take the products of the others
+        without division (prefix and suffix products).
+        """
+        gb = np.empty((2, b.shape[1]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = self._grad @ (1.0 / b)                       # (3, n): Σσ_i/β_i, Σσ_i c_i'/β_i
+            np.multiply(aug[0], w[0], out=gb[0])
+            np.multiply(aug[1], w[0], out=gb[1])
+            gb -= w[1:]
+            gb *= beta
+        if not np.isfinite(w[0].sum()):                  # some 1/β_i is not finite
+            cols = np.flatnonzero(~np.isfinite(w[0]))
+            bb = b[:, cols]
+            ones = np.ones((1, len(cols)))
+            pre = np.cumprod(np.vstack([ones, bb[:-1]]), axis=0)
+            suf = np.cumprod(np.vstack([ones, bb[:0:-1]]), axis=0)[::-1]
+            others = pre * suf                               # Π_{j≠i} β_j
+            sigma = self._grad[0][:, None]
+            cen = self._grad[1:]                             # (2, M+1): c_i' (0: bounds)
+            dp = aug[0:2, cols][:, None, :] - cen[:, :, None]    # (2, M+1, k)
+            gb[:, cols] = np.einsum("ik,jik->jk", sigma * others, dp)
+        return gb
 
     @cached_property
     def scale(self) -> float:
@@ -237,28 +298,44 @@ class NavigationFunction:
         navigation function is one; the lead uses ``s·φ`` so that its law near the goal
         is the quadratic one's.
         """
-        _, _, beta, _, _ = self._parts(np.array([self.goal], dtype=float))
-        return float(0.5 * self.world.bounds[1] ** 2 * beta[0] ** (1.0 / self.kappa))
+        aug, _, _ = self._betas(np.array([self.goal], dtype=float))
+        beta = float(np.prod(self._coef @ aug))
+        return float(0.5 * self.world.bounds[1] ** 2 * beta ** (1.0 / self.kappa))
 
     def value(self, q: FloatArray) -> FloatArray:
-        """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,)."""
+        """``φ`` [dimensionless] at the points ``q`` (n, 2) [m], shape (n,) (ref. [9])."""
         pts, one = _as_points(q)
-        _, gamma, _, _, beta = self._parts(pts)
+        aug, _, gamma = self._betas(pts)
+        beta = np.maximum(np.prod(self._coef @ aug, axis=0), 0.0)   # β⁺: φ = 1 outside
         k = self.kappa
-        out = np.asarray(gamma / (gamma**k + beta) ** (1.0 / k))
+        out = gamma * (gamma**k + beta) ** (-1.0 / k)        # φ = γ/(γ^κ + β)^{1/κ}
         return out[0] if one else out
 
     def gradient(self, q: FloatArray) -> FloatArray:
-        """``∇φ`` [1/m] at the points ``q`` (n, 2) [m], shape (n, 2) (§III)."""
+        """``∇φ`` [1/m] at the points ``q`` (n, 2) [m], shape (n, 2) (§III, ref. [9]).
+
+        ``∇φ = (γ^κ + β)^{−1/κ−1} (β∇γ − (γ/κ)∇β)``, with ``∇_q γ = 2(q − q_goal)/r_0²``
+        and ``∇_q β`` of :meth:`_grad_beta`. Every obstacle function of every point is
+        one matrix product, ``∇β`` one more; no loop over obstacles.
+        """
         pts, one = _as_points(q)
-        d, gamma, _, grad_beta, beta = self._parts(pts)
+        aug, e, gamma = self._betas(pts)
+        b = self._coef @ aug                                 # every β_i (M+1, n)
+        beta = np.prod(b, axis=0)
+        gb = self._grad_beta(aug, b, beta)
+        beta_p = np.maximum(beta, 0.0)                       # β⁺ (−∇φ still points out)
         k = self.kappa
-        s = gamma**k + beta
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = np.where(s > 0, s ** (-1.0 / k - 1.0), 0.0)
-        g = f[:, None] * (beta[:, None] * 2.0 * d - (gamma / k)[:, None] * grad_beta)
-        g = g / self.world.bounds[1]                             # chain rule: q̃ = (q − c_0)/r_0
-        return g[0] if one else g
+        s = gamma**k + beta_p
+        f = s ** (-1.0 / k)
+        f *= 2.0 * self._inv_r02
+        f /= s                                               # 2(γ^κ + β)^{−1/κ−1}/r_0²
+        a = f * beta_p
+        c = f * gamma
+        c *= 1.0 / k
+        out = np.empty((len(pts), 2))
+        out[:, 0] = a * e[0] - c * gb[0]
+        out[:, 1] = a * e[1] - c * gb[1]
+        return out[0] if one else out
 
     def spurious_minima(self, resolution: int = 201) -> FloatArray:
         """Local minima of ``φ`` (k, 2) [m] found on a grid of free space, but the goal.
@@ -272,6 +349,8 @@ class NavigationFunction:
         n = int(resolution)
         if n < 5:
             raise InvalidInputError(f"spurious_minima: resolution must be >= 5, got {n}")
+        if n in self._minima:                                # the object is immutable
+            return self._minima[n].copy()
         xs = np.linspace(cx - r, cx + r, n)
         ys = np.linspace(cy - r, cy + r, n)
         X, Y = np.meshgrid(xs, ys, indexing="ij")
@@ -290,7 +369,8 @@ class NavigationFunction:
         found = np.column_stack([xs[ii + 1], ys[jj + 1]])
         step = 2.0 * r / (n - 1)
         far = np.linalg.norm(found - np.asarray(self.goal), axis=1) > 1.5 * step
-        return np.asarray(found[far])
+        self._minima[n] = np.asarray(found[far])
+        return self._minima[n].copy()
 
     def check(self, resolution: int = 201) -> None:
         """Raise if :meth:`spurious_minima` finds a local minimum other than the goal.
@@ -309,6 +389,97 @@ class NavigationFunction:
                 f"navigation function to goal {self.goal}: phi has a local minimum at "
                 f"({x:.3f}, {y:.3f}) (and {len(found) - 1} more); raise kappa "
                 "(qf.smallest_kappa finds the smallest adequate one)")
+
+
+@dataclass(frozen=True)
+class _Stack:
+    """The coefficients of ``L`` navigation functions as planes (·, M, L), padded to ``M``.
+
+    A padding row is ``β ≡ 1`` (coefficients ``(0, 0, 0, 1)``, gradient row 0): it
+    changes neither ``β`` nor ``∇β``, exactly (a product with 1, a sum with 0, both taken
+    row by row in a fixed order), so a world's gradient does not depend on the others
+    stacked with it.
+    """
+
+    coef: FloatArray        # (4, M, L): β_i = c0 p_x + c1 p_y + c2 ‖p‖² + c3
+    grad: FloatArray        # (3, M, L): σ_i, σ_i c_i'
+    origin: FloatArray      # (2, L)
+    goal: FloatArray        # (2, L)
+    inv_r02: FloatArray     # (L,)
+    kappa: FloatArray       # (L,)
+
+    @classmethod
+    def of(cls, navs: Sequence[NavigationFunction]) -> _Stack:
+        m = max(len(nf._coef) for nf in navs)
+        coef = np.zeros((4, m, len(navs)))
+        coef[3] = 1.0
+        grad = np.zeros((3, m, len(navs)))
+        for k, nf in enumerate(navs):
+            coef[:, :len(nf._coef), k] = nf._coef.T
+            grad[:, :len(nf._coef), k] = nf._grad
+        return cls(coef, grad, np.array([nf._origin for nf in navs]).T.copy(),
+                   np.array([nf._goal for nf in navs]).T.copy(),
+                   np.array([nf._inv_r02 for nf in navs]),
+                   np.array([nf.kappa for nf in navs]))
+
+
+_STACKS: dict[int, tuple[Sequence[NavigationFunction], _Stack]] = {}
+
+
+def gradients_of_many(navs: Sequence[NavigationFunction], q: FloatArray) -> FloatArray:
+    """``∇φ_l(q_l)`` [1/m] (L, 2): navigation function ``l`` at the point ``q[l]`` [m].
+
+    :meth:`NavigationFunction.gradient`'s formula (ref. [9]) for ``L`` different worlds,
+    one point each (the leads of a batch of scenarios, each in its own world), in one
+    pass with no loop over worlds or obstacles: every ``β_i`` of every world from its
+    coefficient planes, ``β`` their product, ``∇β = β·Σ_i ∇β_i/β_i``. Products and sums
+    over the obstacles run row by row in a fixed order, so the result for world ``l`` is
+    the same, bit for bit, whatever worlds are stacked with it (a lone run's lead takes
+    this path too, with ``L = 1``); it agrees with :meth:`NavigationFunction.gradient`
+    to rounding. The stacked coefficients are kept for the last few sequences ``navs``
+    (by identity: a network's own tuple). A point where some ``β_i`` is exactly 0 takes
+    its own :meth:`NavigationFunction.gradient`.
+    """
+    key = id(navs)
+    hit = _STACKS.get(key)
+    if hit is None or hit[0] is not navs:
+        if len(_STACKS) >= 8:
+            _STACKS.pop(next(iter(_STACKS)))
+        hit = (navs, _Stack.of(navs))
+        _STACKS[key] = hit
+    st = hit[1]
+    q = np.asarray(q, dtype=float)
+    px = q[:, 0] - st.origin[0]
+    py = q[:, 1] - st.origin[1]
+    pp = px * px + py * py
+    c = st.coef
+    b = c[0] * px
+    b += c[1] * py
+    b += c[2] * pp
+    b += c[3]                                                    # (M, L): every β_i
+    beta = np.multiply.reduce(b, axis=0)                         # row by row
+    g = st.grad
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = 1.0 / b
+        w0 = np.add.reduce(g[0] * r, axis=0)                     # Σσ_i/β_i
+        wx = np.add.reduce(g[1] * r, axis=0)                     # Σσ_i c_i'/β_i
+        wy = np.add.reduce(g[2] * r, axis=0)
+        gbx = (px * w0 - wx) * beta                              # r_0²/2 · ∇β
+        gby = (py * w0 - wy) * beta
+    ex = q[:, 0] - st.goal[0]
+    ey = q[:, 1] - st.goal[1]
+    gamma = (ex * ex + ey * ey) * st.inv_r02
+    beta_p = np.maximum(beta, 0.0)
+    s = gamma**st.kappa + beta_p
+    f = s ** (-1.0 / st.kappa) * (2.0 * st.inv_r02) / s          # 2(γ^κ + β)^{−1/κ−1}/r_0²
+    a = f * beta_p
+    cc = f * gamma * (1.0 / st.kappa)
+    out = np.empty((len(q), 2))
+    out[:, 0] = a * ex - cc * gbx
+    out[:, 1] = a * ey - cc * gby
+    for k in np.flatnonzero(~np.isfinite(w0)):                   # some β_i exactly 0
+        out[k] = navs[int(k)].gradient(q[k])
+    return out
 
 
 def smallest_kappa(world: SphereWorld, goal: tuple[float, float],
