@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,7 +76,9 @@ def region(g: float, delta: float) -> str:
     return Region.SAFE
 
 
-class ViewMargin(NamedTuple):
+@v.checked_arguments
+@dataclass(frozen=True)
+class ViewMargin:
     """How the sampled filter covers a view error of ``ε`` [m] of the other robot.
 
     With ``ĝ`` the value in a robot's view, the row uses ``ĝ + m`` for it, with

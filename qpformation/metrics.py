@@ -14,6 +14,7 @@ import numpy as np
 from . import _validate as v
 from .errors import InvalidInputError, InvalidTypeError
 from .modes import Mode
+from .qp.status import QPStatus
 from .scenario import Scenario
 from .sim import SimResult
 
@@ -22,6 +23,8 @@ __all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kin
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
+
+_DECIDED = int(QPStatus.DECIDED_EXACTLY)
 
 
 #: The summary's count of broken samples per constraint class: column → class name.
@@ -159,6 +162,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         the scenario's ``Sensing.sensing_range``; 0 without a range),
         ``held_views`` (samples × views at which a robot held an old view of a
         neighbour, ``SimResult.info["seen_*"]``; 0 when the sensor does not say);
+        ``exact_decisions`` (samples × robots whose QP the backend left without a
+        verdict and the exact 2-variable solution decided, status
+        ``QPStatus.DECIDED_EXACTLY``: OSQP after a stall; 0 without a QP);
         ``price_of_safety`` [m²/s²] (mean over the steps of :func:`price_of_safety`) and
         ``price_of_safety_max``; and per edge ``max_g[E]``,
         ``max_distance[E]``, ``violation_time[E]``, per robot ``time_safe[R]``,
@@ -233,6 +239,9 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     out["held_views"] = int(sum(np.count_nonzero(~np.asarray(result.info[key], dtype=bool))
                                 for key in ("seen_leader", "seen_source", "seen_target")
                                 if key in result.info))
+    status = result.info.get("status")
+    out["exact_decisions"] = (int(np.count_nonzero(np.asarray(status) == _DECIDED))
+                              if status is not None else 0)
     price = price_of_safety(result)[held]
     out["price_of_safety"] = float(price.mean()) if len(price) else float("nan")
     out["price_of_safety_max"] = float(price.max()) if len(price) else float("nan")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import builtins
+import warnings
 
 import numpy as np
 import pytest
@@ -260,13 +261,31 @@ def test_osqp_that_ends_twice_without_a_verdict_is_decided_exactly():
     be = make_backend("osqp", max_iter=1)
     x, z, status = be.solve(P, q, a, b, key=0)
     want, lam, found = exact.solve_single(P, q, a, b)
-    assert found and status == qf.qp.QPStatus.OPTIMAL and be.stalls == 1
+    assert found and status == qf.qp.QPStatus.DECIDED_EXACTLY and be.stalls == 1
     np.testing.assert_allclose(x, want, rtol=0, atol=1e-12)
     np.testing.assert_allclose(z, lam, rtol=1e-12)
     assert np.all(a @ x <= b + 1e-9)
     ok = make_backend("osqp")                                 # a verdict: no referee
     ok.solve(np.eye(2), q, a[:1], b[:1], key=0)
     assert ok.stalls == 0
+
+
+def test_a_run_records_the_solves_osqp_left_to_the_exact_solution():
+    # max_iter=1: every OSQP solve stalls; the run's status says so robot by robot and
+    # its summary counts them, so a comparison shows what OSQP decided itself
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        sc = qf.scenarios.random_tree(8, seed=3, jitter=0.35, duration=1.0)
+    res = qf.simulate(sc, qf.QPSafetyFilter(backend="osqp", max_iter=1))
+    status = res.info["status"]
+    decided = int(np.count_nonzero(status == qf.qp.QPStatus.DECIDED_EXACTLY))
+    assert decided > 0
+    assert qf.metrics.summary(res)["exact_decisions"] == decided
+    clean = qf.simulate(sc, qf.QPSafetyFilter(backend="osqp"))
+    assert (clean.info["status"] == qf.qp.QPStatus.OPTIMAL).any()
+    assert qf.metrics.summary(clean)["exact_decisions"] == 0
+    np.testing.assert_allclose(res.positions, qf.simulate(sc, qf.QPSafetyFilter()).positions,
+                               atol=1e-6)
 
 
 @pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")

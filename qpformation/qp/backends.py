@@ -183,14 +183,23 @@ def _conditioned(gx: FloatArray, gy: FloatArray, h: FloatArray
     return keep, A, b
 
 
+#: The statuses with which a backend's solve counts as solved.
+_SOLVED = (QPStatus.OPTIMAL, QPStatus.DECIDED_EXACTLY)
+
+
 def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray,
                gy: FloatArray, h: FloatArray, keys: Sequence[Any], names: Sequence[str]
-               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
-    """One backend call per robot, on its conditioned rows (:func:`_conditioned`)."""
+               ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
+                          NDArray[np.bool_]]:
+    """One backend call per robot, on its conditioned rows (:func:`_conditioned`).
+
+    The last array says which robots the backend decided exactly (``DECIDED_EXACTLY``).
+    """
     k, width = h.shape
     x = np.full((k, 2), np.nan)
     z = np.zeros((k, width))
     found = np.zeros(k, dtype=bool)
+    decided = np.zeros(k, dtype=bool)
     times = np.zeros(k)
     norm = np.hypot(gx, gy)
     with getattr(be, "silenced", nullcontext)():
@@ -205,19 +214,21 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
             except Exception as exc:  # a backend's own exception, wrapped and chained
                 raise SolverError(f"backend {be.name!r} failed on robot {names[j]!r}: {exc}"
                                   ) from exc
-            if st == QPStatus.OPTIMAL and xj is not None:
+            if st in _SOLVED and xj is not None:
+                decided[j] = st == QPStatus.DECIDED_EXACTLY
                 x[j] = xj
                 if zj is not None:
                     z[j, rows] = zj / np.where(norm[j, rows] > 1e-12, norm[j, rows], 1.0)
                 found[j] = True
             times[j] = time.perf_counter() - t0
-    return x, z, found, times
+    return x, z, found, times, decided
 
 
 def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatArray,
           h: FloatArray, keys: Sequence[Any], names: Sequence[str] | None,
           counts: NDArray[np.intp] | None = None
-          ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+          ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
+                     NDArray[np.bool_]]:
     many = getattr(be, "solve_many", None)
     if many is None:
         return _loop_many(be, P, u0, gx, gy, h, keys,
@@ -225,7 +236,8 @@ def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy:
     t0 = time.perf_counter()
     x, z, found = many(P, u0, gx, gy, h, keys, counts)
     k = len(h)
-    return x, z, found, np.full(k, (time.perf_counter() - t0) / max(k, 1))
+    return (x, z, found, np.full(k, (time.perf_counter() - t0) / max(k, 1)),
+            np.zeros(k, dtype=bool))
 
 
 def infeasible_error(problem: QPProblem) -> InfeasibleQP:
@@ -282,17 +294,17 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     """
     if on_infeasible not in POLICIES:
         raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
-    k = batch.size
     keys = batch.rows_of.tolist()
     # robot names: per-robot backends name the robot in their errors
     names = _names(batch, network) if getattr(backend, "solve_many", None) is None else None
     # rows before the last slot (the positivity slot in the filter's layout)
     counts = batch.constraint_counts()
-    x, z, found, times = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy, batch.h,
-                               keys, names, counts)
-    if found.all():
-        return BatchSolution(x, z, np.full(k, int(QPStatus.OPTIMAL), dtype=np.int8), times)
+    x, z, found, times, decided = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy,
+                                        batch.h, keys, names, counts)
     status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
+    status[decided] = QPStatus.DECIDED_EXACTLY
+    if found.all():
+        return BatchSolution(x, z, status, times)
     if on_infeasible == "none":
         return BatchSolution(x, z, status, times)
     miss = np.flatnonzero(~found)
@@ -302,8 +314,8 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
         P = None if batch.P is None else batch.P[pm]
         Pr, gx, gy, h = relax_positivity(P, batch.gx[pm], batch.gy[pm], batch.h[pm],
                                          batch.kinds[pm], slack_weight)
-        xr, zr, fr, tr = _many(backend, Pr, batch.u_nom[pm], gx, gy, h,
-                               [keys[i] for i in pm], _pick(names, pm))
+        xr, zr, fr, tr, _ = _many(backend, Pr, batch.u_nom[pm], gx, gy, h,
+                                  [keys[i] for i in pm], _pick(names, pm))
         ok = pm[fr]
         x[ok], z[ok], times[pm] = xr[fr], zr[fr], times[pm] + tr
         z[ok] = np.where(batch.kinds[ok] == RowKind.POSITIVITY, 0.0, z[ok])
@@ -325,8 +337,8 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     # 2. the negative rates relaxed to 0: u = 0 is feasible
     P = None if batch.P is None else batch.P[miss]
     h = relax_rates(batch.h[miss], batch.kinds[miss])
-    xr, zr, fr, tr = _many(backend, P, batch.u_nom[miss], batch.gx[miss], batch.gy[miss], h,
-                           [keys[i] for i in miss], _pick(names, miss))
+    xr, zr, fr, tr, _ = _many(backend, P, batch.u_nom[miss], batch.gx[miss],
+                              batch.gy[miss], h, [keys[i] for i in miss], _pick(names, miss))
     if not fr.all():
         name = _names(batch, network)[int(miss[~fr][0])]
         raise SolverError(f"backend {backend.name!r} found no optimum for robot "

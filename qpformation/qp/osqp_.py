@@ -189,7 +189,7 @@ class OSQPBackend:
         ``key=None`` is a one-off problem: a fresh solver, not kept. A solve that
         stops without a verdict (iteration limit) is repeated once on a fresh solver
         with the other scaling, then decided by the exact 2-variable solution
-        (counted in :attr:`stalls`).
+        (status ``DECIDED_EXACTLY``, counted in :attr:`stalls`).
         """
         r = len(b)
         if key is None:
@@ -208,7 +208,7 @@ class OSQPBackend:
         self.stalls += 1                                     # twice without a verdict
         x, z, found = exact.solve_single(P, q, A, b)
         if found and x is not None:
-            return np.array(x), np.maximum(np.array(z), 0.0), QPStatus.OPTIMAL
+            return np.array(x), np.maximum(np.array(z), 0.0), QPStatus.DECIDED_EXACTLY
         return None, None, QPStatus.INFEASIBLE
 
     def _run(self, key: Any, r: int, P: FloatArray, q: FloatArray, A: FloatArray,

@@ -34,3 +34,6 @@ class QPStatus(IntEnum):
     STOPPED = 4
     #: Infeasible and left unsolved (``on_infeasible="none"``; a backend's verdict).
     INFEASIBLE = 5
+    #: The backend stopped without a verdict and the QP as built was decided by its
+    #: exact 2-variable solution (OSQP after a stall; ``OSQPBackend.stalls``).
+    DECIDED_EXACTLY = 6
