@@ -109,6 +109,9 @@ METRICS: dict[str, Metric] = {
     "price_of_safety_max": Metric("the same, largest over the steps", "m²/s²"),
     "held_views": Metric("views at which a robot held an old view of a neighbour "
                          "(out of range, lost or silent)", "samples"),
+    "exact_decisions": Metric("robot steps whose QP the backend left without a verdict "
+                              "and the exact 2-variable solution decided (OSQP after a "
+                              "stall)", "samples"),
 }
 """Every team-wide column of ``runs.csv`` after :data:`ID_COLUMNS`."""
 
