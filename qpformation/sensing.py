@@ -64,6 +64,11 @@ class SensorModel(Protocol):
         ...
 
 
+def _smoothing_gain(dt: float, smoothing: float) -> float:
+    """The low-pass filter's gain ``dt / (smoothing + dt)`` (1: no filter) [dimensionless]."""
+    return dt / (smoothing + dt)
+
+
 class _FiniteDifference:
     """Velocity estimates from the previous observation (zero at the first one).
 
@@ -76,7 +81,7 @@ class _FiniteDifference:
     def __init__(self, dt: float, smoothing: float = 0.0,
                  gains: tuple[FloatArray, FloatArray] | None = None):
         self.dt = dt
-        self.gain = dt / (smoothing + dt)
+        self.gain = _smoothing_gain(dt, smoothing)
         self.gains = None if gains is None else (gains[0][:, None], gains[1][:, None])
         self.prev: tuple[FloatArray, FloatArray] | None = None
         self.est: tuple[FloatArray, FloatArray] | None = None
@@ -228,7 +233,7 @@ class _Sensor:
                        if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
         self.blind = [(f, index[f.robot], 0.0, -math.inf) for f in faults
                       if getattr(type(f), "blind", Fault.blind) is not Fault.blind]
-        self.gain = _FiniteDifference(dt, velocity_smoothing).gain   # of the velocity filter
+        self.gain = _smoothing_gain(dt, velocity_smoothing)          # of the velocity filter
         self.exact = False
         self._run: _SensorUnion | None = None
 
@@ -280,8 +285,13 @@ class _SensorUnion:
         self.observed = np.concatenate(observed)
         self.observer = np.concatenate(observer)
         self.is_message = np.concatenate(is_msg)
-        self.lrows, self.srows = np.concatenate(lrows), np.concatenate(srows)
-        self.trows = np.concatenate(trows)
+        self.lrows: Any = np.concatenate(lrows)
+        self.srows: Any = np.concatenate(srows)
+        self.trows: Any = np.concatenate(trows)
+        if len(self.sensors) == 1:                   # one run: its blocks are contiguous
+            n1, m1 = self.sensors[0].net.n, self.sensors[0].net.m
+            self.lrows, self.srows = slice(0, n1), slice(n1, n1 + m1)
+            self.trows = slice(n1 + m1, n1 + 2 * m1)
         self.lead = np.concatenate(lead_rows)
         run = np.concatenate(run_of_row)
         per = lambda name: np.array([getattr(sn, name) for sn in self.sensors])[run]  # noqa: E731
@@ -290,6 +300,8 @@ class _SensorUnion:
         frac_robot = np.concatenate([np.full(sn.net.n, sn.frac) for sn in self.sensors])
         self.lag, self.frac = lag_robot, frac_robot
         self.size = int(lag_robot.max(initial=0)) + 2
+        same = len({(sn.lag, sn.frac) for sn in self.sensors}) == 1
+        self.one_lag = (self.sensors[0].lag, self.sensors[0].frac) if same else None
         self.any_frac = bool((frac_robot != 0).any())
         self.buffer: FloatArray | None = None
         self.k = 0
@@ -299,6 +311,13 @@ class _SensorUnion:
         self.noise_per_metre = per("noise_per_metre")
         self.sloped = self.noise_per_metre != 0
         self.loss = per("loss")
+        # what one pass per step needs decided once: which parts run, and the constant
+        # draws of the runs without noise or losses (concatenated, never written)
+        self.any_sloped = bool(self.sloped.any())
+        self.noisy = bool(self.any_sloped or (self.noise_std > 0).any())
+        self.lossy = bool((self.loss > 0).any())
+        self.still = [np.zeros((len(sn.observed), 2)) for sn in self.sensors]
+        self.every = [np.ones(len(sn.observed), dtype=bool) for sn in self.sensors]
         gain = np.array([sn.gain for sn in self.sensors])
         gains = (np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)]),
                  np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)]))
@@ -319,6 +338,13 @@ class _SensorUnion:
             self.buffer = np.repeat(positions[None], self.size, axis=0)
         k, S = self.k, self.size
         self.buffer[k % S] = positions
+        if self.one_lag is not None:                 # one latency for all: whole planes
+            lag, frac = self.one_lag
+            a = self.buffer[max(k - lag, 0) % S]
+            if frac == 0.0:
+                return a
+            b = self.buffer[max(k - lag - 1, 0) % S]
+            return (1.0 - frac) * a + frac * b
         rows = np.arange(self.n)
         a = self.buffer[np.maximum(k - self.lag, 0) % S, rows]
         if not self.any_frac:
@@ -332,24 +358,26 @@ class _SensorUnion:
         then = self._delayed(positions)
         content = then[self.observed]
         distance = None
-        if self.limited or self.sloped.any():
+        if self.limited or self.any_sloped:
             distance = np.linalg.norm(content - then[self.observer], axis=1)
-        draws = []
-        for sn in self.sensors:                  # each run's noise, from its own streams
-            fw, rows = sn.forward, len(sn.observed)
-            if sn.noise_per_metre != 0:
-                draws.append(sn.rng.normal(0.0, 1.0, size=(fw, 2)))
-                draws.append(sn.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)))
-            elif sn.noise_std > 0:
-                draws.append(sn.rng.normal(0.0, sn.noise_std, size=(fw, 2)))
-                draws.append(sn.rng_reverse.normal(0.0, sn.noise_std, size=(rows - fw, 2)))
-            else:
-                draws.append(np.zeros((rows, 2)))
-        noise = np.concatenate(draws)
-        if distance is not None and self.sloped.any():
-            sigma = np.maximum(self.noise_std + self.noise_per_metre * distance, 0.0)[:, None]
-            noise = np.where(self.sloped[:, None], noise * sigma, noise)
-        content += noise
+        if self.noisy:
+            draws = []
+            for sn, still in zip(self.sensors, self.still):   # each run's own streams
+                fw, rows = sn.forward, len(sn.observed)
+                if sn.noise_per_metre != 0:
+                    draws.append(sn.rng.normal(0.0, 1.0, size=(fw, 2)))
+                    draws.append(sn.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)))
+                elif sn.noise_std > 0:
+                    draws.append(sn.rng.normal(0.0, sn.noise_std, size=(fw, 2)))
+                    draws.append(sn.rng_reverse.normal(0.0, sn.noise_std, size=(rows - fw, 2)))
+                else:
+                    draws.append(still)
+            noise = np.concatenate(draws)
+            if distance is not None and self.any_sloped:
+                sigma = np.maximum(self.noise_std + self.noise_per_metre * distance,
+                                   0.0)[:, None]
+                noise = np.where(self.sloped[:, None], noise * sigma, noise)
+            content += noise
         if self.held is None:                  # the robots start knowing each other
             self.held = content.copy()
             fresh = np.ones(self.rows, dtype=bool)
@@ -357,15 +385,15 @@ class _SensorUnion:
             received = self.is_message.copy()
             if distance is not None and self.limited:
                 received &= distance <= self.range          # beyond the range: not seen
-            if (self.loss > 0).any():
+            if self.lossy:
                 kept = []
-                for sn in self.sensors:
+                for sn, every in zip(self.sensors, self.every):
                     fw, rows = sn.forward, len(sn.observed)
                     if sn.loss > 0:
                         kept.append(sn.rng.random(fw) >= sn.loss)
                         kept.append(sn.rng_reverse.random(rows - fw) >= sn.loss)
                     else:
-                        kept.append(np.ones(rows, dtype=bool))
+                        kept.append(every)
                 received &= np.concatenate(kept)
             if self.mute.any:
                 received &= ~self.mute(t)[self.observed]
@@ -374,12 +402,13 @@ class _SensorUnion:
             self.held[received] = content[received]
             fresh = received | ~self.is_message
         self.k += 1
-        leader = self.held[self.lrows]
+        leader = self.held[self.lrows].copy()            # copies: held keeps the messages
         leader[self.lead] = positions[self.lead]
-        source = self.held[self.srows]
+        source = self.held[self.srows].copy()
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, self.held[self.trows],
-                     fresh[self.lrows], fresh[self.srows], fresh[self.trows])
+        return Views(t, positions, leader, source, lv, sv, self.held[self.trows].copy(),
+                     fresh[self.lrows].copy(), fresh[self.srows].copy(),
+                     fresh[self.trows].copy())
 
 
 def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
