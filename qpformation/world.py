@@ -197,6 +197,8 @@ class NavigationFunction:
     _origin: FloatArray = field(init=False, repr=False, compare=False)
     _goal: FloatArray = field(init=False, repr=False, compare=False)
     _inv_r02: float = field(init=False, repr=False, compare=False)
+    _origin_col: FloatArray = field(init=False, repr=False, compare=False)   # c_0 (2, 1)
+    _goal_col: FloatArray = field(init=False, repr=False, compare=False)     # q_goal − c_0
     _minima: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False,
                                             compare=False)
 
@@ -239,46 +241,46 @@ class NavigationFunction:
         object.__setattr__(self, "_origin", np.asarray(c0, dtype=float))
         object.__setattr__(self, "_goal", np.asarray(goal, dtype=float))
         object.__setattr__(self, "_inv_r02", 1.0 / (r0 * r0))
+        object.__setattr__(self, "_origin_col", np.asarray(c0, dtype=float).reshape(2, 1))
+        object.__setattr__(self, "_goal_col", (goal - np.asarray(c0)).reshape(2, 1))
         object.__setattr__(self, "_minima", {})
 
     def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``aug = (p_x, p_y, ‖p‖², 1)`` (4, n), ``e = q − q_goal`` (2, n) [m], ``γ`` (n,).
 
         ``p = q − c_0`` [m]; ``γ = ‖e‖²/r_0²`` is that of the normalised coordinates
-        [dimensionless], and ``self._coef @ aug`` is every ``β_i`` (M+1, n). Only 1-D
-        arrays are combined (an operation on an (n, 2) array with a (2,) one is several
-        times slower in NumPy than on two (n,) ones).
+        [dimensionless], and ``self._coef @ aug`` is every ``β_i`` (M+1, n). The rows
+        are planes of (2, n) arrays, one operation per quantity (NumPy's per-call cost,
+        not arithmetic, dominates at a thousand points).
         """
-        x, y = q[:, 0], q[:, 1]
         aug = np.empty((4, len(q)))
-        np.subtract(x, self._origin[0], out=aug[0])
-        np.subtract(y, self._origin[1], out=aug[1])
-        np.multiply(aug[0], aug[0], out=aug[2])
-        aug[2] += aug[1] * aug[1]
+        p = aug[0:2]
+        np.subtract(q.T, self._origin_col, out=p)
+        np.multiply(p[0], p[0], out=aug[2])
+        aug[2] += p[1] * p[1]
         aug[3] = 1.0
-        e = np.empty((2, len(q)))
-        np.subtract(x, self._goal[0], out=e[0])
-        np.subtract(y, self._goal[1], out=e[1])
-        gamma = (e[0] * e[0] + e[1] * e[1]) * self._inv_r02
+        e = p - self._goal_col                               # q − q_goal = p − (q_goal − c_0)
+        gamma = e[0] * e[0]
+        gamma += e[1] * e[1]
+        gamma *= self._inv_r02
         return aug, e, gamma
 
     def _grad_beta(self, aug: FloatArray, b: FloatArray, beta: FloatArray) -> FloatArray:
         """``r_0²/2 · ∇_q β`` (2, n) [m], ``∇β = Σ_i ∇β_i Π_{j≠i} β_j`` (ref. [9]).
 
-        As ``β·Σ_i ∇β_i/β_i`` (one reciprocal and one product); where some ``β_i`` is
-        exactly 0 that form is 0·∞, and those points take the products of the others
-        without division (prefix and suffix products).
+        As ``β·Σ_i ∇β_i/β_i`` (one reciprocal and one matrix product; ``b``, every
+        ``β_i``, is overwritten by its reciprocal); where some ``β_i`` is exactly 0
+        that form is 0·∞, and those points take the products of the others without
+        division (prefix and suffix products).
         """
-        gb = np.empty((2, b.shape[1]))
         with np.errstate(divide="ignore", invalid="ignore"):
-            w = self._grad @ (1.0 / b)                       # (3, n): Σσ_i/β_i, Σσ_i c_i'/β_i
-            np.multiply(aug[0], w[0], out=gb[0])
-            np.multiply(aug[1], w[0], out=gb[1])
+            w = self._grad @ np.reciprocal(b, out=b)         # (3, n): Σσ_i/β_i, Σσ_i c_i'/β_i
+            gb = aug[0:2] * w[0]
             gb -= w[1:]
             gb *= beta
         if not np.isfinite(w[0].sum()):                  # some 1/β_i is not finite
             cols = np.flatnonzero(~np.isfinite(w[0]))
-            bb = b[:, cols]
+            bb = self._coef @ aug[:, cols]
             ones = np.ones((1, len(cols)))
             pre = np.cumprod(np.vstack([ones, bb[:-1]]), axis=0)
             suf = np.cumprod(np.vstack([ones, bb[:0:-1]]), axis=0)[::-1]
@@ -321,20 +323,21 @@ class NavigationFunction:
         pts, one = _as_points(q)
         aug, e, gamma = self._betas(pts)
         b = self._coef @ aug                                 # every β_i (M+1, n)
-        beta = np.prod(b, axis=0)
+        beta = np.multiply.reduce(b, axis=0)
         gb = self._grad_beta(aug, b, beta)
         beta_p = np.maximum(beta, 0.0)                       # β⁺ (−∇φ still points out)
         k = self.kappa
-        s = gamma**k + beta_p
-        f = s ** (-1.0 / k)
+        s = gamma**k
+        s += beta_p
+        f = s ** (-1.0 - 1.0 / k)                            # (γ^κ + β)^{−1/κ−1}
         f *= 2.0 * self._inv_r02
-        f /= s                                               # 2(γ^κ + β)^{−1/κ−1}/r_0²
-        a = f * beta_p
         c = f * gamma
         c *= 1.0 / k
-        out = np.empty((len(pts), 2))
-        out[:, 0] = a * e[0] - c * gb[0]
-        out[:, 1] = a * e[1] - c * gb[1]
+        gb *= c
+        f *= beta_p
+        e *= f
+        e -= gb                                              # (2, n), rows x and y
+        out = e.T
         return out[0] if one else out
 
     def spurious_minima(self, resolution: int = 201) -> FloatArray:
