@@ -231,6 +231,15 @@ class Constraint:
         """
         return None
 
+    def give_margin(self, give: float) -> float:
+        """What the keeper's sampled row adds to ``ĝ`` for a give of ``give`` [m].
+
+        The sampled filter's ``give`` (``docs/design.md`` §15): the constraint's target,
+        its keeper, holds it tighter by this constant [constraint units], which leaves
+        the source that much play. 0: no give (every kind but a range constraint).
+        """
+        return 0.0
+
     def distance(self, q_source: FloatArray, q_target: FloatArray) -> FloatArray:
         """Euclidean distance [m] between source and target (for metrics)."""
         return np.asarray(np.linalg.norm(q_target - q_source, axis=-1))
@@ -289,6 +298,14 @@ class RangeConstraint(Constraint):
         so no gradient term is needed (``docs/design.md`` §5).
         """
         return ViewMargin(float(2.0 * self.radius * eps - eps * eps))
+
+    def give_margin(self, give: float) -> float:
+        """``2r·give − give²`` [m²]: the keeper (the target) holds radius ``r − give``.
+
+        Its source may then be up to ``give`` farther from it than the keeper allows
+        itself, and the keeper, not the source, closes the distance (§15).
+        """
+        return float(2.0 * self.radius * give - give * give)
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:

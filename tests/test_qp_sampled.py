@@ -340,3 +340,56 @@ def test_a_bad_nominal_is_named():
         qf.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
     with pytest.raises(qf.InvalidInputError, match="callable"):
         qf.QPSafetyFilter(nominal=3)
+
+
+@settings(max_examples=300)
+@given(_step_case(), st.floats(0.0, 1.0), st.booleans())
+def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
+    """§15: the keeper's rows held tighter (radius r − give) still keep g ≤ 0 one step on."""
+    sc, factor, gain, gamma, _ = case
+    net = sc.network
+    q = sc.initial_positions()
+    g0 = net.constraint_values(q)
+    assume((g0 <= 0).all())
+    band = min((c.radius - c.critical_radius for c in net.constraints
+                if isinstance(c, qf.RangeConstraint)), default=0.0)
+    give = 0.99 * share * band
+    assume(give > 0)
+    margin = 0.01 if with_margin and all(c.view_margin(0.01) is not None
+                                         for c in net.constraints) else 0.0
+    ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, give=give,
+                             margin=margin)
+    out = qf.control_step(sc, ctrl, q)
+    g1 = _next_g(sc, out.u, factor, q)
+    assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
+    g_free = _next_g(sc, out.u, np.ones(len(q)), q)
+    assert (g_free <= np.minimum(0.0, (1 - gamma) * g0) + 1e-9).all()
+
+
+@pytest.mark.parametrize("give", [0.0, 0.05, 0.2])
+def test_with_give_the_keeper_holds_the_edge_shorter_and_closes_it(give):
+    """The lead, the keeper of R2 -> R1, waits for its stopped follower at r − give.
+
+    With the follower stopped from the start the lead drives off and halts where its
+    range row binds: r = 1.6 m without give, r − give with it (to within the sampled
+    fixed point's slack); the follower, free again, catches up and both reach the goal.
+    """
+    sc = qf.scenarios.paper_line(n=2, stop_robot="R2", stop_start=0.0, stop_duration=30.0,
+                                 duration=80.0)
+    run = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=give))
+    k = int(np.searchsorted(run.t, 29.0))
+    d = np.linalg.norm(run.positions[k, 0] - run.positions[k, 1])
+    assert abs(d - (1.6 - give)) < 2e-3, d
+    assert run.constraint_values.max() <= 0
+    assert np.linalg.norm(run.positions[-1, 0] - np.asarray(sc.formation.goal)) < 1e-2
+
+
+def test_bad_give_is_named():
+    with pytest.raises(qf.InvalidInputError, match="give"):
+        qf.QPSafetyFilter(safety="sampled", give=-0.1)
+    with pytest.raises(qf.InvalidInputError, match="give applies to safety='sampled' only"):
+        qf.QPSafetyFilter(give=0.1)
+    sc = qf.scenarios.paper_line(n=2, stop_robot=None)
+    with pytest.raises(qf.InvalidInputError, match=r"give=0.35\): constraint R2->R1 would be "
+                                                   "held inside its critical region"):
+        qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=0.35))

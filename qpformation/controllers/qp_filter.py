@@ -86,6 +86,13 @@ class QPSafetyFilter:
         ``r − ε`` in each robot's view, collision constraints with ``ĝ + 2ε‖ê‖`` and the
         row ``∇ĝ·u + 2ε‖u‖`` (obstacles need nothing: own positions are exact); covers
         view errors up to ``ε`` (see Notes).
+    give : float
+        ``≥ 0`` [m] (``safety="sampled"``): the keeper (target) of each range constraint
+        holds it with radius ``r − give``, its source with ``r``. A follower pressed
+        against an obstacle with its leader beyond it, both at the range limit, is held
+        by two nearly opposite rows; with give it can slide round the obstacle and its
+        leader closes up behind it (``docs/design.md`` §15, measured on ``forest``).
+        Less than ``r − r_c`` of every range constraint. The guarantee is unchanged.
     neighbour_motion : {"static", "estimate"}
         ``b_c = 0`` (the paper's ``ġ ≤ 0`` with the neighbour held still) or
         ``b_c = −∂g/∂q_source · v̂_source`` (its estimated velocity);
@@ -158,6 +165,7 @@ class QPSafetyFilter:
 
     def __init__(self, gain: float = 1.0, backend: str = "exact", solver: str | None = None,
                  safety: str = "paper", gamma: float = 0.5, margin: float = 0.0,
+                 give: float = 0.0,
                  neighbour_motion: str = "static", recovery_rate: float = 1.0,
                  slack_weight: float = 1e4, on_infeasible: str = "relax",
                  feedforward: bool = False, nominal: Callable[..., Any] | None = None,
@@ -169,7 +177,7 @@ class QPSafetyFilter:
         try:
             self.options = FilterOptions(
                 gain=v.real(gain, "QPSafetyFilter.gain", positive=True), safety=safety,
-                gamma=gamma, margin=margin, neighbour_motion=neighbour_motion,
+                gamma=gamma, margin=margin, give=give, neighbour_motion=neighbour_motion,
                 recovery_rate=recovery_rate, feedforward=feedforward,
                 slack_weight=slack_weight)
         except InvalidInputError as exc:
@@ -212,7 +220,7 @@ class QPSafetyFilter:
         """The parameters, JSON-able (stored in a run's metadata)."""
         o = self.options
         return {"gain": o.gain, "backend": self.backend, "solver": self.solver,
-                "safety": o.safety, "gamma": o.gamma, "margin": o.margin,
+                "safety": o.safety, "gamma": o.gamma, "margin": o.margin, "give": o.give,
                 "neighbour_motion": o.neighbour_motion, "recovery_rate": o.recovery_rate,
                 "slack_weight": o.slack_weight, "on_infeasible": self.on_infeasible,
                 "feedforward": o.feedforward,
@@ -355,6 +363,14 @@ def _check_sampled(network: Network, opts: FilterOptions) -> None:
             raise InvalidInputError(
                 f"QPSafetyFilter(margin={opts.margin}): constraint {c.label} has radius "
                 f"{network.range_radius[small[0]]} <= margin")
+    if opts.give > 0:
+        for c in network.constraints:
+            extra = c.give_margin(opts.give)
+            if extra > 0 and extra >= -c.delta:          # r − give ≤ r_c for a range edge
+                raise InvalidInputError(
+                    f"QPSafetyFilter(give={opts.give}): constraint {c.label} would be held "
+                    f"inside its critical region (g + {extra:g} >= 0 at g = δ = "
+                    f"{c.delta:g}); give must be smaller than its critical band (r − r_c)")
 
 
 # -- experiment names -------------------------------------------------------------------

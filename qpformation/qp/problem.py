@@ -117,6 +117,10 @@ class FilterOptions:
     margin : float
         ``ε ≥ 0`` [m]: with ``safety="sampled"``, range constraints are kept with
         radius ``r − ε`` in each robot's view.
+    give : float
+        ``≥ 0`` [m]: with ``safety="sampled"``, the keeper (target) of a range
+        constraint holds it with radius ``r − give`` (on top of the margin), leaving its
+        source ``give`` of play (:meth:`~qpformation.Constraint.give_margin`).
     neighbour_motion : {"static", "estimate"}
         ``"static"``: ``b_c = 0`` (neighbour held still, the paper's ``ġ ≤ 0``).
         ``"estimate"``: ``b_c = −∂g/∂q_source · v̂_source``. ``safety="paper"`` only.
@@ -136,12 +140,14 @@ class FilterOptions:
     recovery_rate: float = 1.0
     feedforward: bool = False
     slack_weight: float = 1e4
+    give: float = 0.0
 
     def __post_init__(self) -> None:
         v.real(self.gain, "gain", positive=True)
         v.real(self.recovery_rate, "recovery_rate", nonnegative=True)
         v.real(self.slack_weight, "slack_weight", positive=True)
         v.real(self.margin, "margin", nonnegative=True)
+        v.real(self.give, "give", nonnegative=True)
         gm = v.real(self.gamma, "gamma", positive=True)
         if gm > 1:
             raise InvalidInputError(f"gamma (γ) must be in (0, 1], got {gm}")
@@ -158,6 +164,8 @@ class FilterOptions:
                 "rows share each constraint between its two robots instead")
         if self.safety == "paper" and self.margin > 0:
             raise InvalidInputError("margin applies to safety='sampled' only")
+        if self.safety == "paper" and self.give > 0:
+            raise InvalidInputError("give applies to safety='sampled' only")
 
 
 @dataclass(frozen=True)
@@ -438,8 +446,9 @@ class RowPlan:
     margin_g : ndarray (c,) or None
         What the margin adds to each candidate's ``ĝ``, its constant part
         (:meth:`~qpformation.Constraint.view_margin`: ``2rε − ε²`` for a range
-        constraint, whose radius it shrinks to ``r − ε``) [constraint units]
-        (``"sampled"`` with ``margin > 0``).
+        constraint, whose radius it shrinks to ``r − ε``), and on the keepers' side
+        the give's (:meth:`~qpformation.Constraint.give_margin`) [constraint units]
+        (``"sampled"`` with ``margin > 0`` or ``give > 0``).
     margin_slope, margin_offset : ndarray (c,) or None
         Its part that grows with the view: ``slope·√max(offset − ĝ, 0)`` (``2ε‖ê‖`` for a
         collision constraint, ``‖ê‖² = d² − ĝ``); None where every slope is 0.
@@ -479,6 +488,10 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
             slope, offset = np.tile(vm[:, 1], 2), np.tile(vm[:, 2], 2)
         if vm[:, 3].any():
             lam = np.tile(vm[:, 3], 2)
+    if opts.give > 0:                        # the keepers' side: candidates 0 .. m − 1
+        give = np.zeros(2 * network.m)
+        give[:network.m] = [c.give_margin(opts.give) for c in network.constraints]
+        margin_g = give if margin_g is None else margin_g + give
     unary = np.array([c.unary for c in network.constraints], dtype=bool)
     live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
@@ -741,7 +754,7 @@ def build(network: Network, views: Any, robot: str | int, dt: float | None = Non
         Control period [s] (``safety="sampled"``).
     **options
         Fields of :class:`FilterOptions` (``gain``, ``safety``, ``gamma``,
-        ``margin``, ``neighbour_motion``, ``recovery_rate``, ``feedforward``,
+        ``margin``, ``give``, ``neighbour_motion``, ``recovery_rate``, ``feedforward``,
         ``slack_weight``).
 
     Returns
