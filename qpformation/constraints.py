@@ -234,7 +234,7 @@ class Constraint:
     def give_margin(self, give: float) -> float:
         """What the keeper's sampled row adds to ``ĝ`` for a give of ``give`` [m].
 
-        The sampled filter's ``give`` (``docs/design.md`` §15): the constraint's target,
+        The sampled filter's ``give`` (``docs/design.md`` §5): the constraint's target,
         its keeper, holds it tighter by this constant [constraint units], which leaves
         the source that much play. 0: no give (every kind but a range constraint).
         """
@@ -303,7 +303,7 @@ class RangeConstraint(Constraint):
         """``2r·give − give²`` [m²]: the keeper (the target) holds radius ``r − give``.
 
         Its source may then be up to ``give`` farther from it than the keeper allows
-        itself, and the keeper, not the source, closes the distance (§15).
+        itself, and the keeper, not the source, closes the distance (``docs/design.md`` §5).
         """
         return float(2.0 * self.radius * give - give * give)
 
