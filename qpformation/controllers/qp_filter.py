@@ -92,7 +92,8 @@ class QPSafetyFilter:
         against an obstacle with its leader beyond it, both at the range limit, is held
         by two nearly opposite rows; with give it can slide round the obstacle and its
         leader closes up behind it (``docs/design.md`` §15, measured on ``forest``).
-        Less than ``r − r_c`` of every range constraint. The guarantee is unchanged.
+        Less than ``r − r_c`` of every range constraint. The guarantee is unchanged;
+        in open space it only slows the team, so it is off by default (§5).
     neighbour_motion : {"static", "estimate"}
         ``b_c = 0`` (the paper's ``ġ ≤ 0`` with the neighbour held still) or
         ``b_c = −∂g/∂q_source · v̂_source`` (its estimated velocity);
