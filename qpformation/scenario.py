@@ -123,6 +123,28 @@ class Network:
         """Rows of the lead robots (one per team; one unless a :meth:`union`)."""
         return np.flatnonzero(self.is_lead)
 
+    def teams(self) -> tuple[tuple[IntArray, IntArray], ...]:
+        """Each team's robot rows and edge columns, in ascending order; teams by lead row.
+
+        A team is a lead and every robot that follows it, directly or through other
+        robots; an edge belongs to the team of its two robots. One team, every row
+        and edge, unless the network is a :meth:`union` of several (or if its leader
+        links or edges do not split it into teams of one lead each).
+        """
+        every = ((np.arange(self.n, dtype=np.intp), np.arange(self.m, dtype=np.intp)),)
+        leads = self.leads
+        if len(leads) <= 1:
+            return every
+        root = np.asarray(self.leader, dtype=np.intp)
+        for _ in range(max(self.n, 1).bit_length() + 1):    # pointer jumping to the lead
+            root = root[root]
+        if not (np.array_equal(root[root], root) and np.array_equal(np.unique(root), leads)
+                and np.array_equal(root[self.source], root[self.target])):
+            return every
+        team_of_edge = root[self.target]
+        return tuple((np.flatnonzero(root == k), np.flatnonzero(team_of_edge == k))
+                     for k in leads)
+
     @property
     def range_radius(self) -> FloatArray:
         """Radius ``r`` [m] of each range edge (m,), NaN for the other constraints."""

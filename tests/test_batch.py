@@ -17,6 +17,7 @@ from qpformation.scenario import Network
 ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha", "constraint_values",
           "delta", "speed_factor", "states", "inputs", "limited")
 WALL_CLOCK = {"solve_time"}
+QP = qf.qp.QPStatus
 
 
 def _tree(k: int, n: int, duration: float, sensing=None, robot=None, jitter: float = 0.4,
@@ -90,6 +91,9 @@ CONTROLLERS = {
     "qp-sampled": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled"),
     "qp-sampled-margin": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled",
                                                    gamma=0.3, margin=0.05),
+    # the team QP: one problem and one solver per team of the union
+    "qp-central": lambda: qf.CentralisedQP(),
+    "qp-central-sampled": lambda: qf.CentralisedQP(safety="sampled", fault_tolerant=True),
 }
 
 
@@ -298,6 +302,45 @@ def test_union_of_networks_offsets_rows_and_edges() -> None:
         b.network.constraint_values(b.initial_positions())])
     np.testing.assert_array_equal(u.setpoints(q), np.r_[a.network.setpoints(q[:4]),
                                                         b.network.setpoints(q[4:])])
+
+
+def test_teams_of_a_union_are_its_networks() -> None:
+    nets = [_tree(0, 4, 1.0).network, qf.scenarios.paper_fig1().network,
+            _tree(5, 9, 1.0).network]
+    assert len(nets[0].teams()) == 1
+    np.testing.assert_array_equal(nets[1].teams()[0][0], np.arange(nets[1].n))
+    np.testing.assert_array_equal(nets[1].teams()[0][1], np.arange(nets[1].m))
+    u = Network.union(nets)
+    teams = u.teams()
+    assert len(teams) == 3
+    r0, e0 = 0, 0
+    for net, (rows, edges) in zip(nets, teams):
+        np.testing.assert_array_equal(rows, r0 + np.arange(net.n))
+        np.testing.assert_array_equal(edges, e0 + np.arange(net.m))
+        r0, e0 = r0 + net.n, e0 + net.m
+
+
+def test_central_qp_solves_each_team_of_a_batch_alone() -> None:
+    pytest.importorskip("osqp")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        relaxes = qf.scenarios.random_faulted_tree(5, seed=1).replace(duration=27.0)
+        solved = qf.scenarios.random_faulted_tree(6, seed=2).replace(duration=27.0)
+    scs = [solved, relaxes, _tree(3, 15, 20.0)]
+
+    def make() -> qf.CentralisedQP:
+        return qf.CentralisedQP(safety="sampled", fault_tolerant=True)
+
+    ctrl = make()
+    results = qf.simulate_batch(scs, ctrl)
+    assert ctrl.setups == len(scs)                  # one problem per team, set up once
+    # the faulted tree's team QP is relaxed at some steps (from 25.25 s) while another
+    # team's QP is solved as built at the same steps: each team has its own ladder
+    relaxed = (results[1].info["status"] >= QP.RELAXED_POSITIVITY).any(axis=1)
+    as_built = (results[0].info["status"] == QP.OPTIMAL).any(axis=1)
+    assert (relaxed & as_built).any()
+    for sc, res in zip(scs, results):
+        assert_same(res, qf.simulate(sc, make()))
 
 
 def test_union_of_one_network_is_that_network() -> None:

@@ -21,6 +21,7 @@ from ..qp.central import (
     SPEED_LIMITS,
     TEAM_BACKENDS,
     CentralProblem,
+    TeamGraph,
     TeamSolver,
     build_central,
     central_scale,
@@ -172,6 +173,9 @@ class CentralisedQP:
         self._net: Network | None = None
         self._dt: float | None = None
         self._solver: TeamSolver | None = None
+        # a union of teams (a batch): each team's rows, edges, names and own solver
+        self._teams: list[tuple[NDArray[np.intp], NDArray[np.intp], TeamGraph,
+                                TeamSolver]] = []
         # fail early on a missing package or a backend that cannot take the problem
         self._probe = make_team_solver(backend, _PROBE, self.sides, speed,
                                        **self.solver_options)
@@ -191,23 +195,36 @@ class CentralisedQP:
     def __repr__(self) -> str:
         return f"CentralisedQP({', '.join(f'{k}={val!r}' for k, val in self.params().items())})"
 
+    def _solvers(self) -> list[TeamSolver]:
+        if self._teams:
+            return [t[3] for t in self._teams]
+        return [self._solver] if self._solver is not None else []
+
     @property
     def setups(self) -> int:
-        """How many times the persistent problem was set up (``osqp``; 0 otherwise)."""
-        return int(getattr(self._solver, "setups", 0))
+        """How many times the persistent problem was set up (``osqp``; 0 otherwise).
+
+        One per team: a union of teams (a batch) has one problem per team.
+        """
+        return sum(int(getattr(s, "setups", 0)) for s in self._solvers())
 
     @property
     def unpolished(self) -> int:
         """OSQP solves kept unpolished, their rows within ``ROW_TOLERANCE`` (``osqp``)."""
-        return int(getattr(self._solver, "unpolished", 0))
+        return sum(int(getattr(s, "unpolished", 0)) for s in self._solvers())
 
     @property
     def stalls(self) -> int:
         """OSQP solves without a verdict or off their rows, taken as infeasible (``osqp``)."""
-        return int(getattr(self._solver, "stalls", 0))
+        return sum(int(getattr(s, "stalls", 0)) for s in self._solvers())
 
     def reset(self, network: Network, dt: float) -> None:
-        """Prepare for a run: one team problem for a new network.
+        """Prepare for a run: one team problem for a new network, one per team of a union.
+
+        A union of independent teams (:meth:`Network.union`, a batch of scenarios)
+        gets one problem and one solver per team (:meth:`Network.teams`): each team's
+        step is then its lone run's, bit for bit (the same problem, the same warm
+        start, its own relaxation ladder), and no team waits on another's solve.
 
         Raises
         ------
@@ -222,8 +239,18 @@ class CentralisedQP:
         if self.safety == "sampled":
             check_sampled_scope(network, "CentralisedQP")
         self._net = network
-        self._solver = make_team_solver(self.backend, network, self.sides, self.speed,
-                                        **self.solver_options)
+        teams = network.teams()
+        if len(teams) == 1:
+            self._teams = []
+            self._solver = make_team_solver(self.backend, network, self.sides, self.speed,
+                                            **self.solver_options)
+            return
+        self._solver = None
+        self._teams = []
+        for rows, edges in teams:
+            graph = TeamGraph.of(network, rows, edges)
+            self._teams.append((rows, edges, graph, make_team_solver(
+                self.backend, graph, self.sides, self.speed, **self.solver_options)))
 
     def problem(self, network: Network, views: Views) -> CentralProblem:
         """The team QP of one step on the team's true positions (``views.own``)."""
@@ -247,25 +274,37 @@ class CentralisedQP:
                            sides=self.sides, speed=self.speed, slack_weight=self.slack_weight,
                            fault_tolerant=self.fault_tolerant)
         self.last_problem = pr
-        sol = solve_central(pr, self._solver, self.on_infeasible, net)  # type: ignore[arg-type]
-        x = sol.u
         n = net.n
+        x = np.empty((n, 2))
+        code = np.empty(n, dtype=np.int8)
+        rows = np.empty(n, dtype=np.intp)
+        took = np.empty(n)
+        scale = np.ones(n) if self.safety == "sampled" else None
+        parts = [(slice(None), pr, self._solver, net)] if not self._teams else [
+            (r, pr.part(r, e), solver, graph) for r, e, graph, solver in self._teams]
+        for at, part, solver, names in parts:
+            sol = solve_central(part, solver, self.on_infeasible, names)  # type: ignore[arg-type]
+            xp = sol.u
+            if scale is not None:
+                factor = central_scale(part, xp)
+                xp = xp * factor[:, None]
+                scale[at] = factor
+            x[at] = xp
+            code[at] = int(sol.status)
+            rows[at] = part.rows
+            took[at] = sol.solve_time
         inq = pr.in_qp
-        scale = None
-        if self.safety == "sampled":
-            scale = central_scale(pr, x)
-            x = x * scale[:, None]
         u = terms.u_nom.copy()                 # robots in no row: eq. 3, as the law
         u[inq] = x[inq]
-        status = np.where(inq, int(sol.status), int(QPStatus.SKIPPED)).astype(np.int8)
+        status = np.where(inq, code, int(QPStatus.SKIPPED)).astype(np.int8)
         relaxed = (status == int(QPStatus.RELAXED_POSITIVITY)) | (
             status == int(QPStatus.RELAXED_RATES))
         alpha = np.full(n, np.nan)
         info: dict[str, NDArray[Any]] = {
             "status": status, "relaxed": relaxed,
             "stopped": status == int(QPStatus.STOPPED),
-            "rows": np.where(inq, pr.rows, 0).astype(np.int16),
-            "solve_time": np.where(inq, sol.solve_time, 0.0),
+            "rows": np.where(inq, rows, 0).astype(np.int16),
+            "solve_time": np.where(inq, took, 0.0),
             "deviation": motion_deviation(u, terms.u_nom, pr.vmax)}
         if scale is not None:
             info["scale"] = scale

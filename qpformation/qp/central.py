@@ -82,6 +82,7 @@ __all__ = [
     "TEAM_BACKENDS",
     "CentralProblem",
     "CentralSolution",
+    "TeamGraph",
     "TeamSolver",
     "build_central",
     "central_scale",
@@ -99,6 +100,47 @@ SPEED_LIMITS = ("polygon", "disc")
 _CONE_BACKENDS = ("clarabel", "cvxpy")
 _EPS_GRAD = 1e-12
 _CRITICAL = int(Mode.CRITICAL)
+
+
+@dataclass(frozen=True)
+class TeamGraph:
+    """The robots and edges one team QP is over: what its sparsity pattern and names need.
+
+    A :class:`~qpformation.Network` is one (every robot and edge);
+    :meth:`of` gives one team of a union of teams (:meth:`Network.teams
+    <qpformation.Network.teams>`), numbered as that team is alone.
+
+    Attributes
+    ----------
+    n : int
+        Robots.
+    source, target : ndarray of int (m,)
+        Rows of each edge's robots.
+    constraints : tuple of Constraint
+        The edges, in column order (their labels name the rows in errors).
+    """
+
+    n: int
+    source: NDArray[np.intp]
+    target: NDArray[np.intp]
+    constraints: tuple[Any, ...]
+
+    @property
+    def m(self) -> int:
+        """Edges."""
+        return len(self.source)
+
+    @classmethod
+    def of(cls, network: Network, rows: NDArray[np.intp], edges: NDArray[np.intp]
+           ) -> TeamGraph:
+        """The team of ``network`` with robot rows ``rows`` and edge columns ``edges``.
+
+        Both ascending, and every edge's robots among ``rows``.
+        """
+        local = np.full(network.n, -1, dtype=np.intp)
+        local[rows] = np.arange(len(rows), dtype=np.intp)
+        return cls(len(rows), local[network.source[edges]], local[network.target[edges]],
+                   tuple(network.constraints[int(e)] for e in edges))
 
 
 @dataclass(frozen=True)
@@ -179,6 +221,24 @@ class CentralProblem:
     def n(self) -> int:
         """Robots of the network."""
         return int(len(self.u0))
+
+    def part(self, rows: NDArray[np.intp], edges: NDArray[np.intp]) -> CentralProblem:
+        """The problem of one team alone: robot rows ``rows``, edge columns ``edges``.
+
+        ``rows`` and ``edges`` are ascending and hold every robot of those edges (a
+        team of :meth:`Network.teams <qpformation.Network.teams>`); the part is the
+        team's own problem, numbered as the team alone, with the same numbers.
+        """
+        local = np.full(self.n, -1, dtype=np.intp)
+        local[rows] = np.arange(len(rows), dtype=np.intp)
+        return replace(self, u0=self.u0[rows], grad_source=self.grad_source[edges],
+                       grad_target=self.grad_target[edges], b=self.b[edges],
+                       row_on=self.row_on[edges], pos_a=self.pos_a[rows],
+                       pos_on=self.pos_on[rows], in_qp=self.in_qp[rows],
+                       heading=self.heading[rows], source=local[self.source[edges]],
+                       target=local[self.target[edges]], g=self.g[edges],
+                       bound=self.bound[edges], curvature=self.curvature[edges],
+                       single_b=self.single_b[edges], single_on=self.single_on[edges])
 
     @property
     def rows(self) -> int:
@@ -300,7 +360,7 @@ class CentralProblem:
                           shape=(2 * k, 2 * k))
         return robots, -self.u0[robots].ravel(), A, np.concatenate(bs), P, pos
 
-    def labels(self, network: Network) -> tuple[str, ...]:
+    def labels(self, network: Network | TeamGraph) -> tuple[str, ...]:
         """Labels of the joint rows in the problem (``"R2->R1"``)."""
         return tuple(network.constraints[int(e)].label for e in np.flatnonzero(self.row_on))
 
@@ -462,7 +522,7 @@ class OSQPTeam:
 
     name = "osqp"
 
-    def __init__(self, network: Network, sides: int, **settings: Any):
+    def __init__(self, network: Network | TeamGraph, sides: int, **settings: Any):
         from . import osqp_
 
         self._osqp = osqp_
@@ -713,9 +773,9 @@ class CvxpyTeam:
                           f"status {prob.status}")
 
 
-def make_team_solver(backend: str, network: Network, sides: int, speed: str,
+def make_team_solver(backend: str, network: Network | TeamGraph, sides: int, speed: str,
                      **options: Any) -> TeamSolver:
-    """A team solver for ``network``.
+    """A team solver for ``network`` (or one team of it, :class:`TeamGraph`).
 
     Raises
     ------
@@ -776,7 +836,7 @@ class CentralSolution:
 
 
 def solve_central(problem: CentralProblem, solver: TeamSolver, on_infeasible: str = "relax",
-                  network: Network | None = None) -> CentralSolution:
+                  network: Network | TeamGraph | None = None) -> CentralSolution:
     """Solve the team QP with the per-robot filter's ladder, on the whole problem.
 
     As built; if infeasible, the positivity rows become a penalty of weight
