@@ -307,6 +307,22 @@ def test_controller_params_and_labels() -> None:
         ex.controller("x")
 
 
+def test_controller_instances_are_the_first_of_the_sweep() -> None:
+    text = SWEEP + ('[[controllers]]\nname = "closed-form"\nlabel = "cf-few"\n'
+                    'instances = 7\n[[controllers]]\nname = "closed-form"\nlabel = "cf-all"\n'
+                    'instances = 40\n')
+    ex = parse_experiment(text)
+    assert [c.instances for c in ex.controllers] == [40, 7, 40]
+    assert ex.runs == 87
+    assert ex.controller("cf-few").params == {}      # not a parameter of the controller
+    assert ex.fingerprint() != parse_experiment(text.replace("instances = 7",
+                                                             "instances = 8")).fingerprint()
+    one = parse_experiment(PAPER_FULL.replace('name = "closed-form"',
+                                              'name = "closed-form"\ninstances = 1'))
+    assert one.controllers[0].instances == 1 and one.runs == 1
+    assert parse_experiment(PAPER_FULL).controllers[0].instances == 1
+
+
 def test_fingerprint_follows_the_definition_not_the_comments() -> None:
     a = parse_experiment(PAPER_FULL)
     b = parse_experiment("# a comment\n" + PAPER_FULL)
@@ -399,6 +415,32 @@ BAD_CASES: list[tuple[str, str, str]] = [
     ("sweep inf range", PAPER_FULL + '[sweep]\n[sweep.faults]\nstart = 1.0\n'
                                      'duration = [1.0, "inf"]\n',
      "sweep.faults.duration: a range cannot end at \"inf\""),
+    ("controller instances over the sweep's",
+     SWEEP + '[[controllers]]\nname = "closed-form"\nlabel = "cf"\ninstances = 41\n',
+     "controllers[1].instances: must be <= sweep.instances (40), got 41"),
+    ("controller instances zero",
+     SWEEP + '[[controllers]]\nname = "closed-form"\nlabel = "cf"\ninstances = 0\n',
+     "controllers[1].instances: must be >= 1, got 0"),
+    ("controller instances negative",
+     SWEEP.replace('name = "closed-form"', 'name = "closed-form"\ninstances = -3'),
+     "controllers[0].instances: must be >= 1, got -3"),
+    ("controller instances not an integer",
+     SWEEP.replace('name = "closed-form"', 'name = "closed-form"\ninstances = 2.5'),
+     "controllers[0].instances: expected an integer, got number 2.5"),
+    ("controller instances a string",
+     SWEEP.replace('name = "closed-form"', 'name = "closed-form"\ninstances = "all"'),
+     "controllers[0].instances: expected an integer, got string 'all'"),
+    ("controller instances a boolean",
+     SWEEP.replace('name = "closed-form"', 'name = "closed-form"\ninstances = true'),
+     "controllers[0].instances: expected an integer, got boolean True"),
+    ("controller instances without a sweep",
+     PAPER_FULL.replace('name = "closed-form"', 'name = "closed-form"\ninstances = 2'),
+     "controllers[0].instances: must be 1 without a [sweep] (the experiment has one "
+     "scenario instance), got 2"),
+    ("controller instances over a one-instance sweep",
+     PAPER_FULL.replace('name = "closed-form"', 'name = "closed-form"\ninstances = 3')
+     + "[sweep]\nperturb = 0.01\n",
+     "controllers[0].instances: must be <= sweep.instances (1), got 3"),
     ("not toml", "this is = not [toml", "not a TOML file"),
 ]
 

@@ -1,6 +1,7 @@
-"""Running experiments: every controller on every scenario instance, nothing lost.
+"""Running experiments: every controller on its scenario instances, nothing lost.
 
-:func:`compare` plans one run per (scenario instance, controller), runs them
+:func:`compare` plans one run per (scenario instance, controller), every instance
+of the sweep or, for a controller with ``instances = N``, the first ``N``; runs them
 serially, in local worker processes (``jobs``) or as tasks on a Dask distributed
 cluster (``scheduler``), and writes each finished run at once into ``DIR/runs/``
 (one JSON row per run, plus its trajectories for single-instance experiments),
@@ -143,9 +144,14 @@ class Run:
 
 
 def plan(experiment: Experiment) -> list[Run]:
-    """Every run of ``experiment``, instance-major, controllers in file order."""
+    """Every run of ``experiment``, instance-major, controllers in file order.
+
+    A controller with ``instances = N``
+    (:attr:`~qpformation.experiment.spec.ControllerSpec.instances`) has runs on
+    instances ``0 .. N - 1`` only.
+    """
     return [Run(k, c.label, j) for k in range(experiment.instances)
-            for j, c in enumerate(experiment.controllers)]
+            for j, c in enumerate(experiment.controllers) if k < c.instances]
 
 
 def _row(experiment: Experiment, spec: Any, instance: int, scenario: Any,
@@ -1089,7 +1095,10 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
             scheduler: str | None = None, resume: bool = False, force: bool = False,
             progress: bool = True, figures: bool = True, report: bool = True,
             batch_size: int | None = None, batch: bool = True) -> CompareResult:
-    """Run every controller of ``experiment`` on every scenario instance, losing nothing.
+    """Run every controller of ``experiment`` on its scenario instances, losing nothing.
+
+    Each controller runs on every instance of the sweep, or on the first ``N`` if its
+    table says ``instances = N`` (:func:`plan`).
 
     Every check (the experiment, its controllers, the folder, the scheduler) is made
     before any file is touched. What happens to ``out``:

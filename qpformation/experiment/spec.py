@@ -43,6 +43,8 @@ and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``
     [[controllers]]
     name = "qp-osqp"
     label = "qp-osqp"       # optional: the run's label (default: the name)
+    instances = 20          # optional: only the first 20 instances of the sweep
+                            # (default: all; 1 to sweep.instances, 1 without a sweep)
 
     [sweep]                 # optional: many scenario instances
     instances = 200         # at most qpformation.limits.MAX_INSTANCES (1,000,000)
@@ -343,11 +345,18 @@ class ControllerSpec:
         The controller's experiment name (``closed-form``, ``qp-osqp``, ...).
     params : dict
         Keyword parameters of the controller.
+    instances : int
+        It runs on the scenario instances ``0 .. instances - 1`` (``[[controllers]]
+        instances``; default every instance of the sweep). The first ones, not a
+        sample: the instances it runs are ones every other controller runs too
+        (unless that one is limited to fewer), so a comparison on the instances two
+        controllers share is exact.
     """
 
     label: str
     name: str
     params: dict[str, Any] = field(default_factory=dict)
+    instances: int = 1
 
     def make(self) -> Controller:
         """A fresh controller."""
@@ -473,8 +482,11 @@ class ExperimentSpec:
         The experiment's seed; instance seeds derive from it (:func:`instance_seed`).
     description : str
     controllers : tuple of ControllerSpec
+        In file order; each runs on its first ``instances`` scenario instances.
     instances : int
         Number of scenario instances (1 without a sweep).
+    runs : int
+        Number of runs (each controller's instances, summed).
     source : str
         Where it was read from (used in messages).
     data : dict
@@ -493,6 +505,11 @@ class ExperimentSpec:
     def instances(self) -> int:
         """Number of scenario instances."""
         return self._sweep.instances
+
+    @property
+    def runs(self) -> int:
+        """Number of runs: each controller's instances (``[[controllers]] instances``)."""
+        return sum(c.instances for c in self.controllers)
 
     @property
     def is_sweep(self) -> bool:
@@ -655,15 +672,22 @@ def parse_spec(text: str, source: str = "<experiment>",
     if not isinstance(description, str):
         raise ck.fail("experiment.description", f"expected a string, got {_show(description)}")
     scen = ck.table(ck.required(doc, "scenario", ""), "scenario")
-    controllers = _parse_controllers(ck, ck.required(doc, "controllers", ""))
     sweep = _parse_sweep(ck, doc.get("sweep"), scen)
+    controllers = _parse_controllers(ck, ck.required(doc, "controllers", ""),
+                                     sweep.instances, "sweep" in doc)
     data = dict(doc)
     data["__text__"] = text
     return ExperimentSpec(name=name, seed=seed, description=description,
                           controllers=controllers, source=source, data=data, _sweep=sweep)
 
 
-def _parse_controllers(ck: Checker, value: Any) -> tuple[ControllerSpec, ...]:
+#: Keys of a ``[[controllers]]`` table that are not the controller's parameters.
+_CONTROLLER_KEYS = ("name", "label", "instances")
+
+
+def _parse_controllers(ck: Checker, value: Any, instances: int, sweep: bool
+                       ) -> tuple[ControllerSpec, ...]:
+    """``[[controllers]]``; ``instances`` is the sweep's (1 without ``[sweep]``)."""
     if not isinstance(value, list) or not value:
         raise ck.fail("controllers", f"expected a non-empty array of tables or names, "
                                      f"got {_show(value)}")
@@ -678,7 +702,8 @@ def _parse_controllers(ck: Checker, value: Any) -> tuple[ControllerSpec, ...]:
         if not re.fullmatch(r"[A-Za-z0-9_.:+-]+", label):
             raise ck.fail(f"{key}.label", f"only letters, digits and _.:+- are allowed, "
                                           f"got {label!r}")
-        params = {p: val for p, val in tab.items() if p not in ("name", "label")}
+        params = {p: val for p, val in tab.items() if p not in _CONTROLLER_KEYS}
+        runs_on = _controller_instances(ck, tab, f"{key}.instances", instances, sweep)
         kind = name.partition(":")[0]
         if kind not in controller_names():
             raise ck.fail(f"{key}.name", f"unknown controller {name!r}; "
@@ -693,8 +718,22 @@ def _parse_controllers(ck: Checker, value: Any) -> tuple[ControllerSpec, ...]:
         if any(s.label == label for s in specs):
             raise ck.fail(f"{key}.label", f"duplicate controller label {label!r}; give each "
                                           "controller a distinct label")
-        specs.append(ControllerSpec(label, name, params))
+        specs.append(ControllerSpec(label, name, params, runs_on))
     return tuple(specs)
+
+
+def _controller_instances(ck: Checker, tab: Mapping[str, Any], key: str, instances: int,
+                          sweep: bool) -> int:
+    """``[[controllers]] instances``: the first instances a controller runs on."""
+    if "instances" not in tab:
+        return instances
+    n = ck.integer(tab["instances"], key, minimum=1)
+    if not sweep and n != 1:
+        raise ck.fail(key, f"must be 1 without a [sweep] (the experiment has one scenario "
+                           f"instance), got {n}")
+    if n > instances:
+        raise ck.fail(key, f"must be <= sweep.instances ({instances}), got {n}")
+    return n
 
 
 def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
