@@ -18,7 +18,7 @@ from .errors import ExperimentError, InvalidInputError, QPFormationError
 from .experiment.build import load_experiment
 from .experiment.run import Interrupted, compare, run_single
 from .experiment.spec import shipped_experiments
-from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines
+from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
 from .plot import animate, check_video_path
 from .qp import available_backends
 
@@ -148,11 +148,10 @@ def _cmd_list(args: argparse.Namespace) -> int:
         except QPFormationError as exc:
             print(f"  {name:<{width}}  (cannot be loaded here: {exc})")
             continue
-        runs = ex.instances * len(ex.controllers)
-        size = (f"{ex.instances} instances × {len(ex.controllers)} controllers = {runs} runs"
-                if ex.is_sweep else f"{len(ex.controllers)} controllers")
+        size = scope(ex, seed=False) if ex.is_sweep else f"{len(ex.controllers)} controllers"
         print(f"  {name:<{width}}  {ex.description.strip() or '-'}")
-        print(f"  {'':<{width}}  {size}: {', '.join(c.label for c in ex.controllers)}")
+        print(f"  {'':<{width}}  {size}; controllers: "
+              f"{', '.join(c.label for c in ex.controllers)}")
     print(f"controllers: {', '.join(controller_names())} (qp-qpsolvers:SOLVER, "
           "qp-cvxpy:SOLVER name a solver)")
     print(f"QP backends available here: {', '.join(available_backends(solvers=True))}")
@@ -210,8 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "'qpformation[video]')")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("compare", parents=[quiet], help="every controller of an experiment "
-                       "on every scenario instance", description="Every controller of an "
-                       "experiment on every scenario instance: runs.csv, summary.csv, "
+                       "on its scenario instances", description="Every controller of an "
+                       "experiment on every scenario instance (or on the first N, for a "
+                       "controller with instances = N): runs.csv, summary.csv, "
                        "summary.md, figures, report.html and experiment.json in --out. "
                        "Nothing there is lost: a folder that already holds all of this "
                        "experiment's results is up to date and left alone; part of them needs "

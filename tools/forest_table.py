@@ -1,14 +1,16 @@
 """Per controller, the safety and arrival of a compared world sweep, from runs.csv alone.
 
-    python tools/forest_table.py results/forest
+    python tools/forest_table.py results/forest [REFERENCE]
 
-Prints a Markdown table: for every controller, the runs with some collision, obstacle
-hit and range violation (and the samples × constraints with g > 0 of each kind, summed
-over the runs: the columns ``collisions``, ``obstacle_hits``, ``range_violations`` of
-``qpformation.metrics.summary``), the worst g, the smallest clearance from an obstacle
-and the smallest distance of a collision pair, how many leads reach their goal, their
-mean time to goal, and the mean time to goal on the instances where every controller's
-lead arrives.
+Prints a Markdown table: for every controller, its runs (a controller limited to the
+first N instances, ``[[controllers]] instances = N``, has N), the runs with some
+collision, obstacle hit and range violation (and the samples × constraints with g > 0
+of each kind, summed over the runs: the columns ``collisions``, ``obstacle_hits``,
+``range_violations`` of ``qpformation.metrics.summary``), the worst g, the smallest
+clearance from an obstacle and the smallest distance of a collision pair, how many
+leads reach their goal and their mean time to goal; and, on the instances it shares
+with REFERENCE (default ``closed-form``) where both leads arrive, how many those are,
+its mean time to goal there and REFERENCE's on the same runs.
 """
 
 from __future__ import annotations
@@ -20,16 +22,21 @@ import numpy as np
 import pandas as pd
 
 
-def table(folder: Path) -> pd.DataFrame:
+def table(folder: Path, reference: str = "closed-form") -> pd.DataFrame:
     """One row per controller, in the order of ``runs.csv``."""
     runs = pd.read_csv(folder / "runs.csv")
     ok = runs[runs["status"] == "ok"]
-    arrived = ok.pivot(index="instance", columns="controller", values="lead_time_to_goal")
-    every = arrived.index[np.isfinite(arrived).all(axis=1)]
+    labels = list(dict.fromkeys(runs["controller"]))
+    if reference not in labels:
+        raise SystemExit(f"{folder / 'runs.csv'}: no controller {reference!r}; "
+                         f"controllers are {labels}")
+    ref = ok[ok["controller"] == reference].set_index("instance")["lead_time_to_goal"]
     rows = []
-    for label in dict.fromkeys(runs["controller"]):
+    for label in labels:
         sub = ok[ok["controller"] == label]
         ttg = sub.set_index("instance")["lead_time_to_goal"]
+        shared = ttg.index.intersection(ref.index)        # instances both ran, both ok
+        both = shared[np.isfinite(ttg.loc[shared]) & np.isfinite(ref.loc[shared])]
         row: dict[str, object] = {"controller": label, "runs": len(sub),
                                   "failed": int((runs["controller"] == label).sum() - len(sub))}
         for key in ("collisions", "obstacle_hits", "range_violations"):
@@ -39,13 +46,17 @@ def table(folder: Path) -> pd.DataFrame:
         row["min pair distance [m]"] = f"{sub['min_pair_distance'].min():.3g}"
         row["lead at goal"] = f"{int(sub['lead_at_goal'].sum())}/{len(sub)}"
         row["mean time to goal [s]"] = f"{ttg[np.isfinite(ttg)].mean():.2f}"
-        row[f"same {len(every)} runs [s]"] = f"{ttg.loc[every].mean():.2f}"
+        row[f"both leads arrive, of the runs shared with {reference}"] = \
+            f"{len(both)}/{len(shared)}"
+        row["its mean time to goal there [s]"] = f"{ttg.loc[both].mean():.2f}"
+        row[f"{reference}'s there [s]"] = f"{ref.loc[both].mean():.2f}"
         rows.append(row)
     return pd.DataFrame(rows)
 
 
 if __name__ == "__main__":
-    out = table(Path(sys.argv[1] if len(sys.argv) > 1 else "results/forest"))
+    args = sys.argv[1:]
+    out = table(Path(args[0] if args else "results/forest"), *args[1:2])
     cols = list(out.columns)
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))

@@ -6,7 +6,8 @@ For every controller, on the instances with perfect sensing and on those with
 imperfect sensing apart: runs with some g > 0, the worst g and the worst edge over
 its radius; on the instances whose faults are all transient (no Fail), how often
 the lead reaches its goal, and of the runs in which the closed-form law's lead
-reaches it, how often this controller's does and its mean time to goal against the
+reaches it (on the instances both ran: a controller with ``instances = N`` runs the
+first N), how often this controller's does and its mean time to goal against the
 closed-form law's on the same runs; and the mode switches.
 """
 
@@ -38,7 +39,8 @@ def table(folder: Path, reference: str = "closed-form") -> pd.DataFrame:
     for (noisy, label), sub in runs.groupby(["noisy", "controller"], sort=False):
         ttg = sub.set_index("instance")["lead_time_to_goal"]
         tr = sub[sub["transient"]]["instance"]
-        base = ref.loc[tr][np.isfinite(ref.loc[tr])]
+        shared = tr[tr.isin(ref.index)]          # a controller may run fewer instances
+        base = ref.loc[shared][np.isfinite(ref.loc[shared])]
         both = base.index[np.isfinite(ttg.loc[base.index])]
         rows.append({
             "sensing": "imperfect" if noisy else "perfect", "controller": label,

@@ -19,7 +19,7 @@ import pandas as pd
 from .._io import atomic_write
 from .provenance import provenance
 from .spec import ExperimentSpec
-from .summary import METRICS, describe, format_value, headlines, metric_label
+from .summary import METRICS, describe, format_value, headlines, metric_label, scope
 
 __all__ = ["render_report", "write_report"]
 
@@ -136,8 +136,7 @@ def render_report(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd.Da
              f"<h1>{title}</h1>"]
     if experiment.description:
         parts.append(f"<p>{html.escape(experiment.description.strip())}</p>")
-    parts.append(f"<p>{experiment.instances} scenario instance(s) × {len(controllers)} "
-                 f"controller(s) = {len(runs)} runs; experiment seed {experiment.seed}.</p>")
+    parts.append(f"<p>{html.escape(scope(experiment))}</p>")
     parts.append("<h2>Safety</h2>")
     hl = headlines(runs, controllers)
     parts.append(_table(

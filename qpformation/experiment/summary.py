@@ -31,6 +31,7 @@ __all__ = [
     "headlines",
     "metric_label",
     "runs_frame",
+    "scope",
     "summarise",
     "summary_markdown",
     "worst_runs",
@@ -315,6 +316,30 @@ def metric_label(metric: str) -> str:
     return f"{metric} [{unit}]" if unit else metric
 
 
+def scope(experiment: ExperimentSpec, seed: bool = True) -> str:
+    """What ``experiment`` runs, in one sentence: instances, controllers, runs and seed.
+
+    A controller limited to its first ``N`` instances (``[[controllers]] instances``)
+    is named with its ``N``. ``seed=False``: without the seed and the full stop.
+    """
+    n_inst = experiment.instances
+    ctrls = experiment.controllers
+    inst = f"{n_inst} scenario instance{'s' if n_inst > 1 else ''}"
+    end = f" (experiment seed {experiment.seed})." if seed else ""
+    limited: dict[int, list[str]] = {}
+    for c in ctrls:
+        if c.instances < n_inst:
+            limited.setdefault(c.instances, []).append(c.label)
+    if not limited:
+        return (f"{inst} × {len(ctrls)} controller{'s' if len(ctrls) > 1 else ''} = "
+                f"{experiment.runs} run{'s' if experiment.runs > 1 else ''}{end}")
+    parts = [f"{', '.join(labels)} on the first {n}" for n, labels in sorted(limited.items())]
+    rest = len(ctrls) - sum(len(v) for v in limited.values())
+    others = f"; the other {rest} on all {n_inst}" if rest else ""
+    return (f"{inst}, {len(ctrls)} controllers, {experiment.runs} runs: "
+            f"{'; '.join(parts)}{others}{end}")
+
+
 def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd.DataFrame,
                      controllers: Sequence[str]) -> str:
     """The text of ``summary.md``.
@@ -335,11 +360,10 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
     lines = [f"# {experiment.name}", ""]
     if experiment.description:
         lines += [experiment.description.strip(), ""]
-    n_inst = experiment.instances
-    lines += [f"{n_inst} scenario instance{'s' if n_inst > 1 else ''} × {len(controllers)} "
-              f"controllers = {len(runs)} runs (experiment seed {experiment.seed}).", ""]
+    lines += [scope(experiment), ""]
     lines += ["## Safety", ""]
-    for h in headlines(runs, controllers):
+    hl = headlines(runs, controllers)
+    for h in hl:
         ok = h["runs"] - h["failed"]
         lines.append(
             f"- **{h['controller']}**: {h['entered_unsafe']} of {ok} runs entered the unsafe "
@@ -352,6 +376,8 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
               "## Metrics (mean / median / worst over successful runs)", ""]
     lines.append("| metric | " + " | ".join(controllers) + " | what it measures |")
     lines.append("|---|" + "---|" * len(controllers) + "---|")
+    lines.append("| runs | " + " | ".join(str(h["runs"]) for h in hl)
+                 + " | runs of the controller, failed ones included |")
     for m in dict.fromkeys(summary["metric"]):
         cells = [_cell(summary, c, m, single) for c in controllers]
         desc = METRICS[m].description if m in METRICS else ""
@@ -400,6 +426,11 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
                                for i, (cell, w) in enumerate(zip(r, widths))))
         if k == 0:
             lines.append("  ".join("-" * w for w in widths))
-    title = (f"mean over {summary['runs'].max() if len(summary) else 0} runs per controller"
-             if sweep else "one run per controller")
+    counts = {hl[c]["runs"] - hl[c]["failed"] for c in controllers}   # the means' runs
+    if not sweep:
+        title = "one run per controller"
+    elif len(counts) == 1:
+        title = f"mean over {counts.pop()} runs per controller"
+    else:
+        title = "mean over each controller's successful runs (runs - failed)"
     return f"{title}:\n" + "\n".join(lines)
