@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 from typing import Any
@@ -183,3 +184,35 @@ def test_cli_compare_prints_each_controllers_runs(tmp_path: Path,
     printed = capsys.readouterr().out
     runs_line = next(line for line in printed.splitlines() if line.startswith("runs "))
     assert runs_line.split() == ["runs", "4", "2", "4"]
+
+
+def _tool(name: str) -> Any:
+    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_forest_table_counts_runs_and_compares_on_the_shared_instances(tmp_path: Path
+                                                                        ) -> None:
+    # closed-form on 4 instances, "few" on the first 2: its comparison is on those 2
+    ttg = {"closed-form": [10.0, 20.0, 30.0, float("nan")], "few": [12.0, float("nan")],
+           "all": [11.0, 21.0, 31.0, 41.0]}
+    rows = [{"instance": k, "controller": c, "status": "ok", "lead_time_to_goal": t,
+             "lead_at_goal": float(t == t), "collisions": k, "obstacle_hits": 0,
+             "range_violations": 0, "max_g": -1.0 + k, "min_obstacle_clearance": 0.1,
+             "min_pair_distance": 0.3}
+            for k in range(4) for c, ts in ttg.items() if k < len(ts) for t in [ts[k]]]
+    pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
+    table = _tool("forest_table").table(tmp_path).set_index("controller")
+    assert table["runs"].to_dict() == {"closed-form": 4, "few": 2, "all": 4}
+    shared = table["both leads arrive, of the runs shared with closed-form"]
+    assert shared.to_dict() == {"closed-form": "3/4", "few": "1/2", "all": "3/4"}
+    assert table.loc["few", "its mean time to goal there [s]"] == "12.00"
+    assert table.loc["few", "closed-form's there [s]"] == "10.00"
+    assert table.loc["all", "its mean time to goal there [s]"] == "21.00"
+    assert table.loc["all", "closed-form's there [s]"] == "20.00"
+    assert table.loc["few", "collisions"] == "1 (1)"
+    assert table.loc["few", "lead at goal"] == "1/2"
