@@ -10,6 +10,7 @@ import pytest
 
 import qpformation as qf
 from qpformation import metrics
+from qpformation.controllers import controller_names
 from qpformation.experiment import SHIPPED_DIR, load_experiment, parse_experiment
 from qpformation.experiment.run import run_chunk
 from qpformation.experiment.summary import comparison_table, runs_frame, summarise
@@ -178,6 +179,21 @@ def test_per_kind_counts_come_from_the_run() -> None:
 
 
 # --------------------------------------------------------------------------- the experiment
+
+#: The controllers qpformation ships (those tests register come and go).
+SHIPPED_CONTROLLERS = {"closed-form", "qp-central", "qp-cvxpy", "qp-exact", "qp-osqp",
+                       "qp-qpsolvers"}
+
+
+def test_forest_compares_every_controller_the_slow_ones_on_its_first_instances() -> None:
+    ex = load_experiment(FOREST)
+    assert SHIPPED_CONTROLLERS <= set(controller_names())
+    assert {c.name.partition(":")[0] for c in ex.controllers} == SHIPPED_CONTROLLERS
+    limited = {c.label: c.instances for c in ex.controllers if c.instances < ex.instances}
+    assert set(limited) == {"qp-central", "qp-cvxpy"}
+    assert len(set(limited.values())) == 1       # the same instances: compared exactly
+    assert ex.runs == 7 * ex.instances + sum(limited.values())
+
 
 def test_sampled_filter_keeps_every_kind_on_forest_instances() -> None:
     """§5/§15: with exact views the sampled filter breaks no constraint of any kind."""
