@@ -192,7 +192,7 @@ def test_forest_compares_every_controller_the_slow_ones_on_its_first_instances()
     limited = {c.label: c.instances for c in ex.controllers if c.instances < ex.instances}
     assert set(limited) == {"qp-central", "qp-cvxpy"}
     assert len(set(limited.values())) == 1       # the same instances: compared exactly
-    assert ex.runs == 7 * ex.instances + sum(limited.values())
+    assert ex.runs == (len(ex.controllers) - 2) * ex.instances + sum(limited.values())
 
 
 def test_sampled_filter_keeps_every_kind_on_forest_instances() -> None:
