@@ -317,3 +317,29 @@ def test_cvxpy_problem_is_dpp_and_reused():
     # row and the box side along it) reach the solver merged into the tighter
     assert list(be._problems) == [4]
     assert be._problems[4].problem.is_dpp()
+
+
+def test_cvxpy_inaccurate_attempts_are_solved_again_without_a_warning(monkeypatch):
+    """An attempt cvxpy calls inaccurate is repeated, and its warning does not reach the user."""
+    import cvxpy as cp
+
+    be = make_backend("cvxpy")
+    p = with_box([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
+    expected = qf.qp.solve_with(be, p)
+    real = cp.Problem.solve
+    calls = []
+
+    def flaky(self, *args, **kwargs):
+        calls.append(kwargs)
+        out = real(self, *args, **kwargs)
+        if len(calls) == 1:                      # the first attempt: inaccurate
+            warnings.warn("Solution may be inaccurate. Try another solver.", UserWarning)
+            self._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", flaky)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = qf.qp.solve_with(be, p)
+    assert len(calls) == 2 and calls[1].get("warm_start") is False
+    np.testing.assert_allclose(got.x, expected.x, atol=1e-8)

@@ -16,6 +16,7 @@ backend, at 1e-10 before a :class:`SolverError` is raised.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import cvxpy as cp
@@ -106,7 +107,10 @@ class CvxpyBackend:
         st = None
         for opts in self._attempts:
             try:
-                prm.problem.solve(solver=self.solver, **opts)
+                with warnings.catch_warnings():
+                    # an inaccurate optimum is not taken: the next attempt solves again
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                    prm.problem.solve(solver=self.solver, **opts)
             except cp.error.SolverError as exc:
                 err: Exception = exc
                 continue
