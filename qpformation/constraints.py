@@ -304,7 +304,18 @@ class RangeConstraint(Constraint):
 
         Its source may then be up to ``give`` farther from it than the keeper allows
         itself, and the keeper, not the source, closes the distance (``docs/design.md`` §5).
+
+        Raises
+        ------
+        InvalidInputError
+            ``give`` is not in ``[0, r − r_c)``: the keeper would hold the edge inside its
+            critical region (or, beyond ``2r``, looser than ``r``).
         """
+        band = self.radius - self.critical_radius
+        if not 0.0 <= give < band:
+            raise InvalidInputError(
+                f"constraint {self.label}: give must be in [0, r - r_c) = [0, {band:g}) m "
+                f"(radius {self.radius}, critical_radius {self.critical_radius}), got {give}")
         return float(2.0 * self.radius * give - give * give)
 
     def evaluate(self, q_source: FloatArray, q_target: FloatArray

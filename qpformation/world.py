@@ -198,7 +198,7 @@ class NavigationFunction:
     _goal: FloatArray = field(init=False, repr=False, compare=False)
     _inv_r02: float = field(init=False, repr=False, compare=False)
     _origin_col: FloatArray = field(init=False, repr=False, compare=False)   # c_0 (2, 1)
-    _goal_col: FloatArray = field(init=False, repr=False, compare=False)     # q_goal − c_0
+    _goal_col: FloatArray = field(init=False, repr=False, compare=False)     # q_goal (2, 1)
     _minima: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False,
                                             compare=False)
 
@@ -242,7 +242,7 @@ class NavigationFunction:
         object.__setattr__(self, "_goal", np.asarray(goal, dtype=float))
         object.__setattr__(self, "_inv_r02", 1.0 / (r0 * r0))
         object.__setattr__(self, "_origin_col", np.asarray(c0, dtype=float).reshape(2, 1))
-        object.__setattr__(self, "_goal_col", (goal - np.asarray(c0)).reshape(2, 1))
+        object.__setattr__(self, "_goal_col", np.asarray(goal, dtype=float).reshape(2, 1))
         object.__setattr__(self, "_minima", {})
 
     def _betas(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -259,7 +259,7 @@ class NavigationFunction:
         np.multiply(p[0], p[0], out=aug[2])
         aug[2] += p[1] * p[1]
         aug[3] = 1.0
-        e = p - self._goal_col                               # q − q_goal = p − (q_goal − c_0)
+        e = q.T - self._goal_col                             # q − q_goal, rounded at |q|
         gamma = e[0] * e[0]
         gamma += e[1] * e[1]
         gamma *= self._inv_r02

@@ -269,6 +269,8 @@ def test_central_optimum_on_a_runs_states():
     ({"gamma": 1.5}, "gamma"),
     ({"on_infeasible": "ignore"}, "on_infeasible"),
     ({"gain": -1.0}, "gain"),
+    ({"give": 0.1}, "give applies to QPSafetyFilter only"),
+    ({"margin": 0.05, "backend": "cvxpy"}, "margin applies to QPSafetyFilter only"),
 ])
 def test_bad_input_is_named(kw, match):
     with pytest.raises(qf.QPFormationError, match=match):

@@ -333,7 +333,8 @@ def test_cvxpy_inaccurate_attempts_are_solved_again_without_a_warning(monkeypatc
         calls.append(kwargs)
         out = real(self, *args, **kwargs)
         if len(calls) == 1:                      # the first attempt: inaccurate
-            warnings.warn("Solution may be inaccurate. Try another solver.", UserWarning)
+            warnings.warn("Solution may be inaccurate. Try another solver.", UserWarning,
+                          stacklevel=2)
             self._status = cp.OPTIMAL_INACCURATE
         return out
 

@@ -345,18 +345,22 @@ def test_a_bad_nominal_is_named():
 @settings(max_examples=300)
 @given(_step_case(), st.floats(0.0, 1.0), st.booleans())
 def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
-    """§15: the keeper's rows held tighter (radius r − give) still keep g ≤ 0 one step on."""
+    """§5: the keeper's rows held tighter (radius r − give) still keep g ≤ 0 one step on."""
     sc, factor, gain, gamma, _ = case
     net = sc.network
     q = sc.initial_positions()
     g0 = net.constraint_values(q)
     assume((g0 <= 0).all())
-    band = min((c.radius - c.critical_radius for c in net.constraints
-                if isinstance(c, qf.RangeConstraint)), default=0.0)
-    give = 0.99 * share * band
-    assume(give > 0)
     margin = 0.01 if with_margin and all(c.view_margin(0.01) is not None
                                          for c in net.constraints) else 0.0
+    # the largest give that, with the margin, keeps every keeper outside r_c:
+    # (2rε − ε²) + (2r·give − give²) < r² − r_c²
+    room = [c.radius - np.sqrt(c.radius**2 - (c.radius**2 - c.critical_radius**2
+                                              - (2 * c.radius * margin - margin**2)))
+            for c in net.constraints if isinstance(c, qf.RangeConstraint)]
+    assume(room and min(room) > 0)
+    give = 0.99 * share * min(room)
+    assume(give > 0)
     ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, give=give,
                              margin=margin)
     out = qf.control_step(sc, ctrl, q)
@@ -390,6 +394,12 @@ def test_bad_give_is_named():
     with pytest.raises(qf.InvalidInputError, match="give applies to safety='sampled' only"):
         qf.QPSafetyFilter(give=0.1)
     sc = qf.scenarios.paper_line(n=2, stop_robot=None)
-    with pytest.raises(qf.InvalidInputError, match=r"give=0.35\): constraint R2->R1 would be "
-                                                   "held inside its critical region"):
-        qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=0.35))
+    for give in (0.31, 0.35, 3.0, 3.3, 5.0):      # past the band; past r + r_c; past 2r
+        with pytest.raises(qf.InvalidInputError, match=rf"give={give}\): constraint R2->R1: "
+                                                       r"give must be in \[0, r - r_c\)"):
+            qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=give))
+    with pytest.raises(qf.InvalidInputError, match=r"give=0.2, margin=0.15\): constraint R2->R1 "
+                                                   "would be held inside its critical region"):
+        qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=0.2, margin=0.15))
+    qf.simulate(sc.replace(duration=1.0), qf.QPSafetyFilter(safety="sampled", give=0.2,
+                                                            margin=0.05))

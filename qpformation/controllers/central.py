@@ -40,6 +40,11 @@ FloatArray = NDArray[np.float64]
 _CRITICAL = int(Mode.CRITICAL)
 
 
+#: Options of the per-robot filter (:class:`~qpformation.QPSafetyFilter`) that the team QP
+#: does not take; refused by name rather than passed on to the solver as its settings.
+_FILTER_ONLY = frozenset({"give", "margin", "neighbour_motion", "feedforward", "nominal"})
+
+
 @v.checked_arguments
 class CentralisedQP:
     """One QP over every robot's command per step; **not decentralised**.
@@ -162,6 +167,13 @@ class CentralisedQP:
         if fault_tolerant and safety != "sampled":
             raise InvalidInputError("CentralisedQP.fault_tolerant applies to "
                                     "safety='sampled' only")
+        filter_only = sorted(set(solver_options) & _FILTER_ONLY)
+        if filter_only:
+            raise InvalidInputError(
+                f"CentralisedQP: {filter_only[0]} applies to QPSafetyFilter only (the per-robot "
+                f"filter); CentralisedQP takes gain, safety, backend, gamma, recovery_rate, "
+                "speed, sides, slack_weight, on_infeasible, fault_tolerant, name and solver "
+                "settings")
         self.fault_tolerant = fault_tolerant
         self.safety = safety
         self.backend = backend
@@ -204,7 +216,9 @@ class CentralisedQP:
     def setups(self) -> int:
         """How many times the persistent problem was set up (``osqp``; 0 otherwise).
 
-        One per team: a union of teams (a batch) has one problem per team.
+        One per team: a union of teams (a batch) has one problem per team. This and
+        the other counters are summed over the teams of a batch; a run alone gives its
+        own.
         """
         return sum(int(getattr(s, "setups", 0)) for s in self._solvers())
 

@@ -366,12 +366,21 @@ def _check_sampled(network: Network, opts: FilterOptions) -> None:
                 f"{network.range_radius[small[0]]} <= margin")
     if opts.give > 0:
         for c in network.constraints:
-            extra = c.give_margin(opts.give)
-            if extra > 0 and extra >= -c.delta:          # r − give ≤ r_c for a range edge
+            try:
+                extra = c.give_margin(opts.give)
+            except InvalidInputError as exc:
+                raise InvalidInputError(f"QPSafetyFilter(give={opts.give}): {exc}") from None
+            if extra == 0.0:
+                continue
+            if opts.margin > 0:                          # both tighten the keeper's ĝ
+                vm = c.view_margin(opts.margin)
+                extra += vm.constant if vm is not None else 0.0
+            if extra >= -c.delta:          # the keeper's limit at or inside r_c
                 raise InvalidInputError(
-                    f"QPSafetyFilter(give={opts.give}): constraint {c.label} would be held "
-                    f"inside its critical region (g + {extra:g} >= 0 at g = δ = "
-                    f"{c.delta:g}); give must be smaller than its critical band (r − r_c)")
+                    f"QPSafetyFilter(give={opts.give}, margin={opts.margin}): constraint "
+                    f"{c.label} would be held inside its critical region (g + {extra:g} "
+                    f">= 0 at g = δ = {c.delta:g}); give and margin together must stay "
+                    "within its critical band r − r_c")
 
 
 # -- experiment names -------------------------------------------------------------------

@@ -347,7 +347,8 @@ class ControllerSpec:
         Keyword parameters of the controller.
     instances : int
         It runs on the scenario instances ``0 .. instances - 1`` (``[[controllers]]
-        instances``; default every instance of the sweep). The first ones, not a
+        instances``; the parser gives every instance of the sweep where the key is
+        absent, 1 is the default of a spec built by hand). The first ones, not a
         sample: the instances it runs are ones every other controller runs too
         (unless that one is limited to fewer), so a comparison on the instances two
         controllers share is exact.

@@ -23,7 +23,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BackendNotAvailable, SolverError
+from ..errors import BackendNotAvailable, QPFormationWarning, SolverError
 from .status import QPStatus
 
 __all__ = ["CvxpyBackend"]
@@ -108,17 +108,22 @@ class CvxpyBackend:
         for opts in self._attempts:
             try:
                 with warnings.catch_warnings():
-                    # an inaccurate optimum is not taken: the next attempt solves again
+                    # an inaccurate verdict is not taken while an attempt is left: the
+                    # next one solves again (cold, then at tighter tolerances)
                     warnings.filterwarnings("ignore", message="Solution may be inaccurate")
                     prm.problem.solve(solver=self.solver, **opts)
             except cp.error.SolverError as exc:
                 err: Exception = exc
                 continue
             st = prm.problem.status
-            if st in _OK or st in _INFEASIBLE:
+            if st in _OK or st == cp.INFEASIBLE:
                 break
         if st is None:
             raise SolverError(f"cvxpy/{self.solver} failed on problem {key!r}: {err}") from err
+        if st == cp.INFEASIBLE_INACCURATE:
+            warnings.warn(f"cvxpy/{self.solver}: problem {key!r} taken as infeasible on an "
+                          f"inaccurate verdict after {len(self._attempts)} attempts",
+                          QPFormationWarning, stacklevel=2)
         if st in _OK:
             z = np.maximum(np.asarray(prm.cons[0].dual_value, dtype=float), 0.0) if r \
                 else np.zeros(0)

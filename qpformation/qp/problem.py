@@ -119,8 +119,9 @@ class FilterOptions:
         radius ``r − ε`` in each robot's view.
     give : float
         ``≥ 0`` [m]: with ``safety="sampled"``, the keeper (target) of a range
-        constraint holds it with radius ``r − give`` (on top of the margin), leaving its
-        source ``give`` of play (:meth:`~qpformation.Constraint.give_margin`).
+        constraint holds it with radius ``r − give`` (its constant adds to the
+        margin's), leaving its source ``give`` of play
+        (:meth:`~qpformation.Constraint.give_margin`).
     neighbour_motion : {"static", "estimate"}
         ``"static"``: ``b_c = 0`` (neighbour held still, the paper's ``ġ ≤ 0``).
         ``"estimate"``: ``b_c = −∂g/∂q_source · v̂_source``. ``safety="paper"`` only.
