@@ -1,18 +1,24 @@
 """The navigation function's gradient against a compiled loop of the same formula.
 
     python tools/nf_kernel.py          # needs numba (pip install numba); else NumPy only
+    git show 1e2b712:qpformation/world.py > /tmp/world_old.py
+    python tools/nf_kernel.py /tmp/world_old.py    # an older world.py timed beside it
 
 Times, in one run, at the 1,000 free points of ``qpformation.bench.navigation_rows``
 (a 10 m world with 10 disk obstacles, ``bench.bench_world``): the quadratic gradient
 ``q − q_goal`` (``potentials.lead_gradient``), ``NavigationFunction.gradient`` (NumPy),
 and, if numba is installed, one compiled pass over points and obstacles of the same
-formula (ref. [9]; ``world.py`` gives it). Prints the median of 5 rounds per variant
-and its ratio to the quadratic gradient; checks that the kernel agrees to 1e-9.
+formula (ref. [9]; ``world.py`` gives it), and the ``NavigationFunction`` of another
+``world.py`` given as the argument (an earlier version of the module). Prints the
+median of 5 rounds per variant and its ratio to the quadratic gradient; checks that the
+kernel and the other version agree to 1e-9.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import statistics
+import sys
 import timeit
 from collections.abc import Callable
 from typing import Any
@@ -77,6 +83,22 @@ def main() -> None:
         if not err < 1e-9:
             raise SystemExit(f"the kernel disagrees with NavigationFunction.gradient: {err:.3g}")
         fns[f"navigation function (numba {version})"] = lambda: kern(*args)
+    if len(sys.argv) > 1:
+        spec = importlib.util.spec_from_file_location("qpformation._world_other", sys.argv[1])
+        if spec is None or spec.loader is None:
+            raise SystemExit(f"cannot load {sys.argv[1]}")
+        other = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = other                  # its relative imports need a package
+        spec.loader.exec_module(other)
+        w = nf.world
+        onf = other.NavigationFunction(other.SphereWorld(
+            bounds=w.bounds, obstacles=[(tuple(c), float(r)) for c, r in
+                                        zip(w.centers[1:], w.radii[1:])], name=w.name),
+            tuple(nf.goal), nf.kappa)
+        err = np.max(np.abs(onf.gradient(q) - nf.gradient(q))) / np.max(np.abs(nf.gradient(q)))
+        if not err < 1e-9:
+            raise SystemExit(f"{sys.argv[1]} disagrees with NavigationFunction.gradient: {err:.3g}")
+        fns[f"navigation function ({sys.argv[1]})"] = lambda: onf.gradient(q)
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(5):
         for k, f in fns.items():
