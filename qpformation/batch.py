@@ -304,7 +304,7 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     state = np.concatenate([model.initial_state(sc.initial_positions(), sc.initial_headings())
                             for sc in scs])
     plan = _FaultPlan([(f, int(row0[j]) + sc.network.index(f.robot))
-                       for j, sc in enumerate(scs) for f in sc.faults])
+                       for j, sc in enumerate(scs) for f in sc.faults], dt)
     steps = max(sc.steps for sc in scs)
     t_loop = time.perf_counter()
     rec = _step_loop(net, model, sensor, controller, state, dt, steps, plan, exact, bar)

@@ -14,7 +14,34 @@ from typing import Any
 from . import _validate as v
 from .errors import InvalidInputError
 
-__all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop"]
+__all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop", "first_sample"]
+
+
+def first_sample(t: float, dt: float) -> float:
+    """The index of the first control sample at or after time ``t`` [s].
+
+    The simulator's samples are ``t_k = k·dt`` computed as ``float(k) * dt`` (what
+    ``np.arange(T) * dt`` gives), and this is the smallest ``k >= 0`` with
+    ``float(k) * dt >= t`` in that same arithmetic, so a fault that starts at ``t``
+    acts from sample ``k`` on in the simulator, in the sensors and in every fault
+    kind alike (``inf`` for ``t = inf``). With ``dt = 0.03`` and ``t = 0.33`` it is 12:
+    ``11 * 0.03`` is ``0.32999999999999996``.
+
+    Parameters
+    ----------
+    t : float
+        A time [s] (``>= 0`` or ``inf``).
+    dt : float
+        The control period [s], ``> 0``.
+    """
+    if math.isinf(t):
+        return math.inf
+    k = max(0, math.ceil(t / dt))
+    while k > 0 and (k - 1) * dt >= t:
+        k -= 1
+    while k * dt < t:
+        k += 1
+    return k
 
 
 @v.checked_arguments
@@ -54,7 +81,13 @@ class Fault:
         return self.start <= t < self.end
 
     def speed_factor(self) -> float:
-        """Multiplier of the robot's applied velocity while active (1 = none)."""
+        """Multiplier in ``[0, 1]`` of the robot's applied velocity while active (1 = none).
+
+        The simulator refuses a factor outside ``[0, 1]`` (or NaN) with an
+        :class:`~qpformation.InvalidInputError` naming the fault and the time: the
+        sampled-time guarantee holds for robots that move along their command at most
+        as far as commanded.
+        """
         return 1.0
 
     def silent(self, t: float) -> bool:
@@ -118,8 +151,9 @@ class Fail(Fault):
     that observes it (its followers, the targets of the constraints it induces)
     holds the last message it received from it (:mod:`qpformation.sensing`). In the
     sampled simulation the robot stops at the first control sample at or after
-    ``at``; the message of that sample, which carries the position it stays at, is
-    its last, so with perfect sensing its neighbours' views of it stay exact.
+    ``at`` (:func:`first_sample`, one computation for the simulator and the sensors);
+    the message of that sample, which carries the position it stays at, is its last,
+    so with perfect sensing its neighbours' views of it stay exact.
 
     Parameters
     ----------

@@ -36,7 +36,7 @@ from . import _validate as v
 from . import limits
 from .controllers.base import Views
 from .errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
-from .faults import Fail, Fault, SensorDropout
+from .faults import Fail, Fault, SensorDropout, first_sample
 from .scenario import Network
 
 __all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel", "join_sensors"]
@@ -229,7 +229,7 @@ class _Sensor:
         # after its fault's start: the sample at which the simulator stops it
         # (robot, content sent at t − latency, muted once sent after its last message)
         self.silent = [(f, index[f.robot], latency,
-                        math.ceil(f.start / dt - 1e-9) * dt + 1e-9 * dt) for f in faults
+                        first_sample(f.start, dt) * dt + 1e-9 * dt) for f in faults
                        if getattr(type(f), "silent", Fault.silent) is not Fault.silent]
         self.blind = [(f, index[f.robot], 0.0, -math.inf) for f in faults
                       if getattr(type(f), "blind", Fault.blind) is not Fault.blind]

@@ -25,8 +25,8 @@ from ._io import atomic_write
 from ._validate import checked_arguments, flag
 from .controllers.base import Controller
 from .dynamics import RobotModel
-from .errors import InvalidTypeError, ResultFileError
-from .faults import Fault
+from .errors import InvalidInputError, InvalidTypeError, ResultFileError
+from .faults import Fault, first_sample
 from .modes import Mode
 from .scenario import Network, Scenario
 from .sensing import PerfectSensing
@@ -298,32 +298,60 @@ class _Record:
 
 
 class _FaultPlan:
-    """The speed factors of the faults, per step.
+    """The speed factors of the faults, per sample.
 
-    Faults that keep :meth:`Fault.active` are checked all at once; with any other
-    fault, every fault is checked one by one in the given order (the product of
-    several factors on one robot is then taken in that order, as it is otherwise).
+    A fault that keeps :meth:`Fault.active` acts on the samples
+    ``first_sample(start, dt) <= k < first_sample(end, dt)``
+    (:func:`~qpformation.faults.first_sample`, the computation the sensors use too),
+    all such faults at once; with any other fault, every fault is checked one by one
+    in the given order (the product of several factors on one robot is then taken in
+    that order, as it is otherwise). A factor outside ``[0, 1]`` is refused at the
+    sample it appears, naming the fault.
     """
 
-    def __init__(self, fault_rows: Sequence[tuple[Fault, int]]):
+    def __init__(self, fault_rows: Sequence[tuple[Fault, int]], dt: float):
         self.loop = list(fault_rows)
+        self.dt = dt
         self.rows: NDArray[np.intp] | None = None
         if self.loop and all(type(f).active is Fault.active for f, _ in self.loop):
             self.rows = np.array([row for _, row in self.loop], dtype=np.intp)
-            self.start = np.array([f.start for f, _ in self.loop], dtype=float)
-            self.end = np.array([f.end for f, _ in self.loop], dtype=float)
-            self.factor = np.array([f.speed_factor() for f, _ in self.loop], dtype=float)
+            self.start = np.array([first_sample(f.start, dt) for f, _ in self.loop],
+                                  dtype=float)
+            self.end = np.array([first_sample(f.end, dt) for f, _ in self.loop], dtype=float)
+            self.factor = np.array([_raw_factor(f) for f, _ in self.loop], dtype=float)
+            self.bad = ~((self.factor >= 0.0) & (self.factor <= 1.0))
 
-    def apply(self, t: float, factor: FloatArray) -> None:
-        """Multiply ``factor`` (n,) by the factors of the faults active at ``t`` [s]."""
+    def apply(self, k: int, t: float, factor: FloatArray) -> None:
+        """Multiply ``factor`` (n,) by the faults' factors at sample ``k`` (time ``t`` [s])."""
         if self.rows is not None:
-            on = (self.start <= t) & (t < self.end)
+            on = (self.start <= k) & (k < self.end)
             if on.any():
+                if self.bad.any() and (on & self.bad).any():
+                    _factor(self.loop[int(np.flatnonzero(on & self.bad)[0])][0], t)
                 np.multiply.at(factor, self.rows[on], self.factor[on])
             return
         for f, row in self.loop:
             if f.active(t):
-                factor[row] *= f.speed_factor()
+                factor[row] *= _factor(f, t)
+
+
+def _raw_factor(fault: Fault) -> float:
+    """``fault.speed_factor()`` as a float, else an error naming the fault."""
+    raw = fault.speed_factor()
+    if isinstance(raw, bool) or not isinstance(raw, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"fault {fault!r}: speed_factor() must return a number in "
+                                f"[0, 1], got {raw!r}")
+    return float(raw)
+
+
+def _factor(fault: Fault, t: float) -> float:
+    """``fault.speed_factor()`` if it is in ``[0, 1]``, else an error naming it at ``t`` [s]."""
+    x = _raw_factor(fault)
+    if not 0.0 <= x <= 1.0:
+        raise InvalidInputError(
+            f"fault {fault!r} at t = {t:g} s: speed_factor() is {x}, outside [0, 1]; a fault "
+            "may only slow a robot down or stop it (the sampled-time guarantee assumes it)")
+    return x
 
 
 class _Stepper:
@@ -405,7 +433,7 @@ class _Stepper:
                 arr = info[key] = np.zeros((len(self.t),) + val.shape, dtype=val.dtype)
             arr[k] = val
         if k < self.steps:
-            self.faults.apply(t, self.factor[k])
+            self.faults.apply(k, t, self.factor[k])
             st = self.model.step(state, out.u, self.dt, self.factor[k])
             self.state = st.state
             self.velocities[k] = st.velocity
@@ -492,7 +520,7 @@ def _start(scenario: Scenario, controller: Controller, seed: int) -> _Stepper:
     controller.reset(net, scenario.dt)
     model = scenario.robot
     state = model.initial_state(scenario.initial_positions(), scenario.initial_headings())
-    plan = _FaultPlan([(f, net.index(f.robot)) for f in scenario.faults])
+    plan = _FaultPlan([(f, net.index(f.robot)) for f in scenario.faults], scenario.dt)
     # record the true g unless the sensor promises its views are the true positions
     exact = bool(getattr(sensor, "exact", False))
     return _Stepper(net, model, sensor, controller, state, scenario.dt, scenario.steps, plan,
