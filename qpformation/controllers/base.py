@@ -54,6 +54,12 @@ class Views:
         True. None: every view is fresh (a sensor that does not say).
     source_seen, target_seen : ndarray of bool (m,) or None
         The same for ``source`` and ``target``.
+
+    Every array is a read-only view (``flags.writeable`` is False): a controller, a
+    ``nominal`` callable or a :class:`~qpformation.FormationEnv` user cannot move the
+    robots or change what the sensor holds by writing into what it was shown; an
+    assignment into one raises numpy's ``ValueError: assignment destination is
+    read-only``, and ``views.own.copy()`` gives an array of one's own.
     """
 
     t: float
@@ -67,6 +73,14 @@ class Views:
     source_seen: NDArray[np.bool_] | None = None
     target_seen: NDArray[np.bool_] | None = None
 
+    def __post_init__(self) -> None:
+        for name in _ARRAYS:
+            a = getattr(self, name)
+            if a is not None:
+                ro = np.asarray(a).view()
+                ro.flags.writeable = False
+                object.__setattr__(self, name, ro)
+
     def seen(self) -> dict[str, NDArray[np.bool_]]:
         """The freshness flags the sensor gave, by ``SimResult.info`` key.
 
@@ -76,6 +90,10 @@ class Views:
         flags = (("seen_leader", self.leader_seen), ("seen_source", self.source_seen),
                  ("seen_target", self.target_seen))
         return {key: val for key, val in flags if val is not None}
+
+
+_ARRAYS = ("own", "leader", "source", "leader_velocity", "source_velocity", "target",
+           "leader_seen", "source_seen", "target_seen")
 
 
 @v.checked_arguments
