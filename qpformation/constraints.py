@@ -156,11 +156,13 @@ class Constraint:
 
     @property
     def curvature_bound(self) -> float | None:
-        """``L``: a bound on the Hessian of ``g`` w.r.t. either robot's position, ``∇²g ⪯ L·I``.
+        """``L``: half a bound on the joint Hessian of ``g``, ``∇²g(q_s, q_t) ⪯ 2L·I``.
 
-        In constraint units per m² (None: unknown). The sampled-time QP filter
-        (``QPSafetyFilter(safety="sampled")``) needs it to bound the second-order term
-        of ``g`` over one step.
+        In constraint units per m² (None: unknown). For a ``g`` of the separation
+        alone it is the bound of the Hessian in either robot (2 for a range
+        constraint); for a convex ``g``, any bound in either robot alone. The
+        sampled-time QP filter (``QPSafetyFilter(safety="sampled")``) needs it to bound
+        the second-order term of ``g`` over one step (``docs/design.md``).
         """
         return None
 
@@ -288,7 +290,7 @@ class RangeConstraint(Constraint):
 
     @property
     def curvature_bound(self) -> float:
-        """``L = 2`` [dimensionless]: ``∇²g = 2I`` w.r.t. either robot's position."""
+        """``L = 2`` [dimensionless]: ``∇²g = 2I`` in either robot, ``4`` jointly."""
         return 2.0
 
     def view_margin(self, eps: float) -> ViewMargin:
@@ -533,6 +535,11 @@ def range_evaluate(r2: FloatArray, q_source: FloatArray, q_target: FloatArray
     return g, -grad_target, grad_target
 
 
+#: Points at which :class:`ConvexConstraint` probes the joint Hessian of a ``g`` given
+#: with a ``curvature`` (seeded with :data:`CURVATURE_SEED`).
+CURVATURE_PROBES = 24
+CURVATURE_SEED = 2003
+
 GFunc = Callable[[FloatArray, FloatArray], float]
 GradFunc = Callable[[FloatArray, FloatArray], Any]
 
@@ -555,9 +562,26 @@ class ConvexConstraint(Constraint):
     name : str, optional
         A label for figures and tables.
     curvature : float, optional
-        ``L >= 0``: a bound on the Hessian of ``g`` with respect to either robot's
-        position, ``∇²g ⪯ L·I`` [constraint units / m²]. Needed only by
-        ``QPSafetyFilter(safety="sampled")``; for ``g = ‖q_s − q_t‖² − r²`` it is 2.
+        ``L >= 0``: half a bound on the joint Hessian of ``g`` in both robots'
+        positions, ``∇²g(q_s, q_t) ⪯ 2L·I`` (4×4) [constraint units / m²]. For a
+        convex ``g`` a bound ``L`` of the Hessian in either robot's position alone is
+        one (the largest eigenvalue of a positive semi-definite block matrix is at
+        most the sum of its diagonal blocks'); for ``g`` of the separation
+        ``q_t − q_s`` alone it is the bound of that function's Hessian, 2 for
+        ``g = ‖q_s − q_t‖² − r²``. Needed only by
+        ``QPSafetyFilter(safety="sampled")``, whose one-step theorem it is
+        (``docs/design.md``, the sampled filter). Checked when the constraint is made:
+        the joint Hessian is taken by central differences of ``grad_source`` and
+        ``grad_target`` at :data:`CURVATURE_PROBES` seeded points around the origin
+        (within 1, 10 and 100 m), and an ``L`` that some point disproves is refused,
+        naming the point and the eigenvalue found. The probe can only disprove: a
+        bound that holds at the probes may still fail elsewhere.
+
+    Raises
+    ------
+    InvalidInputError
+        A ``threshold`` that is not < 0, a negative ``curvature``, or a curvature the
+        joint Hessian's probe disproves.
     """
 
     g: GFunc = field(default=None, repr=False)  # type: ignore[assignment]
@@ -582,7 +606,52 @@ class ConvexConstraint(Constraint):
             raise InvalidInputError(
                 f"constraint {self.label}: threshold δ must be < 0, got {d}")
         if self.curvature is not None:
-            v.real(self.curvature, f"constraint {self.label}: curvature", nonnegative=True)
+            L = v.real(self.curvature, f"constraint {self.label}: curvature",
+                       nonnegative=True)
+            self._check_curvature(L)
+
+    def _check_curvature(self, L: float) -> None:
+        """Refuse ``curvature = L`` where the joint Hessian's probe finds an eigenvalue > 2L."""
+        rng = np.random.default_rng(CURVATURE_SEED)
+        points = np.concatenate([rng.normal(0.0, scale, size=(CURVATURE_PROBES // 3 + 1, 4))
+                                 for scale in (1.0, 10.0, 100.0)])[:CURVATURE_PROBES]
+        for x in points:
+            H = self._joint_hessian(x)
+            if H is None:
+                continue
+            top = float(np.linalg.eigvalsh(H)[-1])
+            if top > 2.0 * L + 1e-4 * (1.0 + 2.0 * L + float(np.abs(H).max())):
+                raise InvalidInputError(
+                    f"constraint {self.label}: curvature={L} is not a bound of g: at "
+                    f"q_source = {np.round(x[:2], 6).tolist()}, q_target = "
+                    f"{np.round(x[2:], 6).tolist()} the Hessian of g in both robots' "
+                    f"positions has the eigenvalue {top:.6g} > 2·curvature = {2 * L:g}; "
+                    f"give curvature >= {top / 2:.6g} (half the largest eigenvalue of the "
+                    "4×4 Hessian; for a convex g, the bound in either robot alone)")
+
+    def _joint_hessian(self, x: FloatArray) -> FloatArray | None:
+        """The 4×4 Hessian of ``g`` at ``x = (q_s, q_t)`` by central differences of the gradients.
+
+        None where a gradient raises or is not finite near ``x`` (the probe skips it).
+        """
+        def grad(y: FloatArray) -> FloatArray:
+            gs = np.asarray(self.grad_source(y[:2].copy(), y[2:].copy()), dtype=float)
+            gt = np.asarray(self.grad_target(y[:2].copy(), y[2:].copy()), dtype=float)
+            return np.concatenate([gs.reshape(2), gt.reshape(2)])
+
+        H = np.empty((4, 4))
+        h = 1e-4 * max(1.0, float(np.abs(x).max()))
+        try:
+            with np.errstate(all="ignore"):
+                for k in range(4):
+                    e = np.zeros(4)
+                    e[k] = h
+                    H[:, k] = (grad(x + e) - grad(x - e)) / (2.0 * h)
+        except Exception:  # noqa: BLE001 - outside the user's domain: not probed
+            return None
+        if not np.isfinite(H).all():
+            return None
+        return 0.5 * (H + H.T)
 
     @property
     def curvature_bound(self) -> float | None:
