@@ -226,10 +226,32 @@ class _Broken:
         raise RuntimeError("boom")
 
 
-def test_backend_exceptions_are_wrapped_and_chained():
-    with pytest.raises(qf.SolverError, match="boom") as err:
-        qf.qp.solve_with(_Broken(), KNOWN[2][1])
-    assert isinstance(err.value.__cause__, RuntimeError)
+class _NoVerdict:
+    name = "no-verdict"
+
+    def __init__(self, how):
+        self.how = how
+
+    def solve(self, P, q, A, b, key=None):
+        if self.how == "nan":
+            return np.full(2, np.nan), np.zeros(len(b)), qf.qp.QPStatus.OPTIMAL
+        return None, None, qf.qp.QPStatus.STOPPED          # neither solved nor infeasible
+
+
+@pytest.mark.parametrize("backend", [_Broken(), _NoVerdict("status"), _NoVerdict("nan")],
+                         ids=["raises", "no-verdict", "nan"])
+@pytest.mark.parametrize("case", range(len(KNOWN)))
+def test_a_backend_that_gives_up_is_decided_exactly_and_said(backend, case):
+    """No backend failure ends a step or leaks: the exact solution decides it, with a warning."""
+    if hasattr(backend, "_warned_gave_up"):
+        del backend._warned_gave_up
+    problem = KNOWN[case][1]
+    with pytest.warns(qf.QPFormationWarning, match="gave up on a robot's QP"):
+        res = qf.qp.solve_with(backend, problem)
+    ref = qf.qp.solve(problem, "exact")
+    assert res.status in (qf.qp.QPStatus.DECIDED_EXACTLY, qf.qp.QPStatus.RELAXED_POSITIVITY,
+                          qf.qp.QPStatus.RELAXED_RATES)
+    np.testing.assert_allclose(res.x, ref.x, atol=1e-12)
 
 
 @pytest.mark.skipif(not installed("osqp"), reason="osqp is not installed")

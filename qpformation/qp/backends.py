@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, replace
@@ -18,8 +19,15 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
+from ..errors import (
+    BackendNotAvailable,
+    InfeasibleQP,
+    InvalidInputError,
+    QPFormationWarning,
+    SolverError,
+)
 from ..scenario import Network
+from . import exact
 from .problem import QPBatch, QPProblem, relax, relax_positivity, relax_rates
 from .solution import QPResult
 from .status import QPStatus, RowKind
@@ -209,11 +217,16 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
             Pj = np.eye(2) if P is None else np.array(P[j], dtype=float)
             try:
                 xj, zj, st = be.solve(Pj, -u0[j], A, b, key=keys[j])
-            except (SolverError, InvalidInputError) as exc:
+            except InvalidInputError as exc:
                 raise type(exc)(f"robot {names[j]!r}: {exc}") from exc
-            except Exception as exc:  # a backend's own exception, wrapped and chained
-                raise SolverError(f"backend {be.name!r} failed on robot {names[j]!r}: {exc}"
-                                  ) from exc
+            except Exception as exc:  # noqa: BLE001 - a backend that gives up
+                xj, zj, st = _decided_exactly(be, Pj, -u0[j], A, b, f"{type(exc).__name__}: "
+                                              f"{exc}")
+            else:
+                if st not in _SOLVED and st != QPStatus.INFEASIBLE:
+                    xj, zj, st = _decided_exactly(be, Pj, -u0[j], A, b, f"status {st!r}")
+                elif st in _SOLVED and (xj is None or not np.isfinite(xj).all()):
+                    xj, zj, st = _decided_exactly(be, Pj, -u0[j], A, b, "no finite optimum")
             if st in _SOLVED and xj is not None:
                 decided[j] = st == QPStatus.DECIDED_EXACTLY
                 x[j] = xj
@@ -222,6 +235,33 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
                 found[j] = True
             times[j] = time.perf_counter() - t0
     return x, z, found, times, decided
+
+
+def _decided_exactly(be: Backend, P: FloatArray, q: FloatArray, A: FloatArray,
+                     b: FloatArray, why: str
+                     ) -> tuple[FloatArray | None, FloatArray | None, QPStatus]:
+    """One robot's QP decided by the exact 2-variable solution (a backend gave up on it).
+
+    A backend that raises, returns no verdict or returns a non-finite optimum does not
+    end the run: the problem, two variables and a few rows, is solved by enumerating
+    its active sets (:func:`~qpformation.qp.exact.solve_single`), status
+    ``DECIDED_EXACTLY`` if it has an optimum, ``INFEASIBLE`` (the relaxation ladder
+    goes on) if not. A :class:`~qpformation.QPFormationWarning` says so, once per
+    backend object.
+    """
+    if not getattr(be, "_warned_gave_up", False):
+        try:
+            be._warned_gave_up = True  # type: ignore[attr-defined]
+        except AttributeError:
+            pass
+        warnings.warn(f"QP backend {be.name!r} gave up on a robot's QP ({why}); it and any "
+                      "other it gives up on are decided by the exact 2-variable solution "
+                      "(status DECIDED_EXACTLY, counted in exact_decisions)",
+                      QPFormationWarning, stacklevel=4)
+    x, z, found = exact.solve_single(P, q, A, b)
+    if found and x is not None:
+        return np.array(x), np.maximum(np.array(z), 0.0), QPStatus.DECIDED_EXACTLY
+    return None, None, QPStatus.INFEASIBLE
 
 
 def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy: FloatArray,
