@@ -16,6 +16,7 @@ __all__ = [
     "ConstraintFunctionTypeError",
     "CriticalBandWarning",
     "CriticalSetpointWarning",
+    "SampledFixedPointWarning",
     "ExperimentError",
     "GraphError",
     "InfeasibleQP",
@@ -225,6 +226,16 @@ class CriticalBandWarning(QPFormationWarning):
 
     Its robots can then cross from SAFE to UNSAFE between two samples, and the
     CRITICAL law (eq. 5) never acts; a smaller ``dt`` or a wider band avoids it.
+    """
+
+
+class SampledFixedPointWarning(QPFormationWarning):
+    """The sampled filter's rows hold a constraint deeper inside than its critical band.
+
+    With ``safety="sampled"`` a robot may move outwards on a row only while
+    ``ĝ < g* = −2L·dt²·v²/γ``; where ``g*`` is below the constraint's threshold ``δ``,
+    the filter holds the edge in its safe region and the team can crawl (a larger
+    ``γ``, a smaller ``dt`` or a wider band avoids it).
     """
 
 

@@ -20,6 +20,7 @@ rate ``κ`` while still following its potential as far as the rows allow.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -28,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
-from ..errors import InfeasibleQP, InvalidInputError, SolverError
+from ..errors import InfeasibleQP, InvalidInputError, SampledFixedPointWarning, SolverError
 from ..laws import motion_deviation, team_terms
 from ..modes import Mode
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
@@ -80,7 +81,9 @@ class QPSafetyFilter:
         ``"sampled"``: safe for the sampled, saturated single integrator; see Notes.
     gamma : float
         ``γ ∈ (0, 1]`` of the sampled condition ``g(k+1) ≤ (1−γ)g(k)``
-        [dimensionless] (``safety="sampled"``).
+        [dimensionless] (``safety="sampled"``). :meth:`reset` warns
+        (:class:`~qpformation.errors.SampledFixedPointWarning`) where the rows' fixed
+        point ``g* = −2L·dt²·v²/γ`` lies below a constraint's threshold ``δ``.
     margin : float
         ``ε ≥ 0`` [m] (``safety="sampled"``): range constraints are kept with radius
         ``r − ε`` in each robot's view, collision constraints with ``ĝ + 2ε‖ê‖`` and the
@@ -91,9 +94,12 @@ class QPSafetyFilter:
         holds it with radius ``r − give``, its source with ``r``. A follower pressed
         against an obstacle with its leader beyond it, both at the range limit, is held
         by two nearly opposite rows; with give it can slide round the obstacle and its
-        leader closes up behind it (``docs/design.md`` §15, measured on ``forest``).
-        Less than ``r − r_c`` of every range constraint. The guarantee is unchanged;
-        in open space it only slows the team, so it is off by default (§5).
+        leader closes up behind it (``docs/design.md``, measured on ``forest``).
+        Less than ``r − r_c`` of every range constraint, and every range edge's
+        set-points must lie inside ``r − give − margin``. A keeper in recovery of its
+        give is asked to close in at half the rate it can
+        (:func:`~qpformation.qp.sampled_bound`), so it never freezes. The guarantee is
+        unchanged; in open space it only slows the team, so it is off by default.
     neighbour_motion : {"static", "estimate"}
         ``b_c = 0`` (the paper's ``ġ ≤ 0`` with the neighbour held still) or
         ``b_c = −∂g/∂q_source · v̂_source`` (its estimated velocity);
@@ -126,29 +132,33 @@ class QPSafetyFilter:
     ``"paper"`` on constraints not yet violated).
 
     **The sampled guarantee** (``safety="sampled"``). For single-integrator robots with
-    speed limit ``v`` and step ``dt`` and jointly convex ``g`` with a curvature bound
-    ``L`` (``∇²g ⪯ L I`` in either robot's position): if every constraint has
-    ``g ≤ 0`` at step ``k`` and the views are exact, every constraint has ``g ≤ 0`` at
-    step ``k+1``, whatever subset of robots is stopped, slowed or failed. Proof: each
-    constraint is kept by both its robots (the source needs its view of the target,
-    ``Views.target``). Robot ``i`` of constraint ``c`` (other robot ``j``) commands a
-    ``u_i`` with ``G_i(u_i) = g(q_i + 2dt u_i, q_j) ≤ T_c ≤ 0``, ``T_c =
-    min(0, (1−γ)g) − ε_num``: the QP's row implies it for ``‖u‖ ≤ v``, and the
-    command is then scaled back along its ray to the largest ``s ≤ 1`` at which the
-    exact quadratic (a bound for general ``g``) holds (``info["scale"]``). The robot
-    moves ``a_i = σ u_i`` with ``σ ∈ [0, 1]`` (faults, saturation); ``G_i`` is convex
-    with ``G_i(0) = g ≤ 0``, so ``G_i(σu_i) ≤ 0``; likewise for ``j``. The joint move is
-    the midpoint of the two doubled single moves, and by convexity (Jensen)
-    ``g(k+1) ≤ ½G_i(a_i) + ½G_j(a_j) ≤ 0``. A robot whose QP is infeasible is relaxed
-    (its command then scaled back as well, down to 0 if need be), and ``u = 0``
-    satisfies the condition. **Noise:** with ``margin = ε`` and view errors of the
-    neighbour's position at most ``ε`` (own positions exact, as the simulator's
-    sensing has them), the same holds: ``‖d + 2dt u‖ ≤ ‖d̂ + 2dt u‖ + ε ≤ r``; for a
-    collision constraint the margin bounds the true tangent-plane rows by the viewed
-    ones (``docs/design.md`` §15). For
-    Gaussian noise of standard deviation ``σ`` per coordinate, a view error exceeds
-    ``ε`` with probability ``exp(−ε²/2σ²)`` per view and step (``ε = 4σ``: 3.4e-4);
-    latency ``τ`` adds at most ``v·τ``. The guarantee is for
+    speed limit ``v``, the period ``dt`` given to :meth:`reset`, and constraints whose
+    joint Hessian in both robots' positions is bounded above, ``∇²g ⪯ 2L·I`` (``L`` the
+    constraint's curvature bound): if every constraint has ``g ≤ 0`` at step ``k`` and
+    the views are exact, every constraint has ``g ≤ 0`` at step ``k+1``, whatever subset
+    of robots is stopped, slowed or failed. Proof: each constraint is kept by both its
+    robots (the source needs its view of the target, ``Views.target``). Robot ``i`` of
+    constraint ``c`` (other robot ``j``) commands a ``u_i`` with ``Q_i(u_i) = ĝ + 2dt
+    ∇_iĝ·u_i + 2L dt²‖u_i‖² ≤ T_c ≤ 0``, ``T_c = min(0, (1−γ)ĝ) − ε_num``: the QP's row
+    implies it for ``‖u‖ ≤ v``, and the command is then scaled back along its ray to the
+    largest ``s ≤ 1`` at which it holds exactly (``info["scale"]``). The robot moves
+    ``a_i = σ u_i`` with ``σ ∈ [0, 1]`` (faults, saturation); ``Q_i`` is a convex
+    quadratic with ``Q_i(0) = g ≤ 0``, so ``Q_i(σu_i) ≤ 0``; likewise for ``j``. With the
+    joint displacement ``h = (dt a_i, dt a_j)`` and the Hessian bound,
+    ``g(k+1) ≤ g + ∇g·h + L‖h‖² = ½Q_i(a_i) + ½Q_j(a_j) ≤ 0``. A robot whose QP is
+    infeasible is relaxed (its command then scaled back as well, down to 0 if need be),
+    and ``u = 0`` satisfies the condition; a backend that gives up on a QP has it
+    decided by the exact solution (status ``DECIDED_EXACTLY``). ``ε_num``
+    (:func:`~qpformation.qp.rounding_margin`) covers the rounding of ``q + dt·u`` at any
+    coordinate magnitude. **Noise:** with ``margin = ε`` and view errors of the
+    neighbour's position at most ``ε`` (own positions exact, as the simulator's sensing
+    has them), the same holds: ``‖d + 2dt u‖ ≤ ‖d̂ + 2dt u‖ + ε ≤ r``; for a collision
+    constraint the margin bounds the true tangent-plane rows by the viewed ones
+    (``docs/design.md``, obstacles). The margin is a bound on view errors, not on a
+    noise law: Gaussian noise of standard deviation ``σ`` per coordinate exceeds ``ε``
+    with probability ``exp(−ε²/2σ²)`` per view and step (``ε = 4σ``: 3.4e-4), so over a
+    run of ``T`` steps and ``V`` views some view exceeds it with probability
+    ``1 − (1 − p)^{TV}``; latency ``τ`` adds at most ``v·τ``. The guarantee is for
     :class:`~qpformation.SingleIntegrator` robots: a unicycle's or car's reference
     point moves along an arc within a step, not along ``dt·u``, so such scenarios
     are refused.
@@ -244,11 +254,13 @@ class QPSafetyFilter:
             bound, or ``margin > 0`` with a constraint whose ``view_margin`` is unknown
             (a user's :class:`~qpformation.ConvexConstraint`).
         """
-        self._dt = v.real(dt, "QPSafetyFilter: dt", positive=True)
-        if network is self._net:
+        dt = v.real(dt, "QPSafetyFilter: dt", positive=True)
+        if network is self._net and dt == self._dt:
             return
+        self._dt = dt
         if self.options.safety == "sampled":
             _check_sampled(network, self.options)
+            _warn_fixed_point(network, self.options, dt)
         self._net = network
         self._plan = row_plan(network, self.options)
         if self.backend != "exact":
@@ -267,6 +279,11 @@ class QPSafetyFilter:
         """
         net, opts = network, self.options
         if self._net is not network:
+            if self._dt is None and opts.safety == "sampled":
+                raise InvalidInputError(
+                    "QPSafetyFilter(safety='sampled').compute: call reset(network, dt) "
+                    "first: its rows are for the sampled system of that control period "
+                    "dt [s]")
             self.reset(network, self._dt if self._dt is not None else 1.0)
         terms = team_terms(net, views, opts.gain, opts.feedforward)
         if nominal is not None:
@@ -381,6 +398,53 @@ def _check_sampled(network: Network, opts: FilterOptions) -> None:
                     f"{c.label} would be held inside its critical region (g + {extra:g} "
                     f">= 0 at g = δ = {c.delta:g}); give and margin together must stay "
                     "within its critical band r − r_c")
+        _check_give_setpoints(network, opts)
+
+
+def _check_give_setpoints(network: Network, opts: FilterOptions) -> None:
+    """Refuse a give that leaves a range edge's set-point separation at or beyond ``r − give``.
+
+    Such a keeper would be in recovery at its own set-point for good and the team
+    would creep; the separations come from the formation's offsets alone.
+    """
+    n = network.n
+    rel = np.zeros((n, 2))
+    for _ in range(n):                                   # set-points relative to the lead
+        nxt = np.where(network.is_lead[:, None], 0.0, rel[network.leader] + network.offset)
+        if np.array_equal(nxt, rel):
+            break
+        rel = nxt
+    radius = network.range_radius
+    sep = np.linalg.norm(rel[network.target] - rel[network.source], axis=1)
+    limit = radius - opts.give - opts.margin
+    bad = np.flatnonzero(np.isfinite(radius) & (sep >= limit))
+    if len(bad):
+        e = int(bad[0])
+        c = network.constraints[e]
+        raise InvalidInputError(
+            f"QPSafetyFilter(give={opts.give}, margin={opts.margin}): the set-points of "
+            f"constraint {c.label} are {sep[e]:.4g} m apart, not inside r − give − margin = "
+            f"{limit[e]:.4g} m, so its keeper would hold it in recovery at its own set-point; "
+            "use a smaller give or move the offsets")
+
+
+def _warn_fixed_point(network: Network, opts: FilterOptions, dt: float) -> None:
+    """Warn (:class:`~qpformation.SampledFixedPointWarning`) where ``g*`` lies below ``δ``."""
+    if network.m == 0:
+        return
+    vmax = network.max_speed
+    fixed = -2.0 * network.curvature * dt * dt * vmax * vmax / opts.gamma
+    deep = np.flatnonzero(np.isfinite(fixed) & (fixed < network.delta))
+    if len(deep):
+        e = int(deep[0])
+        more = f" (and {len(deep) - 1} more edges)" if len(deep) > 1 else ""
+        warnings.warn(
+            f"QPSafetyFilter(safety='sampled', gamma={opts.gamma}): constraint "
+            f"{network.constraints[e].label} is held at g <= g* = −2L·dt²·v²/γ = "
+            f"{fixed[e]:.4g}, deeper than its threshold δ = {network.delta[e]:.4g}{more}: "
+            "its robots may move outwards only in its safe region and the team can crawl; "
+            "a larger gamma or a smaller dt avoids it", SampledFixedPointWarning,
+            stacklevel=4)
 
 
 # -- experiment names -------------------------------------------------------------------

@@ -29,6 +29,8 @@ from .problem import (
     build,
     build_batch,
     relax,
+    rounding_margin,
+    sampled_bound,
     sampled_scale,
 )
 from .solution import QPResult
@@ -50,6 +52,8 @@ __all__ = [
     "build_batch",
     "make_backend",
     "relax",
+    "rounding_margin",
+    "sampled_bound",
     "sampled_scale",
     "solve",
     "solve_batch",

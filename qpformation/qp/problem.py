@@ -19,15 +19,15 @@ rows depend on ``FilterOptions.safety``:
     constraint adds the recovery rate, ``b_c −= κ g_c``.
 
 ``"sampled"`` (safe for the sampled, saturated single integrator)
-    Each constraint is shared by its two robots; each keeps, as if it alone moved
-    twice its step with the other still,
+    Each constraint is shared by its two robots; each keeps the quadratic model of
+    ``g`` for its own move doubled, the other held still,
 
-    .. math:: g(q_i + 2\\,dt\\,u, \\hat q_j) \\le T_c = \\min\\big(0, (1-\\gamma)\\hat g\\big)
-              - \\epsilon_{num},
+    .. math:: Q(u) = \\hat g + 2\\,dt\\,\\nabla\\hat g\\cdot u + 2L\\,dt^2\\|u\\|^2 \\le
+              T_c = \\min\\big(0, (1-\\gamma)\\hat g\\big) - \\epsilon_{num},
 
-    and bounds the second-order term with the speed limit ``v`` and the curvature
-    bound ``L`` of ``g`` (``∇²g ⪯ L I``; 2 for a range constraint):
-    ``g(q + 2dt u) ≤ ĝ + 2dt ∇ĝ·u + 2L dt² ‖u‖²``, so for ``‖u‖ ≤ v`` the row
+    with ``L`` the curvature bound of ``g`` (its joint Hessian in both robots'
+    positions ``⪯ 2L I``; 2 for a range constraint, for which ``Q`` is exactly
+    ``g(q_i + 2dt u, q̂_j)``), so for ``‖u‖ ≤ v`` the row
 
     .. math:: \\nabla\\hat g\\cdot u \\le b_c = \\frac{T_c - \\hat g}{2\\,dt} - L\\,dt\\,v^2
 
@@ -84,6 +84,10 @@ __all__ = [
     "relax_positivity",
     "relax_rates",
     "row_plan",
+    "GIVE_RECOVERY",
+    "ROUNDOFF",
+    "rounding_margin",
+    "sampled_bound",
     "sampled_scale",
 ]
 
@@ -461,6 +465,10 @@ class RowPlan:
         Which candidates can be rows: not the source side of a constraint of one
         robot (:attr:`~qpformation.Constraint.unary`), which is its target side
         (``"sampled"``; None: all).
+    give_g : ndarray (c,) or None
+        The give's part of ``margin_g``, ``c ≥ 0`` on the keepers' side, 0 elsewhere
+        [constraint units] (``give > 0``; None otherwise): the keeper's recovery bound
+        (:func:`sampled_bound`) needs it apart.
     """
 
     keeper: IntArray
@@ -471,6 +479,7 @@ class RowPlan:
     margin_slope: FloatArray | None = None
     margin_offset: FloatArray | None = None
     grad_error: FloatArray | None = None
+    give_g: FloatArray | None = None
 
 
 def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
@@ -479,7 +488,7 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
         keeper = network.target
         return RowPlan(keeper, np.argsort(keeper, kind="stable"))
     keeper = np.concatenate([network.target, network.source])
-    margin_g = slope = offset = lam = None
+    margin_g = slope = offset = lam = give = None
     if opts.margin > 0:
         eps = opts.margin
         vm = np.array([_view_margin(c, eps) for c in network.constraints],
@@ -492,11 +501,11 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
     if opts.give > 0:                        # the keepers' side: candidates 0 .. m − 1
         give = np.zeros(2 * network.m)
         give[:network.m] = [c.give_margin(opts.give) for c in network.constraints]
-        margin_g = give if margin_g is None else margin_g + give
+        margin_g = give.copy() if margin_g is None else margin_g + give
     unary = np.array([c.unary for c in network.constraints], dtype=bool)
     live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
-                   margin_g, live, slope, offset, lam)
+                   margin_g, live, slope, offset, lam, give)
 
 
 def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
@@ -576,7 +585,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             raise InvalidInputError("the sampled rows need dt and views with each "
                                     "source's view of its target (Views.target)")
         own = views.own
-        g_s, grad_ss, _ = net.evaluate(own[net.source], views.target)
+        g_s, grad_ss, grad_st = net.evaluate(own[net.source], views.target)
         gval = np.concatenate([terms.g, g_s])
         nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
         ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
@@ -588,11 +597,16 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             gval = gval + extra
         curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
         vmax = net.max_speed
-        bound = np.minimum(0.0, (1.0 - opts.gamma) * gval) - NUMERIC_MARGIN
+        norm = np.sqrt(nx * nx + ny * ny)
+        eps = rounding_margin(
+            own, views, net, norm,
+            np.concatenate([terms.grad_source, grad_st]), curv, float(dt), vmax)
+        bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, norm, plan.grad_error,
+                              curv, float(dt), vmax)
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
         if plan.grad_error is not None:
             rate = rate - plan.grad_error * vmax             # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
-        include = rate < np.sqrt(nx * nx + ny * ny) * vmax          # can bind within v
+        include = rate < norm * vmax                                # can bind within v
         if plan.live is not None:
             include &= plan.live                      # a one-robot constraint: one row
         every = robots is None
@@ -645,6 +659,102 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         rows_sampled = SampledRows(bnd, cv, float(dt), lam)  # type: ignore[arg-type]
     return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
                    gfull, side, modes, None, rows_sampled, counts)
+
+
+#: The unit roundoff of float64 [dimensionless].
+ROUNDOFF = 2.0 ** -53
+
+
+def rounding_margin(own: FloatArray, views: Any, network: Network, grad: FloatArray,
+                    grad_other: FloatArray, curvature: FloatArray, dt: float,
+                    vmax: float) -> float | FloatArray:
+    """``ε_num`` of each sampled row [constraint units]: what rounding can add to ``g``.
+
+    A robot's next position ``q + dt·a`` is rounded to the nearest float64, an error
+    of at most ``u·|q + dt·a|`` per coordinate (``u = 2⁻⁵³``, :data:`ROUNDOFF`), which
+    moves ``g`` by up to ``‖∇g‖`` times it for each of the row's two robots (``∇g``
+    taken anywhere along the step: its change over the step is bounded through the
+    curvature and, for the concave kinds, ``2``). So the row keeps ``g ≤ −ε_num`` with
+
+    .. math:: \\epsilon_{num} = \\max\\big(10^{-10},\\;
+              8u\\,(M + 2\\,dt\\,v)\\,(\\|\\nabla_i \\hat g\\| + \\|\\nabla_j \\hat g\\|
+              + 4\\,dt\\,v\\,(L + 2))\\big),
+
+    ``M`` the largest coordinate magnitude of the row's two robots [m]: the constant
+    :data:`NUMERIC_MARGIN` near the origin (every shipped experiment), a bound that
+    grows with the coordinates far from it (UTM-like coordinates), so the guarantee
+    holds at any offset. One number for the whole team where no row needs more than
+    :data:`NUMERIC_MARGIN` (checked with the team's largest coordinate and gradient),
+    else one per row.
+
+    Parameters
+    ----------
+    own : ndarray (n, 2)
+        Own positions [m].
+    views : Views
+        With ``source`` and ``target`` (the rows' other robots) [m].
+    network : Network
+    grad, grad_other : ndarray (2m,)/(2m, 2)
+        ``‖∇ĝ‖`` of each candidate row w.r.t. its keeper (norms), and ``∇ĝ`` w.r.t. the
+        row's other robot (vectors) [constraint units / m].
+    curvature : ndarray (2m,)
+        ``L`` of each candidate [dimensionless].
+    dt, vmax : float
+        Control period [s] and speed limit [m/s].
+    """
+    if not len(grad):
+        return NUMERIC_MARGIN
+    other = np.sqrt(np.einsum("ij,ij->i", grad_other, grad_other))
+    reach = 2.0 * dt * vmax
+    growth = 4.0 * dt * vmax * (curvature + 2.0)
+    coords = max(float(np.abs(own).max(initial=0.0)), float(np.abs(views.source).max(initial=0.0)),
+                 float(np.abs(views.target).max(initial=0.0)))
+    worst = 8.0 * ROUNDOFF * (coords + reach) * float((grad + other + growth).max())
+    if worst <= NUMERIC_MARGIN:
+        return NUMERIC_MARGIN
+    m = network.m
+    pos_t = np.abs(own[network.target]).max(axis=1)
+    pos_s = np.abs(own[network.source]).max(axis=1)
+    seen_s = np.abs(views.source).max(axis=1)
+    seen_t = np.abs(views.target).max(axis=1)
+    M = np.concatenate([np.maximum(pos_t, seen_s), np.maximum(pos_s, seen_t)])[:2 * m]
+    return np.maximum(NUMERIC_MARGIN, 8.0 * ROUNDOFF * (M + reach) * (grad + other + growth))
+
+
+#: ``θ``: the share of its largest one-step decrease a keeper in recovery of its give
+#: is asked for (:func:`sampled_bound`).
+GIVE_RECOVERY = 0.5
+
+
+def sampled_bound(gval: FloatArray, gamma: float, eps: float | FloatArray,
+                  give: FloatArray | None = None, grad: FloatArray | None = None,
+                  grad_error: FloatArray | None = None, curvature: FloatArray | None = None,
+                  dt: float = 0.0, vmax: float = 0.0) -> FloatArray:
+    """``T_c`` of each sampled row: ``min(0, (1−γ)ĝ) − ε_num``, and a keeper's give in recovery.
+
+    The rows keep ``ĝ + 2dt ∇ĝ·u + 2L dt²‖u‖² ≤ T_c``. A keeper's row with a give
+    ``c > 0`` (``ĝ`` here includes it) whose view lies beyond its tightened limit by
+    more than one step can undo would, with the plain bound, ask for the impossible
+    and freeze the keeper (its scale-back finds no ``s``). There the bound is
+
+    .. math:: T_c' = \\max\\Big(T_c,\\; \\min\\big(\\hat g - \\theta D,\\;
+              c + \\min(0, (1-\\gamma)(\\hat g - c)) - \\epsilon_{num}\\big)\\Big),
+
+    ``D = 2dt·v(‖∇ĝ‖ − λ) − 2L dt²v²`` the largest decrease of the row's quadratic model
+    in one step (moving along ``−∇ĝ`` at the speed limit) and ``θ`` =
+    :data:`GIVE_RECOVERY`: the keeper is asked to close in at half the rate it can,
+    which it can always do, and never less than the row without its give asks, so
+    ``T_c' − c`` is at most that row's ``T_c`` and the sampled theorem holds as it does
+    without give (``docs/design.md``, the give).
+    """
+    bound = np.minimum(0.0, (1.0 - gamma) * gval) - eps
+    if give is None or grad is None or curvature is None:
+        return np.asarray(bound)
+    lam = 0.0 if grad_error is None else grad_error
+    decrease = 2.0 * dt * vmax * (grad - lam) - 2.0 * curvature * dt * dt * vmax * vmax
+    plain = give + np.minimum(0.0, (1.0 - gamma) * (gval - give)) - eps
+    recovery = np.minimum(gval - GIVE_RECOVERY * np.maximum(decrease, 0.0), plain)
+    return np.asarray(np.where(give > 0, np.maximum(bound, recovery), bound))
 
 
 def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
