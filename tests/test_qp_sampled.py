@@ -21,6 +21,9 @@ from qpformation.controllers import Views, perfect_views
 from qpformation.laws import team_terms
 from qpformation.qp.problem import FilterOptions, assemble, sampled_scale
 
+# the one-step cases draw γ down to 0.1 on purpose: the fixed-point warning is expected
+pytestmark = pytest.mark.filterwarnings("ignore::qpformation.errors.SampledFixedPointWarning")
+
 
 def _weighted_range(source, target, a, b, r):
     """A convex ellipse range ``g = a d_x² + b d_y² − r²`` (``∇²g = 2 diag(a, b)``)."""
@@ -358,6 +361,10 @@ def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
     room = [c.radius - np.sqrt(c.radius**2 - (c.radius**2 - c.critical_radius**2
                                               - (2 * c.radius * margin - margin**2)))
             for c in net.constraints if isinstance(c, qf.RangeConstraint)]
+    # and leaves every range edge's set-points inside r − give − margin
+    sp = sc.formation.setpoints()
+    room += [c.radius - margin - float(np.linalg.norm(np.subtract(sp[c.target], sp[c.source])))
+             for c in net.constraints if isinstance(c, qf.RangeConstraint)]
     assume(room and min(room) > 0)
     give = 0.99 * share * min(room)
     assume(give > 0)
@@ -403,3 +410,20 @@ def test_bad_give_is_named():
         qf.simulate(sc, qf.QPSafetyFilter(safety="sampled", give=0.2, margin=0.15))
     qf.simulate(sc.replace(duration=1.0), qf.QPSafetyFilter(safety="sampled", give=0.2,
                                                             margin=0.05))
+
+
+@pytest.mark.parametrize("spacing", [1.0, 1.2, 1.45, 1.55])
+@pytest.mark.parametrize("give", [0.05, 0.1, 0.25])
+def test_a_give_that_puts_a_setpoint_beyond_its_limit_is_refused(spacing, give):
+    """Set-points ``spacing`` apart must lie inside ``r − give`` for the keeper to rest there."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.CriticalSetpointWarning)
+        sc = qf.scenarios.paper_line(n=3, spacing=spacing, stop_robot=None, duration=0.5)
+    ctrl = qf.QPSafetyFilter(safety="sampled", give=give)
+    if spacing >= 1.6 - give:
+        with pytest.raises(qf.InvalidInputError,
+                           match=rf"give={give}, margin=0.0\): the set-points of constraint "
+                                 rf"R2->R1 are {spacing:.4g} m apart"):
+            qf.simulate(sc, ctrl)
+    else:
+        qf.simulate(sc, ctrl)
