@@ -10,18 +10,7 @@ from __future__ import annotations
 from ._version import __version__  # first: the modules below read it
 
 # isort: split
-from . import guards, limits, metrics, qp, scenarios
-from .batch import simulate_batch, simulate_batch_iter
-from .constraints import (
-    CollisionConstraint,
-    Constraint,
-    ConvexConstraint,
-    ObstacleConstraint,
-    RangeConstraint,
-    Region,
-    ViewMargin,
-    region,
-)
+from . import limits, metrics, qp
 from .controllers import (
     ClosedFormSwitching,
     Controller,
@@ -31,8 +20,6 @@ from .controllers import (
 )
 from .controllers.central import CentralisedQP
 from .controllers.qp_filter import QPSafetyFilter
-from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
-from .env import FormationEnv
 from .errors import (
     BackendNotAvailable,
     BatchError,
@@ -60,13 +47,24 @@ from .errors import (
     SolverError,
     UnsafeStartWarning,
 )
-from .faults import Fail, Fault, SensorDropout, Slow, Stop
-from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
-from .modes import Mode
-from .scenario import Network, Scenario
-from .sensing import PerfectSensing, Sensing
-from .sim import SimResult, simulate
-from .world import DEFAULT_KAPPA, NavigationFunction, SphereWorld, smallest_kappa
+from .model import guards
+from .model import library as scenarios
+from .model.cars import CarLike, Unicycle
+from .model.constraints import Constraint, RangeConstraint, Region, ViewMargin, region
+from .model.convex import ConvexConstraint
+from .model.faults import Fail, Fault, SensorDropout, Slow, Stop
+from .model.graphs import ConstraintGraph, FormationGraph, formation_graph_h
+from .model.modes import Mode
+from .model.network import Network
+from .model.obstacles import CollisionConstraint, ObstacleConstraint
+from .model.robots import RobotModel, SingleIntegrator
+from .model.scenario import Scenario
+from .model.sensing import PerfectSensing, Sensing
+from .model.world import DEFAULT_KAPPA, NavigationFunction, SphereWorld, smallest_kappa
+from .sim.batch import simulate_batch, simulate_batch_iter
+from .sim.result import SimResult
+from .sim.run import simulate
+from .sim.stepped import FormationEnv
 
 __all__ = [
     "BackendNotAvailable",

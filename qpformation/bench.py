@@ -35,18 +35,19 @@ from typing import Any
 
 import numpy as np
 
-from .batch import simulate_batch_iter
-from .controllers.base import perfect_views
 from .controllers.closed_form import ClosedFormSwitching
 from .controllers.registry import make_controller
 from .errors import UnsafeStartWarning
-from .faults import Stop
-from .potentials import lead_gradient
-from .scenario import Scenario
-from .scenarios import random_tree
-from .sensing import Sensing
-from .sim import SimResult, simulate
-from .world import NavigationFunction, SphereWorld
+from .model.faults import Stop
+from .model.library import random_tree
+from .model.potentials import lead_gradient
+from .model.scenario import Scenario
+from .model.sensing import Sensing
+from .model.views import perfect_views
+from .model.world import NavigationFunction, SphereWorld
+from .sim.batch import simulate_batch_iter
+from .sim.result import SimResult
+from .sim.run import simulate
 
 __all__ = ["NOISY", "batch_rows", "batch_sweep", "bench_scenario", "bench_world",
            "closed_form_rows", "main", "navigation_rows", "time_call"]

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .modes import classify
-from .potentials import gradients
-from .scenario import Network
+from .model.modes import classify
+from .model.network import Network
+from .model.potentials import gradients
 
 __all__ = ["TeamTerms", "motion_deviation", "team_terms"]
 

@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 from .errors import InvalidTypeError, ResourceLimitError
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from .model.scenario import Scenario
 
 __all__ = ["INFO_BYTES", "MAX_EXPERIMENT_BYTES", "MAX_FAULTS", "MAX_INSTANCES", "MAX_STEPS",
            "MAX_SUBSTEPS", "MEMORY_BUDGET", "TEAM_BYTES", "check_instances",
@@ -120,7 +120,7 @@ def check_scenario(scenario: Scenario) -> None:
     ResourceLimitError
         Naming the fields, the size asked for and the limit.
     """
-    from .scenario import Scenario
+    from .model.scenario import Scenario
 
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"check_scenario() takes a Scenario, got "

@@ -13,10 +13,10 @@ import numpy as np
 
 from . import _validate as v
 from .errors import InvalidInputError, InvalidTypeError
-from .modes import Mode
+from .model.modes import Mode
+from .model.scenario import Scenario
 from .qp.status import QPStatus
-from .scenario import Scenario
-from .sim import SimResult
+from .sim.result import SimResult
 
 __all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kinds",
            "formation_errors", "mode_switches", "price_of_safety", "summary"]

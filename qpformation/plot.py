@@ -37,9 +37,9 @@ from matplotlib.patches import Circle
 from PIL import Image
 
 from .errors import InvalidInputError, MissingExtraError
-from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
-from .modes import Mode
-from .sim import SimResult
+from .model.graphs import ConstraintGraph, FormationGraph, formation_graph_h
+from .model.modes import Mode
+from .sim.result import SimResult
 
 __all__ = ["MODE_COLORS", "TeamAnimation", "alpha_bound", "animate", "check_video_path",
            "compare_constraints",

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.sim.sensors import make_sensor
 
 GOAL = (0.0, 6.0)
 LINE = [("R1", "R2", (0.0, -1.0)), ("R2", "R3", (0.0, -1.0))]
@@ -348,7 +349,7 @@ def test_control_step_without_a_controller() -> None:
 @pytest.mark.parametrize("sensing", [qf.PerfectSensing(), qf.Sensing(latency=0.1)],
                          ids=["perfect", "latency"])
 def test_sensor_made_with_nonpositive_dt(sensing: Any) -> None:
-    rejects(lambda: sensing.make(scenario().network, 0.0), "dt")
+    rejects(lambda: make_sensor(sensing, scenario().network, 0.0), "dt")
 
 
 @pytest.mark.parametrize("lead", ["ab", (0.0, 1.0, 2.0)], ids=["str", "3-tuple"])

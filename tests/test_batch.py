@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation import batch as qb
-from qpformation.controllers.base import Views
-from qpformation.scenario import Network
+from qpformation.model.network import Network
+from qpformation.model.views import Views
+from qpformation.sim import batch as qb
 
 ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha", "constraint_values",
           "delta", "speed_factor", "states", "inputs", "limited")
@@ -193,7 +193,7 @@ def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() ->
         extra = [qf.Fail("R1", 0.4 + 0.1 * k)] if k % 2 else [qf.SensorDropout("R2", 0.2, 0.9)]
         scs.append(_replace(sc, faults=list(sc.faults) + extra))
     seeds = [11 * k + 5 for k in range(len(scs))]
-    sensors = [qb._make_sensor(sc, seed) for sc, seed in zip(scs, seeds)]
+    sensors = [qb.scenario_sensor(sc, seed) for sc, seed in zip(scs, seeds)]
     joined = qf.sensing.join_sensors(sensors, [0] * len(sensors))
     assert type(joined).__name__ == "_SensorUnion"
     for name in ("closed-form-ff-sum", "qp-sampled-margin"):   # ff: velocities matter

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.modes import classify
+from qpformation.model.modes import classify
 
 R, RC = 1.6, 1.3
 DELTA = RC**2 - R**2                       # −0.87 m²

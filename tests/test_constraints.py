@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.constraints import range_evaluate
+from qpformation.model.constraints import range_evaluate
 
 H = 1e-6
 

@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import qpformation as qf
-from qpformation.dynamics import integrate_arc, reference_velocity
+from qpformation.model.cars import integrate_arc, reference_velocity
 
 N = 1000
 

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation import dynamics
 from qpformation.controllers import controller_names
 from qpformation.experiment import (
     SHIPPED_DIR,
@@ -20,6 +19,7 @@ from qpformation.experiment import (
     parse_experiment,
     shipped_experiments,
 )
+from qpformation.model import robots as dynamics
 
 EXPERIMENTS = SHIPPED_DIR
 ROOT = Path(__file__).resolve().parent.parent

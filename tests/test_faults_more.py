@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.sim.sensors import make_sensor
 
 DT = 0.05
 VEL = np.array([[0.1, 0.2], [0.05, -0.1], [-0.2, 0.15]])
@@ -19,7 +20,7 @@ def _linear(t):
 
 def _views(sensing, faults, steps, seed=0):
     net = qf.scenarios.paper_line(stop_robot=None, duration=5.0).network
-    sensor = sensing.make(net, DT, seed, tuple(faults))
+    sensor = make_sensor(sensing, net, DT, seed, tuple(faults))
     t = np.arange(steps) * DT
     vs = [sensor.observe(float(s), _linear(s)) for s in t]
     return net, t, np.array([v.leader for v in vs]), np.array([v.source for v in vs])

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.sim.sensors import make_sensor
 
 
 def refused(call: Callable[[], Any], *names: str) -> str:
@@ -67,7 +68,7 @@ def test_sensing_latency_buffer_over_the_budget() -> None:
 
 def test_sensing_latency_buffer_checked_when_a_sensor_is_made() -> None:
     net = qf.scenarios.paper_line().network
-    refused(lambda: qf.Sensing(latency=1e9).make(net, 0.05), "Sensing.latency", "894.1 GiB")
+    refused(lambda: make_sensor(qf.Sensing(latency=1e9), net, 0.05), "Sensing.latency", "894.1 GiB")
 
 
 def test_long_latency_within_the_budget_runs() -> None:
@@ -277,7 +278,7 @@ def test_sensors_copy_and_pickle() -> None:
     import pickle
 
     net = qf.scenarios.paper_line().network
-    sensor = qf.Sensing(noise_std=0.1).make(net, 0.05, seed=3)
+    sensor = make_sensor(qf.Sensing(noise_std=0.1), net, 0.05, seed=3)
     q = qf.scenarios.paper_line().initial_positions()
     twin = copy.deepcopy(sensor)
     back = pickle.loads(pickle.dumps(sensor))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qpformation.potentials import (
+from qpformation.model.potentials import (
     follower_gradient,
     follower_potential,
     gradients,

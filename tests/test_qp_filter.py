@@ -8,7 +8,7 @@ from qp_problems import BACKENDS, installed
 
 import qpformation as qf
 from qpformation.controllers import make_controller, perfect_views
-from qpformation.potentials import gradients
+from qpformation.model.potentials import gradients
 from qpformation.qp import QPStatus
 
 QP_SKIPPED, QP_OPTIMAL = QPStatus.SKIPPED, QPStatus.OPTIMAL

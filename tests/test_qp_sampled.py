@@ -307,7 +307,7 @@ def _safe_law_plus_noise(scenario, std=0.1):
     rng = np.random.default_rng(0)
 
     def nominal(views, t):
-        from qpformation.potentials import gradients
+        from qpformation.model.potentials import gradients
         grad = gradients(views.own, views.leader, net.offset, net.goal, net.is_lead)
         return -grad + rng.normal(0.0, std, size=grad.shape)
 

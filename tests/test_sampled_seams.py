@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 import qpformation as qf
 from qpformation.errors import SampledFixedPointWarning
-from qpformation.faults import first_sample
+from qpformation.model.faults import first_sample
 
 PERIODS = [0.01, 0.02, 0.03, 0.05, 0.06, 0.07, 0.1, 0.15, 0.2, 0.3]
 

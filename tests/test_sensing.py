@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.sim.sensors import make_sensor
 
 DT = 0.05
 
@@ -17,7 +18,7 @@ def _net():
 def _run_sensor(sensing, positions_at, steps, seed=0, faults=()):
     """Feed a sensor scripted true positions; stack its views."""
     net = _net()
-    sensor = sensing.make(net, DT, seed, tuple(faults))
+    sensor = make_sensor(sensing, net, DT, seed, tuple(faults))
     out = {"t": [], "q": [], "leader": [], "source": [], "lv": [], "sv": []}
     for k in range(steps):
         t = k * DT

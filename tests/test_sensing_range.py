@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.sim.sensors import make_sensor
 from qpformation.experiment import parse_experiment
 
 DT = 0.05
@@ -25,7 +26,7 @@ def _net():
 def _views(sensing, positions_at, steps, seed=0):
     """Feed a sensor scripted true positions (n, 2); stack its views and flags."""
     net = _net()
-    sensor = sensing.make(net, DT, seed, ())
+    sensor = make_sensor(sensing, net, DT, seed, ())
     out: dict[str, list] = {k: [] for k in ("q", "leader", "source", "target", "seen_leader",
                                             "seen_source", "seen_target")}
     for k in range(steps):

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import qpformation as qf
-from qpformation.dynamics import saturate
+from qpformation.model.robots import saturate
 
 DT = 0.125   # exact in binary: sample times and fault windows compare exactly
 

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from qpformation.bench import bench_world
-from qpformation.potentials import lead_gradient
+from qpformation.model.potentials import lead_gradient
 
 
 def _kernel() -> Any:

@@ -1,6 +1,7 @@
 """Team controllers: the closed-form switched law, the QP safety filter, the central QP."""
 
-from .base import Controller, ControlOutput, Views, control_step, perfect_views
+from ..model.views import Views, perfect_views
+from .base import Controller, ControlOutput, control_step
 from .central import CentralisedQP
 from .closed_form import ClosedFormSwitching
 from .qp_filter import QPSafetyFilter

@@ -16,7 +16,9 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import motion_deviation, team_terms
-from ..modes import Mode
+from ..model.modes import Mode
+from ..model.network import Network
+from ..model.views import Views
 from ..qp.central import (
     SPEED_LIMITS,
     TEAM_BACKENDS,
@@ -30,8 +32,7 @@ from ..qp.central import (
 )
 from ..qp.problem import SAFETY, check_sampled_scope
 from ..qp.status import QPStatus
-from ..scenario import Network
-from .base import ControlOutput, Views
+from .base import ControlOutput
 from .registry import register_controller
 
 __all__ = ["CentralisedQP", "central_optimum"]
@@ -349,7 +350,7 @@ def central_optimum(result: Any, scenario: Any, safety: str = "sampled", every: 
     price : ndarray (K,)
         ``Σᵢ‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²] of the central optimum at those states.
     """
-    from ..controllers.base import perfect_views
+    from ..model.views import perfect_views
 
     every = int(v.real(every, "central_optimum: every", positive=True))
     params = result.meta.get("controller", {}).get("params", {})
@@ -385,8 +386,8 @@ def _own(network: Network, views: Views) -> Any:
 
 
 def _probe_network() -> Network:
-    from ..constraints import RangeConstraint
-    from ..graphs import ConstraintGraph, FormationGraph
+    from ..model.constraints import RangeConstraint
+    from ..model.graphs import ConstraintGraph, FormationGraph
 
     fg = FormationGraph(lead="a", goal=(0.0, 1.0), edges=[("a", "b", (0.0, -1.0))])
     cg = ConstraintGraph([RangeConstraint("b", "a", radius=2.0, critical_radius=1.5)])

@@ -10,9 +10,10 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import team_terms
-from ..modes import Mode
-from ..scenario import Network
-from .base import ControlOutput, Views
+from ..model.modes import Mode
+from ..model.network import Network
+from ..model.views import Views
+from .base import ControlOutput
 
 __all__ = ["ClosedFormSwitching", "nearest_active"]
 

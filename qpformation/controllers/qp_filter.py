@@ -31,7 +31,9 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InfeasibleQP, InvalidInputError, SampledFixedPointWarning, SolverError
 from ..laws import motion_deviation, team_terms
-from ..modes import Mode
+from ..model.modes import Mode
+from ..model.network import Network
+from ..model.views import Views
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
 from ..qp.problem import (
     FilterOptions,
@@ -42,8 +44,7 @@ from ..qp.problem import (
     sampled_scale,
 )
 from ..qp.status import QPStatus
-from ..scenario import Network
-from .base import ControlOutput, Views
+from .base import ControlOutput
 from .registry import register_controller
 
 __all__ = ["QPSafetyFilter"]

@@ -11,11 +11,12 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from .. import _validate as v
-from ..controllers.base import Views
 from ..controllers.qp_filter import QPSafetyFilter
-from ..env import FormationEnv
 from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
-from ..scenario import Network, Scenario
+from ..model.network import Network
+from ..model.scenario import Scenario
+from ..model.views import Views
+from ..sim.stepped import FormationEnv
 
 __all__ = ["FormationParallelEnv", "default_reward", "parallel_env"]
 

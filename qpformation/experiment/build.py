@@ -20,15 +20,16 @@ from typing import Any
 
 import numpy as np
 
-from .. import scenarios
 from .._validate import did_you_mean
-from ..constraints import CollisionConstraint, Constraint, ObstacleConstraint, RangeConstraint
-from ..dynamics import RobotModel
 from ..errors import NavigationFunctionError, QPFormationError, QPFormationWarning
-from ..faults import Fail, Fault, Slow
-from ..graphs import ConstraintGraph, FormationGraph
-from ..scenario import Scenario
-from ..world import DEFAULT_KAPPA, NavigationFunction, SphereWorld
+from ..model import library as scenarios
+from ..model.constraints import Constraint, RangeConstraint
+from ..model.faults import Fail, Fault, Slow
+from ..model.graphs import ConstraintGraph, FormationGraph
+from ..model.obstacles import CollisionConstraint, ObstacleConstraint
+from ..model.robots import RobotModel
+from ..model.scenario import Scenario
+from ..model.world import DEFAULT_KAPPA, NavigationFunction, SphereWorld
 from .spec import (
     _COMMON_SCENARIO_KEYS,
     _FULL_SCENARIO_KEYS,

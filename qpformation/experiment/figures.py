@@ -17,7 +17,7 @@ import pandas as pd
 
 from .. import plot
 from .._io import atomic_write
-from ..sim import SimResult
+from ..sim.result import SimResult
 from .summary import HEADLINE_METRICS
 
 __all__ = ["FIGURE_DPI", "comparison_figures", "run_figures", "safe_name", "save_figure",

@@ -69,7 +69,6 @@ except ImportError:  # pragma: no cover - Windows: locks by process id alone
 from .. import metrics
 from .._io import atomic_write, is_temporary
 from .._validate import checked_arguments, flag
-from ..batch import simulate_batch_iter
 from ..errors import (
     ClusterError,
     ExperimentError,
@@ -79,8 +78,10 @@ from ..errors import (
     QPFormationError,
     ResultFileError,
 )
-from ..scenario import Scenario
-from ..sim import SimResult, simulate
+from ..model.scenario import Scenario
+from ..sim.batch import simulate_batch_iter
+from ..sim.result import SimResult
+from ..sim.run import simulate
 from .build import Experiment, load_experiment
 from .figures import comparison_figures, run_figures, safe_name, worst_run_figure
 from .provenance import provenance

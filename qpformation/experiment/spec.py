@@ -107,16 +107,17 @@ from .. import limits
 from .._validate import did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
-from ..dynamics import CarLike, SingleIntegrator, Unicycle
 from ..errors import (
     ExperimentError,
     InvalidTypeError,
     QPFormationError,
     ResourceLimitError,
 )
-from ..faults import Fail, Fault, SensorDropout, Slow, Stop
-from ..sensing import PerfectSensing, Sensing
-from ..world import DEFAULT_KAPPA
+from ..model.cars import CarLike, Unicycle
+from ..model.faults import Fail, Fault, SensorDropout, Slow, Stop
+from ..model.robots import SingleIntegrator
+from ..model.sensing import PerfectSensing, Sensing
+from ..model.world import DEFAULT_KAPPA
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -26,7 +26,7 @@ from ..errors import (
     QPFormationWarning,
     SolverError,
 )
-from ..scenario import Network
+from ..model.network import Network
 from . import exact
 from .problem import QPBatch, QPProblem, relax, relax_positivity, relax_rates
 from .solution import QPResult

@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers.base import perfect_views
 from ..controllers.closed_form import ClosedFormSwitching
 from ..errors import BackendNotAvailable, QPFormationWarning
 from ..laws import team_terms
+from ..model.views import perfect_views
 from .backends import available_backends
 from .exact import solve_single
 from .problem import FilterOptions, QPBatch, assemble
@@ -81,7 +81,7 @@ def _best(fns: Sequence[Callable[[], Any]], repeats: int, min_time: float) -> li
 
 
 def _scenario(n: int, seed: int, jitter: float) -> Any:
-    from ..scenarios import random_tree
+    from ..model.library import random_tree
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QPFormationWarning)

@@ -72,8 +72,8 @@ from numpy.typing import NDArray
 
 from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
 from ..laws import TeamTerms
-from ..modes import Mode
-from ..scenario import Network
+from ..model.modes import Mode
+from ..model.network import Network
 from .problem import NUMERIC_MARGIN, SAFETY
 from .status import QPStatus
 

@@ -65,8 +65,8 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import TeamTerms, team_terms
-from ..modes import Mode
-from ..scenario import Network
+from ..model.modes import Mode
+from ..model.network import Network
 from .status import RowKind
 
 __all__ = [

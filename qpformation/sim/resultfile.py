@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import limits
-from .errors import ResultFileError
-from .modes import Mode
+from .. import limits
+from ..errors import ResultFileError
+from ..model.modes import Mode
 
 __all__: list[str] = []
 

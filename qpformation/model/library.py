@@ -13,13 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from . import _validate as v
-from . import limits
+from .. import _validate as v
+from .. import limits
+from ..errors import InvalidInputError, InvalidTypeError, ResourceLimitError
+from .cars import CarLike, Unicycle
 from .constraints import Constraint, RangeConstraint
-from .dynamics import CarLike, RobotModel, SingleIntegrator, Unicycle
-from .errors import InvalidInputError, InvalidTypeError, ResourceLimitError
 from .faults import Fail, Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
+from .robots import RobotModel, SingleIntegrator
 from .scenario import Scenario
 
 __all__ = ["paper_fig1", "paper_line", "random_faulted_tree", "random_tree"]

@@ -17,13 +17,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import guards
-from ._validate import checked_arguments
-from .controllers.base import Controller, ControlOutput, Views
-from .errors import InvalidInputError, InvalidTypeError, RunEndedError
-from .laws import team_terms
-from .scenario import Network, Scenario
-from .sim import SimResult, _result, _start, _Stepper
+from .._validate import checked_arguments
+from ..controllers.base import Controller, ControlOutput
+from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
+from ..laws import team_terms
+from ..model import guards
+from ..model.network import Network
+from ..model.scenario import Scenario
+from ..model.views import Views
+from .result import SimResult
+from .run import make_result, start_run
+from .stepper import Stepper
 
 __all__ = ["FormationEnv"]
 
@@ -107,7 +111,7 @@ class FormationEnv:
         self.seed = int(seed)
         self._law: Any = controller if controller is not None else _Commands()
         self._nominal = controller is None or _takes_nominal(controller)
-        self._stepper: _Stepper | None = None
+        self._stepper: Stepper | None = None
         self._views: Views | None = None
         self._setup = 0.0
         self._loop = 0.0
@@ -150,7 +154,7 @@ class FormationEnv:
         """True reference-point positions (n, 2) [m] at the current sample."""
         return self._running().state[:, :2].copy()
 
-    def _running(self) -> _Stepper:
+    def _running(self) -> Stepper:
         if self._stepper is None:
             raise InvalidInputError("FormationEnv: call reset() before stepping or reading "
                                     "the run")
@@ -177,7 +181,7 @@ class FormationEnv:
                                        f"got {seed!r}")
             self.seed = int(seed)
         t0 = time.perf_counter()
-        self._stepper = _start(self.scenario, self._law, self.seed)
+        self._stepper = start_run(self.scenario, self._law, self.seed)
         self._views = self._stepper.observe()
         self._setup = time.perf_counter() - t0
         self._loop = 0.0
@@ -297,7 +301,7 @@ class FormationEnv:
         of the steps (``"loop"``).
         """
         st = self._running()
-        return _result(self.scenario, self._law, self.seed, st.record(),
+        return make_result(self.scenario, self._law, self.seed, st.record(),
                        {"setup": self._setup, "loop": self._loop})
 
     def __repr__(self) -> str:

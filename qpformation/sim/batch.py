@@ -27,20 +27,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _validate as v
-from .controllers.base import Controller, Views
-from .errors import BatchError, InvalidInputError, InvalidTypeError
-from .scenario import Network, Scenario
-from .sensing import PerfectSensing, Sensing, join_sensors
-from .sim import (
-    SimResult,
-    _FaultPlan,
-    _make_sensor,
-    _progress_bar,
-    _Record,
-    _result,
-    _step_loop,
-)
+from .. import _validate as v
+from ..controllers.base import Controller
+from ..errors import BatchError, InvalidInputError, InvalidTypeError
+from ..model.network import Network
+from ..model.scenario import Scenario
+from ..model.sensing import PerfectSensing, Sensing
+from ..model.views import Views
+from .result import SimResult
+from .run import scenario_sensor, progress_bar, make_result
+from .sensors import join_sensors, make_sensor
+from .stepper import FaultPlan, Record, step_loop
 
 __all__ = ["INFO_BYTES", "MEMORY_BUDGET", "chunk_bytes", "simulate_batch",
            "simulate_batch_iter"]
@@ -287,12 +284,12 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     ms = [p.m for p in nets]
     row0 = np.concatenate([[0], np.cumsum(ns)]).astype(int)
     edge0 = np.concatenate([[0], np.cumsum(ms)]).astype(int)
-    own = [_make_sensor(it.scenario, it.seed) for it in chunk]
+    own = [scenario_sensor(it.scenario, it.seed) for it in chunk]
     kind, shared = _sensing_key(first)
     if kind == "shared":
         faults = tuple(_renamed(f, f"{it.index}/{f.robot}")
                        for it in chunk for f in it.scenario.faults)
-        sensor: Any = shared.make(net, dt, 0, faults)
+        sensor: Any = make_sensor(shared, net, dt, 0, faults)
     else:
         sensor = join_sensors(own, row0[:-1].tolist()) or _ConcatSensor(
             own, [(int(row0[j]), int(row0[j + 1])) for j in range(len(chunk))],
@@ -303,11 +300,11 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     controller.reset(net, dt)
     state = np.concatenate([model.initial_state(sc.initial_positions(), sc.initial_headings())
                             for sc in scs])
-    plan = _FaultPlan([(f, int(row0[j]) + sc.network.index(f.robot))
+    plan = FaultPlan([(f, int(row0[j]) + sc.network.index(f.robot))
                        for j, sc in enumerate(scs) for f in sc.faults], dt)
     steps = max(sc.steps for sc in scs)
     t_loop = time.perf_counter()
-    rec = _step_loop(net, model, sensor, controller, state, dt, steps, plan, exact, bar)
+    rec = step_loop(net, model, sensor, controller, state, dt, steps, plan, exact, bar)
     t_done = time.perf_counter()
     del sensor, own
     n, m = net.n, net.m
@@ -329,8 +326,8 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
         piece["inputs"][last] = 0.0
         piece["limited"][last] = False
         piece["factor"][last] = 1.0
-        r = _Record(info=infos[j], **piece)
-        out.append((it.index, _result(sc, controller, it.seed, r, dict(timing))))
+        r = Record(info=infos[j], **piece)
+        out.append((it.index, make_result(sc, controller, it.seed, r, dict(timing))))
     return out
 
 
@@ -401,7 +398,7 @@ def _iterate(chunks: list[list[_Item]], controller: Controller, progress: bool
              ) -> Iterator[tuple[int, SimResult]]:
     bar = None
     if progress:
-        bar = _progress_bar(controller, sum(max(it.scenario.steps for it in c) + 1
+        bar = progress_bar(controller, sum(max(it.scenario.steps for it in c) + 1
                                             for c in chunks))
     try:
         for chunk in chunks:

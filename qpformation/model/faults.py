@@ -11,10 +11,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from . import _validate as v
-from .errors import InvalidInputError
+from .. import _validate as v
+from ..errors import InvalidInputError
 
-__all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop", "first_sample"]
+__all__ = ["Fail", "Fault", "SensorDropout", "Slow", "Stop", "first_sample", "touches_sensing"]
 
 
 def first_sample(t: float, dt: float) -> float:
@@ -232,3 +232,10 @@ class SensorDropout(Fault):
     def blind(self, t: float) -> bool:
         """While active the robot's observations are frozen."""
         return self.active(t)
+
+
+def touches_sensing(fault: Any) -> bool:
+    """Whether a fault overrides :meth:`Fault.silent` or :meth:`Fault.blind` (acts on views)."""
+    kind = type(fault)
+    return (getattr(kind, "silent", Fault.silent) is not Fault.silent
+            or getattr(kind, "blind", Fault.blind) is not Fault.blind)

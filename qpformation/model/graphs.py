@@ -10,9 +10,9 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _validate as v
+from .. import _validate as v
+from ..errors import GraphError, InvalidTypeError
 from .constraints import Constraint
-from .errors import GraphError, InvalidTypeError
 
 __all__ = ["ConstraintGraph", "FormationGraph", "formation_graph_h"]
 

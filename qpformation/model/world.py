@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _validate as v
-from .errors import InvalidInputError, InvalidTypeError, NavigationFunctionError
+from .. import _validate as v
+from ..errors import InvalidInputError, InvalidTypeError, NavigationFunctionError
 
 __all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "gradients_of_many",
            "smallest_kappa"]

@@ -21,11 +21,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import CriticalBandWarning, NonFiniteError
 from .constraints import RangeConstraint
-from .errors import CriticalBandWarning, NonFiniteError
 
 if TYPE_CHECKING:
-    from .scenario import Network, Scenario
+    from .network import Network
+    from .scenario import Scenario
 
 __all__ = ["check_band", "check_finite", "check_history", "check_step"]
 

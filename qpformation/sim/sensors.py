@@ -26,42 +26,24 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _validate as v
-from . import limits
-from .controllers.base import Views
-from .errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
-from .faults import Fail, Fault, SensorDropout, first_sample
-from .scenario import Network
+from .. import _validate as v
+from .. import limits
+from ..errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
+from ..model.faults import Fail, Fault, SensorDropout, first_sample, touches_sensing
+from ..model.network import Network
+from ..model.sensing import PerfectSensing, Sensing, Sensor
+from ..model.views import Views
 
-__all__ = ["PerfectSensing", "Sensing", "Sensor", "SensorModel", "join_sensors"]
+__all__ = ["join_sensors", "check_seed", "make_sensor"]
 
 FloatArray = NDArray[np.float64]
 
 
-class Sensor(Protocol):
-    """A per-run sensing process: true positions in, every robot's views out."""
-
-    def observe(self, t: float, positions: FloatArray) -> Views:
-        """The views at time ``t`` [s] from the true reference points (n, 2) [m]."""
-        ...
-
-
-class SensorModel(Protocol):
-    """A scenario's sensing option: makes a fresh :class:`Sensor` for each run."""
-
-    def make(self, network: Network, dt: float, seed: int, faults: tuple[Any, ...]) -> Sensor:
-        """A sensor for one run (seeded, so runs are reproducible)."""
-        ...
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-able description."""
-        ...
 
 
 def _smoothing_gain(dt: float, smoothing: float) -> float:
@@ -118,38 +100,6 @@ class _PerfectSensor:
         return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
 
 
-@v.checked_arguments
-@dataclass(frozen=True)
-class PerfectSensing:
-    """Exact, instantaneous sensing of every neighbour (the default)."""
-
-    def make(self, network: Network, dt: float, seed: int = 0,
-             faults: tuple[Any, ...] = ()) -> Sensor:
-        """A perfect sensor (one that honours the sensing faults if there are any)."""
-        _check_seed(seed, dt)
-        if any(_touches_sensing(f) for f in faults):
-            return _Sensor(network, dt, seed, faults)
-        return _PerfectSensor(network, dt)
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-able description."""
-        return {"type": "PerfectSensing"}
-
-
-def _check_seed(seed: Any, dt: float) -> None:
-    """Refuse a seed that is not an integer >= 0 (numpy's generators need one), or ``dt <= 0``."""
-    v.real(dt, "sensing: dt", positive=True)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise InvalidTypeError(f"seed must be an integer >= 0, got {seed!r}")
-    if seed < 0:
-        raise InvalidInputError(f"seed must be an integer >= 0, got {seed!r}")
-
-
-def _touches_sensing(fault: Any) -> bool:
-    """Whether a fault overrides :meth:`Fault.silent` or :meth:`Fault.blind`."""
-    kind = type(fault)
-    return (getattr(kind, "silent", Fault.silent) is not Fault.silent
-            or getattr(kind, "blind", Fault.blind) is not Fault.blind)
 
 
 class _FaultMask:
@@ -426,134 +376,53 @@ def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
     return _SensorUnion(sensors, row0)
 
 
-@v.checked_arguments
-@dataclass(frozen=True)
-class Sensing:
-    """Imperfect sensing: noise, range, latency and loss of what each robot sees of the others.
+def check_seed(seed: Any, dt: float) -> None:
+    """Refuse a seed that is not an integer >= 0 (numpy's generators need one), or ``dt <= 0``."""
+    v.real(dt, "sensing: dt", positive=True)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidTypeError(f"seed must be an integer >= 0, got {seed!r}")
+    if seed < 0:
+        raise InvalidInputError(f"seed must be an integer >= 0, got {seed!r}")
 
-    Each view a robot has of another (its leader; the source of each constraint that
-    targets it; the target of each constraint it induces) is a message, sent every
-    control step:
 
-    - its content is the other's reference point as it was ``latency`` seconds ago
-      (linear interpolation between control samples; before ``t = 0``, the start),
-      plus independent Gaussian noise on each coordinate of standard deviation
+def make_sensor(sensing: Any, network: Network, dt: float, seed: int = 0,
+                faults: Sequence[Any] = ()) -> Sensor:
+    """A fresh sensor for one run of ``network`` at period ``dt`` [s], seeded with ``seed``.
 
-      .. math:: \\sigma(d) = \\sigma_0 + \\sigma_1 d
-
-      (``noise_std`` and ``noise_per_metre``; ``d`` [m] is the distance between
-      the two robots when the view was taken: §VI's cameras lose resolution with
-      distance);
-    - it is not seen when ``d > sensing_range`` (§VI: the cameras are blind at
-      2 m), and is lost with probability ``loss_probability`` (independently per
-      message and step); either way the last received one is held, and the
-      views say so (``Views.leader_seen``, ``source_seen``, ``target_seen``;
-      ``SimResult.info["seen_leader"]``, ``["seen_source"]``, ``["seen_target"]``);
-    - messages of a robot that has failed (:class:`~qpformation.faults.Fail`) are
-      never sent, and a robot whose sensors drop out
-      (:class:`~qpformation.faults.SensorDropout`) receives none.
-
-    A robot knows its own position exactly, and every robot knows the others'
-    initial positions (at ``t = 0`` every view is fresh, at any range). Velocity
-    estimates are the finite difference of the views over the last control period,
-    low-pass filtered with time constant ``velocity_smoothing`` if it is positive.
-    The noise and the losses are drawn from the ``seed`` of
-    :func:`~qpformation.simulate`: the same seed gives the same run.
-
-    Parameters
-    ----------
-    noise_std : float
-        ``σ0`` >= 0, the position noise's standard deviation at distance 0 [m].
-    latency : float
-        Age >= 0 of neighbour information [s].
-    loss_probability : float
-        Probability in ``[0, 1)`` that a message is lost.
-    velocity_smoothing : float
-        Time constant >= 0 of the velocity estimates' low-pass filter [s].
-    sensing_range : float
-        Distance > 0 beyond which a neighbour is not seen [m] (``inf``: no limit).
-    noise_per_metre : float
-        ``σ1``, growth of the noise's standard deviation with distance [m/m]. It
-        may be negative only with a finite ``sensing_range`` at which ``σ(d)`` is
-        still >= 0.
-
-    Raises
-    ------
-    QPFormationError
-        A negative ``noise_std``, ``latency`` or ``velocity_smoothing``, a
-        ``loss_probability`` outside ``[0, 1)``, a ``sensing_range`` that is not
-        > 0 (NaN, negative, zero), or a noise law ``σ(d)`` that is negative at some
-        distance within the range; the message names the field (and the distance).
+    ``sensing`` is a scenario's sensing option: None or
+    :class:`~qpformation.model.sensing.PerfectSensing` (exact views; with a fault that
+    touches sensing, a sensor that honours it), a
+    :class:`~qpformation.model.sensing.Sensing` (noise, range, latency, loss), or any
+    object with ``make(network, dt, seed, faults)`` (:class:`SensorModel`).
 
     Warns
     -----
     SensingRangeWarning
-        When a sensor is made for a team with a range constraint whose radius is
-        beyond ``sensing_range``: that constraint can be violated unseen.
+        With :class:`Sensing`, for a range constraint whose radius is beyond
+        ``sensing_range``: its robots can break it without seeing each other.
     """
-
-    noise_std: float = 0.0
-    latency: float = 0.0
-    loss_probability: float = 0.0
-    velocity_smoothing: float = 0.0
-    sensing_range: float = math.inf
-    noise_per_metre: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("noise_std", "latency", "velocity_smoothing"):
-            v.real(getattr(self, name), f"Sensing.{name}", nonnegative=True)
-        p = v.real(self.loss_probability, "Sensing.loss_probability")
-        if not 0.0 <= p < 1.0:
-            raise InvalidInputError(f"Sensing.loss_probability must be in [0, 1), got {p}")
-        reach = v.real(self.sensing_range, "Sensing.sensing_range", positive=True,
-                       allow_inf=True)
-        slope = v.real(self.noise_per_metre, "Sensing.noise_per_metre")
-        if slope < 0:
-            s0 = float(self.noise_std)
-            if not math.isfinite(reach) or s0 + slope * reach < 0:
-                within = (f"within sensing_range {reach:g} m" if math.isfinite(reach)
-                          else "and sensing_range is unlimited")
-                raise InvalidInputError(
-                    f"Sensing.noise_per_metre = {slope:g} makes the noise law σ(d) = "
-                    f"noise_std + noise_per_metre·d = {s0:g} + ({slope:g})·d negative "
-                    f"beyond d = {s0 / -slope:.6g} m, {within}")
-
-    @property
-    def exact(self) -> bool:
-        """Whether it is perfect sensing after all (no noise, range, latency or loss)."""
-        return (self.noise_std == 0 and self.noise_per_metre == 0 and self.latency == 0
-                and self.loss_probability == 0 and math.isinf(self.sensing_range))
-
-    def make(self, network: Network, dt: float, seed: int = 0,
-             faults: tuple[Any, ...] = ()) -> Sensor:
-        """A fresh sensor for one run, seeded with ``seed``.
-
-        Warns :class:`~qpformation.SensingRangeWarning` if a range constraint of
-        ``network`` has its radius beyond ``sensing_range``.
-        """
-        _check_seed(seed, dt)
-        limits.check_latency_buffer(float(self.latency), dt, network.n)
-        radius = network.range_radius
-        beyond = np.flatnonzero(radius > self.sensing_range)
-        if len(beyond):
-            e = int(beyond[0])
-            more = f" (and {len(beyond) - 1} more edges)" if len(beyond) > 1 else ""
-            warnings.warn(f"constraint {network.constraints[e].label}: its radius "
-                          f"{radius[e]:g} m is beyond Sensing.sensing_range "
-                          f"{self.sensing_range:g} m{more}: its robots can break it without "
-                          "seeing each other", SensingRangeWarning, stacklevel=2)
-        sensor = _Sensor(network, dt, int(seed), faults, float(self.noise_std),
-                         float(self.latency), float(self.loss_probability),
-                         float(self.velocity_smoothing), float(self.sensing_range),
-                         float(self.noise_per_metre))
-        sensor.exact = self.exact and not any(_touches_sensing(f) for f in faults)
-        return sensor
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-able description (``sensing_range``: None when unlimited)."""
-        return {"type": "Sensing", "noise_std": self.noise_std, "latency": self.latency,
-                "loss_probability": self.loss_probability,
-                "velocity_smoothing": self.velocity_smoothing,
-                "sensing_range": (None if math.isinf(self.sensing_range)
-                                  else self.sensing_range),
-                "noise_per_metre": self.noise_per_metre}
+    faults = tuple(faults)
+    if sensing is None or isinstance(sensing, PerfectSensing):
+        check_seed(seed, dt)
+        if any(touches_sensing(f) for f in faults):
+            return _Sensor(network, dt, seed, faults)
+        return _PerfectSensor(network, dt)
+    if not isinstance(sensing, Sensing):
+        return sensing.make(network, dt, seed, faults)  # type: ignore[no-any-return]
+    check_seed(seed, dt)
+    limits.check_latency_buffer(float(sensing.latency), dt, network.n)
+    radius = network.range_radius
+    beyond = np.flatnonzero(radius > sensing.sensing_range)
+    if len(beyond):
+        e = int(beyond[0])
+        more = f" (and {len(beyond) - 1} more edges)" if len(beyond) > 1 else ""
+        warnings.warn(f"constraint {network.constraints[e].label}: its radius "
+                      f"{radius[e]:g} m is beyond Sensing.sensing_range "
+                      f"{sensing.sensing_range:g} m{more}: its robots can break it without "
+                      "seeing each other", SensingRangeWarning, stacklevel=2)
+    sensor = _Sensor(network, dt, int(seed), faults, float(sensing.noise_std),
+                     float(sensing.latency), float(sensing.loss_probability),
+                     float(sensing.velocity_smoothing), float(sensing.sensing_range),
+                     float(sensing.noise_per_metre))
+    sensor.exact = sensing.exact and not any(touches_sensing(f) for f in faults)
+    return sensor

@@ -1,0 +1,178 @@
+"""Robot models that turn a commanded reference-point velocity into motion.
+
+Every model follows the :class:`RobotModel` protocol: its state is an array with
+one row per robot whose first two columns are the reference point ``(x, y)`` [m]
+on which potentials and constraints are evaluated (DESIGN §5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..errors import InvalidInputError
+
+__all__ = ["ModelStep", "RobotModel", "SingleIntegrator", "saturate"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ModelStep:
+    """What a robot model did over one control period.
+
+    Attributes
+    ----------
+    state : ndarray (n, s)
+        The state at the end of the period.
+    velocity : ndarray (n, 2)
+        Reference-point velocity actually applied [m/s] (mean over the period).
+    inputs : ndarray (n, k)
+        The model's own inputs (``k`` = ``len(input_names)``).
+    limited : ndarray of bool (n,)
+        Whether a limit of the model bound for that robot.
+    """
+
+    state: FloatArray
+    velocity: FloatArray
+    inputs: FloatArray
+    limited: NDArray[np.bool_]
+
+
+@runtime_checkable
+class RobotModel(Protocol):
+    """A robot model driven through its reference point."""
+
+    @property
+    def max_speed(self) -> float:
+        """Speed limit of the reference point [m/s]."""
+        ...
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state columns (the first two are ``x``, ``y``)."""
+        ...
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the model's own inputs."""
+        ...
+
+    def initial_state(self, positions: FloatArray, headings: FloatArray | None) -> FloatArray:
+        """The state (n, s) from reference-point positions [m] and headings [rad]."""
+        ...
+
+    def step(self, state: FloatArray, u: FloatArray, dt: float,
+             speed_factor: FloatArray) -> ModelStep:
+        """Advance by ``dt`` [s] under commanded reference velocity ``u`` (n, 2) [m/s]."""
+        ...
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        ...
+
+
+def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction.
+
+    Overflow-safe: a row whose squared norm overflows float64 (components above
+    about 1.3e154) is divided by its largest component before its norm is taken,
+    and a row with infinite components points along their signs, so any command
+    that is not NaN becomes a finite velocity in its own direction.
+
+    Parameters
+    ----------
+    u : ndarray (n, 2)
+        Commanded velocities [m/s].
+    max_speed : float
+        Speed limit [m/s].
+
+    Returns
+    -------
+    velocity : ndarray (n, 2)
+        The saturated velocities [m/s] (NaN rows stay NaN).
+    limited : ndarray of bool (n,)
+        Whether the row was scaled down.
+    """
+    if not max_speed > 0:
+        raise InvalidInputError(f"saturate: max_speed must be > 0 [m/s], got {max_speed}")
+    u = np.asarray(u, dtype=float)
+    speed = np.sqrt(np.einsum("ij,ij->i", u, u))        # inf where ‖u‖² overflows
+    limited: NDArray[np.bool_] = np.asarray(speed > max_speed)
+    scale = np.where(limited, max_speed / np.where(limited, speed, 1.0), 1.0)
+    huge = np.isinf(speed)
+    if not huge.any():
+        return u * scale[:, None], limited
+    with np.errstate(invalid="ignore"):
+        out = u * scale[:, None]                         # rows with huge speed: redone below
+        uh = u[huge]
+        top = np.abs(uh).max(axis=1)
+        w = uh / top[:, None]                            # components in [-1, 1]
+    w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
+    out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
+    return out, limited
+
+
+@v.checked_arguments
+@dataclass(frozen=True)
+class SingleIntegrator:
+    """The holonomic point robot ``q̇ = u`` of Assumption 2, speed-limited by norm.
+
+    Parameters
+    ----------
+    max_speed : float
+        The paper's ``q̇_max`` [m/s]; a faster command is scaled down, its
+        direction kept.
+    """
+
+    max_speed: float = 0.2
+    state_names: ClassVar[tuple[str, ...]] = ("x", "y")
+    input_names: ClassVar[tuple[str, ...]] = ("vx", "vy")
+
+    def __post_init__(self) -> None:
+        v.real(self.max_speed, "SingleIntegrator.max_speed", positive=True)
+
+    def initial_state(self, positions: FloatArray, headings: FloatArray | None = None
+                      ) -> FloatArray:
+        """The state is the position itself."""
+        return np.array(positions, dtype=float)
+
+    def step(self, state: FloatArray, u: FloatArray, dt: float,
+             speed_factor: FloatArray) -> ModelStep:
+        """Exact integration of the held, saturated command: ``q ← q + dt·sat(u)·factor``."""
+        u = checked_commands(self, state, u, dt)
+        vel, limited = saturate(u, self.max_speed)
+        vel = vel * speed_factor[:, None]
+        return ModelStep(state + dt * vel, vel, vel, limited)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description."""
+        return {"type": "SingleIntegrator", "max_speed": self.max_speed}
+
+
+def checked_commands(model: Any, state: FloatArray, u: FloatArray, dt: float) -> FloatArray:
+    """``u`` as a float array (n, 2) for ``state`` (n, s), and ``dt`` > 0, else a named error."""
+    u = np.asarray(u, dtype=float)
+    n = len(state)
+    if u.shape != (n, 2):
+        raise InvalidInputError(f"{type(model).__name__}.step: the commands must have shape "
+                                f"({n}, 2), one row per robot of the state, got {u.shape}")
+    if not dt > 0:
+        raise InvalidInputError(f"{type(model).__name__}.step: dt must be > 0 [s], got {dt}")
+    return u
+
+
+def same_length(function: str, **arrays: Any) -> tuple[FloatArray, ...]:
+    """The arrays as float arrays of one shape (n,), else a named error."""
+    out = tuple(np.asarray(a, dtype=float) for a in arrays.values())
+    shapes = {k: a.shape for k, a in zip(arrays, out)}
+    if any(len(s) != 1 for s in shapes.values()) or len(set(shapes.values())) != 1:
+        raise InvalidInputError(f"{function}: {', '.join(arrays)} must be 1-d arrays of one "
+                                f"length (one value per robot), got shapes {shapes}")
+    return out
+
+

@@ -1,0 +1,268 @@
+"""A simulated run: arrays over time plus names and metadata, saved and loaded without pickle."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from .._io import atomic_write
+from .._validate import checked_arguments
+from ..controllers.base import Controller
+from ..errors import InvalidTypeError, ResultFileError
+from ..model import guards
+from ..model.modes import Mode
+from . import resultfile as _resultfile
+
+__all__ = ["SimResult"]
+
+
+FloatArray = NDArray[np.float64]
+
+
+@checked_arguments
+@dataclass(eq=False)
+class SimResult:
+    """A simulated run: arrays over time plus names and metadata.
+
+    Shapes use ``T`` samples (``t = 0, dt, ..., duration``), ``n`` robots (in
+    ``robots`` order) and ``m`` constraint edges (in ``constraint_labels`` order).
+
+    Attributes
+    ----------
+    robots : tuple of str
+    t : ndarray (T,)
+        Times [s].
+    positions : ndarray (T, n, 2)
+        Reference-point positions [m].
+    commands : ndarray (T, n, 2)
+        Controller commands [m/s] computed at each sample.
+    velocities : ndarray (T, n, 2)
+        Applied reference-point velocities [m/s] over ``[t_k, t_k+1)`` (the last
+        sample: zero).
+    modes : ndarray of int8 (T, n)
+        :class:`~qpformation.Mode` values.
+    alpha : ndarray (T, n)
+        ``α`` of eq. 5 (NaN when not CRITICAL).
+    constraint_values : ndarray (T, m)
+        True ``g`` of every constraint edge.
+    constraint_labels : tuple of str
+    delta : ndarray (m,)
+        Thresholds ``δ``.
+    speed_factor : ndarray (T, n)
+        Multiplier the faults applied to each robot (1 = unaffected).
+    states, inputs : ndarray (T, n, s), (T, n, k)
+        The robot model's state and inputs (``state_names``, ``input_names``).
+    limited : ndarray of bool (T, n)
+        Whether a model limit bound.
+    control_time : ndarray (T,)
+        Wall time of the controller's team step [s].
+    info : dict of str to ndarray (T, n) or (T, m)
+        Per-robot controller facts, stacked over time; where the sensor held an old
+        view of a neighbour at some sample (out of range, lost, silent), also its
+        freshness flags ``seen_leader`` (T, n), ``seen_source`` and ``seen_target``
+        (T, m), bool (:class:`~qpformation.controllers.Views`); absent, every view
+        was fresh.
+    faults : list of dict
+        The fault timeline (type, robot, start, duration).
+    meta : dict
+        The scenario, the controller, the network's arrays, the library version.
+
+    Raises
+    ------
+    NonFiniteError
+        A position, state, command, velocity or constraint value is NaN or
+        infinite; the message names the robot (or edge) and the earliest time.
+    """
+
+    robots: tuple[str, ...]
+    t: FloatArray
+    positions: FloatArray
+    commands: FloatArray
+    velocities: FloatArray
+    modes: NDArray[np.int8]
+    alpha: FloatArray
+    constraint_values: FloatArray
+    constraint_labels: tuple[str, ...]
+    delta: FloatArray
+    speed_factor: FloatArray
+    states: FloatArray
+    inputs: FloatArray
+    limited: NDArray[np.bool_]
+    control_time: FloatArray
+    info: dict[str, NDArray[Any]] = field(default_factory=dict)
+    faults: list[dict[str, Any]] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha",
+               "constraint_values", "delta", "speed_factor", "states", "inputs", "limited",
+               "control_time")
+
+    def __post_init__(self) -> None:
+        guards.check_history(
+            self.robots, self.t,
+            {"position": self.positions, "state": self.states, "command": self.commands,
+             "velocity": self.velocities},
+            self.constraint_labels, {"constraint value": self.constraint_values})
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return float(self.meta["dt"])
+
+    @property
+    def controller(self) -> str:
+        """Name of the controller."""
+        return str(self.meta.get("controller", {}).get("name", ""))
+
+    @property
+    def leader(self) -> NDArray[np.intp]:
+        """Row of each robot's leader (the lead's own row for the lead)."""
+        return np.asarray(self.meta["leader"], dtype=np.intp)
+
+    @property
+    def lead(self) -> int:
+        """Row of the lead robot."""
+        return int(self.meta["lead"])
+
+    @property
+    def offset(self) -> FloatArray:
+        """Set-point offsets (n, 2) [m]."""
+        return np.asarray(self.meta["offset"], dtype=float)
+
+    @property
+    def goal(self) -> FloatArray:
+        """The lead's goal (2,) [m]."""
+        return np.asarray(self.meta["goal"], dtype=float)
+
+    @property
+    def source(self) -> NDArray[np.intp]:
+        """Row of each constraint edge's source."""
+        return np.asarray(self.meta["source"], dtype=np.intp)
+
+    @property
+    def target(self) -> NDArray[np.intp]:
+        """Row of each constraint edge's target."""
+        return np.asarray(self.meta["target"], dtype=np.intp)
+
+    @property
+    def headings(self) -> FloatArray | None:
+        """Headings (T, n) [rad] if the model has them."""
+        names = list(self.meta.get("state_names", []))
+        return self.states[:, :, names.index("theta")] if "theta" in names else None
+
+    def setpoints(self) -> FloatArray:
+        """Each robot's set-point over time (T, n, 2) [m] (the lead's: its goal)."""
+        sp = self.positions[:, self.leader] + self.offset
+        sp[:, self.lead] = self.goal
+        return sp
+
+    def edge_distances(self) -> FloatArray:
+        """Distance between the two robots of every constraint edge (T, m) [m]."""
+        d = self.positions[:, self.target] - self.positions[:, self.source]
+        return np.asarray(np.linalg.norm(d, axis=-1))
+
+    @checked_arguments
+    def to_frame(self) -> pd.DataFrame:
+        """Long format: one row per (time, robot)."""
+        T, n = self.modes.shape
+        df = pd.DataFrame({
+            "t": np.repeat(self.t, n),
+            "robot": np.tile(np.array(self.robots, dtype=object), T),
+            "x": self.positions[:, :, 0].ravel(), "y": self.positions[:, :, 1].ravel(),
+            "ux": self.commands[:, :, 0].ravel(), "uy": self.commands[:, :, 1].ravel(),
+            "vx": self.velocities[:, :, 0].ravel(), "vy": self.velocities[:, :, 1].ravel(),
+            "mode": pd.Categorical.from_codes(self.modes.ravel().astype(int),
+                                              [m.name for m in Mode]),
+            "alpha": self.alpha.ravel(),
+            "speed_factor": self.speed_factor.ravel(),
+        })
+        for key, arr in self.info.items():
+            if arr.ndim == 2 and arr.shape == (T, n):
+                df[key] = arr.ravel()
+        return df
+
+    def constraints_frame(self) -> pd.DataFrame:
+        """Long format: one row per (time, constraint edge) with ``g`` and distance."""
+        T, m = self.constraint_values.shape
+        return pd.DataFrame({
+            "t": np.repeat(self.t, m),
+            "constraint": np.tile(np.array(self.constraint_labels, dtype=object), T),
+            "g": self.constraint_values.ravel(),
+            "delta": np.tile(self.delta, T),
+            "distance": self.edge_distances().ravel(),
+        })
+
+    @checked_arguments
+    def save(self, path: str | Path) -> Path:
+        """Write a portable ``.npz`` file (no pickle) that :meth:`load` reads back exactly.
+
+        The file is written to a temporary name and renamed, so a crash never leaves
+        a half-written file under ``path``.
+
+        Raises
+        ------
+        ResultFileError
+            The file cannot be written (no such folder, a folder of that name, no
+            permission); the message names it.
+        """
+        if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+            raise InvalidTypeError(f"SimResult.save takes a file's path, got {path!r}")
+        path = Path(path)
+        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        for k, a in self.info.items():
+            arrays[f"info.{k}"] = np.asarray(a)
+        meta = {"format": _resultfile.FORMAT, "format_version": _resultfile.FORMAT_VERSION,
+                "robots": list(self.robots), "constraint_labels": list(self.constraint_labels),
+                "faults": self.faults, "meta": self.meta}
+        arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        try:
+            atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays),  # type: ignore[arg-type]
+                         mode="wb")
+        except OSError as exc:
+            raise ResultFileError(f"{path}: cannot write the result ({type(exc).__name__}: "
+                                  f"{exc.strerror or exc})", str(path)) from exc
+        return path
+
+    @classmethod
+    @checked_arguments
+    def load(cls, path: str | Path) -> SimResult:
+        """Read a file written by :meth:`save`.
+
+        Every member is checked (shapes against the robots, edges and samples the
+        metadata names; values: finite where a run's are, modes that are
+        :class:`~qpformation.Mode` values, rows that are robots) so that what loads
+        can be summarised and plotted.
+
+        Raises
+        ------
+        ResultFileError
+            The file is missing, empty, truncated or corrupt, is not a result file,
+            its metadata is not JSON or lacks a key, a member array is missing or has
+            the wrong shape or values, or its arrays exceed
+            :data:`qpformation.limits.MEMORY_BUDGET`; the message names the file and
+            what is wrong.
+        """
+        if not isinstance(path, (str, os.PathLike)):
+            raise InvalidTypeError(f"SimResult.load takes a path, got {path!r}")
+        return cls(**_resultfile.read(Path(path), cls._ARRAYS))
+
+
+def controller_meta(controller: Controller) -> dict[str, Any]:
+    out: dict[str, Any] = {"name": getattr(controller, "name", type(controller).__name__),
+                           "class": type(controller).__name__}
+    params = getattr(controller, "params", None)
+    if callable(params):
+        out["params"] = params()
+    elif hasattr(controller, "__dataclass_fields__"):
+        out["params"] = {k: getattr(controller, k) for k in controller.__dataclass_fields__
+                         if not k.startswith("_")
+                         and isinstance(getattr(controller, k), (int, float, str, bool,
+                                                                 type(None)))}
+    return out
