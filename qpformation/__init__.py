@@ -10,7 +10,8 @@ from __future__ import annotations
 from ._version import __version__  # first: the modules below read it
 
 # isort: split
-from . import limits, metrics, qp
+from . import limits, qp
+from .analysis import metrics
 from .controllers import (
     ClosedFormSwitching,
     Controller,

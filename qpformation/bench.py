@@ -313,7 +313,7 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
     _print_rows(nrows, "the lead's gradient, quadratic and navigation function (same run):")
     rows += nrows
     if qp:
-        from .qp import benchmarks
+        from .bench.laws import qp as benchmarks
 
         qrows = benchmarks.bench_rows(sizes=tuple(sizes), repeats=repeats or 5)
         _print_rows(qrows, "QP safety filter (ratios measured in this run):")

@@ -13,13 +13,15 @@ from pathlib import Path
 from typing import NoReturn
 
 from ._version import __version__
+from .analysis.animation import animate, check_video_path
 from .controllers import controller_names
 from .errors import ExperimentError, InvalidInputError, QPFormationError
 from .experiment.build import load_experiment
-from .experiment.run import Interrupted, compare, run_single
+from .experiment.compare import compare
+from .experiment.executors import Interrupted
+from .experiment.single import run_single
 from .experiment.spec import shipped_experiments
 from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
-from .plot import animate, check_video_path
 from .qp import available_backends
 
 __all__ = ["build_parser", "main"]
@@ -159,7 +161,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from . import bench
+    from .bench import laws as bench
 
     bad = [n for n in args.sizes if n < 1]
     if bad:

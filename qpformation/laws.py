@@ -19,7 +19,7 @@ from .model.modes import classify
 from .model.network import Network
 from .model.potentials import gradients
 
-__all__ = ["TeamTerms", "motion_deviation", "team_terms"]
+__all__ = ["TeamTerms", "motion_deviation", "nearest_active", "team_terms"]
 
 FloatArray = NDArray[np.float64]
 
@@ -94,3 +94,28 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> Floa
     both *= np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[:, None]   # sat, both
     d = both[:k] - both[k:]
     return np.asarray(np.einsum("ij,ij->i", d, d))
+
+
+FloatArray = NDArray[np.float64]
+
+
+def nearest_active(g: FloatArray, active: NDArray[np.bool_], target: NDArray[np.intp],
+                   n: int) -> NDArray[np.intp]:
+    """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1."""
+    gmax = np.full(n, -np.inf)
+    ga = np.where(active, g, -np.inf)
+    if len(g):
+        np.maximum.at(gmax, target, ga)
+    best = np.full(n, -1, dtype=np.intp)
+    hit = active & (ga == gmax[target])
+    rows = np.flatnonzero(hit)
+    best[target[rows[::-1]]] = rows[::-1]  # the first such edge wins on ties
+    return best
+
+
+def sum_per_robot(values: FloatArray, target: NDArray[np.intp], n: int) -> FloatArray:
+    """Sum rows (m, 2) of ``values`` into their target robots (n, 2)."""
+    out = np.empty((n, 2))
+    out[:, 0] = np.bincount(target, weights=values[:, 0], minlength=n)
+    out[:, 1] = np.bincount(target, weights=values[:, 1], minlength=n)
+    return out

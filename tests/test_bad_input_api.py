@@ -508,7 +508,7 @@ def test_compare_with_more_jobs_than_the_machine_takes(tmp_path: Any) -> None:
     import os
 
     from qpformation.experiment import compare
-    from qpformation.experiment.run import JOBS_PER_CORE
+    from qpformation.experiment.plan import JOBS_PER_CORE
 
     most = JOBS_PER_CORE * (os.cpu_count() or 1)
     rejects(lambda: compare("paper", tmp_path / "out", jobs=most + 1), f"jobs = {most + 1}",

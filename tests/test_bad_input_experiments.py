@@ -87,7 +87,7 @@ def test_experiment_name_with_a_line_break() -> None:
 
 
 def test_experiment_name_with_slashes_stays_one_folder_of_results() -> None:
-    from qpformation.experiment.run import run_folder
+    from qpformation.experiment.single import run_folder
 
     ex = parse_experiment(TREE.replace('name = "h"', 'name = "../../up"'))
     path = run_folder(ex, "closed-form", 1)

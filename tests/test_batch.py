@@ -471,7 +471,8 @@ def test_controller_info_that_cannot_be_split_is_refused() -> None:
 
 
 def test_bench_batch_rows_check_the_sweep_bit_for_bit() -> None:
-    from qpformation import bench, cli
+    from qpformation import cli
+    from qpformation.bench import laws as bench
 
     rows = bench.batch_rows(6, duration=1.0) + bench.batch_rows(4, duration=1.0,
                                                                  sensing=bench.NOISY)

@@ -14,7 +14,8 @@ import qpformation as qf
 from qpformation.controllers import perfect_views
 from qpformation.controllers.central import central_optimum
 from qpformation.laws import team_terms
-from qpformation.qp.central import build_central, make_team_solver, solve_central
+from qpformation.qp.team import build_central
+from qpformation.qp.team_solvers import make_team_solver, solve_central
 
 QP = qf.qp.QPStatus
 
@@ -399,7 +400,7 @@ def test_fault_tolerant_needs_the_sampled_condition():
 
 
 def test_bench_rows_of_the_team_qp():
-    from qpformation.qp.benchmarks import bench_rows
+    from qpformation.bench.laws.qp import bench_rows
 
     rows = bench_rows(sizes=(), repeats=1, min_time=1e-4, central_sizes=(3, 30))
     names = [(r["size"], r["row"]) for r in rows]

@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 import qpformation
-from qpformation import bench, cli
+from qpformation import cli
+from qpformation.bench import laws as bench
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import qpformation as qf
-from qpformation import metrics
+from qpformation.analysis import metrics
 from qpformation.cli import main
 from qpformation.controllers import controller_names
 from qpformation.experiment import SHIPPED_DIR, TIMING_COLUMNS, load_experiment, read_runs

@@ -9,8 +9,8 @@ from conftest import non_timing
 import qpformation as qf
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
+from qpformation.experiment import compare as runner
 from qpformation.experiment import parse_experiment
-from qpformation.experiment import run as runner
 
 SWEEP = """
 [experiment]

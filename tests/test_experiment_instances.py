@@ -12,8 +12,8 @@ import pytest
 from conftest import non_timing
 
 from qpformation.cli import main
+from qpformation.experiment import compare as runner
 from qpformation.experiment import load_experiment, parse_experiment, shipped_experiments, summary
-from qpformation.experiment import run as runner
 
 SWEEP = """
 [experiment]
@@ -111,7 +111,7 @@ def test_resume_after_a_crash_runs_only_the_missing_planned_runs(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ex = parse_experiment(SWEEP)
     out = tmp_path / "out"
-    real = runner._write_run
+    real = runner.write_run
     written: list[str] = []
 
     def crash_after_four(*args: Any, **kw: Any) -> None:
@@ -120,11 +120,11 @@ def test_resume_after_a_crash_runs_only_the_missing_planned_runs(
         real(*args, **kw)
         written.append(args[1].run_id)
 
-    monkeypatch.setattr(runner, "_write_run", crash_after_four)
+    monkeypatch.setattr(runner, "write_run", crash_after_four)
     with pytest.raises(runner.Interrupted) as info:
         _compare(ex, out)
     assert (info.value.saved, info.value.total) == (4, 10)
-    monkeypatch.setattr(runner, "_write_run", real)
+    monkeypatch.setattr(runner, "write_run", real)
     with pytest.raises(Exception, match="holds 4 of 10 runs") as refused:
         _compare(ex, out)
     assert "--resume runs the other 6" in str(refused.value)

@@ -15,11 +15,11 @@ import pytest
 from conftest import non_timing
 
 import qpformation as qf
-from qpformation import metrics
+from qpformation.analysis import metrics
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
 from qpformation.experiment import Experiment, parse_experiment, summary
-from qpformation.experiment import run as runner
+from qpformation.experiment import compare as runner
 
 SWEEP = """
 [experiment]
@@ -184,7 +184,7 @@ def test_resume_after_an_injected_crash_reruns_nothing_twice(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ex = parse_experiment(SWEEP)
     out = tmp_path / "out"
-    real = runner._write_run
+    real = runner.write_run
     written: list[str] = []
 
     def crash_after_three(*args: Any, **kw: Any) -> None:
@@ -193,10 +193,10 @@ def test_resume_after_an_injected_crash_reruns_nothing_twice(
         real(*args, **kw)
         written.append(args[1].run_id)
 
-    monkeypatch.setattr(runner, "_write_run", crash_after_three)
+    monkeypatch.setattr(runner, "write_run", crash_after_three)
     with pytest.raises(KeyboardInterrupt):
         runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
-    monkeypatch.setattr(runner, "_write_run", real)
+    monkeypatch.setattr(runner, "write_run", real)
     assert sorted(p.stem for p in (out / "runs").glob("*.json")) == sorted(written)
     assert not (out / "runs.csv").exists()
     res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,

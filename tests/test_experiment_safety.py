@@ -18,8 +18,8 @@ import pytest
 
 import qpformation as qf
 from qpformation.cli import main
+from qpformation.experiment import compare as runner
 from qpformation.experiment import parse_experiment
-from qpformation.experiment import run as runner
 
 ROOT = Path(__file__).resolve().parent.parent
 

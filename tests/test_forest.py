@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation import metrics
+from qpformation.analysis import metrics
 from qpformation.controllers import controller_names
 from qpformation.experiment import SHIPPED_DIR, load_experiment, parse_experiment
-from qpformation.experiment.run import run_chunk
+from qpformation.experiment.runs import run_chunk
 from qpformation.experiment.summary import comparison_table, runs_frame, summarise
 
 FOREST = SHIPPED_DIR / "forest.toml"

@@ -335,7 +335,7 @@ def test_instance_limit_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch
 def test_preflight_of_a_million_instances_builds_a_sample(
         monkeypatch: pytest.MonkeyPatch) -> None:
     from qpformation.experiment import Experiment
-    from qpformation.experiment import run as runner
+    from qpformation.experiment import compare as runner
 
     ex = _sweep("1000000")
     built: list[int] = []
@@ -356,11 +356,11 @@ def test_preflight_of_a_million_instances_builds_a_sample(
 def test_first_run_of_a_million_instances_without_building_them(
         tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     from qpformation.experiment import Experiment
-    from qpformation.experiment import run as runner
+    from qpformation.experiment import compare as runner
 
     ex = _sweep("1000000")
     built: list[int] = []
-    real_build, real_write = Experiment._build, runner._write_run
+    real_build, real_write = Experiment._build, runner.write_run
 
     def counting(self: Experiment, instance: int) -> Any:
         built.append(instance)
@@ -372,7 +372,7 @@ def test_first_run_of_a_million_instances_without_building_them(
         real_write(*args, **kwargs)
 
     monkeypatch.setattr(Experiment, "_build", counting)
-    monkeypatch.setattr(runner, "_write_run", stop_after_one)
+    monkeypatch.setattr(runner, "write_run", stop_after_one)
     with pytest.raises(runner.Interrupted) as info:
         runner.compare(ex, tmp_path / "out", jobs=1, batch_size=1, progress=False)
     assert (info.value.saved, info.value.total) == (1, 10**6)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation import metrics
+from qpformation.analysis import metrics
 
 
 def lone_lead(distance=1.0, max_speed=0.2, dt=0.05, duration=10.0):

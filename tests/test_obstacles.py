@@ -18,7 +18,9 @@ from hypothesis import strategies as st
 import qpformation as qf
 from qpformation.controllers import Views, perfect_views
 from qpformation.laws import team_terms
-from qpformation.qp.problem import FilterOptions, RowKind, assemble, row_plan
+from qpformation.qp.options import FilterOptions
+from qpformation.qp.problem import RowKind
+from qpformation.qp.rows import assemble, row_plan
 
 
 def _fd_check(c: qf.Constraint, rng: np.random.Generator) -> None:

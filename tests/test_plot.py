@@ -7,7 +7,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import qpformation as qf  # noqa: E402
-from qpformation import plot  # noqa: E402
+from qpformation.analysis import plot
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from matplotlib.patches import Circle  # noqa: E402
 from test_obstacles import corridor  # noqa: E402
 
 import qpformation as qf  # noqa: E402
-from qpformation import plot  # noqa: E402
+from qpformation.analysis import plot
 
 
 def _filled(ax) -> list[tuple[tuple[float, float], float]]:

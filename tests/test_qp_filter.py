@@ -332,7 +332,8 @@ def test_large_batches_split_by_width_give_the_same_optima():
 
     from qpformation.laws import team_terms
     from qpformation.qp import exact
-    from qpformation.qp.problem import FilterOptions, assemble
+    from qpformation.qp.options import FilterOptions
+    from qpformation.qp.rows import assemble
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", qf.UnsafeStartWarning)

@@ -19,7 +19,9 @@ from qp_problems import BACKENDS, installed
 import qpformation as qf
 from qpformation.controllers import Views, perfect_views
 from qpformation.laws import team_terms
-from qpformation.qp.problem import FilterOptions, assemble, sampled_scale
+from qpformation.qp.options import FilterOptions
+from qpformation.qp.rows import assemble
+from qpformation.qp.sampled import sampled_scale
 
 # the one-step cases draw γ down to 0.1 on purpose: the fixed-point warning is expected
 pytestmark = pytest.mark.filterwarnings("ignore::qpformation.errors.SampledFixedPointWarning")

@@ -38,8 +38,8 @@ from conftest import non_timing
 import qpformation as qf
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
+from qpformation.experiment import compare as runner
 from qpformation.experiment import parse_experiment
-from qpformation.experiment import run as runner
 
 try:
     from distributed import WorkerPlugin
@@ -144,7 +144,7 @@ def _all_whole(experiment: Any, out: Path) -> None:
     """Every file a killed compare left is whole: run files, and tables if any."""
     fp = experiment.fingerprint()
     for p in _run_files(out):
-        assert runner._read_run(p, fp) is not None, f"{p.name} is not a whole run"
+        assert runner.read_run(p, fp) is not None, f"{p.name} is not a whole run"
     if (out / "runs.csv").exists():
         runner.read_runs(out)
     if (out / "experiment.json").exists():
@@ -363,7 +363,7 @@ def test_a_damaged_run_file_is_run_again_and_the_rest_kept(tmp_path: Path, damag
     res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
                          report=False)
     assert (res.ran, res.skipped) == (1, 7)
-    assert runner._read_run(victim, ex.fingerprint()) is not None            # whole again
+    assert runner.read_run(victim, ex.fingerprint()) is not None            # whole again
     assert {k: v for k, v in _stamps(out).items() if k != victim.name} == kept
     pd.testing.assert_frame_equal(non_timing(res.runs), clean)
 
@@ -464,21 +464,21 @@ def test_a_run_folder_whose_run_json_is_not_a_table(tmp_path: Path) -> None:
 def test_a_disk_that_fills_up_mid_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ex = _small()
     out = tmp_path / "out"
-    real = runner._write_run
+    real = runner.write_run
 
     def full_after_three(runs_dir: Path, *args: Any) -> None:
         if len(list(runs_dir.glob("*.json"))) == 3:
             raise OSError(28, "No space left on device", str(runs_dir / "x.json"))
         real(runs_dir, *args)
 
-    monkeypatch.setattr(runner, "_write_run", full_after_three)
+    monkeypatch.setattr(runner, "write_run", full_after_three)
     with pytest.raises(qf.OutputFolderError) as info:
         runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
     msg = str(info.value)
     assert "No space left on device" in msg and "3 of 8 runs are saved" in msg
     assert msg.endswith(f"finish with: qpformation compare faults.toml --out {out} --resume")
     assert not (out / runner.LOCK).exists()
-    monkeypatch.setattr(runner, "_write_run", real)
+    monkeypatch.setattr(runner, "write_run", real)
     res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
                          report=False)
     assert (res.ran, res.skipped) == (5, 3)

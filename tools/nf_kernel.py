@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from qpformation.bench import bench_world
+from qpformation.bench.laws import bench_world
 from qpformation.model.potentials import lead_gradient
 
 

@@ -149,7 +149,7 @@ frame.groupby("controller").agg({"broken": "sum", "worst edge / radius": "max",
 # step and the raw solver's time for the same problems, measured in the same run.
 
 # %%
-from qpformation.qp import benchmarks  # noqa: E402
+from qpformation.bench.laws import qp as benchmarks
 
 rows = benchmarks.bench_rows(sizes=(10, 100), loop_sizes=(10,), repeats=2 if SHORT else 5,
                              min_time=0.005 if SHORT else 0.02)

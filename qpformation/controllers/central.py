@@ -19,19 +19,18 @@ from ..laws import motion_deviation, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
-from ..qp.central import (
+from ..qp.options import SAFETY
+from ..qp.rows import check_sampled_scope
+from ..qp.status import QPStatus
+from ..qp.team import (
     SPEED_LIMITS,
     TEAM_BACKENDS,
     CentralProblem,
     TeamGraph,
-    TeamSolver,
     build_central,
     central_scale,
-    make_team_solver,
-    solve_central,
 )
-from ..qp.problem import SAFETY, check_sampled_scope
-from ..qp.status import QPStatus
+from ..qp.team_solvers import TeamSolver, make_team_solver, solve_central
 from .base import ControlOutput
 from .registry import register_controller
 

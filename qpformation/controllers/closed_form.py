@@ -9,37 +9,17 @@ from numpy.typing import NDArray
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
-from ..laws import team_terms
+from ..laws import nearest_active, sum_per_robot, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
 from .base import ControlOutput
 
-__all__ = ["ClosedFormSwitching", "nearest_active"]
+__all__ = ["ClosedFormSwitching"]
 
 FloatArray = NDArray[np.float64]
 
 
-def nearest_active(g: FloatArray, active: NDArray[np.bool_], target: NDArray[np.intp],
-                   n: int) -> NDArray[np.intp]:
-    """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1."""
-    gmax = np.full(n, -np.inf)
-    ga = np.where(active, g, -np.inf)
-    if len(g):
-        np.maximum.at(gmax, target, ga)
-    best = np.full(n, -1, dtype=np.intp)
-    hit = active & (ga == gmax[target])
-    rows = np.flatnonzero(hit)
-    best[target[rows[::-1]]] = rows[::-1]  # the first such edge wins on ties
-    return best
-
-
-def sum_per_robot(values: FloatArray, target: NDArray[np.intp], n: int) -> FloatArray:
-    """Sum rows (m, 2) of ``values`` into their target robots (n, 2)."""
-    out = np.empty((n, 2))
-    out[:, 0] = np.bincount(target, weights=values[:, 0], minlength=n)
-    out[:, 1] = np.bincount(target, weights=values[:, 1], minlength=n)
-    return out
 
 
 @v.checked_arguments

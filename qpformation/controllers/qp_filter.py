@@ -35,14 +35,9 @@ from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
 from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
-from ..qp.problem import (
-    FilterOptions,
-    RowPlan,
-    assemble,
-    check_sampled_scope,
-    row_plan,
-    sampled_scale,
-)
+from ..qp.options import FilterOptions
+from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
+from ..qp.sampled import sampled_scale
 from ..qp.status import QPStatus
 from .base import ControlOutput
 from .registry import register_controller

@@ -18,22 +18,13 @@ The modules import one way, each only from those above it:
 from __future__ import annotations
 
 from .build import BUILTIN_SCENARIOS, Experiment, load_experiment, parse_experiment
-from .run import (
-    CompareResult,
-    FolderState,
-    Interrupted,
-    Run,
-    RunOutput,
-    compare,
-    inspect_folder,
-    plan,
-    preflight,
-    read_runs,
-    replay_command,
-    run_folder,
-    run_one,
-    run_single,
-)
+from .compare import CompareResult, compare, replay_command
+from .executors import Interrupted
+from .folder import FolderState, inspect_folder
+from .plan import Run, plan, preflight
+from .runfiles import read_runs
+from .runs import run_one
+from .single import RunOutput, run_folder, run_single
 from .spec import (
     FAULTS,
     ROBOT_MODELS,

@@ -15,8 +15,8 @@ from typing import Any
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from .. import plot
 from .._io import atomic_write
+from ..analysis import plot
 from ..sim.result import SimResult
 from .summary import HEADLINE_METRICS
 

@@ -30,8 +30,8 @@ from .constraints import RangeConstraint
 from .faults import Fault
 from .graphs import ConstraintGraph, FormationGraph
 from .network import Network
-from .sensing import PerfectSensing, Sensing
 from .robots import RobotModel, SingleIntegrator
+from .sensing import PerfectSensing, Sensing
 from .world import NavigationFunction, SphereWorld
 
 __all__ = ["Scenario"]

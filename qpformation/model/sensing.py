@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -11,9 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
-from .. import limits
-from ..errors import InvalidInputError, InvalidTypeError, SensingRangeWarning
-from .faults import Fault
+from ..errors import InvalidInputError
 from .network import Network
 from .views import Views
 

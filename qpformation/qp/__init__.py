@@ -20,19 +20,10 @@ from .backends import (
     solve_batch,
     solve_with,
 )
-from .problem import (
-    SAFETY,
-    FilterOptions,
-    QPBatch,
-    QPProblem,
-    assemble,
-    build,
-    build_batch,
-    relax,
-    rounding_margin,
-    sampled_bound,
-    sampled_scale,
-)
+from .options import SAFETY, FilterOptions
+from .problem import QPBatch, QPProblem, relax
+from .rows import assemble, build, build_batch
+from .sampled import rounding_margin, sampled_bound, sampled_scale
 from .solution import QPResult
 from .status import QPStatus, RowKind
 

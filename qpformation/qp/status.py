@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["QPStatus", "RowKind"]
+__all__ = ["CONSTRAINT_ROW", "EPS_GRAD", "POSITIVITY_ROW", "QPStatus", "RowKind"]
 
 
 class RowKind(IntEnum):
@@ -37,3 +37,11 @@ class QPStatus(IntEnum):
     #: The backend stopped without a verdict and the QP as built was decided by its
     #: exact 2-variable solution (OSQP after a stall; ``OSQPBackend.stalls``).
     DECIDED_EXACTLY = 6
+
+
+#: The row kinds as plain ints, for comparisons with arrays of kinds (comparing an
+#: array with an IntEnum member is slow).
+CONSTRAINT_ROW = int(RowKind.CONSTRAINT)
+POSITIVITY_ROW = int(RowKind.POSITIVITY)
+#: A row whose normal is shorter than this is degenerate [constraint units / m].
+EPS_GRAD = 1e-12

@@ -35,7 +35,7 @@ from ..model.scenario import Scenario
 from ..model.sensing import PerfectSensing, Sensing
 from ..model.views import Views
 from .result import SimResult
-from .run import scenario_sensor, progress_bar, make_result
+from .run import make_result, progress_bar, scenario_sensor
 from .sensors import join_sensors, make_sensor
 from .stepper import FaultPlan, Record, step_loop
 

@@ -38,9 +38,11 @@ from ..controllers.closed_form import ClosedFormSwitching
 from ..errors import BackendNotAvailable, QPFormationWarning
 from ..laws import team_terms
 from ..model.views import perfect_views
-from .backends import available_backends
-from .exact import solve_single
-from .problem import FilterOptions, QPBatch, assemble
+from ..qp.backends import available_backends
+from ..qp.exact import solve_single
+from ..qp.options import FilterOptions
+from ..qp.problem import QPBatch
+from ..qp.rows import assemble
 
 __all__ = ["ROBOTARIUM_MS", "bench_rows"]
 
@@ -145,7 +147,7 @@ def _raw_osqp(probs: list[tuple[Any, Any, Any, Any]], settings: dict[str, Any]
 
 def _raw_cvxpy(probs: list[tuple[Any, Any, Any, Any]], solver: str, options: dict[str, Any]
                ) -> Callable[[], None]:
-    from .cvxpy_ import _Param
+    from ..qp.cvxpy_ import _Param
 
     cache: dict[int, _Param] = {}
     work = []
@@ -249,7 +251,7 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
         terms = team_terms(net, views, opts.gain)
         batch = assemble(net, terms, opts, views)
         if k:
-            from .exact import solve_many
+            from ..qp.exact import solve_many
 
             (t_vec,) = _best([partial(solve_many, None, batch.u_nom, batch.gx, batch.gy,
                                       batch.h)], repeats, min_time)
@@ -337,14 +339,14 @@ def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,
 
     raws: list[tuple[str, Callable[[], None]]] = []
     if name == "osqp":
-        from .osqp_ import DEFAULTS
+        from ..qp.osqp_ import DEFAULTS
 
         raws.append(("raw OSQP updated (backend settings)",
                      _raw_osqp(probs, {**DEFAULTS})))
         raws.append(("raw OSQP updated (OSQP defaults)",
                      _raw_osqp(probs, {"verbose": False})))
     elif name == "cvxpy":
-        from .cvxpy_ import CLARABEL_DEFAULTS
+        from ..qp.cvxpy_ import CLARABEL_DEFAULTS
 
         raws.append(("raw cvxpy DPP re-solve (CLARABEL, backend settings)",
                      _raw_cvxpy(probs, "CLARABEL", dict(CLARABEL_DEFAULTS))))

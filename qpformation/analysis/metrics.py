@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from . import _validate as v
-from .errors import InvalidInputError, InvalidTypeError
-from .model.modes import Mode
-from .model.scenario import Scenario
-from .qp.status import QPStatus
-from .sim.result import SimResult
+from .. import _validate as v
+from ..errors import InvalidInputError, InvalidTypeError
+from ..model.modes import Mode
+from ..model.scenario import Scenario
+from ..qp.status import QPStatus
+from ..sim.result import SimResult
 
 __all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kinds",
            "formation_errors", "mode_switches", "price_of_safety", "summary"]
@@ -66,7 +66,7 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     robots that are not CRITICAL. ``∇φ`` and ``∇g*`` are evaluated on the run's true
     positions, with the constraints of ``scenario`` (the scenario of the run).
     """
-    from .controllers.closed_form import nearest_active
+    from ..laws import nearest_active
 
     _result(result, "alpha_bounds")
     if not isinstance(scenario, Scenario):

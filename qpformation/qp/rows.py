@@ -1,0 +1,339 @@
+"""The rows of one step: each robot's QP built from its own view (paper §V, eq. 6)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidInputError, InvalidTypeError
+from ..laws import TeamTerms, team_terms
+from ..model.modes import Mode
+from ..model.network import Network
+from .options import FilterOptions
+from .problem import QPBatch, QPProblem, SampledRows
+from .sampled import rounding_margin, sampled_bound
+from .status import CONSTRAINT_ROW, EPS_GRAD, POSITIVITY_ROW, RowKind
+
+_CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
+__all__ = ["RowPlan", "assemble", "build", "build_batch", "check_sampled_scope", "row_plan"]
+
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class RowPlan:
+    """What the rows of a network need step after step (computed once per network).
+
+    Attributes
+    ----------
+    keeper : ndarray of int (c,)
+        The robot that keeps each candidate row: the ``m`` edges' targets, then
+        (``"sampled"``) their sources (candidate ``m + e``).
+    order : ndarray of int (c,)
+        The candidates sorted (stably) by keeper.
+    curvature : ndarray (c,) or None
+        ``L`` of each candidate's constraint (``"sampled"``).
+    margin_g : ndarray (c,) or None
+        What the margin adds to each candidate's ``ĝ``, its constant part
+        (:meth:`~qpformation.Constraint.view_margin`: ``2rε − ε²`` for a range
+        constraint, whose radius it shrinks to ``r − ε``), and on the keepers' side
+        the give's (:meth:`~qpformation.Constraint.give_margin`) [constraint units]
+        (``"sampled"`` with ``margin > 0`` or ``give > 0``).
+    margin_slope, margin_offset : ndarray (c,) or None
+        Its part that grows with the view: ``slope·√max(offset − ĝ, 0)`` (``2ε‖ê‖`` for a
+        collision constraint, ``‖ê‖² = d² − ĝ``); None where every slope is 0.
+    grad_error : ndarray (c,) or None
+        ``λ``: a bound on ``‖∇g − ∇ĝ‖`` from the view error [constraint units / m]; the
+        row keeps ``∇ĝ·u + λ‖u‖`` (``2ε`` for a collision constraint); None where every
+        ``λ`` is 0.
+    live : ndarray of bool (c,) or None
+        Which candidates can be rows: not the source side of a constraint of one
+        robot (:attr:`~qpformation.Constraint.unary`), which is its target side
+        (``"sampled"``; None: all).
+    give_g : ndarray (c,) or None
+        The give's part of ``margin_g``, ``c ≥ 0`` on the keepers' side, 0 elsewhere
+        [constraint units] (``give > 0``; None otherwise): the keeper's recovery bound
+        (:func:`sampled_bound`) needs it apart.
+    """
+
+    keeper: IntArray
+    order: IntArray
+    curvature: FloatArray | None = None
+    margin_g: FloatArray | None = None
+    live: NDArray[np.bool_] | None = None
+    margin_slope: FloatArray | None = None
+    margin_offset: FloatArray | None = None
+    grad_error: FloatArray | None = None
+    give_g: FloatArray | None = None
+
+
+def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
+    """The :class:`RowPlan` of a network under ``opts`` (cached by the filter per network)."""
+    if opts.safety == "paper":
+        keeper = network.target
+        return RowPlan(keeper, np.argsort(keeper, kind="stable"))
+    keeper = np.concatenate([network.target, network.source])
+    margin_g = slope = offset = lam = give = None
+    if opts.margin > 0:
+        eps = opts.margin
+        vm = np.array([_view_margin(c, eps) for c in network.constraints],
+                      dtype=float).reshape(-1, 4)
+        margin_g = np.tile(vm[:, 0], 2)
+        if vm[:, 1].any():
+            slope, offset = np.tile(vm[:, 1], 2), np.tile(vm[:, 2], 2)
+        if vm[:, 3].any():
+            lam = np.tile(vm[:, 3], 2)
+    if opts.give > 0:                        # the keepers' side: candidates 0 .. m − 1
+        give = np.zeros(2 * network.m)
+        give[:network.m] = [c.give_margin(opts.give) for c in network.constraints]
+        margin_g = give.copy() if margin_g is None else margin_g + give
+    unary = np.array([c.unary for c in network.constraints], dtype=bool)
+    live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
+    return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
+                   margin_g, live, slope, offset, lam, give)
+
+
+def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
+    """``c.view_margin(eps)`` as four numbers, else an error naming the constraint."""
+    vm = c.view_margin(eps)
+    if vm is None:
+        raise InvalidInputError(
+            f"margin={eps}: constraint {c.label} ({type(c).__name__}) does not say how a "
+            "view error changes its g (Constraint.view_margin); the margin applies to "
+            "range, obstacle and collision constraints")
+    return (float(vm.constant), float(vm.slope), float(vm.offset), float(vm.gradient))
+
+
+def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: bool
+          ) -> tuple[IntArray, IntArray, IntArray, IntArray, int]:
+    """Slots of the chosen candidates: ``(chosen, slot, rank, counts, width)``."""
+    k = len(robots)
+    slot_of = np.full(n, -1, dtype=np.intp)
+    slot_of[robots] = np.arange(k)
+    slot = slot_of[keeper[chosen]]
+    if not every:
+        keep = slot >= 0
+        chosen, slot = chosen[keep], slot[keep]
+    counts = np.bincount(slot, minlength=k)
+    rank = np.arange(len(chosen)) - (np.cumsum(counts) - counts)[slot]
+    width = (int(counts.max()) if len(chosen) else 0) + 1
+    return chosen, slot, rank, counts, width
+
+
+def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any = None,
+             dt: float | None = None, robots: IntArray | None = None,
+             plan: RowPlan | None = None) -> QPBatch:
+    """The rows of one step (see the module docstring), packed into a :class:`QPBatch`.
+
+    Parameters
+    ----------
+    network : Network
+    terms : TeamTerms
+        From :func:`~qpformation.laws.team_terms` (the same terms the closed-form law
+        uses).
+    opts : FilterOptions
+    views : Views, optional
+        Needed by ``"estimate"`` (``source_velocity``) and by ``"sampled"``
+        (``own`` and ``target``, each source's view of its target).
+    dt : float, optional
+        Control period [s]; required by ``"sampled"``.
+    robots : ndarray of int, optional
+        Network rows to build, increasing (default: every robot that has a row).
+    plan : RowPlan, optional
+        :func:`row_plan` of the network, to skip its per-network work every step.
+    """
+    net = network
+    m = net.m
+    if plan is None:
+        plan = row_plan(net, opts)
+    order, keeper = plan.order, plan.keeper
+    sampled = None
+    if opts.safety == "paper":
+        gval = terms.g
+        nx, ny = terms.grad_target[:, 0], terms.grad_target[:, 1]
+        rate = np.zeros(m)
+        if (opts.neighbour_motion == "estimate" and views is not None
+                and views.source_velocity is not None):
+            # ġ = ∂g/∂q_t·u + ∂g/∂q_s·v̂_s ≤ 0  ⇔  ∂g/∂q_t·u ≤ −∂g/∂q_s·v̂_s
+            rate = -np.einsum("ij,ij->i", terms.grad_source, views.source_velocity)
+        if opts.recovery_rate > 0:
+            rate = rate - opts.recovery_rate * np.maximum(terms.g, 0.0)       # ġ ≤ −κ g
+        include = terms.active
+        if robots is None:
+            robots = np.flatnonzero(terms.modes)          # every robot with an active edge
+            every = True
+        else:
+            every = False
+        u0 = terms.u_nom
+    else:
+        if dt is None or views is None or views.target is None:
+            raise InvalidInputError("the sampled rows need dt and views with each "
+                                    "source's view of its target (Views.target)")
+        own = views.own
+        g_s, grad_ss, grad_st = net.evaluate(own[net.source], views.target)
+        gval = np.concatenate([terms.g, g_s])
+        nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
+        ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
+        if plan.margin_g is not None:
+            extra = plan.margin_g                                          # range: r − ε
+            if plan.margin_slope is not None and plan.margin_offset is not None:
+                ehat = np.sqrt(np.maximum(plan.margin_offset - gval, 0.0))  # ‖ê‖ = √(d² − ĝ)
+                extra = extra + plan.margin_slope * ehat                   # collision: 2ε‖ê‖
+            gval = gval + extra
+        curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
+        vmax = net.max_speed
+        norm = np.sqrt(nx * nx + ny * ny)
+        eps = rounding_margin(
+            own, views, net, norm,
+            np.concatenate([terms.grad_source, grad_st]), curv, float(dt), vmax)
+        bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, norm, plan.grad_error,
+                              curv, float(dt), vmax)
+        rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
+        if plan.grad_error is not None:
+            rate = rate - plan.grad_error * vmax             # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
+        include = rate < norm * vmax                                # can bind within v
+        if plan.live is not None:
+            include &= plan.live                      # a one-robot constraint: one row
+        every = robots is None
+        if robots is None:
+            hit = np.zeros(net.n, dtype=bool)
+            hit[keeper[include]] = True
+            robots = np.flatnonzero(hit)
+        speed = np.sqrt(np.einsum("ij,ij->i", terms.u_nom, terms.u_nom))
+        u0 = terms.u_nom * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+        sampled = (bound, curv, plan.grad_error)
+    chosen = order[include[order]]
+    chosen, slot, rank, counts, width = _pack(keeper, chosen, robots, net.n, every)
+    k = len(robots)
+    gx = np.zeros((k, width))
+    gy = np.zeros((k, width))
+    h = np.ones((k, width))                                   # padding: 0·u ≤ 1
+    kinds = np.full((k, width), int(RowKind.PADDING), dtype=np.int8)
+    edges = np.full((k, width), -1, dtype=np.intp)
+    gx[slot, rank] = nx[chosen]                               # the constraint rows
+    gy[slot, rank] = ny[chosen]
+    h[slot, rank] = rate[chosen]
+    kinds[slot, rank] = CONSTRAINT_ROW
+    edges[slot, rank] = chosen % m if m else chosen
+    side = None
+    if opts.safety == "sampled":
+        side = np.zeros((k, width), dtype=bool)
+        side[slot, rank] = chosen >= m
+    modes = terms.modes[robots]
+    gp = terms.grad_phi[robots]
+    norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
+    pos = (modes == _CRITICAL) & (norm > EPS_GRAD) & (counts > 0)
+    scale = pos / np.where(pos, norm, 1.0)
+    last = width - 1
+    gx[:, last] = gp[:, 0] * scale                            # eq. 6: â_φ·u ≤ 0
+    gy[:, last] = gp[:, 1] * scale
+    h[:, last] = ~pos
+    kinds[pos, last] = POSITIVITY_ROW                 # the last slot is padding otherwise
+    rows_sampled = None
+    gfull = np.zeros((k, width))
+    gfull[slot, rank] = gval[chosen]
+    if sampled is not None:
+        bnd = np.full((k, width), np.inf)
+        cv = np.zeros((k, width))
+        bnd[slot, rank] = sampled[0][chosen]
+        cv[slot, rank] = sampled[1][chosen]
+        lam = None
+        if sampled[2] is not None:
+            lam = np.zeros((k, width))
+            lam[slot, rank] = sampled[2][chosen]
+        rows_sampled = SampledRows(bnd, cv, float(dt), lam)  # type: ignore[arg-type]
+    return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
+                   gfull, side, modes, None, rows_sampled, counts)
+
+
+
+
+def check_sampled_scope(network: Network, who: str) -> None:
+    """Refuse what the sampled-time guarantee does not cover, naming the culprit.
+
+    ``who`` names the controller in the message (``"QPSafetyFilter"``...). The
+    guarantee is for :class:`~qpformation.SingleIntegrator` robots and constraints with
+    a curvature bound (docs/design.md §5).
+    """
+    if network.model != "SingleIntegrator":
+        raise InvalidInputError(
+            f"{who}(safety='sampled') guarantees g <= 0 for SingleIntegrator robots only, "
+            f"not {network.model}: a {network.model}'s reference point moves along an arc "
+            "within a step, not along dt·u, so the sampled rows do not bound its next "
+            "position")
+    unknown = np.flatnonzero(~np.isfinite(network.curvature))
+    if len(unknown):
+        c = network.constraints[int(unknown[0])]
+        raise InvalidInputError(
+            f"{who}(safety='sampled'): constraint {c.label} has no curvature bound; give "
+            "ConvexConstraint(..., curvature=L) with ∇²g ⪯ L·I")
+
+
+def _options(kw: dict[str, Any]) -> FilterOptions:
+    try:
+        return FilterOptions(**kw)
+    except TypeError as exc:
+        raise InvalidInputError(f"qp.build: {exc}") from None
+
+
+def build_batch(network: Network, views: Any, dt: float | None = None, **options: Any
+                ) -> QPBatch:
+    """Every robot's QP of one step, padded into a :class:`QPBatch`.
+
+    Parameters
+    ----------
+    network : Network
+    views : Views
+        The robots' local views.
+    dt : float, optional
+        Control period [s] (``safety="sampled"``).
+    **options
+        Fields of :class:`FilterOptions`.
+    """
+    opts = _options(options)
+    terms = team_terms(network, views, opts.gain, opts.feedforward)
+    return assemble(network, terms, opts, views, dt, np.arange(network.n))
+
+
+def build(network: Network, views: Any, robot: str | int, dt: float | None = None,
+          **options: Any) -> QPProblem:
+    """One robot's QP of one step (DESIGN §4), built from its local view.
+
+    Parameters
+    ----------
+    network : Network
+    views : Views
+        The robots' local views (only ``robot``'s rows enter its problem).
+    robot : str or int
+        The robot, by name or row.
+    dt : float, optional
+        Control period [s] (``safety="sampled"``).
+    **options
+        Fields of :class:`FilterOptions` (``gain``, ``safety``, ``gamma``,
+        ``margin``, ``give``, ``neighbour_motion``, ``recovery_rate``, ``feedforward``,
+        ``slack_weight``).
+
+    Returns
+    -------
+    QPProblem
+    """
+    t0 = time.perf_counter()
+    opts = _options(options)
+    if isinstance(robot, str):
+        i = network.index(robot)
+    elif isinstance(robot, (int, np.integer)) and not isinstance(robot, bool):
+        i = int(robot)
+        if not 0 <= i < network.n:
+            raise InvalidInputError(f"qp.build: robot row {i} out of range 0..{network.n - 1}")
+    else:
+        raise InvalidTypeError(f"qp.build: robot must be a name or a row, got {robot!r}")
+    terms = team_terms(network, views, opts.gain, opts.feedforward)
+    batch = assemble(network, terms, opts, views, dt, np.array([i], dtype=np.intp))
+    prob = batch.problem(0, network, opts.slack_weight)
+    return replace(prob, build_time=time.perf_counter() - t0)
