@@ -14,13 +14,14 @@ from typing import NoReturn
 
 from ._version import __version__
 from .analysis.animation import animate, check_video_path
+from .bench import laws as bench
 from .controllers import controller_names
 from .errors import ExperimentError, InvalidInputError, QPFormationError
 from .experiment.build import load_experiment
-from .experiment.compare import compare
+from .experiment.comparison import compare
 from .experiment.executors import Interrupted
+from .experiment.files import shipped_experiments
 from .experiment.single import run_single
-from .experiment.spec import shipped_experiments
 from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
 from .qp import available_backends
 
@@ -161,7 +162,6 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import laws as bench
 
     bad = [n for n in args.sizes if n < 1]
     if bad:

@@ -44,12 +44,9 @@ copies of the team's positions.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from .errors import InvalidTypeError, ResourceLimitError
-
-if TYPE_CHECKING:
-    from .model.scenario import Scenario
 
 __all__ = ["INFO_BYTES", "MAX_EXPERIMENT_BYTES", "MAX_FAULTS", "MAX_INSTANCES", "MAX_STEPS",
            "MAX_SUBSTEPS", "MEMORY_BUDGET", "TEAM_BYTES", "check_instances",
@@ -112,7 +109,7 @@ def _over(what: str, size: str, limit: str, name: str, fix: str) -> ResourceLimi
                               f"(qpformation.limits.{name}); {fix}")
 
 
-def check_scenario(scenario: Scenario) -> None:
+def check_scenario(scenario: Any) -> None:
     """Refuse a scenario whose run would exceed the budget (steps, sub-steps or memory).
 
     Raises
@@ -120,9 +117,8 @@ def check_scenario(scenario: Scenario) -> None:
     ResourceLimitError
         Naming the fields, the size asked for and the limit.
     """
-    from .model.scenario import Scenario
-
-    if not isinstance(scenario, Scenario):
+    if not (all(hasattr(scenario, a) for a in ("dt", "duration", "network", "robot"))
+            and hasattr(type(scenario), "steps")):
         raise InvalidTypeError(f"check_scenario() takes a Scenario, got "
                                f"{type(scenario).__name__}")
     dt, duration = scenario.dt, scenario.duration

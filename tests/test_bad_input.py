@@ -167,11 +167,11 @@ def test_non_finite_offset() -> None:
 def test_non_finite_positions_in_control_step(bad: float) -> None:
     q = np.array(list(START.values()))
     q[2, 0] = bad
-    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(), q), "'R3'")
+    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(), q), "'R3'")
 
 
 def test_wrong_shape_positions_in_control_step() -> None:
-    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(), np.zeros((2, 2))),
+    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(), np.zeros((2, 2))),
             "positions", "(3, 2)")
 
 
@@ -247,7 +247,7 @@ def test_simulate_wrong_types() -> None:
 
 
 def test_unsafe_start_is_allowed_and_warns(law_checker) -> None:
-    with pytest.warns(qf.UnsafeStartWarning, match="R1->R2|R2->R1") as rec:
+    with pytest.warns(qf.errors.UnsafeStartWarning, match="R1->R2|R2->R1") as rec:
         s = scenario(initial={**START, "R2": (0.0, -1.8)}, duration=10.0)
     assert any("'R1'" in str(w.message) for w in rec)
     # the UNSAFE law (eq. 4) is the way back: the violated constraint is kept again

@@ -83,7 +83,7 @@ def test_user_constraint_written_correctly_builds_and_runs() -> None:
 def test_user_function_that_raises_is_wrapped_and_chained(fname: str) -> None:
     err = rejects(lambda: user_scenario(**{fname: _raises}), "R2->R1", fname, "UserBug",
                   "division by the user's zero")
-    assert isinstance(err, qf.ConstraintFunctionError)
+    assert isinstance(err, qf.errors.ConstraintFunctionError)
     assert isinstance(err.__cause__, UserBug)
     assert (err.constraint, err.function) == ("R2->R1", fname)
 
@@ -104,7 +104,7 @@ def test_g_that_returns_an_array() -> None:
 def test_user_function_returning_a_wrong_type(fname: str, value: Any) -> None:
     err = rejects(lambda: user_scenario(**{fname: lambda a, b: value}), "R2->R1", fname,
                   kind=TypeError)
-    assert isinstance(err, qf.ConstraintFunctionError) and isinstance(err, ValueError)
+    assert isinstance(err, qf.errors.ConstraintFunctionError) and isinstance(err, ValueError)
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf], ids=["nan", "inf", "-inf"])
@@ -196,17 +196,17 @@ def test_fail_duration_of_wrong_type() -> None:
 
 
 def test_control_step_mapping_missing_a_robot() -> None:
-    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(),
+    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
                                     {"R1": (0.0, 0.0), "R2": (0.0, -1.0)}), "positions", "'R3'")
 
 
 def test_control_step_mapping_with_an_unknown_robot() -> None:
-    rejects(lambda: qf.control_step(scenario(), qf.ClosedFormSwitching(),
+    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
                                     {**START, "R9": (0.0, 0.0)}), "positions", "'R9'")
 
 
 def test_control_step_mapping_in_another_order_is_fine() -> None:
-    out = qf.control_step(scenario(), qf.ClosedFormSwitching(),
+    out = qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
                           {"R3": (0.0, -2.0), "R1": (0.0, 0.0), "R2": (0.0, -1.0)})
     assert out.u.shape == (3, 2)
 
@@ -238,17 +238,17 @@ def test_user_constraint_name_not_a_string() -> None:
 
 
 def test_region_of_nan() -> None:
-    rejects(lambda: qf.region(float("nan"), -1.0), "region", "NaN")
+    rejects(lambda: qf.model.region(float("nan"), -1.0), "region", "NaN")
 
 
 def test_formation_graph_h_with_strings() -> None:
     s = scenario()
-    rejects(lambda: qf.formation_graph_h(s.formation, s.constraints, ["a", "b"]), "g",
+    rejects(lambda: qf.model.formation_graph_h(s.formation, s.constraints, ["a", "b"]), "g",
             kind=TypeError)
 
 
 def test_control_step_not_a_scenario() -> None:
-    rejects(lambda: qf.control_step("paper", qf.ClosedFormSwitching(),  # type: ignore[arg-type]
+    rejects(lambda: qf.controllers.control_step("paper", qf.ClosedFormSwitching(),  # type: ignore[arg-type]
                                     np.zeros((3, 2))), "Scenario", kind=TypeError)
 
 
@@ -264,12 +264,12 @@ def test_summary_bad_goal_tolerance(tol: float) -> None:
 
 
 def test_saturate_nonpositive_limit() -> None:
-    rejects(lambda: qf.dynamics.saturate(np.ones((2, 2)), 0.0), "saturate", "max_speed")
+    rejects(lambda: qf.model.robots.saturate(np.ones((2, 2)), 0.0), "saturate", "max_speed")
 
 
 @pytest.mark.parametrize("model", [qf.SingleIntegrator(), qf.Unicycle(), qf.CarLike()],
                          ids=["point", "unicycle", "car"])
-def test_model_step_commands_of_wrong_shape(model: qf.RobotModel) -> None:
+def test_model_step_commands_of_wrong_shape(model: qf.model.RobotModel) -> None:
     state = model.initial_state(np.zeros((3, 2)), np.zeros(3))
     rejects(lambda: model.step(state, np.zeros((2, 2)), 0.05, np.ones(3)),
             f"{type(model).__name__}.step", "(3, 2)", "(2, 2)")
@@ -277,7 +277,7 @@ def test_model_step_commands_of_wrong_shape(model: qf.RobotModel) -> None:
 
 @pytest.mark.parametrize("model", [qf.SingleIntegrator(), qf.Unicycle()],
                          ids=["point", "unicycle"])
-def test_model_step_nonpositive_dt(model: qf.RobotModel) -> None:
+def test_model_step_nonpositive_dt(model: qf.model.RobotModel) -> None:
     state = model.initial_state(np.zeros((3, 2)), np.zeros(3))
     rejects(lambda: model.step(state, np.zeros((3, 2)), -1.0, np.ones(3)),
             f"{type(model).__name__}.step", "dt")
@@ -318,7 +318,7 @@ def test_constraint_subclass_written_correctly_runs() -> None:
                          ids=["two-arrays", "str", "wrong-shape"])
 def test_constraint_subclass_returning_the_wrong_thing(result: Any) -> None:
     err = rejects(lambda: wall_scenario(result), "R2->R1", "Wall.evaluate")
-    assert isinstance(err, qf.ConstraintFunctionError) and err.function == "evaluate"
+    assert isinstance(err, qf.errors.ConstraintFunctionError) and err.function == "evaluate"
 
 
 def test_constraint_subclass_returning_nan() -> None:
@@ -342,7 +342,7 @@ def test_alpha_bounds_without_a_scenario() -> None:
 
 
 def test_control_step_without_a_controller() -> None:
-    rejects(lambda: qf.control_step(scenario(), None, np.zeros((3, 2))),  # type: ignore[arg-type]
+    rejects(lambda: qf.controllers.control_step(scenario(), None, np.zeros((3, 2))),  # type: ignore[arg-type]
             "control_step()", "controller", kind=TypeError)
 
 
@@ -371,12 +371,12 @@ def test_network_given_positions_of_wrong_shape(method: str) -> None:
 
 
 def test_integrate_arc_of_a_point_state() -> None:
-    rejects(lambda: qf.dynamics.integrate_arc(np.zeros((3, 2)), np.zeros(3), np.zeros(3), 0.1,
+    rejects(lambda: qf.model.cars.integrate_arc(np.zeros((3, 2)), np.zeros(3), np.zeros(3), 0.1,
                                               0.15), "integrate_arc", "(3, 2)")
 
 
 def test_reference_velocity_of_mismatched_lengths() -> None:
-    rejects(lambda: qf.dynamics.reference_velocity(np.zeros(3), np.zeros(2), np.zeros(3), 0.15),
+    rejects(lambda: qf.model.cars.reference_velocity(np.zeros(3), np.zeros(2), np.zeros(3), 0.15),
             "reference_velocity", "(2,)")
 
 
@@ -397,7 +397,7 @@ def test_the_built_classes_are_found() -> None:
 def test_too_many_positional_arguments(name: str) -> None:
     cls = getattr(qf, name)
     err = rejects(lambda: cls(*range(40)), f"{name}()", "got 40", "positional", kind=TypeError)
-    assert isinstance(err, qf.InvalidTypeError)
+    assert isinstance(err, qf.errors.InvalidTypeError)
 
 
 @pytest.mark.parametrize("name", BUILT)
@@ -453,7 +453,7 @@ def test_signature_of_a_checked_class_is_its_own() -> None:
     assert list(inspect.signature(qf.Stop).parameters) == ["robot", "start", "duration"]
 
 
-@pytest.mark.parametrize("call", ["simulate", "simulate_batch", "control_step"])
+@pytest.mark.parametrize("call", ["simulate", "simulate_batch", "simulate_batch_iter"])
 def test_function_called_with_too_many_arguments(call: str) -> None:
     rejects(lambda: getattr(qf, call)(*range(9)), f"{call}()", "got 9", kind=TypeError)
 
@@ -479,7 +479,7 @@ def test_numpy_bool_progress_is_fine() -> None:
 
 @pytest.mark.parametrize("flag", ["progress", "figures", "report", "batch", "resume", "force"])
 def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
-    from qpformation.experiment import compare
+    from qpformation.experiment.comparison import compare
 
     rejects(lambda: compare("paper", tmp_path / "out", **{flag: "yes"}), f"compare: {flag}",
             kind=TypeError)
@@ -490,7 +490,7 @@ def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
 
 @pytest.mark.parametrize("experiment", [3, None, b"paper"], ids=["int", "None", "bytes"])
 def test_compare_of_something_not_an_experiment(tmp_path: Any, experiment: Any) -> None:
-    from qpformation.experiment import compare
+    from qpformation.experiment.comparison import compare
 
     rejects(lambda: compare(experiment, tmp_path / "out"), "experiment", repr(experiment),
             kind=TypeError)
@@ -499,7 +499,7 @@ def test_compare_of_something_not_an_experiment(tmp_path: Any, experiment: Any) 
 
 @pytest.mark.parametrize("out", [3, ""], ids=["int", "empty"])
 def test_compare_into_something_not_a_folder(out: Any) -> None:
-    from qpformation.experiment import compare
+    from qpformation.experiment.comparison import compare
 
     rejects(lambda: compare("paper", out), "compare: out", repr(out), kind=TypeError)
 
@@ -507,8 +507,8 @@ def test_compare_into_something_not_a_folder(out: Any) -> None:
 def test_compare_with_more_jobs_than_the_machine_takes(tmp_path: Any) -> None:
     import os
 
-    from qpformation.experiment import compare
-    from qpformation.experiment.plan import JOBS_PER_CORE
+    from qpformation.experiment.comparison import compare
+    from qpformation.experiment.planning import JOBS_PER_CORE
 
     most = JOBS_PER_CORE * (os.cpu_count() or 1)
     rejects(lambda: compare("paper", tmp_path / "out", jobs=most + 1), f"jobs = {most + 1}",
@@ -557,13 +557,13 @@ def test_save_to_an_empty_path() -> None:
                          ids=["random_tree", "random_faulted_tree"])
 def test_random_team_too_large_for_memory_is_refused_before_it_is_built(make: Any) -> None:
     err = rejects(lambda: make(10**9), make.__name__, "1000000000 robots", "MEMORY_BUDGET")
-    assert isinstance(err, qf.ResourceLimitError)
+    assert isinstance(err, qf.errors.ResourceLimitError)
 
 
 def test_random_faulted_tree_with_too_many_faults() -> None:
     err = rejects(lambda: qf.scenarios.random_faulted_tree(5, fault_count=(1, 10**9)),
                   "fault_count", "1,000,000,000", "MAX_FAULTS")
-    assert isinstance(err, qf.ResourceLimitError)
+    assert isinstance(err, qf.errors.ResourceLimitError)
 
 
 @pytest.mark.parametrize("field,value,says", [

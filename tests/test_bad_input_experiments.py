@@ -73,7 +73,7 @@ name = "closed-form"
 """
 
 
-def _refused(text: str, *names: str, kind: type = qf.ExperimentError) -> str:
+def _refused(text: str, *names: str, kind: type = qf.errors.ExperimentError) -> str:
     with pytest.raises(kind) as info:
         parse_experiment(text, source="h.toml")
     msg = str(info.value)

@@ -1,6 +1,6 @@
 """Bad result files: every way ``SimResult.load`` can be handed a broken file.
 
-Each case raises a :class:`qf.ResultFileError` (a ``QPFormationError`` and a
+Each case raises a :class:`qf.errors.ResultFileError` (a ``QPFormationError`` and a
 ``ValueError``) whose message names the file and what is wrong; a file that loads
 can be summarised. One test per case, then hypothesis properties over random
 corruptions (truncation, flipped bits, edited metadata, edited members).
@@ -50,7 +50,7 @@ def with_document(good: Path, out: Path, doc: Any) -> Path:
 
 def refused(path: Path, *names: str) -> str:
     """Assert loading ``path`` raises a ResultFileError naming the file and ``names``."""
-    with pytest.raises(qf.ResultFileError) as info:
+    with pytest.raises(qf.errors.ResultFileError) as info:
         qf.SimResult.load(path)
     err = info.value
     assert isinstance(err, qf.QPFormationError) and isinstance(err, ValueError)
@@ -325,7 +325,7 @@ def loads_or_refuses(path: Path) -> None:
     """The only outcomes: a ResultFileError, or a result that summarises and tabulates."""
     try:
         r = qf.SimResult.load(path)
-    except qf.ResultFileError as exc:
+    except qf.errors.ResultFileError as exc:
         assert str(path) in str(exc)
         return
     summary = qf.metrics.summary(r)
@@ -443,20 +443,20 @@ def test_property_members_of_the_right_shape_with_wild_values(
 
 @pytest.mark.parametrize("path", [None, 3], ids=["None", "int"])
 def test_load_of_something_not_a_path(path: Any) -> None:
-    with pytest.raises(qf.InvalidTypeError, match="SimResult.load"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="SimResult.load"):
         qf.SimResult.load(path)
 
 
 def test_save_into_a_missing_folder(good: Path, tmp_path: Path) -> None:
     r = qf.SimResult.load(good)
-    with pytest.raises(qf.ResultFileError, match="cannot write") as info:
+    with pytest.raises(qf.errors.ResultFileError, match="cannot write") as info:
         r.save(tmp_path / "nowhere" / "r.npz")
     assert str(tmp_path / "nowhere" / "r.npz") in str(info.value)
 
 
 def test_save_onto_a_folder(good: Path, tmp_path: Path) -> None:
     r = qf.SimResult.load(good)
-    with pytest.raises(qf.ResultFileError, match="cannot write"):
+    with pytest.raises(qf.errors.ResultFileError, match="cannot write"):
         r.save(tmp_path)
     assert tmp_path.is_dir()
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+import qpformation.model.network
 from qpformation.model.network import Network
 from qpformation.model.views import Views
 from qpformation.sim import batch as qb
@@ -174,7 +175,7 @@ def test_shared_sensor_with_sensing_faults() -> None:
     assert sizes == [3, 3, 3, 2, 2]        # two sensing models: two groups
 
 
-@pytest.mark.filterwarnings("ignore::qpformation.SensingRangeWarning")
+@pytest.mark.filterwarnings("ignore::qpformation.errors.SensingRangeWarning")
 def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() -> None:
     # one joined sensor for runs that differ in noise (flat and growing with distance),
     # range, latency (whole and fractional steps), loss and smoothing, with Fail and
@@ -194,7 +195,7 @@ def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() ->
         scs.append(_replace(sc, faults=list(sc.faults) + extra))
     seeds = [11 * k + 5 for k in range(len(scs))]
     sensors = [qb.scenario_sensor(sc, seed) for sc, seed in zip(scs, seeds)]
-    joined = qf.sensing.join_sensors(sensors, [0] * len(sensors))
+    joined = qf.sim.sensors.join_sensors(sensors, [0] * len(sensors))
     assert type(joined).__name__ == "_SensorUnion"
     for name in ("closed-form-ff-sum", "qp-sampled-margin"):   # ff: velocities matter
         make = CONTROLLERS[name]
@@ -359,7 +360,7 @@ def test_union_of_one_network_is_that_network() -> None:
 def test_every_network_field_declares_or_infers_its_union_rule() -> None:
     for f in dataclasses.fields(Network):
         rule = f.metadata.get("union")
-        assert rule is None or rule in qf.scenario.UNION_RULES, f.name
+        assert rule is None or rule in qpformation.model.network.UNION_RULES, f.name
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -384,18 +385,18 @@ def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> 
     np.testing.assert_array_equal(u.stiffness, np.r_[np.full(a.m, 2.0), np.full(b.m, 3.0)])
     ia = _extend(_Indexed, a, mirror=np.arange(a.n))
     ib = _extend(_Indexed, b, mirror=np.arange(b.n))
-    with pytest.raises(qf.BatchError, match="'mirror'"):
+    with pytest.raises(qf.errors.BatchError, match="'mirror'"):
         _Indexed.union([ia, ib])
 
 
 def test_union_refuses_different_speed_limits() -> None:
     a = _tree(0, 4, 1.0)
     b = _replace(_tree(1, 4, 1.0), robot=qf.SingleIntegrator(0.5))
-    with pytest.raises(qf.BatchError, match="max_speed"):
+    with pytest.raises(qf.errors.BatchError, match="max_speed"):
         Network.union([a.network, b.network])
-    with pytest.raises(qf.BatchError, match="no network"):
+    with pytest.raises(qf.errors.BatchError, match="no network"):
         Network.union([])
-    with pytest.raises(qf.InvalidTypeError, match="part 1"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="part 1"):
         Network.union([a.network, a])  # type: ignore[list-item]
 
 
@@ -413,7 +414,7 @@ def test_views_are_joined_field_by_field() -> None:
     assert isinstance(u, _TargetViews) and u.t == 0.5
     assert u.own.shape == (5, 2) and u.leader_velocity is None
     np.testing.assert_array_equal(u.target[:, 0], [3.0, 5.0, 5.0])
-    with pytest.raises(qf.BatchError, match=r"scenarios\[7\] gives no Views.leader_velocity"):
+    with pytest.raises(qf.errors.BatchError, match=r"scenarios\[7\] gives no Views.leader_velocity"):
         qb._concat_views([v1, dataclasses.replace(v2, leader_velocity=np.zeros((3, 2)))],
                          [7, 8])
 
@@ -424,26 +425,26 @@ def test_bad_input_is_a_named_error() -> None:
     ctrl = qf.ClosedFormSwitching()
     with pytest.raises(qf.InvalidInputError, match="empty"):
         qf.simulate_batch([], ctrl)
-    with pytest.raises(qf.InvalidTypeError, match=r"scenarios\[1\] is a str"):
+    with pytest.raises(qf.errors.InvalidTypeError, match=r"scenarios\[1\] is a str"):
         qf.simulate_batch([sc, "paper"], ctrl)
-    with pytest.raises(qf.InvalidTypeError, match="one Scenario"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="one Scenario"):
         qf.simulate_batch(sc, ctrl)  # type: ignore[arg-type]
     with pytest.raises(qf.InvalidInputError, match="seeds has 1 entries for 2 scenarios"):
         qf.simulate_batch([sc, sc], ctrl, seeds=[1])
-    with pytest.raises(qf.InvalidTypeError, match=r"seeds\[1\]"):
+    with pytest.raises(qf.errors.InvalidTypeError, match=r"seeds\[1\]"):
         qf.simulate_batch([sc, sc], ctrl, seeds=[1, 2.5])
-    with pytest.raises(qf.InvalidTypeError, match=r"seeds\[0\]"):
+    with pytest.raises(qf.errors.InvalidTypeError, match=r"seeds\[0\]"):
         qf.simulate_batch([sc], ctrl, seeds=[True])
     for bad in (0, -3):
         with pytest.raises(qf.InvalidInputError, match="batch_size"):
             qf.simulate_batch([sc], ctrl, batch_size=bad)
-    with pytest.raises(qf.InvalidTypeError, match="batch_size"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="batch_size"):
         qf.simulate_batch([sc], ctrl, batch_size=2.0)  # type: ignore[arg-type]
-    with pytest.raises(qf.InvalidTypeError, match="controller"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="controller"):
         qf.simulate_batch([sc], object())  # type: ignore[arg-type]
     with pytest.raises(qf.InvalidInputError, match="memory_budget"):
         qf.simulate_batch_iter([sc], ctrl, memory_budget=0)
-    for exc in (qf.InvalidInputError, qf.InvalidTypeError, qf.BatchError):
+    for exc in (qf.InvalidInputError, qf.errors.InvalidTypeError, qf.errors.BatchError):
         assert issubclass(exc, qf.QPFormationError)
 
 
@@ -455,7 +456,7 @@ def test_bad_input_fails_before_anything_runs() -> None:
             calls.append(1)
             return super().compute(network, views)
 
-    with pytest.raises(qf.InvalidTypeError):
+    with pytest.raises(qf.errors.InvalidTypeError):
         qf.simulate_batch_iter([_tree(0, 3, 0.5), 1], Counting())  # type: ignore[list-item]
     assert not calls
 
@@ -466,7 +467,7 @@ def test_controller_info_that_cannot_be_split_is_refused() -> None:
             out = super().compute(network, views)
             return dataclasses.replace(out, info={"team": np.zeros(network.n + network.m + 1)})
 
-    with pytest.raises(qf.BatchError, match="'team'"):
+    with pytest.raises(qf.errors.BatchError, match="'team'"):
         qf.simulate_batch([_tree(0, 3, 0.5), _tree(1, 4, 0.5)], Odd())
 
 

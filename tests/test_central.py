@@ -107,8 +107,8 @@ def test_reduces_to_the_per_robot_filter_when_no_robot_shares_a_row():
         sc, q = _fences(seed)
         if sc is None:
             continue
-        out_c = qf.control_step(sc, qf.CentralisedQP(), q)
-        out_p = qf.control_step(sc, qf.QPSafetyFilter(backend="exact"), q)
+        out_c = qf.controllers.control_step(sc, qf.CentralisedQP(), q)
+        out_p = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend="exact"), q)
         if not (out_c.info["status"] != int(QP.SKIPPED)).any():
             continue
         checked += 1
@@ -217,7 +217,7 @@ def _torn():
     fg = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
     cg = qf.ConstraintGraph([_fence("A", "B", (0.0, 0.0), 0.5),
                              _fence("A", "B", (2.0, 0.0), 0.5)])
-    net = qf.Network.compile(("A", "B"), fg, cg, 0.2)
+    net = qf.model.Network.compile(("A", "B"), fg, cg, 0.2)
     return net, perfect_views(net, np.array([[0.0, 3.0], [1.0, 0.0]]))
 
 
@@ -290,7 +290,7 @@ def test_bad_input_from_the_scenario_and_the_registry():
 
 def test_missing_package_gives_the_install_command(monkeypatch):
     monkeypatch.setitem(sys.modules, "clarabel", None)
-    with pytest.raises(qf.BackendNotAvailable, match="pip install clarabel"):
+    with pytest.raises(qf.errors.BackendNotAvailable, match="pip install clarabel"):
         qf.CentralisedQP(backend="clarabel")
 
 
@@ -395,12 +395,12 @@ def test_fault_tolerant_keeps_the_papers_line_and_matches_clarabel():
 def test_fault_tolerant_needs_the_sampled_condition():
     with pytest.raises(qf.InvalidInputError, match="fault_tolerant applies to safety='sampled'"):
         qf.CentralisedQP(fault_tolerant=True)
-    with pytest.raises(qf.InvalidTypeError, match="fault_tolerant must be a bool"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="fault_tolerant must be a bool"):
         qf.CentralisedQP(safety="sampled", fault_tolerant="yes")
 
 
 def test_bench_rows_of_the_team_qp():
-    from qpformation.bench.laws.qp import bench_rows
+    from qpformation.bench.qp import bench_rows
 
     rows = bench_rows(sizes=(), repeats=1, min_time=1e-4, central_sizes=(3, 30))
     names = [(r["size"], r["row"]) for r in rows]

@@ -108,7 +108,7 @@ def test_user_constraint_drives_the_unsafe_law() -> None:
     formation = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
     sc = qf.Scenario(formation=formation, constraints=[corridor("A", "B", (1.0, 0.0), 0.5)],
                      initial={"A": (0.0, 0.0), "B": (0.0, -1.0)})
-    out = qf.control_step(sc, qf.ClosedFormSwitching(gain=2.0), [(0.0, 0.0), (0.7, -1.0)])
+    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(gain=2.0), [(0.0, 0.0), (0.7, -1.0)])
     assert out.modes[1] == qf.Mode.UNSAFE
     assert out.g[0] == pytest.approx(0.49 - 0.25)
     np.testing.assert_allclose(out.u[1], [-2.0 * 2 * 0.7, 0.0], atol=1e-12)
@@ -119,10 +119,10 @@ def test_range_delta_and_regions() -> None:
     assert c.delta == pytest.approx(1.3**2 - 1.6**2)
     assert c.label == "A->B"
     d = c.delta
-    assert qf.region(d - 1e-9, d) == qf.Region.SAFE
-    assert qf.region(d, d) == qf.Region.CRITICAL
-    assert qf.region(-1e-12, d) == qf.Region.CRITICAL
-    assert qf.region(0.0, d) == qf.Region.UNSAFE
+    assert qf.model.region(d - 1e-9, d) == qf.model.Region.SAFE
+    assert qf.model.region(d, d) == qf.model.Region.CRITICAL
+    assert qf.model.region(-1e-12, d) == qf.model.Region.CRITICAL
+    assert qf.model.region(0.0, d) == qf.model.Region.UNSAFE
     np.testing.assert_allclose(c.distance(np.array([[0.0, 0.0]]), np.array([[3.0, 4.0]])), [5.0])
 
 

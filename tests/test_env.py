@@ -130,7 +130,7 @@ def test_bad_input_is_named():
     env.reset()
     with pytest.raises(qf.InvalidInputError, match=r"shape \(3, 2\).*got \(2, 2\)"):
         env.step(np.zeros((2, 2)))
-    with pytest.raises(qf.InvalidTypeError, match="numbers"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="numbers"):
         env.step([["a", "b"]] * 3)
     with pytest.raises(qf.InvalidInputError, match="unknown robot 'R9'"):
         env.step({"R1": (0, 0), "R2": (0, 0), "R3": (0, 0), "R9": (0, 0)})
@@ -142,16 +142,16 @@ def test_bad_input_is_named():
         env.step()
     bad = np.zeros((3, 2))
     bad[1, 0] = np.nan
-    with pytest.raises(qf.NonFiniteError, match="robot 'R2' at t = 0.2 s") as exc:
+    with pytest.raises(qf.errors.NonFiniteError, match="robot 'R2' at t = 0.2 s") as exc:
         env.step(bad)
     assert exc.value.robot == "R2" and exc.value.t == pytest.approx(0.2)
     bad[1, 0] = np.inf
-    with pytest.raises(qf.NonFiniteError, match="'R2'"):
+    with pytest.raises(qf.errors.NonFiniteError, match="'R2'"):
         env.step(bad)
     assert env.k == 4                              # a refused step does not advance
     while not env.done:
         env.step()
-    with pytest.raises(qf.RunEndedError, match="ended at t = 1 s after 20 steps"):
+    with pytest.raises(qf.errors.RunEndedError, match="ended at t = 1 s after 20 steps"):
         env.step()
     env = qf.FormationEnv(sc)
     env.reset()
@@ -161,11 +161,11 @@ def test_bad_input_is_named():
     env.reset()
     with pytest.raises(qf.InvalidInputError, match="'closed-form' takes no nominal"):
         env.step(np.zeros((3, 2)))
-    with pytest.raises(qf.InvalidTypeError):
+    with pytest.raises(qf.errors.InvalidTypeError):
         qf.FormationEnv("paper")
-    with pytest.raises(qf.InvalidTypeError):
+    with pytest.raises(qf.errors.InvalidTypeError):
         qf.FormationEnv(sc, controller="closed-form")
-    with pytest.raises(qf.InvalidTypeError):
+    with pytest.raises(qf.errors.InvalidTypeError):
         qf.FormationEnv(sc, seed=1.5)
 
 

@@ -127,7 +127,7 @@ def test_termination_at_the_goal_and_truncation_at_the_duration():
         steps += 1
     assert all(term.values()) and not any(trunc.values())
     assert steps < sc.steps
-    with pytest.raises(qf.RunEndedError, match="reset"):
+    with pytest.raises(qf.errors.RunEndedError, match="reset"):
         env.step({})
     env = parallel_env(_paper(duration=0.5), shield=None)
     env.reset()
@@ -142,7 +142,7 @@ def test_bad_input_is_named():
         parallel_env(sc, shield="exact")
     with pytest.raises(qf.InvalidInputError, match="reward"):
         parallel_env(sc, reward=3)
-    with pytest.raises(qf.InvalidTypeError):
+    with pytest.raises(qf.errors.InvalidTypeError):
         parallel_env("paper")
     env = parallel_env(sc, shield="sampled")
     with pytest.raises(qf.InvalidInputError, match="unknown agent 'R9'"):
@@ -152,7 +152,7 @@ def test_bad_input_is_named():
         env.step({"R9": (0.0, 0.0)})
     with pytest.raises(qf.InvalidInputError, match=r"robot 'R2' must have shape \(2,\)"):
         env.step({"R2": (0.0, 0.0, 0.0)})
-    with pytest.raises(qf.NonFiniteError, match="'R3'"):
+    with pytest.raises(qf.errors.NonFiniteError, match="'R3'"):
         env.step({"R3": (np.nan, 0.0)})
     bad = parallel_env(sc, shield=None, reward=lambda s, b, a: np.zeros(2))
     bad.reset()

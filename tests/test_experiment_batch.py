@@ -9,8 +9,9 @@ from conftest import non_timing
 import qpformation as qf
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
-from qpformation.experiment import compare as runner
+from qpformation.experiment import comparison as runner
 from qpformation.experiment import parse_experiment
+from qpformation.experiment import planning as plan
 
 SWEEP = """
 [experiment]
@@ -74,7 +75,7 @@ def test_chunks_group_one_controllers_instances(experiment):
         assert len({r.controller for r in u}) == 1 and 1 <= len(u) <= 3
     assert all(len(u) == 1 for u in runner.chunks(todo, 1, jobs=1))
     auto = runner.chunks(todo, None, jobs=2)
-    assert max(len(u) for u in auto) <= runner.DEFAULT_BATCH and len(auto) >= 4
+    assert max(len(u) for u in auto) <= plan.DEFAULT_BATCH and len(auto) >= 4
 
 
 def test_resume_reruns_only_the_missing_runs_of_a_chunk(tmp_path, experiment):
@@ -96,7 +97,7 @@ class _LargeTeamsFail(ClosedFormSwitching):
 
     def reset(self, network, dt):
         if network.n > 8:
-            raise qf.SolverError(f"a team of {network.n} robots")
+            raise qf.errors.SolverError(f"a team of {network.n} robots")
 
 
 register_controller("test-large-teams-fail", lambda arg, params: _LargeTeamsFail(**params))

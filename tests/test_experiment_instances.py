@@ -12,7 +12,7 @@ import pytest
 from conftest import non_timing
 
 from qpformation.cli import main
-from qpformation.experiment import compare as runner
+from qpformation.experiment import comparison as runner
 from qpformation.experiment import load_experiment, parse_experiment, shipped_experiments, summary
 
 SWEEP = """

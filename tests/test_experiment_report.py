@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.experiment import METRICS, compare, format_value, parse_experiment
+from qpformation.experiment import METRICS, format_value, parse_experiment
+from qpformation.experiment.comparison import compare
 from qpformation.experiment.summary import describe
 
 TEXT = """

@@ -18,8 +18,8 @@ import qpformation as qf
 from qpformation.analysis import metrics
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
-from qpformation.experiment import Experiment, parse_experiment, summary
-from qpformation.experiment import compare as runner
+from qpformation.experiment import Experiment, parse_experiment, planning, single, summary
+from qpformation.experiment import comparison as runner
 
 SWEEP = """
 [experiment]
@@ -65,7 +65,7 @@ class _FailingController(ClosedFormSwitching):
     fail_at: float = 1.0
     name: str = "test-fail"
 
-    def compute(self, network: qf.Network, views: qf.Views) -> qf.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
         if views.t >= self.fail_at:
             raise qf.InfeasibleQP(f"robot 'R1': infeasible at t = {views.t:.2f}", robot="R1")
         return super().compute(network, views)
@@ -215,10 +215,10 @@ def test_resume_refuses_another_experiment(tmp_path: Path) -> None:
     out = tmp_path / "out"
     runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
     other = parse_experiment(SWEEP.replace("seed = 3", "seed = 4"))
-    with pytest.raises(qf.OutputFolderError, match="another experiment definition"):
+    with pytest.raises(qf.errors.OutputFolderError, match="another experiment definition"):
         runner.compare(other, out, jobs=1, resume=True, progress=False)
     # without --resume it is refused too; --force moves the old runs aside
-    with pytest.raises(qf.OutputFolderError, match="another experiment definition"):
+    with pytest.raises(qf.errors.OutputFolderError, match="another experiment definition"):
         runner.compare(other, out, jobs=1, progress=False)
     res = runner.compare(other, out, jobs=1, force=True, progress=False, figures=False,
                          report=False)
@@ -291,7 +291,7 @@ def test_an_instance_that_cannot_be_built_fails_before_any_run(tmp_path: Path) -
     text = SWEEP.replace("seed = 3", f"seed = {seed}").replace(
         "count = 1\n", f'count = 1\nrobots = ["{name}"]\n')
     ex = parse_experiment(text, source="s.toml")  # instance 0 has that robot
-    with pytest.raises(qf.ExperimentError, match="s.toml: sweep.faults.robots: unknown robot "
+    with pytest.raises(qf.errors.ExperimentError, match="s.toml: sweep.faults.robots: unknown robot "
                                                  f"'{name}'"):
         runner.compare(ex, tmp_path / "out", jobs=1, progress=False)
     assert not (tmp_path / "out").exists()
@@ -299,14 +299,14 @@ def test_an_instance_that_cannot_be_built_fails_before_any_run(tmp_path: Path) -
 
 def test_an_instance_outside_the_preflight_sample_that_cannot_be_built_is_a_failed_row(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(runner, "PREFLIGHT_SAMPLE", 2)   # instance 0 and one drawn at random
+    monkeypatch.setattr(planning, "PREFLIGHT_SAMPLE", 2)   # instance 0 and one drawn at random
     text = SWEEP.replace("instances = 4", "instances = 12").replace(
         "count = 1\n", 'count = 1\nrobots = ["R7"]\n')       # only teams of 8 have R7
     for seed in range(300):
         try:
             ex = parse_experiment(text.replace("seed = 3", f"seed = {seed}"), source="s.toml")
             runner.preflight(ex)
-        except qf.ExperimentError:
+        except qf.errors.ExperimentError:
             continue
         break
     else:
@@ -324,8 +324,8 @@ def test_an_instance_outside_the_preflight_sample_that_cannot_be_built_is_a_fail
     # run alone, such an instance is bad input: one line, exit 2, nothing written
     bad = int(failed["instance"].iloc[0])
     exp = _write(tmp_path, ex.text)
-    with pytest.raises(qf.ExperimentError, match="unknown robot 'R7'"):
-        runner.run_single(ex, "closed-form", bad, tmp_path / "one")
+    with pytest.raises(qf.errors.ExperimentError, match="unknown robot 'R7'"):
+        single.run_single(ex, "closed-form", bad, tmp_path / "one")
     assert main(["run", str(exp), "--instance", str(bad), "--out", str(tmp_path / "one")]) == 2
     assert not (tmp_path / "one").exists()
 

@@ -18,7 +18,7 @@ import pytest
 
 import qpformation as qf
 from qpformation.cli import main
-from qpformation.experiment import compare as runner
+from qpformation.experiment import comparison as runner
 from qpformation.experiment import parse_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -200,10 +200,10 @@ def test_an_unavailable_backend_fails_before_any_file_is_touched(
     ex = parse_experiment(SWEEP, source="sweep.toml")
 
     def missing(self: object) -> None:
-        raise qf.BackendNotAvailable("backend 'osqp' is not installed: pip install osqp")
+        raise qf.errors.BackendNotAvailable("backend 'osqp' is not installed: pip install osqp")
 
     monkeypatch.setattr(type(ex.controllers[0]), "make", missing)
-    with pytest.raises(qf.ExperimentError, match=r"sweep.toml: controllers\[0\] "
+    with pytest.raises(qf.errors.ExperimentError, match=r"sweep.toml: controllers\[0\] "
                                                  r"\(closed-form\): backend 'osqp'"):
         runner.compare(ex, out, jobs=1, resume=True, progress=False)
     assert snapshot(tmp_path) == before

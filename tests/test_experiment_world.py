@@ -80,5 +80,5 @@ R2 = [0.0, -1.0]
      r"scenario.world.kappa: must be > 0"),
 ])
 def test_bad_world_and_constraints_are_named(extra: str, match: str) -> None:
-    with pytest.raises(qf.ExperimentError, match=match):
+    with pytest.raises(qf.errors.ExperimentError, match=match):
         parse_experiment(FULL + extra).scenario(0)

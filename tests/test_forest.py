@@ -143,7 +143,7 @@ def test_bad_random_worlds_and_collision_tables_are_named(extra: str, match: str
         text = HEAD + f"n = {n}" + head
     else:
         text = HEAD + extra
-    with pytest.raises(qf.ExperimentError, match=match):
+    with pytest.raises(qf.errors.ExperimentError, match=match):
         parse_experiment(text, source="w.toml")
 
 

@@ -60,7 +60,7 @@ def test_formation_graph_h_of_fig3() -> None:
     sc = qf.scenarios.paper_fig1()
     where = _fig3_positions(sc)
     g = _g(sc, where)
-    H = qf.formation_graph_h(sc.formation, sc.constraints, g)
+    H = qf.model.formation_graph_h(sc.formation, sc.constraints, g)
     kinds = {e: d["kind"] for e, d in H.edges.items()}
     # Ē_f: R3->R5 leaves H because R5's constraint R4->R5 is violated
     assert {e for e, k in kinds.items() if k == "formation"} == {
@@ -70,7 +70,7 @@ def test_formation_graph_h_of_fig3() -> None:
         ("R1", "R3"), ("R2", "R4"), ("R4", "R2"), ("R4", "R5")}
     assert set(H.nodes) == {"R1", "R2", "R3", "R4", "R5"}
     # the modes the paper reads from H's incoming edges, and the controller's modes
-    out = qf.control_step(sc, qf.ClosedFormSwitching(), [where[r] for r in sc.robots])
+    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), [where[r] for r in sc.robots])
     modes = dict(zip(sc.robots, out.modes.tolist()))
     assert modes == {"R5": qf.Mode.UNSAFE, "R1": qf.Mode.SAFE, "R2": qf.Mode.CRITICAL,
                      "R3": qf.Mode.CRITICAL, "R4": qf.Mode.CRITICAL}
@@ -84,21 +84,21 @@ def test_formation_graph_h_of_fig3() -> None:
 def test_formation_graph_h_marks_an_edge_in_both_graphs() -> None:
     f = qf.FormationGraph(lead="L", goal=(0.0, 5.0), edges=[("L", "F", (0.0, -1.0))])
     cons = qf.ConstraintGraph([qf.RangeConstraint("L", "F")])   # F keeps L: edge L->F
-    H = qf.formation_graph_h(f, cons, [-0.5])                 # active, not violated
+    H = qf.model.formation_graph_h(f, cons, [-0.5])                 # active, not violated
     assert H.edges["L", "F"]["kind"] == "both"
-    H = qf.formation_graph_h(f, cons, [0.1])                  # violated: control edge drops
+    H = qf.model.formation_graph_h(f, cons, [0.1])                  # violated: control edge drops
     assert H.edges["L", "F"]["kind"] == "constraint"
-    H = qf.formation_graph_h(f, cons, [-2.0])                 # inactive
+    H = qf.model.formation_graph_h(f, cons, [-2.0])                 # inactive
     assert H.edges["L", "F"]["kind"] == "formation"
 
 
 def test_formation_graph_h_all_safe_is_gf() -> None:
     sc = qf.scenarios.paper_fig1()
-    H = qf.formation_graph_h(sc.formation, sc.constraints, np.full(len(sc.constraints), -2.0))
+    H = qf.model.formation_graph_h(sc.formation, sc.constraints, np.full(len(sc.constraints), -2.0))
     assert set(H.edges) == set(sc.formation.to_networkx().edges)
 
 
 def test_formation_graph_h_wrong_length() -> None:
     sc = qf.scenarios.paper_fig1()
     with pytest.raises(qf.QPFormationError, match="one value per constraint edge"):
-        qf.formation_graph_h(sc.formation, sc.constraints, [0.0, 0.0])
+        qf.model.formation_graph_h(sc.formation, sc.constraints, [0.0, 0.0])

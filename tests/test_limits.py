@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.experiment import planning as plan
 from qpformation.sim.sensors import make_sensor
 
 
 def refused(call: Callable[[], Any], *names: str) -> str:
     """Assert ``call`` raises a ResourceLimitError (a ValueError) naming ``names``."""
-    with pytest.raises(qf.ResourceLimitError) as info:
+    with pytest.raises(qf.errors.ResourceLimitError) as info:
         call()
     assert isinstance(info.value, qf.QPFormationError) and isinstance(info.value, ValueError)
     msg = str(info.value)
@@ -79,7 +80,7 @@ def test_long_latency_within_the_budget_runs() -> None:
 
 @pytest.mark.parametrize("model", [qf.Unicycle(substep=1e-9),
                                    qf.CarLike(substep=1e-9)], ids=["unicycle", "car"])
-def test_model_substep_too_small_for_the_run(model: qf.RobotModel) -> None:
+def test_model_substep_too_small_for_the_run(model: qf.model.RobotModel) -> None:
     refused(lambda: qf.scenarios.paper_line(robot=model), f"{type(model).__name__}.substep",
             "1e-09 s", "sub-steps", "MAX_SUBSTEPS")
 
@@ -125,7 +126,7 @@ def test_long_cycle_is_still_named() -> None:
     n = 20_000
     edges = [("L", "A", (0.0, 1.0))] + [(f"C{k}", f"C{(k + 1) % n}", (1.0, 0.0))
                                          for k in range(n)]
-    with pytest.raises(qf.GraphError, match="cycle") as info:
+    with pytest.raises(qf.errors.GraphError, match="cycle") as info:
         qf.FormationGraph(lead="L", goal=(0.0, 0.0), edges=edges)
     assert "C0 -> C1" in str(info.value)
 # ------------------------------------------------------------------ saturate
@@ -134,7 +135,7 @@ def test_long_cycle_is_still_named() -> None:
 @pytest.mark.parametrize("scale", [1.0, 1e150, 1e155, 1e200, 1e300, 1.7e308])
 def test_saturate_keeps_direction_without_overflow(scale: float) -> None:
     u = np.array([[0.6, 0.8], [-1.0, 0.0], [0.6, -0.8]]) * scale
-    w, limited = qf.dynamics.saturate(u, 0.2)
+    w, limited = qf.model.robots.saturate(u, 0.2)
     assert np.isfinite(w).all()
     assert np.allclose(np.linalg.norm(w, axis=1), 0.2)
     assert np.allclose(w / 0.2, [[0.6, 0.8], [-1.0, 0.0], [0.6, -0.8]])
@@ -143,13 +144,13 @@ def test_saturate_keeps_direction_without_overflow(scale: float) -> None:
 
 def test_saturate_below_the_limit_is_exact() -> None:
     u = np.array([[0.1, 0.05], [0.0, 0.0], [1e-300, -1e-300]])
-    w, limited = qf.dynamics.saturate(u, 0.2)
+    w, limited = qf.model.robots.saturate(u, 0.2)
     assert np.array_equal(w, u) and not limited.any()
 
 
 def test_saturate_infinite_command_keeps_its_direction() -> None:
     u = np.array([[np.inf, 5.0], [-np.inf, np.inf], [0.0, -np.inf]])
-    w, limited = qf.dynamics.saturate(u, 0.2)
+    w, limited = qf.model.robots.saturate(u, 0.2)
     s = 0.2 / math.sqrt(2)
     assert np.allclose(w, [[0.2, 0.0], [-s, s], [0.0, -0.2]]) and limited.all()
 
@@ -166,7 +167,7 @@ def test_gain_that_overflows_is_a_named_error() -> None:
     s = qf.scenarios.paper_line(duration=2.0, stop_robot=None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)         # numpy's overflow warning
-        with pytest.raises(qf.NonFiniteError) as info:
+        with pytest.raises(qf.errors.NonFiniteError) as info:
             qf.simulate(s, qf.ClosedFormSwitching(gain=1.7e308))
     err = info.value
     assert isinstance(err, ValueError)
@@ -178,14 +179,14 @@ def test_gain_that_overflows_is_a_named_error() -> None:
 
 
 def test_critical_band_thinner_than_one_step_warns() -> None:
-    with pytest.warns(qf.CriticalBandWarning, match=r"R2->R1.*1e-09 m") as rec:
+    with pytest.warns(qf.errors.CriticalBandWarning, match=r"R2->R1.*1e-09 m") as rec:
         qf.scenarios.paper_line(radius=1.6, critical_radius=1.6 - 1e-9)
     msg = str(rec[0].message)
     assert "0.02 m" in msg and "dt" in msg
 
 
 def test_large_dt_warns() -> None:
-    with pytest.warns(qf.CriticalBandWarning, match="R2->R1"):
+    with pytest.warns(qf.errors.CriticalBandWarning, match="R2->R1"):
         qf.scenarios.paper_line(dt=2.0)
 
 
@@ -193,7 +194,7 @@ def test_user_constraint_band_thinner_than_one_step_warns() -> None:
     c = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.dot(b - a, b - a) - 2.56),
                             grad_source=lambda a, b: -2 * (b - a),
                             grad_target=lambda a, b: 2 * (b - a), threshold=-1e-6)
-    with pytest.warns(qf.CriticalBandWarning, match="R2->R1"):
+    with pytest.warns(qf.errors.CriticalBandWarning, match="R2->R1"):
         qf.scenarios.paper_line().replace(constraints=[c, qf.RangeConstraint("R3", "R2")])
 
 
@@ -216,7 +217,7 @@ class BreaksAt(qf.ClosedFormSwitching):
         object.__setattr__(self, "_row", row)
         object.__setattr__(self, "_after", after)
 
-    def compute(self, network: qf.Network, views: qf.Views) -> qf.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
         out = super().compute(network, views)
         if views.t >= self._after - 1e-9:
             out.u[self._row] = np.nan
@@ -227,7 +228,7 @@ class BreaksAt(qf.ClosedFormSwitching):
                          ids=["perfect", "noisy"])
 def test_nan_command_mid_run_names_robot_and_time(sensing: Any) -> None:
     s = qf.scenarios.paper_line(duration=2.0, sensing=sensing)
-    with pytest.raises(qf.NonFiniteError) as info:
+    with pytest.raises(qf.errors.NonFiniteError) as info:
         qf.simulate(s, BreaksAt(1, 0.5))
     err = info.value
     assert (err.robot, err.quantity) == ("R2", "command")      # at the sample it appears
@@ -237,7 +238,7 @@ def test_nan_command_mid_run_names_robot_and_time(sensing: Any) -> None:
 
 def test_nan_command_at_the_last_sample_names_robot_and_time() -> None:
     s = qf.scenarios.paper_line(duration=2.0)
-    with pytest.raises(qf.NonFiniteError) as info:
+    with pytest.raises(qf.errors.NonFiniteError) as info:
         qf.simulate(s, BreaksAt(2, 2.0))
     assert (info.value.robot, info.value.t, info.value.quantity) == ("R3", 2.0, "command")
 
@@ -247,7 +248,7 @@ def test_result_with_nan_cannot_be_made() -> None:
     fields = {k: getattr(r, k) for k in r.__dataclass_fields__}
     fields["velocities"] = r.velocities.copy()
     fields["velocities"][7, 2, 0] = np.inf
-    with pytest.raises(qf.NonFiniteError, match=r"velocity of robot 'R3' at t = 0.35 s"):
+    with pytest.raises(qf.errors.NonFiniteError, match=r"velocity of robot 'R3' at t = 0.35 s"):
         qf.SimResult(**fields)
 
 
@@ -256,21 +257,21 @@ def test_result_with_nan_constraint_value_names_the_edge() -> None:
     fields = {k: getattr(r, k) for k in r.__dataclass_fields__}
     fields["constraint_values"] = r.constraint_values.copy()
     fields["constraint_values"][3, 1] = np.nan
-    with pytest.raises(qf.NonFiniteError, match=r"constraint 'R3->R2' at t = 0.15 s"):
+    with pytest.raises(qf.errors.NonFiniteError, match=r"constraint 'R3->R2' at t = 0.15 s"):
         qf.SimResult(**fields)
 
 
 def test_check_step_for_a_simulator() -> None:
     net = qf.scenarios.paper_line().network
     u = np.zeros((3, 2))
-    qf.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
+    qf.model.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
     u[2, 1] = -np.inf
-    with pytest.raises(qf.NonFiniteError, match=r"command of robot 'R3' at t = 1 s"):
-        qf.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
+    with pytest.raises(qf.errors.NonFiniteError, match=r"command of robot 'R3' at t = 1 s"):
+        qf.model.guards.check_step(net, 1.0, u, np.zeros((3, 2)))
     q = np.zeros((3, 2))
     q[0, 0] = np.nan
-    with pytest.raises(qf.NonFiniteError, match=r"position of robot 'R1' at t = 1 s"):
-        qf.guards.check_step(net, 1.0, u, q)
+    with pytest.raises(qf.errors.NonFiniteError, match=r"position of robot 'R1' at t = 1 s"):
+        qf.model.guards.check_step(net, 1.0, u, q)
 
 
 def test_sensors_copy_and_pickle() -> None:
@@ -335,7 +336,7 @@ def test_instance_limit_can_be_raised_or_lowered(monkeypatch: pytest.MonkeyPatch
 def test_preflight_of_a_million_instances_builds_a_sample(
         monkeypatch: pytest.MonkeyPatch) -> None:
     from qpformation.experiment import Experiment
-    from qpformation.experiment import compare as runner
+    from qpformation.experiment import comparison as runner
 
     ex = _sweep("1000000")
     built: list[int] = []
@@ -347,16 +348,16 @@ def test_preflight_of_a_million_instances_builds_a_sample(
 
     monkeypatch.setattr(Experiment, "_build", counting)
     runner.preflight(ex)
-    assert built == runner.preflight_instances(ex)
-    assert len(built) == runner.PREFLIGHT_SAMPLE
+    assert built == plan.preflight_instances(ex)
+    assert len(built) == plan.PREFLIGHT_SAMPLE
     assert built[:32] == list(range(32)) and max(built) > 1000
-    assert runner.preflight_instances(ex) == built          # the same sample every time
+    assert plan.preflight_instances(ex) == built          # the same sample every time
 
 
 def test_first_run_of_a_million_instances_without_building_them(
         tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     from qpformation.experiment import Experiment
-    from qpformation.experiment import compare as runner
+    from qpformation.experiment import comparison as runner
 
     ex = _sweep("1000000")
     built: list[int] = []
@@ -376,5 +377,5 @@ def test_first_run_of_a_million_instances_without_building_them(
     with pytest.raises(runner.Interrupted) as info:
         runner.compare(ex, tmp_path / "out", jobs=1, batch_size=1, progress=False)
     assert (info.value.saved, info.value.total) == (1, 10**6)
-    assert len(built) == runner.PREFLIGHT_SAMPLE + 2         # the sample, then two runs
+    assert len(built) == plan.PREFLIGHT_SAMPLE + 2         # the sample, then two runs
     assert [p.name for p in (tmp_path / "out" / "runs").iterdir()] == ["00000-00-closed-form.json"]

@@ -19,8 +19,8 @@ import qpformation as qf
 from qpformation.controllers import Views, perfect_views
 from qpformation.laws import team_terms
 from qpformation.qp.options import FilterOptions
-from qpformation.qp.problem import RowKind
 from qpformation.qp.rows import assemble, row_plan
+from qpformation.qp.status import RowKind
 
 
 def _fd_check(c: qf.Constraint, rng: np.random.Generator) -> None:
@@ -89,10 +89,10 @@ def test_start_and_condition_one_extend_to_the_new_constraints() -> None:
     with pytest.raises(qf.InvalidInputError, match="'R2' starts inside constraint R1->R2"):
         _pair([qf.CollisionConstraint("R1", "R2", 0.3, 0.5)],
               {"R1": (0.0, 0.0), "R2": (0.0, -0.2)})
-    with pytest.raises(qf.ConditionOneError, match=r"R2\|obstacle\(0, 5\)"):
+    with pytest.raises(qf.errors.ConditionOneError, match=r"R2\|obstacle\(0, 5\)"):
         _pair([qf.ObstacleConstraint("R2", (0.0, 5.0), 0.3, 0.5)],
               {"R1": (0.0, 0.0), "R2": (0.0, -1.0)})
-    with pytest.raises(qf.ConditionOneError, match="R1->R2"):
+    with pytest.raises(qf.errors.ConditionOneError, match="R1->R2"):
         _pair([qf.CollisionConstraint("R1", "R2", 1.2, 1.5)],
               {"R1": (0.0, 0.0), "R2": (2.0, -1.0)})
 
@@ -166,7 +166,7 @@ def test_one_step_keeps_concave_constraints_whatever_is_stopped_or_slowed(case):
     q = sc.initial_positions()
     g0 = sc.network.constraint_values(q)
     assume((g0 <= 0).all())
-    out = qf.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
+    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     g_free = _next_g(sc, out.u, np.ones(len(q)), q)

@@ -65,7 +65,7 @@ def test_graphs_draws_gf_gc_and_h():
     g = [-1.0, -1.0, -1.0, -1.0, 0.2]  # R4->R5 violated: R5 loses its control edge
     fig = plot.graphs(sc.formation, sc.constraints, g=g)
     assert len(fig.axes) == 3
-    H = qf.formation_graph_h(sc.formation, sc.constraints, g)
+    H = qf.model.formation_graph_h(sc.formation, sc.constraints, g)
     assert not H.has_edge("R3", "R5") and H.has_edge("R4", "R5")
     plt.close(fig)
 
@@ -145,7 +145,7 @@ def test_mp4_needs_the_video_extra_and_says_so(paper_result, tmp_path, monkeypat
     anim = plot.animate(paper_result, every=200)
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # not installed
     monkeypatch.setattr(shutil, "which", lambda name: None)
-    with pytest.raises(qf.MissingExtraError, match=r"pip install 'qpformation\[video\]'"):
+    with pytest.raises(qf.errors.MissingExtraError, match=r"pip install 'qpformation\[video\]'"):
         anim.save(tmp_path / "run.mp4")
     with pytest.raises(qf.InvalidInputError, match="give a .gif or .mp4"):
         anim.save(tmp_path / "run.avi")

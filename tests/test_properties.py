@@ -96,7 +96,7 @@ def disordered_trees(draw: st.DrawFn) -> tuple[qf.Scenario, float, np.ndarray]:
     gain = draw(st.floats(0.5, 3.0), label="gain")
     jitter = draw(st.floats(0.1, 0.6), label="jitter")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.UnsafeStartWarning)   # allowed (eq. 4 brings it back)
+        warnings.simplefilter("ignore", qf.errors.UnsafeStartWarning)   # allowed (eq. 4 brings it back)
         scenario = qf.scenarios.random_tree(n, seed=seed, both_directions=True, jitter=jitter,
                                             duration=1.0, dt=0.05)
     rng = np.random.default_rng(seed)
@@ -119,7 +119,7 @@ def test_law_with_feedforward_holds_from_disordered_starts(
     """Eq. 6 with the feedforward term keeps ∇φ·u <= 0 at every CRITICAL sample."""
     scenario, gain, _ = case
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        warnings.simplefilter("ignore", qf.errors.UnsafeStartWarning)
         scenario = scenario.replace(duration=3.0)
     result = qf.simulate(scenario, qf.ClosedFormSwitching(gain=gain, feedforward=True))
     law_checker(result, gain=gain)
@@ -132,7 +132,7 @@ def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, 
     scenario, gain, shift = case
     ctrl = qf.ClosedFormSwitching(gain=gain)
     q = scenario.initial_positions()
-    base = qf.control_step(scenario, ctrl, q)
+    base = qf.controllers.control_step(scenario, ctrl, q)
     leader = {b: a for a, b, _ in scenario.formation.edges}
     for i, robot in enumerate(scenario.robots):
         view = {robot, leader.get(robot, robot)}
@@ -142,5 +142,5 @@ def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, 
             continue
         q2 = q.copy()
         q2[outside] += shift[outside]                 # move everyone outside i's view
-        moved = qf.control_step(scenario, ctrl, q2)
+        moved = qf.controllers.control_step(scenario, ctrl, q2)
         assert np.array_equal(base.u[i], moved.u[i]) and base.modes[i] == moved.modes[i], robot

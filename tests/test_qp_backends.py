@@ -196,7 +196,7 @@ def test_available_backends_and_names():
 def test_proxqp_refused_with_reason():
     with pytest.raises(qf.InvalidInputError, match="ProxQP.*refused"):
         make_backend("qpsolvers", "proxqp")
-    with pytest.raises(qf.BackendNotAvailable, match="not installed"):
+    with pytest.raises(qf.errors.BackendNotAvailable, match="not installed"):
         make_backend("qpsolvers", "no_such_solver")
 
 
@@ -212,7 +212,7 @@ def test_missing_backend_raises_backend_not_available(monkeypatch):
     monkeypatch.delitem(sys.modules, "qpformation.qp.osqp_", raising=False)
     monkeypatch.delitem(sys.modules, "osqp", raising=False)
     monkeypatch.setattr(builtins, "__import__", fake_import)
-    with pytest.raises(qf.BackendNotAvailable, match="'osqp' is not available"):
+    with pytest.raises(qf.errors.BackendNotAvailable, match="'osqp' is not available"):
         make_backend("osqp")
     assert "osqp" not in qf.qp.available_backends()
     with pytest.raises(ImportError):  # BackendNotAvailable is an ImportError too
@@ -296,7 +296,7 @@ def test_a_run_records_the_solves_osqp_left_to_the_exact_solution():
     # max_iter=1: every OSQP solve stalls; the run's status says so robot by robot and
     # its summary counts them, so a comparison shows what OSQP decided itself
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.UnsafeStartWarning)
+        warnings.simplefilter("ignore", qf.errors.UnsafeStartWarning)
         sc = qf.scenarios.random_tree(8, seed=3, jitter=0.35, duration=1.0)
     res = qf.simulate(sc, qf.QPSafetyFilter(backend="osqp", max_iter=1))
     status = res.info["status"]

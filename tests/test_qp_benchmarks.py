@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 from qp_problems import installed
-from qpformation.bench.laws.qp import bench_rows
+
+from qpformation.bench.qp import bench_rows
 
 
 def test_bench_rows_table():

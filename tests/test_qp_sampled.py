@@ -90,7 +90,7 @@ def _step_case(draw):
                              constraints=qf.ConstraintGraph(cons),
                              initial={nm: tuple(p) for nm, p in zip(names, q)},
                              robot=qf.SingleIntegrator(vmax), duration=10.0, dt=dt)
-    except qf.ConditionOneError:
+    except qf.errors.ConditionOneError:
         assume(False)
     # speed factors of the faults: stopped (0), slowed, or free (1)
     factor = rng.choice([0.0, 1.0, -1.0], size=n)
@@ -112,7 +112,7 @@ def test_one_step_keeps_every_constraint_whatever_is_stopped_or_slowed(case):
     q = sc.initial_positions()
     g0 = sc.network.constraint_values(q)
     assume((g0 <= 0).all())
-    out = qf.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
+    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     # with every robot free, the sampled condition g(k+1) ≤ (1 − γ)g(k) holds too
@@ -269,7 +269,7 @@ def test_what_the_guarantee_does_not_cover_is_refused():
         qf.simulate(car, qf.QPSafetyFilter(safety="sampled"))
     uni = qf.scenarios.paper_line(robot=qf.Unicycle())
     with pytest.raises(qf.InvalidInputError, match="Unicycle"):
-        qf.control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
+        qf.controllers.control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
     sc = qf.scenarios.paper_line(n=2, stop_robot=None)
     r = 1.6
     mine = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.sum((a - b) ** 2) - r * r),
@@ -328,8 +328,8 @@ def test_any_nominal_keeps_the_sampled_guarantee():
     # the modes and rows do not depend on the nominal: without it the same rows arise
     sc = next(_faulted_runs(1, 41))
     q = sc.initial_positions()
-    a = qf.control_step(sc, qf.QPSafetyFilter(safety="sampled"), q)
-    b = qf.control_step(sc, qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc)), q)
+    a = qf.controllers.control_step(sc, qf.QPSafetyFilter(safety="sampled"), q)
+    b = qf.controllers.control_step(sc, qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc)), q)
     np.testing.assert_array_equal(a.modes, b.modes)
 
 
@@ -337,12 +337,12 @@ def test_a_bad_nominal_is_named():
     sc = qf.scenarios.paper_line()
     q = sc.initial_positions()
     with pytest.raises(qf.InvalidInputError, match="shape \\(3, 2\\)"):
-        qf.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: np.zeros((2, 2))), q)
+        qf.controllers.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: np.zeros((2, 2))), q)
     with pytest.raises(qf.InvalidInputError, match="robot 'R2' is not finite"):
-        qf.control_step(sc, qf.QPSafetyFilter(
+        qf.controllers.control_step(sc, qf.QPSafetyFilter(
             nominal=lambda v, t: np.array([[0, 0], [np.nan, 0], [0, 0]])), q)
     with pytest.raises(qf.InvalidInputError, match="raised ZeroDivisionError"):
-        qf.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
+        qf.controllers.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
     with pytest.raises(qf.InvalidInputError, match="callable"):
         qf.QPSafetyFilter(nominal=3)
 
@@ -372,7 +372,7 @@ def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
     assume(give > 0)
     ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, give=give,
                              margin=margin)
-    out = qf.control_step(sc, ctrl, q)
+    out = qf.controllers.control_step(sc, ctrl, q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     g_free = _next_g(sc, out.u, np.ones(len(q)), q)
@@ -419,7 +419,7 @@ def test_bad_give_is_named():
 def test_a_give_that_puts_a_setpoint_beyond_its_limit_is_refused(spacing, give):
     """Set-points ``spacing`` apart must lie inside ``r − give`` for the keeper to rest there."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.CriticalSetpointWarning)
+        warnings.simplefilter("ignore", qf.errors.CriticalSetpointWarning)
         sc = qf.scenarios.paper_line(n=3, spacing=spacing, stop_robot=None, duration=0.5)
     ctrl = qf.QPSafetyFilter(safety="sampled", give=give)
     if spacing >= 1.6 - give:

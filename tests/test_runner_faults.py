@@ -38,8 +38,8 @@ from conftest import non_timing
 import qpformation as qf
 from qpformation.cli import main
 from qpformation.controllers import ClosedFormSwitching, register_controller
-from qpformation.experiment import compare as runner
-from qpformation.experiment import parse_experiment
+from qpformation.experiment import comparison as runner
+from qpformation.experiment import lock, parse_experiment, single
 
 try:
     from distributed import WorkerPlugin
@@ -212,7 +212,7 @@ def test_sigkill_then_resume_equals_a_clean_run(
     assert (res.ran, res.skipped) == (KILLED_RUNS - len(saved), len(saved))
     assert {k: v for k, v in _stamps(out).items() if k in saved} == saved   # none run twice
     pd.testing.assert_frame_equal(non_timing(runner.read_runs(out)), clean)
-    assert not (out / runner.LOCK).exists() and not list((out / "runs").glob(".*.tmp"))
+    assert not (out / lock.LOCK).exists() and not list((out / "runs").glob(".*.tmp"))
 
 
 # --------------------------------------------------------------------------- workers, locks
@@ -229,7 +229,7 @@ def test_a_dying_worker_costs_only_its_own_runs(tmp_path: Path) -> None:
     assert (rows.loc[~big, "status"] == "ok").all()
     assert (res.runs[res.runs["controller"] == "closed-form"]["status"] == "ok").all()
     assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 16
-    assert not (tmp_path / "out" / runner.LOCK).exists()
+    assert not (tmp_path / "out" / lock.LOCK).exists()
 
 
 def test_two_compares_started_at_once_on_one_folder(tmp_path: Path) -> None:
@@ -253,7 +253,7 @@ def test_two_compares_started_at_once_on_one_folder(tmp_path: Path) -> None:
     assert f"another compare (process {winner.pid}) is writing this folder" in err[0]
     pd.testing.assert_frame_equal(non_timing(runner.read_runs(out)),
                                   non_timing(runner.read_runs(clean.out)))
-    assert not (out / runner.LOCK).exists()
+    assert not (out / lock.LOCK).exists()
 
 
 def _snapshot(folder: Path) -> dict[Path, bytes]:
@@ -278,12 +278,12 @@ def test_a_folder_another_compare_is_writing_is_refused(tmp_path: Path,
                                          ""), source="faults.toml")
     out = tmp_path / "out"
     runner.compare(exp, out, jobs=1, progress=False, figures=False, report=False)
-    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(out / runner.LOCK)],
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, str(out / lock.LOCK)],
                               stdout=subprocess.PIPE)
     try:
         assert holder.stdout is not None and holder.stdout.readline() == b"held\n"
         before = _snapshot(out)
-        with pytest.raises(qf.OutputFolderError, match=f"process {holder.pid}"):
+        with pytest.raises(qf.errors.OutputFolderError, match=f"process {holder.pid}"):
             runner.compare(exp, out, jobs=1, force=True, progress=False)
         assert _snapshot(out) == before                          # nothing touched
         p = tmp_path / "faults.toml"
@@ -298,10 +298,10 @@ def test_a_folder_another_compare_is_writing_is_refused(tmp_path: Path,
         if holder.stdout:
             holder.stdout.close()
     # the holder is gone: its lock file is stale (held by nobody), taken over and removed
-    assert (out / runner.LOCK).exists()
+    assert (out / lock.LOCK).exists()
     res = runner.compare(exp, out, jobs=1, force=True, progress=False, figures=False,
                          report=False)
-    assert res.ran == 8 and not (out / runner.LOCK).exists()
+    assert res.ran == 8 and not (out / lock.LOCK).exists()
 
 
 def test_a_stale_lock_with_a_living_process_id_is_taken(tmp_path: Path) -> None:
@@ -310,9 +310,9 @@ def test_a_stale_lock_with_a_living_process_id_is_taken(tmp_path: Path) -> None:
                                          ""), source="faults.toml")
     out = tmp_path / "out"
     out.mkdir()
-    (out / runner.LOCK).write_text(str(os.getppid()))   # a killed compare's, pid reused
+    (out / lock.LOCK).write_text(str(os.getppid()))   # a killed compare's, pid reused
     res = runner.compare(exp, out, jobs=1, progress=False, figures=False, report=False)
-    assert res.ran == 8 and not (out / runner.LOCK).exists()
+    assert res.ran == 8 and not (out / lock.LOCK).exists()
 
 
 # --------------------------------------------------------------------------- damaged files
@@ -404,7 +404,7 @@ def test_a_damaged_table_of_a_finished_folder(tmp_path: Path,
     runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
     table = (out / "runs.csv").read_text()
     (out / "runs.csv").write_text('"unclosed,quote\n1,2,3,4\n')
-    with pytest.raises(qf.OutputFolderError, match="runs.csv.*--resume writes the tables"):
+    with pytest.raises(qf.errors.OutputFolderError, match="runs.csv.*--resume writes the tables"):
         runner.compare(ex, out, jobs=1, progress=False)
     res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
                          report=False)
@@ -424,7 +424,7 @@ def test_a_damaged_experiment_json_is_named_and_force_moves_it_aside(tmp_path: P
     runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
     (out / "experiment.json").write_text(text)
     for resume in (False, True):
-        with pytest.raises(qf.OutputFolderError, match="its experiment.json is damaged"):
+        with pytest.raises(qf.errors.OutputFolderError, match="its experiment.json is damaged"):
             runner.compare(ex, out, jobs=1, resume=resume, progress=False)
     res = runner.compare(ex, out, jobs=1, force=True, progress=False, figures=False,
                          report=False)
@@ -438,7 +438,7 @@ def test_an_experiment_json_with_a_run_count_that_is_not_one(tmp_path: Path) -> 
     meta = json.loads((out / "experiment.json").read_text())
     (out / "experiment.json").write_text(json.dumps({**meta, "runs": "x"}))
     assert not runner.inspect_folder(out).complete          # not a ValueError
-    with pytest.raises(qf.OutputFolderError, match="holds 8 of 8 runs"):
+    with pytest.raises(qf.errors.OutputFolderError, match="holds 8 of 8 runs"):
         runner.compare(ex, out, jobs=1, progress=False)
     assert runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
                           report=False).ran == 0
@@ -447,8 +447,8 @@ def test_an_experiment_json_with_a_run_count_that_is_not_one(tmp_path: Path) -> 
 def test_a_folder_named_like_the_lock(tmp_path: Path) -> None:
     ex = _small()
     out = tmp_path / "out"
-    (out / runner.LOCK).mkdir(parents=True)
-    with pytest.raises(qf.OutputFolderError, match=r"not results of qpformation compare "
+    (out / lock.LOCK).mkdir(parents=True)
+    with pytest.raises(qf.errors.OutputFolderError, match=r"not results of qpformation compare "
                                                    r"\(\.compare\.lock\)"):
         runner.compare(ex, out, jobs=1, progress=False)
 
@@ -457,8 +457,8 @@ def test_a_run_folder_whose_run_json_is_not_a_table(tmp_path: Path) -> None:
     ex = _small()
     (tmp_path / "one").mkdir()
     (tmp_path / "one" / "run.json").write_text("[1, 2]")
-    with pytest.raises(qf.OutputFolderError, match="holds another run"):
-        runner.run_single(ex, "closed-form", 1, tmp_path / "one")
+    with pytest.raises(qf.errors.OutputFolderError, match="holds another run"):
+        single.run_single(ex, "closed-form", 1, tmp_path / "one")
 
 
 def test_a_disk_that_fills_up_mid_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -472,12 +472,12 @@ def test_a_disk_that_fills_up_mid_run(tmp_path: Path, monkeypatch: pytest.Monkey
         real(runs_dir, *args)
 
     monkeypatch.setattr(runner, "write_run", full_after_three)
-    with pytest.raises(qf.OutputFolderError) as info:
+    with pytest.raises(qf.errors.OutputFolderError) as info:
         runner.compare(ex, out, jobs=1, progress=False, figures=False, report=False)
     msg = str(info.value)
     assert "No space left on device" in msg and "3 of 8 runs are saved" in msg
     assert msg.endswith(f"finish with: qpformation compare faults.toml --out {out} --resume")
-    assert not (out / runner.LOCK).exists()
+    assert not (out / lock.LOCK).exists()
     monkeypatch.setattr(runner, "write_run", real)
     res = runner.compare(ex, out, jobs=1, resume=True, progress=False, figures=False,
                          report=False)
@@ -549,7 +549,7 @@ def test_losing_the_dask_scheduler_mid_run(
     assert 6 <= len(saved) < KILLED_RUNS and f"{len(saved)} of {KILLED_RUNS} runs" in err[0]
     _all_whole(experiment, out)
     assert json.loads((out / "experiment.json").read_text())["complete"] is False
-    assert not (out / runner.LOCK).exists()
+    assert not (out / lock.LOCK).exists()
     # the command it gives, here, with no scheduler
     assert main(shlex.split(command)[1:] + ["-q"]) == 0
     capsys.readouterr()

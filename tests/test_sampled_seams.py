@@ -26,7 +26,7 @@ PERIODS = [0.01, 0.02, 0.03, 0.05, 0.06, 0.07, 0.1, 0.15, 0.2, 0.3]
 
 # the random scenarios here are built to sit on boundaries: their set-point, band and
 # fixed-point warnings are expected (the one test about a warning records its own)
-pytestmark = pytest.mark.filterwarnings("ignore::qpformation.QPFormationWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::qpformation.errors.QPFormationWarning")
 
 
 def _line(n=3, dt=0.05, faults=(), duration=3.0, max_speed=0.5):

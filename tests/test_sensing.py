@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+import qpformation.model.modes
 from qpformation.sim.sensors import make_sensor
 
 DT = 0.05
@@ -186,6 +187,6 @@ def test_recorded_constraint_values_are_true(sensing):
     np.testing.assert_allclose(res.constraint_values, truth, rtol=0, atol=1e-12)
     # and what the robots saw was not the truth: their modes differ from the true ones
     # at some step (the true modes are recomputed here from the true g)
-    true_modes = np.array([qf.modes.classify(g, net.delta, net.target, net.n)[0]
+    true_modes = np.array([qpformation.model.modes.classify(g, net.delta, net.target, net.n)[0]
                            for g in truth])
     assert (true_modes != res.modes).any()

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import qpformation as qf
-from qpformation.sim.sensors import make_sensor
 from qpformation.experiment import parse_experiment
+from qpformation.sim.sensors import make_sensor
 
 DT = 0.05
 
@@ -82,11 +82,11 @@ def test_noise_that_falls_with_distance_within_the_range_is_allowed():
 
 def test_range_shorter_than_a_constraint_warns_naming_it():
     sc = qf.scenarios.paper_line(duration=1.0, sensing=qf.Sensing(sensing_range=1.5))
-    with pytest.warns(qf.SensingRangeWarning, match=r"R2->R1.*radius 1.6 m.*1.5 m"
+    with pytest.warns(qf.errors.SensingRangeWarning, match=r"R2->R1.*radius 1.6 m.*1.5 m"
                       r".*\(and 1 more edges\)"):
         qf.simulate(sc, qf.ClosedFormSwitching())
     with warnings.catch_warnings():
-        warnings.simplefilter("error", qf.SensingRangeWarning)
+        warnings.simplefilter("error", qf.errors.SensingRangeWarning)
         qf.simulate(sc.replace(sensing=qf.Sensing(sensing_range=2.0)), qf.ClosedFormSwitching())
 
 
@@ -231,7 +231,7 @@ name = "closed-form"
         key = bad.split(" ")[0]
         broken = "\n".join(bad if line.startswith(key) else line
                            for line in text.splitlines())
-        with pytest.raises(qf.ExperimentError, match=f"blind.toml: {match}"):
+        with pytest.raises(qf.errors.ExperimentError, match=f"blind.toml: {match}"):
             parse_experiment(broken, "blind.toml").scenario(0)
 
 

@@ -24,18 +24,18 @@ class Scripted:
     calls: list[float] = field(default_factory=list)
     seen: list[np.ndarray] = field(default_factory=list)
 
-    def reset(self, network: qf.Network, dt: float) -> None:
+    def reset(self, network: qf.model.Network, dt: float) -> None:
         self.calls.clear()
         self.seen.clear()
 
-    def compute(self, network: qf.Network, views: qf.Views) -> qf.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
         self.calls.append(views.t)
         self.seen.append(views.own.copy())
         n, m = network.n, network.m
         k = len(self.calls)
         info = {"step": np.full(n, k, dtype=np.int64), "flag": np.arange(n) % 2 == 0,
                 "score": np.linspace(0.0, 1.0, n) * k}
-        return qf.ControlOutput(self.u.copy(), np.zeros(n, dtype=np.int8), np.full(n, np.nan),
+        return qf.controllers.ControlOutput(self.u.copy(), np.zeros(n, dtype=np.int8), np.full(n, np.nan),
                                 np.zeros(m), np.zeros(m, dtype=bool), info)
 
 

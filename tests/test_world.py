@@ -18,7 +18,7 @@ def _free_points(world: qf.SphereWorld, k: int, seed: int) -> np.ndarray:
     return pts[world.clearance(pts) > 0.05][:k]
 
 
-@pytest.mark.parametrize("kappa", [1.0, 2.5, qf.DEFAULT_KAPPA])
+@pytest.mark.parametrize("kappa", [1.0, 2.5, qf.model.DEFAULT_KAPPA])
 def test_gradient_matches_finite_differences(kappa: float) -> None:
     nf = qf.NavigationFunction(CORRIDOR, (0.0, 8.0), kappa)
     q = _free_points(CORRIDOR, 200, seed=1)
@@ -81,17 +81,17 @@ def test_many_worlds_at_once_are_each_world_alone() -> None:
     navs = tuple(qf.NavigationFunction(w, g, k) for w, g, k in zip(worlds, goals, [6, 2, 9]))
     for _ in range(50):
         q = np.array([_free_points(w, 1, int(rng.integers(1 << 30)))[0] for w in worlds])
-        many = qf.world.gradients_of_many(navs, q)
+        many = qf.model.world.gradients_of_many(navs, q)
         alone = np.array([nf.gradient(p) for nf, p in zip(navs, q)])
         np.testing.assert_allclose(many, alone, rtol=1e-10, atol=1e-14)
         for k in range(3):
             mixed = navs[k:] + navs[:k]
-            again = qf.world.gradients_of_many(mixed, np.roll(q, -k, axis=0))
+            again = qf.model.world.gradients_of_many(mixed, np.roll(q, -k, axis=0))
             assert np.array_equal(again[0], many[k])
-            assert np.array_equal(qf.world.gradients_of_many(navs[k:k + 1], q[k:k + 1])[0],
+            assert np.array_equal(qf.model.world.gradients_of_many(navs[k:k + 1], q[k:k + 1])[0],
                                   many[k])
     edge = np.array([[2.1, 3.0], [1.0, 1.0], [0.5, 0.0]])     # on an obstacle: β_i = 0
-    np.testing.assert_allclose(qf.world.gradients_of_many(navs, edge),
+    np.testing.assert_allclose(qf.model.world.gradients_of_many(navs, edge),
                                [nf.gradient(p) for nf, p in zip(navs, edge)], rtol=1e-10)
 
 
@@ -114,7 +114,7 @@ def test_single_point_shapes() -> None:
 
 def test_default_kappa_is_adequate_on_the_shipped_world() -> None:
     qf.NavigationFunction(CORRIDOR, (0.0, 8.0)).check()
-    assert qf.smallest_kappa(CORRIDOR, (0.0, 8.0)) <= qf.DEFAULT_KAPPA
+    assert qf.model.smallest_kappa(CORRIDOR, (0.0, 8.0)) <= qf.model.DEFAULT_KAPPA
 
 
 def test_too_small_kappa_is_named() -> None:
@@ -122,9 +122,9 @@ def test_too_small_kappa_is_named() -> None:
                            obstacles=[((-2.0, 3.0), 1.2), ((2.0, 3.0), 1.2)], name="wide")
     nf = qf.NavigationFunction(world, (0.0, 8.0), kappa=1.0)
     assert len(nf.spurious_minima())
-    with pytest.raises(qf.NavigationFunctionError, match="'wide'.*kappa = 1 is too small"):
+    with pytest.raises(qf.errors.NavigationFunctionError, match="'wide'.*kappa = 1 is too small"):
         nf.check()
-    k = qf.smallest_kappa(world, (0.0, 8.0))
+    k = qf.model.smallest_kappa(world, (0.0, 8.0))
     assert k > 1.0
     qf.NavigationFunction(world, (0.0, 8.0), k).check()
 
@@ -157,7 +157,7 @@ def test_bad_goal_and_kappa_are_named() -> None:
         qf.NavigationFunction(CORRIDOR, (1.3, 3.0))
     with pytest.raises(qf.InvalidInputError, match="'corridor': kappa must be > 0"):
         qf.NavigationFunction(CORRIDOR, (0.0, 8.0), kappa=0.0)
-    with pytest.raises(qf.InvalidTypeError, match="SphereWorld"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="SphereWorld"):
         qf.NavigationFunction("corridor", (0.0, 8.0))  # type: ignore[arg-type]
 
 
@@ -201,7 +201,7 @@ def test_scale_matches_the_quadratic_potential_at_the_goal() -> None:
     qf.QPSafetyFilter(gain=1.0, backend="exact"),
     qf.QPSafetyFilter(gain=1.0, backend="exact", safety="sampled"),
 ], ids=["closed-form", "qp-paper", "qp-sampled"])
-def test_every_law_takes_the_lead_around_an_obstacle(controller: qf.Controller) -> None:
+def test_every_law_takes_the_lead_around_an_obstacle(controller: qf.controllers.Controller) -> None:
     sc = _lead_alone(BLOCKED)
     res = qf.simulate(sc, controller)
     lead = res.positions[:, 0]
@@ -223,11 +223,11 @@ def test_scenario_world_bad_input_is_named() -> None:
                     initial={"R1": (0.0, 0.0)})
     with pytest.raises(qf.InvalidInputError, match="goal .* is not the formation's goal"):
         _lead_alone(qf.NavigationFunction(BLOCKED, (1.0, 6.0)))
-    with pytest.raises(qf.InvalidTypeError, match="Scenario.world must be a SphereWorld"):
+    with pytest.raises(qf.errors.InvalidTypeError, match="Scenario.world must be a SphereWorld"):
         _lead_alone("blocked")
     wide = qf.SphereWorld(bounds=((0.0, 0.0), 10.0),
                           obstacles=[((-2.0, 3.0), 1.2), ((2.0, 3.0), 1.2)], name="wide")
-    with pytest.raises(qf.NavigationFunctionError, match="'wide'.*too small"):
+    with pytest.raises(qf.errors.NavigationFunctionError, match="'wide'.*too small"):
         formation = qf.FormationGraph(lead="R1", goal=(0.0, 8.0), edges=[])
         qf.Scenario(formation=formation, constraints=[], initial={"R1": (0.0, 0.0)},
                     world=qf.NavigationFunction(wide, (0.0, 8.0), kappa=1.0))
@@ -237,7 +237,7 @@ def test_replace_and_to_dict_keep_the_world() -> None:
     sc = _lead_alone(BLOCKED)
     assert sc.replace(duration=10.0).network.navigation[0].world == BLOCKED
     d = sc.to_dict()["world"]
-    assert d["name"] == "blocked" and d["kappa"] == qf.DEFAULT_KAPPA
+    assert d["name"] == "blocked" and d["kappa"] == qf.model.DEFAULT_KAPPA
     assert "world" not in _lead_alone(None).to_dict()
 
 

@@ -95,8 +95,8 @@ closed = qf.ClosedFormSwitching(gain=1.0)
 qp = qf.QPSafetyFilter(gain=1.0, backend="exact")
 worst_safe = 0.0
 for k in range(0, len(cf_run.t), 5):
-    a = qf.control_step(scenario, closed, cf_run.positions[k], t=cf_run.t[k])
-    b = qf.control_step(scenario, qp, cf_run.positions[k], t=cf_run.t[k])
+    a = qf.controllers.control_step(scenario, closed, cf_run.positions[k], t=cf_run.t[k])
+    b = qf.controllers.control_step(scenario, qp, cf_run.positions[k], t=cf_run.t[k])
     safe = a.modes == qf.Mode.SAFE
     worst_safe = max(worst_safe, float(np.abs(a.u[safe] - b.u[safe]).max(initial=0.0)))
 print(f"largest SAFE-step difference between the two laws: {worst_safe:.1e} m/s")
@@ -149,7 +149,7 @@ frame.groupby("controller").agg({"broken": "sum", "worst edge / radius": "max",
 # step and the raw solver's time for the same problems, measured in the same run.
 
 # %%
-from qpformation.bench.laws import qp as benchmarks
+from qpformation.bench import qp as benchmarks
 
 rows = benchmarks.bench_rows(sizes=(10, 100), loop_sizes=(10,), repeats=2 if SHORT else 5,
                              min_time=0.005 if SHORT else 0.02)

@@ -29,7 +29,7 @@ SHORT = os.environ.get("QPFORMATION_SHORT") == "1"
 fig1 = qf.scenarios.paper_fig1(duration=20.0 if SHORT else 60.0)
 g = np.array([-1.0, -1.0, -0.3, -0.3, 0.05])   # constraint order of fig1.constraints
 fig = qf.plot.graphs(fig1.formation, fig1.constraints, g=g)
-H = qf.formation_graph_h(fig1.formation, fig1.constraints, g)
+H = qf.model.formation_graph_h(fig1.formation, fig1.constraints, g)
 sorted(H.edges(data="kind"))
 
 # %%
@@ -103,7 +103,7 @@ def walled(goal_x):
 
 try:
     walled(-0.9)
-except qf.ConditionOneError as err:
+except qf.errors.ConditionOneError as err:
     print("refused:", err)
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
@@ -128,7 +128,7 @@ try:
         formation=qf.FormationGraph(lead="R1", goal=(0, 6), edges=[("R1", "R2", (0.0, -2.0))]),
         constraints=[qf.RangeConstraint("R2", "R1", radius=1.6, critical_radius=1.3)],
         initial={"R1": (0, 0), "R2": (0, -1.0)})
-except qf.ConditionOneError as err:
+except qf.errors.ConditionOneError as err:
     print(type(err).__name__, "—", err)
 
 # %% [markdown]

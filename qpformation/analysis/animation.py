@@ -21,7 +21,7 @@ from PIL import Image
 from ..errors import InvalidInputError, MissingExtraError
 from ..model.modes import Mode
 from ..sim.result import SimResult
-from .plot import MODE_COLORS, draw_obstacles, edge_radii, team_extent
+from .drawing import MODE_COLORS, draw_obstacles, edge_radii, team_extent
 
 __all__ = ["TeamAnimation", "animate", "check_video_path"]
 

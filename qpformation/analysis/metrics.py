@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
+from ..laws import nearest_active
 from ..model.modes import Mode
 from ..model.scenario import Scenario
 from ..qp.status import QPStatus
@@ -66,8 +67,6 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     robots that are not CRITICAL. ``∇φ`` and ``∇g*`` are evaluated on the run's true
     positions, with the constraints of ``scenario`` (the scenario of the run).
     """
-    from ..laws import nearest_active
-
     _result(result, "alpha_bounds")
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"alpha_bounds() takes the run's Scenario, "

@@ -33,12 +33,14 @@ from ..errors import InvalidInputError
 from ..model.graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from ..model.modes import Mode
 from ..sim.result import SimResult
+from .animation import TeamAnimation, animate, check_video_path
+from .drawing import MODE_COLORS, draw_obstacles, edge_radii, team_extent
+from .metrics import alpha_bounds
 
-__all__ = ["MODE_COLORS", "alpha_bound", "compare_constraints", "compare_coordinates", "compare_modes", "constraint_values", "coordinates", "graphs", "metric_distributions", "mode_timeline", "snapshots"]
+__all__ = ["MODE_COLORS", "TeamAnimation", "alpha_bound", "animate", "check_video_path", "compare_constraints", "compare_coordinates", "compare_modes", "constraint_values", "coordinates", "graphs", "metric_distributions", "mode_timeline", "snapshots"]
 
 _EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
 
-MODE_COLORS = {Mode.SAFE: "#2ca02c", Mode.CRITICAL: "#ff7f0e", Mode.UNSAFE: "#d62728"}
 """Colour of each mode in every figure."""
 
 
@@ -90,58 +92,6 @@ def coordinates(result: SimResult, axis: str = "y", ax: Axes | None = None,
     return fig
 
 
-def edge_radii(result: SimResult) -> dict[int, float]:
-    """Sensing radius drawn around each robot that keeps a range constraint."""
-    out: dict[int, float] = {}
-    cons = result.meta.get("scenario", {}).get("constraints", [])
-    for c, tgt in zip(cons, result.target):
-        if c.get("type") == "RangeConstraint" and "radius" in c:
-            out[int(tgt)] = max(out.get(int(tgt), 0.0), float(c["radius"]))
-    return out
-
-
-def _obstacles(result: SimResult) -> list[tuple[tuple[float, float], float, float | None]]:
-    """``(center, radius, critical_radius)`` [m] of every obstacle of the run.
-
-    The world's obstacles (``Scenario(world=...)``, no critical radius) and those of
-    :class:`~qpformation.ObstacleConstraint` edges (with theirs), each disk once.
-    """
-    scen = result.meta.get("scenario", {})
-    found: dict[tuple[float, float, float], float | None] = {}
-    for c, r in (scen.get("world") or {}).get("obstacles", []):
-        found.setdefault((float(c[0]), float(c[1]), float(r)), None)
-    for c in scen.get("constraints", []):
-        if c.get("type") == "ObstacleConstraint":
-            key = (float(c["center"][0]), float(c["center"][1]), float(c["radius"]))
-            rc = float(c["critical_radius"])
-            found[key] = max(rc, found.get(key) or rc)
-    return [((x, y), r, rc) for (x, y, r), rc in found.items()]
-
-
-def draw_obstacles(ax: Axes, result: SimResult) -> None:
-    """Obstacles as grey disks, their critical radius dotted; the world's bounds a line."""
-    for c, r, rc in _obstacles(result):
-        ax.add_patch(Circle(c, r, color="0.55", zorder=0))
-        if rc is not None:
-            ax.add_patch(Circle(c, rc, fill=False, ls=":", lw=0.8, color="0.45", zorder=0))
-    world = result.meta.get("scenario", {}).get("world")
-    if world:
-        (c, r) = world["bounds"]
-        ax.add_patch(Circle(tuple(c), r, fill=False, lw=1.2, color="0.3", zorder=0))
-
-
-def team_extent(result: SimResult, radii: dict[int, float]) -> tuple[Any, Any]:
-    """Lower-left and upper-right corners [m] that hold the whole run, goal and circles."""
-    pad = max(radii.values(), default=0.5)
-    pos = result.positions
-    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
-    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
-    for c, r, rc in _obstacles(result):           # obstacles near the run, whole
-        near = np.all((np.asarray(c) + r + 0.5 > lo) & (np.asarray(c) - r - 0.5 < hi))
-        if near:
-            lo = np.minimum(lo, np.asarray(c) - (rc or r))
-            hi = np.maximum(hi, np.asarray(c) + (rc or r))
-    return lo, hi
 
 
 def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
@@ -293,8 +243,6 @@ def alpha_bound(result: SimResult, scenario: Any, ax: Axes | None = None,
     cap : float
         Upper limit of the drawn bound [dimensionless].
     """
-    from .metrics import alpha_bounds
-
     bounds = alpha_bounds(result, scenario)
     fig, ax = _axes(ax, (6.5, 3.2))
     for i, r in enumerate(result.robots):

@@ -34,13 +34,18 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers.central import CentralisedQP
 from ..controllers.closed_form import ClosedFormSwitching
+from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import BackendNotAvailable, QPFormationWarning
 from ..laws import team_terms
+from ..model.library import random_tree
 from ..model.views import perfect_views
 from ..qp.backends import available_backends
-from ..qp.exact import solve_single
+from ..qp.cvxpy_ import CLARABEL_DEFAULTS, ParametrizedQP
+from ..qp.exact import solve_many, solve_single
 from ..qp.options import FilterOptions
+from ..qp.osqp_ import DEFAULTS
 from ..qp.problem import QPBatch
 from ..qp.rows import assemble
 
@@ -83,7 +88,6 @@ def _best(fns: Sequence[Callable[[], Any]], repeats: int, min_time: float) -> li
 
 
 def _scenario(n: int, seed: int, jitter: float) -> Any:
-    from ..model.library import random_tree
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", QPFormationWarning)
@@ -147,12 +151,11 @@ def _raw_osqp(probs: list[tuple[Any, Any, Any, Any]], settings: dict[str, Any]
 
 def _raw_cvxpy(probs: list[tuple[Any, Any, Any, Any]], solver: str, options: dict[str, Any]
                ) -> Callable[[], None]:
-    from ..qp.cvxpy_ import _Param
 
-    cache: dict[int, _Param] = {}
+    cache: dict[int, ParametrizedQP] = {}
     work = []
     for _, q, A, b in probs:
-        prm = cache.get(len(b)) or cache.setdefault(len(b), _Param(len(b)))
+        prm = cache.get(len(b)) or cache.setdefault(len(b), ParametrizedQP(len(b)))
         work.append((prm, q, A, b))
 
     def run() -> None:
@@ -212,8 +215,6 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
         ``raw_us``, ``ratio``, ``target``, ``note`` (strings and floats; NaN where a
         column does not apply).
     """
-    from ..controllers.qp_filter import QPSafetyFilter
-
     repeats = 5 if repeats is None else int(repeats)
     installed = available_backends()
     if backends is None:
@@ -251,7 +252,6 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
         terms = team_terms(net, views, opts.gain)
         batch = assemble(net, terms, opts, views)
         if k:
-            from ..qp.exact import solve_many
 
             (t_vec,) = _best([partial(solve_many, None, batch.u_nom, batch.gx, batch.gy,
                                       batch.h)], repeats, min_time)
@@ -280,8 +280,6 @@ ROBOTARIUM_MS = {3: 0.63, 10: 1.5, 30: 9.0, 100: 270.0}
 def _bench_central(n: int, seed: int, jitter: float, repeats: int, min_time: float,
                    factory: Any) -> list[dict[str, Any]]:
     """The centralised team QP's step (OSQP, updated) at one size, both conditions."""
-    from ..controllers.central import CentralisedQP
-
     for s in range(seed, seed + 200):
         sc = _scenario(n, s, jitter)
         net = sc.network
@@ -339,14 +337,12 @@ def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,
 
     raws: list[tuple[str, Callable[[], None]]] = []
     if name == "osqp":
-        from ..qp.osqp_ import DEFAULTS
 
         raws.append(("raw OSQP updated (backend settings)",
                      _raw_osqp(probs, {**DEFAULTS})))
         raws.append(("raw OSQP updated (OSQP defaults)",
                      _raw_osqp(probs, {"verbose": False})))
     elif name == "cvxpy":
-        from ..qp.cvxpy_ import CLARABEL_DEFAULTS
 
         raws.append(("raw cvxpy DPP re-solve (CLARABEL, backend settings)",
                      _raw_cvxpy(probs, "CLARABEL", dict(CLARABEL_DEFAULTS))))

@@ -1,12 +1,18 @@
-"""Team controllers: the closed-form switched law, the QP safety filter, the central QP."""
+"""Team controllers: the closed-form switched law, the QP safety filter, the central QP.
+
+Each follows the :class:`Controller` protocol: ``reset(network, dt)`` before a run,
+then ``compute(network, views, nominal=None)`` per step, returning a
+:class:`ControlOutput`. :data:`~.registry.CONTROLLERS` names them as experiment
+files do.
+"""
 
 from ..model.views import Views, perfect_views
 from .base import Controller, ControlOutput, control_step
 from .central import CentralisedQP
 from .closed_form import ClosedFormSwitching
 from .qp_filter import QPSafetyFilter
-from .registry import controller_names, make_controller, register_controller
+from .registry import CONTROLLERS, controller_names, make_controller, register_controller
 
-__all__ = ["CentralisedQP", "ClosedFormSwitching", "ControlOutput", "Controller",
-           "QPSafetyFilter", "Views", "control_step", "controller_names", "make_controller",
-           "perfect_views", "register_controller"]
+__all__ = ["CONTROLLERS", "CentralisedQP", "ClosedFormSwitching", "ControlOutput",
+           "Controller", "QPSafetyFilter", "Views", "control_step", "controller_names",
+           "make_controller", "perfect_views", "register_controller"]

@@ -16,9 +16,11 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import motion_deviation, team_terms
+from ..model.constraints import RangeConstraint
+from ..model.graphs import ConstraintGraph, FormationGraph
 from ..model.modes import Mode
 from ..model.network import Network
-from ..model.views import Views
+from ..model.views import Views, perfect_views
 from ..qp.options import SAFETY
 from ..qp.rows import check_sampled_scope
 from ..qp.status import QPStatus
@@ -32,7 +34,6 @@ from ..qp.team import (
 )
 from ..qp.team_solvers import TeamSolver, make_team_solver, solve_central
 from .base import ControlOutput
-from .registry import register_controller
 
 __all__ = ["CentralisedQP", "central_optimum"]
 
@@ -349,8 +350,6 @@ def central_optimum(result: Any, scenario: Any, safety: str = "sampled", every: 
     price : ndarray (K,)
         ``Σᵢ‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²] of the central optimum at those states.
     """
-    from ..model.views import perfect_views
-
     every = int(v.real(every, "central_optimum: every", positive=True))
     params = result.meta.get("controller", {}).get("params", {})
     options.setdefault("gain", float(params.get("gain", 1.0)))
@@ -385,8 +384,6 @@ def _own(network: Network, views: Views) -> Any:
 
 
 def _probe_network() -> Network:
-    from ..model.constraints import RangeConstraint
-    from ..model.graphs import ConstraintGraph, FormationGraph
 
     fg = FormationGraph(lead="a", goal=(0.0, 1.0), edges=[("a", "b", (0.0, -1.0))])
     cg = ConstraintGraph([RangeConstraint("b", "a", radius=2.0, critical_radius=1.5)])
@@ -394,12 +391,3 @@ def _probe_network() -> Network:
 
 
 _PROBE = _probe_network()
-
-
-def _factory(arg: str | None, params: dict[str, Any]) -> CentralisedQP:
-    if arg:
-        params = {**params, "backend": arg}
-    return CentralisedQP(**params)
-
-
-register_controller("qp-central", _factory)

@@ -40,7 +40,6 @@ from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
 from ..qp.sampled import sampled_scale
 from ..qp.status import QPStatus
 from .base import ControlOutput
-from .registry import register_controller
 
 __all__ = ["QPSafetyFilter"]
 
@@ -441,25 +440,3 @@ def _warn_fixed_point(network: Network, opts: FilterOptions, dt: float) -> None:
             "its robots may move outwards only in its safe region and the team can crawl; "
             "a larger gamma or a smaller dt avoids it", SampledFixedPointWarning,
             stacklevel=4)
-
-
-# -- experiment names -------------------------------------------------------------------
-def _factory(kind: str, needs_solver: bool) -> Any:
-    def make(arg: str | None, params: dict[str, Any]) -> QPSafetyFilter:
-        if arg and not needs_solver and kind != "cvxpy":
-            raise InvalidInputError(f"controller 'qp-{kind}' takes no ':{arg}' argument")
-        if needs_solver and not arg and "solver" not in params:
-            raise InvalidInputError(f"controller 'qp-{kind}' needs a solver: "
-                                    f"'qp-{kind}:SOLVER', e.g. 'qp-qpsolvers:daqp'")
-        if arg:
-            params = {**params, "solver": arg}
-        params.setdefault("name", f"qp-{kind}" + (f":{params['solver']}"
-                                                  if params.get("solver") else ""))
-        return QPSafetyFilter(backend=kind, **params)
-    return make
-
-
-register_controller("qp-exact", _factory("exact", False))
-register_controller("qp-osqp", _factory("osqp", False))
-register_controller("qp-cvxpy", _factory("cvxpy", False))
-register_controller("qp-qpsolvers", _factory("qpsolvers", True))

@@ -1,9 +1,9 @@
-"""Controllers by name, as experiment files name them.
+"""Controllers by name, as experiment files name them: one plain dict, :data:`CONTROLLERS`.
 
-``closed-form`` is registered here; the QP filter registers ``qp-exact``,
-``qp-osqp``, ``qp-cvxpy`` and ``qp-qpsolvers:SOLVER``; the centralised baseline
-registers ``qp-central`` (``qp-central:BACKEND``). A name is ``KIND`` or
-``KIND:ARGUMENT``; the factory gets the argument (or ``None``) and the parameters.
+A name is ``KIND`` or ``KIND:ARGUMENT``; the kind's factory gets the argument (or
+``None``) and the parameters: ``closed-form``; ``qp-exact``, ``qp-osqp``,
+``qp-cvxpy`` (``qp-cvxpy:SOLVER``) and ``qp-qpsolvers:SOLVER`` (the QP filter with
+that backend); ``qp-central`` (``qp-central:BACKEND``, the team QP).
 """
 
 from __future__ import annotations
@@ -13,24 +13,69 @@ from typing import Any
 
 from ..errors import InvalidInputError
 from .base import Controller
+from .central import CentralisedQP
 from .closed_form import ClosedFormSwitching
+from .qp_filter import QPSafetyFilter
 
-__all__ = ["controller_names", "make_controller", "register_controller"]
+__all__ = ["CONTROLLERS", "controller_names", "make_controller", "register_controller"]
 
 Factory = Callable[[str | None, dict[str, Any]], Controller]
-_REGISTRY: dict[str, Factory] = {}
-_OPTIONAL = ("qpformation.controllers.qp_filter", "qpformation.controllers.central")
+
+
+def _closed_form(arg: str | None, params: dict[str, Any]) -> Controller:
+    if arg:
+        raise InvalidInputError(f"controller 'closed-form' takes no ':{arg}' argument")
+    return ClosedFormSwitching(**params)
+
+
+def _filter(kind: str, needs_solver: bool) -> Factory:
+    """The factory of ``qp-KIND``: the QP filter with backend ``KIND``."""
+    def make(arg: str | None, params: dict[str, Any]) -> Controller:
+        if arg and not needs_solver and kind != "cvxpy":
+            raise InvalidInputError(f"controller 'qp-{kind}' takes no ':{arg}' argument")
+        if needs_solver and not arg and "solver" not in params:
+            raise InvalidInputError(f"controller 'qp-{kind}' needs a solver: "
+                                    f"'qp-{kind}:SOLVER', e.g. 'qp-qpsolvers:daqp'")
+        if arg:
+            params = {**params, "solver": arg}
+        params.setdefault("name", f"qp-{kind}" + (f":{params['solver']}"
+                                                  if params.get("solver") else ""))
+        return QPSafetyFilter(backend=kind, **params)
+    return make
+
+
+def _central(arg: str | None, params: dict[str, Any]) -> Controller:
+    if arg:
+        params = {**params, "backend": arg}
+    return CentralisedQP(**params)
+
+
+#: Every controller kind an experiment file can name, and its factory
+#: ``factory(argument, params) -> Controller``.
+CONTROLLERS: dict[str, Factory] = {
+    "closed-form": _closed_form,
+    "qp-exact": _filter("exact", False),
+    "qp-osqp": _filter("osqp", False),
+    "qp-cvxpy": _filter("cvxpy", False),
+    "qp-qpsolvers": _filter("qpsolvers", True),
+    "qp-central": _central,
+}
 
 
 def register_controller(kind: str, factory: Factory) -> None:
-    """Register ``factory(argument, params) -> Controller`` under ``kind``."""
-    _REGISTRY[kind] = factory
+    """Add ``factory(argument, params) -> Controller`` under ``kind`` (a controller of your own)."""
+    if not isinstance(kind, str) or not kind or ":" in kind:
+        raise InvalidInputError(f"register_controller: kind must be a name without ':', "
+                                f"got {kind!r}")
+    if not callable(factory):
+        raise InvalidInputError(f"register_controller: factory must be callable, "
+                                f"got {factory!r}")
+    CONTROLLERS[kind] = factory
 
 
 def controller_names() -> list[str]:
-    """The registered controller kinds."""
-    _load_optional()
-    return sorted(_REGISTRY)
+    """The controller kinds, sorted."""
+    return sorted(CONTROLLERS)
 
 
 def make_controller(name: str, **params: Any) -> Controller:
@@ -41,32 +86,10 @@ def make_controller(name: str, **params: Any) -> Controller:
     InvalidInputError
         An unknown name or a parameter the controller does not take.
     """
-    _load_optional()
-    kind, _, arg = name.partition(":")
-    if kind not in _REGISTRY:
+    kind, _, arg = str(name).partition(":")
+    if kind not in CONTROLLERS:
         raise InvalidInputError(f"unknown controller {name!r}; known: {controller_names()}")
     try:
-        ctrl = _REGISTRY[kind](arg or None, dict(params))
+        return CONTROLLERS[kind](arg or None, dict(params))
     except TypeError as exc:
         raise InvalidInputError(f"controller {name!r}: {exc}") from None
-    return ctrl
-
-
-def _load_optional() -> None:
-    """Import the modules that register further controllers."""
-    import importlib
-
-    for module in _OPTIONAL:
-        try:
-            importlib.import_module(module)
-        except ImportError:
-            pass
-
-
-def _closed_form(arg: str | None, params: dict[str, Any]) -> Controller:
-    if arg:
-        raise InvalidInputError(f"controller 'closed-form' takes no ':{arg}' argument")
-    return ClosedFormSwitching(**params)
-
-
-register_controller("closed-form", _closed_form)

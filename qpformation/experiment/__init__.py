@@ -18,10 +18,11 @@ The modules import one way, each only from those above it:
 from __future__ import annotations
 
 from .build import BUILTIN_SCENARIOS, Experiment, load_experiment, parse_experiment
-from .compare import CompareResult, compare, replay_command
+from .comparison import CompareResult, compare, replay_command
 from .executors import Interrupted
+from .files import SHIPPED_DIR, experiment_path, shipped_experiments
 from .folder import FolderState, inspect_folder
-from .plan import Run, plan, preflight
+from .planning import Run, plan, preflight
 from .runfiles import read_runs
 from .runs import run_one
 from .single import RunOutput, run_folder, run_single
@@ -29,12 +30,9 @@ from .spec import (
     FAULTS,
     ROBOT_MODELS,
     SENSING_MODELS,
-    SHIPPED_DIR,
     ControllerSpec,
     ExperimentSpec,
-    experiment_path,
     instance_seed,
-    shipped_experiments,
 )
 from .summary import (
     HEADLINE_METRICS,

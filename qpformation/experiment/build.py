@@ -21,31 +21,27 @@ from typing import Any
 import numpy as np
 
 from .._validate import did_you_mean
-from ..errors import NavigationFunctionError, QPFormationError, QPFormationWarning
+from ..errors import QPFormationError, QPFormationWarning
 from ..model import library as scenarios
 from ..model.constraints import Constraint, RangeConstraint
-from ..model.faults import Fail, Fault, Slow
+from ..model.faults import Fail, Fault
 from ..model.graphs import ConstraintGraph, FormationGraph
 from ..model.obstacles import CollisionConstraint, ObstacleConstraint
 from ..model.robots import RobotModel
 from ..model.scenario import Scenario
 from ..model.world import DEFAULT_KAPPA, NavigationFunction, SphereWorld
+from .checker import COMMON_SCENARIO_KEYS, FULL_SCENARIO_KEYS, Checker, lookup_at, show
+from .draws import collision_pairs, make_fault, random_world, randomise
+from .files import read_experiment
 from .spec import (
-    _COMMON_SCENARIO_KEYS,
-    _FULL_SCENARIO_KEYS,
     FAULTS,
     RANDOM_TEAMS,
     ROBOT_MODELS,
     SENSING_MODELS,
-    Checker,
     ExperimentSpec,
     SweepSpec,
-    SweepWorld,
-    _show,
     instance_seed,
-    lookup_at,
     parse_spec,
-    read_experiment,
 )
 
 __all__ = ["BUILTIN_SCENARIOS", "Experiment", "load_experiment", "parse_experiment"]
@@ -147,17 +143,11 @@ def _build_model(ck: Checker, value: Any, key: str, registry: Mapping[str, type]
         raise ck.fail(key, f"{cls.__name__}: {exc}") from None
 
 
-def _make_fault(cls: type[Fault], robot: str, start: float, duration: float,
-                params: Mapping[str, Any]) -> Fault:
-    """``cls`` acting on ``robot`` from ``start`` [s] for ``duration`` [s] (Fail: for good)."""
-    if cls is Fail or issubclass(cls, Fail):
-        return cls(robot, start, **params)  # type: ignore[call-arg]
-    return cls(robot, start, duration, **params)  # type: ignore[call-arg]
 
 
 def _build_faults(ck: Checker, value: Any, key: str, robots: Sequence[str]) -> list[Fault]:
     if not isinstance(value, list):
-        raise ck.fail(key, f"expected an array of tables, got {_show(value)}")
+        raise ck.fail(key, f"expected an array of tables, got {show(value)}")
     out: list[Fault] = []
     for k, item in enumerate(value):
         fk = f"{key}[{k}]"
@@ -177,7 +167,7 @@ def _build_faults(ck: Checker, value: Any, key: str, robots: Sequence[str]) -> l
         params = {p: ck.number(tab[p], f"{fk}.{p}") if not isinstance(tab[p], (str, bool))
                   else tab[p] for p in fields if p in tab}
         try:
-            out.append(_make_fault(cls, robot, start, dur, params))
+            out.append(make_fault(cls, robot, start, dur, params))
         except QPFormationError as exc:
             raise ck.fail(fk, str(exc)) from None
         except TypeError as exc:
@@ -194,7 +184,7 @@ def _robot_names_of(ck: Checker, scen: Mapping[str, Any]) -> list[str]:
 
 def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
     """Keyword arguments of :class:`Scenario` from a full definition."""
-    ck.keys(scen, _FULL_SCENARIO_KEYS, "scenario")
+    ck.keys(scen, FULL_SCENARIO_KEYS, "scenario")
     robots = _robot_names_of(ck, scen)
     init = {r: ck.point(p, f"scenario.initial.{r}")
             for r, p in ck.table(scen["initial"], "scenario.initial").items()}
@@ -207,7 +197,7 @@ def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
     edges_v = ft.get("edges", [])
     if not isinstance(edges_v, list):
         raise ck.fail("scenario.formation.edges", f"expected an array of [leader, follower, "
-                                                  f"[dx, dy]], got {_show(edges_v)}")
+                                                  f"[dx, dy]], got {show(edges_v)}")
     edges = []
     for k, e in enumerate(edges_v):
         ek = f"scenario.formation.edges[{k}]"
@@ -216,7 +206,7 @@ def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
             e = [ck.required(e, "leader", ek), ck.required(e, "follower", ek),
                  ck.required(e, "offset", ek)]
         if not isinstance(e, list) or len(e) != 3:
-            raise ck.fail(ek, f"expected [leader, follower, [dx, dy]], got {_show(e)}")
+            raise ck.fail(ek, f"expected [leader, follower, [dx, dy]], got {show(e)}")
         a = ck.string(e[0], f"{ek}[0]")
         b = ck.string(e[1], f"{ek}[1]")
         for i, r in ((0, a), (1, b)):
@@ -230,7 +220,7 @@ def _full_scenario(ck: Checker, scen: Mapping[str, Any]) -> dict[str, Any]:
     cons_v = scen.get("constraints", [])
     if not isinstance(cons_v, list):
         raise ck.fail("scenario.constraints", f"expected an array of tables, got "
-                                              f"{_show(cons_v)}")
+                                              f"{show(cons_v)}")
     cons: list[Constraint] = []
     for k, c in enumerate(cons_v):
         key = f"scenario.constraints[{k}]"
@@ -298,14 +288,14 @@ def _world(ck: Checker, value: Any, base: Scenario) -> Scenario:
 
     def disk(v: Any, k: str) -> tuple[tuple[float, float], float]:
         if not isinstance(v, list) or len(v) != 2:
-            raise ck.fail(k, f"expected [[x, y], radius], got {_show(v)}")
+            raise ck.fail(k, f"expected [[x, y], radius], got {show(v)}")
         return ck.point(v[0], f"{k}[0]"), ck.number(v[1], f"{k}[1]", positive=True)
 
     bounds = disk(ck.required(tab, "bounds", key), f"{key}.bounds")
     obs_v = tab.get("obstacles", [])
     if not isinstance(obs_v, list):
         raise ck.fail(f"{key}.obstacles", f"expected an array of [[x, y], radius], got "
-                                          f"{_show(obs_v)}")
+                                          f"{show(obs_v)}")
     obstacles = [disk(o, f"{key}.obstacles[{k}]") for k, o in enumerate(obs_v)]
     name = ck.string(tab["name"], f"{key}.name") if "name" in tab else base.name
     kappa = (ck.number(tab["kappa"], f"{key}.kappa", positive=True) if "kappa" in tab
@@ -320,7 +310,7 @@ def _world(ck: Checker, value: Any, base: Scenario) -> Scenario:
         band = ck.number(tab["keep_out"], f"{key}.keep_out", positive=True)
         cons += [ObstacleConstraint(r, c, rad, rad + band)
                  for r in base.robots for c, rad in world.obstacles]
-    return _replace(ck, base, world=nav, constraints=ConstraintGraph(tuple(cons)))
+    return replaced(ck, base, world=nav, constraints=ConstraintGraph(tuple(cons)))
 
 
 def _common(ck: Checker, scen: Mapping[str, Any], robots: Sequence[str] | None
@@ -363,10 +353,10 @@ def _builtin_overrides(ck: Checker, scen: Mapping[str, Any], fn: Callable[..., S
               if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     kw: dict[str, Any] = {}
     for k, val in scen.items():
-        if k == "builtin" or k in _COMMON_SCENARIO_KEYS:
+        if k == "builtin" or k in COMMON_SCENARIO_KEYS:
             continue
         if k not in params or k in ("robot", "faults"):
-            allowed = sorted((set(params) - {"robot", "faults"}) | _COMMON_SCENARIO_KEYS
+            allowed = sorted((set(params) - {"robot", "faults"}) | COMMON_SCENARIO_KEYS
                              | {"builtin"})
             raise ck.fail(f"scenario.{k}", f"unknown key for builtin {builtin!r}; expected "
                                            f"one of {allowed}")
@@ -374,12 +364,12 @@ def _builtin_overrides(ck: Checker, scen: Mapping[str, Any], fn: Callable[..., S
         if k.endswith("_robot"):
             if val is not False and not isinstance(val, str):
                 raise ck.fail(f"scenario.{k}", f"expected a robot name or false, got "
-                                               f"{_show(val)}")
+                                               f"{show(val)}")
             kw[k] = None if val is False else val  # TOML has no null: false means "none"
             continue
         if isinstance(default, bool):
             if not isinstance(val, bool):
-                raise ck.fail(f"scenario.{k}", f"expected a boolean, got {_show(val)}")
+                raise ck.fail(f"scenario.{k}", f"expected a boolean, got {show(val)}")
         elif isinstance(default, int) or (k == "n" and default is inspect.Parameter.empty):
             ck.integer(val, f"scenario.{k}")
         elif isinstance(default, float):
@@ -388,7 +378,7 @@ def _builtin_overrides(ck: Checker, scen: Mapping[str, Any], fn: Callable[..., S
                                                               for x in default):
             if not isinstance(val, list) or not val:
                 raise ck.fail(f"scenario.{k}", f"expected a non-empty array of names, got "
-                                               f"{_show(val)}")
+                                               f"{show(val)}")
             val = tuple(ck.string(x, f"scenario.{k}[{i}]") for i, x in enumerate(val))
         elif isinstance(default, tuple) and len(default) == 2 and all(
                 isinstance(x, int) and not isinstance(x, bool) for x in default):
@@ -441,7 +431,7 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
             raise ck.fail("scenario", f"{builtin}: {exc}") from None
         if faults_v is not None:
             faults = _build_faults(ck, faults_v, "scenario.faults", base.robots)
-            base = _replace(ck, base, faults=tuple(faults))
+            base = replaced(ck, base, faults=tuple(faults))
     else:
         kw = _full_scenario(ck, scen)
         kw.update(_common(ck, scen, list(kw["initial"])))
@@ -455,156 +445,27 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
             raise ck.fail("scenario", str(exc)) from None
     if "world" in scen:
         base = _world(ck, scen["world"], base)
-    changes = _randomise(ck, base, sweep, rng)
+    changes = randomise(ck, base, sweep, rng)
     initial = changes.get("initial", base.initial)
     cons = list(base.constraints)
     if sweep.world is not None:
-        nav = _random_world(ck, base, initial, sweep.world, rng, instance)
+        nav = random_world(ck, base, initial, sweep.world, rng, instance)
         changes["world"] = nav
         if sweep.world.keep_out is not None:
             band = sweep.world.keep_out
             cons += [ObstacleConstraint(r, c, rad, rad + band)
                      for r in base.robots for c, rad in nav.world.obstacles]
     if "collisions" in scen:
-        cons += _collisions(ck, scen["collisions"], base.robots, initial)
+        cons += collision_pairs(ck, scen["collisions"], base.robots, initial)
     if len(cons) != len(base.constraints):
         changes["constraints"] = ConstraintGraph(tuple(cons))
-    return _replace(ck, base, **changes) if changes else base
+    return replaced(ck, base, **changes) if changes else base
 
 
-def _replace(ck: Checker, scen: Scenario, **changes: Any) -> Scenario:
+def replaced(ck: Checker, scen: Scenario, **changes: Any) -> Scenario:
     try:
         return scen.replace(**changes)
     except QPFormationError as exc:
         raise ck.fail("scenario", str(exc)) from None
 
 
-def _randomise(ck: Checker, base: Scenario, sweep: SweepSpec, rng: np.random.Generator
-               ) -> dict[str, Any]:
-    """The sweep's perturbation and random faults of one instance, as changes of ``base``."""
-    changes: dict[str, Any] = {}
-    if sweep.perturb > 0:
-        q = base.initial_positions() + rng.uniform(-sweep.perturb, sweep.perturb,
-                                                   size=(base.network.n, 2))
-        changes["initial"] = {r: (float(q[k, 0]), float(q[k, 1]))
-                              for k, r in enumerate(base.robots)}
-    f = sweep.faults
-    if f is not None:
-        if f.robots == "all":
-            pool = list(base.robots)
-        elif f.robots == "followers":
-            pool = [r for r in base.robots if r != base.formation.lead]
-        else:
-            pool = list(f.robots)
-            for r in pool:
-                if r not in base.robots:
-                    raise ck.fail("sweep.faults.robots", f"unknown robot {r!r}; robots are "
-                                                         f"{list(base.robots)}")
-        count = int(rng.integers(f.count[0], f.count[1] + 1))
-        count = min(count, len(pool))
-        chosen: list[int] = (rng.choice(len(pool), size=count, replace=False).tolist()
-                             if count else [])
-        new: list[Fault] = []
-        for idx in chosen:
-            robot = pool[int(idx)]
-            start = float(rng.uniform(*f.start))
-            dur = f.duration[0] if f.duration[0] == f.duration[1] else float(
-                rng.uniform(*f.duration))
-            params = ({"factor": float(rng.uniform(*f.factor))} if issubclass(f.kind, Slow)
-                      else {})
-            new.append(_make_fault(f.kind, robot, start, dur, params))
-        changes["faults"] = tuple(base.faults) + tuple(new)
-    return changes
-
-
-def _collisions(ck: Checker, value: Any, robots: Sequence[str],
-                initial: Mapping[str, tuple[float, float]]) -> list[Constraint]:
-    """``[scenario.collisions]``: a collision constraint for every pair that starts close.
-
-    Every pair of robots at most ``within`` [m] apart at the start (after the sweep's
-    perturbation) gets ``CollisionConstraint(a, b, min_distance, critical_distance)``,
-    ``a`` the earlier robot of the pair.
-    """
-    key = "scenario.collisions"
-    tab = ck.table(value, key)
-    ck.keys(tab, {"within", "min_distance", "critical_distance"}, key)
-    within = ck.number(ck.required(tab, "within", key), f"{key}.within", positive=True)
-    d = ck.number(ck.required(tab, "min_distance", key), f"{key}.min_distance", positive=True)
-    dc = ck.number(ck.required(tab, "critical_distance", key), f"{key}.critical_distance",
-                   positive=True)
-    if dc <= d:
-        raise ck.fail(f"{key}.critical_distance", f"must be larger than min_distance ({d}), "
-                                                  f"got {dc}")
-    if within < dc:
-        raise ck.fail(f"{key}.within", f"must be at least critical_distance ({dc}), got "
-                                       f"{within}: a closer pair would have no constraint")
-    q = np.array([initial[r] for r in robots], dtype=float)
-    dist = np.linalg.norm(q[:, None, :] - q[None, :, :], axis=-1)
-    a, b = np.nonzero(np.triu(dist <= within, k=1))
-    close = np.flatnonzero(dist[a, b] <= d)
-    if len(close):
-        i, j = int(a[close[0]]), int(b[close[0]])
-        raise ck.fail(key, f"robots {robots[i]!r} and {robots[j]!r} start {dist[i, j]:.4g} m "
-                           f"apart, within min_distance = {d} m (and {len(close) - 1} more "
-                           "pairs); move them apart or lower min_distance")
-    return [CollisionConstraint(robots[int(i)], robots[int(j)], d, dc) for i, j in zip(a, b)]
-
-
-def _random_world(ck: Checker, base: Scenario, initial: Mapping[str, tuple[float, float]],
-                  spec: SweepWorld, rng: np.random.Generator, instance: int
-                  ) -> NavigationFunction:
-    """A random sphere world of ``[sweep.world]`` for one instance, its navigation function.
-
-    The bounds are the disk centred midway between the lead's start and its goal that
-    holds every start and every set-point (lead at its goal) with ``border`` to spare.
-    Obstacles are placed one at a time, uniformly in the bounds, each redrawn until it
-    is ``gap`` from the bounds and from the others and ``clearance`` from every start
-    and set-point (at most 1,000 draws each). A world whose navigation function has a
-    minimum other than the goal is drawn again, at most ``attempts`` times.
-    """
-    key = "sweep.world"
-    robots = base.robots
-    start = np.array([initial[r] for r in robots], dtype=float)
-    sp = base.formation.setpoints()
-    keep = np.vstack([start, np.array([sp[r] for r in robots], dtype=float)])
-    goal = np.asarray(base.formation.goal, dtype=float)
-    center = 0.5 * (start[robots.index(base.formation.lead)] + goal)
-    r0 = float(np.linalg.norm(keep - center, axis=1).max()) + spec.border
-    last = ""
-    for _ in range(spec.attempts):
-        count = int(rng.integers(spec.obstacles[0], spec.obstacles[1] + 1))
-        obs: list[tuple[tuple[float, float], float]] = []
-        for k in range(count):
-            for _draw in range(1000):
-                r = float(rng.uniform(*spec.radius))
-                reach = r0 - r - spec.gap
-                if reach <= 0:
-                    continue
-                rho, ang = reach * np.sqrt(rng.random()), rng.uniform(-np.pi, np.pi)
-                c = center + rho * np.array([np.cos(ang), np.sin(ang)])
-                if np.linalg.norm(keep - c, axis=1).min() < r + spec.clearance:
-                    continue
-                if any(np.hypot(c[0] - oc[0], c[1] - oc[1]) < r + orad + spec.gap
-                       for oc, orad in obs):
-                    continue
-                obs.append(((float(c[0]), float(c[1])), r))
-                break
-            else:
-                raise ck.fail(key, f"instance {instance}: obstacle {k + 1} of {count} found "
-                                   f"no place in 1000 draws (bounds radius {r0:.3g} m); ask "
-                                   "for fewer or smaller obstacles, or a smaller gap or "
-                                   "clearance")
-        try:
-            world = SphereWorld(bounds=((float(center[0]), float(center[1])), r0),
-                                obstacles=obs, name=f"{base.name}-world")
-            nav = NavigationFunction(world, base.formation.goal, spec.kappa)
-            nav.check()
-            return nav
-        except NavigationFunctionError as exc:
-            last = str(exc)
-        except QPFormationError as exc:
-            raise ck.fail(key, f"instance {instance}: {exc}") from None
-    raise ck.fail(key, f"instance {instance}: no world of {spec.attempts} drawn has a "
-                       f"navigation function without spurious minima at kappa = "
-                       f"{spec.kappa:g} (the last: {last}); raise {key}.kappa or "
-                       f"{key}.attempts")

@@ -18,7 +18,7 @@ from ..errors import (
 )
 from ..sim.result import SimResult
 from .build import Experiment
-from .plan import Run
+from .planning import Run
 from .runs import run_task, start_instance
 
 __all__ = ["CONNECT_TIMEOUT"]

@@ -12,7 +12,7 @@ from typing import Any
 from ..sim.result import SimResult
 from .build import Experiment
 from .dask_ import execute_dask, worker_died
-from .plan import Run
+from .planning import Run
 from .runs import run_task
 
 __all__ = ["Interrupted"]

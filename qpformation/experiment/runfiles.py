@@ -19,7 +19,7 @@ from ..errors import (
 from ..sim.result import SimResult
 from .dask_ import one_line
 from .figures import safe_name
-from .plan import Run
+from .planning import Run
 from .summary import ID_COLUMNS, describe
 
 __all__ = ["read_runs"]

@@ -11,7 +11,7 @@ from ..sim.batch import simulate_batch_iter
 from ..sim.result import SimResult
 from ..sim.run import simulate
 from .build import Experiment
-from .plan import Run
+from .planning import Run
 
 __all__ = ["run_chunk", "run_one"]
 

@@ -93,12 +93,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -118,29 +116,23 @@ from ..model.faults import Fail, Fault, SensorDropout, Slow, Stop
 from ..model.robots import SingleIntegrator
 from ..model.sensing import PerfectSensing, Sensing
 from ..model.world import DEFAULT_KAPPA
+from .checker import (
+    EXPERIMENT_KEYS,
+    SWEEP_FAULT_KEYS,
+    SWEEP_KEYS,
+    SWEEP_WORLD_KEYS,
+    TOP_KEYS,
+    Checker,
+    lookup_at,
+    show,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10: the same parser, as a package
     import tomli as tomllib
 
-__all__ = [
-    "FAULTS",
-    "ROBOT_MODELS",
-    "SENSING_MODELS",
-    "SHIPPED_DIR",
-    "ControllerSpec",
-    "ExperimentSpec",
-    "SweepFaults",
-    "SweepSpec",
-    "SweepWorld",
-    "experiment_path",
-    "instance_seed",
-    "lookup",
-    "parse_spec",
-    "read_experiment",
-    "shipped_experiments",
-]
+__all__ = ["FAULTS", "ROBOT_MODELS", "SENSING_MODELS", "ControllerSpec", "ExperimentSpec", "SweepFaults", "SweepSpec", "SweepWorld", "instance_seed", "parse_spec"]
 
 #: Built-in scenarios whose team size a sweep may draw (``sweep.robots``).
 RANDOM_TEAMS = ("random_tree", "random_faulted_tree")
@@ -167,169 +159,10 @@ FAULTS: dict[str, type[Fault]] = {
 """Faults by experiment name (``scenario.faults[k].type``, ``sweep.faults.type``)."""
 
 
-def _norm(name: str) -> str:
-    return re.sub(r"[^a-z0-9]", "", name.lower())
-
-
-def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
-    """The entry of ``registry`` that ``name`` names.
-
-    ``name`` is a key, or a key or the entry's class name spelled with another case
-    or ``-``/``_``.
-
-    Parameters
-    ----------
-    registry : mapping
-        One of :data:`ROBOT_MODELS`, :data:`SENSING_MODELS`, :data:`FAULTS`.
-    name : str
-        The name in the experiment file.
-    what : str
-        What the registry holds, for the message (``"robot model"``).
-
-    Raises
-    ------
-    ExperimentError
-        ``name`` names nothing; the message gives the nearest name and every name.
-    """
-    if name in registry:
-        return registry[name]
-    want = _norm(name)
-    for key, entry in registry.items():
-        if want in (_norm(key), _norm(getattr(entry, "__name__", key))):
-            return entry
-    raise ExperimentError(f"unknown {what} {name!r}; {did_you_mean(name, list(registry))}"
-                          f"known: {sorted(registry)}")
-
-_TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
-_EXPERIMENT_KEYS = {"name", "seed", "description"}
-_COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings",
-                         "world", "collisions"}
-_FULL_SCENARIO_KEYS = _COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
-_SWEEP_KEYS = {"instances", "robots", "perturb", "faults", "world"}
-_SWEEP_WORLD_KEYS = {"obstacles", "radius", "border", "gap", "clearance", "keep_out", "kappa",
-                     "attempts"}
-_SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}
 
 
 # --------------------------------------------------------------------------- checks
 
-class Checker:
-    """Raises :class:`ExperimentError` naming the file and the key."""
-
-    def __init__(self, source: str):
-        self.source = source
-
-    def fail(self, key: str, message: str) -> ExperimentError:
-        """An :class:`ExperimentError` that names the file and ``key``."""
-        where = f"{self.source}: {key}: " if key else f"{self.source}: "
-        return ExperimentError(where + message)
-
-    def table(self, value: Any, key: str) -> dict[str, Any]:
-        """``value`` as a table."""
-        if not isinstance(value, Mapping):
-            raise self.fail(key, f"expected a table, got {_show(value)}")
-        return dict(value)
-
-    def keys(self, table: Mapping[str, Any], allowed: set[str], key: str) -> None:
-        """Refuse a key of ``table`` that is not in ``allowed`` (with the nearest one)."""
-        for k in table:
-            if k not in allowed:
-                raise self.fail(_join(key, k), f"unknown key; {did_you_mean(k, sorted(allowed))}"
-                                               f"expected one of {sorted(allowed)}")
-
-    def required(self, table: Mapping[str, Any], k: str, key: str) -> Any:
-        """``table[k]``, or a "missing key" error."""
-        if k not in table:
-            raise self.fail(_join(key, k), "missing key")
-        return table[k]
-
-    def number(self, value: Any, key: str, *, positive: bool = False,
-               nonnegative: bool = False, allow_inf: bool = False) -> float:
-        """``value`` as a float (``"inf"`` allowed with ``allow_inf``)."""
-        if allow_inf and isinstance(value, str) and value.lower() in ("inf", "infinity"):
-            return math.inf
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"expected a number, got {_show(value)}")
-        x = float(value)
-        if math.isnan(x) or (math.isinf(x) and not allow_inf):
-            raise self.fail(key, f"expected a finite number, got {x}")
-        if positive and not x > 0:
-            raise self.fail(key, f"must be > 0, got {value}")
-        if nonnegative and not x >= 0:
-            raise self.fail(key, f"must be >= 0, got {value}")
-        return x
-
-    def integer(self, value: Any, key: str, *, minimum: int | None = None) -> int:
-        """``value`` as an int (not a bool)."""
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"expected an integer, got {_show(value)}")
-        if minimum is not None and value < minimum:
-            raise self.fail(key, f"must be >= {minimum}, got {value}")
-        return value
-
-    def string(self, value: Any, key: str) -> str:
-        """``value`` as a non-empty str."""
-        if not isinstance(value, str) or not value:
-            raise self.fail(key, f"expected a non-empty string, got {_show(value)}")
-        return value
-
-    def point(self, value: Any, key: str) -> tuple[float, float]:
-        """``value`` as a point ``[x, y]``."""
-        if not isinstance(value, list) or len(value) != 2:
-            raise self.fail(key, f"expected a point [x, y], got {_show(value)}")
-        return (self.number(value[0], f"{key}[0]"), self.number(value[1], f"{key}[1]"))
-
-    def interval(self, value: Any, key: str, *, positive: bool = False,
-                 nonnegative: bool = False, allow_inf: bool = False) -> tuple[float, float]:
-        """A number ``x`` (the interval ``[x, x]``) or ``[lo, hi]``."""
-        if isinstance(value, list):
-            if len(value) != 2:
-                raise self.fail(key, f"expected a number or [low, high], got {_show(value)}")
-            lo = self.number(value[0], f"{key}[0]", positive=positive,
-                             nonnegative=nonnegative, allow_inf=allow_inf)
-            hi = self.number(value[1], f"{key}[1]", positive=positive,
-                             nonnegative=nonnegative, allow_inf=allow_inf)
-            if hi < lo:
-                raise self.fail(key, f"expected low <= high, got {value}")
-            return (lo, hi)
-        x = self.number(value, key, positive=positive, nonnegative=nonnegative,
-                        allow_inf=allow_inf)
-        return (x, x)
-
-    def int_interval(self, value: Any, key: str, minimum: int) -> tuple[int, int]:
-        """An integer ``n`` (``[n, n]``) or ``[lo, hi]``."""
-        if isinstance(value, list):
-            if len(value) != 2:
-                raise self.fail(key, f"expected an integer or [low, high], got {_show(value)}")
-            lo = self.integer(value[0], f"{key}[0]", minimum=minimum)
-            hi = self.integer(value[1], f"{key}[1]", minimum=minimum)
-            if hi < lo:
-                raise self.fail(key, f"expected low <= high, got {value}")
-            return (lo, hi)
-        x = self.integer(value, key, minimum=minimum)
-        return (x, x)
-
-
-def _show(value: Any) -> str:
-    kind = {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-    return f"{kind} {value!r}"
-
-
-def _join(key: str, k: str | int) -> str:
-    if isinstance(k, int):
-        return f"{key}[{k}]"
-    return f"{key}.{k}" if key else k
-
-
-def lookup_at(ck: Checker, registry: Mapping[str, Any], value: Any, key: str, what: str
-              ) -> Any:
-    """:func:`lookup` of the name at ``key``, its error naming the file and the key."""
-    name = ck.string(value, key)
-    try:
-        return lookup(registry, name, what)
-    except ExperimentError as exc:
-        raise ck.fail(key, str(exc)) from None
 
 
 # --------------------------------------------------------------------------- specs
@@ -552,87 +385,9 @@ class ExperimentSpec:
 
 # --------------------------------------------------------------------------- files
 
-SHIPPED_DIR = Path(__file__).resolve().parent / "data"
 """The folder of the experiment files that ship with the package."""
 
 
-def shipped_experiments() -> dict[str, Path]:
-    """The experiment files shipped with the package, by name (the file's stem)."""
-    return {p.stem: p for p in sorted(SHIPPED_DIR.glob("*.toml"))}
-
-
-def experiment_path(target: str | Path) -> Path:
-    """The TOML file that ``target`` names.
-
-    Parameters
-    ----------
-    target : str or Path
-        A path to a TOML file, or the name of a shipped experiment (``"paper"``,
-        ``"fig1"``, ...: :func:`shipped_experiments`). A path that does not exist,
-        whose folder is named ``experiments`` and whose stem names a shipped
-        experiment (``experiments/paper.toml``, as in a checkout of the repository)
-        reads the shipped file.
-
-    Raises
-    ------
-    ExperimentError
-        ``target`` is neither a file nor a shipped name; the message lists the
-        shipped names, and the nearest one when it looks like a typo.
-    """
-    if not isinstance(target, (str, os.PathLike)):
-        raise InvalidTypeError(f"experiment: expected a shipped experiment's name or a TOML "
-                               f"file, got {type(target).__name__} {target!r}")
-    if str(target) == "":
-        raise ExperimentError("experiment: empty name; give a shipped experiment's name "
-                              f"({', '.join(shipped_experiments())}) or a TOML file")
-    path = Path(target)
-    if path.exists():
-        return path
-    shipped = shipped_experiments()
-    text = str(target)
-    if text in shipped:
-        return shipped[text]
-    if path.suffix == ".toml" and path.parent.name == "experiments" and path.stem in shipped:
-        return shipped[path.stem]
-    if path.suffix != ".toml" and "/" not in text and os.sep not in text:
-        raise ExperimentError(f"unknown experiment {text!r}; {did_you_mean(text, list(shipped))}"
-                              f"shipped: {sorted(shipped)} (or give a TOML file)")
-    return path
-
-
-def read_experiment(path: str | Path) -> tuple[str, Path]:
-    """The text of the experiment file that ``path`` names, and its path.
-
-    Parameters
-    ----------
-    path : str or Path
-        A TOML file or a shipped experiment's name (:func:`experiment_path`).
-
-    Raises
-    ------
-    ExperimentError
-        The file cannot be read, is not a regular file or is not UTF-8 text.
-    ResourceLimitError
-        It is larger than :data:`qpformation.limits.MAX_EXPERIMENT_BYTES`.
-    """
-    path = experiment_path(path)
-    if path.exists() and not path.is_dir() and not path.is_file():
-        raise ExperimentError(f"{path}: not a TOML file (not a regular file)")
-    limit = limits.MAX_EXPERIMENT_BYTES
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise ExperimentError(f"{path}: cannot read the experiment file ({exc.strerror})"
-                              ) from None
-    if len(data) > limit:
-        raise ResourceLimitError(f"{path}: an experiment file of more than "
-                                 f"{limits.format_bytes(limit)}, over the limit "
-                                 "(qpformation.limits.MAX_EXPERIMENT_BYTES); is it one?")
-    try:
-        return data.decode("utf-8-sig"), path   # a byte-order mark is dropped
-    except UnicodeDecodeError:
-        raise ExperimentError(f"{path}: not a TOML file (not UTF-8 text)") from None
 
 
 def parse_spec(text: str, source: str = "<experiment>",
@@ -662,9 +417,9 @@ def parse_spec(text: str, source: str = "<experiment>",
         doc = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{source}: not a TOML file ({exc})") from None
-    ck.keys(doc, _TOP_KEYS, "")
+    ck.keys(doc, TOP_KEYS, "")
     exp = ck.table(doc.get("experiment", {}), "experiment")
-    ck.keys(exp, _EXPERIMENT_KEYS, "experiment")
+    ck.keys(exp, EXPERIMENT_KEYS, "experiment")
     name = ck.string(exp.get("name", default_name), "experiment.name")
     if not name.isprintable():
         raise ck.fail("experiment.name", f"must be printable (no line breaks or control "
@@ -672,7 +427,7 @@ def parse_spec(text: str, source: str = "<experiment>",
     seed = ck.integer(exp.get("seed", 0), "experiment.seed", minimum=0)
     description = exp.get("description", "")
     if not isinstance(description, str):
-        raise ck.fail("experiment.description", f"expected a string, got {_show(description)}")
+        raise ck.fail("experiment.description", f"expected a string, got {show(description)}")
     scen = ck.table(ck.required(doc, "scenario", ""), "scenario")
     sweep = _parse_sweep(ck, doc.get("sweep"), scen)
     controllers = _parse_controllers(ck, ck.required(doc, "controllers", ""),
@@ -692,7 +447,7 @@ def _parse_controllers(ck: Checker, value: Any, instances: int, sweep: bool
     """``[[controllers]]``; ``instances`` is the sweep's (1 without ``[sweep]``)."""
     if not isinstance(value, list) or not value:
         raise ck.fail("controllers", f"expected a non-empty array of tables or names, "
-                                     f"got {_show(value)}")
+                                     f"got {show(value)}")
     specs: list[ControllerSpec] = []
     for k, item in enumerate(value):
         key = f"controllers[{k}]"
@@ -742,7 +497,7 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
     if value is None:
         return SweepSpec()
     tab = ck.table(value, "sweep")
-    ck.keys(tab, _SWEEP_KEYS, "sweep")
+    ck.keys(tab, SWEEP_KEYS, "sweep")
     asked = tab.get("instances", 1)
     if isinstance(asked, (int, float)) and not isinstance(asked, bool) and math.isfinite(asked):
         try:
@@ -762,7 +517,7 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
     faults = None
     if "faults" in tab:
         ft = ck.table(tab["faults"], "sweep.faults")
-        ck.keys(ft, _SWEEP_FAULT_KEYS, "sweep.faults")
+        ck.keys(ft, SWEEP_FAULT_KEYS, "sweep.faults")
         kind = lookup_at(ck, FAULTS, ft.get("type", "stop"), "sweep.faults.type", "fault")
         count = ck.int_interval(ft.get("count", 1), "sweep.faults.count", minimum=0)
         who = ft.get("robots", "followers")
@@ -776,7 +531,7 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
             rob = tuple(ck.string(r, f"sweep.faults.robots[{i}]") for i, r in enumerate(who))
         else:
             raise ck.fail("sweep.faults.robots", f"expected \"followers\", \"all\" or a list "
-                                                 f"of robot names, got {_show(who)}")
+                                                 f"of robot names, got {show(who)}")
         start = ck.interval(ck.required(ft, "start", "sweep.faults"), "sweep.faults.start",
                             nonnegative=True)
         dur = ck.interval(ft.get("duration", "inf"), "sweep.faults.duration", positive=True,
@@ -798,7 +553,7 @@ def _parse_sweep_world(ck: Checker, value: Any, scen: Mapping[str, Any]) -> Swee
     """``[sweep.world]``: a random sphere world per instance."""
     key = "sweep.world"
     tab = ck.table(value, key)
-    ck.keys(tab, _SWEEP_WORLD_KEYS, key)
+    ck.keys(tab, SWEEP_WORLD_KEYS, key)
     if "world" in scen:
         raise ck.fail(key, "give either scenario.world (one world) or sweep.world (a random "
                            "world per instance), not both")

@@ -34,9 +34,10 @@ def first_sample(t: float, dt: float) -> float:
     dt : float
         The control period [s], ``> 0``.
     """
-    if math.isinf(t):
+    ratio = t / dt
+    if math.isinf(ratio):
         return math.inf
-    k = max(0, math.ceil(t / dt))
+    k = max(0, math.ceil(ratio))
     while k > 0 and (k - 1) * dt >= t:
         k -= 1
     while k * dt < t:

@@ -14,25 +14,25 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import CriticalBandWarning, NonFiniteError
-from .constraints import RangeConstraint
+from ..errors import NonFiniteError
 
 if TYPE_CHECKING:
     from .network import Network
-    from .scenario import Scenario
 
-__all__ = ["check_band", "check_finite", "check_history", "check_step"]
+__all__ = ["check_finite", "check_history", "check_step"]
 
 FloatArray = NDArray[np.float64]
 
 _HINT = "(a gain, a user function or a value that overflows float64?)"
+
+
+_UNITS = {"command": "m/s", "velocity": "m/s", "position": "m"}
 
 
 def check_finite(values: Any, names: Sequence[str], t: float, quantity: str,
@@ -132,60 +132,3 @@ def check_history(robots: Sequence[str], t: FloatArray, arrays: dict[str, FloatA
     check_finite(a[k], names, float(t[k]), quantity, _UNITS.get(quantity, ""), kind)
 
 
-_UNITS = {"command": "m/s", "velocity": "m/s", "position": "m"}
-
-
-def check_band(scenario: Scenario, stacklevel: int = 2) -> None:
-    """Warn if a constraint's critical band is thinner than one control period's travel.
-
-    In one period ``dt`` [s] each robot moves at most ``max_speed·dt`` [m], so the
-    two robots of an edge change their distance by at most ``2·max_speed·dt``. For
-    a :class:`~qpformation.RangeConstraint` the band is ``radius − critical_radius``
-    [m]; for any other constraint the change of ``g`` in one period is estimated to
-    first order, ``(‖∂g/∂q_source‖ + ‖∂g/∂q_target‖)·max_speed·dt``, from the
-    gradients at the formation set-points and at the start, and compared with
-    ``|δ|``.
-
-    Warns
-    -----
-    CriticalBandWarning
-        Naming the first such edge, its band and the travel (and how many more).
-    """
-    net = scenario.network
-    if net.m == 0:
-        return
-    travel = net.max_speed * scenario.dt
-    step = f"2 × max_speed {net.max_speed:g} m/s × dt {scenario.dt:g} s = {2 * travel:.4g} m"
-    thin: list[tuple[int, str]] = []
-    general: list[int] = []
-    for e, c in enumerate(net.constraints):
-        if isinstance(c, RangeConstraint):
-            band = c.radius - c.critical_radius
-            if band <= 2 * travel:
-                thin.append((e, f"its critical band (radius {c.radius:g} m − critical_radius "
-                                f"{c.critical_radius:.10g} m = {band:.4g} m) is not wider than "
-                                f"what its robots travel in one step ({step})"))
-        else:
-            general.append(e)
-    if general:
-        sp = scenario.formation.setpoints()
-        rows = np.array(general)
-        change = np.zeros(len(rows))
-        for q in (np.array([sp[r] for r in net.robots]), scenario.initial_positions()):
-            _, gs, gt = net.evaluate(q[net.source], q[net.target])
-            change = np.maximum(change, (np.linalg.norm(gs[rows], axis=1)
-                                         + np.linalg.norm(gt[rows], axis=1)) * travel)
-        for e, dg in zip(general, change):
-            if abs(net.delta[e]) <= dg:
-                thin.append((int(e), f"its critical band |δ| = {abs(net.delta[e]):.4g} is not "
-                                     f"wider than the change of g in one step, about {dg:.4g} "
-                                     f"(‖∇g‖ × max_speed {net.max_speed:g} m/s × dt "
-                                     f"{scenario.dt:g} s, at the set-points)"))
-    if thin:
-        thin.sort()
-        e, why = thin[0]
-        more = f" (and {len(thin) - 1} more edges)" if len(thin) > 1 else ""
-        warnings.warn(f"constraint {net.constraints[e].label}: {why}{more}; a robot can cross "
-                      "from SAFE to UNSAFE between two samples without the CRITICAL law "
-                      "acting: use a smaller dt or a wider band", CriticalBandWarning,
-                      stacklevel=stacklevel)

@@ -22,6 +22,7 @@ from .faults import Fail, Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
 from .robots import RobotModel, SingleIntegrator
 from .scenario import Scenario
+from .sensing import Sensing
 
 __all__ = ["paper_fig1", "paper_line", "random_faulted_tree", "random_tree"]
 
@@ -318,8 +319,6 @@ def random_faulted_tree(n: int, *, seed: int = 0, fault_count: Sequence[int] = (
 jitter, duration, dt, name
         As :func:`random_tree` [m, m/s, s].
     """
-    from .sensing import Sensing
-
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise InvalidInputError(f"random_faulted_tree: n must be an integer >= 2, got {n!r}")
     n = int(n)

@@ -41,7 +41,7 @@ _CLARABEL_FALLBACK: dict[str, Any] = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10
                                       "tol_feas": 1e-10, "tol_ktratio": 1e-8}
 
 
-class _Param:
+class ParametrizedQP:
     def __init__(self, rows: int):
         self.u = cp.Variable(2)
         self.q = cp.Parameter(2)
@@ -79,7 +79,7 @@ class CvxpyBackend:
         self.solver = solver
         self.options = {**CLARABEL_DEFAULTS, **options} if solver == "CLARABEL" else options
         self.name = f"cvxpy:{solver}"
-        self._problems: dict[int, _Param] = {}
+        self._problems: dict[int, ParametrizedQP] = {}
         # a failed solve is repeated cold (no reuse of the solver object), then, for
         # Clarabel with this backend's tolerances, at 1e-10
         self._attempts = [self.options, {**self.options, "warm_start": False}]
@@ -98,7 +98,7 @@ class CvxpyBackend:
         c = V[:, 1] * np.sqrt(max(w[1], 0.0))
         prm = self._problems.get(r)
         if prm is None:
-            prm = self._problems[r] = _Param(r)
+            prm = self._problems[r] = ParametrizedQP(r)
         prm.q.value = np.asarray(q, dtype=float)
         prm.c.value = c
         if r:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import InvalidInputError
 from .status import QPStatus
 
 __all__ = ["ExactBackend", "project", "project_xy", "solve_batch", "solve_many", "solve_single"]
@@ -415,7 +416,6 @@ class ExactBackend:
 
     def __init__(self, **options: Any):
         if options:
-            from ..errors import InvalidInputError
             raise InvalidInputError(f"the exact backend takes no options, got {sorted(options)}")
 
     def solve(self, P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray,

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
 from ..model.network import Network
+from . import osqp_
 from .status import QPStatus
 from .team import (
     CONE_BACKENDS,
@@ -81,7 +82,6 @@ class OSQPTeam:
     name = "osqp"
 
     def __init__(self, network: Network | TeamGraph, sides: int, **settings: Any):
-        from . import osqp_
 
         self._osqp = osqp_
         self.settings = {**osqp_.DEFAULTS, **TEAM_OSQP, **settings}

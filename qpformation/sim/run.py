@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import __version__
 from .._validate import checked_arguments, flag
+from .._version import __version__
 from ..controllers.base import Controller
 from ..errors import InvalidTypeError
 from ..model.scenario import Scenario

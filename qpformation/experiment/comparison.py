@@ -65,13 +65,13 @@ from .build import Experiment, load_experiment
 from .dask_ import ClusterFailure, close_client, connect
 from .executors import Interrupted, execute
 from .figures import comparison_figures, worst_run_figure
+from .files import shipped_experiments
 from .folder import check_writable, decide, inspect_folder, move_aside, write_meta
 from .lock import check_lock, drop_inherited_locks, locked
-from .plan import JOBS_PER_CORE, Run, chunks, plan, preflight
+from .planning import JOBS_PER_CORE, Run, chunks, plan, preflight
 from .report import write_report
 from .runfiles import read_run, read_runs, write_run
 from .runs import run_one
-from .spec import shipped_experiments
 from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = ["CompareResult", "compare", "replay_command", "resume_command"]

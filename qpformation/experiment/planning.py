@@ -7,10 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import (
-    ExperimentError,
-    QPFormationError,
-)
+from ..errors import ExperimentError, QPFormationError
 from .build import Experiment
 from .figures import safe_name
 
