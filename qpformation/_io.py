@@ -1,14 +1,22 @@
-"""Atomic file writes (private): nothing half-written is ever left under a final name."""
+"""The process's files and streams (private): atomic writes, and C output silenced or caught.
+
+:func:`atomic_write` leaves nothing half-written under a final name; :func:`silenced`
+sends the C-level standard output (and error) of a solver to ``/dev/null`` or to a
+buffer, the one place where file descriptors are redirected.
+"""
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "is_temporary"]
+__all__ = ["Caught", "atomic_write", "is_temporary", "silenced"]
 
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
@@ -48,3 +56,53 @@ def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "w") -> No
 def is_temporary(name: str) -> bool:
     """Whether ``name`` is a temporary file left by an interrupted :func:`atomic_write`."""
     return name.startswith(".") and name.endswith(".tmp")
+
+
+try:
+    _LIBC: Any = ctypes.CDLL(None)
+except OSError:  # pragma: no cover - a platform without a C library to flush
+    _LIBC = None
+_DEPTH = [0]
+
+
+class Caught:
+    """What :func:`silenced` caught (``capture=True``): the text, once the block has ended."""
+
+    text: str = ""
+
+
+@contextmanager
+def silenced(capture: bool = False, stderr: bool = False) -> Iterator[Caught]:
+    """Send the process's C-level standard output to ``/dev/null`` (or a buffer) for a block.
+
+    OSQP prints "Polishing not needed" from C whatever its ``verbose`` says, so the
+    solvers' calls run inside this. Python's and C's buffers are flushed before the
+    streams come back. Nested blocks cost nothing (the outermost one redirects), but for
+    ``capture=True``, which always catches its own block's output (standard output, and
+    standard error with ``stderr=True``) into :attr:`Caught.text`.
+    """
+    caught = Caught()
+    if _DEPTH[0] and not capture:
+        yield caught
+        return
+    fds = (1, 2) if stderr else (1,)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(fd) for fd in fds]
+    sink = tempfile.TemporaryFile() if capture else open(os.devnull, "wb")  # noqa: SIM115
+    for fd in fds:
+        os.dup2(sink.fileno(), fd)
+    _DEPTH[0] += 1
+    try:
+        yield caught
+    finally:
+        _DEPTH[0] -= 1
+        if _LIBC is not None:
+            _LIBC.fflush(None)                    # C's buffers, before the streams come back
+        for fd, old in zip(fds, saved):
+            os.dup2(old, fd)
+            os.close(old)
+        if capture:
+            sink.seek(0)
+            caught.text = sink.read().decode(errors="replace")
+        sink.close()

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from .model.modes import classify
 from .model.network import Network
 from .model.potentials import gradients
+from .model.robots import saturate
 
 __all__ = ["TeamTerms", "motion_deviation", "nearest_active", "team_terms"]
 
@@ -89,9 +90,8 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> Floa
     command; it is 0 wherever the controller leaves eq. 3 alone.
     """
     k = len(u)
-    both = np.concatenate([np.asarray(u, dtype=float), np.asarray(u_nom, dtype=float)])
-    speed = np.sqrt(np.einsum("ij,ij->i", both, both))
-    both *= np.minimum(1.0, max_speed / np.maximum(speed, 1e-300))[:, None]   # sat, both
+    both = saturate(np.concatenate([np.asarray(u, dtype=float),
+                                    np.asarray(u_nom, dtype=float)]), max_speed)[0]
     d = both[:k] - both[k:]
     return np.asarray(np.einsum("ij,ij->i", d, d))
 

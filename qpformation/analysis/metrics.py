@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
-from ..laws import nearest_active
+from ..laws import motion_deviation, nearest_active
 from ..model.modes import Mode
 from ..model.scenario import Scenario
 from ..qp.status import QPStatus
@@ -75,7 +75,7 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     if net.robots != result.robots:
         raise InvalidInputError(f"alpha_bounds: the scenario's robots {list(net.robots)} are "
                                 f"not the result's {list(result.robots)}")
-    grad_phi = result.positions - result.setpoints()
+    grad_phi = result.potential_gradients()
     out = np.full(result.modes.shape, np.nan)
     for k, q in enumerate(result.positions):
         critical = result.modes[k] == Mode.CRITICAL
@@ -95,7 +95,9 @@ def price_of_safety(result: SimResult) -> np.ndarray:
     """``Σᵢ‖sat(u_i) − sat(u_nom,i)‖²`` at every sample (T,) [m²/s²].
 
     ``u_i`` is the recorded command, ``u_nom,i = −k∇φ_i`` eq. 3 on the true positions
-    (``k``: the controller's ``gain``, 1 if it records none) and ``sat`` the saturation
+    (``∇φ`` the laws' own, the navigation function's for a lead in a world:
+    :meth:`~qpformation.SimResult.potential_gradients`; ``k``: the controller's
+    ``gain``, 1 if it records none) and ``sat`` the saturation
     by norm to the robots' speed limit: how far the commanded motion is from the
     motion eq. 3 would command, whatever the controller (the closed-form law included).
     NaN if the run's metadata has no speed limit.
@@ -105,14 +107,12 @@ def price_of_safety(result: SimResult) -> np.ndarray:
     vmax = result.meta.get("scenario", {}).get("robot", {}).get("max_speed")
     if vmax is None:
         return np.full(len(result.t), np.nan)
-    def sat(a: np.ndarray) -> np.ndarray:
-        speed = np.linalg.norm(a, axis=-1, keepdims=True)
-        return a * np.minimum(1.0, float(vmax) / np.maximum(speed, 1e-300))
-
+    T, n = result.modes.shape
     with np.errstate(over="ignore", invalid="ignore"):    # a loaded file's wild values
-        u_nom = -gain * (result.positions - result.setpoints())       # eq. 3, ∇φ of §III
-        d = sat(result.commands) - sat(u_nom)
-        return np.asarray(np.einsum("tij,tij->t", d, d))
+        u_nom = -gain * result.potential_gradients()                  # eq. 3
+        dev = motion_deviation(result.commands.reshape(T * n, 2), u_nom.reshape(T * n, 2),
+                               float(vmax))
+    return np.asarray(dev.reshape(T, n).sum(axis=1))
 
 
 def mode_switches(result: SimResult) -> np.ndarray:

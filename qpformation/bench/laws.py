@@ -30,7 +30,7 @@ import hashlib
 import statistics
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -49,31 +49,15 @@ from ..sim.batch import simulate_batch_iter
 from ..sim.result import SimResult
 from ..sim.run import simulate
 from . import qp as benchmarks
+from .timing import time_call
 
 __all__ = ["NOISY", "batch_rows", "batch_sweep", "bench_scenario", "bench_world",
-           "closed_form_rows", "main", "navigation_rows", "time_call"]
+           "closed_form_rows", "main", "navigation_rows"]
 
 
 #: The noisy sweep's sensing: 1 cm noise, 0.1 s latency, 10 % of messages lost (as
 #: the imperfect instances of the shipped ``montecarlo`` experiment).
 NOISY = Sensing(noise_std=0.01, latency=0.1, loss_probability=0.1)
-
-
-def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
-    """Median wall time [s] of ``fn()`` over ``repeats`` timed batches (after one warm-up)."""
-    fn()
-    number = 1
-    t0 = time.perf_counter()
-    fn()
-    one = max(time.perf_counter() - t0, 1e-7)
-    number = max(1, int(min_time / repeats / one))
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        samples.append((time.perf_counter() - t0) / number)
-    return statistics.median(samples)
 
 
 def bench_scenario(n: int, seed: int = 0, steps: int = 20):

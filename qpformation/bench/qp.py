@@ -25,8 +25,6 @@ so that both see the same machine load.
 
 from __future__ import annotations
 
-import math
-import time
 import warnings
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -34,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import silenced
 from ..controllers.central import CentralisedQP
 from ..controllers.closed_form import ClosedFormSwitching
 from ..controllers.qp_filter import QPSafetyFilter
@@ -48,6 +47,7 @@ from ..qp.options import FilterOptions
 from ..qp.osqp_ import DEFAULTS
 from ..qp.problem import QPBatch
 from ..qp.rows import assemble
+from .timing import time_calls
 
 __all__ = ["ROBOTARIUM_MS", "bench_rows"]
 
@@ -63,28 +63,9 @@ def _row(**kw: Any) -> dict[str, Any]:
     return out
 
 
-def _timer(fn: Callable[[], Any], min_time: float) -> tuple[Callable[[], float], int]:
-    t0 = time.perf_counter()
-    fn()
-    once = max(time.perf_counter() - t0, 1e-7)
-    inner = max(1, int(min_time / once))
-
-    def run() -> float:
-        t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        return (time.perf_counter() - t) / inner
-    return run, inner
-
-
 def _best(fns: Sequence[Callable[[], Any]], repeats: int, min_time: float) -> list[float]:
-    """Best mean time of each function, timed in alternation."""
-    runs = [_timer(f, min_time)[0] for f in fns]
-    best = [math.inf] * len(fns)
-    for _ in range(repeats):
-        for i, r in enumerate(runs):
-            best[i] = min(best[i], r())
-    return best
+    """Best per-call time of each function, timed in alternation (:func:`.timing.time_calls`)."""
+    return time_calls(fns, repeats, min_time, min)
 
 
 def _scenario(n: int, seed: int, jitter: float) -> Any:
@@ -297,7 +278,7 @@ def _bench_central(n: int, seed: int, jitter: float, repeats: int, min_time: flo
         c.reset(net, sc.dt)
         c.compute(net, views)                           # set up once, then updated
         ctrls.append(c)
-    with _quiet_stdout(True):
+    with silenced():
         t_ex, t_p, t_s = _best([partial(ex.compute, net, views)]
                                + [partial(c.compute, net, views) for c in ctrls],
                                repeats, min_time)
@@ -349,7 +330,7 @@ def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,
     elif name == "qpsolvers":
         raws.append(("raw daqp direct", _raw_daqp(probs)))
         raws.append(("raw qpsolvers + daqp", _raw_qpsolvers(probs, "daqp")))
-    with _quiet_stdout(name == "osqp"):
+    with silenced():
         times = _best([step] + [r for _, r in raws], repeats, min_time)
     per = min(solve_times) if solve_times else NAN
     out = [_row(size=float(n), row=f"qp-{name} team step", team_step_ms=times[0] * 1e3,
@@ -364,30 +345,3 @@ def _bench_backend(name: str, n: int, net: Any, views: Any, batch: QPBatch,
                      note=f"ratio = qp-{name} per-robot cost / this")
         out.append(r)
     return out
-
-
-class _quiet_stdout:
-    """Silence C-level standard output (OSQP's polishing message) while timing."""
-
-    def __init__(self, on: bool):
-        self.on = on
-        self.saved = -1
-
-    def __enter__(self) -> None:
-        if self.on:
-            import os
-            import sys
-
-            sys.stdout.flush()
-            self.saved = os.dup(1)
-            null = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(null, 1)
-            os.close(null)
-
-    def __exit__(self, *exc: Any) -> None:
-        if self.saved >= 0:
-            import os
-
-            os.dup2(self.saved, 1)
-            os.close(self.saved)
-            self.saved = -1

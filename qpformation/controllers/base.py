@@ -20,8 +20,9 @@ from ..errors import InvalidInputError, InvalidTypeError
 from ..model.network import Network
 from ..model.scenario import Scenario
 from ..model.views import Views, perfect_views
+from ..qp.status import QPStatus
 
-__all__ = ["ControlOutput", "Controller", "control_step"]
+__all__ = ["ControlOutput", "Controller", "control_step", "step_info"]
 
 FloatArray = NDArray[np.float64]
 
@@ -123,3 +124,26 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     v.real(t, "t")
     controller.reset(net, scenario.dt)
     return controller.compute(net, perfect_views(net, q, t, vel))
+
+
+_RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))
+_STOPPED = int(QPStatus.STOPPED)
+
+
+def step_info(status: NDArray[np.int8], rows: NDArray[Any], solve_time: FloatArray,
+              deviation: FloatArray, scale: FloatArray | None = None) -> dict[str, NDArray[Any]]:
+    """The per-robot facts (n,) of a QP controller's step: its ``ControlOutput.info``.
+
+    ``status`` (:class:`~qpformation.qp.QPStatus`), ``relaxed`` and ``stopped`` (bool,
+    from the status), ``rows`` (rows of the robot's QP, int16), ``solve_time`` [s],
+    ``deviation`` (``‖sat(u) − sat(u_nom)‖²`` [m²/s²], the price of safety of the robot's
+    motion, :func:`~qpformation.laws.motion_deviation`) and, with the sampled condition,
+    ``scale`` (the scale-back factor).
+    """
+    info: dict[str, NDArray[Any]] = {
+        "status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
+        "stopped": status == _STOPPED, "rows": np.asarray(rows).astype(np.int16, copy=False),
+        "solve_time": solve_time, "deviation": deviation}
+    if scale is not None:
+        info["scale"] = scale
+    return info

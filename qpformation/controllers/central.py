@@ -21,6 +21,7 @@ from ..model.graphs import ConstraintGraph, FormationGraph
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views, perfect_views
+from ..qp.ladder import check_policy
 from ..qp.options import SAFETY
 from ..qp.rows import check_sampled_scope
 from ..qp.status import QPStatus
@@ -33,7 +34,7 @@ from ..qp.team import (
     central_scale,
 )
 from ..qp.team_solvers import TeamSolver, make_team_solver, solve_central
-from .base import ControlOutput
+from .base import ControlOutput, step_info
 
 __all__ = ["CentralisedQP", "central_optimum"]
 
@@ -156,9 +157,7 @@ class CentralisedQP:
         if isinstance(sides, bool) or not isinstance(sides, (int, np.integer)) or sides < 4:
             raise InvalidInputError(f"CentralisedQP.sides must be an integer >= 4, "
                                     f"got {sides!r}")
-        if on_infeasible not in ("relax", "raise", "stop"):
-            raise InvalidInputError("CentralisedQP.on_infeasible must be 'relax', 'raise' or "
-                                    f"'stop', got {on_infeasible!r}")
+        check_policy(on_infeasible, "CentralisedQP")
         if name is not None and (not isinstance(name, str) or not name):
             raise InvalidInputError(f"CentralisedQP.name must be a non-empty string, "
                                     f"got {name!r}")
@@ -312,17 +311,9 @@ class CentralisedQP:
         u = terms.u_nom.copy()                 # robots in no row: eq. 3, as the law
         u[inq] = x[inq]
         status = np.where(inq, code, int(QPStatus.SKIPPED)).astype(np.int8)
-        relaxed = (status == int(QPStatus.RELAXED_POSITIVITY)) | (
-            status == int(QPStatus.RELAXED_RATES))
         alpha = np.full(n, np.nan)
-        info: dict[str, NDArray[Any]] = {
-            "status": status, "relaxed": relaxed,
-            "stopped": status == int(QPStatus.STOPPED),
-            "rows": np.where(inq, rows, 0).astype(np.int16),
-            "solve_time": np.where(inq, took, 0.0),
-            "deviation": motion_deviation(u, terms.u_nom, pr.vmax)}
-        if scale is not None:
-            info["scale"] = scale
+        info = step_info(status, np.where(inq, rows, 0), np.where(inq, took, 0.0),
+                         motion_deviation(u, terms.u_nom, pr.vmax), scale)
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
 
 

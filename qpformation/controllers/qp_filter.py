@@ -34,20 +34,18 @@ from ..laws import motion_deviation, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
-from ..qp.backends import POLICIES, Backend, make_backend, solve_batch
+from ..qp.backends import Backend, make_backend, solve_batch
+from ..qp.ladder import check_policy
 from ..qp.options import FilterOptions
 from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
 from ..qp.sampled import sampled_scale
-from ..qp.status import QPStatus
-from .base import ControlOutput
+from .base import ControlOutput, step_info
 
 __all__ = ["QPSafetyFilter"]
 
 FloatArray = NDArray[np.float64]
 
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
-_RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))
-_STOPPED = int(QPStatus.STOPPED)
 
 
 @v.checked_arguments
@@ -188,9 +186,7 @@ class QPSafetyFilter:
                 slack_weight=slack_weight)
         except InvalidInputError as exc:
             raise type(exc)(f"QPSafetyFilter.{exc}") from None
-        if on_infeasible not in POLICIES[:3]:
-            raise InvalidInputError("QPSafetyFilter.on_infeasible must be 'relax', 'raise' or "
-                                    f"'stop', got {on_infeasible!r}")
+        check_policy(on_infeasible, "QPSafetyFilter")
         if not isinstance(backend, str):
             raise InvalidInputError(f"QPSafetyFilter.backend must be a name, got {backend!r}")
         if name is not None and (not isinstance(name, str) or not name):
@@ -316,11 +312,7 @@ class QPSafetyFilter:
             alpha[rows] = np.where(batch.modes == _CRITICAL,
                                    batch.nearest_dual(sol.z) / opts.gain, np.nan)
             deviation[rows] = motion_deviation(x, terms.u_nom[rows], net.max_speed)
-        info = {"status": status, "relaxed": (status == _RELAXED[0]) | (status == _RELAXED[1]),
-                "stopped": status == _STOPPED, "rows": nrows, "solve_time": stime,
-                "deviation": deviation}
-        if scale is not None:
-            info["scale"] = scale
+        info = step_info(status, nrows, stime, deviation, scale)
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
 
 

@@ -62,9 +62,9 @@ def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
 
     Parameters
     ----------
-    own : ndarray (n, 2)
-        Each robot's own position [m].
-    leader_seen : ndarray (n, 2)
+    own : ndarray (..., n, 2)
+        Each robot's own position [m] (any leading axes: a run's samples, say).
+    leader_seen : ndarray (..., n, 2)
         Each follower's view of its leader [m] (the lead's row is ignored).
     offset : ndarray (n, 2)
         Each follower's set-point offset [m] (the lead's row is ignored).
@@ -77,13 +77,22 @@ def gradients(own: FloatArray, leader_seen: FloatArray, offset: FloatArray,
         the leads of a batch, each in its own world, in one pass
         (:func:`~qpformation.world.gradients_of_many`).
     """
-    grad = own - leader_seen - offset
-    grad[is_lead] = own[is_lead] - goal
+    grad = own - leader_seen - offset                                   # §III
+    if own.ndim == 2:
+        grad[is_lead] = own[is_lead] - goal
+    else:
+        grad[..., is_lead, :] = own[..., is_lead, :] - goal
     if any(nf is not None for nf in navigation):
         leads = np.flatnonzero(is_lead)
         worlds = _worlds(navigation)
         rows = leads[worlds.index]
-        grad[rows] = worlds.scale[:, None] * gradients_of_many(worlds.navs, own[rows])
+        if own.ndim == 2:
+            grad[rows] = worlds.scale[:, None] * gradients_of_many(worlds.navs, own[rows])
+        else:                                     # every sample's lead in one pass
+            lead = own[..., rows, :]
+            many = worlds.navs * (lead.size // (2 * len(rows)))
+            grad[..., rows, :] = worlds.scale[:, None] * gradients_of_many(
+                many, lead.reshape(-1, 2)).reshape(lead.shape)
     return grad
 
 

@@ -24,10 +24,10 @@ from ..errors import (
     InfeasibleQP,
     InvalidInputError,
     QPFormationWarning,
-    SolverError,
 )
 from ..model.network import Network
 from . import exact
+from .ladder import POLICIES, check_policy, climb, infeasible_error
 from .problem import QPBatch, QPProblem, relax, relax_positivity, relax_rates
 from .solution import QPResult
 from .status import QPStatus, RowKind
@@ -40,7 +40,6 @@ FloatArray = NDArray[np.float64]
 _MODULES = {"exact": ("exact", "ExactBackend"), "osqp": ("osqp_", "OSQPBackend"),
             "cvxpy": ("cvxpy_", "CvxpyBackend"), "qpsolvers": ("qpsolvers_", "QPSolversBackend")}
 _TAKES_SOLVER = ("cvxpy", "qpsolvers")
-POLICIES = ("relax", "raise", "stop", "none")
 
 
 class Backend(Protocol):
@@ -280,15 +279,11 @@ def _many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray, gy:
             np.zeros(k, dtype=bool))
 
 
-def infeasible_error(problem: QPProblem) -> InfeasibleQP:
-    """The one :class:`~qpformation.InfeasibleQP` of the solve path, naming robot and rows."""
+def problem_error(problem: QPProblem) -> InfeasibleQP:
+    """The ladder's :class:`~qpformation.InfeasibleQP` for one robot's problem, naming its rows."""
     hard = problem.kinds != RowKind.POSITIVITY
-    rows = problem.row_labels(hard)
-    return InfeasibleQP(
-        f"robot {problem.robot!r}: its QP is infeasible even with the positivity row relaxed; "
-        f"hard rows {list(rows)} with b = {np.round(problem.b[hard], 6).tolist()} (use "
-        "on_infeasible='relax' or 'stop', or a larger max_speed)",
-        robot=problem.robot, rows=rows)
+    return infeasible_error(f"robot {problem.robot!r}: its QP", problem.robot,
+                            problem.row_labels(hard), problem.b[hard])
 
 
 def _unnamed_problem(batch: QPBatch, j: int) -> QPProblem:
@@ -302,18 +297,75 @@ def _unnamed_problem(batch: QPBatch, j: int) -> QPProblem:
                      int(batch.modes[j]), batch.u_nom[j].copy())
 
 
+class _BatchRungs:
+    """The ladder's rungs (:class:`~qpformation.qp.ladder.Rungs`) on a batch: one unit per robot."""
+
+    def __init__(self, batch: QPBatch, backend: Backend, slack_weight: float,
+                 network: Network | None, problem_of: Callable[[int], QPProblem] | None):
+        self.batch, self.backend, self.w = batch, backend, slack_weight
+        self.network, self.problem_of = network, problem_of
+        k, width = batch.h.shape
+        self.keys = batch.rows_of.tolist()
+        # robot names: per-robot backends name the robot in their errors
+        self.names = (_names(batch, network) if getattr(backend, "solve_many", None) is None
+                      else None)
+        self.x = np.full((k, 2), np.nan)
+        self.z = np.zeros((k, width))
+        self.times = np.zeros(k)
+
+    def solve(self, level: str, units: NDArray[np.intp]) -> NDArray[np.int8]:
+        b = self.batch
+        if level == "none":
+            # rows before the last slot (the positivity slot in the filter's layout)
+            x, z, found, times, decided = _many(self.backend, b.P, b.u_nom, b.gx, b.gy, b.h,
+                                                self.keys, self.names, b.constraint_counts())
+            self.x, self.z, self.times = x, z, times
+            status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE))
+            status[decided] = QPStatus.DECIDED_EXACTLY
+            return status.astype(np.int8)
+        P = None if b.P is None else b.P[units]
+        gx, gy, h = b.gx[units], b.gy[units], b.h[units]
+        if level == "positivity":
+            P, gx, gy, h = relax_positivity(P, gx, gy, h, b.kinds[units], self.w)
+        else:
+            h = relax_rates(h, b.kinds[units])
+        xr, zr, fr, tr, _ = _many(self.backend, P, b.u_nom[units], gx, gy, h,
+                                  [self.keys[i] for i in units], _pick(self.names, units))
+        ok = units[fr]
+        self.x[ok], self.z[ok] = xr[fr], zr[fr]
+        self.times[units] += tr
+        if level == "positivity":
+            self.z[ok] = np.where(b.kinds[ok] == RowKind.POSITIVITY, 0.0, self.z[ok])
+        return np.where(fr, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
+
+    def has_positivity(self, units: NDArray[np.intp]) -> NDArray[np.bool_]:
+        return np.asarray((self.batch.kinds[units] == RowKind.POSITIVITY).any(axis=1))
+
+    def stop(self, units: NDArray[np.intp]) -> None:
+        self.x[units], self.z[units] = 0.0, 0.0
+
+    def error(self, unit: int) -> InfeasibleQP:
+        problem_of = self.problem_of
+        if problem_of is None:
+            b, net = self.batch, self.network
+            problem_of = ((lambda i: b.problem(i, net, self.w)) if net is not None
+                          else (lambda i: _unnamed_problem(b, i)))
+        return problem_error(problem_of(unit))
+
+
 def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
                 slack_weight: float = 1e4, network: Network | None = None,
                 problem_of: Callable[[int], QPProblem] | None = None) -> BatchSolution:
     """Solve every robot's QP of a batch, with the one relaxation ladder.
 
-    The order is: the problems as built; for the robots left infeasible, the
-    positivity row relaxed to a slack of weight ``slack_weight``
-    (:func:`~qpformation.qp.relax_positivity`; every policy but ``"none"``); for those
-    still infeasible, under ``"relax"``, the negative rates relaxed to 0
-    (:func:`~qpformation.qp.relax_rates`: ``u = 0`` is then feasible); ``"stop"``
-    commands them zero; ``"raise"`` raises :class:`~qpformation.InfeasibleQP` naming
-    the robot and its rows; ``"none"`` leaves them unsolved (``INFEASIBLE``, x NaN).
+    The ladder (:func:`~qpformation.qp.ladder.climb`) with one unit per robot: the
+    problems as built; for the robots left infeasible, the positivity row relaxed to a
+    slack of weight ``slack_weight`` (:func:`~qpformation.qp.relax_positivity`; every
+    policy but ``"none"``); for those still infeasible, under ``"relax"``, the negative
+    rates relaxed to 0 (:func:`~qpformation.qp.relax_rates`: ``u = 0`` is then
+    feasible); ``"stop"`` commands them zero; ``"raise"`` raises
+    :class:`~qpformation.InfeasibleQP` naming the robot and its rows; ``"none"`` leaves
+    them unsolved (``INFEASIBLE``, x NaN).
 
     Parameters
     ----------
@@ -332,60 +384,10 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     -------
     BatchSolution
     """
-    if on_infeasible not in POLICIES:
-        raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
-    keys = batch.rows_of.tolist()
-    # robot names: per-robot backends name the robot in their errors
-    names = _names(batch, network) if getattr(backend, "solve_many", None) is None else None
-    # rows before the last slot (the positivity slot in the filter's layout)
-    counts = batch.constraint_counts()
-    x, z, found, times, decided = _many(backend, batch.P, batch.u_nom, batch.gx, batch.gy,
-                                        batch.h, keys, names, counts)
-    status = np.where(found, int(QPStatus.OPTIMAL), int(QPStatus.INFEASIBLE)).astype(np.int8)
-    status[decided] = QPStatus.DECIDED_EXACTLY
-    if found.all():
-        return BatchSolution(x, z, status, times)
-    if on_infeasible == "none":
-        return BatchSolution(x, z, status, times)
-    miss = np.flatnonzero(~found)
-    # 1. the positivity row relaxed to a slack (robots that have one)
-    pm = miss[(batch.kinds[miss] == RowKind.POSITIVITY).any(axis=1)]
-    if len(pm):
-        P = None if batch.P is None else batch.P[pm]
-        Pr, gx, gy, h = relax_positivity(P, batch.gx[pm], batch.gy[pm], batch.h[pm],
-                                         batch.kinds[pm], slack_weight)
-        xr, zr, fr, tr, _ = _many(backend, Pr, batch.u_nom[pm], gx, gy, h,
-                                  [keys[i] for i in pm], _pick(names, pm))
-        ok = pm[fr]
-        x[ok], z[ok], times[pm] = xr[fr], zr[fr], times[pm] + tr
-        z[ok] = np.where(batch.kinds[ok] == RowKind.POSITIVITY, 0.0, z[ok])
-        status[ok] = QPStatus.RELAXED_POSITIVITY
-        found[ok] = True
-    miss = np.flatnonzero(~found)
-    if len(miss) == 0:
-        return BatchSolution(x, z, status, times)
-    if on_infeasible == "raise":
-        j = int(miss[0])
-        if problem_of is None:
-            problem_of = ((lambda i: batch.problem(i, network, slack_weight))
-                          if network is not None else (lambda i: _unnamed_problem(batch, i)))
-        raise infeasible_error(problem_of(j))
-    if on_infeasible == "stop":
-        x[miss], z[miss] = 0.0, 0.0
-        status[miss] = QPStatus.STOPPED
-        return BatchSolution(x, z, status, times)
-    # 2. the negative rates relaxed to 0: u = 0 is feasible
-    P = None if batch.P is None else batch.P[miss]
-    h = relax_rates(batch.h[miss], batch.kinds[miss])
-    xr, zr, fr, tr, _ = _many(backend, P, batch.u_nom[miss], batch.gx[miss],
-                              batch.gy[miss], h, [keys[i] for i in miss], _pick(names, miss))
-    if not fr.all():
-        name = _names(batch, network)[int(miss[~fr][0])]
-        raise SolverError(f"backend {backend.name!r} found no optimum for robot "
-                          f"{name!r} of a relaxed QP that u = 0 satisfies")
-    x[miss], z[miss], times[miss] = xr, zr, times[miss] + tr
-    status[miss] = QPStatus.RELAXED_RATES
-    return BatchSolution(x, z, status, times)
+    check_policy(on_infeasible, "solve_batch", POLICIES)
+    rungs = _BatchRungs(batch, backend, slack_weight, network, problem_of)
+    status = climb(rungs, batch.size, on_infeasible)
+    return BatchSolution(rungs.x, rungs.z, status, rungs.times)
 
 
 def _batch_of(problem: QPProblem) -> QPBatch:
@@ -415,8 +417,7 @@ def solve_with(be: Backend, problem: QPProblem, on_infeasible: str = "relax",
     """
     if not isinstance(problem, QPProblem):
         raise InvalidInputError(f"qp.solve takes a QPProblem, got {type(problem).__name__}")
-    if on_infeasible not in POLICIES:
-        raise InvalidInputError(f"on_infeasible must be one of {POLICIES}, got {on_infeasible!r}")
+    check_policy(on_infeasible, "qp.solve", POLICIES)
     batch = _batch_of(problem)
     if key is not None:
         batch = replace(batch, rows_of=np.array([key]))

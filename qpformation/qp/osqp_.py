@@ -31,10 +31,9 @@ process's standard output to ``/dev/null`` during each solve (a few µs).
 
 from __future__ import annotations
 
-import os
-import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
+import difflib
+import io
+from contextlib import nullcontext, redirect_stderr, redirect_stdout
 from typing import Any
 
 import numpy as np
@@ -42,6 +41,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .._io import Caught, silenced
 from ..errors import InvalidInputError, SolverError
 from . import exact
 from .status import QPStatus
@@ -71,10 +71,6 @@ def _pattern(capacity: int) -> tuple[sp.csc_matrix, sp.csc_matrix]:
 
 def _check_settings(settings: dict[str, Any]) -> None:
     """Refuse unknown setting names and values OSQP rejects, naming them, at once."""
-    import difflib
-    import io
-    import tempfile
-    from contextlib import redirect_stderr, redirect_stdout
 
     P, A = _pattern(1)
     plain = osqp.OSQP()
@@ -86,26 +82,16 @@ def _check_settings(settings: dict[str, Any]) -> None:
             hint = f"; did you mean {near[0]!r}?" if near else ""
             raise InvalidInputError(f"OSQP has no setting {key!r}{hint}")
     s = osqp.OSQP()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    saved = (os.dup(1), os.dup(2))
     # OSQP says why through Python's sys.stdout or C's standard streams: catch all three
     told = io.StringIO()
-    with tempfile.TemporaryFile() as err, redirect_stdout(told), redirect_stderr(told):
-        os.dup2(err.fileno(), 1)
-        os.dup2(err.fileno(), 2)
+    failure: Exception | None = None
+    with silenced(capture=True, stderr=True) as caught, redirect_stdout(told), \
+            redirect_stderr(told):
         try:
             s.setup(P, np.zeros(2), A, np.full(1, -_BIG), np.full(1, _BIG), **settings)
-            failure = None
         except Exception as exc:  # OSQP says why on its C output only
             failure = exc
-        finally:
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            os.close(saved[0])
-            os.close(saved[1])
-        err.seek(0)
-        said = err.read().decode(errors="replace") + told.getvalue()
+    said = caught.text + told.getvalue()
     if failure is not None:
         why = "; ".join(ln.split(":", 1)[-1].strip() for ln in said.splitlines()
                         if "validate_settings" in ln) or str(failure)
@@ -131,36 +117,13 @@ class OSQPBackend:
     def __init__(self, quiet: bool = True, **settings: Any):
         self.stalls = 0
         self.quiet = bool(quiet)
-        self._devnull = os.open(os.devnull, os.O_WRONLY) if self.quiet else -1
-        self._silenced = False
-        if "polish" in settings:  # OSQP 0.6 spelling
-            settings["polishing"] = settings.pop("polish")
         self.settings = {**DEFAULTS, **settings}
         self._solvers: dict[Any, tuple[Any, int]] = {}
         _check_settings(self.settings)
 
-    @contextmanager
-    def silenced(self) -> Iterator[None]:
-        """Silence standard output once around many solves (instead of per solve)."""
-        if not self.quiet or self._silenced:
-            yield
-            return
-        sys.stdout.flush()
-        saved = os.dup(1)
-        os.dup2(self._devnull, 1)
-        self._silenced = True
-        try:
-            yield
-        finally:
-            self._silenced = False
-            os.dup2(saved, 1)
-            os.close(saved)
-
-    def __del__(self) -> None:
-        fd = getattr(self, "_devnull", -1)
-        if fd >= 0 and os is not None:
-            os.close(fd)
-            self._devnull = -1
+    def silenced(self) -> Any:
+        """A block in which OSQP's C output goes nowhere (:func:`qpformation._io.silenced`)."""
+        return silenced() if self.quiet else nullcontext(Caught())
 
     def _solver(self, key: Any, rows: int, retry: bool = False) -> tuple[Any, int]:
         entry = self._solvers.get(key)
@@ -225,15 +188,7 @@ class OSQPBackend:
             u[:r] = b
         try:
             s.update(q=q, u=u, Px=np.array([P[0, 0], P[0, 1], P[1, 1]]), Ax=Ax)
-            if self.quiet and not self._silenced:
-                sys.stdout.flush()
-                saved = os.dup(1)
-                os.dup2(self._devnull, 1)
-                try:
-                    return s.solve(raise_error=False)
-                finally:
-                    os.dup2(saved, 1)
-                    os.close(saved)
-            return s.solve(raise_error=False)
+            with self.silenced():
+                return s.solve(raise_error=False)
         except Exception as exc:
             raise SolverError(f"OSQP failed on problem {key!r}: {exc}") from exc

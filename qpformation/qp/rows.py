@@ -13,6 +13,7 @@ from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import TeamTerms, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
+from ..model.robots import saturate
 from .options import FilterOptions
 from .problem import QPBatch, QPProblem, SampledRows
 from .sampled import rounding_margin, sampled_bound
@@ -205,8 +206,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             hit = np.zeros(net.n, dtype=bool)
             hit[keeper[include]] = True
             robots = np.flatnonzero(hit)
-        speed = np.sqrt(np.einsum("ij,ij->i", terms.u_nom, terms.u_nom))
-        u0 = terms.u_nom * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None]
+        u0 = saturate(terms.u_nom, vmax)[0]              # the motion eq. 3 would make
         sampled = (bound, curv, plan.grad_error)
     chosen = order[include[order]]
     chosen, slot, rank, counts, width = _pack(keeper, chosen, robots, net.n, every)

@@ -68,6 +68,7 @@ from ..errors import InvalidInputError
 from ..laws import TeamTerms
 from ..model.modes import Mode
 from ..model.network import Network
+from ..model.robots import saturate
 from .options import SAFETY
 from .sampled import NUMERIC_MARGIN
 from .status import EPS_GRAD  # noqa: E402
@@ -348,11 +349,6 @@ class CentralProblem:
         return tuple(network.constraints[int(e)].label for e in np.flatnonzero(self.row_on))
 
 
-def _saturated(u: FloatArray, vmax: float) -> FloatArray:
-    speed = np.sqrt(np.einsum("ij,ij->i", u, u))
-    return np.asarray(u * np.minimum(1.0, vmax / np.maximum(speed, 1e-300))[:, None])
-
-
 def _snap(b: FloatArray, dt: float) -> FloatArray:
     """Right-hand sides within ``ε_num/(2dt)`` below 0 taken as 0.
 
@@ -439,7 +435,7 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
     pos_on = in_qp & (terms.modes == _CRITICAL) & (norm > EPS_GRAD)
     pos_a = gp / np.where(norm > EPS_GRAD, norm, 1.0)[:, None]               # eq. 6: â_φ
-    u0 = _saturated(terms.u_nom, vmax)
+    u0 = saturate(terms.u_nom, vmax)[0]
     heading = np.arctan2(u0[:, 1], u0[:, 0])
     return CentralProblem(u0, gs, gt, b, row_on, pos_a, pos_on, in_qp, heading, int(sides),
                           speed, vmax, net.source, net.target, g, bound,

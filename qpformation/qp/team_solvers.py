@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import ctypes
-import os
-import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -15,9 +10,11 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .._io import silenced
 from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
 from ..model.network import Network
 from . import osqp_
+from .ladder import check_policy, climb, infeasible_error
 from .status import QPStatus
 from .team import (
     CONE_BACKENDS,
@@ -180,7 +177,7 @@ class OSQPTeam:
         s = self._solver
         try:
             s.update(q=q, u=u, Px=Px, Ax=Ax)
-            with _quiet():
+            with silenced():
                 res = s.solve(raise_error=False)
             st = res.info.status_val
             if st in infeasible:
@@ -195,7 +192,7 @@ class OSQPTeam:
                     return x, time.perf_counter() - t0
             s.update_settings(eps_abs=1e-9, eps_rel=1e-9, max_iter=TIGHT_ITER)
             try:
-                with _quiet():
+                with silenced():
                     res = s.solve(raise_error=False)
             finally:
                 s.update_settings(eps_abs=self.settings["eps_abs"],
@@ -216,25 +213,6 @@ class OSQPTeam:
         x = np.array(xr).reshape(self.n, 2)
         x[~problem.in_qp] = problem.u0[~problem.in_qp]
         return x
-
-
-_LIBC = ctypes.CDLL(None)
-
-
-@contextmanager
-def _quiet() -> Iterator[None]:
-    """Silence C-level standard output (OSQP prints "Polishing not needed" from C)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    null = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(null, 1)
-    os.close(null)
-    try:
-        yield
-    finally:
-        _LIBC.fflush(None)                        # C's buffer, before stdout comes back
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 class ClarabelTeam:
@@ -393,50 +371,56 @@ class CentralSolution:
     solve_time: float
 
 
+class _TeamRungs:
+    """The ladder's rungs (:class:`~qpformation.qp.ladder.Rungs`) on a team QP: one unit."""
+
+    def __init__(self, problem: CentralProblem, solver: TeamSolver,
+                 network: Network | TeamGraph | None):
+        self.problem, self.solver, self.network = problem, solver, network
+        self.u = problem.u0.copy()
+        self.solved = problem
+        self.total = 0.0
+
+    def solve(self, level: str, units: NDArray[np.intp]) -> NDArray[np.int8]:
+        pr = self.problem if level == "none" else relax_central(self.problem, level)
+        x, t = self.solver.solve(pr)
+        self.total += t
+        self.solved = pr
+        if x is None:
+            return np.array([int(QPStatus.INFEASIBLE)], dtype=np.int8)
+        self.u = x
+        return np.array([int(QPStatus.OPTIMAL)], dtype=np.int8)
+
+    def has_positivity(self, units: NDArray[np.intp]) -> NDArray[np.bool_]:
+        return np.array([bool(self.problem.pos_on.any())])
+
+    def stop(self, units: NDArray[np.intp]) -> None:
+        self.u = self.problem.u0.copy()
+        self.u[self.problem.in_qp] = 0.0
+        if self.solved is self.problem:
+            self.solved = relax_central(self.problem, "positivity")
+
+    def error(self, unit: int) -> InfeasibleQP:
+        pr = self.problem
+        labels = pr.labels(self.network) if self.network is not None else tuple(
+            f"edge {int(e)}" for e in np.flatnonzero(pr.row_on))
+        return infeasible_error("the team QP", "", labels, pr.b[pr.row_on])
+
+
 def solve_central(problem: CentralProblem, solver: TeamSolver, on_infeasible: str = "relax",
                   network: Network | TeamGraph | None = None) -> CentralSolution:
-    """Solve the team QP with the per-robot filter's ladder, on the whole problem.
+    """Solve the team QP with the one relaxation ladder (:func:`~qpformation.qp.ladder.climb`).
 
-    As built; if infeasible, the positivity rows become a penalty of weight
-    ``slack_weight``; if still infeasible: ``"relax"`` raises every negative ``b_c``
-    to 0 (``u = 0`` is then feasible; should the solver still find nothing, the robots
-    in the problem are commanded zero, ``STOPPED``), ``"stop"`` commands zero to every
-    robot in the problem, ``"raise"`` raises :class:`~qpformation.InfeasibleQP`
+    One unit, the team: as built; if infeasible, the positivity rows become a penalty of
+    weight ``slack_weight``; if still infeasible: ``"relax"`` raises every negative
+    ``b_c`` to 0 (``u = 0`` is then feasible; should the solver still find nothing, the
+    robots in the problem are commanded zero, ``STOPPED``), ``"stop"`` commands zero to
+    every robot in the problem, ``"raise"`` raises :class:`~qpformation.InfeasibleQP`
     naming the rows.
     """
-    if on_infeasible not in ("relax", "raise", "stop"):
-        raise InvalidInputError(f"on_infeasible must be 'relax', 'raise' or 'stop', "
-                                f"got {on_infeasible!r}")
+    check_policy(on_infeasible, "solve_central")
     if not problem.in_qp.any():
         return CentralSolution(problem.u0.copy(), QPStatus.SKIPPED, problem, 0.0)
-    total = 0.0
-    x, t = solver.solve(problem)
-    total += t
-    if x is not None:
-        return CentralSolution(x, QPStatus.OPTIMAL, problem, total)
-    relaxed = relax_central(problem, "positivity")
-    if problem.pos_on.any():
-        x, t = solver.solve(relaxed)
-        total += t
-        if x is not None:
-            return CentralSolution(x, QPStatus.RELAXED_POSITIVITY, relaxed, total)
-    if on_infeasible == "raise":
-        labels = problem.labels(network) if network is not None else tuple(
-            f"edge {int(e)}" for e in np.flatnonzero(problem.row_on))
-        raise InfeasibleQP(
-            f"the team QP is infeasible even with the positivity rows relaxed; joint rows "
-            f"{list(labels)} with b = {np.round(problem.b[problem.row_on], 6).tolist()} "
-            "(use on_infeasible='relax' or 'stop', or a larger max_speed)",
-            robot="", rows=labels)
-    if on_infeasible == "stop":
-        u = problem.u0.copy()
-        u[problem.in_qp] = 0.0
-        return CentralSolution(u, QPStatus.STOPPED, relaxed, total)
-    rates = relax_central(problem, "rates")
-    x, t = solver.solve(rates)
-    total += t
-    if x is None:        # u = 0 is feasible here: only a solver that stalls gets here
-        u = problem.u0.copy()
-        u[problem.in_qp] = 0.0
-        return CentralSolution(u, QPStatus.STOPPED, rates, total)
-    return CentralSolution(x, QPStatus.RELAXED_RATES, rates, total)
+    rungs = _TeamRungs(problem, solver, network)
+    status = QPStatus(int(climb(rungs, 1, on_infeasible)[0]))
+    return CentralSolution(rungs.u, status, rungs.solved, rungs.total)

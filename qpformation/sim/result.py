@@ -18,6 +18,8 @@ from ..controllers.base import Controller
 from ..errors import InvalidTypeError, ResultFileError
 from ..model import guards
 from ..model.modes import Mode
+from ..model.potentials import gradients
+from ..model.world import NavigationFunction, SphereWorld
 from . import resultfile as _resultfile
 
 __all__ = ["SimResult"]
@@ -156,6 +158,40 @@ class SimResult:
         """Headings (T, n) [rad] if the model has them."""
         names = list(self.meta.get("state_names", []))
         return self.states[:, :, names.index("theta")] if "theta" in names else None
+
+    @property
+    def navigation(self) -> NavigationFunction | None:
+        """The lead's navigation function in its scenario's sphere world, or None (free space).
+
+        Rebuilt from the scenario's description in :attr:`meta` (its world, ``κ`` and
+        goal), so it is the very function the run's lead followed.
+        """
+        world = self.meta.get("scenario", {}).get("world")
+        if not world:
+            return None
+        key = (id(self.meta), id(world))
+        cached = self.__dict__.get("_navigation")
+        if cached is not None and cached[0] == key:
+            return cached[1]  # type: ignore[no-any-return]
+        sw = SphereWorld(bounds=(tuple(world["bounds"][0]), float(world["bounds"][1])),
+                         obstacles=[(tuple(c), float(r)) for c, r in world["obstacles"]],
+                         name=str(world.get("name", "world")))
+        nav = NavigationFunction(sw, tuple(self.goal.tolist()), float(world["kappa"]))
+        self.__dict__["_navigation"] = (key, nav)
+        return nav
+
+    def potential_gradients(self) -> FloatArray:
+        """``∇φ`` of every robot at every sample (T, n, 2) [m], on the true positions.
+
+        The laws' own computation (:func:`~qpformation.model.potentials.gradients`):
+        the followers' ``q − (q_leader + offset)`` and the lead's ``q − q_goal``, or its
+        scaled navigation-function gradient in a world (:attr:`navigation`).
+        """
+        q = self.positions
+        is_lead = np.zeros(len(self.robots), dtype=bool)
+        is_lead[self.lead] = True
+        return gradients(q, q[:, self.leader], self.offset, self.goal, is_lead,
+                         (self.navigation,))
 
     def setpoints(self) -> FloatArray:
         """Each robot's set-point over time (T, n, 2) [m] (the lead's: its goal)."""
