@@ -7,6 +7,7 @@ line and exit status 130.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,7 @@ from .experiment.executors import Interrupted
 from .experiment.files import shipped_experiments
 from .experiment.single import run_single
 from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
+from .experiment.tables import TABLES, markdown, table
 from .qp import available_backends
 
 __all__ = ["build_parser", "main"]
@@ -37,6 +39,8 @@ examples:
       one run of the sweep alone, with its figures
   qpformation run paper --video paper.gif
       one run and its animation (.mp4 needs: pip install 'qpformation[video]')
+  qpformation table results/montecarlo --kind safety
+      a compare folder's safety table (--kind world: a world's collisions and hits)
   qpformation list
       the shipped experiments, the controllers and the QP backends installed here
 
@@ -63,12 +67,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if args.scheduler is not None and args.jobs is not None:
         raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
                                 "workers run the runs); drop one")
-    if args.no_batch and args.batch_size is not None:
-        raise InvalidInputError("--batch-size does not apply with --no-batch; drop one")
     try:
         res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
                       resume=args.resume, force=args.force, progress=_progress(args),
-                      batch_size=args.batch_size, batch=not args.no_batch)
+                      batch_size=args.batch_size)
     except Interrupted as exc:
         print(f"qpformation: {exc}", file=sys.stderr)
         return 130
@@ -161,6 +163,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_table(args: argparse.Namespace) -> int:
+    """``qpformation table DIR --kind KIND``: a compare folder's table, as Markdown."""
+    print(markdown(table(args.folder, args.kind, args.reference)))
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
 
     bad = [n for n in args.sizes if n < 1]
@@ -169,7 +177,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.repeats is not None and args.repeats < 1:
         raise InvalidInputError(f"--repeats must be at least 1, got {args.repeats}")
 
-    bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp, batch=args.batch)
+    bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp, batch=args.batch,
+               scale=args.scale)
     return 0
 
 
@@ -228,7 +237,6 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--batch-size", type=int, default=None, metavar="N",
                    help="instances of one controller simulated together as one batch "
                         "(default: chosen from --jobs and the number of runs)")
-    c.add_argument("--no-batch", action="store_true", help="simulate every run alone")
     how = c.add_mutually_exclusive_group()
     how.add_argument("--resume", action="store_true",
                      help="keep the runs already in --out and run the others")
@@ -240,6 +248,18 @@ def build_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", parents=[quiet], help="the shipped experiments, the "
                          "controllers and the QP backends available here")
     lst.set_defaults(func=_cmd_list)
+    t = sub.add_parser("table", help="a table of a compare folder: safety, or a world's "
+                       "constraint kinds", description="A table of a compare folder, from "
+                       "its runs.csv (and experiment.toml), printed as Markdown: --kind "
+                       "safety splits the runs by sensing (the Monte Carlo's table), --kind "
+                       "world counts collisions, obstacle hits and range violations (the "
+                       "forest's).")
+    t.add_argument("folder", metavar="DIR", help="a folder written by qpformation compare")
+    t.add_argument("--kind", choices=sorted(TABLES), default="safety",
+                   help="which table (default safety)")
+    t.add_argument("--reference", default="closed-form",
+                   help="the controller the others are compared with (default closed-form)")
+    t.set_defaults(func=_cmd_table)
     b = sub.add_parser("bench", help="time the control laws and the simulator")
     b.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000],
                    help="team sizes (default 10 100 1000 10000)")
@@ -247,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-qp", action="store_true", help="only the closed-form law")
     b.add_argument("--batch", action="store_true",
                    help="time a 1,000-instance sweep one by one and batched (simulate_batch)")
+    b.add_argument("--scale", action="store_true",
+                   help="time the graphs of 100,000 robots, a 10,000-sweep's memory and a "
+                        "1,000,000-instance compare's first run")
     b.set_defaults(func=_cmd_bench)
     return p
 
@@ -270,6 +293,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("qpformation: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:                  # the reader went away (| head): not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

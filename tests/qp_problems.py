@@ -7,7 +7,7 @@ import numpy as np
 from qpformation.qp import QPProblem, RowKind
 from qpformation.qp.backends import available_backends
 
-BOX_A = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+SQUARE = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 # backends the agreement tests run over (default solver of each); those not installed
 # are skipped with the reason
@@ -27,17 +27,18 @@ def make_problem(u_nom, rows=(), b=None, kinds=None, P=None, robot="R0") -> QPPr
         kinds, dtype=np.int8)
     edges = np.where(kinds == RowKind.CONSTRAINT, np.arange(r), -1).astype(np.intp)
     labels = tuple(f"c{i}" if k == RowKind.CONSTRAINT else ("positivity" if k == RowKind.POSITIVITY
-                                                       else f"box{i}")
+                                                       else f"row{i}")
                    for i, k in enumerate(kinds))
     P = np.eye(2) if P is None else np.asarray(P, dtype=float)
     return QPProblem(robot, P, -u_nom, A, b, kinds, edges, labels, 1, u_nom)
 
 
-def with_box(u_nom, rows, b, vmax, kinds=None, P=None) -> QPProblem:
+def bounded(u_nom, rows, b, vmax, kinds=None, P=None) -> QPProblem:
+    """The rows and four more, the square |u_x|, |u_y| ≤ vmax: QPs with more rows."""
     rows = np.asarray(rows, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float)
     kinds = (np.full(len(rows), RowKind.CONSTRAINT) if kinds is None else np.asarray(kinds))
-    return make_problem(u_nom, np.vstack([rows, BOX_A]), np.concatenate([b, np.full(4, vmax)]),
+    return make_problem(u_nom, np.vstack([rows, SQUARE]), np.concatenate([b, np.full(4, vmax)]),
                         np.concatenate([kinds, np.full(4, RowKind.OTHER)]), P)
 
 
@@ -51,10 +52,10 @@ KNOWN = [
     ("diagonal", make_problem([1.0, 1.0], [[1.0, 1.0]]), [0.0, 0.0]),
     # u_nom = (1, 2), rows x ≤ 0.5, y ≤ 0.25 → vertex (0.5, 0.25)
     ("vertex", make_problem([1.0, 2.0], [[1.0, 0.0], [0.0, 1.0]], [0.5, 0.25]), [0.5, 0.25]),
-    # box corner
-    ("box corner", with_box([3.0, -3.0], np.zeros((0, 2)), [], 0.2), [0.2, -0.2]),
-    # rate row x ≤ −0.1 with box 0.2 and u_nom = (1, 0.5) → (−0.1, 0.2)
-    ("rate and box", with_box([1.0, 0.5], [[1.0, 0.0]], [-0.1], 0.2), [-0.1, 0.2]),
+    # the corner of the square |u_x|, |u_y| ≤ 0.2
+    ("square corner", bounded([3.0, -3.0], np.zeros((0, 2)), [], 0.2), [0.2, -0.2]),
+    # rate row x ≤ −0.1 within the square 0.2 and u_nom = (1, 0.5) → (−0.1, 0.2)
+    ("rate and square", bounded([1.0, 0.5], [[1.0, 0.0]], [-0.1], 0.2), [-0.1, 0.2]),
     # weighted Hessian P = diag(1, 4): min ½x² + 2y² − x − 4y  s.t. x + y ≤ 0
     # → KKT: x − 1 + λ = 0, 4y − 4 + λ = 0, x + y = 0 → x = −y, λ = 1 − x, 4y − 4 + 1 + y = 0
     # → y = 0.6, x = −0.6
@@ -66,9 +67,9 @@ def random_problem(rng: np.random.Generator) -> QPProblem:
     """A feasible random problem with the filter's row shapes.
 
     0–3 constraint rows (normals of norm 0.3–3.2 [like ∂g/∂q = 2d], rates that are 0 or
-    random), an optional unit positivity row, an optional box, a nominal of up to
+    random), an optional unit positivity row, an optional bounding square, a nominal of up to
     3 m/s, and sometimes a relaxed Hessian ``I + w â âᵀ``. A point ``x_f`` inside the
-    box satisfies every row, so the problem is feasible.
+    square satisfies every row, so the problem is feasible.
     """
     vmax = float(rng.uniform(0.1, 1.0))
     x_f = rng.uniform(-vmax, vmax, size=2) * rng.uniform(0.0, 1.0)
@@ -98,5 +99,5 @@ def random_problem(rng: np.random.Generator) -> QPProblem:
     u_nom = rng.normal(size=2) * rng.uniform(0.05, 3.0)
     A2 = np.array(rows).reshape(-1, 2)
     if rng.random() < 0.7:
-        return with_box(u_nom, A2, rhs, vmax, kinds=kinds, P=P)
+        return bounded(u_nom, A2, rhs, vmax, kinds=kinds, P=P)
     return make_problem(u_nom, A2, rhs, kinds, P)

@@ -16,8 +16,6 @@ BAD = [
     (["compare", "paper", "--out", "{tmp}/a", "--jobs", "0"], "jobs must be a positive"),
     (["compare", "paper", "--out", "{tmp}/a", "--jobs", "abc"], "--jobs: invalid int"),
     (["compare", "paper", "--out", "{tmp}/a", "--batch-size", "0"], "batch_size must be"),
-    (["compare", "paper", "--out", "{tmp}/a", "--batch-size", "2", "--no-batch"],
-     "--batch-size does not apply"),
     (["compare", "paper", "--out", "{tmp}/a", "--resume", "--force"],
      "--force: not allowed with argument --resume"),
     (["compare", "paper", "--out", "{tmp}/a", "--scheduler", "nonsense"],

@@ -247,7 +247,7 @@ def test_experiment_name_and_params():
     assert isinstance(c, qf.CentralisedQP) and c.safety == "sampled" and c.name == "qp-central"
     c = qf.controllers.make_controller("qp-central:clarabel", speed="disc")
     assert c.backend == "clarabel"
-    assert c.params()["decentralised"] is False
+    assert c.params()["speed"] == "disc" and c.params()["backend"] == "clarabel"
 
 
 def test_central_optimum_on_a_runs_states():

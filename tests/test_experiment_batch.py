@@ -53,7 +53,7 @@ def experiment():
 def test_batched_rows_equal_one_run_at_a_time(tmp_path, experiment):
     a = runner.compare(experiment, tmp_path / "batched", jobs=1, batch_size=3,
                        progress=False, figures=False, report=False)
-    b = runner.compare(experiment, tmp_path / "alone", jobs=1, batch=False,
+    b = runner.compare(experiment, tmp_path / "alone", jobs=1, batch_size=1,
                        progress=False, figures=False, report=False)
     assert a.ran == b.ran == 28
     assert (a.runs["status"] == "ok").all()
@@ -128,8 +128,7 @@ def test_bad_batch_sizes(tmp_path, experiment, capsys):
     assert not (tmp_path / "x").exists()
     p = tmp_path / "mini.toml"
     p.write_text(SWEEP)
-    code = main(["compare", str(p), "--out", str(tmp_path / "y"), "--batch-size", "2",
-                 "--no-batch"])
+    code = main(["compare", str(p), "--out", str(tmp_path / "y"), "--batch-size", "0"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "--batch-size" in err[0]
+    assert code == 2 and len(err) == 1 and "batch_size" in err[0]
     assert not (tmp_path / "y").exists()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 from typing import Any
@@ -14,6 +13,7 @@ from conftest import non_timing
 from qpformation.cli import main
 from qpformation.experiment import comparison as runner
 from qpformation.experiment import load_experiment, parse_experiment, shipped_experiments, summary
+from qpformation.experiment.tables import world_table
 
 SWEEP = """
 [experiment]
@@ -186,15 +186,6 @@ def test_cli_compare_prints_each_controllers_runs(tmp_path: Path,
     assert runs_line.split() == ["runs", "4", "2", "4"]
 
 
-def _tool(name: str) -> Any:
-    path = Path(__file__).resolve().parent.parent / "tools" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_forest_table_counts_runs_and_compares_on_the_shared_instances(tmp_path: Path
                                                                         ) -> None:
     # closed-form on 4 instances, "few" on the first 2: its comparison is on those 2
@@ -206,13 +197,13 @@ def test_forest_table_counts_runs_and_compares_on_the_shared_instances(tmp_path:
              "min_pair_distance": 0.3}
             for k in range(4) for c, ts in ttg.items() if k < len(ts) for t in [ts[k]]]
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
-    table = _tool("forest_table").table(tmp_path).set_index("controller")
+    table = world_table(tmp_path).set_index("controller")
     assert table["runs"].to_dict() == {"closed-form": 4, "few": 2, "all": 4}
-    shared = table["both leads arrive, of the runs shared with closed-form"]
+    shared = table["both arrive, of the runs shared with closed-form"]
     assert shared.to_dict() == {"closed-form": "3/4", "few": "1/2", "all": "3/4"}
-    assert table.loc["few", "its mean time to goal there [s]"] == "12.00"
-    assert table.loc["few", "closed-form's there [s]"] == "10.00"
-    assert table.loc["all", "its mean time to goal there [s]"] == "21.00"
-    assert table.loc["all", "closed-form's there [s]"] == "20.00"
+    assert table.loc["few", "its mean time to goal there [s]"] == 12.0
+    assert table.loc["few", "closed-form's there [s]"] == 10.0
+    assert table.loc["all", "its mean time to goal there [s]"] == 21.0
+    assert table.loc["all", "closed-form's there [s]"] == 20.0
     assert table.loc["few", "collisions"] == "1 (1)"
     assert table.loc["few", "lead at goal"] == "1/2"

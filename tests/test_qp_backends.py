@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from qp_problems import BACKENDS, KNOWN, installed, make_problem, random_problem, with_box
+from qp_problems import BACKENDS, KNOWN, bounded, installed, make_problem, random_problem
 
 import qpformation as qf
 from qpformation.qp import exact
@@ -151,7 +151,7 @@ def test_infeasible_is_reported(backend):
 @pytest.mark.parametrize("backend", ALL)
 def test_positivity_relaxed_first(backend):
     # rate row u_y ≤ −0.1 against positivity −u_y ≤ 0: the slack gives u_y = −0.1
-    prob = with_box([0.0, 1.0], [[0.0, 1.0], [0.0, -1.0]], [-0.1, 0.0], 0.2,
+    prob = bounded([0.0, 1.0], [[0.0, 1.0], [0.0, -1.0]], [-0.1, 0.0], 0.2,
                     kinds=[qf.qp.RowKind.CONSTRAINT, qf.qp.RowKind.POSITIVITY])
     res = qf.qp.solve(prob, backend, on_infeasible="raise")
     assert res.status == qf.qp.QPStatus.RELAXED_POSITIVITY and res.relaxed == "positivity"
@@ -163,7 +163,7 @@ def test_positivity_relaxed_first(backend):
 @pytest.mark.parametrize("backend", ALL)
 def test_rates_relaxed_then_raise_and_stop(backend):
     # the box (0.2) cannot reach the rate x ≤ −0.5
-    prob = with_box([1.0, 0.0], [[1.0, 0.0]], [-0.5], 0.2)
+    prob = bounded([1.0, 0.0], [[1.0, 0.0]], [-0.5], 0.2)
     res = qf.qp.solve(prob, backend, on_infeasible="relax")
     assert res.relaxed == "rates" and res.status == qf.qp.QPStatus.RELAXED_RATES
     np.testing.assert_allclose(res.x, [0.0, 0.0], atol=1e-7)
@@ -331,8 +331,8 @@ def test_nearly_parallel_rows_are_merged_for_iterative_solvers():
 @pytest.mark.skipif(not installed("cvxpy"), reason="cvxpy is not installed")
 def test_cvxpy_problem_is_dpp_and_reused():
     be = make_backend("cvxpy")
-    p1 = with_box([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
-    p2 = with_box([0.0, 1.0], [[0.0, 1.0]], [0.05], 0.2)
+    p1 = bounded([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
+    p2 = bounded([0.0, 1.0], [[0.0, 1.0]], [0.05], 0.2)
     qf.qp.solve_with(be, p1)
     qf.qp.solve_with(be, p2)
     # one DPP problem serves both: 5 rows each, of which the parallel pair (the rate
@@ -346,7 +346,7 @@ def test_cvxpy_inaccurate_attempts_are_solved_again_without_a_warning(monkeypatc
     import cvxpy as cp
 
     be = make_backend("cvxpy")
-    p = with_box([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
+    p = bounded([1.0, 0.0], [[1.0, 0.0]], [0.0], 0.2)
     expected = qf.qp.solve_with(be, p)
     real = cp.Problem.solve
     calls = []

@@ -345,7 +345,8 @@ def test_large_batches_split_by_width_give_the_same_optima():
     counts = (batch.kinds[:, :-1] >= 0).sum(axis=1)
     assert batch.size >= exact.SPLIT_MIN and batch.h.shape[1] > 2 and (counts <= 1).any()
     x1, z1, f1 = exact.solve_many(None, batch.u_nom, batch.gx, batch.gy, batch.h, counts)
-    x2, z2, f2 = exact.project(batch.u_nom, batch.A, batch.h)
+    x2, z2, f2 = exact.project_xy(batch.u_nom, np.ascontiguousarray(batch.gx),
+                                  np.ascontiguousarray(batch.gy), batch.h)
     np.testing.assert_array_equal(f1, f2)
     np.testing.assert_allclose(x1[f1], x2[f2], rtol=0, atol=1e-12)
     np.testing.assert_allclose(z1[f1], z2[f2], rtol=0, atol=1e-9)

@@ -18,7 +18,11 @@ def test_readme_opens_with_the_main_job_and_the_test_command():
     assert "pytest" in second
     from qpformation.experiment import SHIPPED_DIR, experiment_path
 
-    assert experiment_path(ROOT / "experiments" / "paper.toml") == SHIPPED_DIR / "paper.toml"
+    # the file the main job names is the shipped one (the same text in an installed copy)
+    named = experiment_path(ROOT / "experiments" / "paper.toml")
+    assert named.read_text() == (SHIPPED_DIR / "paper.toml").read_text()
+    assert sorted(p.name for p in SHIPPED_DIR.glob("*.toml")) == sorted(
+        p.name for p in (ROOT / "experiments").glob("*.toml"))
 
 
 def test_ci_runs_the_readme_test_command_verbatim():

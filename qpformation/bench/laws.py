@@ -49,6 +49,7 @@ from ..sim.batch import simulate_batch_iter
 from ..sim.result import SimResult
 from ..sim.run import simulate
 from . import qp as benchmarks
+from .scale import first_run_row, graphs_row, memory_row
 from .timing import time_call
 
 __all__ = ["NOISY", "batch_rows", "batch_sweep", "bench_scenario", "bench_world",
@@ -281,13 +282,18 @@ def _print_rows(rows: list[dict[str, Any]], title: str) -> None:
 
 
 def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = None,
-         qp: bool = True, batch: bool = False) -> list[dict[str, Any]]:
+         qp: bool = True, batch: bool = False, scale: bool = False) -> list[dict[str, Any]]:
     """Run the benchmarks, print their tables and return every row.
 
     ``batch=True``: only the batch sweeps (:func:`batch_rows`, the closed-form law and
     the ``exact`` QP filter): 1,000 instances with perfect sensing, and 200 with
-    :data:`NOISY` sensing.
+    :data:`NOISY` sensing. ``scale=True``: only the rows at scale (:mod:`.scale`).
     """
+    if scale:
+        srows = [graphs_row(), memory_row(), first_run_row()]
+        for r in srows:
+            _print_rows([r], f"{r.pop('row')}:")
+        return srows
     if batch:
         brows = batch_rows() + batch_rows(200, sensing=NOISY)
         _print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")

@@ -22,7 +22,7 @@ from ..model.scenario import Scenario
 from ..model.views import Views, perfect_views
 from ..qp.status import QPStatus
 
-__all__ = ["ControlOutput", "Controller", "control_step", "step_info"]
+__all__ = ["ControlOutput", "Controller", "control_step", "step_info", "refuse_nominal"]
 
 FloatArray = NDArray[np.float64]
 
@@ -60,7 +60,14 @@ class ControlOutput:
 
 @runtime_checkable
 class Controller(Protocol):
-    """A team controller: one decentralised law evaluated for every robot at once."""
+    """A team controller: one decentralised law evaluated for every robot at once.
+
+    The simulator calls ``reset(network, dt)`` before a run and ``compute(network,
+    views)`` at every sample; a step-by-step run given commands
+    (:class:`~qpformation.FormationEnv`) passes them as ``nominal=`` (n, 2) [m/s], the
+    command to filter at that step. A controller that cannot filter a nominal raises
+    :class:`~qpformation.InvalidInputError` when given one (:func:`refuse_nominal`).
+    """
 
     name: str
 
@@ -68,9 +75,19 @@ class Controller(Protocol):
         """Prepare for a run on ``network`` with control period ``dt`` [s]."""
         ...
 
-    def compute(self, network: Network, views: Views) -> ControlOutput:
-        """The team's commands from the robots' local views."""
+    def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
+        """The team's commands from the robots' local views (``nominal``: see the class)."""
         ...
+
+
+def refuse_nominal(controller: Any, nominal: Any) -> None:
+    """Raise, naming the controller, if ``nominal`` is given to one that filters none."""
+    if nominal is not None:
+        name = getattr(controller, "name", type(controller).__name__)
+        raise InvalidInputError(
+            f"controller {name!r} ({type(controller).__name__}) takes no nominal: it computes "
+            "its own commands; step it with commands=None, or use QPSafetyFilter to filter "
+            "your commands")
 
 
 
@@ -112,7 +129,7 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     net = scenario.network
     if isinstance(positions, Mapping):
         missing = [r for r in net.robots if r not in positions]
-        extra = [r for r in positions if r not in net._index]
+        extra = [r for r in positions if r not in net]
         if missing or extra:
             what = (f"has no position for robot {missing[0]!r}" if missing
                     else f"names unknown robot {extra[0]!r}")

@@ -34,7 +34,7 @@ from ..qp.team import (
     central_scale,
 )
 from ..qp.team_solvers import TeamSolver, make_team_solver, solve_central
-from .base import ControlOutput, step_info
+from .base import ControlOutput, refuse_nominal, step_info
 
 __all__ = ["CentralisedQP", "central_optimum"]
 
@@ -199,8 +199,6 @@ class CentralisedQP:
                 "gamma": self.gamma, "recovery_rate": self.recovery_rate, "speed": self.speed,
                 "sides": self.sides, "slack_weight": self.slack_weight,
                 "on_infeasible": self.on_infeasible, "fault_tolerant": self.fault_tolerant,
-                "feedforward": False,
-                "decentralised": False,
                 "solver_options": {k: val for k, val in self.solver_options.items()
                                    if isinstance(val, (int, float, str, bool))}}
 
@@ -277,8 +275,9 @@ class CentralisedQP:
                              slack_weight=self.slack_weight,
                              fault_tolerant=self.fault_tolerant)
 
-    def compute(self, network: Network, views: Views) -> ControlOutput:
-        """The team's commands from one QP over every robot (true positions)."""
+    def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
+        """The team's commands from one QP over every robot (true positions); no nominal."""
+        refuse_nominal(self, nominal)
         net = network
         if self._net is not net:
             self.reset(net, self._dt if self._dt is not None else 1.0)

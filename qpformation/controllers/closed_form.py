@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,7 +14,7 @@ from ..laws import nearest_active, sum_per_robot, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
-from .base import ControlOutput
+from .base import ControlOutput, refuse_nominal
 
 __all__ = ["ClosedFormSwitching"]
 
@@ -125,8 +126,9 @@ class ClosedFormSwitching:
     def reset(self, network: Network, dt: float) -> None:
         """Nothing to prepare: the law is memoryless."""
 
-    def compute(self, network: Network, views: Views) -> ControlOutput:
-        """Eqs. 3–6 for every robot at once."""
+    def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
+        """Eqs. 3–6 for every robot at once (the law computes its own commands: no nominal)."""
+        refuse_nominal(self, nominal)
         net, k = network, self.gain
         n = net.n
         terms = team_terms(net, views, k, self.feedforward)                    # eq. 3

@@ -174,10 +174,6 @@ class QPSafetyFilter:
                  slack_weight: float = 1e4, on_infeasible: str = "relax",
                  feedforward: bool = False, nominal: Callable[..., Any] | None = None,
                  name: str | None = None, **solver_options: Any):
-        if "box" in solver_options:
-            raise InvalidInputError(
-                "QPSafetyFilter: there is no box option; the speed limit is the robot "
-                "model's saturation by norm, which keeps the law's direction")
         try:
             self.options = FilterOptions(
                 gain=v.real(gain, "QPSafetyFilter.gain", positive=True), safety=safety,

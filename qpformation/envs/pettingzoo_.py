@@ -120,7 +120,7 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self._act_space
 
     def _known(self, agent: str) -> None:
-        if agent not in self.network._index:
+        if agent not in self.network:
             raise InvalidInputError(f"parallel_env: unknown agent {agent!r}; agents are "
                                     f"{self.possible_agents}")
 

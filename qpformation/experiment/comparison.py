@@ -163,7 +163,7 @@ if hasattr(os, "register_at_fork"):
 def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int | None = None,
             scheduler: str | None = None, resume: bool = False, force: bool = False,
             progress: bool = True, figures: bool = True, report: bool = True,
-            batch_size: int | None = None, batch: bool = True) -> CompareResult:
+            batch_size: int | None = None) -> CompareResult:
     """Run every controller of ``experiment`` on its scenario instances, losing nothing.
 
     Each controller runs on every instance of the sweep, or on the first ``N`` if its
@@ -209,8 +209,6 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         number of runs, at most :data:`DEFAULT_BATCH`). Every run's row is written,
         atomically, as its chunk finishes; rows are the same as one run at a time
         (all but the wall-clock columns).
-    batch : bool
-        False: every run alone (``--no-batch``).
 
     Returns
     -------
@@ -247,10 +245,8 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
             batch_size, int) or batch_size < 1):
         raise InvalidInputError(f"batch_size must be a positive integer, got {batch_size!r}")
     for flag_name, value in (("resume", resume), ("force", force), ("progress", progress),
-                             ("figures", figures), ("report", report), ("batch", batch)):
+                             ("figures", figures), ("report", report)):
         flag(value, f"compare: {flag_name}")
-    if not batch:
-        batch_size = 1
     preflight(experiment)
     all_runs = plan(experiment)
     check_lock(out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -12,7 +13,21 @@ from ..errors import ExperimentError, InvalidTypeError, ResourceLimitError
 __all__ = ["SHIPPED_DIR", "experiment_path", "read_experiment", "shipped_experiments"]
 
 
-SHIPPED_DIR = Path(__file__).resolve().parent / "data"
+def _shipped_dir() -> Path:
+    """Where the shipped experiment files are: the repository's ``experiments/`` folder.
+
+    The wheel carries that folder as the package data ``qpformation/experiments/``
+    (``pyproject.toml`` maps it at build time); an editable install maps it in place.
+    """
+    spec = importlib.util.find_spec("qpformation.experiments")
+    if spec is None or not spec.submodule_search_locations:  # pragma: no cover - a broken install
+        raise ExperimentError("the shipped experiment files are not installed "
+                              "(qpformation.experiments is missing): reinstall qpformation")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+#: The folder of the shipped experiment files (``experiments/`` of the repository).
+SHIPPED_DIR = _shipped_dir()
 
 
 def shipped_experiments() -> dict[str, Path]:
@@ -27,10 +42,7 @@ def experiment_path(target: str | Path) -> Path:
     ----------
     target : str or Path
         A path to a TOML file, or the name of a shipped experiment (``"paper"``,
-        ``"fig1"``, ...: :func:`shipped_experiments`). A path that does not exist,
-        whose folder is named ``experiments`` and whose stem names a shipped
-        experiment (``experiments/paper.toml``, as in a checkout of the repository)
-        reads the shipped file.
+        ``"fig1"``, ...: :func:`shipped_experiments`).
 
     Raises
     ------
@@ -51,8 +63,6 @@ def experiment_path(target: str | Path) -> Path:
     text = str(target)
     if text in shipped:
         return shipped[text]
-    if path.suffix == ".toml" and path.parent.name == "experiments" and path.stem in shipped:
-        return shipped[path.stem]
     if path.suffix != ".toml" and "/" not in text and os.sep not in text:
         raise ExperimentError(f"unknown experiment {text!r}; {did_you_mean(text, list(shipped))}"
                               f"shipped: {sorted(shipped)} (or give a TOML file)")

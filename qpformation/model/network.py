@@ -139,6 +139,10 @@ class Network:
         r[self._range_rows] = np.sqrt(self._range_r2)
         return r
 
+    def __contains__(self, robot: object) -> bool:
+        """Whether ``robot`` names a robot of the network."""
+        return robot in self._index
+
     def index(self, robot: str) -> int:
         """Row of ``robot``."""
         try:

@@ -95,8 +95,7 @@ def make_backend(backend: str, solver: str | None = None, **options: Any) -> Bac
     try:
         module = importlib.import_module(f"qpformation.qp.{mod}")
     except ImportError as exc:
-        raise BackendNotAvailable(f"QP backend {kind!r} is not available: {exc}; install "
-                                  "it with `pip install qpformation[solvers]`") from exc
+        raise BackendNotAvailable(f"QP backend {kind!r} is not available: {exc}") from exc
     factory = getattr(module, cls)
     if kind in _TAKES_SOLVER:
         return factory(solver, **options)  # type: ignore[no-any-return]

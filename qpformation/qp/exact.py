@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from ..errors import InvalidInputError
 from .status import QPStatus
 
-__all__ = ["ExactBackend", "project", "project_xy", "solve_batch", "solve_many", "solve_single"]
+__all__ = ["ExactBackend", "project_xy", "solve_batch", "solve_many", "solve_single"]
 
 FloatArray = NDArray[np.float64]
 
@@ -130,38 +130,16 @@ def solve_batch(P: FloatArray, q: FloatArray, A: FloatArray, b: FloatArray
     return x, z, found
 
 
-def project(u0: FloatArray, G: FloatArray, h: FloatArray
-            ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Projections of ``u0`` onto ``{G u ≤ h}`` for ``k`` robots at once (``P = I``).
-
-    The fast path of the filter's own QPs, ``min ½‖u − u0‖²``: the active sets are
-    enumerated (∅, one row, two rows) and the first candidate that satisfies the KKT
-    conditions is the optimum. A speed box, if wanted, is four more rows. A robot with
-    no candidate has infeasible rows (``found = False``).
-
-    Parameters
-    ----------
-    u0 : ndarray (k, 2)
-        Points to project (``u_nom``) [m/s].
-    G : ndarray (k, g, 2)
-        Rows (padding: zero rows with ``h > 0``).
-    h : ndarray (k, g)
-
-    Returns
-    -------
-    x : ndarray (k, 2)
-        Projections [m/s] (NaN where infeasible).
-    z : ndarray (k, g)
-        Duals of the ``G`` rows.
-    found : ndarray of bool (k,)
-    """
-    # contiguous components: every later elementwise op runs on plain (k, g) arrays
-    return project_xy(u0, np.ascontiguousarray(G[..., 0]), np.ascontiguousarray(G[..., 1]), h)
-
-
 def project_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """:func:`project` with the rows given by their components.
+    """Projections of ``u0`` onto ``{G u ≤ h}`` for ``k`` robots at once (``P = I``).
+
+    The fast path of the filter's own QPs, ``min ½‖u − u0‖²``, the rows given by their
+    components ``gx``, ``gy`` (k, g) (padding: zero rows with ``h > 0``): the active
+    sets are enumerated (∅, one row, two rows) and the first candidate that satisfies
+    the KKT conditions is the optimum; a robot with no candidate has infeasible rows
+    (``found = False``). Returns ``x`` (k, 2) [m/s] (NaN where infeasible), the duals
+    ``z`` (k, g) and ``found`` (k,).
 
     For one active row ``j`` the projection is ``u0 − λ_j a_j`` with
     ``λ_j = (a_j·u0 − h_j)/‖a_j‖²``, and it keeps row ``l`` iff

@@ -338,8 +338,7 @@ def make_team_solver(backend: str, network: Network | TeamGraph, sides: int, spe
         __import__(package)
     except ImportError as exc:
         raise BackendNotAvailable(f"team QP backend {kind!r} is not available: {exc}; install "
-                                  f"it with `pip install {package}` (or "
-                                  "`pip install qpformation[solvers]`)") from exc
+                                  f"it with `pip install {package}`") from exc
     if kind == "osqp":
         return OSQPTeam(network, sides, **options)
     if kind == "clarabel":

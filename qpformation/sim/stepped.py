@@ -9,7 +9,6 @@ safety filter as a shield).
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -52,14 +51,6 @@ class _Commands:
         u = np.zeros((network.n, 2)) if nominal is None else np.array(nominal, dtype=float)
         return ControlOutput(u, terms.modes, np.full(network.n, np.nan), terms.g,
                              terms.active)
-
-
-def _takes_nominal(controller: Any) -> bool:
-    try:
-        params = inspect.signature(controller.compute).parameters
-    except (TypeError, ValueError):
-        return False
-    return "nominal" in params
 
 
 @checked_arguments
@@ -110,7 +101,6 @@ class FormationEnv:
         self.controller = controller
         self.seed = int(seed)
         self._law: Any = controller if controller is not None else _Commands()
-        self._nominal = controller is None or _takes_nominal(controller)
         self._stepper: Stepper | None = None
         self._views: Views | None = None
         self._setup = 0.0
@@ -251,13 +241,8 @@ class FormationEnv:
                 raise InvalidInputError("FormationEnv.step: there is no controller to give "
                                         "commands; pass commands (n, 2) [m/s]")
             return None
-        if not self._nominal:
-            raise InvalidInputError(
-                f"FormationEnv.step: controller {getattr(self.controller, 'name', '?')!r} "
-                "takes no nominal (its compute has no 'nominal' keyword); step it with "
-                "commands=None, or use QPSafetyFilter to filter your commands")
         if isinstance(commands, Mapping):
-            extra = [r for r in commands if r not in net._index]
+            extra = [r for r in commands if r not in net]
             if extra:
                 raise InvalidInputError(f"FormationEnv.step: commands name unknown robot "
                                         f"{extra[0]!r}; robots are {list(net.robots)}")

@@ -158,7 +158,7 @@ class Stepper:
         q = state[:, :2]
         t0 = time.perf_counter()
         out = (self.controller.compute(net, views) if nominal is None
-               else self.controller.compute(net, views, nominal=nominal))  # type: ignore[call-arg]
+               else self.controller.compute(net, views, nominal=nominal))
         self.ctime[k] = time.perf_counter() - t0
         guards.check_step(net, t, out.u, q)          # a NaN is named where it appears
         self.positions[k] = q

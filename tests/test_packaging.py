@@ -1,0 +1,43 @@
+"""What a wheel carries: every package, the shipped experiment files, and nothing else."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_package_list_is_every_folder_of_the_package():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    folders = {".".join(p.parent.relative_to(ROOT).parts)
+               for p in (ROOT / "qpformation").rglob("__init__.py")}
+    assert set(cfg["packages"]) == folders | {"qpformation.experiments"}
+    assert cfg["package-dir"] == {"qpformation.experiments": "experiments"}
+
+
+def test_a_wheel_carries_the_experiments_and_runs_them_by_name(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
+                    "-q", "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+    wheel = next(tmp_path.glob("qpformation-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    shipped = {f"qpformation/experiments/{p.name}" for p in (ROOT / "experiments").glob("*.toml")}
+    assert shipped and shipped <= names
+    assert not any(n.startswith(("tests/", "tools/", "notebooks/", "docs/")) for n in names)
+    # installed apart from the checkout, the names resolve to the wheel's own files
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                    str(target), str(wheel)], check=True, capture_output=True)
+    out = subprocess.run(
+        [sys.executable, "-c", "from qpformation.experiment import shipped_experiments; "
+         "p = shipped_experiments()['paper']; print(p); print(len(p.read_text()))"],
+        cwd=tmp_path, env={"PYTHONPATH": str(target), "PATH": ""}, capture_output=True,
+        text=True, check=True).stdout.split()
+    assert out[0].startswith(str(target)) and int(out[1]) > 0
