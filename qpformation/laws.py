@@ -96,9 +96,6 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> Floa
     return np.asarray(np.einsum("ij,ij->i", d, d))
 
 
-FloatArray = NDArray[np.float64]
-
-
 def nearest_active(g: FloatArray, active: NDArray[np.bool_], target: NDArray[np.intp],
                    n: int) -> NDArray[np.intp]:
     """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1."""

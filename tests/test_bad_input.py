@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 
 GOAL = (0.0, 6.0)
 LINE = [("R1", "R2", (0.0, -1.0)), ("R2", "R3", (0.0, -1.0))]
@@ -167,11 +168,11 @@ def test_non_finite_offset() -> None:
 def test_non_finite_positions_in_control_step(bad: float) -> None:
     q = np.array(list(START.values()))
     q[2, 0] = bad
-    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(), q), "'R3'")
+    rejects(lambda: control_step(scenario(), qf.ClosedFormSwitching(), q), "'R3'")
 
 
 def test_wrong_shape_positions_in_control_step() -> None:
-    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(), np.zeros((2, 2))),
+    rejects(lambda: control_step(scenario(), qf.ClosedFormSwitching(), np.zeros((2, 2))),
             "positions", "(3, 2)")
 
 

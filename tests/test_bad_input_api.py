@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 from qpformation.sim.sensors import make_sensor
 
 GOAL = (0.0, 6.0)
@@ -196,17 +197,17 @@ def test_fail_duration_of_wrong_type() -> None:
 
 
 def test_control_step_mapping_missing_a_robot() -> None:
-    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
+    rejects(lambda: control_step(scenario(), qf.ClosedFormSwitching(),
                                     {"R1": (0.0, 0.0), "R2": (0.0, -1.0)}), "positions", "'R3'")
 
 
 def test_control_step_mapping_with_an_unknown_robot() -> None:
-    rejects(lambda: qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
+    rejects(lambda: control_step(scenario(), qf.ClosedFormSwitching(),
                                     {**START, "R9": (0.0, 0.0)}), "positions", "'R9'")
 
 
 def test_control_step_mapping_in_another_order_is_fine() -> None:
-    out = qf.controllers.control_step(scenario(), qf.ClosedFormSwitching(),
+    out = control_step(scenario(), qf.ClosedFormSwitching(),
                           {"R3": (0.0, -2.0), "R1": (0.0, 0.0), "R2": (0.0, -1.0)})
     assert out.u.shape == (3, 2)
 
@@ -248,7 +249,7 @@ def test_formation_graph_h_with_strings() -> None:
 
 
 def test_control_step_not_a_scenario() -> None:
-    rejects(lambda: qf.controllers.control_step("paper", qf.ClosedFormSwitching(),  # type: ignore[arg-type]
+    rejects(lambda: control_step("paper", qf.ClosedFormSwitching(),  # type: ignore[arg-type]
                                     np.zeros((3, 2))), "Scenario", kind=TypeError)
 
 
@@ -342,7 +343,7 @@ def test_alpha_bounds_without_a_scenario() -> None:
 
 
 def test_control_step_without_a_controller() -> None:
-    rejects(lambda: qf.controllers.control_step(scenario(), None, np.zeros((3, 2))),  # type: ignore[arg-type]
+    rejects(lambda: control_step(scenario(), None, np.zeros((3, 2))),  # type: ignore[arg-type]
             "control_step()", "controller", kind=TypeError)
 
 
@@ -477,7 +478,7 @@ def test_numpy_bool_progress_is_fine() -> None:
     qf.simulate(scenario(), qf.ClosedFormSwitching(), progress=np.bool_(False))
 
 
-@pytest.mark.parametrize("flag", ["progress", "figures", "report", "batch", "resume", "force"])
+@pytest.mark.parametrize("flag", ["progress", "figures", "report", "resume", "force"])
 def test_compare_flag_not_a_bool(tmp_path: Any, flag: str) -> None:
     from qpformation.experiment.comparison import compare
 

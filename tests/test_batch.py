@@ -414,7 +414,8 @@ def test_views_are_joined_field_by_field() -> None:
     assert isinstance(u, _TargetViews) and u.t == 0.5
     assert u.own.shape == (5, 2) and u.leader_velocity is None
     np.testing.assert_array_equal(u.target[:, 0], [3.0, 5.0, 5.0])
-    with pytest.raises(qf.errors.BatchError, match=r"scenarios\[7\] gives no Views.leader_velocity"):
+    with pytest.raises(qf.errors.BatchError,
+                       match=r"scenarios\[7\] gives no Views.leader_velocity"):
         qb._concat_views([v1, dataclasses.replace(v2, leader_velocity=np.zeros((3, 2)))],
                          [7, 8])
 

@@ -11,11 +11,12 @@ import pytest
 from conftest import check_sampled
 
 import qpformation as qf
-from qpformation.controllers import perfect_views
+from qpformation.controllers import control_step, perfect_views
 from qpformation.controllers.central import central_optimum
 from qpformation.laws import team_terms
+from qpformation.qp.registry import make_team_solver
 from qpformation.qp.team import build_central
-from qpformation.qp.team_solvers import make_team_solver, solve_central
+from qpformation.qp.team_solvers import solve_central
 
 QP = qf.qp.QPStatus
 
@@ -107,8 +108,8 @@ def test_reduces_to_the_per_robot_filter_when_no_robot_shares_a_row():
         sc, q = _fences(seed)
         if sc is None:
             continue
-        out_c = qf.controllers.control_step(sc, qf.CentralisedQP(), q)
-        out_p = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend="exact"), q)
+        out_c = control_step(sc, qf.CentralisedQP(), q)
+        out_p = control_step(sc, qf.QPSafetyFilter(backend="exact"), q)
         if not (out_c.info["status"] != int(QP.SKIPPED)).any():
             continue
         checked += 1
@@ -261,7 +262,7 @@ def test_central_optimum_on_a_runs_states():
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"backend": "gurobi"}, "backend: unknown backend 'gurobi'"),
+    ({"backend": "gurobi"}, "backend: unknown team QP backend 'gurobi'"),
     ({"backend": 3}, "backend must be a name"),
     ({"safety": "robust"}, "safety must be 'paper' or 'sampled', got 'robust'"),
     ({"speed": "disc", "backend": "osqp"}, "backend 'osqp' solves QPs only; speed='disc'"),

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 from qpformation.model.modes import classify
 
 R, RC = 1.6, 1.3
@@ -53,8 +54,8 @@ def test_classify_regions_and_boundaries() -> None:
 def test_modes_at_exact_region_boundaries() -> None:
     sc = star()
     net = sc.network
-    at_rc = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), positions(A=(RC, 0.0)))
-    at_r = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), positions(A=(R, 0.0)))
+    at_rc = control_step(sc, qf.ClosedFormSwitching(), positions(A=(RC, 0.0)))
+    at_r = control_step(sc, qf.ClosedFormSwitching(), positions(A=(R, 0.0)))
     e = net.constraints.index(next(c for c in net.constraints if c.source == "A"))
     assert at_rc.g[e] == net.delta[e] and at_rc.modes[net.index("T")] == C
     assert at_r.g[e] == 0.0 and at_r.modes[net.index("T")] == U
@@ -62,7 +63,7 @@ def test_modes_at_exact_region_boundaries() -> None:
 
 def test_constraint_values_reported() -> None:
     sc = star()
-    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(),
+    out = control_step(sc, qf.ClosedFormSwitching(),
                           positions(A=(1.35, 0.0), B=(0.0, -1.4), C=(-1.7, 0.0)))
     # g = d² − r²: 1.35² − 2.56, 1.4² − 2.56, 1.7² − 2.56, 1 − 2.56
     np.testing.assert_allclose(out.g, [-0.7375, -0.6, 0.33, -1.56], atol=1e-12)
@@ -76,7 +77,7 @@ def test_safe_law_eq3() -> None:
     sc = star(goal=(3.0, 4.0))
     k = 0.7
     q = positions(T=(0.1, -0.2), A=(1.3, 0.1), B=(0.2, 0.9))
-    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(gain=k), q)
+    out = control_step(sc, qf.ClosedFormSwitching(gain=k), q)
     assert np.all(out.modes == S) and np.all(np.isnan(out.alpha))
     expected = {
         "T": -k * np.array([0.1 - 3.0, -0.2 - 4.0]),                  # q − q_goal
@@ -95,7 +96,7 @@ def test_critical_law_eq5_nearest_with_alpha_bound_eq6() -> None:
     # ∇g_B = 2(q_T − q_B) = (0, 2.8); ∇φ·∇g_B = −1.12 < 0, so
     # α = min(1, 0.9 · 0.25 / 1.12) = 0.2008928...
     k = 1.0
-    out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=k),
+    out = control_step(star(), qf.ClosedFormSwitching(gain=k),
                           positions(A=(1.35, 0.0), B=(0.0, -1.4)))
     assert out.modes[0] == C
     alpha = 0.9 * 0.25 / 1.12
@@ -110,7 +111,7 @@ def test_critical_law_eq5_sum_option() -> None:
     # same positions, critical="sum": ∇g* = ∇g_A + ∇g_B = (−2.7, 0) + (0, 2.8)
     # ∇φ·∇g* = 0.81 − 1.12 = −0.31; α = min(1, 0.9 · 0.25 / 0.31) = 0.7258...
     k = 2.0
-    out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=k, critical="sum"),
+    out = control_step(star(), qf.ClosedFormSwitching(gain=k, critical="sum"),
                           positions(A=(1.35, 0.0), B=(0.0, -1.4)))
     alpha = 0.9 * 0.25 / 0.31
     assert out.modes[0] == C and out.alpha[0] == pytest.approx(alpha, rel=1e-12)
@@ -121,7 +122,7 @@ def test_critical_law_eq5_sum_option() -> None:
 def test_alpha_is_alpha_max_when_constraint_helps() -> None:
     # B at 1.4 m *above*: ∇g_B = (0, −2.8), ∇φ·∇g_B = 1.12 > 0, so α = α_max (eq. 6)
     for amax in (1.0, 0.4):
-        out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(alpha_max=amax),
+        out = control_step(star(), qf.ClosedFormSwitching(alpha_max=amax),
                               positions(B=(0.0, 1.4)))
         assert out.modes[0] == C and out.alpha[0] == amax
         np.testing.assert_allclose(out.u[0], -(amax * np.array([0.0, -2.8])
@@ -130,7 +131,7 @@ def test_alpha_is_alpha_max_when_constraint_helps() -> None:
 
 def test_alpha_capped_by_alpha_max_when_bound_is_loose() -> None:
     # goal (3, 4): ‖∇φ‖² = 25, ∇φ·∇g_B = −4·2.8 = −11.2; 0.9·25/11.2 > 1, so α = 1
-    out = qf.controllers.control_step(star(goal=(3.0, 4.0)), qf.ClosedFormSwitching(),
+    out = control_step(star(goal=(3.0, 4.0)), qf.ClosedFormSwitching(),
                           positions(B=(0.0, -1.4)))
     assert out.alpha[0] == 1.0
     np.testing.assert_allclose(out.u[0], -(np.array([0.0, 2.8]) + np.array([-3.0, -4.0])),
@@ -138,7 +139,7 @@ def test_alpha_capped_by_alpha_max_when_bound_is_loose() -> None:
 
 
 def test_beta_scales_the_bound() -> None:
-    out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(beta=0.5),
+    out = control_step(star(), qf.ClosedFormSwitching(beta=0.5),
                           positions(B=(0.0, -1.4)))
     assert out.alpha[0] == pytest.approx(0.5 * 0.25 / 1.12, rel=1e-12)
 
@@ -147,7 +148,7 @@ def test_unsafe_law_eq4_sums_active_gradients_only() -> None:
     # A at 1.7 m (g = 0.33 ≥ 0: violated), B at 1.4 m (active), C, D at 1 m (inactive)
     # u = −k(∇g_A + ∇g_B) = −k((−3.4, 0) + (0, −2.8)); the potential plays no part
     k = 0.5
-    out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=k),
+    out = control_step(star(), qf.ClosedFormSwitching(gain=k),
                           positions(A=(1.7, 0.0), B=(0.0, 1.4)))
     assert out.modes[0] == U and np.isnan(out.alpha[0])
     np.testing.assert_allclose(out.u[0], [k * 3.4, k * 2.8], atol=1e-12)
@@ -159,7 +160,7 @@ def test_unsafe_law_eq4_sums_active_gradients_only() -> None:
 def test_minimal_alpha_option() -> None:
     # α* = max(0, ∇g*·u_nom) / (k‖∇g*‖²), u_nom = −k∇φ = k(0.3, 0.4), ∇g* = (0, 2.8)
     k = 1.5
-    out = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=k, alpha="minimal"),
+    out = control_step(star(), qf.ClosedFormSwitching(gain=k, alpha="minimal"),
                           positions(B=(0.0, -1.4)))
     alpha = (k * 0.4 * 2.8) / (k * 2.8**2)
     assert out.alpha[0] == pytest.approx(alpha, rel=1e-12)
@@ -173,8 +174,8 @@ def test_feedforward_adds_leaders_velocity_to_followers_only() -> None:
     sc = star()
     q = positions(A=(1.2, 0.0), B=(0.0, -1.4))           # T CRITICAL, followers SAFE
     vel = np.array([[0.1, -0.05], [9.0, 9.0], [9.0, 9.0], [9.0, 9.0], [9.0, 9.0]])
-    plain = qf.controllers.control_step(sc, qf.ClosedFormSwitching(gain=k), q, velocities=vel)
-    ff = qf.controllers.control_step(sc, qf.ClosedFormSwitching(gain=k, feedforward=True), q,
+    plain = control_step(sc, qf.ClosedFormSwitching(gain=k), q, velocities=vel)
+    ff = control_step(sc, qf.ClosedFormSwitching(gain=k, feedforward=True), q,
                          velocities=vel)
     # followers: u = −k∇φ + q̇_T (§III)
     np.testing.assert_allclose(ff.u[1], -k * np.array([1.2 - 1.0, 0.0]) + vel[0], atol=1e-12)
@@ -190,7 +191,7 @@ def test_feedforward_not_in_unsafe_law() -> None:
                      initial={"L": (0.0, 0.0), "F": (0.0, -1.0)})
     q = np.array([[0.0, 0.0], [0.0, -1.8]])                          # g = 0.68: F UNSAFE
     vel = np.array([[0.0, 0.2], [0.0, 0.0]])
-    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(feedforward=True), q, velocities=vel)
+    out = control_step(sc, qf.ClosedFormSwitching(feedforward=True), q, velocities=vel)
     assert out.modes[1] == U
     np.testing.assert_allclose(out.u[1], -2.0 * np.array([0.0, -1.8]), atol=1e-12)
 
@@ -212,7 +213,7 @@ CHAIN_Q = np.array([[0.0, 0.2], [0.0, -1.0], [0.0, -2.4]])
 def test_feedforward_enters_the_eq6_bound() -> None:
     k, beta = 1.0, 0.9
     vel = np.array([[0.0, -0.1], [0.0, 0.0], [0.0, 0.0]])             # ∇φ·f = 0.02 > 0
-    out = qf.controllers.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
+    out = control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
                           CHAIN_Q, velocities=vel)
     assert out.modes[1] == C
     # α = β(‖∇φ‖² − max(0, ∇φ·f)/k)/|∇φ·∇g| = 0.9·(0.04 − 0.02)/0.56
@@ -233,9 +234,9 @@ def test_feedforward_that_no_alpha_can_carry_is_dropped() -> None:
     """∇φ·f = 0.06 >= k‖∇φ‖² = 0.04: no α > 0 gives ∇φ·u <= 0 with f; eqs. 5–6 without it."""
     k, beta = 1.0, 0.9
     vel = np.array([[0.0, -0.3], [0.0, 0.0], [0.0, 0.0]])
-    out = qf.controllers.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
+    out = control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta, feedforward=True),
                           CHAIN_Q, velocities=vel)
-    plain = qf.controllers.control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta), CHAIN_Q,
+    plain = control_step(chain(), qf.ClosedFormSwitching(gain=k, beta=beta), CHAIN_Q,
                             velocities=vel)
     assert out.modes[1] == C
     np.testing.assert_array_equal(out.info["feedforward_dropped"], [False, True, False])
@@ -253,9 +254,9 @@ def test_feedforward_that_no_alpha_can_carry_is_dropped() -> None:
 def test_feedforward_that_helps_leaves_eq6_alone() -> None:
     """∇φ·f < 0 (the leader moves away): the bound is eq. 6's own."""
     vel = np.array([[0.0, 0.1], [0.0, 0.0], [0.0, 0.0]])
-    ff = qf.controllers.control_step(chain(), qf.ClosedFormSwitching(feedforward=True), CHAIN_Q,
+    ff = control_step(chain(), qf.ClosedFormSwitching(feedforward=True), CHAIN_Q,
                          velocities=vel)
-    plain = qf.controllers.control_step(chain(), qf.ClosedFormSwitching(), CHAIN_Q, velocities=vel)
+    plain = control_step(chain(), qf.ClosedFormSwitching(), CHAIN_Q, velocities=vel)
     assert ff.alpha[1] == plain.alpha[1]
     np.testing.assert_allclose(ff.u[1], plain.u[1] + vel[0], atol=1e-15)
     assert "feedforward_dropped" not in plain.info
@@ -263,8 +264,8 @@ def test_feedforward_that_helps_leaves_eq6_alone() -> None:
 
 def test_gain_scales_safe_and_unsafe_commands() -> None:
     q = positions(A=(1.7, 0.0), C=(-0.8, 0.3))
-    u1 = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=1.0), q).u
-    u3 = qf.controllers.control_step(star(), qf.ClosedFormSwitching(gain=3.0), q).u
+    u1 = control_step(star(), qf.ClosedFormSwitching(gain=1.0), q).u
+    u3 = control_step(star(), qf.ClosedFormSwitching(gain=3.0), q).u
     np.testing.assert_allclose(u3, 3.0 * u1, rtol=1e-12)
 
 
@@ -294,7 +295,7 @@ def test_moving_a_robot_outside_the_view_changes_nothing(seed: int, feedforward:
     ctrl = qf.ClosedFormSwitching(feedforward=feedforward)
     q = sc.initial_positions() + rng.uniform(-0.35, 0.35, size=(5, 2))
     vel = rng.uniform(-0.2, 0.2, size=(5, 2))
-    base = qf.controllers.control_step(sc, ctrl, q, t=1.0, velocities=vel)
+    base = control_step(sc, ctrl, q, t=1.0, velocities=vel)
     assert np.any(base.modes != S)             # the jitter puts some robot off SAFE
     checked = 0
     for i, robot in enumerate(sc.robots):
@@ -305,7 +306,7 @@ def test_moving_a_robot_outside_the_view_changes_nothing(seed: int, feedforward:
             q2, v2 = q.copy(), vel.copy()
             q2[j] += rng.uniform(-1.0, 1.0, size=2)
             v2[j] += rng.uniform(-1.0, 1.0, size=2)
-            moved = qf.controllers.control_step(sc, ctrl, q2, t=1.0, velocities=v2)
+            moved = control_step(sc, ctrl, q2, t=1.0, velocities=v2)
             assert _same(base, moved, i), f"moving {other} changed {robot}'s command"
             checked += 1
     assert checked >= 10
@@ -318,10 +319,10 @@ def test_moving_a_constrained_teammate_outside_the_view() -> None:
     q = sc.initial_positions()
     i4, i5 = sc.robots.index("R4"), sc.robots.index("R5")
     assert "R5" not in _view(sc, "R4")
-    base = qf.controllers.control_step(sc, ctrl, q)
+    base = control_step(sc, ctrl, q)
     q2 = q.copy()
     q2[i5] += (3.0, 3.0)                       # R5 now far outside every range
-    moved = qf.controllers.control_step(sc, ctrl, q2)
+    moved = control_step(sc, ctrl, q2)
     assert _same(base, moved, i4)
     assert moved.modes[i5] == U                # while R5 itself sees the violation
 
@@ -330,7 +331,7 @@ def test_moving_a_robot_inside_the_view_changes_the_command() -> None:
     sc = qf.scenarios.paper_fig1()
     ctrl = qf.ClosedFormSwitching()
     q = sc.initial_positions()                 # at the set-points: every robot SAFE
-    base = qf.controllers.control_step(sc, ctrl, q)
+    base = control_step(sc, ctrl, q)
     assert np.all(base.modes == S)
     for i, robot in enumerate(sc.robots):
         for other in sorted(_view(sc, robot) - {robot}):
@@ -341,6 +342,6 @@ def test_moving_a_robot_inside_the_view_changes_the_command() -> None:
             else:                              # a constraint source: put it 1.45 m away
                 d = q[j] - q[i]
                 q2[j] = q[i] + 1.45 * d / np.linalg.norm(d)
-            moved = qf.controllers.control_step(sc, ctrl, q2)
+            moved = control_step(sc, ctrl, q2)
             assert not np.array_equal(base.u[i], moved.u[i]), (
                 f"moving {other} (in {robot}'s view) did not change {robot}'s command")

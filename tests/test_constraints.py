@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 from qpformation.model.constraints import range_evaluate
 
 H = 1e-6
@@ -108,7 +109,7 @@ def test_user_constraint_drives_the_unsafe_law() -> None:
     formation = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
     sc = qf.Scenario(formation=formation, constraints=[corridor("A", "B", (1.0, 0.0), 0.5)],
                      initial={"A": (0.0, 0.0), "B": (0.0, -1.0)})
-    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(gain=2.0), [(0.0, 0.0), (0.7, -1.0)])
+    out = control_step(sc, qf.ClosedFormSwitching(gain=2.0), [(0.0, 0.0), (0.7, -1.0)])
     assert out.modes[1] == qf.Mode.UNSAFE
     assert out.g[0] == pytest.approx(0.49 - 0.25)
     np.testing.assert_allclose(out.u[1], [-2.0 * 2 * 0.7, 0.0], atol=1e-12)

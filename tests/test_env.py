@@ -159,7 +159,8 @@ def test_bad_input_is_named():
         env.step()
     env = qf.FormationEnv(sc, qf.ClosedFormSwitching())
     env.reset()
-    with pytest.raises(qf.InvalidInputError, match="'closed-form' \\(ClosedFormSwitching\\) takes no nominal"):
+    with pytest.raises(qf.InvalidInputError,
+                       match="'closed-form' \\(ClosedFormSwitching\\) takes no nominal"):
         env.step(np.zeros((3, 2)))
     with pytest.raises(qf.errors.InvalidTypeError):
         qf.FormationEnv("paper")

@@ -65,7 +65,8 @@ class _FailingController(ClosedFormSwitching):
     fail_at: float = 1.0
     name: str = "test-fail"
 
-    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views,
+                nominal: Any = None) -> qf.controllers.ControlOutput:
         if views.t >= self.fail_at:
             raise qf.InfeasibleQP(f"robot 'R1': infeasible at t = {views.t:.2f}", robot="R1")
         return super().compute(network, views)
@@ -291,7 +292,8 @@ def test_an_instance_that_cannot_be_built_fails_before_any_run(tmp_path: Path) -
     text = SWEEP.replace("seed = 3", f"seed = {seed}").replace(
         "count = 1\n", f'count = 1\nrobots = ["{name}"]\n')
     ex = parse_experiment(text, source="s.toml")  # instance 0 has that robot
-    with pytest.raises(qf.errors.ExperimentError, match="s.toml: sweep.faults.robots: unknown robot "
+    with pytest.raises(qf.errors.ExperimentError,
+                       match="s.toml: sweep.faults.robots: unknown robot "
                                                  f"'{name}'"):
         runner.compare(ex, tmp_path / "out", jobs=1, progress=False)
     assert not (tmp_path / "out").exists()

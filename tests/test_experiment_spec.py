@@ -250,7 +250,8 @@ def test_car_and_unicycle_types_map_to_their_models() -> None:
     assert parse_experiment(text).scenario(0).robot == cars.Unicycle(reference_distance=0.2)
     text = PAPER_FULL.replace('type = "single-integrator", max_speed = 0.2',
                               'type = "car", wheel_base = 0.4')
-    with pytest.raises(qf.errors.ExperimentError, match=r"scenario.robot.wheel_base: CarLike takes no "
+    with pytest.raises(qf.errors.ExperimentError,
+                       match=r"scenario.robot.wheel_base: CarLike takes no "
                                                  r"parameter 'wheel_base'"):
         parse_experiment(text)
 
@@ -270,7 +271,8 @@ def test_every_fault_type_of_the_library_by_name() -> None:
     assert faults[2] == qf.Slow("R1", 1.0, 1.0, 0.3)
     assert faults[3] == qf.Stop("R1", 30.0) and math.isinf(faults[3].duration)
     bad = text.replace("at = 15.0", "at = 15.0\nduration = 3.0")
-    with pytest.raises(qf.errors.ExperimentError, match=r"scenario.faults\[0\].duration: unknown key"):
+    with pytest.raises(qf.errors.ExperimentError,
+                       match=r"scenario.faults\[0\].duration: unknown key"):
         parse_experiment(bad)
 
 
@@ -507,7 +509,9 @@ def test_shipped_experiments_are_found_by_name_and_by_repository_path(
     assert {"paper", "fig1", "failure", "sweep", "paper_car", "paper_car_sensing"} <= names
     monkeypatch.chdir(tmp_path)  # any folder
     assert experiment_path("paper") == SHIPPED_DIR / "paper.toml"
-    assert experiment_path("experiments/paper.toml") == SHIPPED_DIR / "paper.toml"
+    # a path names a file, never a shipped experiment by another route
+    with pytest.raises(qf.errors.ExperimentError, match="experiments/paper.toml: cannot read"):
+        load_experiment("experiments/paper.toml")
     assert load_experiment("fig1").name == "fig1"
     own = tmp_path / "experiments"
     own.mkdir()
@@ -522,8 +526,10 @@ def test_shipped_experiments_are_found_by_name_and_by_repository_path(
 
 def test_the_experiment_files_ship_as_package_data() -> None:
     text = (ROOT / "pyproject.toml").read_text()
-    assert '"qpformation.experiment" = ["data/*.toml"]' in text
-    assert SHIPPED_DIR == ROOT / "qpformation" / "experiment" / "data"
+    assert 'package-dir = { "qpformation.experiments" = "experiments" }' in text
+    assert '"qpformation.experiments" = ["*.toml"]' in text
+    assert {p.name for p in SHIPPED_DIR.glob("*.toml")} == {
+        p.name for p in (ROOT / "experiments").glob("*.toml")}
     assert (ROOT / "experiments" / "README.md").is_file()
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 
 R, RC = 1.6, 1.3
 
@@ -70,7 +71,7 @@ def test_formation_graph_h_of_fig3() -> None:
         ("R1", "R3"), ("R2", "R4"), ("R4", "R2"), ("R4", "R5")}
     assert set(H.nodes) == {"R1", "R2", "R3", "R4", "R5"}
     # the modes the paper reads from H's incoming edges, and the controller's modes
-    out = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), [where[r] for r in sc.robots])
+    out = control_step(sc, qf.ClosedFormSwitching(), [where[r] for r in sc.robots])
     modes = dict(zip(sc.robots, out.modes.tolist()))
     assert modes == {"R5": qf.Mode.UNSAFE, "R1": qf.Mode.SAFE, "R2": qf.Mode.CRITICAL,
                      "R3": qf.Mode.CRITICAL, "R4": qf.Mode.CRITICAL}

@@ -6,7 +6,9 @@ writes, input checks, the resource budget), ``model``, ``laws``, ``qp``,
 command line, and the front (``qpformation/__init__.py``). A module imports only from
 its own layer or the layers below; nothing below the front imports the front; no
 module imports a name another module keeps private (a leading underscore); no function
-imports a module of the package (an import placed inside a function to dodge a circle);
+imports a module of the package (an import placed inside a function to dodge a circle),
+but for the wrappers of heavy packages (``qp/osqp_.py``, ``qp/cvxpy_.py``, … named with
+a trailing underscore), which are loaded when first used;
 and within a layer no two modules import each other, directly or around a circle.
 """
 
@@ -91,6 +93,8 @@ def test_a_module_imports_only_its_own_layer_and_those_below(path: Path) -> None
         for dep in _resolved(node, target):
             if here == "qpformation" and in_function:
                 continue                     # the front's lazy attributes
+            if in_function and dep.rpartition(".")[2].endswith("_"):
+                continue                     # a wrapper of a heavy package, loaded when used
             assert not in_function, f"{here} imports {dep} inside a function (line {node.lineno})"
             theirs = LAYERS.index(_layer(dep))
             assert theirs <= mine, f"{here} ({LAYERS[mine]}) imports {dep} ({LAYERS[theirs]})"

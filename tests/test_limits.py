@@ -217,7 +217,8 @@ class BreaksAt(qf.ClosedFormSwitching):
         object.__setattr__(self, "_row", row)
         object.__setattr__(self, "_after", after)
 
-    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views,
+                nominal: Any = None) -> qf.controllers.ControlOutput:
         out = super().compute(network, views)
         if views.t >= self._after - 1e-9:
             out.u[self._row] = np.nan

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import qpformation as qf
-from qpformation.controllers import Views, perfect_views
+from qpformation.controllers import Views, control_step, perfect_views
 from qpformation.laws import team_terms
 from qpformation.qp.options import FilterOptions
 from qpformation.qp.rows import assemble, row_plan
@@ -166,7 +166,7 @@ def test_one_step_keeps_concave_constraints_whatever_is_stopped_or_slowed(case):
     q = sc.initial_positions()
     g0 = sc.network.constraint_values(q)
     assume((g0 <= 0).all())
-    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
+    out = control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     g_free = _next_g(sc, out.u, np.ones(len(q)), q)

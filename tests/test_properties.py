@@ -21,6 +21,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qpformation as qf
+from qpformation.controllers import control_step
 
 RADIUS, CRITICAL = 1.6, 1.3
 TOL = 0.01          # [m]
@@ -96,7 +97,8 @@ def disordered_trees(draw: st.DrawFn) -> tuple[qf.Scenario, float, np.ndarray]:
     gain = draw(st.floats(0.5, 3.0), label="gain")
     jitter = draw(st.floats(0.1, 0.6), label="jitter")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.errors.UnsafeStartWarning)   # allowed (eq. 4 brings it back)
+        # allowed (eq. 4 brings it back)
+        warnings.simplefilter("ignore", qf.errors.UnsafeStartWarning)
         scenario = qf.scenarios.random_tree(n, seed=seed, both_directions=True, jitter=jitter,
                                             duration=1.0, dt=0.05)
     rng = np.random.default_rng(seed)
@@ -132,7 +134,7 @@ def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, 
     scenario, gain, shift = case
     ctrl = qf.ClosedFormSwitching(gain=gain)
     q = scenario.initial_positions()
-    base = qf.controllers.control_step(scenario, ctrl, q)
+    base = control_step(scenario, ctrl, q)
     leader = {b: a for a, b, _ in scenario.formation.edges}
     for i, robot in enumerate(scenario.robots):
         view = {robot, leader.get(robot, robot)}
@@ -142,5 +144,5 @@ def test_command_depends_on_the_local_view_only(case: tuple[qf.Scenario, float, 
             continue
         q2 = q.copy()
         q2[outside] += shift[outside]                 # move everyone outside i's view
-        moved = qf.controllers.control_step(scenario, ctrl, q2)
+        moved = control_step(scenario, ctrl, q2)
         assert np.array_equal(base.u[i], moved.u[i]) and base.modes[i] == moved.modes[i], robot

@@ -7,7 +7,7 @@ import pytest
 from qp_problems import BACKENDS, installed
 
 import qpformation as qf
-from qpformation.controllers import make_controller, perfect_views
+from qpformation.controllers import control_step, make_controller, perfect_views
 from qpformation.model.potentials import gradients
 from qpformation.qp import QPStatus
 
@@ -83,8 +83,8 @@ def test_no_binding_row_gives_the_safe_law(backend):
         prob = qf.qp.build(net, views, robot)
         res = qf.qp.solve(prob, backend, on_infeasible="none")
         np.testing.assert_allclose(res.x, prob.u_nom, rtol=0, atol=1e-9)
-    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend=backend), q)
-    ref = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), q)
+    out = control_step(sc, qf.QPSafetyFilter(backend=backend), q)
+    ref = control_step(sc, qf.ClosedFormSwitching(), q)
     assert out.modes.tolist() == [qf.Mode.CRITICAL, qf.Mode.SAFE]
     np.testing.assert_allclose(out.u, -gradients(q, q[net.leader], net.offset, net.goal,
                                                   net.is_lead), rtol=0, atol=1e-9)
@@ -109,8 +109,8 @@ def test_one_active_row_is_the_critical_law_with_minimal_alpha(backend):
     cf = qf.ClosedFormSwitching(gain=k, alpha="minimal")
     checked = binding = 0
     for q in configs:
-        out = qf.controllers.control_step(sc, qp, q)
-        ref = qf.controllers.control_step(sc, cf, q)
+        out = control_step(sc, qp, q)
+        ref = control_step(sc, cf, q)
         nact = np.bincount(net.target[out.active], minlength=net.n)
         one = (out.modes == qf.Mode.CRITICAL) & (nact == 1)
         checked += int(one.sum())
@@ -144,7 +144,7 @@ def test_every_row_holds_with_many_active_rows(backend):
     seen_multi = False
     for _ in range(10):
         q = q0 + rng.uniform(-0.45, 0.45, size=q0.shape)
-        out = qf.controllers.control_step(sc, ctrl, q)
+        out = control_step(sc, ctrl, q)
         g, _, gt = net.evaluate(q[net.source], q[net.target])
         act = out.active
         seen_multi |= bool((np.bincount(net.target[act], minlength=net.n) >= 2).any())
@@ -165,12 +165,12 @@ def test_moving_a_robot_outside_the_view_changes_nothing(backend):
     net = sc.network
     rng = np.random.default_rng(5)
     q = sc.initial_positions() + rng.uniform(-0.4, 0.4, size=(net.n, 2))
-    base = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend=backend), q)
+    base = control_step(sc, qf.QPSafetyFilter(backend=backend), q)
     assert (base.modes == qf.Mode.CRITICAL).sum() >= 3
     for j in range(net.n):
         moved = q.copy()
         moved[j] += rng.uniform(-0.5, 0.5, size=2)
-        out = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend=backend), moved)
+        out = control_step(sc, qf.QPSafetyFilter(backend=backend), moved)
         sees = (net.leader == j) | (np.arange(net.n) == j)
         sees[net.target[net.source == j]] = True
         same = ~sees
@@ -190,7 +190,7 @@ def test_positivity_row_is_relaxed_first_and_reported(backend):
     # R2 backs away at 0.1 m/s: R1 must back off too (u_y ≤ −0.1), against φ̇ ≤ 0
     sc, q = _critical_pair()
     vel = np.array([[0.0, 0.0], [0.0, -0.1]])
-    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(backend=backend, neighbour_motion="estimate",
+    out = control_step(sc, qf.QPSafetyFilter(backend=backend, neighbour_motion="estimate",
                                                 on_infeasible="raise"), q, velocities=vel)
     assert out.info["status"][0] == QP_RELAXED_POSITIVITY and out.info["relaxed"][0]
     np.testing.assert_allclose(out.u[0], [0.0, -0.1], atol=1e-7)
@@ -216,7 +216,7 @@ def test_neighbour_motion_no_command_can_match(backend):
     def step(policy):
         ctrl = qf.QPSafetyFilter(backend=backend, neighbour_motion="estimate",
                                  on_infeasible=policy)
-        return qf.controllers.control_step(sc, ctrl, q, velocities=vel)
+        return control_step(sc, ctrl, q, velocities=vel)
 
     relaxed = step("relax")
     assert relaxed.info["status"][1] == QP_RELAXED_RATES and relaxed.info["relaxed"][1]
@@ -239,7 +239,7 @@ def test_two_recovery_rates_that_pull_apart(backend):
     q = sc.initial_positions()
 
     def step(policy):
-        return qf.controllers.control_step(sc, qf.QPSafetyFilter(backend=backend, on_infeasible=policy), q)
+        return control_step(sc, qf.QPSafetyFilter(backend=backend, on_infeasible=policy), q)
 
     out = step("relax")
     assert out.modes[1] == qf.Mode.UNSAFE
@@ -294,7 +294,7 @@ def test_bad_parameters_name_the_field():
         qf.QPSafetyFilter(backend="gurobi-direct")
     with pytest.raises(qf.InvalidInputError, match="recovery_rate"):
         qf.QPSafetyFilter(recovery_rate=-1.0)
-    with pytest.raises(qf.InvalidInputError, match="no box option"):
+    with pytest.raises(qf.InvalidInputError, match=r"takes no options, got \[.box.\]"):
         qf.QPSafetyFilter(box=True)
     with pytest.raises(qf.InvalidInputError, match="safety"):
         qf.QPSafetyFilter(safety="robust")
@@ -318,7 +318,7 @@ def test_reset_is_idempotent_for_the_same_network():
     ctrl = qf.QPSafetyFilter(backend="osqp")
     ctrl.reset(sc.network, sc.dt)
     be = ctrl._backend
-    qf.controllers.control_step(sc, ctrl, q)
+    control_step(sc, ctrl, q)
     assert ctrl._backend is be and len(be._solvers) == 1
     other = line()
     ctrl.reset(other.network, other.dt)

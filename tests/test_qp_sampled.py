@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from qp_problems import BACKENDS, installed
 
 import qpformation as qf
-from qpformation.controllers import Views, perfect_views
+from qpformation.controllers import Views, control_step, perfect_views
 from qpformation.laws import team_terms
 from qpformation.qp.options import FilterOptions
 from qpformation.qp.rows import assemble
@@ -112,7 +112,7 @@ def test_one_step_keeps_every_constraint_whatever_is_stopped_or_slowed(case):
     q = sc.initial_positions()
     g0 = sc.network.constraint_values(q)
     assume((g0 <= 0).all())
-    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
+    out = control_step(sc, qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma), q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     # with every robot free, the sampled condition g(k+1) ≤ (1 − γ)g(k) holds too
@@ -269,7 +269,7 @@ def test_what_the_guarantee_does_not_cover_is_refused():
         qf.simulate(car, qf.QPSafetyFilter(safety="sampled"))
     uni = qf.scenarios.paper_line(robot=qf.Unicycle())
     with pytest.raises(qf.InvalidInputError, match="Unicycle"):
-        qf.controllers.control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
+        control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
     sc = qf.scenarios.paper_line(n=2, stop_robot=None)
     r = 1.6
     mine = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.sum((a - b) ** 2) - r * r),
@@ -328,8 +328,8 @@ def test_any_nominal_keeps_the_sampled_guarantee():
     # the modes and rows do not depend on the nominal: without it the same rows arise
     sc = next(_faulted_runs(1, 41))
     q = sc.initial_positions()
-    a = qf.controllers.control_step(sc, qf.QPSafetyFilter(safety="sampled"), q)
-    b = qf.controllers.control_step(sc, qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc)), q)
+    a = control_step(sc, qf.QPSafetyFilter(safety="sampled"), q)
+    b = control_step(sc, qf.QPSafetyFilter(safety="sampled", nominal=_away_from_leader(sc)), q)
     np.testing.assert_array_equal(a.modes, b.modes)
 
 
@@ -337,12 +337,12 @@ def test_a_bad_nominal_is_named():
     sc = qf.scenarios.paper_line()
     q = sc.initial_positions()
     with pytest.raises(qf.InvalidInputError, match="shape \\(3, 2\\)"):
-        qf.controllers.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: np.zeros((2, 2))), q)
+        control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: np.zeros((2, 2))), q)
     with pytest.raises(qf.InvalidInputError, match="robot 'R2' is not finite"):
-        qf.controllers.control_step(sc, qf.QPSafetyFilter(
+        control_step(sc, qf.QPSafetyFilter(
             nominal=lambda v, t: np.array([[0, 0], [np.nan, 0], [0, 0]])), q)
     with pytest.raises(qf.InvalidInputError, match="raised ZeroDivisionError"):
-        qf.controllers.control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
+        control_step(sc, qf.QPSafetyFilter(nominal=lambda v, t: 1 / 0), q)
     with pytest.raises(qf.InvalidInputError, match="callable"):
         qf.QPSafetyFilter(nominal=3)
 
@@ -372,7 +372,7 @@ def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
     assume(give > 0)
     ctrl = qf.QPSafetyFilter(gain=gain, safety="sampled", gamma=gamma, give=give,
                              margin=margin)
-    out = qf.controllers.control_step(sc, ctrl, q)
+    out = control_step(sc, ctrl, q)
     g1 = _next_g(sc, out.u, factor, q)
     assert (g1 <= 0).all(), f"g(k+1) = {g1.max()} from g(k) = {g0[np.argmax(g1)]}"
     g_free = _next_g(sc, out.u, np.ones(len(q)), q)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import qpformation as qf
+from qpformation.controllers import control_step
 from qpformation.experiment import SHIPPED_DIR, load_experiment
 
 EXPERIMENTS = sorted(SHIPPED_DIR.glob("*.toml"))
@@ -63,13 +64,13 @@ def test_minimal_alpha_can_exceed_one_and_sit_on_eq6s_bound():
     sc = qf.scenarios.paper_line(n=2, stop_robot=None)
     net = sc.network
     q = np.array([[0.0, 0.0], [0.0, -1.4]])          # lead at the origin, follower behind
-    out = qf.controllers.control_step(sc, qf.QPSafetyFilter(), q)
-    twin = qf.controllers.control_step(sc, qf.ClosedFormSwitching(alpha="minimal"), q)
+    out = control_step(sc, qf.QPSafetyFilter(), q)
+    twin = control_step(sc, qf.ClosedFormSwitching(alpha="minimal"), q)
     assert out.alpha[0] == pytest.approx(twin.alpha[0], abs=1e-12)
     assert out.alpha[0] == pytest.approx(6.0 / 2.8, rel=1e-12)    # 2.143 > 1
     gphi = q[0] - net.goal
     gg = 2 * (q[0] - q[1])
     bound = gphi @ gphi / abs(gphi @ gg)                          # eq. 6, antiparallel
     assert out.alpha[0] == pytest.approx(bound, rel=1e-12)
-    default = qf.controllers.control_step(sc, qf.ClosedFormSwitching(), q)
+    default = control_step(sc, qf.ClosedFormSwitching(), q)
     assert 0 < default.alpha[0] <= 1.0 and default.alpha[0] < bound

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -28,14 +29,16 @@ class Scripted:
         self.calls.clear()
         self.seen.clear()
 
-    def compute(self, network: qf.model.Network, views: qf.controllers.Views) -> qf.controllers.ControlOutput:
+    def compute(self, network: qf.model.Network, views: qf.controllers.Views,
+                nominal: Any = None) -> qf.controllers.ControlOutput:
         self.calls.append(views.t)
         self.seen.append(views.own.copy())
         n, m = network.n, network.m
         k = len(self.calls)
         info = {"step": np.full(n, k, dtype=np.int64), "flag": np.arange(n) % 2 == 0,
                 "score": np.linspace(0.0, 1.0, n) * k}
-        return qf.controllers.ControlOutput(self.u.copy(), np.zeros(n, dtype=np.int8), np.full(n, np.nan),
+        return qf.controllers.ControlOutput(self.u.copy(), np.zeros(n, dtype=np.int8),
+                                            np.full(n, np.nan),
                                 np.zeros(m), np.zeros(m, dtype=bool), info)
 
 

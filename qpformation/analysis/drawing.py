@@ -1,4 +1,4 @@
-"""What the figures and the animation both draw: mode colours, obstacles, range disks, the team's extent."""
+"""What the figures and the animation both draw: mode colours, obstacles, range disks."""
 
 from __future__ import annotations
 

@@ -37,7 +37,11 @@ from .animation import TeamAnimation, animate, check_video_path
 from .drawing import MODE_COLORS, draw_obstacles, edge_radii, team_extent
 from .metrics import alpha_bounds
 
-__all__ = ["MODE_COLORS", "TeamAnimation", "alpha_bound", "animate", "check_video_path", "compare_constraints", "compare_coordinates", "compare_modes", "constraint_values", "coordinates", "graphs", "metric_distributions", "mode_timeline", "snapshots"]
+__all__ = [
+    "MODE_COLORS", "TeamAnimation", "alpha_bound", "animate", "check_video_path",
+    "compare_constraints", "compare_coordinates", "compare_modes", "constraint_values",
+    "coordinates", "graphs", "metric_distributions", "mode_timeline", "snapshots",
+]
 
 _EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
 

@@ -1,1 +1,1 @@
-"""``qpformation bench``: timings of the control laws, the QP filter, its backends and the simulator."""
+"""``qpformation bench``: timings of the laws, the QP filter, its backends and the simulator."""

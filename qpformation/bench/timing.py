@@ -42,5 +42,5 @@ def time_calls(fns: Sequence[Callable[[], Any]], repeats: int, min_time: float,
 
 
 def time_call(fn: Callable[[], Any], repeats: int, min_time: float = 0.05) -> float:
-    """Median wall time [s] of one call of ``fn`` over ``repeats`` batches, ``min_time`` [s] in all."""
+    """Median wall time [s] of a call of ``fn`` over ``repeats`` batches (``min_time`` [s] all)."""
     return time_calls([fn], repeats, min_time / max(int(repeats), 1), statistics.median)[0]

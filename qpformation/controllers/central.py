@@ -23,17 +23,17 @@ from ..model.network import Network
 from ..model.views import Views, perfect_views
 from ..qp.ladder import check_policy
 from ..qp.options import SAFETY
+from ..qp.registry import backend_kind, make_team_solver
 from ..qp.rows import check_sampled_scope
 from ..qp.status import QPStatus
 from ..qp.team import (
     SPEED_LIMITS,
-    TEAM_BACKENDS,
     CentralProblem,
     TeamGraph,
     build_central,
     central_scale,
 )
-from ..qp.team_solvers import TeamSolver, make_team_solver, solve_central
+from ..qp.team_solvers import TeamSolver, solve_central
 from .base import ControlOutput, refuse_nominal, step_info
 
 __all__ = ["CentralisedQP", "central_optimum"]
@@ -148,9 +148,10 @@ class CentralisedQP:
         self.slack_weight = v.real(slack_weight, "CentralisedQP.slack_weight", positive=True)
         if not isinstance(backend, str):
             raise InvalidTypeError(f"CentralisedQP.backend must be a name, got {backend!r}")
-        if backend.partition(":")[0] not in TEAM_BACKENDS:
-            raise InvalidInputError(f"CentralisedQP.backend: unknown backend {backend!r}; "
-                                    f"known: {list(TEAM_BACKENDS)}")
+        try:
+            backend_kind(backend, team=True)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"CentralisedQP.backend: {exc}") from None
         if speed not in SPEED_LIMITS:
             raise InvalidInputError(f"CentralisedQP.speed must be 'polygon' or 'disc', "
                                     f"got {speed!r}")
@@ -266,26 +267,24 @@ class CentralisedQP:
 
     def problem(self, network: Network, views: Views) -> CentralProblem:
         """The team QP of one step on the team's true positions (``views.own``)."""
+        return self._build(network, views)[1]
+
+    def _build(self, network: Network, views: Views) -> tuple[Any, CentralProblem]:
+        """The team's terms and its QP of one step, on the true positions."""
         if self._net is not network:
             self.reset(network, self._dt if self._dt is not None else 1.0)
         terms = team_terms(network, _own(network, views), self.gain)
-        return build_central(network, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
-                             gamma=self.gamma, recovery_rate=self.recovery_rate,
-                             sides=self.sides, speed=self.speed,
-                             slack_weight=self.slack_weight,
-                             fault_tolerant=self.fault_tolerant)
+        return terms, build_central(
+            network, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
+            gamma=self.gamma, recovery_rate=self.recovery_rate, sides=self.sides,
+            speed=self.speed, slack_weight=self.slack_weight,
+            fault_tolerant=self.fault_tolerant, positions=views.own)
 
     def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
         """The team's commands from one QP over every robot (true positions); no nominal."""
         refuse_nominal(self, nominal)
         net = network
-        if self._net is not net:
-            self.reset(net, self._dt if self._dt is not None else 1.0)
-        terms = team_terms(net, _own(net, views), self.gain)
-        pr = build_central(net, terms, self.safety, float(self._dt),  # type: ignore[arg-type]
-                           gamma=self.gamma, recovery_rate=self.recovery_rate,
-                           sides=self.sides, speed=self.speed, slack_weight=self.slack_weight,
-                           fault_tolerant=self.fault_tolerant)
+        terms, pr = self._build(net, views)
         self.last_problem = pr
         n = net.n
         x = np.empty((n, 2))

@@ -34,9 +34,10 @@ from ..laws import motion_deviation, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
-from ..qp.backends import Backend, make_backend, solve_batch
+from ..qp.backends import Backend, solve_batch
 from ..qp.ladder import check_policy
 from ..qp.options import FilterOptions
+from ..qp.registry import make_backend
 from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
 from ..qp.sampled import sampled_scale
 from .base import ControlOutput, step_info

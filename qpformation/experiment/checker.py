@@ -1,4 +1,4 @@
-"""The experiment file's checker: every key checked, every error naming the file and the key, with did-you-mean."""
+"""The experiment file's checker: every key checked, every error naming the file and key."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Running chunks on a Dask cluster: connecting, submitting, and losing a worker or the scheduler."""
+"""Running chunks on a Dask cluster: connecting, submitting, losing a worker or the scheduler."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Running chunks in this process or in a pool of worker processes, a dead worker costing its own runs."""
+"""Running chunks here or in a pool of worker processes; a dead worker costs its own runs."""
 
 from __future__ import annotations
 

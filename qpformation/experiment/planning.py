@@ -11,7 +11,10 @@ from ..errors import ExperimentError, QPFormationError
 from .build import Experiment
 from .figures import safe_name
 
-__all__ = ["DEFAULT_BATCH", "JOBS_PER_CORE", "PREFLIGHT_SAMPLE", "Run", "chunks", "plan", "preflight", "preflight_instances"]
+__all__ = [
+    "DEFAULT_BATCH", "JOBS_PER_CORE", "PREFLIGHT_SAMPLE", "Run", "chunks", "plan", "preflight",
+    "preflight_instances",
+]
 
 
 @dataclass(frozen=True)

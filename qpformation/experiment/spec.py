@@ -132,7 +132,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10: the same parser, as a package
     import tomli as tomllib
 
-__all__ = ["FAULTS", "ROBOT_MODELS", "SENSING_MODELS", "ControllerSpec", "ExperimentSpec", "SweepFaults", "SweepSpec", "SweepWorld", "instance_seed", "parse_spec"]
+__all__ = [
+    "FAULTS", "ROBOT_MODELS", "SENSING_MODELS", "ControllerSpec", "ExperimentSpec", "SweepFaults",
+    "SweepSpec", "SweepWorld", "instance_seed", "parse_spec",
+]
 
 #: Built-in scenarios whose team size a sweep may draw (``sweep.robots``).
 RANDOM_TEAMS = ("random_tree", "random_faulted_tree")

@@ -1,4 +1,4 @@
-"""Robots driven through a reference point ahead of the axle: the unicycle and the car (paper §V, §VI)."""
+"""Robots driven through a reference point ahead of the axle: unicycles and cars (§V, §VI)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""What robots sense of each other, as a scenario states it: perfect, or noisy, late, lossy and short-ranged."""
+"""What robots sense of each other, as a scenario states it: perfect, or noisy, late, lossy."""
 
 from __future__ import annotations
 

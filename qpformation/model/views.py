@@ -1,4 +1,4 @@
-"""What every robot knows at one control instant: its own position and its views of its neighbours."""
+"""What every robot knows at one control instant: its own position, its views of the others."""
 
 from __future__ import annotations
 

@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import (
-    BackendNotAvailable,
     InfeasibleQP,
     InvalidInputError,
     QPFormationWarning,
@@ -29,18 +28,14 @@ from ..model.network import Network
 from . import exact
 from .ladder import POLICIES, check_policy, climb, infeasible_error
 from .problem import QPBatch, QPProblem, relax, relax_positivity, relax_rates
+from .registry import BACKENDS, backend_kind, make_backend
 from .solution import QPResult
 from .status import QPStatus, RowKind
 
-__all__ = ["Backend", "BatchSolution", "available_backends", "infeasible_error",
-           "make_backend", "solve", "solve_batch", "solve_with"]
+__all__ = ["Backend", "BatchSolution", "available_backends", "problem_error", "solve",
+           "solve_batch", "solve_with"]
 
 FloatArray = NDArray[np.float64]
-
-_MODULES = {"exact": ("exact", "ExactBackend"), "osqp": ("osqp_", "OSQPBackend"),
-            "cvxpy": ("cvxpy_", "CvxpyBackend"), "qpsolvers": ("qpsolvers_", "QPSolversBackend")}
-_TAKES_SOLVER = ("cvxpy", "qpsolvers")
-
 
 class Backend(Protocol):
     """A QP backend: solves ``min ½uᵀPu + qᵀu  s.t.  A u ≤ b`` for one robot.
@@ -61,49 +56,8 @@ class Backend(Protocol):
         ...
 
 
-def _split(backend: str) -> tuple[str, str | None]:
-    if not isinstance(backend, str):
-        raise InvalidInputError(f"backend must be a name, got {backend!r}")
-    kind, _, solver = backend.partition(":")
-    if kind not in _MODULES:
-        raise InvalidInputError(f"unknown QP backend {backend!r}; known: {sorted(_MODULES)}")
-    return kind, solver or None
-
-
-def make_backend(backend: str, solver: str | None = None, **options: Any) -> Backend:
-    """A fresh backend object (with its own persistent solvers).
-
-    Parameters
-    ----------
-    backend : str
-        ``"exact"``, ``"osqp"``, ``"cvxpy"``, ``"qpsolvers"``, optionally ``":SOLVER"``.
-    solver : str, optional
-        The solver of ``cvxpy`` / ``qpsolvers`` (overrides a ``":SOLVER"`` suffix).
-    **options
-        Backend / solver options, passed through.
-
-    Raises
-    ------
-    BackendNotAvailable
-        The backend's package (or the solver) is not installed.
-    """
-    kind, suffix = _split(backend)
-    solver = solver if solver is not None else suffix
-    if solver is not None and kind not in _TAKES_SOLVER:
-        raise InvalidInputError(f"QP backend {kind!r} takes no solver, got {solver!r}")
-    mod, cls = _MODULES[kind]
-    try:
-        module = importlib.import_module(f"qpformation.qp.{mod}")
-    except ImportError as exc:
-        raise BackendNotAvailable(f"QP backend {kind!r} is not available: {exc}") from exc
-    factory = getattr(module, cls)
-    if kind in _TAKES_SOLVER:
-        return factory(solver, **options)  # type: ignore[no-any-return]
-    return factory(**options)  # type: ignore[no-any-return]
-
-
 def available_backends(solvers: bool = False) -> list[str]:
-    """The installed backends.
+    """The per-robot backends installed here (:data:`~.registry.BACKENDS`).
 
     Parameters
     ----------
@@ -112,16 +66,20 @@ def available_backends(solvers: bool = False) -> list[str]:
         those packages have installed (refused ones left out).
     """
     out = []
-    for kind, (mod, _) in _MODULES.items():
+    for kind, entry in BACKENDS.items():
+        if entry.robot is None:
+            continue
         try:
-            module = importlib.import_module(f"qpformation.qp.{mod}")
+            importlib.import_module(entry.package)
         except ImportError:
             continue
         out.append(kind)
         if solvers and kind == "qpsolvers":
             import qpsolvers
+
+            from .qpsolvers_ import REFUSED
             out += [f"qpsolvers:{s}" for s in sorted(qpsolvers.available_solvers)
-                    if s not in module.REFUSED]
+                    if s not in REFUSED]
         if solvers and kind == "cvxpy":
             import cvxpy as cp
             qp_solvers = {"CLARABEL", "OSQP", "DAQP", "PIQP", "PROXQP", "GUROBI", "MOSEK"}
@@ -469,7 +427,7 @@ def solve(problem: QPProblem, backend: str = "exact", *, solver: str | None = No
     """
     if not isinstance(problem, QPProblem):
         raise InvalidInputError(f"qp.solve takes a QPProblem, got {type(problem).__name__}")
-    kind, suffix = _split(backend)
+    kind, _, suffix = backend_kind(backend)
     solver = solver if solver is not None else suffix
     if options:
         be = make_backend(kind, solver, **options)

@@ -44,7 +44,7 @@ def check_policy(value: Any, who: str, allowed: Sequence[str] = POLICIES[:3]) ->
 
 
 def infeasible_error(who: str, robot: str, rows: Sequence[str], b: Any) -> InfeasibleQP:
-    """The one :class:`~qpformation.InfeasibleQP`: ``who`` (a robot's QP, a team QP) and its rows."""
+    """The one :class:`~qpformation.InfeasibleQP`: ``who`` (a robot's or a team QP) and its rows."""
     rows = tuple(rows)
     return InfeasibleQP(
         f"{who} is infeasible even with the positivity row relaxed; hard rows {list(rows)} "
@@ -56,9 +56,11 @@ class Rungs(Protocol):
     """What the ladder needs of a problem kind, on the units of one step."""
 
     def solve(self, level: str, units: IntArray) -> NDArray[np.int8]:
-        """Solve ``units`` with their problems at ``level`` (``"none"``: as built,
-        ``"positivity"``, ``"rates"``), keep what is found, and return each unit's status
-        (``OPTIMAL`` or ``DECIDED_EXACTLY`` when found, ``INFEASIBLE`` when not)."""
+        """Solve ``units`` at ``level``, keep what is found, return each unit's status.
+
+        ``level``: ``"none"`` (as built), ``"positivity"`` or ``"rates"``; a status is
+        ``OPTIMAL`` or ``DECIDED_EXACTLY`` when found, ``INFEASIBLE`` when not.
+        """
         ...
 
     def has_positivity(self, units: IntArray) -> NDArray[np.bool_]:

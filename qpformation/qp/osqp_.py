@@ -71,7 +71,6 @@ def _pattern(capacity: int) -> tuple[sp.csc_matrix, sp.csc_matrix]:
 
 def _check_settings(settings: dict[str, Any]) -> None:
     """Refuse unknown setting names and values OSQP rejects, naming them, at once."""
-
     P, A = _pattern(1)
     plain = osqp.OSQP()
     plain.setup(P, np.zeros(2), A, np.full(1, -_BIG), np.full(1, _BIG), verbose=False)

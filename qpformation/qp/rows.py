@@ -190,9 +190,18 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
         vmax = net.max_speed
         norm = np.sqrt(nx * nx + ny * ny)
-        eps = rounding_margin(
-            own, views, net, norm,
-            np.concatenate([terms.grad_source, grad_st]), curv, float(dt), vmax)
+        other = np.concatenate([terms.grad_source, grad_st])       # the other robot's ∇ĝ
+        largest = max(float(np.abs(own).max(initial=0.0)),
+                      float(np.abs(views.source).max(initial=0.0)),
+                      float(np.abs(views.target).max(initial=0.0)))
+
+        def coords() -> FloatArray:                # each row's largest coordinate [m]
+            ps, pt = np.abs(own[net.source]).max(axis=1), np.abs(own[net.target]).max(axis=1)
+            ss, st = np.abs(views.source).max(axis=1), np.abs(views.target).max(axis=1)
+            return np.concatenate([np.maximum(pt, ss), np.maximum(ps, st)])
+
+        eps = rounding_margin(norm + np.sqrt(np.einsum("ij,ij->i", other, other)), curv,
+                              float(dt), vmax, largest, coords)
         bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, norm, plan.grad_error,
                               curv, float(dt), vmax)
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
-from ..model.network import Network
 from .problem import QPBatch
 from .status import CONSTRAINT_ROW  # noqa: E402
 
-__all__ = ["GIVE_RECOVERY", "ROUNDOFF", "rounding_margin", "sampled_bound", "sampled_scale"]
+__all__ = [
+    "GIVE_RECOVERY", "ROUNDOFF", "rounding_margin", "sampled_bound", "sampled_scale",
+    "stable_roots",
+]
 
 
 FloatArray = NDArray[np.float64]
@@ -27,9 +29,8 @@ NUMERIC_MARGIN = 1e-10
 ROUNDOFF = 2.0 ** -53
 
 
-def rounding_margin(own: FloatArray, views: Any, network: Network, grad: FloatArray,
-                    grad_other: FloatArray, curvature: FloatArray, dt: float,
-                    vmax: float) -> float | FloatArray:
+def rounding_margin(grad: FloatArray, curvature: FloatArray, dt: float, vmax: float,
+                    largest: float, coords: Callable[[], FloatArray]) -> float | FloatArray:
     """``ε_num`` of each sampled row [constraint units]: what rounding can add to ``g``.
 
     A robot's next position ``q + dt·a`` is rounded to the nearest float64, an error
@@ -45,42 +46,31 @@ def rounding_margin(own: FloatArray, views: Any, network: Network, grad: FloatAr
     ``M`` the largest coordinate magnitude of the row's two robots [m]: the constant
     :data:`NUMERIC_MARGIN` near the origin (every shipped experiment), a bound that
     grows with the coordinates far from it (UTM-like coordinates), so the guarantee
-    holds at any offset. One number for the whole team where no row needs more than
-    :data:`NUMERIC_MARGIN` (checked with the team's largest coordinate and gradient),
-    else one per row.
+    holds at any offset. One number for every row where none needs more than
+    :data:`NUMERIC_MARGIN` (checked with ``largest``, a bound on every ``M``), else one
+    per row (``coords()``, each row's ``M``, is then called). The per-robot filter's rows
+    and the team QP's joint rows take it alike.
 
     Parameters
     ----------
-    own : ndarray (n, 2)
-        Own positions [m].
-    views : Views
-        With ``source`` and ``target`` (the rows' other robots) [m].
-    network : Network
-    grad, grad_other : ndarray (2m,)/(2m, 2)
-        ``‖∇ĝ‖`` of each candidate row w.r.t. its keeper (norms), and ``∇ĝ`` w.r.t. the
-        row's other robot (vectors) [constraint units / m].
-    curvature : ndarray (2m,)
-        ``L`` of each candidate [dimensionless].
+    grad : ndarray (r,)
+        ``‖∇_i ĝ‖ + ‖∇_j ĝ‖`` of each row, both robots' gradients [constraint units / m].
+    curvature : ndarray (r,)
+        ``L`` of each row's constraint [dimensionless].
     dt, vmax : float
         Control period [s] and speed limit [m/s].
+    largest : float
+        A bound on the coordinate magnitude of every row's robots [m].
+    coords : callable
+        ``() -> (r,)``: each row's ``M`` [m].
     """
     if not len(grad):
         return NUMERIC_MARGIN
-    other = np.sqrt(np.einsum("ij,ij->i", grad_other, grad_other))
     reach = 2.0 * dt * vmax
-    growth = 4.0 * dt * vmax * (curvature + 2.0)
-    coords = max(float(np.abs(own).max(initial=0.0)), float(np.abs(views.source).max(initial=0.0)),
-                 float(np.abs(views.target).max(initial=0.0)))
-    worst = 8.0 * ROUNDOFF * (coords + reach) * float((grad + other + growth).max())
-    if worst <= NUMERIC_MARGIN:
+    total = grad + 4.0 * dt * vmax * (curvature + 2.0)
+    if 8.0 * ROUNDOFF * (largest + reach) * float(total.max()) <= NUMERIC_MARGIN:
         return NUMERIC_MARGIN
-    m = network.m
-    pos_t = np.abs(own[network.target]).max(axis=1)
-    pos_s = np.abs(own[network.source]).max(axis=1)
-    seen_s = np.abs(views.source).max(axis=1)
-    seen_t = np.abs(views.target).max(axis=1)
-    M = np.concatenate([np.maximum(pos_t, seen_s), np.maximum(pos_s, seen_t)])[:2 * m]
-    return np.maximum(NUMERIC_MARGIN, 8.0 * ROUNDOFF * (M + reach) * (grad + other + growth))
+    return np.maximum(NUMERIC_MARGIN, 8.0 * ROUNDOFF * (coords() + reach) * total)
 
 
 #: ``θ``: the share of its largest one-step decrease a keeper in recovery of its give
@@ -119,6 +109,27 @@ def sampled_bound(gval: FloatArray, gamma: float, eps: float | FloatArray,
     return np.asarray(np.where(give > 0, np.maximum(bound, recovery), bound))
 
 
+def stable_roots(qa: FloatArray, qb: FloatArray, qc: FloatArray
+                 ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
+    """The roots of ``qa·s² + qb·s + qc = 0`` in forms that do not cancel: ``(real, r1, r2)``.
+
+    ``s± = (−b ± √Δ)/(2a) = 2c/(−b ∓ √Δ)``: with ``big = −b ∓ √Δ``, the larger in size,
+    ``r1 = big/(2a)`` and ``r2 = 2c/big`` (``real``: ``Δ ≥ 0``; a negative ``Δ`` is taken
+    as 0). Where ``a = 0``, ``r1`` is the linear root ``−c/b`` (``inf`` for ``b = 0``);
+    ``big = 0`` is a double root at 0. The sampled scale-backs of the per-robot rows
+    (:func:`sampled_scale`) and of the team's joint rows
+    (:func:`~qpformation.qp.team.central_scale`) both solve their bound with it.
+    """
+    disc = qb * qb - 4.0 * qa * qc
+    real = disc >= 0.0
+    root = np.sqrt(np.where(real, disc, 0.0))
+    big = np.where(qb > 0, -qb - root, -qb + root)          # −b ∓ √Δ, the larger in size
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.where(qa > 0, big / (2.0 * qa), np.where(qb != 0, -qc / qb, np.inf))
+        r2 = np.where(big != 0, 2.0 * qc / big, 0.0)      # big = 0: a double root at 0
+    return real, r1, r2
+
+
 def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     """The largest ``s ∈ [0, 1]`` (k,) for which ``s·x`` keeps every sampled condition.
 
@@ -142,14 +153,7 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     qa = 2.0 * rows.curvature * dt * dt * w
     qb = 2.0 * dt * a
     qc = np.where(con, batch.gval - rows.bound, -1.0)
-    disc = qb * qb - 4.0 * qa * qc
-    real = disc >= 0.0
-    root = np.sqrt(np.where(real, disc, 0.0))
-    # the two roots in forms that do not cancel: s± = (−b ± √Δ)/(2a) = 2c/(−b ∓ √Δ)
-    big = np.where(qb > 0, -qb - root, -qb + root)          # −b ∓ √Δ, the larger in size
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r1 = np.where(qa > 0, big / (2.0 * qa), np.where(qb != 0, -qc / qb, np.inf))
-        r2 = np.where(big != 0, 2.0 * qc / big, 0.0)      # big = 0: a double root at 0
+    real, r1, r2 = stable_roots(qa, qb, qc)
     lo_root, hi_root = np.minimum(r1, r2), np.maximum(r1, r2)
     linear = qa <= 0.0                                       # x = 0 or L = 0: b s + c ≤ 0
     lin_hi = np.where(qb > 0, -qc / np.where(qb > 0, qb, 1.0), np.where(qc <= 0, np.inf, -np.inf))

@@ -63,6 +63,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.sparse.csgraph import connected_components
 
 from ..errors import InvalidInputError
 from ..laws import TeamTerms
@@ -70,19 +71,16 @@ from ..model.modes import Mode
 from ..model.network import Network
 from ..model.robots import saturate
 from .options import SAFETY
-from .sampled import NUMERIC_MARGIN
+from .sampled import NUMERIC_MARGIN, rounding_margin, sampled_bound, stable_roots
 from .status import EPS_GRAD  # noqa: E402
 
-__all__ = ["SPEED_LIMITS", "TEAM_BACKENDS", "CentralProblem", "TeamGraph", "build_central", "central_scale"]
+__all__ = ["SPEED_LIMITS", "CentralProblem", "TeamGraph", "build_central", "central_scale"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-#: The backends of the team QP.
-TEAM_BACKENDS = ("osqp", "clarabel", "cvxpy")
 #: How the speed limit enters the team QP: an inscribed polygon (a QP) or the disc (SOCP).
 SPEED_LIMITS = ("polygon", "disc")
-CONE_BACKENDS = ("clarabel", "cvxpy")
 _CRITICAL = int(Mode.CRITICAL)
 
 
@@ -349,7 +347,7 @@ class CentralProblem:
         return tuple(network.constraints[int(e)].label for e in np.flatnonzero(self.row_on))
 
 
-def _snap(b: FloatArray, dt: float) -> FloatArray:
+def _snap(b: FloatArray, dt: float, eps: float | FloatArray) -> FloatArray:
     """Right-hand sides within ``ε_num/(2dt)`` below 0 taken as 0.
 
     At the fixed point of a row (``g`` where ``b = 0``) rounding leaves ``b`` a hair
@@ -357,13 +355,14 @@ def _snap(b: FloatArray, dt: float) -> FloatArray:
     random faulted trees). Raising ``b`` by at most ``ε_num/(2dt)`` raises the bound
     on ``g(k+1)`` by at most ``ε_num/2``: ``g(k+1) ≤ −ε_num/2`` still.
     """
-    return np.asarray(np.where((b < 0) & (b >= -NUMERIC_MARGIN / (2.0 * dt)), 0.0, b))
+    return np.asarray(np.where((b < 0) & (b >= -eps / (2.0 * dt)), 0.0, b))
 
 
 def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
                   gamma: float = 0.5, recovery_rate: float = 1.0, sides: int = 16,
                   speed: str = "polygon", slack_weight: float = 1e4,
-                  fault_tolerant: bool = False) -> CentralProblem:
+                  fault_tolerant: bool = False,
+                  positions: FloatArray | None = None) -> CentralProblem:
     """The team QP of one step from the team's terms (see the module docstring).
 
     Parameters
@@ -386,6 +385,10 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     fault_tolerant : bool
         ``"sampled"`` only: also each robot's one-robot row of every constraint, the
         condition with the other robot stopped (see the module docstring).
+    positions : ndarray (n, 2), optional
+        The true positions [m] (``"sampled"``): the rows' rounding margin grows with
+        their coordinates (:func:`~qpformation.qp.sampled.rounding_margin`); without
+        them, :data:`~qpformation.qp.sampled.NUMERIC_MARGIN`.
     """
     if safety not in SAFETY:
         raise InvalidInputError(f"safety must be 'paper' or 'sampled', got {safety!r}")
@@ -394,8 +397,8 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     g = terms.g
     gs, gt = terms.grad_source, terms.grad_target
     # the fastest a row's two robots can close in within their speed limits
-    reach = (np.sqrt(np.einsum("ij,ij->i", gs, gs))
-             + np.sqrt(np.einsum("ij,ij->i", gt, gt))) * vmax
+    both = np.sqrt(np.einsum("ij,ij->i", gs, gs)) + np.sqrt(np.einsum("ij,ij->i", gt, gt))
+    reach = both * vmax
     if safety == "paper":
         # ġ ≤ −κ g₊, the recovery capped at half the closing rate the speed limits allow
         # so that a violated constraint's row alone stays feasible
@@ -406,13 +409,18 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         curv = net.curvature
         # T_c: keep g ≤ 0 (and contract by 1−γ); a violated constraint (possible only
         # after a fault) is asked to recover at the same rate
-        bound = np.where(g > 0, (1.0 - gamma) * g,
-                         np.minimum(0.0, (1.0 - gamma) * g) - NUMERIC_MARGIN)
+        eps: float | FloatArray = NUMERIC_MARGIN
+        if positions is not None:
+            q = np.asarray(positions)
+            eps = rounding_margin(both, curv, float(dt), vmax, float(np.abs(q).max(initial=0.0)),
+                                  lambda: np.maximum(np.abs(q[net.source]).max(axis=1),
+                                                     np.abs(q[net.target]).max(axis=1)))
+        bound = np.where(g > 0, (1.0 - gamma) * g, sampled_bound(g, gamma, eps))
         b = (bound - g) / dt - 2.0 * curv * dt * vmax * vmax
         # a violated constraint's recovery asks at most half the closing speed the
         # speed limits allow, so that its row alone stays feasible
         b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
-        b = _snap(b, dt)
+        b = _snap(b, dt, eps)
         row_on = b < reach                                          # can bind within v
     single_b = np.full((net.m, 2), np.inf)
     single_on = np.zeros((net.m, 2), dtype=bool)
@@ -422,7 +430,7 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         # g(q_s + dt·u_s, q_t) ≤ T_c and g(q_s, q_t + dt·u_t) ≤ T_c (the other stopped)
         ok = g <= 0
         for side, grad in enumerate((gs, gt)):
-            bb = _snap((bound - g) / dt - 0.5 * curv * dt * vmax * vmax, dt)
+            bb = _snap((bound - g) / dt - 0.5 * curv * dt * vmax * vmax, dt, eps)
             norm = np.sqrt(np.einsum("ij,ij->i", grad, grad))
             single_b[:, side] = bb
             single_on[:, side] = ok & (bb < norm * vmax) & (norm > EPS_GRAD)
@@ -465,8 +473,6 @@ def central_scale(problem: CentralProblem, u: FloatArray) -> FloatArray:
     gets the group's smallest (a joint row needs both its robots scaled alike). 1 for
     robots in no row.
     """
-    from scipy.sparse.csgraph import connected_components
-
     n = problem.n
     out = np.ones(n)
     e = np.flatnonzero(problem.row_on)
@@ -486,11 +492,9 @@ def central_scale(problem: CentralProblem, u: FloatArray) -> FloatArray:
     qc = np.concatenate([problem.g[e] - problem.bound[e], problem.g[es] - problem.bound[es],
                          problem.g[et] - problem.bound[et]])
     at_one = qa + qb + qc <= 0.0
-    disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
-    pos_b = qb > 0
-    den = np.where(pos_b, qb + disc, 2.0 * qa)
-    num = np.where(pos_b, -2.0 * qc, disc - qb)
-    root = np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
+    _, r1, r2 = stable_roots(qa, qb, qc)
+    # the larger root: r2 = 2c/(−b − √Δ) for b > 0, r1 = (−b + √Δ)/(2a) for b ≤ 0 and a > 0
+    root = np.where(qb > 0, r2, np.where(qa > 0, r1, 1.0))
     s = np.where(at_one, 1.0, np.clip(root, 0.0, 1.0))
     s = np.where(qc > 0, 1.0, s)          # violated: no scale-down holds it; not limiting
     if np.all(s >= 1.0):

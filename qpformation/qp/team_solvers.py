@@ -1,4 +1,4 @@
-"""Solvers of the team QP: OSQP set up once per team, Clarabel and cvxpy on the step's compact problem."""
+"""Solvers of the team QP: OSQP set up once per team; Clarabel, cvxpy on the compact problem."""
 
 from __future__ import annotations
 
@@ -11,21 +11,13 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._io import silenced
-from ..errors import BackendNotAvailable, InfeasibleQP, InvalidInputError, SolverError
+from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..model.network import Network
-from . import osqp_
 from .ladder import check_policy, climb, infeasible_error
 from .status import QPStatus
-from .team import (
-    CONE_BACKENDS,
-    SPEED_LIMITS,
-    TEAM_BACKENDS,
-    CentralProblem,
-    TeamGraph,
-    relax_central,
-)
+from .team import CentralProblem, TeamGraph, relax_central
 
-__all__ = ["CentralSolution", "TeamSolver", "make_team_solver", "solve_central"]
+__all__ = ["CentralSolution", "TeamSolver", "solve_central"]
 
 
 FloatArray = NDArray[np.float64]
@@ -79,6 +71,8 @@ class OSQPTeam:
     name = "osqp"
 
     def __init__(self, network: Network | TeamGraph, sides: int, **settings: Any):
+        from . import osqp_  # the wrapper of OSQP, imported when used
+
 
         self._osqp = osqp_
         self.settings = {**osqp_.DEFAULTS, **TEAM_OSQP, **settings}
@@ -307,43 +301,6 @@ class CvxpyTeam:
             return None, time.perf_counter() - t0
         raise SolverError(f"cvxpy ({self.solver}) did not solve the team QP: "
                           f"status {prob.status}")
-
-
-def make_team_solver(backend: str, network: Network | TeamGraph, sides: int, speed: str,
-                     **options: Any) -> TeamSolver:
-    """A team solver for ``network`` (or one team of it, :class:`TeamGraph`).
-
-    Raises
-    ------
-    InvalidInputError
-        An unknown backend, or ``speed="disc"`` (a second-order cone program) with a
-        QP-only backend (``osqp``).
-    BackendNotAvailable
-        The backend's package is not installed (the message gives the install command).
-    """
-    kind, _, solver = str(backend).partition(":")
-    if kind not in TEAM_BACKENDS:
-        raise InvalidInputError(f"unknown team QP backend {backend!r}; known: "
-                                f"{list(TEAM_BACKENDS)}")
-    if speed not in SPEED_LIMITS:
-        raise InvalidInputError(f"speed must be 'polygon' or 'disc', got {speed!r}")
-    if speed == "disc" and kind not in CONE_BACKENDS:
-        raise InvalidInputError(
-            f"backend {kind!r} solves QPs only; speed='disc' is a second-order cone "
-            f"program: use backend='clarabel' or 'cvxpy', or speed='polygon'")
-    if solver and kind != "cvxpy":
-        raise InvalidInputError(f"team QP backend {kind!r} takes no solver, got {solver!r}")
-    package = {"osqp": "osqp", "clarabel": "clarabel", "cvxpy": "cvxpy"}[kind]
-    try:
-        __import__(package)
-    except ImportError as exc:
-        raise BackendNotAvailable(f"team QP backend {kind!r} is not available: {exc}; install "
-                                  f"it with `pip install {package}`") from exc
-    if kind == "osqp":
-        return OSQPTeam(network, sides, **options)
-    if kind == "clarabel":
-        return ClarabelTeam(**options)
-    return CvxpyTeam(solver or None, **options)
 
 
 @dataclass(frozen=True)
