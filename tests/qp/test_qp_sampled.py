@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from qp_problems import BACKENDS, installed
+from support.qp_problems import BACKENDS, installed
 
 import qpformation as qf
 from qpformation.controllers import Views, control_step, perfect_views

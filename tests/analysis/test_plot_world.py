@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
-from test_obstacles import corridor  # noqa: E402
+from support.worlds import corridor  # noqa: E402
 
 import qpformation as qf  # noqa: E402
 from qpformation.analysis import plot

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from qp_problems import installed
+from support.qp_problems import installed
 
 from qpformation.bench.qp import bench_rows
 

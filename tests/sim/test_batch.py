@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 
 import numpy as np
 import pytest
+from support.runs import CONTROLLERS, QP, assert_same, noisy, replaced, sweep, tree
 
 import qpformation as qf
 import qpformation.model.network
@@ -15,92 +15,10 @@ from qpformation.model.network import Network
 from qpformation.model.views import Views
 from qpformation.sim import batch as qb
 
-ARRAYS = ("t", "positions", "commands", "velocities", "modes", "alpha", "constraint_values",
-          "delta", "speed_factor", "states", "inputs", "limited")
-WALL_CLOCK = {"solve_time"}
-QP = qf.qp.QPStatus
-
-
-def _tree(k: int, n: int, duration: float, sensing=None, robot=None, jitter: float = 0.4,
-          **kw) -> qf.Scenario:
-    rng = np.random.default_rng(1000 + k)
-    faults = [qf.Stop(f"R{int(rng.integers(1, n))}", float(rng.uniform(0, duration / 2)),
-                      float(rng.uniform(0.1, max(duration / 2, 0.2))))]
-    if k % 3 == 0:
-        faults.append(qf.Slow(f"R{int(rng.integers(0, n))}", 0.0, duration / 3, factor=0.4))
-    if k % 4 == 1:
-        faults.append(qf.Fail(f"R{int(rng.integers(1, n))}", float(rng.uniform(0, duration))))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.QPFormationWarning)
-        return qf.scenarios.random_tree(n, seed=k, jitter=jitter, duration=duration,
-                                        faults=faults, sensing=sensing, robot=robot,
-                                        both_directions=k % 2 == 1, **kw)
-
-
-def _replace(sc: qf.Scenario, **changes) -> qf.Scenario:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", qf.QPFormationWarning)
-        return sc.replace(**changes)
-
-
-def _noisy(k: int) -> qf.Sensing:
-    return qf.Sensing(noise_std=0.01 * (1 + k % 3), latency=0.03 * (k % 4),
-                      loss_probability=0.05 * (k % 3), velocity_smoothing=0.1 * (k % 2))
-
-
-def _sweep(count: int = 10, noisy: bool = True) -> list[qf.Scenario]:
-    sizes = [2, 9, 4, 15, 7, 3, 12, 5, 20, 6, 8, 11]
-    durations = [2.0, 3.5, 1.0, 3.0, 2.5]
-    return [_tree(k, sizes[k % len(sizes)], durations[k % len(durations)],
-                  sensing=_noisy(k) if noisy and k % 2 == 0 else None)
-            for k in range(count)]
-
-
-def assert_same(batched: qf.SimResult, lone: qf.SimResult) -> None:
-    """Bit for bit equal, apart from wall-clock quantities."""
-    assert batched.robots == lone.robots
-    assert batched.constraint_labels == lone.constraint_labels
-    for name in ARRAYS:
-        a, b = getattr(batched, name), getattr(lone, name)
-        assert a.dtype == b.dtype, name
-        assert a.shape == b.shape, name
-        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
-    assert batched.info.keys() == lone.info.keys()
-    for key in lone.info:
-        if key not in WALL_CLOCK:
-            assert np.array_equal(batched.info[key], lone.info[key]), key
-    assert batched.faults == lone.faults
-    timing_free = ({k: v for k, v in r.meta.items() if k != "timing"} for r in (batched, lone))
-    assert next(timing_free) == next(timing_free)
-    assert batched.control_time.shape == lone.control_time.shape
-    s1, s2 = qf.metrics.summary(batched), qf.metrics.summary(lone)
-    for key in s2:
-        if "time" in key and "control" in key:
-            continue
-        v1, v2 = s1[key], s2[key]
-        assert v1 == v2 or (isinstance(v2, float) and math.isnan(v1) and math.isnan(v2)), key
-
-
-CONTROLLERS = {
-    "closed-form": lambda: qf.ClosedFormSwitching(),
-    "closed-form-ff-sum": lambda: qf.ClosedFormSwitching(critical="sum", alpha="minimal",
-                                                         feedforward=True),
-    "qp-exact": lambda: qf.QPSafetyFilter(backend="exact"),
-    "qp-exact-estimate": lambda: qf.QPSafetyFilter(backend="exact",
-                                                   neighbour_motion="estimate",
-                                                   feedforward=True),
-    "qp-sampled": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled"),
-    "qp-sampled-margin": lambda: qf.QPSafetyFilter(backend="exact", safety="sampled",
-                                                   gamma=0.3, margin=0.05),
-    # the team QP: one problem and one solver per team of the union
-    "qp-central": lambda: qf.CentralisedQP(),
-    "qp-central-sampled": lambda: qf.CentralisedQP(safety="sampled", fault_tolerant=True),
-}
-
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_every_result_equals_its_lone_run(name: str) -> None:
-    scs = _sweep()
+    scs = sweep()
     seeds = [7 * k + 3 for k in range(len(scs))]
     make = CONTROLLERS[name]
     # small chunks: several chunks, each with several durations and sensing seeds
@@ -115,7 +33,7 @@ def test_every_result_equals_its_lone_run(name: str) -> None:
 
 
 def test_the_relaxation_ladder_is_the_same_in_a_batch() -> None:
-    scs = _sweep(12)
+    scs = sweep(12)
     make = CONTROLLERS["qp-exact-estimate"]
     results = qf.simulate_batch(scs, make())
     status = np.concatenate([r.info["status"].ravel() for r in results])
@@ -128,7 +46,7 @@ def test_the_relaxation_ladder_is_the_same_in_a_batch() -> None:
 
 def test_osqp_filter_keeps_one_warm_started_solver_per_robot() -> None:
     pytest.importorskip("osqp")
-    scs = [_tree(k, n, 1.5) for k, n in enumerate((4, 9, 6))]
+    scs = [tree(k, n, 1.5) for k, n in enumerate((4, 9, 6))]
     results = qf.simulate_batch(scs, qf.QPSafetyFilter(backend="osqp"))
     assert sum(int((r.modes > 0).sum()) for r in results) > 0
     for sc, res in zip(scs, results):
@@ -137,7 +55,7 @@ def test_osqp_filter_keeps_one_warm_started_solver_per_robot() -> None:
 
 def test_many_qp_robots_in_one_step_take_the_split_solve_and_agree() -> None:
     # the union has more QP robots per step than the filter's split threshold
-    scs = [_tree(k, 30, 0.2, jitter=0.6) for k in range(60)]
+    scs = [tree(k, 30, 0.2, jitter=0.6) for k in range(60)]
     results = qf.simulate_batch(scs, qf.QPSafetyFilter())
     from qpformation.qp.exact import SPLIT_MIN
     assert sum(int((r.modes[0] > 0).sum()) for r in results) >= SPLIT_MIN
@@ -148,7 +66,7 @@ def test_many_qp_robots_in_one_step_take_the_split_solve_and_agree() -> None:
 
 @pytest.mark.parametrize("robot", [qf.CarLike(), qf.Unicycle()], ids=["car", "unicycle"])
 def test_models_with_headings(robot) -> None:
-    scs = [_tree(k, n, 2.0, robot=robot,
+    scs = [tree(k, n, 2.0, robot=robot,
                  headings={f"R{i}": 0.4 * i - 1.0 for i in range(n)})
            for k, n in enumerate((3, 8, 5))]
     results = qf.simulate_batch(scs, qf.ClosedFormSwitching())
@@ -161,11 +79,11 @@ def test_shared_sensor_with_sensing_faults() -> None:
     # make some of the lone sensors inexact, others stay exact
     smooth = qf.Sensing(velocity_smoothing=0.2)
     scs = [
-        _tree(1, 6, 2.0),
-        _replace(_tree(2, 5, 2.0), faults=[qf.SensorDropout("R2", 0.3, 0.8)]),
-        _tree(3, 7, 1.5),
-        _tree(4, 4, 2.0, sensing=smooth),
-        _replace(_tree(5, 6, 2.0, sensing=smooth), faults=[qf.Fail("R1", 0.5)]),
+        tree(1, 6, 2.0),
+        replaced(tree(2, 5, 2.0), faults=[qf.SensorDropout("R2", 0.3, 0.8)]),
+        tree(3, 7, 1.5),
+        tree(4, 4, 2.0, sensing=smooth),
+        replaced(tree(5, 6, 2.0, sensing=smooth), faults=[qf.Fail("R1", 0.5)]),
     ]
     ctrl = CONTROLLERS["closed-form-ff-sum"]
     results = qf.simulate_batch(scs, ctrl())
@@ -190,9 +108,9 @@ def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() ->
     ]
     scs = []
     for k, sensing in enumerate(kinds):
-        sc = _tree(20 + k, 4 + 2 * k, 2.0 + 0.5 * (k % 3), sensing=sensing)
+        sc = tree(20 + k, 4 + 2 * k, 2.0 + 0.5 * (k % 3), sensing=sensing)
         extra = [qf.Fail("R1", 0.4 + 0.1 * k)] if k % 2 else [qf.SensorDropout("R2", 0.2, 0.9)]
-        scs.append(_replace(sc, faults=list(sc.faults) + extra))
+        scs.append(replaced(sc, faults=list(sc.faults) + extra))
     seeds = [11 * k + 5 for k in range(len(scs))]
     sensors = [qb.scenario_sensor(sc, seed) for sc, seed in zip(scs, seeds)]
     joined = qf.sim.sensors.join_sensors(sensors, [0] * len(sensors))
@@ -209,11 +127,11 @@ def test_imperfect_sensing_of_every_kind_is_joined_and_equals_the_lone_runs() ->
 
 
 def test_grouping_by_control_period_model_and_sensing() -> None:
-    base = [_tree(k, 5 + k, 1.0) for k in range(6)]
-    scs = [base[0], _replace(base[1], dt=0.1), base[2],
-           _replace(base[3], robot=qf.SingleIntegrator(0.3)),
-           _replace(base[4], sensing=_noisy(0)),
-           _replace(base[5], dt=0.1)]
+    base = [tree(k, 5 + k, 1.0) for k in range(6)]
+    scs = [base[0], replaced(base[1], dt=0.1), base[2],
+           replaced(base[3], robot=qf.SingleIntegrator(0.3)),
+           replaced(base[4], sensing=noisy(0)),
+           replaced(base[5], dt=0.1)]
     groups = qb._groups(qb._check(scs, qf.ClosedFormSwitching(), None, None))
     assert [[it.index for it in g] for g in groups] == [[0, 2], [1, 5], [3], [4]]
     results = qf.simulate_batch(scs, qf.ClosedFormSwitching())
@@ -224,12 +142,12 @@ def test_grouping_by_control_period_model_and_sensing() -> None:
 
 
 def test_noisy_sensing_of_any_parameters_shares_a_batch() -> None:
-    scs = [_tree(k, 4 + k, 1.0, sensing=_noisy(k)) for k in range(4)]
+    scs = [tree(k, 4 + k, 1.0, sensing=noisy(k)) for k in range(4)]
     assert len(qb._groups(qb._check(scs, qf.ClosedFormSwitching(), None, None))) == 1
 
 
 def test_iterator_yields_each_index_once_and_memory_budget_chunks() -> None:
-    scs = _sweep(6, noisy=False)
+    scs = sweep(6, with_noise=False)
     pairs = list(qf.simulate_batch_iter(scs, qf.ClosedFormSwitching(), memory_budget=1))
     assert sorted(j for j, _ in pairs) == list(range(len(scs)))
     assert all(r.meta["timing"]["batch"] == 1 for _, r in pairs)
@@ -241,7 +159,7 @@ def test_iterator_yields_each_index_once_and_memory_budget_chunks() -> None:
 
 
 def test_chunk_bytes_bounds_ten_thousand_instances_of_thirty_robots() -> None:
-    sc = _tree(0, 30, 60.0)
+    sc = tree(0, 30, 60.0)
     per = qb.chunk_bytes(sc)
     assert per == 2 * 1201 * (30 * (3 * 16 + 1 + 8 + 8 + 16 + 16 + 1 + qb.INFO_BYTES) + 29 * 8)
     chunks = qb._chunks([qb._Item(j, sc, 0) for j in range(10_000)], None, qb.MEMORY_BUDGET)
@@ -250,7 +168,7 @@ def test_chunk_bytes_bounds_ten_thousand_instances_of_thirty_robots() -> None:
 
 
 def test_same_scenario_with_other_seeds() -> None:
-    sc = _tree(2, 6, 1.5, sensing=_noisy(1))
+    sc = tree(2, 6, 1.5, sensing=noisy(1))
     results = qf.simulate_batch([sc, sc, sc], qf.ClosedFormSwitching(), seeds=[1, 2, 1])
     assert_same(results[0], results[2])
     assert not np.array_equal(results[0].positions, results[1].positions)
@@ -277,7 +195,7 @@ class _FailsLate:
 
 
 def test_an_error_past_a_scenarios_end_does_not_fail_it() -> None:
-    scs = [_tree(0, 4, 1.0), _tree(1, 5, 2.0)]
+    scs = [tree(0, 4, 1.0), tree(1, 5, 2.0)]
     results = qf.simulate_batch(scs, _FailsLate())
     for sc, res in zip(scs, results):
         assert_same(res, qf.simulate(sc, _FailsLate()))
@@ -287,7 +205,7 @@ def test_an_error_past_a_scenarios_end_does_not_fail_it() -> None:
 
 # -- the union of networks and of views ----------------------------------------------------
 def test_union_of_networks_offsets_rows_and_edges() -> None:
-    a, b = _tree(0, 4, 1.0), qf.scenarios.paper_fig1()
+    a, b = tree(0, 4, 1.0), qf.scenarios.paper_fig1()
     u = Network.union([a.network, b.network], ["a", "b"])
     assert u.robots[:4] == tuple(f"a/{r}" for r in a.robots)
     assert u.index("b/R3") == 4 + b.network.index("R3")
@@ -306,8 +224,8 @@ def test_union_of_networks_offsets_rows_and_edges() -> None:
 
 
 def test_teams_of_a_union_are_its_networks() -> None:
-    nets = [_tree(0, 4, 1.0).network, qf.scenarios.paper_fig1().network,
-            _tree(5, 9, 1.0).network]
+    nets = [tree(0, 4, 1.0).network, qf.scenarios.paper_fig1().network,
+            tree(5, 9, 1.0).network]
     assert len(nets[0].teams()) == 1
     np.testing.assert_array_equal(nets[1].teams()[0][0], np.arange(nets[1].n))
     np.testing.assert_array_equal(nets[1].teams()[0][1], np.arange(nets[1].m))
@@ -327,7 +245,7 @@ def test_central_qp_solves_each_team_of_a_batch_alone() -> None:
         warnings.simplefilter("ignore", qf.QPFormationWarning)
         relaxes = qf.scenarios.random_faulted_tree(5, seed=1).replace(duration=27.0)
         solved = qf.scenarios.random_faulted_tree(6, seed=2).replace(duration=27.0)
-    scs = [solved, relaxes, _tree(3, 15, 20.0)]
+    scs = [solved, relaxes, tree(3, 15, 20.0)]
 
     def make() -> qf.CentralisedQP:
         return qf.CentralisedQP(safety="sampled", fault_tolerant=True)
@@ -345,7 +263,7 @@ def test_central_qp_solves_each_team_of_a_batch_alone() -> None:
 
 
 def test_union_of_one_network_is_that_network() -> None:
-    net = _tree(3, 7, 1.0).network
+    net = tree(3, 7, 1.0).network
     u = Network.union([net])
     for f in dataclasses.fields(Network):
         x, y = getattr(u, f.name), getattr(net, f.name)
@@ -378,7 +296,7 @@ def _extend(cls, net: Network, **extra) -> Network:
 
 
 def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> None:
-    a, b = _tree(0, 4, 1.0).network, _tree(1, 6, 1.0).network
+    a, b = tree(0, 4, 1.0).network, tree(1, 6, 1.0).network
     ca = _extend(_Stiff, a, stiffness=np.full(a.m, 2.0))
     cb = _extend(_Stiff, b, stiffness=np.full(b.m, 3.0))
     u = _Stiff.union([ca, cb])
@@ -390,8 +308,8 @@ def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> 
 
 
 def test_union_refuses_different_speed_limits() -> None:
-    a = _tree(0, 4, 1.0)
-    b = _replace(_tree(1, 4, 1.0), robot=qf.SingleIntegrator(0.5))
+    a = tree(0, 4, 1.0)
+    b = replaced(tree(1, 4, 1.0), robot=qf.SingleIntegrator(0.5))
     with pytest.raises(qf.errors.BatchError, match="max_speed"):
         Network.union([a.network, b.network])
     with pytest.raises(qf.errors.BatchError, match="no network"):
@@ -422,7 +340,7 @@ def test_views_are_joined_field_by_field() -> None:
 
 # -- bad input -------------------------------------------------------------------------------
 def test_bad_input_is_a_named_error() -> None:
-    sc = _tree(0, 3, 0.5)
+    sc = tree(0, 3, 0.5)
     ctrl = qf.ClosedFormSwitching()
     with pytest.raises(qf.InvalidInputError, match="empty"):
         qf.simulate_batch([], ctrl)
@@ -458,7 +376,7 @@ def test_bad_input_fails_before_anything_runs() -> None:
             return super().compute(network, views)
 
     with pytest.raises(qf.errors.InvalidTypeError):
-        qf.simulate_batch_iter([_tree(0, 3, 0.5), 1], Counting())  # type: ignore[list-item]
+        qf.simulate_batch_iter([tree(0, 3, 0.5), 1], Counting())  # type: ignore[list-item]
     assert not calls
 
 
@@ -469,7 +387,7 @@ def test_controller_info_that_cannot_be_split_is_refused() -> None:
             return dataclasses.replace(out, info={"team": np.zeros(network.n + network.m + 1)})
 
     with pytest.raises(qf.errors.BatchError, match="'team'"):
-        qf.simulate_batch([_tree(0, 3, 0.5), _tree(1, 4, 0.5)], Odd())
+        qf.simulate_batch([tree(0, 3, 0.5), tree(1, 4, 0.5)], Odd())
 
 
 def test_bench_batch_rows_check_the_sweep_bit_for_bit() -> None:

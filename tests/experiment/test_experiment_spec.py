@@ -22,7 +22,7 @@ from qpformation.experiment import (
 from qpformation.model import cars
 
 EXPERIMENTS = SHIPPED_DIR
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 PAPER_FULL = """
 [experiment]

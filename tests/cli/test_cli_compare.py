@@ -15,7 +15,7 @@ from qpformation.cli import main
 from qpformation.controllers import controller_names
 from qpformation.experiment import SHIPPED_DIR, TIMING_COLUMNS, load_experiment, read_runs
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = SHIPPED_DIR / "paper.toml"
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from support.worlds import corridor
 
 import qpformation as qf
 from qpformation.controllers import Views, control_step, perfect_views
@@ -228,24 +229,6 @@ def test_without_the_margin_view_errors_break_a_collision_and_with_it_none() -> 
             u = ctrl.compute(sc.network, views).u
             broken[eps] += int((_next_g(sc, u, np.ones(2), q) > 0).any())
     assert broken[0.0] > 20 and broken[0.03] == 0
-
-
-CORRIDOR = qf.SphereWorld(bounds=((0.0, 3.0), 8.0),
-                          obstacles=[((-1.3, 3.0), 0.8), ((1.3, 3.0), 0.8)], name="corridor")
-
-
-def corridor(**kw) -> qf.Scenario:
-    """A triangle wider than the gap between two obstacles: it must deform to pass."""
-    f = qf.FormationGraph(lead="R1", goal=(0.0, 7.0),
-                          edges=[("R1", "R2", (-0.8, -0.8)), ("R1", "R3", (0.8, -0.8))])
-    cons: list[qf.Constraint] = [qf.RangeConstraint("R2", "R1", radius=1.6, critical_radius=1.3),
-                                 qf.RangeConstraint("R3", "R1", radius=1.6, critical_radius=1.3)]
-    cons += [qf.ObstacleConstraint(r, c, rad, rad + 0.3)
-             for r in ("R1", "R2", "R3") for c, rad in CORRIDOR.obstacles]
-    cons.append(qf.CollisionConstraint("R2", "R3", 0.4, 0.6))
-    return qf.Scenario(formation=f, constraints=cons, world=CORRIDOR,
-                       initial={"R1": (0.0, -1.0), "R2": (-0.8, -1.8), "R3": (0.8, -1.8)},
-                       **{"duration": 60.0, **kw})
 
 
 @pytest.mark.parametrize("backend", ["exact", "osqp"])

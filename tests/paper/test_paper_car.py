@@ -58,8 +58,8 @@ def test_paper_car_with_sensing_effects_20_seeds(name):
     controller = _controller(name)
     sc = qf.scenarios.paper_line(robot="car", sensing=SENSING)
     worst, unsafe, steps = [], 0, 0
-    for seed in SEEDS:
-        res = qf.simulate(sc, controller, seed=seed)
+    # the 20 seeds as one batch: each run equals its lone run bit for bit (tests/sim)
+    for _, res in qf.simulate_batch_iter([sc] * len(SEEDS), controller, seeds=list(SEEDS)):
         worst.append(float(res.edge_distances().max()))
         unsafe += int((res.constraint_values >= 0).any(axis=1).sum())
         steps += len(res.t)

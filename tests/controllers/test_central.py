@@ -8,7 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import check_sampled
+from support import check_sampled
 
 import qpformation as qf
 from qpformation.controllers import control_step, perfect_views

@@ -8,7 +8,7 @@ from typing import Any
 
 import pandas as pd
 import pytest
-from conftest import non_timing
+from support import non_timing
 
 from qpformation.cli import main
 from qpformation.experiment import comparison as runner

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support.runs import CONTROLLERS, assert_same, noisy, tree
 
 import qpformation as qf
-from tests.test_batch import CONTROLLERS, _noisy, _tree, assert_same
 
 
 def _run_env(scenario, controller, seed=0, policy=None):
@@ -23,13 +23,13 @@ def _paper(duration=4.0, **kw):
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_stepping_with_none_to_the_end_is_simulate(name):
-    for k, sc in enumerate([_paper(), _tree(1, 7, 2.0), _tree(2, 6, 1.5, sensing=_noisy(2))]):
+    for k, sc in enumerate([_paper(), tree(1, 7, 2.0), tree(2, 6, 1.5, sensing=noisy(2))]):
         env = _run_env(sc, CONTROLLERS[name](), seed=k)
         assert_same(env.result(), qf.simulate(sc, CONTROLLERS[name](), seed=k))
 
 
 def test_the_run_so_far_is_the_start_of_simulate():
-    sc = _tree(4, 8, 2.0, sensing=_noisy(4))
+    sc = tree(4, 8, 2.0, sensing=noisy(4))
     full = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"), seed=3)
     env = qf.FormationEnv(sc, qf.QPSafetyFilter(safety="sampled"), seed=3)
     env.reset()
@@ -46,7 +46,7 @@ def test_the_run_so_far_is_the_start_of_simulate():
 
 
 def test_a_reset_restarts_cleanly():
-    sc = _tree(6, 6, 2.0, sensing=_noisy(0))
+    sc = tree(6, 6, 2.0, sensing=noisy(0))
     c = qf.QPSafetyFilter(safety="sampled")
     env = qf.FormationEnv(sc, c, seed=5)
     first = env.reset()
@@ -84,7 +84,7 @@ def test_commands_without_a_controller_are_applied_as_they_are():
 
 def test_commands_are_the_filters_nominal_for_the_step():
     """Stepping with a policy's commands == the filter with that policy as its nominal."""
-    sc = _tree(3, 7, 6.0)
+    sc = tree(3, 7, 6.0)
 
     def policy(views):
         # straight away from the leader at full speed (the lead: east)

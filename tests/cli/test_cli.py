@@ -9,7 +9,7 @@ import qpformation
 from qpformation import cli
 from qpformation.bench import laws as bench
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_run_paper_prints_the_summary_and_writes_the_figures(tmp_path, capsys):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from qp_problems import BACKENDS, KNOWN, bounded, installed, make_problem, random_problem
+from support.qp_problems import BACKENDS, KNOWN, bounded, installed, make_problem, random_problem
 
 import qpformation as qf
 from qpformation.qp import exact

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import non_timing
+from support import non_timing
 
 import qpformation as qf
 from qpformation.analysis import metrics

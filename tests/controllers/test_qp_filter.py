@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from qp_problems import BACKENDS, installed
+from support.qp_problems import BACKENDS, installed
 
 import qpformation as qf
 from qpformation.controllers import control_step, make_controller, perfect_views

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from conftest import non_timing
+from support import non_timing
 
 import qpformation as qf
 from qpformation.cli import main

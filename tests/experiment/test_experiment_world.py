@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_obstacles import corridor
+from support.worlds import corridor
 
 import qpformation as qf
 from qpformation.experiment import SHIPPED_DIR, load_experiment, parse_experiment

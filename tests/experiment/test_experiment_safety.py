@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -21,7 +22,7 @@ from qpformation.cli import main
 from qpformation.experiment import comparison as runner
 from qpformation.experiment import parse_experiment
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 SWEEP = """
 [experiment]
@@ -81,13 +82,21 @@ def compare_cli(exp: Path, out: Path, *flags: str) -> int:
                  *flags])
 
 
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One finished comparison of SWEEP (``sweep.toml`` and ``out/``), made once."""
+    base = tmp_path_factory.mktemp("finished")
+    exp = write(base, SWEEP, "sweep.toml")
+    assert compare_cli(exp, base / "out") == 0
+    return base
+
+
 @pytest.fixture
-def done(tmp_path: Path) -> tuple[Path, Path, dict[str, bytes]]:
-    """A finished comparison of SWEEP in tmp_path/out, and the snapshot of tmp_path."""
-    exp = write(tmp_path, SWEEP, "sweep.toml")
-    out = tmp_path / "out"
-    assert compare_cli(exp, out) == 0
-    return exp, out, snapshot(tmp_path)
+def done(tmp_path: Path, finished: Path) -> tuple[Path, Path, dict[str, bytes]]:
+    """A copy of the finished comparison in tmp_path/out, and the snapshot of tmp_path."""
+    shutil.copy2(finished / "sweep.toml", tmp_path / "sweep.toml")
+    shutil.copytree(finished / "out", tmp_path / "out")
+    return tmp_path / "sweep.toml", tmp_path / "out", snapshot(tmp_path)
 
 
 def test_another_experiments_results_are_refused(

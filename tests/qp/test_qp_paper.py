@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from qp_problems import BACKENDS, installed
+from support.qp_problems import BACKENDS, installed
 
 import qpformation as qf
 

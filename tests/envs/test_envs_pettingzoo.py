@@ -15,9 +15,9 @@ pytest.importorskip("pettingzoo", reason="the 'envs' extra is not installed")
 pytest.importorskip("gymnasium", reason="the 'envs' extra is not installed")
 
 from pettingzoo.test import parallel_api_test  # noqa: E402
+from support.runs import tree  # noqa: E402
 
 from qpformation.envs import default_reward, parallel_env  # noqa: E402
-from tests.test_batch import _tree  # noqa: E402
 
 
 def _paper(duration=3.0, **kw):
@@ -36,12 +36,12 @@ def test_importing_qpformation_imports_neither_gymnasium_nor_pettingzoo():
 def test_pettingzoos_parallel_api_test_passes(shield):
     with warnings.catch_warnings():
         warnings.simplefilter("error")             # its complaints are warnings
-        parallel_api_test(parallel_env(_tree(5, 6, 2.0), shield=shield), num_cycles=100)
+        parallel_api_test(parallel_env(tree(5, 6, 2.0), shield=shield), num_cycles=100)
         parallel_api_test(parallel_env(_paper(), shield=shield), num_cycles=1000)
 
 
 def test_observations_lie_in_their_spaces_and_are_the_robots_views():
-    sc = _tree(2, 7, 1.0)
+    sc = tree(2, 7, 1.0)
     env = parallel_env(sc, shield="sampled")
     obs, infos = env.reset(seed=0)
     net = sc.network
@@ -69,7 +69,7 @@ def test_observations_lie_in_their_spaces_and_are_the_robots_views():
 
 
 def test_the_sampled_shield_keeps_every_constraint_under_random_actions():
-    sc = _tree(7, 8, 6.0, jitter=0.0)            # every constraint kept at the start
+    sc = tree(7, 8, 6.0, jitter=0.0)            # every constraint kept at the start
     counts = {}
     for shield in ("sampled", None):
         env = parallel_env(sc, shield=shield)
