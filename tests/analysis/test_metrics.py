@@ -1,10 +1,12 @@
 import math
+import warnings
 
 import numpy as np
 import pytest
 
 import qpformation as qf
 from qpformation.analysis import metrics
+from qpformation.experiment import load_experiment
 
 
 def lone_lead(distance=1.0, max_speed=0.2, dt=0.05, duration=10.0):
@@ -67,3 +69,19 @@ def test_alpha_bounds_by_hand_on_one_critical_sample():
     expected = grad_phi @ grad_phi / -dot if dot < 0 else np.inf
     got = metrics.alpha_bounds(res, qf.scenarios.paper_line(duration=25.0))[k, i]
     assert got == pytest.approx(expected)
+
+
+def test_the_price_of_safety_is_the_controllers_own_deviation_in_a_world() -> None:
+    """In a world the lead follows the navigation function; the metric takes the laws' ∇φ."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", qf.QPFormationWarning)
+        sc = load_experiment("corridor").scenario(0).replace(duration=40.0)
+    res = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+    price = qf.metrics.price_of_safety(res)
+    own = res.info["deviation"].sum(axis=1)
+    assert price.max() > 1e-3                            # the filter does deviate here
+    np.testing.assert_allclose(price, own, rtol=1e-12, atol=1e-15)
+    # and the lead's ∇φ is the navigation function's, not q − q_goal
+    grad = res.potential_gradients()[:, res.lead]
+    quad = res.positions[:, res.lead] - res.goal
+    assert np.abs(grad - quad).max() > 1e-3
