@@ -8,6 +8,7 @@ buffer, the one place where file descriptors are redirected.
 from __future__ import annotations
 
 import ctypes
+import io
 import os
 import sys
 import tempfile
@@ -73,13 +74,15 @@ class Caught:
 
 @contextmanager
 def silenced(capture: bool = False, stderr: bool = False) -> Iterator[Caught]:
-    """Send the process's C-level standard output to ``/dev/null`` (or a buffer) for a block.
+    """Send the process's standard output to ``/dev/null`` (or a buffer) for a block.
 
-    OSQP prints "Polishing not needed" from C whatever its ``verbose`` says, so the
-    solvers' calls run inside this. Python's and C's buffers are flushed before the
-    streams come back. Nested blocks cost nothing (the outermost one redirects), but for
-    ``capture=True``, which always catches its own block's output (standard output, and
-    standard error with ``stderr=True``) into :attr:`Caught.text`.
+    OSQP prints "Polishing not needed" whatever its ``verbose`` says, from C and through
+    Python's ``sys.stdout`` (in a Jupyter kernel the cell's output), so the solvers'
+    calls run inside this: both the file descriptor and ``sys.stdout`` are redirected.
+    Python's and C's buffers are flushed before the streams come back. Nested blocks
+    cost nothing (the outermost one redirects), but for ``capture=True``, which always
+    catches its own block's C-level output (standard output, and standard error with
+    ``stderr=True``) into :attr:`Caught.text`.
     """
     caught = Caught()
     if _DEPTH[0] and not capture:
@@ -92,11 +95,15 @@ def silenced(capture: bool = False, stderr: bool = False) -> Iterator[Caught]:
     sink = tempfile.TemporaryFile() if capture else open(os.devnull, "wb")  # noqa: SIM115
     for fd in fds:
         os.dup2(sink.fileno(), fd)
+    python_out = sys.stdout
+    if not capture:
+        sys.stdout = io.StringIO()            # Python-level prints (a kernel's cell output)
     _DEPTH[0] += 1
     try:
         yield caught
     finally:
         _DEPTH[0] -= 1
+        sys.stdout = python_out
         if _LIBC is not None:
             _LIBC.fflush(None)                    # C's buffers, before the streams come back
         for fd, old in zip(fds, saved):

@@ -149,14 +149,8 @@ frame.groupby("controller").agg({"broken": "sum", "worst edge / radius": "max",
 # step and the raw solver's time for the same problems, measured in the same run.
 
 # %%
-import contextlib
-import io
-
 from qpformation.bench import qp as benchmarks
 
-# the raw OSQP solves say "Polishing not needed" through Python's sys.stdout, which in a
-# notebook is the cell's output: it is caught here
-with contextlib.redirect_stdout(io.StringIO()):
-    rows = benchmarks.bench_rows(sizes=(10, 100), loop_sizes=(10,),
-                                 repeats=2 if SHORT else 5, min_time=0.005 if SHORT else 0.02)
+rows = benchmarks.bench_rows(sizes=(10, 100), loop_sizes=(10,),
+                             repeats=2 if SHORT else 5, min_time=0.005 if SHORT else 0.02)
 pd.DataFrame(rows)
