@@ -1,91 +1,13 @@
 """Experiment specifications: TOML text to frozen, validated specs.
 
-An experiment file has four tables (every key is checked; an error names the file
-and the key, e.g. ``experiments/x.toml: scenario.duration: must be > 0, got -1``)::
-
-    [experiment]            # name, seed, description
-    name = "paper"
-    seed = 0
-
-    [scenario]              # a built-in by name with keyword overrides ...
-    builtin = "paper_line"
-    duration = 45.0
-    dt = 0.05
-    robot = {type = "single-integrator", max_speed = 0.2}
-    [[scenario.faults]]
-    type = "stop"
-    robot = "R3"
-    start = 15.0
-    duration = 7.0
-
-    # ... or a full definition: [scenario.formation] (lead, goal, edges =
-    # [[leader, follower, [dx, dy]], ...]), [scenario.initial] (robot = [x, y]),
-    # [[scenario.constraints]] (type = "range": source, target, radius,
-    # critical_radius; type = "obstacle": robot, center, radius, critical_radius;
-    # type = "collision": source, target, min_distance, critical_distance),
-    # robot, faults, duration, dt, headings, sensing, world.
-
-    [scenario.world]        # optional, with either form: a sphere world; the lead's
-    bounds = [[0.0, 3.0], 8.0]                    # potential is its navigation function
-    obstacles = [[[-1.3, 3.0], 0.8], [[1.3, 3.0], 0.8]]   # [[x, y], radius] [m]
-    kappa = 6.0             # optional (default qpformation.DEFAULT_KAPPA)
-    keep_out = 0.3          # optional: every robot keeps out of every obstacle, an
-                            # obstacle constraint with critical_radius = radius + 0.3
-
-    [scenario.collisions]   # optional, with either form: every pair of robots at most
-    within = 1.0            # `within` [m] apart at the start (after sweep.perturb) keeps
-    min_distance = 0.3      # apart, a collision constraint (earlier robot the source)
-    critical_distance = 0.5 # [m], > min_distance; within >= critical_distance
-
-    [[controllers]]         # the controllers to compare, with their parameters
-    name = "closed-form"
-    gain = 1.0
-    [[controllers]]
-    name = "qp-osqp"
-    label = "qp-osqp"       # optional: the run's label (default: the name)
-    instances = 20          # optional: only the first 20 instances of the sweep
-                            # (default: all; 1 to sweep.instances, 1 without a sweep)
-
-    [sweep]                 # optional: many scenario instances
-    instances = 200         # at most qpformation.limits.MAX_INSTANCES (1,000,000)
-    robots = [4, 20]        # random_tree only: team size drawn per instance
-    perturb = 0.05          # uniform jitter of every initial position [m]
-    [sweep.faults]          # random faults per instance
-    type = "stop"           # any fault of qpformation.faults: stop, slow, fail, ...
-    count = 1               # or [lo, hi]
-    robots = "followers"    # "followers", "all" or a list of names
-    start = [5.0, 30.0]     # uniform [s]
-    duration = [2.0, 10.0]  # uniform [s]; "inf" for good
-    [sweep.world]           # a random sphere world per instance (not with scenario.world)
-    obstacles = [4, 6]      # disk obstacles per instance (or one integer)
-    radius = [0.3, 0.8]     # uniform [m]
-    border = 2.0            # the bounds: the disk midway between the lead's start and goal
-                            # that holds every start and set-point at the goal, 2 m beyond
-    gap = 0.3               # least distance between obstacles, and to the bounds [m]
-    clearance = 0.6         # least distance of an obstacle from every start and set-point
-    keep_out = 0.3          # optional, as scenario.world.keep_out (< clearance)
-    kappa = 8.0             # optional (default qpformation.DEFAULT_KAPPA)
-    attempts = 50           # a world whose navigation function has a spurious minimum is
-                            # drawn again, this many worlds at most
-
-Faults (``[[scenario.faults]]``) name a class of :mod:`qpformation.faults` by
-``type`` (``stop``, ``slow``, ``fail``, ``sensor-dropout``) and give its keywords
-(``robot``, ``start``, ``duration``, ``factor``; ``fail`` takes ``at``); a
-``duration`` of ``"inf"`` (the default) lasts for good.
-
-Types are looked up in one registry per kind, :data:`ROBOT_MODELS`
-(``single-integrator``, ``unicycle``, ``car``), :data:`SENSING_MODELS` (``perfect``,
-``noisy``) and :data:`FAULTS` (``stop``, ``slow``, ``fail``, ``sensor-dropout``);
-a class name (``CarLike``) and any spelling of a name that differs only in case,
-``-`` and ``_`` are accepted; the remaining keys are the constructor's keywords. A
-typo is answered with the nearest name ("did you mean").
-
-Every scenario instance ``k`` gets its own seed, derived from the experiment's
-seed alone (:func:`instance_seed`), so any single run can be re-run by itself.
-Instances are built when their runs start; before the first run, ``compare`` builds
-a bounded sample of them (:func:`qpformation.experiment.run.preflight`), and an
-instance outside it that cannot be built is a failed run whose row says why.
-Turning a spec into scenario instances is :mod:`qpformation.experiment.build`'s job.
+The file format, with every table and key it accepts, is documented in
+``docs/experiments.md``. :func:`parse_spec` checks the ``[experiment]``, ``[sweep]`` and
+``[[controllers]]`` tables (every key; an error names the file and the key) and keeps
+the ``[scenario]`` table for :mod:`qpformation.experiment.build`, which builds the
+scenario instances. Types are looked up in one registry per kind,
+:data:`ROBOT_MODELS`, :data:`SENSING_MODELS` and :data:`FAULTS`, and every scenario
+instance gets its own seed, derived from the experiment's seed alone
+(:func:`instance_seed`).
 """
 
 from __future__ import annotations
