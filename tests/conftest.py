@@ -72,7 +72,7 @@ def range_gradients(result: qf.SimResult) -> np.ndarray:
 
 
 def expected_modes(result: qf.SimResult) -> np.ndarray:
-    """Each robot's mode (T, n) from the constraint values alone (§V, DESIGN §3)."""
+    """Each robot's mode (T, n) from the constraint values alone (§V, as design.md reads it)."""
     g, delta = result.constraint_values, result.delta
     T, n = result.modes.shape
     modes = np.zeros((T, n), dtype=np.int8)

@@ -1,4 +1,4 @@
-"""Bad input through the Python API, second round: user callables and unchecked parameters.
+"""Bad input through the Python API: user callables and parameters checked when used.
 
 Each case raises a ``qf.QPFormationError`` that is also a ``ValueError`` (or a
 ``TypeError`` for a wrong type), with a message naming the culprit. One test per case.

@@ -1,4 +1,4 @@
-"""Unicycle and car-like robots driven through their reference point (DESIGN §5, issue 5)."""
+"""Unicycle and car-like robots driven through their reference point (design.md: cars)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Faults beyond Stop and Slow: Fail and SensorDropout (issue 5, item 3)."""
+"""Faults beyond Stop and Slow: Fail and SensorDropout."""
 
 from __future__ import annotations
 

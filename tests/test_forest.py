@@ -196,7 +196,7 @@ def test_forest_compares_every_controller_the_slow_ones_on_its_first_instances()
 
 
 def test_sampled_filter_keeps_every_kind_on_forest_instances() -> None:
-    """§5/§15: with exact views the sampled filter breaks no constraint of any kind."""
+    """With exact views the sampled filter breaks no constraint of any kind."""
     ex = load_experiment(FOREST)
     labels = [c.label for c in ex.controllers]
     assert {"closed-form", "qp-exact", "qp-exact:sampled", "qp-osqp:sampled"} <= set(labels)

@@ -1,6 +1,7 @@
 """Obstacle and collision constraints: concave ``g``, kept by the sampled filter.
 
-The claim (``docs/design.md`` §15): for concave ``g`` the tangent plane bounds ``g``
+The claim (``docs/design.md``, *Worlds with obstacles*): for concave ``g`` the tangent
+plane bounds ``g``
 from above, so the sampled filter's linear row with ``L = 0`` keeps ``g ≤ 0`` one step
 ahead whatever subset of robots is stopped or slowed; simulated runs among obstacles
 keep every constraint at every sample.
@@ -189,7 +190,7 @@ def _noisy_views(sc: qf.Scenario, q: np.ndarray, eps: float, rng: np.random.Gene
 @settings(max_examples=200, suppress_health_check=[HealthCheck.filter_too_much])
 @given(_obstacle_case(), st.floats(0.001, 0.08), st.integers(0, 2**32 - 1))
 def test_the_margin_covers_view_errors_of_concave_constraints(case, eps, seed):
-    """§15: with margin ε and every view within ε, g ≤ 0 one step later on the truth."""
+    """With margin ε and every view within ε, g ≤ 0 one step later on the truth."""
     sc, factor, gain, gamma = case
     q = sc.initial_positions()
     assume((sc.network.constraint_values(q) <= 0).all())

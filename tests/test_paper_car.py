@@ -99,7 +99,7 @@ def _car_and_point(name, scenario):
 
 
 def test_on_the_paper_line_the_car_is_the_point_robot():
-    """Goal on the axis, headings along it: the cars never steer (what paper_car was)."""
+    """Goal on the axis, headings along it: the cars never steer (paper_line(robot="car"))."""
     car, point = _car_and_point("closed-form", qf.scenarios.paper_line(robot="car"))
     dev = np.linalg.norm(car.positions - point.positions, axis=-1).max()
     print(f"\nclosed-form, goal (0, 6), headings +y: car - point at most {dev:.2g} m")

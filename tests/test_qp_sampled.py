@@ -350,7 +350,7 @@ def test_a_bad_nominal_is_named():
 @settings(max_examples=300)
 @given(_step_case(), st.floats(0.0, 1.0), st.booleans())
 def test_give_keeps_the_one_step_guarantee(case, share, with_margin):
-    """§5: the keeper's rows held tighter (radius r − give) still keep g ≤ 0 one step on."""
+    """Give: the keeper's rows held tighter (radius r − give) still keep g ≤ 0 one step on."""
     sc, factor, gain, gamma, _ = case
     net = sc.network
     q = sc.initial_positions()

@@ -1,7 +1,8 @@
 """The paper filter and its closed-form twin on every shipped experiment.
 
 ``QPSafetyFilter(safety="paper")`` with one active constraint is eq. 5 with the
-smallest α that keeps ``ġ ≤ 0`` (DESIGN §4, corrected), which is
+smallest α that keeps ``ġ ≤ 0`` (``docs/design.md``, *The QP filter with the paper's
+condition*), which is
 ``ClosedFormSwitching(alpha="minimal")``; with no active constraint both are eq. 3.
 So the two runs of any scenario agree until some robot has two active constraints
 or is UNSAFE (where the laws differ by design: eq. 4 against the filter's recovery).

@@ -314,8 +314,8 @@ def test_a_sampled_run_goes_on_when_its_backend_gives_up(seed):
 def test_a_keeper_with_a_give_closes_in_on_its_source_after_being_slowed(factor, give, slow):
     """B keeps its leader A; B slowed lets A stretch the edge to r, past B's r − give.
 
-    B's rows are then in recovery of its give: it must be able to close in (it used to
-    be asked to do it in one step, found no scale and stood still for good).
+    B's rows are then in recovery of its give: it must be able to close in (asked to do
+    it in one step, it would find no scale and stand still for good).
     """
     sc = qf.Scenario(
         formation=qf.FormationGraph("A", (8.0, 0.0), [("A", "B", (-1.0, 0.0))]),

@@ -1,4 +1,4 @@
-"""Noisy, late and lossy sensing of neighbours (issue 5, item 2)."""
+"""Noisy, late and lossy sensing of neighbours."""
 
 from __future__ import annotations
 

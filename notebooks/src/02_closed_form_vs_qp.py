@@ -3,7 +3,8 @@
 #
 # The paper's CRITICAL law (eq. 5) bends a robot's potential-field command by $\alpha\nabla g$
 # with $\alpha$ bounded by eq. 6 so that $\phi$ still decreases. The same idea, cast as an
-# optimisation (DESIGN §4): every robot solves
+# optimisation (`docs/design.md`, *The QP filter with the paper's condition*): every
+# robot solves
 #
 # $$\min_u \tfrac12\|u - u_{nom}\|^2 \quad\text{s.t.}\quad
 # \nabla g_c\cdot u \le 0 \text{ (active } c), \quad \nabla\phi\cdot u \le 0,$$

@@ -136,7 +136,8 @@ except qf.errors.ConditionOneError as err:
 #
 # The paper's robots are car-like. The controllers command the velocity of a reference
 # point a distance $l$ ahead of the rear axle; a feedback linearisation turns it into a
-# speed and a steering angle (DESIGN §5), within the steering limit. Potentials and
+# speed and a steering angle (`docs/design.md`, *Cars that steer*), within the steering
+# limit. Potentials and
 # constraints are evaluated on the reference points. Here the §VI experiment runs on
 # cars of wheelbase 0.3 m with the reference point 0.15 m ahead and a 0.6 rad steering
 # limit, with the goal moved off the line so that they have to turn. Arrows show headings.

@@ -11,7 +11,7 @@ robots is CRITICAL or UNSAFE) it measures, in one run:
   inside it (sensing, robot model, faults, recording).
 
 Times are medians over repeats, per step and per robot. The QP filter's rows come
-from :mod:`qpformation.qp.benchmarks`. :func:`navigation_rows` times the lead's
+from :mod:`qpformation.bench.qp`. :func:`navigation_rows` times the lead's
 potential gradient: the quadratic one (eq. 3's ``∇φ = q − q_goal``) against the
 navigation function of a sphere world (ref. [9]) on the same points, in one run, and
 prints the ratio.

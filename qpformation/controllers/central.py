@@ -1,4 +1,4 @@
-"""The centralised barrier-certificate baseline: one team QP per step (docs/design.md §14).
+"""The centralised barrier-certificate baseline: one team QP per step (docs/design.md).
 
 Not decentralised: it reads every robot's true position (``Views.own``) and decides
 every robot's command at once. It is the reference that answers what deciding per
@@ -116,7 +116,8 @@ class CentralisedQP:
     row and not the other does not: a joint plan may have the source close in on its
     target so that the target can leave; if the source stops, the target still
     leaves. Unlike the per-robot sampled filter, the guarantee does not survive
-    stops, slowdowns or failures (``docs/design.md`` §14 measures what they do).
+    stops, slowdowns or failures (``docs/measurements.md``, *The centralised baseline*,
+    measures what they do).
     With ``fault_tolerant=True`` it does: each constraint's condition also holds with
     either robot stopped, and ``g`` along the two robots' scaled moves is convex in
     their two factors, so it holds for any pair of factors in ``[0, 1]``.

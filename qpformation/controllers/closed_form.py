@@ -85,7 +85,8 @@ class ClosedFormSwitching:
         ``"bound"``: the eq. 6 bound above. ``"minimal"``: the smallest ``α`` that
         makes ``ġ* ≤ 0`` with the neighbour held still,
         :math:`\\alpha^* = \\max(0, \\nabla g^*\\cdot u_{nom}) / (k\\|\\nabla g^*\\|^2)`,
-        which is the QP filter's optimum with one active row (DESIGN §4); it obeys
+        which is the QP filter's optimum with one active row (``docs/design.md``, *The QP
+        filter with the paper's condition*); it obeys
         eq. 6 but may be 0 or exceed ``alpha_max``. With ``feedforward`` its
         ``u_nom`` includes the feedforward and it is not corrected as above: it may
         then have ``∇φ·u > 0``.

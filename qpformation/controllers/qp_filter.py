@@ -1,4 +1,4 @@
-"""The per-robot QP safety filter (DESIGN §4), on the same protocol as the closed-form law.
+"""The per-robot QP safety filter, on the same protocol as the closed-form law.
 
 Every robot, every step, from its own view only, solves
 
@@ -51,7 +51,7 @@ _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEn
 
 @v.checked_arguments
 class QPSafetyFilter:
-    """The QP safety filter: one small QP per robot per step (DESIGN §4).
+    """The QP safety filter: one small QP per robot per step (``docs/design.md``).
 
     Parameters
     ----------
@@ -71,7 +71,7 @@ class QPSafetyFilter:
         keeps ``ġ ≤ 0`` (on eq. 6's bound where ``∇φ`` and ``∇g`` are antiparallel,
         and above 1 where the push is large). It keeps ``g ≤ 0`` on the paper's line
         but not in general: the constraint's other robot moves too, and the sampled
-        step overshoots (see ``docs/design.md`` for the measured rates).
+        step overshoots (``docs/measurements.md``, *The Monte Carlo*, has the rates).
         ``"sampled"``: safe for the sampled, saturated single integrator; see Notes.
     gamma : float
         ``γ ∈ (0, 1]`` of the sampled condition ``g(k+1) ≤ (1−γ)g(k)``
@@ -88,7 +88,8 @@ class QPSafetyFilter:
         holds it with radius ``r − give``, its source with ``r``. A follower pressed
         against an obstacle with its leader beyond it, both at the range limit, is held
         by two nearly opposite rows; with give it can slide round the obstacle and its
-        leader closes up behind it (``docs/design.md``, measured on ``forest``).
+        leader closes up behind it (``docs/design.md``, *Worlds with obstacles*; measured on
+        ``forest`` in ``docs/measurements.md``).
         Less than ``r − r_c`` of every range constraint, and every range edge's
         set-points must lie inside ``r − give − margin``. A keeper in recovery of its
         give is asked to close in at half the rate it can
@@ -148,7 +149,7 @@ class QPSafetyFilter:
     neighbour's position at most ``ε`` (own positions exact, as the simulator's sensing
     has them), the same holds: ``‖d + 2dt u‖ ≤ ‖d̂ + 2dt u‖ + ε ≤ r``; for a collision
     constraint the margin bounds the true tangent-plane rows by the viewed ones
-    (``docs/design.md``, obstacles). The margin is a bound on view errors, not on a
+    (``docs/design.md``, *Worlds with obstacles*). The margin is a bound on view errors, not on a
     noise law: Gaussian noise of standard deviation ``σ`` per coordinate exceeds ``ε``
     with probability ``exp(−ε²/2σ²)`` per view and step (``ε = 4σ``: 3.4e-4), so over a
     run of ``T`` steps and ``V`` views some view exceeds it with probability

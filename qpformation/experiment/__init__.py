@@ -1,18 +1,22 @@
 """The experiment side: experiment files, running them, their tables, figures and report.
 
-The modules import one way, each only from those above it:
+The file format is documented in ``docs/experiments.md``. The modules:
 
-- :mod:`.spec`: TOML text to frozen, validated specs; one registry per kind (robot
-  models, sensing, faults; controllers through
-  :func:`qpformation.controllers.controller_names`), each with "did you mean"; the
-  shipped experiment files (``data/``, :func:`shipped_experiments`);
-- :mod:`.build`: specs to scenario instances and sweeps (:class:`Experiment`);
-- :mod:`.summary`: every metric described, statistics, tables, the one value
-  formatter;
-- :mod:`.provenance`: versions, platform, git commit, command line;
-- :mod:`.figures` and :mod:`.report`: PNG figures and ``report.html``;
-- :mod:`.run`: plan, execute (serially, in processes, on Dask), run files, resume,
-  the output-folder checks (:func:`compare`, :func:`run_single`).
+- :mod:`.checker` and :mod:`.spec`: TOML text to frozen, validated specs; one registry
+  per kind (robot models, sensing, faults; controllers through
+  :func:`qpformation.controllers.controller_names`), each with "did you mean";
+- :mod:`.files`: the shipped experiment files (the repository's ``experiments/``,
+  :func:`shipped_experiments`) and reading a file defensively;
+- :mod:`.build` and :mod:`.draws`: specs to scenario instances and sweeps
+  (:class:`Experiment`), and a sweep's draws;
+- :mod:`.planning`, :mod:`.runs`, :mod:`.runfiles`: the run plan and the preflight,
+  running runs and chunks, the run files;
+- :mod:`.lock`, :mod:`.folder`, :mod:`.executors`, :mod:`.dask_`: the output folder and
+  its lock, serial, process and Dask execution;
+- :mod:`.comparison` (:func:`compare`) and :mod:`.single` (:func:`run_single`);
+- :mod:`.summary`, :mod:`.tables`, :mod:`.figures`, :mod:`.report`,
+  :mod:`.provenance`: every metric described, the tables of a compare folder, PNG
+  figures, ``report.html``, versions and the command line.
 """
 
 from __future__ import annotations

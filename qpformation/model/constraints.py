@@ -76,8 +76,8 @@ class ViewMargin:
 
     (``c, s, o``: ``constant``, ``slope``, ``offset``), and adds ``gradient·‖u‖`` to
     ``∇ĝ·u``: ``m`` bounds ``g − ĝ`` and ``gradient`` bounds ``‖∇g − ∇ĝ‖`` (w.r.t. the
-    robot's own position) over every truth within ``ε`` of the view (``docs/design.md``
-    §5, §15).
+    robot's own position) over every truth within ``ε`` of the view (``docs/design.md``:
+    *The sampled-time filter*, *Worlds with obstacles*).
 
     Attributes
     ----------
@@ -225,7 +225,8 @@ class Constraint:
     def give_margin(self, give: float) -> float:
         """What the keeper's sampled row adds to ``ĝ`` for a give of ``give`` [m].
 
-        The sampled filter's ``give`` (``docs/design.md`` §5): the constraint's target,
+        The sampled filter's ``give`` (*The sampled-time filter* in ``docs/design.md``): the
+        constraint's target,
         its keeper, holds it tighter by this constant [constraint units], which leaves
         the source that much play. 0: no give (every kind but a range constraint).
         """
@@ -286,7 +287,7 @@ class RangeConstraint(Constraint):
         """``m = 2rε − ε²`` [m²]: the radius ``r − ε`` in the view keeps ``r`` on the truth.
 
         ``g`` is convex, and the single-mover bound of the sampled rows is exact for it,
-        so no gradient term is needed (``docs/design.md`` §5).
+        so no gradient term is needed (*The sampled-time filter* in ``docs/design.md``).
         """
         return ViewMargin(float(2.0 * self.radius * eps - eps * eps))
 
@@ -294,7 +295,8 @@ class RangeConstraint(Constraint):
         """``2r·give − give²`` [m²]: the keeper (the target) holds radius ``r − give``.
 
         Its source may then be up to ``give`` farther from it than the keeper allows
-        itself, and the keeper, not the source, closes the distance (``docs/design.md`` §5).
+        itself, and the keeper, not the source, closes the distance (*The sampled-time
+        filter* in ``docs/design.md``).
 
         Raises
         ------

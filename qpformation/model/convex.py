@@ -59,7 +59,7 @@ class ConvexConstraint(Constraint):
         ``q_t − q_s`` alone it is the bound of that function's Hessian, 2 for
         ``g = ‖q_s − q_t‖² − r²``. Needed only by
         ``QPSafetyFilter(safety="sampled")``, whose one-step theorem it is
-        (``docs/design.md``, the sampled filter). Checked when the constraint is made:
+        (``docs/design.md``, *The sampled-time filter*). Checked when the constraint is made:
         the joint Hessian is taken by central differences of ``grad_source`` and
         ``grad_target`` at :data:`CURVATURE_PROBES` seeded points around the origin
         (within 1, 10 and 100 m), and an ``L`` that some point disproves is refused,

@@ -216,7 +216,8 @@ def formation_graph_h(formation: FormationGraph, constraints: ConstraintGraph,
     """The time-varying formation graph ``H = Ē_f ∪ Ē_c`` at one instant (paper §V).
 
     ``Ē_f``: a control edge ``(leader, follower)`` is kept iff every constraint that
-    targets the follower has ``g < 0`` (DESIGN §3's reading of the paper's indices).
+    targets the follower has ``g < 0`` (the reading of the paper's indices in
+    ``docs/design.md``, *How the paper is read*).
     ``Ē_c``: the active constraint edges, ``g >= δ``.
 
     Parameters

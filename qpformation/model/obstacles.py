@@ -184,7 +184,7 @@ class CollisionConstraint(Constraint):
 
         For a view ``ê`` of the separation within ``ε`` of the truth ``e``,
         ``g − ĝ = ‖ê‖² − ‖e‖² ≤ 2ε‖ê‖`` and ``∇g = ∓2e``, so the tangent-plane argument
-        of ``docs/design.md`` §15 holds on the true positions.
+        of ``docs/design.md`` (*Worlds with obstacles*) holds on the true positions.
         """
         return ViewMargin(0.0, 2.0 * eps, float(self.min_distance**2), 2.0 * eps)
 

@@ -2,7 +2,8 @@
 
 Every model follows the :class:`RobotModel` protocol: its state is an array with
 one row per robot whose first two columns are the reference point ``(x, y)`` [m]
-on which potentials and constraints are evaluated (DESIGN §5).
+on which potentials and constraints are evaluated (``docs/design.md``, *Cars that
+steer*).
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ previous solution warm-starts the next. A robot that needs more rows than its ob
 holds gets a larger one.
 
 OSQP's default tolerance (``eps_abs = eps_rel = 1e-3``, no polishing) measured up to 0.13
-away from the exact optimum on 3,000 random instances shaped like the filter's (the
-issue reports 3e-2 on the filter's own problems), so this backend uses, unless overridden,
+away from the exact optimum on 3,000 random instances shaped like the filter's (3e-2 on
+the filter's own problems), so this backend uses, unless overridden,
 ``eps_abs = eps_rel = 1e-9``, ``polishing = True`` with ``polish_refine_iter = 10``
 (3 refinements left KKT residuals of 1e-6 on relaxed problems with duals ~3e3),
 ``max_iter = 100000``, ``scaling = 0``
@@ -21,8 +21,8 @@ that ends without a verdict is repeated once on a fresh solver with the other sc
 by its exact solution (:func:`~qpformation.qp.exact.solve_single`: the problem has two
 variables) and counted in :attr:`OSQPBackend.stalls`. The sampled filter's rows stall
 ADMM where two constraints pull a robot in nearly opposite directions (rows with
-cosine −0.99999997 and duals of 5.7e5 on the ``forest`` experiment), which raised a
-:class:`SolverError` and ended the run before.
+cosine −0.99999997 and duals of 5.7e5 on the ``forest`` experiment); those are
+decided exactly too, and the run goes on.
 
 OSQP 1.1 prints "Polishing not needed" from C whenever polishing finds no active row,
 whatever ``verbose`` says; with ``quiet=True`` (default) the backend sends the

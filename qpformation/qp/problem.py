@@ -1,4 +1,4 @@
-"""Building each robot's QP safety filter apart from solving it (DESIGN §4).
+"""Building each robot's QP safety filter apart from solving it.
 
 Every robot ``i`` solves, from its local view only,
 

@@ -268,7 +268,7 @@ def check_sampled_scope(network: Network, who: str) -> None:
 
     ``who`` names the controller in the message (``"QPSafetyFilter"``...). The
     guarantee is for :class:`~qpformation.SingleIntegrator` robots and constraints with
-    a curvature bound (docs/design.md §5).
+    a curvature bound (``docs/design.md``, *The sampled-time filter*).
     """
     if network.model != "SingleIntegrator":
         raise InvalidInputError(
@@ -312,7 +312,7 @@ def build_batch(network: Network, views: Any, dt: float | None = None, **options
 
 def build(network: Network, views: Any, robot: str | int, dt: float | None = None,
           **options: Any) -> QPProblem:
-    """One robot's QP of one step (DESIGN §4), built from its local view.
+    """One robot's QP of one step, built from its local view (``docs/design.md``).
 
     Parameters
     ----------

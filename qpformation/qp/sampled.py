@@ -97,7 +97,7 @@ def sampled_bound(gval: FloatArray, gamma: float, eps: float | FloatArray,
     :data:`GIVE_RECOVERY`: the keeper is asked to close in at half the rate it can,
     which it can always do, and never less than the row without its give asks, so
     ``T_c' − c`` is at most that row's ``T_c`` and the sampled theorem holds as it does
-    without give (``docs/design.md``, the give).
+    without give (``docs/design.md``, *The sampled-time filter*).
     """
     bound = np.minimum(0.0, (1.0 - gamma) * gval) - eps
     if give is None or grad is None or curvature is None:

@@ -1,4 +1,4 @@
-"""The centralised team QP: one problem over every robot's command (docs/design.md §14).
+"""The centralised team QP: one problem over every robot's command (docs/design.md).
 
 Unlike the per-robot filter (:mod:`qpformation.qp.problem`), whose rows hold one
 robot's command each, every row here is a constraint's condition written jointly in

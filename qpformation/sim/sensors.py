@@ -12,8 +12,8 @@ faults that touch sensing (:class:`~qpformation.faults.Fail`,
 
 Every view is one *message*: per formation edge, the follower's view of its leader;
 per constraint edge, the target's view of the source and the source's view of the
-target (the second drawn from a stream of its own, so that adding it left the
-first views of every seed as they were). A robot's view of itself is
+target (the second drawn from a stream of its own, so that the first views of a seed
+do not depend on it). A robot's view of itself is
 exact. A view that is not refreshed at a step (out of range, lost, a sensing
 fault) is held, and :class:`Sensing`'s sensors say so in ``Views.leader_seen``,
 ``source_seen`` and ``target_seen``, which the simulator records in
