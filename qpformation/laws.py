@@ -82,14 +82,18 @@ def team_terms(network: Network, views: Any, gain: float, feedforward: bool = Fa
     return TeamTerms(grad_phi, u_nom, g, grad_s, grad_t, modes, active)
 
 
-def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float) -> FloatArray:
+def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float | FloatArray
+                     ) -> FloatArray:
     """``‖sat(u_i) − sat(u_nom,i)‖²`` of every robot (n,) [m²/s²]: the price of safety.
 
-    ``sat`` is the robot model's saturation by norm to ``max_speed`` [m/s], so the
-    figure compares the motion a controller commands with the motion eq. 3 would
-    command; it is 0 wherever the controller leaves eq. 3 alone.
+    ``sat`` is the robot model's saturation by norm to ``max_speed`` [m/s] (one for
+    all, or one per robot (n,)), so the figure compares the motion a controller
+    commands with the motion eq. 3 would command; it is 0 wherever the controller
+    leaves eq. 3 alone.
     """
     k = len(u)
+    if np.ndim(max_speed):
+        max_speed = np.concatenate([max_speed, max_speed])
     both = saturate(np.concatenate([np.asarray(u, dtype=float),
                                     np.asarray(u_nom, dtype=float)]), max_speed)[0]
     d = both[:k] - both[k:]

@@ -42,9 +42,12 @@ class _Team:
         self.dots = ax.scatter(q[:, 0], q[:, 1], s=40, zorder=3, edgecolors="k",
                                linewidths=0.5)
         head = result.headings
-        self.arrows = None if head is None else ax.quiver(
-            q[:, 0], q[:, 1], np.cos(head[0]), np.sin(head[0]), angles="xy",
-            scale_units="xy", scale=2.5, width=0.012, color="k", zorder=4)
+        # heading arrows for the robots that turn (not a mixed team's point robots)
+        self.turns = np.array([m != "SingleIntegrator" for m in result.models], dtype=bool)
+        self.arrows = None if head is None or not self.turns.any() else ax.quiver(
+            q[self.turns, 0], q[self.turns, 1], np.cos(head[0][self.turns]),
+            np.sin(head[0][self.turns]), angles="xy", scale_units="xy", scale=2.5,
+            width=0.012, color="k", zorder=4)
         self.names = [ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4),
                                   fontsize=8) for i, r in enumerate(result.robots)]
         g = result.goal
@@ -62,8 +65,8 @@ class _Team:
         self.dots.set_facecolor([MODE_COLORS[Mode(int(m))] for m in res.modes[k]])
         changed: list[Any] = [*self.trails, *self.circles.values(), self.dots, *self.names]
         if self.arrows is not None and res.headings is not None:
-            h = res.headings[k]
-            self.arrows.set_offsets(q)
+            h = res.headings[k][self.turns]
+            self.arrows.set_offsets(q[self.turns])
             self.arrows.set_UVC(np.cos(h), np.sin(h))
             changed.append(self.arrows)
         for i, name in enumerate(self.names):

@@ -20,7 +20,7 @@ from ..qp.status import QPStatus
 from ..sim.result import SimResult
 
 __all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kinds",
-           "formation_errors", "mode_switches", "price_of_safety", "summary"]
+           "formation_errors", "mode_switches", "price_of_safety", "speed_limits", "summary"]
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
@@ -98,21 +98,40 @@ def price_of_safety(result: SimResult) -> np.ndarray:
     (``∇φ`` the laws' own, the navigation function's for a lead in a world:
     :meth:`~qpformation.SimResult.potential_gradients`; ``k``: the controller's
     ``gain``, 1 if it records none) and ``sat`` the saturation
-    by norm to the robots' speed limit: how far the commanded motion is from the
+    by norm to each robot's speed limit: how far the commanded motion is from the
     motion eq. 3 would command, whatever the controller (the closed-form law included).
     NaN if the run's metadata has no speed limit.
     """
     _result(result, "price_of_safety")
     gain = float(result.meta.get("controller", {}).get("params", {}).get("gain", 1.0))
-    vmax = result.meta.get("scenario", {}).get("robot", {}).get("max_speed")
+    vmax = speed_limits(result)
     if vmax is None:
         return np.full(len(result.t), np.nan)
     T, n = result.modes.shape
     with np.errstate(over="ignore", invalid="ignore"):    # a loaded file's wild values
         u_nom = -gain * result.potential_gradients()                  # eq. 3
         dev = motion_deviation(result.commands.reshape(T * n, 2), u_nom.reshape(T * n, 2),
-                               float(vmax))
+                               vmax if np.ndim(vmax) == 0 else np.tile(vmax, T))
     return np.asarray(dev.reshape(T, n).sum(axis=1))
+
+
+def speed_limits(result: SimResult) -> float | np.ndarray | None:
+    """The robots' speed limit [m/s] from the run's metadata.
+
+    One number, or one per robot (n,) for a mixed team; None where the metadata has
+    none.
+    """
+    robot = result.meta.get("scenario", {}).get("robot", {})
+    if not isinstance(robot, dict):
+        return None
+    if robot.get("type") == "MixedTeam":
+        each = robot.get("robots", {})
+        speeds = [each.get(r, {}).get("max_speed") for r in result.robots]
+        if any(not isinstance(x, (int, float)) for x in speeds):
+            return None
+        return np.asarray(speeds, dtype=float)
+    vmax = robot.get("max_speed")
+    return float(vmax) if isinstance(vmax, (int, float)) else None
 
 
 def mode_switches(result: SimResult) -> np.ndarray:

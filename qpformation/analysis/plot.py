@@ -44,6 +44,9 @@ __all__ = [
 ]
 
 _EDGE_STYLE = {"formation": "-", "both": "-", "constraint": ":"}
+#: The marker of each robot model in snapshots (a mixed team's models tell apart).
+_MARKERS = {"SingleIntegrator": "o", "Unicycle": "s", "CarLike": "D"}
+_POINTS = ("SingleIntegrator",)
 
 """Colour of each mode in every figure."""
 
@@ -108,13 +111,22 @@ def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
                     color="0.7", lw=0.8, zorder=1)
     for i, rad in radii.items():
         ax.add_patch(Circle(tuple(q[i]), rad, fill=False, ls="--", lw=0.8, color="0.4"))
-    colors = [MODE_COLORS[Mode(int(m))] for m in result.modes[k]]
-    ax.scatter(q[:, 0], q[:, 1], c=colors, s=40, zorder=3, edgecolors="k", linewidths=0.5)
+    colors = np.array([MODE_COLORS[Mode(int(m))] for m in result.modes[k]], dtype=object)
+    models = result.models
+    kinds = list(dict.fromkeys(models))
+    for kind in kinds:
+        sel = np.array([m == kind for m in models])
+        ax.scatter(q[sel, 0], q[sel, 1], c=list(colors[sel]), s=40, zorder=3, edgecolors="k",
+                   linewidths=0.5, marker=_MARKERS.get(kind, "o"),
+                   label=kind if len(kinds) > 1 else None)
+    if len(kinds) > 1:
+        ax.legend(fontsize=6, loc="best", markerscale=0.8)
     head = result.headings
     if head is not None:
+        turns = np.array([m not in _POINTS for m in models])   # a point robot has none
         h = head[k]
-        ax.quiver(q[:, 0], q[:, 1], np.cos(h), np.sin(h), angles="xy", scale_units="xy",
-                  scale=2.5, width=0.012, color="k", zorder=4)
+        ax.quiver(q[turns, 0], q[turns, 1], np.cos(h[turns]), np.sin(h[turns]), angles="xy",
+                  scale_units="xy", scale=2.5, width=0.012, color="k", zorder=4)
     for i, r in enumerate(result.robots):
         ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4), fontsize=8)
     g = result.goal
@@ -126,7 +138,9 @@ def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | N
     """The team at the samples nearest ``times`` [s] (Fig. 6).
 
     Robots are coloured by mode (:data:`MODE_COLORS`), with a heading arrow for models
-    that have one; the dashed circles are the sensing radii of range constraints
+    that have one (in a mixed team, the marker tells the model: a circle for a point
+    robot, a square for a unicycle, a diamond for a car); the dashed circles are the
+    sensing radii of range constraints
     around the robots that keep them; the goal is the star. Obstacles (of the world
     and of obstacle constraints) are grey disks, their critical radius dotted, and
     the world's bounds a solid circle. ``label`` names the run

@@ -104,8 +104,9 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         high = np.full(size, np.inf)
         low[8::3], high[8::3] = 0.0, 1.0
         self._obs_space = spaces.Box(low, high, shape=(size,), dtype=np.float64)
-        v_max = float(net.max_speed)
-        self._act_space = spaces.Box(-v_max, v_max, shape=(2,), dtype=np.float64)
+        # one Box per robot: a mixed team's robots have their own speed limits
+        self._act_spaces = {r: spaces.Box(-float(v), float(v), shape=(2,), dtype=np.float64)
+                            for r, v in zip(net.robots, net.max_speeds)}
         self._goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
 
     # -- spaces -----------------------------------------------------------------------
@@ -115,9 +116,9 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self._obs_space
 
     def action_space(self, agent: str) -> spaces.Box:
-        """The velocity command ``(vx, vy)`` [m/s] in ``[−max_speed, max_speed]²``."""
+        """The velocity command ``(vx, vy)`` [m/s] in ``[−max_speed, max_speed]²`` of ``agent``."""
         self._known(agent)
-        return self._act_space
+        return self._act_spaces[agent]
 
     def _known(self, agent: str) -> None:
         if agent not in self.network:
@@ -243,7 +244,7 @@ def parallel_env(scenario: Scenario, shield: str | None = "sampled",
         The team, its faults and its sensing.
     shield : {"sampled", "paper", None}
         Filter the agents' commands through ``QPSafetyFilter(safety=shield)``
-        (``"sampled"``: ``g ≤ 0`` kept for single integrators whatever the actions);
+        (``"sampled"``: ``g ≤ 0`` kept, on every model, whatever the actions);
         None: apply them as they are.
     reward : callable, optional
         ``reward(scenario, before, after)`` with the true positions (n, 2) [m] before
@@ -265,8 +266,9 @@ def parallel_env(scenario: Scenario, shield: str | None = "sampled",
         (``K``: the most constraint edges any robot has) of ``(x, y, present)``: its
         view of the source of each constraint it is the target of, then of the
         target of each it is the source of, padded with zeros (``present`` 0). Action:
-        its velocity command [m/s], a Box of ``±max_speed`` per axis (the robot model
-        saturates its norm). Terminations: when the lead is within
+        its velocity command [m/s], a Box of ``±max_speed`` per axis, the robot's own
+        speed limit in a mixed team (the robot model saturates its norm). Terminations:
+        when the lead is within
         ``goal_tolerance`` of its goal; truncations: at the scenario's duration.
         ``infos[agent]``: ``"t"`` [s], ``"mode"``, ``"command"`` (the shielded command
         held, [m/s]). :meth:`FormationParallelEnv.result` gives the run's

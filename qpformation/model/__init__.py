@@ -15,10 +15,11 @@ from .constraints import Constraint, RangeConstraint, Region, ViewMargin, region
 from .convex import ConvexConstraint
 from .faults import Fail, Fault, SensorDropout, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph, formation_graph_h
+from .mixed import MixedTeam
 from .modes import Mode
 from .network import Network
 from .obstacles import CollisionConstraint, ObstacleConstraint
-from .robots import RobotModel, SingleIntegrator
+from .robots import Kinematics, RobotModel, SingleIntegrator
 from .scenario import Scenario
 from .sensing import PerfectSensing, Sensing, SensorModel
 from .views import Views, perfect_views
@@ -34,6 +35,8 @@ __all__ = [
     "Fail",
     "Fault",
     "FormationGraph",
+    "Kinematics",
+    "MixedTeam",
     "Mode",
     "NavigationFunction",
     "Network",

@@ -12,9 +12,9 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from .. import limits
 from ..errors import InvalidInputError
-from .robots import ModelStep, checked_commands, same_length, saturate
+from .robots import Kinematics, ModelStep, checked_commands, same_length, saturate
 
-__all__ = ["CarLike", "Unicycle", "integrate_arc", "reference_velocity"]
+__all__ = ["CarLike", "Unicycle", "cone_projection", "integrate_arc", "reference_velocity"]
 
 
 FloatArray = NDArray[np.float64]
@@ -100,6 +100,55 @@ def integrate_arc(state: FloatArray, v: FloatArray, omega: FloatArray, t: float,
     if state.shape[1] > 3:
         out[:, 3:] = state[:, 3:]
     return out
+
+
+def cone_projection(a: FloatArray, b: FloatArray, forward: FloatArray | float,
+                    reverse: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+    """The nearest realisable body-frame velocity of a steering-limited robot.
+
+    The realisable velocities are the forward cone ``|b| ≤ c_f·a`` and the reverse cone
+    ``|b| ≤ c_r·(−a)`` (``a = u·e1`` forward, ``b = u·e2`` lateral [m/s]); a velocity
+    outside both is moved to the nearest point of the cone on its side (forward where
+    ``a ≥ 0``, else reverse), the cone edge at
+
+    .. math:: \\ell = \\frac{|a| + c\\,|b|}{1 + c^2}, \\qquad (a, b) \\to
+              (\\pm\\ell,\\; \\mathrm{sign}(b)\\,c\\,\\ell).
+
+    A reverse ratio ``c_r < 0`` means no reverse cone: a velocity with ``a < 0`` then
+    goes to the forward cone's nearest point (its edge, or 0 where it points more than
+    90° away from it). Never longer than the velocity, and 0 only where it is.
+
+    Parameters
+    ----------
+    a, b : ndarray (n,)
+        Forward and lateral components [m/s].
+    forward, reverse : float or ndarray (n,)
+        ``c_f ≥ 0`` and ``c_r`` [dimensionless].
+
+    Returns
+    -------
+    a, b : ndarray (n,)
+        The realisable components [m/s].
+    """
+    if np.ndim(reverse) == 0 and np.ndim(forward) == 0:
+        back = (a < 0) & (float(reverse) >= 0)
+        c: Any = np.where(back, float(reverse), float(forward)) if back.any() else float(forward)
+    else:
+        cf = np.broadcast_to(np.asarray(forward, dtype=float), np.shape(a))
+        cr = np.broadcast_to(np.asarray(reverse, dtype=float), np.shape(a))
+        back = (a < 0) & (cr >= 0)
+        c = np.where(back, cr, cf)
+    sa = np.where(back, -1.0, 1.0)
+    out = np.flatnonzero(np.abs(b) > c * sa * a)
+    if not len(out):
+        return a, b
+    co = c[out] if np.ndim(c) else c
+    ao, bo, so = a[out], b[out], sa[out]
+    length = np.maximum((so * ao + co * np.abs(bo)) / (1.0 + co * co), 0.0)
+    pa, pb = a.copy(), b.copy()
+    pa[out] = so * length
+    pb[out] = np.where(bo >= 0, 1.0, -1.0) * co * length
+    return pa, pb
 
 
 def _check_substep(value: Any, field: str) -> float:
@@ -299,6 +348,12 @@ class Unicycle(_ReferencePointModel):
         v.real(self.max_turn_rate, "Unicycle.max_turn_rate", positive=True, allow_inf=True)
         _check_substep(self.substep, "Unicycle.substep")
 
+    @property
+    def kinematics(self) -> Kinematics:
+        """Speed and turn-rate limits, reference distance and low-level loop."""
+        return Kinematics(self.max_speed, self.reference_distance, self.substep,
+                          self.max_turn_rate)
+
     def _limit(self, a: FloatArray, b: FloatArray
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Scale the whole command down where ``|ω| = |b|/l`` exceeds ``max_turn_rate``."""
@@ -384,19 +439,18 @@ class CarLike(_ReferencePointModel):
         """``c = l tan δ_max / L``: the reachable lateral-to-forward ratio."""
         return self.reference_distance * math.tan(self.max_steering_angle) / self.wheelbase
 
+    @property
+    def kinematics(self) -> Kinematics:
+        """Speed limit, reference distance, low-level loop and steering cone."""
+        return Kinematics(self.max_speed, self.reference_distance, self.substep,
+                          math.inf, self.cone)
+
     def _limit(self, a: FloatArray, b: FloatArray
                ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """Project onto the reachable double cone ``|b| <= c|a|`` where outside it."""
         c = self.cone
-        out = np.abs(b) > c * np.abs(a)
-        if out.any():
-            sa = np.where(a >= 0, 1.0, -1.0)
-            sb = np.where(b >= 0, 1.0, -1.0)
-            # projection onto the cone edge d = (sa, sb·c)/√(1+c²) (body frame)
-            length = (np.abs(a) + c * np.abs(b)) / (1.0 + c * c)
-            a = np.where(out, sa * length, a)
-            b = np.where(out, sb * c * length, b)
-        return a, b, out
+        pa, pb = cone_projection(a, b, c, c)
+        return pa, pb, np.abs(b) > c * np.abs(a)
 
     def _inputs(self, vel: FloatArray, om: FloatArray) -> FloatArray:
         """``(v, δ)`` with :math:`\\delta = \\arctan(\\omega L / v)` (0 when standing).

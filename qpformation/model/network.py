@@ -17,6 +17,8 @@ from ..errors import (
 )
 from .constraints import Constraint, RangeConstraint, range_evaluate
 from .graphs import ConstraintGraph, FormationGraph
+from .mixed import per_robot
+from .robots import Kinematics, SingleIntegrator, kinematics_of
 
 __all__ = ["Network"]
 
@@ -54,9 +56,15 @@ class Network:
     constraints : tuple of Constraint
         The edges themselves, in column order.
     max_speed : float
-        The robots' speed limit [m/s].
-    model : str
-        The robot model's class name (``"SingleIntegrator"``, ``"Unicycle"``, ...).
+        The largest speed limit of the robots [m/s].
+    models : tuple of str (n,)
+        Each robot's model class name (``"SingleIntegrator"``, ``"Unicycle"``, ...).
+    max_speeds : ndarray (n,)
+        Each robot's speed limit [m/s].
+    kinematics : tuple of Kinematics or None (n,)
+        How each robot's reference point moves within a step
+        (:class:`~qpformation.model.robots.Kinematics`; None for a model that does not
+        say).
     curvature : ndarray (m,)
         Each edge's :attr:`~qpformation.Constraint.curvature_bound` ``L``
         (NaN where unknown).
@@ -83,14 +91,17 @@ class Network:
     target: IntArray = field(metadata={"union": "robot_rows"})
     delta: FloatArray = field(metadata={"union": "concat"})
     constraints: tuple[Constraint, ...] = field(metadata={"union": "concat"})
-    max_speed: float = field(metadata={"union": "same"})
+    max_speed: float = field(metadata={"union": "max"})
     _range_rows: IntArray = field(repr=False, metadata={"union": "edge_rows"})
     _range_r2: FloatArray = field(repr=False, metadata={"union": "concat"})
     _other: tuple[tuple[type[Constraint], IntArray, tuple[Constraint, ...]], ...] = field(
         repr=False, metadata={"union": "edge_groups"})
     _index: dict[str, int] = field(repr=False, default_factory=dict,
                                    metadata={"union": "index"})
-    model: str = field(default="SingleIntegrator", metadata={"union": "same"})
+    models: tuple[str, ...] = field(default=(), metadata={"union": "concat"})
+    max_speeds: FloatArray = field(default_factory=lambda: np.zeros(0),
+                                   metadata={"union": "concat"})
+    kinematics: tuple[Kinematics | None, ...] = field(default=(), metadata={"union": "concat"})
     curvature: FloatArray = field(default_factory=lambda: np.zeros(0),
                                   metadata={"union": "concat"})
     navigation: tuple[Any, ...] = field(default=(None,), metadata={"union": "concat"})
@@ -104,6 +115,12 @@ class Network:
     def m(self) -> int:
         """Number of constraint edges."""
         return len(self.constraints)
+
+    @property
+    def model(self) -> str:
+        """The robots' model class name, or ``"MixedTeam"`` where they differ."""
+        kinds = set(self.models)
+        return kinds.pop() if len(kinds) == 1 else "MixedTeam"
 
     @property
     def leads(self) -> IntArray:
@@ -153,13 +170,17 @@ class Network:
 
     @classmethod
     def compile(cls, robots: Sequence[str], formation: FormationGraph,
-                constraints: ConstraintGraph, max_speed: float,
-                model: str = "SingleIntegrator", navigation: Any = None) -> Network:
+                constraints: ConstraintGraph, robot: Any = 0.2,
+                navigation: Any = None) -> Network:
         """Compile validated graphs into arrays.
 
-        ``model``: the robot model's class name; ``navigation``: the lead's
+        ``robot``: the robot model (a :class:`~qpformation.MixedTeam` for one per
+        robot), or a speed limit [m/s] for point robots; ``navigation``: the lead's
         :class:`~qpformation.NavigationFunction` (None: quadratic potential).
         """
+        if isinstance(robot, (int, float)) and not isinstance(robot, bool):
+            robot = SingleIntegrator(float(robot))
+        each = per_robot(robot, len(robots))
         idx = {r: k for k, r in enumerate(robots)}
         n = len(robots)
         leader = np.arange(n)
@@ -184,9 +205,13 @@ class Network:
                       for t, rows in groups.items())
         return cls(tuple(robots), idx[formation.lead], leader, is_lead, offset,
                    np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
-                   float(max_speed), range_rows, r2, other, idx, model,
-                   np.array([np.nan if c.curvature_bound is None else c.curvature_bound
-                             for c in cs], dtype=float), (navigation,))
+                   float(robot.max_speed), range_rows, r2, other, idx,
+                   models=tuple(type(m).__name__ for m in each),
+                   max_speeds=np.array([float(m.max_speed) for m in each], dtype=float),
+                   kinematics=tuple(kinematics_of(m) for m in each),
+                   curvature=np.array([np.nan if c.curvature_bound is None
+                                       else c.curvature_bound for c in cs], dtype=float),
+                   navigation=(navigation,))
 
     @classmethod
     def union(cls, parts: Sequence[Network], prefixes: Sequence[str] | None = None
@@ -203,7 +228,7 @@ class Network:
         Parameters
         ----------
         parts : sequence of Network
-            The teams (at least one), with the same ``max_speed`` [m/s].
+            The teams (at least one); ``max_speed`` [m/s] is their largest.
         prefixes : sequence of str, optional
             A label per team; robot ``r`` of team ``j`` is named ``f"{prefixes[j]}/{r}"``
             (default: ``j``), so that names stay unique.
@@ -217,7 +242,7 @@ class Network:
         ------
         BatchError
             No team, prefixes of the wrong length, teams that differ in a field that
-            must be equal (``max_speed``), or a field the union cannot join; the
+            must be equal, or a field the union cannot join; the
             message names the field.
         """
         parts = list(parts)
@@ -262,6 +287,8 @@ class Network:
                 goals = np.concatenate([np.asarray(val, dtype=float).reshape(-1, 2)
                                         for val in values])
                 kw[f.name] = goals[0].copy() if len(goals) == 1 else goals
+            elif rule == "max":
+                kw[f.name] = max(values)
             elif rule == "same":
                 for j, other in enumerate(values[1:], 1):
                     if other != values[0]:
@@ -336,6 +363,7 @@ UNION_RULES = {
     "concat": "arrays or tuples concatenated in team order",
     "goals": "each team's lead goals stacked (L, 2); (2,) for one lead",
     "same": "equal in every team",
+    "max": "the largest over the teams",
     "edge_groups": "constraint groups by type, edge columns shifted",
     "index": "rebuilt from the names",
 }

@@ -8,6 +8,7 @@ steer*).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -17,7 +18,8 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError
 
-__all__ = ["ModelStep", "RobotModel", "SingleIntegrator", "saturate"]
+__all__ = ["Kinematics", "ModelStep", "RobotModel", "SingleIntegrator", "kinematics_of",
+           "saturate"]
 
 FloatArray = NDArray[np.float64]
 
@@ -42,6 +44,56 @@ class ModelStep:
     velocity: FloatArray
     inputs: FloatArray
     limited: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """How a robot model's reference point moves within one control period.
+
+    What the sampled filter needs to bound a robot's motion between two samples
+    (``docs/design.md``, *Robots that turn*); a model gives it as its ``kinematics``
+    attribute (:func:`kinematics_of`).
+
+    Attributes
+    ----------
+    max_speed : float
+        Speed limit of the reference point [m/s].
+    reference_distance : float
+        ``l`` [m], how far ahead of the axle the reference point is; ``inf`` for a
+        holonomic robot, whose reference point moves as commanded.
+    substep : float
+        Period of the robot's own low-level loop [s], which re-evaluates the
+        feedback linearisation and holds its inputs in between; 0 for a robot that
+        moves at the commanded velocity itself.
+    max_turn_rate : float
+        Limit of the turn rate [rad/s] (``inf``: none).
+    cone : float
+        ``c = l tan δ_max / L`` [dimensionless]: the reference point can move only
+        within ``|u·e2| ≤ c|u·e1|`` of its heading ``e1`` (a car's steering limit);
+        ``inf`` for a robot that can move in any direction.
+    """
+
+    max_speed: float
+    reference_distance: float = math.inf
+    substep: float = 0.0
+    max_turn_rate: float = math.inf
+    cone: float = math.inf
+
+    @property
+    def holonomic(self) -> bool:
+        """Whether the reference point moves exactly as commanded (a point robot)."""
+        return self.substep == 0.0 and math.isinf(self.reference_distance)
+
+    @property
+    def steers(self) -> bool:
+        """Whether the commands it can realise are limited to a cone (a car)."""
+        return math.isfinite(self.cone)
+
+
+def kinematics_of(model: Any) -> Kinematics | None:
+    """``model.kinematics`` if the model gives one, else None (a user's own model)."""
+    kin = getattr(model, "kinematics", None)
+    return kin if isinstance(kin, Kinematics) else None
 
 
 @runtime_checkable
@@ -77,7 +129,8 @@ class RobotModel(Protocol):
         ...
 
 
-def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bool_]]:
+def saturate(u: FloatArray, max_speed: float | FloatArray
+             ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Scale each row of ``u`` down to norm ``max_speed`` [m/s], keeping its direction.
 
     Overflow-safe: a row whose squared norm overflows float64 (components above
@@ -89,8 +142,8 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
     ----------
     u : ndarray (n, 2)
         Commanded velocities [m/s].
-    max_speed : float
-        Speed limit [m/s].
+    max_speed : float or ndarray (n,)
+        Speed limit [m/s], one for every row or one per row (a mixed team).
 
     Returns
     -------
@@ -99,7 +152,12 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
     limited : ndarray of bool (n,)
         Whether the row was scaled down.
     """
-    if not max_speed > 0:
+    if np.ndim(max_speed):
+        max_speed = np.asarray(max_speed, dtype=float)
+        if not (max_speed > 0).all():
+            raise InvalidInputError(f"saturate: every max_speed must be > 0 [m/s], got "
+                                    f"{max_speed[~(max_speed > 0)][:3].tolist()}")
+    elif not max_speed > 0:
         raise InvalidInputError(f"saturate: max_speed must be > 0 [m/s], got {max_speed}")
     u = np.asarray(u, dtype=float)
     speed = np.sqrt(np.einsum("ij,ij->i", u, u))        # inf where ‖u‖² overflows
@@ -114,7 +172,8 @@ def saturate(u: FloatArray, max_speed: float) -> tuple[FloatArray, NDArray[np.bo
         top = np.abs(uh).max(axis=1)
         w = uh / top[:, None]                            # components in [-1, 1]
     w = np.where(np.isinf(uh), np.sign(uh), np.where(np.isinf(top)[:, None], 0.0, w))
-    out[huge] = w * (max_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
+    top_speed = np.asarray(max_speed)[huge] if np.ndim(max_speed) else max_speed
+    out[huge] = w * (top_speed / np.hypot(w[:, 0], w[:, 1]))[:, None]
     return out, limited
 
 
@@ -136,6 +195,11 @@ class SingleIntegrator:
 
     def __post_init__(self) -> None:
         v.real(self.max_speed, "SingleIntegrator.max_speed", positive=True)
+
+    @property
+    def kinematics(self) -> Kinematics:
+        """It moves at the commanded velocity: a holonomic point of speed ``max_speed``."""
+        return Kinematics(self.max_speed)
 
     def initial_state(self, positions: FloatArray, headings: FloatArray | None = None
                       ) -> FloatArray:

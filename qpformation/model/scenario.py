@@ -29,6 +29,7 @@ from ..errors import (
 from .constraints import RangeConstraint
 from .faults import Fault
 from .graphs import ConstraintGraph, FormationGraph
+from .mixed import MixedTeam
 from .network import Network
 from .robots import RobotModel, SingleIntegrator
 from .sensing import PerfectSensing, Sensing
@@ -64,8 +65,11 @@ class Scenario:
     initial : mapping of robot name to (x, y)
         Initial reference-point positions [m]; its key order is the row order of
         every array of the run.
-    robot : RobotModel, default ``SingleIntegrator(0.2)``
-        The robots' model (all robots are identical, Assumption 1).
+    robot : RobotModel or mapping of robot name to RobotModel, default ``SingleIntegrator(0.2)``
+        The robots' model: one for every robot, or one per robot (a mixed team of
+        different models and speed limits, kept as a :class:`~qpformation.MixedTeam`,
+        the robot model the field then holds; the mapping must name every robot and no
+        other; ``MixedTeam.of(robots, mapping)`` is the same, typed as a model).
     faults : sequence of Fault
         Faults injected by the simulator.
     duration : float
@@ -137,8 +141,7 @@ class Scenario:
                                    f"got {type(cg).__name__}")
         init = _as_positions(self.initial, "initial")
         object.__setattr__(self, "initial", init)
-        if not isinstance(self.robot, RobotModel):
-            raise InvalidTypeError(f"Scenario.robot must be a robot model, got {self.robot!r}")
+        object.__setattr__(self, "robot", _team_model(self.robot, tuple(init)))
         dt = v.real(self.dt, "Scenario.dt", positive=True)
         duration = v.real(self.duration, "Scenario.duration", positive=True)
         if dt > duration:
@@ -189,8 +192,7 @@ class Scenario:
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
         nav = self._navigation(init)
-        net = Network.compile(list(init), self.formation, cg, self.robot.max_speed,
-                              type(self.robot).__name__, nav)
+        net = Network.compile(list(init), self.formation, cg, self.robot, nav)
         object.__setattr__(self, "network", net)
         limits.check_scenario(self)
         self._check_condition_one()
@@ -328,6 +330,24 @@ class Scenario:
         return {**nav.world.to_dict(), "kappa": nav.kappa}
 
 
+
+
+def _team_model(robot: Any, robots: tuple[str, ...]) -> Any:
+    """``Scenario.robot`` checked: one model, or a :class:`MixedTeam` in row order."""
+    if isinstance(robot, MixedTeam):
+        if robot.robots == robots:
+            return robot
+        return MixedTeam.of(robots, dict(zip(robot.robots, robot.models)))
+    if isinstance(robot, Mapping):
+        for r, m in robot.items():
+            if not isinstance(m, RobotModel) or isinstance(m, MixedTeam):
+                raise InvalidTypeError(f"Scenario.robot[{r!r}] must be a robot model, "
+                                       f"got {m!r}")
+        return MixedTeam.of(robots, robot)
+    if not isinstance(robot, RobotModel):
+        raise InvalidTypeError(f"Scenario.robot must be a robot model or a mapping of robot "
+                               f"name to robot model, got {robot!r}")
+    return robot
 
 
 def check_band(scenario: Scenario, stacklevel: int = 2) -> None:

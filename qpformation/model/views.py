@@ -46,6 +46,10 @@ class Views:
         True. None: every view is fresh (a sensor that does not say).
     source_seen, target_seen : ndarray of bool (m,) or None
         The same for ``source`` and ``target``.
+    heading : ndarray (n,) or None
+        Each robot's own heading [rad] (robots that turn: unicycles, cars; what the
+        sampled filter needs to keep a car's command inside its steering cone). None:
+        the model has none.
 
     Every array is a read-only view (``flags.writeable`` is False): a controller, a
     ``nominal`` callable or a :class:`~qpformation.FormationEnv` user cannot move the
@@ -64,6 +68,7 @@ class Views:
     leader_seen: NDArray[np.bool_] | None = None
     source_seen: NDArray[np.bool_] | None = None
     target_seen: NDArray[np.bool_] | None = None
+    heading: FloatArray | None = None
 
     def __post_init__(self) -> None:
         for name in _ARRAYS:
@@ -85,19 +90,21 @@ class Views:
 
 
 _ARRAYS = ("own", "leader", "source", "leader_velocity", "source_velocity", "target",
-           "leader_seen", "source_seen", "target_seen")
+           "leader_seen", "source_seen", "target_seen", "heading")
 
 
 def perfect_views(network: Network, positions: FloatArray, t: float = 0.0,
-                  velocities: FloatArray | None = None) -> Views:
+                  velocities: FloatArray | None = None, headings: FloatArray | None = None
+                  ) -> Views:
     """Views of perfect, instantaneous sensing from true positions (n, 2) [m].
 
     ``velocities`` (n, 2) [m/s], if given, are the robots' true velocities, seen
-    exactly by their followers and constraint targets.
+    exactly by their followers and constraint targets; ``headings`` (n,) [rad], if
+    given, each robot's own heading.
     """
     lv = sv = None
     if velocities is not None:
         lv = velocities[network.leader]
         sv = velocities[network.source]
     return Views(float(t), positions, positions[network.leader], positions[network.source],
-                 lv, sv, positions[network.target])
+                 lv, sv, positions[network.target], heading=headings)

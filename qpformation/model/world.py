@@ -46,7 +46,7 @@ __all__ = ["DEFAULT_KAPPA", "NavigationFunction", "SphereWorld", "gradients_of_m
 FloatArray = NDArray[np.float64]
 
 #: The ``κ`` used when none is given; :func:`smallest_kappa` on the shipped worlds
-#: is below it (``tests/test_world.py`` checks it).
+#: is below it (``tests/model/test_world.py`` checks it).
 DEFAULT_KAPPA = 6.0
 
 

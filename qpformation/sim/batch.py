@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..controllers.base import Controller
 from ..errors import BatchError, InvalidInputError, InvalidTypeError
+from ..model.mixed import MixedTeam
 from ..model.network import Network
 from ..model.scenario import Scenario
 from ..model.sensing import PerfectSensing, Sensing
@@ -99,9 +100,14 @@ def _sensing_key(scenario: Scenario) -> tuple[str, Any]:
 
 
 def _same_group(a: Scenario, b: Scenario) -> bool:
-    """Whether two scenarios can share a batch (control period, robot model, sensing)."""
-    return (a.dt == b.dt and type(a.robot) is type(b.robot) and a.robot == b.robot
-            and _sensing_key(a) == _sensing_key(b))
+    """Whether two scenarios can share a batch (control period, robot model, sensing).
+
+    Mixed teams share one with each other whatever their models: the batch steps
+    them as one :class:`~qpformation.MixedTeam` of every robot's own model.
+    """
+    same_model = ((type(a.robot) is type(b.robot) and a.robot == b.robot)
+                  or (isinstance(a.robot, MixedTeam) and isinstance(b.robot, MixedTeam)))
+    return a.dt == b.dt and same_model and _sensing_key(a) == _sensing_key(b)
 
 
 def _check(scenarios: Any, controller: Any, seeds: Any, batch_size: Any) -> list[_Item]:
@@ -280,6 +286,8 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     dt, model = first.dt, first.robot
     nets = [sc.network for sc in scs]
     net = Network.union(nets, [str(it.index) for it in chunk])
+    if isinstance(model, MixedTeam):
+        model = MixedTeam.concat([(sc.robot, sc.network.n) for sc in scs], net.robots)
     ns = [p.n for p in nets]
     ms = [p.m for p in nets]
     row0 = np.concatenate([[0], np.cumsum(ns)]).astype(int)
@@ -298,8 +306,12 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     exact = np.repeat(np.array([bool(getattr(s, "exact", False)) for s in own], dtype=bool),
                       ms)
     controller.reset(net, dt)
-    state = np.concatenate([model.initial_state(sc.initial_positions(), sc.initial_headings())
-                            for sc in scs])
+    if isinstance(model, MixedTeam):
+        state = model.initial_state(np.concatenate([sc.initial_positions() for sc in scs]),
+                                    np.concatenate([sc.initial_headings() for sc in scs]))
+    else:
+        state = np.concatenate([model.initial_state(sc.initial_positions(),
+                                                    sc.initial_headings()) for sc in scs])
     plan = FaultPlan([(f, int(row0[j]) + sc.network.index(f.robot))
                        for j, sc in enumerate(scs) for f in sc.faults], dt)
     steps = max(sc.steps for sc in scs)
@@ -321,6 +333,10 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
     for j, (it, sc) in enumerate(zip(chunk, scs)):
         last = sc.steps
         piece = {name: split[name][j] for name in split}
+        if model is not first.robot:           # a mixed chunk: the team's own columns
+            for name, names, mine in (("states", model.state_names, sc.robot.state_names),
+                                      ("inputs", model.input_names, sc.robot.input_names)):
+                piece[name] = piece[name][..., [names.index(c) for c in mine]]
         # the lone run neither moves nor applies faults after its last sample
         piece["velocities"][last] = 0.0
         piece["inputs"][last] = 0.0

@@ -160,6 +160,17 @@ class SimResult:
         return self.states[:, :, names.index("theta")] if "theta" in names else None
 
     @property
+    def models(self) -> tuple[str, ...]:
+        """Each robot's model class name (n,), from :attr:`meta` (``""`` where unknown)."""
+        robot = self.meta.get("scenario", {}).get("robot", {})
+        if not isinstance(robot, dict):
+            return ("",) * len(self.robots)
+        if robot.get("type") == "MixedTeam":
+            each = robot.get("robots", {})
+            return tuple(str(each.get(r, {}).get("type", "")) for r in self.robots)
+        return (str(robot.get("type", "")),) * len(self.robots)
+
+    @property
     def navigation(self) -> NavigationFunction | None:
         """The lead's navigation function in its scenario's sphere world, or None (free space).
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -131,6 +131,8 @@ class Stepper:
         self.limited = np.zeros((T, n), dtype=bool)
         self.ctime = np.empty(T)
         self.info: dict[str, NDArray[Any]] = {}
+        names = tuple(model.state_names)
+        self.theta = names.index("theta") if "theta" in names else None
         self.every = isinstance(exact, (bool, np.bool_))
         self.exact = exact
         if not self.every:
@@ -144,8 +146,14 @@ class Stepper:
         return self.k > self.steps
 
     def observe(self) -> Any:
-        """The views of sample ``k`` (the sensor advances: call once per sample)."""
-        return self.sensor.observe(float(self.t[self.k]), self.state[:, :2])
+        """The views of sample ``k`` (the sensor advances: call once per sample).
+
+        A robot's own heading (``Views.heading``) is its state's ``theta``, exact.
+        """
+        views = self.sensor.observe(float(self.t[self.k]), self.state[:, :2])
+        if self.theta is not None and getattr(views, "heading", False) is None:
+            views = replace(views, heading=self.state[:, self.theta])
+        return views
 
     def act(self, views: Any, nominal: FloatArray | None = None) -> Any:
         """Compute, record and hold sample ``k``'s commands; the controller's output.

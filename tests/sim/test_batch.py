@@ -307,11 +307,12 @@ def test_a_new_per_edge_field_is_joined_and_an_undeclared_index_is_refused() -> 
         _Indexed.union([ia, ib])
 
 
-def test_union_refuses_different_speed_limits() -> None:
+def test_union_of_different_speed_limits_keeps_each_robots() -> None:
     a = tree(0, 4, 1.0)
     b = replaced(tree(1, 4, 1.0), robot=qf.SingleIntegrator(0.5))
-    with pytest.raises(qf.errors.BatchError, match="max_speed"):
-        Network.union([a.network, b.network])
+    u = Network.union([a.network, b.network])
+    np.testing.assert_array_equal(u.max_speeds, np.r_[a.network.max_speeds, np.full(4, 0.5)])
+    assert u.max_speed == max(a.network.max_speed, 0.5)
     with pytest.raises(qf.errors.BatchError, match="no network"):
         Network.union([])
     with pytest.raises(qf.errors.InvalidTypeError, match="part 1"):
