@@ -38,6 +38,7 @@ from ..controllers.closed_form import ClosedFormSwitching
 from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import BackendNotAvailable, QPFormationWarning
 from ..laws import team_terms
+from ..model.cars import CarLike, Unicycle
 from ..model.library import random_tree
 from ..model.views import perfect_views
 from ..qp.backends import available_backends
@@ -229,6 +230,7 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
         rows.append(_row(size=float(n), row="qp-exact sampled team step",
                          team_step_ms=t_sx * 1e3, per_robot_us=t_sx / n * 1e6,
                          ratio=t_sx / t_cf, note="safety='sampled'; ratio to closed-form"))
+        rows += _turning_rows(sc, repeats, min_time)
         opts = FilterOptions()
         terms = team_terms(net, views, opts.gain)
         batch = assemble(net, terms, opts, views)
@@ -251,6 +253,35 @@ def bench_rows(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | Non
     for n in central_sizes:
         rows += _bench_central(int(n), seed, jitter, repeats, min_time, QPSafetyFilter)
     return rows
+
+
+def _turning_rows(sc: Any, repeats: int, min_time: float) -> list[dict[str, Any]]:
+    """The sampled filter's team step on the same tree of unicycles and of cars.
+
+    Each against the closed-form law's on the same robots and views (random headings,
+    seeded), in alternation: the ratio the target (≤ 2.5 at 1,000 robots and more) is
+    about.
+    """
+    n = sc.network.n
+    heads = np.random.default_rng(n).uniform(-np.pi, np.pi, n)
+    out = []
+    for kind, model in (("unicycles", Unicycle()), ("cars", CarLike())):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", QPFormationWarning)
+            tsc = sc.replace(robot=model, headings=dict(zip(sc.robots, heads.tolist())))
+        net = tsc.network
+        views = perfect_views(net, tsc.initial_positions(), headings=heads)
+        cf = ClosedFormSwitching()
+        sx = QPSafetyFilter(backend="exact", safety="sampled")
+        sx.reset(net, tsc.dt)
+        k = int((sx.compute(net, views).info["rows"] > 0).sum())
+        t_cf, t_sx = _best([partial(cf.compute, net, views), partial(sx.compute, net, views)],
+                           repeats, min_time)
+        out.append(_row(size=float(n), row=f"qp-exact sampled team step, {kind}",
+                        team_step_ms=t_sx * 1e3, per_robot_us=t_sx / n * 1e6,
+                        qp_robots=float(k), ratio=t_sx / t_cf, target="ratio ≤ 2.5 (n ≥ 1000)",
+                        note=f"ratio to closed-form on the same {kind}"))
+    return out
 
 
 #: Team step [ms] of the Robotarium simulator's centralised barrier-certificate QP

@@ -92,14 +92,15 @@ def refuse_nominal(controller: Any, nominal: Any) -> None:
 
 
 
-def _check_array(a: Any, shape: tuple[int, int], what: str, names: tuple[str, ...]) -> FloatArray:
+def _check_array(a: Any, shape: tuple[int, ...], what: str, names: tuple[str, ...]
+                 ) -> FloatArray:
     try:
         arr = np.asarray(a, dtype=float)
     except (TypeError, ValueError):
         raise InvalidTypeError(f"{what} must be an array of numbers of shape {shape}") from None
     if arr.shape != shape:
         raise InvalidInputError(f"{what} must have shape {shape}, got {arr.shape}")
-    bad = ~np.isfinite(arr).all(axis=1)
+    bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)
     if bad.any():
         r = names[int(np.flatnonzero(bad)[0])]
         raise InvalidInputError(f"{what} of robot {r!r} is not finite: {arr[bad][0].tolist()}")
@@ -108,7 +109,8 @@ def _check_array(a: Any, shape: tuple[int, int], what: str, names: tuple[str, ..
 
 @v.checked_arguments
 def control_step(scenario: Scenario, controller: Controller, positions: Any,
-                 t: float = 0.0, velocities: Any = None) -> ControlOutput:
+                 t: float = 0.0, velocities: Any = None, headings: Any = None
+                 ) -> ControlOutput:
     """One decentralised control step from true positions, with perfect sensing.
 
     Parameters
@@ -121,6 +123,9 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
         Time [s].
     velocities : array (n, 2), optional
         True velocities [m/s], for feedforward / neighbour-motion estimates.
+    headings : array (n,), optional
+        Headings [rad] of robots that turn (default: the scenario's initial headings
+        where its model has one).
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"control_step() takes a Scenario, got {type(scenario).__name__}")
@@ -139,8 +144,13 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     vel = None if velocities is None else _check_array(velocities, (net.n, 2), "velocities",
                                                        net.robots)
     v.real(t, "t")
+    heads = None
+    if headings is not None:
+        heads = _check_array(headings, (net.n,), "headings", net.robots)
+    elif "theta" in scenario.robot.state_names:
+        heads = scenario.initial_headings()
     controller.reset(net, scenario.dt)
-    return controller.compute(net, perfect_views(net, q, t, vel))
+    return controller.compute(net, perfect_views(net, q, t, vel, heads))
 
 
 _RELAXED = (int(QPStatus.RELAXED_POSITIVITY), int(QPStatus.RELAXED_RATES))

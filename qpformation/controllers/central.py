@@ -251,7 +251,7 @@ class CentralisedQP:
         if network is self._net:
             return
         if self.safety == "sampled":
-            check_sampled_scope(network, "CentralisedQP")
+            check_sampled_scope(network, "CentralisedQP", holonomic=True)
         self._net = network
         teams = network.teams()
         if len(teams) == 1:

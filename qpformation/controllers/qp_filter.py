@@ -38,8 +38,16 @@ from ..qp.backends import Backend, solve_batch
 from ..qp.ladder import check_policy
 from ..qp.options import FilterOptions
 from ..qp.registry import make_backend
-from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
-from ..qp.sampled import sampled_scale
+from ..qp.rows import (
+    BLOCKED,
+    RowPlan,
+    assemble,
+    check_sampled_scope,
+    row_plan,
+    turning_batch,
+    with_cone,
+)
+from ..qp.sampled import motion_bounds, needs_scale, onto_cone, sampled_scale
 from .base import ControlOutput, step_info
 
 __all__ = ["QPSafetyFilter"]
@@ -72,7 +80,8 @@ class QPSafetyFilter:
         and above 1 where the push is large). It keeps ``g ≤ 0`` on the paper's line
         but not in general: the constraint's other robot moves too, and the sampled
         step overshoots (``docs/measurements.md``, *The Monte Carlo*, has the rates).
-        ``"sampled"``: safe for the sampled, saturated single integrator; see Notes.
+        ``"sampled"``: safe in sampled time for point robots, unicycles, cars and
+        mixed teams; see Notes.
     gamma : float
         ``γ ∈ (0, 1]`` of the sampled condition ``g(k+1) ≤ (1−γ)g(k)``
         [dimensionless] (``safety="sampled"``). :meth:`reset` warns
@@ -126,7 +135,7 @@ class QPSafetyFilter:
     command's direction and keeps every row with ``b_c ≥ 0`` (the static rows of
     ``"paper"`` on constraints not yet violated).
 
-    **The sampled guarantee** (``safety="sampled"``). For single-integrator robots with
+    **The sampled guarantee** (``safety="sampled"``). For point robots with
     speed limit ``v``, the period ``dt`` given to :meth:`reset`, and constraints whose
     joint Hessian in both robots' positions is bounded above, ``∇²g ⪯ 2L·I`` (``L`` the
     constraint's curvature bound): if every constraint has ``g ≤ 0`` at step ``k`` and
@@ -153,10 +162,20 @@ class QPSafetyFilter:
     noise law: Gaussian noise of standard deviation ``σ`` per coordinate exceeds ``ε``
     with probability ``exp(−ε²/2σ²)`` per view and step (``ε = 4σ``: 3.4e-4), so over a
     run of ``T`` steps and ``V`` views some view exceeds it with probability
-    ``1 − (1 − p)^{TV}``; latency ``τ`` adds at most ``v·τ``. The guarantee is for
-    :class:`~qpformation.SingleIntegrator` robots: a unicycle's or car's reference
-    point moves along an arc within a step, not along ``dt·u``, so such scenarios
-    are refused.
+    ``1 − (1 − p)^{TV}``; latency ``τ`` adds at most ``v·τ``.
+
+    **Robots that turn.** A unicycle's or car's reference point moves along arcs within
+    a step (its own loop holds ``(v, ω)`` between sub-steps): its step is ``τw + e``
+    with ``τ ∈ [0, dt]`` and ``‖e‖ ≤ τ‖w‖ρ``
+    (:func:`~qpformation.qp.sampled.motion_bounds`), which the rows take in as
+    ``λ' = λ + (‖∇ĝ‖ + λ)ρ`` and ``L' = L(1 + ρ)²``; the proof above then holds on the
+    model's own motion, each robot with its own speed limit and ``ρ`` (a mixed team).
+    A car is commanded only inside the cone of velocities it realises through the
+    whole step (forward, or in reverse with the cone narrowed by how far its heading
+    turns), and a car that every command of that cone would push over a row is tried
+    in its other cone, so that it turns instead of standing still for good
+    (``docs/design.md``, *Robots that turn*). A model that gives no
+    :class:`~qpformation.model.robots.Kinematics` is refused.
 
     ``ControlOutput.info`` holds per-robot arrays (n,): ``status``
     (:class:`~qpformation.qp.QPStatus`), ``relaxed`` (bool), ``stopped`` (bool),
@@ -238,20 +257,21 @@ class QPSafetyFilter:
         Raises
         ------
         QPFormationError
-            ``safety="sampled"`` on a scenario it cannot guarantee: robots other than
-            :class:`~qpformation.SingleIntegrator`, a constraint with no curvature
-            bound, or ``margin > 0`` with a constraint whose ``view_margin`` is unknown
-            (a user's :class:`~qpformation.ConvexConstraint`).
+            ``safety="sampled"`` on a scenario it cannot guarantee: a robot model with
+            no :class:`~qpformation.model.robots.Kinematics`, a car whose own loop
+            lets its heading overshoot within a sub-step (``v·h > 2l``), a constraint
+            with no curvature bound, or ``margin > 0`` with a constraint whose
+            ``view_margin`` is unknown (a user's :class:`~qpformation.ConvexConstraint`).
         """
         dt = v.real(dt, "QPSafetyFilter: dt", positive=True)
         if network is self._net and dt == self._dt:
             return
         self._dt = dt
         if self.options.safety == "sampled":
-            _check_sampled(network, self.options)
+            _check_sampled(network, self.options, dt)
             _warn_fixed_point(network, self.options, dt)
         self._net = network
-        self._plan = row_plan(network, self.options)
+        self._plan = row_plan(network, self.options, dt)
         if self.backend != "exact":
             self._backend = make_backend(self.backend, self.solver, **self.solver_options)
 
@@ -290,6 +310,16 @@ class QPSafetyFilter:
         deviation = np.zeros(n)                  # 0 exactly where eq. 3 is left alone
         scale = np.ones(n) if opts.safety == "sampled" else None
         rows = batch.rows_of
+        cones = batch.sampled.cones if batch.sampled is not None else None
+        reference = terms.u_nom
+        if cones is not None and batch.sampled is not None and batch.sampled.nominal is not None:
+            # a car is commanded only what it realises: with no row, its nominal motion
+            steers = np.asarray(self._plan.motion.steers)  # type: ignore[union-attr]
+            reference = terms.u_nom.copy()
+            reference[steers] = batch.sampled.nominal[steers]
+            u[steers] = reference[steers]
+        speed: Any = (net.max_speed if np.all(net.max_speeds == net.max_speed)
+                      else np.asarray(net.max_speeds))
         if batch.size:
             try:
                 sol = solve_batch(batch, self._backend, self.on_infeasible, opts.slack_weight,
@@ -299,8 +329,12 @@ class QPSafetyFilter:
                                 **_error_fields(exc)) from exc
             x = sol.x
             if scale is not None:
-                s = sampled_scale(batch, x)
-                x = x * s[:, None]
+                vb = speed if np.ndim(speed) == 0 else speed[rows]
+                if cones is not None and cones[0].any():
+                    x, s, sol = self._cars(batch, x, sol, vb)
+                else:
+                    s = self._scaled(batch, x, vb)
+                    x = x * s[:, None]
                 scale[rows] = s
             u[rows] = x
             status[rows] = sol.status
@@ -309,9 +343,80 @@ class QPSafetyFilter:
             # α* = λ/k of the nearest constraint row (largest g) for CRITICAL robots (eq. 5)
             alpha[rows] = np.where(batch.modes == _CRITICAL,
                                    batch.nearest_dual(sol.z) / opts.gain, np.nan)
-            deviation[rows] = motion_deviation(x, terms.u_nom[rows], net.max_speed)
+            deviation[rows] = motion_deviation(
+                x, reference[rows], speed if np.ndim(speed) == 0 else speed[rows])
         info = step_info(status, nrows, stime, deviation, scale)
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
+
+    def _cars(self, batch: Any, x: FloatArray, sol: Any, speed: Any
+              ) -> tuple[FloatArray, FloatArray, Any]:
+        """Each car's command inside a cone it realises, and not blocked if it can turn.
+
+        A car's QP was solved without its cone rows. Where the optimum leaves the
+        cone its nominal chose (beyond rounding), or is shorter than
+        :data:`~qpformation.qp.rows.BLOCKED` of its nominal motion, it is solved again
+        with that cone's rows (:func:`~qpformation.qp.rows.with_cone`) and, in the same
+        call, in its other cone with the turn as nominal
+        (:func:`~qpformation.qp.rows.turning_batch`); it keeps the first unless that is
+        blocked and the turn moves it further. Every car's command is then moved onto
+        its cone to the last bit (:func:`~qpformation.qp.sampled.onto_cone`).
+        Returns the commands, their scale-back factors and the solution.
+        """
+        steers, heading, side, ratio = batch.sampled.cones
+        x = np.where(np.isfinite(x), x, 0.0) if not np.isfinite(x).all() else x.copy()
+        car = np.flatnonzero(steers)
+        th = heading[car]
+        a = x[car, 0] * np.cos(th) + x[car, 1] * np.sin(th)
+        b = x[car, 1] * np.cos(th) - x[car, 0] * np.sin(th)
+        outside = np.abs(b) > ratio[car] * side[car] * a + 1e-9 * np.hypot(a, b)
+        x[car] = onto_cone(x[car], th, side[car], ratio[car])
+        s = self._scaled(batch, x, speed)
+        nominal = np.hypot(batch.u_nom[car, 0], batch.u_nom[car, 1])
+        moved = np.hypot(x[car, 0], x[car, 1]) * s[car]
+        redo = car[outside | ((nominal > 0) & (moved < BLOCKED * nominal))]
+        if not len(redo):
+            return x * s[:, None], s, sol
+        parts = [with_cone(batch, redo, side[redo], ratio[redo])]
+        assert self._plan is not None and self._plan.motion is not None
+        turn = turning_batch(batch, redo, self._plan.motion)
+        if turn is not None:
+            parts.append(turn[0])
+        both = parts[0].stack(parts) if len(parts) > 1 else parts[0]
+        again = solve_batch(both, self._backend, self.on_infeasible,
+                            self.options.slack_weight, self._net)
+        assert both.sampled is not None and both.sampled.cones is not None
+        cones = both.sampled.cones
+        xa = np.where(np.isfinite(again.x), again.x, 0.0)
+        xa = onto_cone(xa, cones[1], cones[2], cones[3])
+        every = redo if turn is None else np.concatenate([redo, turn[1]])
+        sa = self._scaled(both, xa, speed if np.ndim(speed) == 0 else speed[every])
+        moved = np.hypot(xa[:, 0], xa[:, 1]) * sa
+        k = len(redo)
+        pick = np.arange(k)                          # the nominal's cone
+        if turn is not None:
+            where = np.full(batch.size, -1)
+            where[turn[1]] = k + np.arange(len(turn[1]))
+            alt = where[redo]
+            better = (alt >= 0) & (moved[:k] < BLOCKED * np.hypot(
+                batch.u_nom[redo, 0], batch.u_nom[redo, 1]))
+            better &= moved[np.maximum(alt, 0)] > moved[:k]
+            pick = np.where(better, alt, pick)
+        x[redo], s[redo] = xa[pick], sa[pick]
+        status, z, times = sol.status.copy(), sol.z.copy(), sol.solve_time.copy()
+        status[redo] = again.status[pick]
+        width = min(z.shape[1], again.z.shape[1]) - 1
+        z[redo, :width] = again.z[pick, :width]          # the constraint rows' duals
+        z[redo, -1] = again.z[pick, -1]                  # and the positivity row's
+        times[redo] += again.solve_time[pick]
+        return x * s[:, None], s, replace(sol, x=x, z=z, status=status, solve_time=times)
+
+    def _scaled(self, batch: Any, x: FloatArray, speed: Any) -> FloatArray:
+        """The scale-back factors (k,) of ``x``, computed where a row could need one."""
+        s = np.ones(len(x))
+        need = np.flatnonzero(needs_scale(batch, x, speed))
+        if len(need):
+            s[need] = sampled_scale(batch.take(need), x[need])
+        return s
 
 
 def _error_fields(exc: Exception) -> dict[str, Any]:
@@ -349,9 +454,9 @@ def _checked(raw: Any, network: Network, t: float, what: str) -> FloatArray:
     return u
 
 
-def _check_sampled(network: Network, opts: FilterOptions) -> None:
+def _check_sampled(network: Network, opts: FilterOptions, dt: float) -> None:
     """Refuse what the sampled guarantee does not cover, naming the culprit."""
-    check_sampled_scope(network, "QPSafetyFilter")
+    check_sampled_scope(network, "QPSafetyFilter", dt)
     if opts.margin > 0:
         for c in network.constraints:
             if c.view_margin(opts.margin) is None:
@@ -417,8 +522,10 @@ def _warn_fixed_point(network: Network, opts: FilterOptions, dt: float) -> None:
     """Warn (:class:`~qpformation.SampledFixedPointWarning`) where ``g*`` lies below ``δ``."""
     if network.m == 0:
         return
-    vmax = network.max_speed
-    fixed = -2.0 * network.curvature * dt * dt * vmax * vmax / opts.gamma
+    mb = motion_bounds(network, dt)
+    reach = (mb.speed * (1.0 + mb.arc)) ** 2                   # v²(1 + ρ)² of each robot
+    v2 = np.maximum(reach[network.source], reach[network.target])
+    fixed = -2.0 * network.curvature * dt * dt * v2 / opts.gamma
     deep = np.flatnonzero(np.isfinite(fixed) & (fixed < network.delta))
     if len(deep):
         e = int(deep[0])

@@ -18,7 +18,7 @@ rows depend on ``FilterOptions.safety``:
     neighbour's own contribution, ``b_c = −∂g/∂q_source · v̂_source``; a violated
     constraint adds the recovery rate, ``b_c −= κ g_c``.
 
-``"sampled"`` (safe for the sampled, saturated single integrator)
+``"sampled"`` (safe in sampled time, for every model that gives its kinematics)
     Each constraint is shared by its two robots; each keeps the quadratic model of
     ``g`` for its own move doubled, the other held still,
 
@@ -38,7 +38,11 @@ rows depend on ``FilterOptions.safety``:
     ``∇ĝ·u + 2ε‖u‖`` (``Constraint.view_margin``; an obstacle's needs none). The
     filter then scales the solution back along its ray so that the exact condition
     holds (:func:`sampled_scale`); see :class:`~qpformation.QPSafetyFilter` for the
-    guarantee.
+    guarantee. A robot that turns (a unicycle, a car) keeps the same rows with
+    ``λ → λ + (‖∇ĝ‖ + λ)ρ`` and ``L → L(1 + ρ)²`` (its arc within a step,
+    :func:`~qpformation.qp.sampled.motion_bounds`); a car's QP also keeps its cone of
+    realisable commands, two rows ``n·u ≤ 0`` of kind ``REALISABLE``, where its
+    optimum would leave it (:func:`~qpformation.qp.rows.with_cone`).
 
 The positivity row is eq. 6's bound ``∇φ·u ≤ 0`` (so ``φ̇ ≤ 0``) normalised to a
 unit row ``â_φ = ∇φ/‖∇φ‖``, for CRITICAL robots that have a constraint row (in UNSAFE
@@ -64,7 +68,7 @@ from numpy.typing import NDArray
 from ..errors import InvalidInputError
 from ..model.modes import Mode
 from ..model.network import Network
-from .status import CONSTRAINT_ROW, POSITIVITY_ROW
+from .status import CONSTRAINT_ROW, POSITIVITY_ROW, REALISABLE_ROW
 
 __all__ = ["QPBatch", "QPProblem", "SampledRows", "relax", "relax_positivity", "relax_rates"]
 
@@ -207,20 +211,39 @@ class SampledRows:
         Control period [s].
     grad_error : ndarray (k, g) or None
         ``λ`` of the row (:class:`RowPlan`): the scale-back keeps ``∇ĝ·x + λ‖x‖``.
+    cones : tuple of four ndarrays (k,) or None
+        ``(steers, heading, side, ratio)`` of the batch's robots: which are cars, their
+        headings [rad], and the cone each keeps this step
+        (:func:`~qpformation.qp.sampled.car_nominal`); None: no car in the network.
+    nominal : ndarray (n, 2) or None
+        Every robot's nominal motion [m/s]: eq. 3 saturated to its speed limit and, for
+        a car, moved into its cone as the car itself would
+        (:func:`~qpformation.qp.sampled.car_nominal`).
     """
 
     bound: FloatArray
     curvature: FloatArray
     dt: float
     grad_error: FloatArray | None = None
+    cones: tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray] | None = None
+    nominal: FloatArray | None = None
+
+
+def _cat_cones(parts: list[QPBatch]) -> Any:
+    """The cars' cone data of several batches, concatenated."""
+    cones = [p.sampled.cones for p in parts if p.sampled is not None]
+    if len(cones) != len(parts) or any(c is None for c in cones):
+        raise InvalidInputError("QPBatch.stack: every part needs the cars' cone data")
+    return tuple(np.concatenate([c[i] for c in cones]) for i in range(4))  # type: ignore[index]
 
 
 @dataclass(frozen=True)
 class QPBatch:
     """The QPs of several robots, padded to a common number of rows ``g``.
 
-    Constraint rows come first, then padding (``0·u ≤ 1``, never active), and the
-    last slot is the positivity row (or padding). Rows are kept by their components
+    Constraint rows come first (then, for a car re-solved in its cone, its two cone
+    rows), then padding (``0·u ≤ 1``, never active), and the last slot is the
+    positivity row (or padding). Rows are kept by their components
     (``gx``, ``gy``), the form the exact backend works on.
 
     Attributes
@@ -249,8 +272,9 @@ class QPBatch:
     sampled : SampledRows or None
         The sampled condition's data (``safety="sampled"``).
     counts : ndarray of int (k,) or None
-        Constraint rows of each robot (the slots before the last); None: counted from
-        ``kinds`` when asked (:meth:`constraint_counts`).
+        Rows of each robot in the slots before the last (its constraint rows and a
+        car's two cone rows, packed first); None: counted from ``kinds`` when asked
+        (:meth:`constraint_counts`).
     """
 
     rows_of: IntArray
@@ -292,6 +316,57 @@ class QPBatch:
         """Hessians (k, 2, 2), the identity where ``P`` is None."""
         return np.broadcast_to(np.eye(2), (self.size, 2, 2)) if self.P is None else self.P
 
+    def take(self, which: IntArray) -> QPBatch:
+        """The batch of the robots ``which`` (batch indices) alone."""
+        w = np.asarray(which, dtype=np.intp)
+        rows = self.sampled
+        if rows is not None:
+            rows = replace(rows, bound=rows.bound[w], curvature=rows.curvature[w],
+                           grad_error=None if rows.grad_error is None else rows.grad_error[w],
+                           cones=None if rows.cones is None
+                           else tuple(c[w] for c in rows.cones),  # type: ignore[arg-type]
+                           )
+        return QPBatch(self.rows_of[w], self.u_nom[w], self.gx[w], self.gy[w], self.h[w],
+                       self.kinds[w], self.edges[w], self.gval[w],
+                       None if self.source_side is None else self.source_side[w],
+                       self.modes[w], None if self.P is None else self.P[w], rows,
+                       None if self.counts is None else self.counts[w])
+
+    @staticmethod
+    def stack(parts: list[QPBatch]) -> QPBatch:
+        """Several batches as one, padded to the widest (the positivity slot last).
+
+        The solvers and the scale-back treat every robot's QP on its own, so a
+        robot may appear in several parts (the filter's two cone variants of a car).
+        """
+        width = max(p.h.shape[1] for p in parts)
+
+        def cat(name: str, fill: Any, sampled: bool = False) -> NDArray[Any]:
+            out = []
+            for p in parts:
+                a = getattr(p.sampled if sampled else p, name)
+                k, w = a.shape
+                b = np.full((k, width), fill, dtype=a.dtype)
+                b[:, :w - 1], b[:, -1] = a[:, :w - 1], a[:, -1]
+                out.append(b)
+            return np.concatenate(out)
+
+        first = parts[0].sampled
+        sampled = None
+        if first is not None:
+            sampled = replace(first, bound=cat("bound", np.inf, True),
+                              curvature=cat("curvature", 0.0, True),
+                              grad_error=None if first.grad_error is None
+                              else cat("grad_error", 0.0, True),
+                              cones=None if first.cones is None else _cat_cones(parts))
+        counts = (None if any(p.counts is None for p in parts)
+                  else np.concatenate([p.counts for p in parts]))  # type: ignore[misc]
+        return QPBatch(np.concatenate([p.rows_of for p in parts]),
+                       np.concatenate([p.u_nom for p in parts]), cat("gx", 0.0), cat("gy", 0.0),
+                       cat("h", 1.0), cat("kinds", -1), cat("edges", -1), cat("gval", 0.0),
+                       None if parts[0].source_side is None else cat("source_side", False),
+                       np.concatenate([p.modes for p in parts]), None, sampled, counts)
+
     def constraint_counts(self) -> IntArray:
         """Constraint rows of each robot (k,): the rows before the last slot."""
         if self.counts is not None:
@@ -329,6 +404,8 @@ class QPBatch:
                 named.append(f"{lab} (source)" if s else lab)
             elif kd == POSITIVITY_ROW:
                 named.append("positivity")
+            elif kd == REALISABLE_ROW:
+                named.append("steering cone")
             else:
                 named.append("row")
         A = np.stack([self.gx[j][keep], self.gy[j][keep]], axis=-1)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import limits
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import TeamTerms, team_terms
 from ..model.modes import Mode
@@ -16,11 +17,20 @@ from ..model.network import Network
 from ..model.robots import saturate
 from .options import FilterOptions
 from .problem import QPBatch, QPProblem, SampledRows
-from .sampled import rounding_margin, sampled_bound
-from .status import CONSTRAINT_ROW, EPS_GRAD, POSITIVITY_ROW, RowKind
+from .sampled import (
+    MotionBounds,
+    car_nominal,
+    cone_reach,
+    cone_rows,
+    motion_bounds,
+    rounding_margin,
+    sampled_bound,
+)
+from .status import CONSTRAINT_ROW, EPS_GRAD, POSITIVITY_ROW, REALISABLE_ROW, RowKind
 
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
-__all__ = ["RowPlan", "assemble", "build", "build_batch", "check_sampled_scope", "row_plan"]
+__all__ = ["BLOCKED", "RowPlan", "assemble", "build", "build_batch", "check_sampled_scope",
+           "row_plan", "turning_batch", "with_cone"]
 
 
 FloatArray = NDArray[np.float64]
@@ -61,6 +71,17 @@ class RowPlan:
         The give's part of ``margin_g``, ``c ≥ 0`` on the keepers' side, 0 elsewhere
         [constraint units] (``give > 0``; None otherwise): the keeper's recovery bound
         (:func:`sampled_bound`) needs it apart.
+    motion : MotionBounds or None
+        The robots' :func:`~qpformation.qp.sampled.motion_bounds` for the period
+        (``"sampled"``).
+    speed : ndarray (c,) or None
+        Each candidate's keeper's speed limit [m/s]; None: one for all
+        (``Network.max_speed``).
+    arc : ndarray (c,) or None
+        Each candidate's keeper's ``ρ`` [dimensionless]; None where every ``ρ`` is 0
+        (point robots). ``curvature`` is then ``L(1 + ρ)²``.
+    reach : float
+        The largest ``v(1 + ρ)`` [m/s]: how fast any reference point moves.
     """
 
     keeper: IntArray
@@ -72,13 +93,23 @@ class RowPlan:
     margin_offset: FloatArray | None = None
     grad_error: FloatArray | None = None
     give_g: FloatArray | None = None
+    motion: MotionBounds | None = None
+    speed: FloatArray | None = None
+    arc: FloatArray | None = None
+    reach: float = 0.0
 
 
-def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
-    """The :class:`RowPlan` of a network under ``opts`` (cached by the filter per network)."""
+def row_plan(network: Network, opts: FilterOptions, dt: float | None = None) -> RowPlan:
+    """The :class:`RowPlan` of a network under ``opts`` (cached by the filter per network).
+
+    ``dt`` [s], the control period, is needed by ``"sampled"`` (the robots' motion
+    bounds depend on it).
+    """
     if opts.safety == "paper":
         keeper = network.target
         return RowPlan(keeper, np.argsort(keeper, kind="stable"))
+    if dt is None:
+        raise InvalidInputError("the sampled rows need the control period dt [s]")
     keeper = np.concatenate([network.target, network.source])
     margin_g = slope = offset = lam = give = None
     if opts.margin > 0:
@@ -96,8 +127,17 @@ def row_plan(network: Network, opts: FilterOptions) -> RowPlan:
         margin_g = give.copy() if margin_g is None else margin_g + give
     unary = np.array([c.unary for c in network.constraints], dtype=bool)
     live = np.concatenate([np.ones(network.m, dtype=bool), ~unary]) if unary.any() else None
-    return RowPlan(keeper, np.argsort(keeper, kind="stable"), np.tile(network.curvature, 2),
-                   margin_g, live, slope, offset, lam, give)
+    motion = motion_bounds(network, float(dt))
+    curvature = np.tile(network.curvature, 2)
+    speed = arc = None
+    if np.any(motion.speed != network.max_speed):
+        speed = motion.speed[keeper]
+    if motion.arc.any():
+        arc = motion.arc[keeper]
+        curvature = curvature * (1.0 + arc) ** 2                 # L' = L(1 + ρ)²
+    reach = float(np.max(motion.speed * (1.0 + motion.arc), initial=network.max_speed))
+    return RowPlan(keeper, np.argsort(keeper, kind="stable"), curvature, margin_g, live,
+                   slope, offset, lam, give, motion, speed, arc, reach)
 
 
 def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
@@ -152,9 +192,10 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
     net = network
     m = net.m
     if plan is None:
-        plan = row_plan(net, opts)
+        plan = row_plan(net, opts, dt)
     order, keeper = plan.order, plan.keeper
     sampled = None
+    cone: tuple[FloatArray, FloatArray, FloatArray] | None = None
     if opts.safety == "paper":
         gval = terms.g
         nx, ny = terms.grad_target[:, 0], terms.grad_target[:, 1]
@@ -187,9 +228,31 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
                 ehat = np.sqrt(np.maximum(plan.margin_offset - gval, 0.0))  # ‖ê‖ = √(d² − ĝ)
                 extra = extra + plan.margin_slope * ehat                   # collision: 2ε‖ê‖
             gval = gval + extra
-        curv = plan.curvature if plan.curvature is not None else np.tile(net.curvature, 2)
-        vmax = net.max_speed
+        if plan.motion is None or plan.curvature is None:
+            raise InvalidInputError("assemble: a sampled RowPlan needs the period: "
+                                    "row_plan(network, opts, dt)")
+        mb, curv = plan.motion, plan.curvature
+        vk: float | FloatArray = net.max_speed if plan.speed is None else plan.speed
         norm = np.sqrt(nx * nx + ny * ny)
+        lam = plan.grad_error
+        if plan.arc is not None:        # ‖∇g·e‖ ≤ (‖∇ĝ‖ + λ)·ρ·‖w‖ on the arc's deviation
+            lam = (norm if lam is None else norm + lam) * plan.arc + (0.0 if lam is None
+                                                                     else lam)
+        u0 = saturate(terms.u_nom, net.max_speed if plan.speed is None else mb.speed)[0]
+        if mb.steers.any():
+            heading = views.heading
+            if heading is None:
+                raise InvalidInputError(
+                    "the sampled rows of a car need each robot's own heading "
+                    "(Views.heading): its steering cone turns with it")
+            if mb.steers.all():
+                u0, cone_side, ratio = car_nominal(u0, heading, mb.forward, mb.reverse)
+            else:
+                cars = np.flatnonzero(mb.steers)
+                cone_side, ratio = np.ones(net.n), np.full(net.n, np.inf)
+                u0[cars], cone_side[cars], ratio[cars] = car_nominal(
+                    u0[cars], heading[cars], mb.forward[cars], mb.reverse[cars])
+            cone = (heading, cone_side, ratio)
         other = np.concatenate([terms.grad_source, grad_st])       # the other robot's ∇ĝ
         largest = max(float(np.abs(own).max(initial=0.0)),
                       float(np.abs(views.source).max(initial=0.0)),
@@ -201,13 +264,23 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             return np.concatenate([np.maximum(pt, ss), np.maximum(ps, st)])
 
         eps = rounding_margin(norm + np.sqrt(np.einsum("ij,ij->i", other, other)), curv,
-                              float(dt), vmax, largest, coords)
-        bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, norm, plan.grad_error,
-                              curv, float(dt), vmax)
-        rate = (bound - gval) / (2.0 * dt) - curv * dt * vmax * vmax
-        if plan.grad_error is not None:
-            rate = rate - plan.grad_error * vmax             # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
-        include = rate < norm * vmax                                # can bind within v
+                              float(dt), plan.reach, largest, coords)
+        along = norm
+        if cone is not None and plan.give_g is not None:
+            # a car closes in only within its cone: the decrease it can make is ‖∇ĝ‖
+            # times its reach along −∇ĝ
+            on = np.flatnonzero(mb.steers[keeper] & (norm > EPS_GRAD))
+            kc = keeper[on]
+            direction = -np.stack([nx[on], ny[on]], axis=1) / norm[on][:, None]
+            along = norm.copy()
+            along[on] = norm[on] * cone_reach(direction, cone[0][kc], cone[1][kc],
+                                              cone[2][kc])
+        bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, along, lam, curv,
+                              float(dt), vk)
+        rate = (bound - gval) / (2.0 * dt) - curv * dt * vk * vk
+        if lam is not None:
+            rate = rate - lam * vk                           # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
+        include = rate < norm * vk                                  # can bind within v
         if plan.live is not None:
             include &= plan.live                      # a one-robot constraint: one row
         every = robots is None
@@ -215,8 +288,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             hit = np.zeros(net.n, dtype=bool)
             hit[keeper[include]] = True
             robots = np.flatnonzero(hit)
-        u0 = saturate(terms.u_nom, vmax)[0]              # the motion eq. 3 would make
-        sampled = (bound, curv, plan.grad_error)
+        sampled = (bound, curv, lam)
     chosen = order[include[order]]
     chosen, slot, rank, counts, width = _pack(keeper, chosen, robots, net.n, every)
     k = len(robots)
@@ -256,26 +328,147 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         if sampled[2] is not None:
             lam = np.zeros((k, width))
             lam[slot, rank] = sampled[2][chosen]
-        rows_sampled = SampledRows(bnd, cv, float(dt), lam)  # type: ignore[arg-type]
+        cones = None
+        if cone is not None:
+            rb = np.asarray(robots)
+            cones = (plan.motion.steers[rb], cone[0][rb], cone[1][rb],  # type: ignore[union-attr]
+                     cone[2][rb])
+        rows_sampled = SampledRows(bnd, cv, float(dt), lam, cones,   # type: ignore[arg-type]
+                                   u0)
     return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
                    gfull, side, modes, None, rows_sampled, counts)
 
 
 
 
-def check_sampled_scope(network: Network, who: str) -> None:
+def with_cone(batch: QPBatch, which: IntArray, side: FloatArray, ratio: FloatArray,
+              nominal: FloatArray | None = None, positivity: bool = True) -> QPBatch:
+    """The QPs of the cars ``which`` (batch indices) with their cone's two rows added.
+
+    The rows ``n·u ≤ 0`` of the cone ``|u·e2| ≤ ratio·side·(u·e1)``
+    (:func:`~qpformation.qp.sampled.cone_rows`, kind ``REALISABLE``) go after each car's
+    constraint rows, the positivity slot stays last (padding with ``positivity``
+    False); ``nominal`` (k, 2) [m/s] replaces the cars' nominal. The filter solves a
+    car's QP without them first and with them only where its optimum leaves the cone:
+    an optimum of fewer rows that keeps the others is the optimum of all.
+    """
+    rows = batch.sampled
+    if rows is None or rows.cones is None:
+        raise InvalidInputError("with_cone: the batch has no cars (a sampled batch of a "
+                                "network with steering robots)")
+    which = np.asarray(which, dtype=np.intp)
+    k, width = len(which), batch.h.shape[1]
+    counts = batch.constraint_counts()[which]
+    new_width = max(width, int(counts.max(initial=0)) + 3)
+
+    def widen(a: NDArray[Any], fill: Any) -> NDArray[Any]:
+        out = np.full((k, new_width), fill, dtype=a.dtype)
+        out[:, :width - 1] = a[which, :width - 1]
+        out[:, -1] = a[which, -1]                      # the positivity slot stays last
+        return out
+
+    gx, gy, h = widen(batch.gx, 0.0), widen(batch.gy, 0.0), widen(batch.h, 1.0)
+    kinds = widen(batch.kinds, int(RowKind.PADDING))
+    edges, gval = widen(batch.edges, -1), widen(batch.gval, 0.0)
+    src = None if batch.source_side is None else widen(batch.source_side, False)
+    heading = rows.cones[1][which]
+    idx = np.arange(k)
+    for r0, normal in zip((counts, counts + 1), cone_rows(heading, side, ratio)):
+        gx[idx, r0], gy[idx, r0], h[idx, r0] = normal[:, 0], normal[:, 1], 0.0
+        kinds[idx, r0] = REALISABLE_ROW
+    if not positivity:
+        pos = kinds[:, -1] == POSITIVITY_ROW
+        gx[pos, -1], gy[pos, -1], h[pos, -1] = 0.0, 0.0, 1.0
+        kinds[pos, -1] = int(RowKind.PADDING)
+    sampled = replace(rows, bound=widen(rows.bound, np.inf),
+                      curvature=widen(rows.curvature, 0.0),
+                      grad_error=None if rows.grad_error is None
+                      else widen(rows.grad_error, 0.0),
+                      cones=(rows.cones[0][which], heading, np.asarray(side, dtype=float),
+                             np.asarray(ratio, dtype=float)))
+    return QPBatch(batch.rows_of[which], batch.u_nom[which] if nominal is None else nominal,
+                   gx, gy, h, kinds, edges, gval, src, batch.modes[which],
+                   None if batch.P is None else batch.P[which], sampled, counts + 2)
+
+
+#: A car's filtered command shorter than this share of its nominal motion counts as
+#: blocked in its cone, and the other cone is tried (:func:`turning_batch`).
+BLOCKED = 0.05
+
+
+def turning_batch(batch: QPBatch, which: IntArray, motion: MotionBounds
+                  ) -> tuple[QPBatch, IntArray] | None:
+    """The QPs of blocked cars in the other cone, with the turn they need as nominal.
+
+    A car can turn only by moving; where every command of the cone its nominal
+    chose would break a row, it stands still and never turns. The other cone turns
+    it the same way (its heading turns towards the lateral side of the command,
+    forward or in reverse): these QPs keep each car's constraint rows (the
+    positivity row is dropped: a manoeuvre may move away from the goal for a step)
+    and the other cone's rows (:func:`with_cone`), with as nominal the edge of that
+    cone on its nominal's lateral side at its nominal's speed. ``which`` are batch
+    indices of cars; the result holds those with another cone (a car without a
+    reverse cone has none), and their batch indices.
+    """
+    rows = batch.sampled
+    if rows is None or rows.cones is None:
+        return None
+    steers, heading, side, _ = rows.cones
+    which = np.asarray(which, dtype=np.intp)
+    net_rows = batch.rows_of[which]
+    other = np.where(side[which] > 0, motion.reverse[net_rows], motion.forward[net_rows])
+    keep = steers[which] & (other >= 0)
+    which, other = which[keep], other[keep]
+    if not len(which):
+        return None
+    new_side = -side[which]
+    th = heading[which]
+    u0 = batch.u_nom[which]
+    c, s = np.cos(th), np.sin(th)
+    lateral = np.where(u0[:, 1] * c - u0[:, 0] * s >= 0, 1.0, -1.0)
+    speed = np.hypot(u0[:, 0], u0[:, 1])
+    k = 1.0 / np.sqrt(1.0 + other * other)
+    a, b = new_side * k * speed, lateral * other * k * speed    # the cone's edge (body)
+    nominal = np.stack([a * c - b * s, a * s + b * c], axis=1)
+    return with_cone(batch, which, new_side, other, nominal, positivity=False), which
+
+
+def check_sampled_scope(network: Network, who: str, dt: float | None = None,
+                        holonomic: bool = False) -> None:
     """Refuse what the sampled-time guarantee does not cover, naming the culprit.
 
     ``who`` names the controller in the message (``"QPSafetyFilter"``...). The
-    guarantee is for :class:`~qpformation.SingleIntegrator` robots and constraints with
-    a curvature bound (``docs/design.md``, *The sampled-time filter*).
+    guarantee is for robots whose model gives its
+    :class:`~qpformation.model.robots.Kinematics` (point robots, unicycles and cars;
+    with ``holonomic``, point robots only) and constraints with a curvature bound
+    (``docs/design.md``, *The sampled-time filter* and *Robots that turn*). A car
+    whose own loop lets its heading overshoot within a sub-step (``v·h > 2l``, ``h``
+    the sub-step within ``dt``) keeps no forward cone of commands and is refused.
     """
-    if network.model != "SingleIntegrator":
-        raise InvalidInputError(
-            f"{who}(safety='sampled') guarantees g <= 0 for SingleIntegrator robots only, "
-            f"not {network.model}: a {network.model}'s reference point moves along an arc "
-            "within a step, not along dt·u, so the sampled rows do not bound its next "
-            "position")
+    for i, kin in enumerate(network.kinematics):
+        name, model = network.robots[i], network.models[i]
+        if kin is None:
+            raise InvalidInputError(
+                f"{who}(safety='sampled'): the model of robot {name!r} ({model}) does not say "
+                "how its reference point moves within a step (a Kinematics attribute "
+                "'kinematics', as SingleIntegrator, Unicycle and CarLike have), so the "
+                "sampled rows cannot bound its next position")
+        if holonomic and not kin.holonomic:
+            raise InvalidInputError(
+                f"{who}(safety='sampled') guarantees g <= 0 for point robots only, not "
+                f"robot {name!r} ({model}): the team QP's joint rows do not bound a "
+                "turning robot's arc or a car's steering cone; "
+                "QPSafetyFilter(safety='sampled') covers unicycles and cars")
+        if dt is not None and kin.steers:
+            h = dt / limits.substeps(dt, kin.substep)
+            if kin.max_speed * h > 2.0 * kin.reference_distance:
+                raise InvalidInputError(
+                    f"{who}(safety='sampled'): robot {name!r} ({model}) moves "
+                    f"max_speed × sub-step = {kin.max_speed:g} m/s × {h:g} s = "
+                    f"{kin.max_speed * h:.4g} m per sub-step, more than twice its "
+                    f"reference_distance ({kin.reference_distance:g} m): its heading "
+                    "overshoots within a sub-step, so no forward cone of commands stays "
+                    "realisable through a step; use a shorter substep")
     unknown = np.flatnonzero(~np.isfinite(network.curvature))
     if len(unknown):
         c = network.constraints[int(unknown[0])]

@@ -2,22 +2,177 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import limits
 from ..errors import InvalidInputError
+from ..model.cars import cone_projection
+from ..model.network import Network
+from ..model.robots import Kinematics
 from .problem import QPBatch
 from .status import CONSTRAINT_ROW  # noqa: E402
 
 __all__ = [
-    "GIVE_RECOVERY", "ROUNDOFF", "rounding_margin", "sampled_bound", "sampled_scale",
-    "stable_roots",
+    "GIVE_RECOVERY", "ROUNDOFF", "MotionBounds", "car_nominal", "cone_reach", "cone_rows",
+    "motion_bounds", "needs_scale", "onto_cone", "rounding_margin",
+    "sampled_bound", "sampled_scale", "stable_roots",
 ]
 
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MotionBounds:
+    """How far each robot's step can stray from the straight one (n,) each.
+
+    A robot commanded ``u`` (saturated to ``w``, ``‖w‖ ≤ v``) moves its reference point
+    over one period ``dt`` by ``τw + e`` with ``τ ∈ [0, dt]`` (faults, turn-rate
+    limits) and ``‖e‖ ≤ τ‖w‖ρ`` (``docs/design.md``, *Robots that turn*).
+
+    Attributes
+    ----------
+    speed : ndarray (n,)
+        ``v`` [m/s], the speed limit.
+    arc : ndarray (n,)
+        ``ρ`` [dimensionless]: ``min(v/l, ω_max, v sin β/l)·h/2``, ``h`` the robot's
+        own loop period within ``dt`` (``dt / ⌈dt/substep⌉``); 0 for a point robot.
+    forward, reverse : ndarray (n,)
+        ``tan`` of the half-angles of the cones of commands a car realises through a
+        whole step, forward and in reverse (``inf``: any direction, a robot that does
+        not steer; a negative ``reverse``: no reverse cone).
+    steers : ndarray of bool (n,)
+        Which robots realise only the commands inside their cones.
+    """
+
+    speed: FloatArray
+    arc: FloatArray
+    forward: FloatArray
+    reverse: FloatArray
+    steers: NDArray[np.bool_]
+
+
+def motion_bounds(network: Network, dt: float) -> MotionBounds:
+    """The :class:`MotionBounds` of a network's robots for the control period ``dt`` [s].
+
+    A robot whose reference point is ``l`` ahead of its axle and whose own loop holds
+    ``(v, ω)`` for ``h`` seconds moves that point at ``R(ωt)w`` within each hold (the
+    commanded velocity turning with the heading), so each hold is ``h·w`` off by at
+    most ``|ω|‖w‖h²/2`` with ``|ω| ≤ min(‖w‖/l, ω_max)`` (``‖w‖ sin β/l`` inside a
+    car's cone of half-angle ``β = atan c``): over the step, ``‖e‖ ≤ τ‖w‖ρ``. A car
+    commanded inside its forward cone turns towards the command, which stays inside
+    while ``v·h ≤ 2l``; in reverse it turns away, by at most ``Δ = v·dt·sin β/l`` over
+    the step, so the reverse cone it realises throughout has half-angle ``β − Δ``.
+
+    Raises
+    ------
+    InvalidInputError
+        A robot whose model gives no :class:`~qpformation.model.robots.Kinematics`.
+    """
+    n = network.n
+    speed = np.asarray(network.max_speeds, dtype=float)
+    arc = np.zeros(n)
+    forward = np.full(n, np.inf)
+    reverse = np.full(n, np.inf)
+    steers = np.zeros(n, dtype=bool)
+    cache: dict[int, tuple[float, float, float, bool]] = {}
+    for i, kin in enumerate(network.kinematics):
+        if kin is None:
+            raise InvalidInputError(
+                f"the model of robot {network.robots[i]!r} ({network.models[i]}) does not "
+                "say how its reference point moves within a step (a Kinematics attribute "
+                "'kinematics'), so the sampled rows cannot bound its next position")
+        key = id(kin)
+        got = cache.get(key)
+        if got is None:
+            got = cache[key] = _bounds_of(kin, dt)
+        arc[i], forward[i], reverse[i], steers[i] = got
+    return MotionBounds(speed, arc, forward, reverse, steers)
+
+
+def _bounds_of(kin: Kinematics, dt: float) -> tuple[float, float, float, bool]:
+    """``(ρ, tan β_f, tan β_r, steers)`` of one robot's kinematics (:func:`motion_bounds`)."""
+    v, ell = float(kin.max_speed), float(kin.reference_distance)
+    sub, turn, c = float(kin.substep), float(kin.max_turn_rate), float(kin.cone)
+    if sub == 0.0 or math.isinf(ell):
+        return 0.0, math.inf, math.inf, False
+    h = dt / limits.substeps(dt, sub)
+    rate = min(v / ell, turn)
+    if math.isinf(c):
+        return 0.5 * rate * h, math.inf, math.inf, False
+    sin_beta = c / math.hypot(1.0, c)
+    rate = min(rate, v * sin_beta / ell)
+    back = math.atan(c) - v * dt * sin_beta / ell
+    return 0.5 * rate * h, c, (math.tan(back) if back > 0 else -1.0), True
+
+
+def _body(u: FloatArray, heading: FloatArray) -> tuple[FloatArray, FloatArray,
+                                                     FloatArray, FloatArray]:
+    """``(a, b, cos θ, sin θ)``: forward and lateral components of ``u`` (k, 2) [m/s]."""
+    c, s = np.cos(heading), np.sin(heading)
+    return u[:, 0] * c + u[:, 1] * s, u[:, 1] * c - u[:, 0] * s, c, s
+
+
+def _world(a: FloatArray, b: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
+    return np.stack([a * c - b * s, a * s + b * c], axis=1)
+
+
+def car_nominal(u0: FloatArray, heading: FloatArray, forward: FloatArray, reverse: FloatArray
+                ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Cars' nominal motion and the cone each keeps this step: ``(motion, side, ratio)``.
+
+    ``motion`` (k, 2) [m/s] is the nearest point of ``u0`` (k, 2) in the double cone
+    (the car model's own projection,
+    :func:`~qpformation.model.cars.cone_projection`): what the car itself would do
+    with it. The cone is the forward one (``side = 1``, ratio ``tan β``) where
+    ``u0`` points ahead or the car has no reverse cone, else the reverse one
+    (``side = −1``, ratio ``tan(β − Δ)``, :func:`motion_bounds`). Both contain ``u = 0``.
+    """
+    a, b, c, s = _body(u0, heading)
+    back = (a < 0) & (reverse >= 0)
+    pa, pb = cone_projection(a, b, forward, forward)
+    return _world(pa, pb, c, s), np.where(back, -1.0, 1.0), np.where(back, reverse, forward)
+
+
+def cone_rows(heading: FloatArray, side: FloatArray, ratio: FloatArray
+              ) -> tuple[FloatArray, FloatArray]:
+    """The cone ``|u·e2| ≤ ratio·side·(u·e1)`` as two unit rows ``n·u ≤ 0``: (k, 2) each."""
+    c, s = np.cos(heading), np.sin(heading)
+    scale = 1.0 / np.sqrt(1.0 + ratio * ratio)
+    e1 = np.stack([c, s], axis=1)
+    e2 = np.stack([-s, c], axis=1)
+    t = (ratio * side * scale)[:, None]
+    return e2 * scale[:, None] - t * e1, -e2 * scale[:, None] - t * e1
+
+
+def onto_cone(x: FloatArray, heading: FloatArray, side: FloatArray, ratio: FloatArray
+              ) -> FloatArray:
+    """``x`` (k, 2) [m/s] moved to its nearest point of each car's chosen cone.
+
+    The solvers keep the cone rows to their tolerance; this makes the command one the
+    car realises exactly (a no-op for a command already inside).
+    """
+    a, b, c, s = _body(x, heading)
+    pa, pb = cone_projection(side * a, b, ratio, -1.0)
+    return _world(side * pa, pb, c, s)
+
+
+def cone_reach(direction: FloatArray, heading: FloatArray, side: FloatArray,
+               ratio: FloatArray) -> FloatArray:
+    """How much of a unit ``direction`` (k, 2) a car can move along inside its cone (k,).
+
+    ``max d·direction`` over unit ``d`` in the cone, which for a convex cone is the
+    length of the direction's projection onto it: 1 inside it, the cosine to its
+    nearest edge outside, 0 beyond 90° from both edges.
+    """
+    a, b, _, _ = _body(direction, heading)
+    pa, pb = cone_projection(side * a, b, ratio, -1.0)
+    return np.asarray(np.hypot(pa, pb))        # max over the cone's unit d = ‖P(direction)‖
 
 
 #: ``ε_num`` [constraint units]: the sampled bound keeps ``g ≤ −ε_num`` after a step, so
@@ -81,7 +236,7 @@ GIVE_RECOVERY = 0.5
 def sampled_bound(gval: FloatArray, gamma: float, eps: float | FloatArray,
                   give: FloatArray | None = None, grad: FloatArray | None = None,
                   grad_error: FloatArray | None = None, curvature: FloatArray | None = None,
-                  dt: float = 0.0, vmax: float = 0.0) -> FloatArray:
+                  dt: float = 0.0, vmax: float | FloatArray = 0.0) -> FloatArray:
     """``T_c`` of each sampled row: ``min(0, (1−γ)ĝ) − ε_num``, and a keeper's give in recovery.
 
     The rows keep ``ĝ + 2dt ∇ĝ·u + 2L dt²‖u‖² ≤ T_c``. A keeper's row with a give
@@ -128,6 +283,22 @@ def stable_roots(qa: FloatArray, qb: FloatArray, qc: FloatArray
         r1 = np.where(qa > 0, big / (2.0 * qa), np.where(qb != 0, -qc / qb, np.inf))
         r2 = np.where(big != 0, 2.0 * qc / big, 0.0)      # big = 0: a double root at 0
     return real, r1, r2
+
+
+def needs_scale(batch: QPBatch, x: FloatArray, speed: float | FloatArray) -> NDArray[np.bool_]:
+    """Which robots' ``x`` (k, 2) [m/s] :func:`sampled_scale` could scale below 1.
+
+    Where every constraint row holds with room to spare (``∇ĝ·x < b_c`` beyond
+    rounding) and ``‖x‖ < v``, the row implies the exact condition with room, so the
+    largest ``s`` is 1; the others (a row tight or broken, a solution longer than the
+    speed limit ``speed`` (k,) or one number, a non-finite one) need the quadratic.
+    """
+    con = batch.kinds == CONSTRAINT_ROW
+    a = batch.gx * x[:, 0:1] + batch.gy * x[:, 1:2]
+    tight = con & (a >= batch.h - 1e-9 * (np.abs(batch.h) + np.abs(a)))
+    norm = np.hypot(x[:, 0], x[:, 1])
+    return np.asarray(tight.any(axis=1) | ~(norm < np.asarray(speed) * (1.0 - 1e-9))
+                      | ~np.isfinite(norm))
 
 
 def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["CONSTRAINT_ROW", "EPS_GRAD", "POSITIVITY_ROW", "QPStatus", "RowKind"]
+__all__ = ["CONSTRAINT_ROW", "EPS_GRAD", "POSITIVITY_ROW", "QPStatus", "REALISABLE_ROW",
+           "RowKind"]
 
 
 class RowKind(IntEnum):
@@ -17,6 +18,9 @@ class RowKind(IntEnum):
     POSITIVITY = 1
     #: A generic row of a user's own problem (not built by the filter).
     OTHER = 2
+    #: A car's steering cone ``n·u ≤ 0``: the commands it realises through a step
+    #: (the sampled filter; never relaxed).
+    REALISABLE = 3
 
 
 class QPStatus(IntEnum):
@@ -43,5 +47,6 @@ class QPStatus(IntEnum):
 #: array with an IntEnum member is slow).
 CONSTRAINT_ROW = int(RowKind.CONSTRAINT)
 POSITIVITY_ROW = int(RowKind.POSITIVITY)
+REALISABLE_ROW = int(RowKind.REALISABLE)
 #: A row whose normal is shorter than this is degenerate [constraint units / m].
 EPS_GRAD = 1e-12

@@ -150,8 +150,8 @@ class CentralProblem:
     sides : int
         ``N`` of the speed polygon.
     speed : {"polygon", "disc"}
-    vmax : float
-        Speed limit ``v`` [m/s].
+    vmax : ndarray (n,)
+        Each robot's speed limit ``v`` [m/s].
     source, target : ndarray of int (m,)
         Robot rows of each edge.
     g : ndarray (m,)
@@ -186,7 +186,7 @@ class CentralProblem:
     heading: FloatArray
     sides: int
     speed: str
-    vmax: float
+    vmax: FloatArray
     source: NDArray[np.intp]
     target: NDArray[np.intp]
     g: FloatArray
@@ -217,7 +217,8 @@ class CentralProblem:
                        grad_target=self.grad_target[edges], b=self.b[edges],
                        row_on=self.row_on[edges], pos_a=self.pos_a[rows],
                        pos_on=self.pos_on[rows], in_qp=self.in_qp[rows],
-                       heading=self.heading[rows], source=local[self.source[edges]],
+                       heading=self.heading[rows], vmax=self.vmax[rows],
+                       source=local[self.source[edges]],
                        target=local[self.target[edges]], g=self.g[edges],
                        bound=self.bound[edges], curvature=self.curvature[edges],
                        single_b=self.single_b[edges], single_on=self.single_on[edges])
@@ -228,8 +229,8 @@ class CentralProblem:
         speed = self.sides * int(self.in_qp.sum()) if self.speed == "polygon" else 0
         return int(self.row_on.sum() + self.single_on.sum() + self.pos_on.sum()) + speed
 
-    def polygon(self) -> tuple[FloatArray, float]:
-        """Normals (n, N, 2) and offset ``v cos(π/N)`` [m/s] of the speed polygons."""
+    def polygon(self) -> tuple[FloatArray, FloatArray]:
+        """Normals (n, N, 2) and offsets ``v cos(π/N)`` (n,) [m/s] of the speed polygons."""
         k = np.arange(self.sides)
         ang = self.heading[:, None] + (2 * k + 1) * np.pi / self.sides
         return np.stack([np.cos(ang), np.sin(ang)], axis=-1), self.vmax * np.cos(
@@ -271,10 +272,10 @@ class CentralProblem:
             if self.speed == "polygon":
                 normals, off = self.polygon()
                 lhs = np.einsum("ikj,ij->ik", normals, x)[self.in_qp]
-                worst = max(worst, float(np.max(lhs - off)))
+                worst = max(worst, float(np.max(lhs - off[self.in_qp][:, None])))
             else:
                 worst = max(worst, float(np.max(np.linalg.norm(x[self.in_qp], axis=1)
-                                                - self.vmax)))
+                                                - self.vmax[self.in_qp])))
         return max(worst, 0.0)
 
     def compact(self) -> tuple[NDArray[np.intp], FloatArray, sp.csc_matrix, FloatArray,
@@ -328,7 +329,7 @@ class CentralProblem:
             cc = np.stack([2 * np.arange(k), 2 * np.arange(k) + 1], axis=1)
             cols.append(np.broadcast_to(cc[:, None, :], (k, self.sides, 2)).ravel())
             vals.append(nk.ravel())
-            bs.append(np.full(k * self.sides, off))
+            bs.append(np.repeat(off[robots], self.sides))
             nr += k * self.sides
         A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                           shape=(nr, 2 * k))
@@ -394,11 +395,17 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
         raise InvalidInputError(f"safety must be 'paper' or 'sampled', got {safety!r}")
     net = network
     vmax = float(net.max_speed)
+    speeds = np.asarray(net.max_speeds, dtype=float)
+    uniform = bool(np.all(speeds == vmax))
+    # each edge's source and target speed limits (one number for a team of one speed)
+    vs: float | FloatArray = vmax if uniform else speeds[net.source]
+    vt: float | FloatArray = vmax if uniform else speeds[net.target]
     g = terms.g
     gs, gt = terms.grad_source, terms.grad_target
     # the fastest a row's two robots can close in within their speed limits
-    both = np.sqrt(np.einsum("ij,ij->i", gs, gs)) + np.sqrt(np.einsum("ij,ij->i", gt, gt))
-    reach = both * vmax
+    ns, nt = np.sqrt(np.einsum("ij,ij->i", gs, gs)), np.sqrt(np.einsum("ij,ij->i", gt, gt))
+    both = ns + nt
+    reach = both * vmax if uniform else ns * vs + nt * vt
     if safety == "paper":
         # ġ ≤ −κ g₊, the recovery capped at half the closing rate the speed limits allow
         # so that a violated constraint's row alone stays feasible
@@ -416,7 +423,9 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
                                   lambda: np.maximum(np.abs(q[net.source]).max(axis=1),
                                                      np.abs(q[net.target]).max(axis=1)))
         bound = np.where(g > 0, (1.0 - gamma) * g, sampled_bound(g, gamma, eps))
-        b = (bound - g) / dt - 2.0 * curv * dt * vmax * vmax
+        # L dt² (‖u_s‖² + ‖u_t‖²) at the speed limits
+        quad = 2.0 * curv * dt * vmax * vmax if uniform else curv * dt * (vs * vs + vt * vt)
+        b = (bound - g) / dt - quad
         # a violated constraint's recovery asks at most half the closing speed the
         # speed limits allow, so that its row alone stays feasible
         b = np.where(g > 0, np.maximum(b, -0.5 * reach), b)
@@ -429,11 +438,11 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
             raise InvalidInputError("fault_tolerant applies to safety='sampled' only")
         # g(q_s + dt·u_s, q_t) ≤ T_c and g(q_s, q_t + dt·u_t) ≤ T_c (the other stopped)
         ok = g <= 0
-        for side, grad in enumerate((gs, gt)):
-            bb = _snap((bound - g) / dt - 0.5 * curv * dt * vmax * vmax, dt, eps)
+        for side, (grad, v_side) in enumerate(((gs, vs), (gt, vt))):
+            bb = _snap((bound - g) / dt - 0.5 * curv * dt * v_side * v_side, dt, eps)
             norm = np.sqrt(np.einsum("ij,ij->i", grad, grad))
             single_b[:, side] = bb
-            single_on[:, side] = ok & (bb < norm * vmax) & (norm > EPS_GRAD)
+            single_on[:, side] = ok & (bb < norm * v_side) & (norm > EPS_GRAD)
     in_qp = np.zeros(net.n, dtype=bool)          # robots whose command enters a row
     in_qp[net.source[row_on & (np.abs(gs).max(axis=1) > EPS_GRAD)]] = True
     in_qp[net.target[row_on & (np.abs(gt).max(axis=1) > EPS_GRAD)]] = True
@@ -443,10 +452,11 @@ def build_central(network: Network, terms: TeamTerms, safety: str, dt: float, *,
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
     pos_on = in_qp & (terms.modes == _CRITICAL) & (norm > EPS_GRAD)
     pos_a = gp / np.where(norm > EPS_GRAD, norm, 1.0)[:, None]               # eq. 6: â_φ
-    u0 = saturate(terms.u_nom, vmax)[0]
+    u0 = saturate(terms.u_nom, vmax if uniform else speeds)[0]
     heading = np.arctan2(u0[:, 1], u0[:, 0])
     return CentralProblem(u0, gs, gt, b, row_on, pos_a, pos_on, in_qp, heading, int(sides),
-                          speed, vmax, net.source, net.target, g, bound,
+                          speed, np.full(net.n, vmax) if uniform else speeds, net.source,
+                          net.target, g, bound,
                           np.asarray(net.curvature, dtype=float), float(dt), safety,
                           single_b, single_on, slack_weight=float(slack_weight))
 

@@ -141,7 +141,7 @@ class OSQPTeam:
         u[2 * m:3 * m] = np.where(pr.single_on[:, 1], pr.single_b[:, 1], np.inf)
         if pr.relaxed == "none":
             u[3 * m:3 * m + n] = np.where(pr.pos_on, 0.0, np.inf)
-        u[3 * m + n:] = np.repeat(np.where(pr.in_qp, off, np.inf), self.sides)
+        u[3 * m + n:] = np.repeat(np.where(pr.in_qp, off, np.inf), self.sides)     # (n,) each
         a = pr.pos_a
         w = np.where(pr.pos_on & (pr.relaxed != "none"), pr.slack_weight, 0.0)
         Pcoo = np.stack([1.0 + w * a[:, 0] ** 2, w * a[:, 0] * a[:, 1], 1.0 + w * a[:, 1] ** 2],
@@ -238,7 +238,7 @@ class ClarabelTeam:
             r = np.arange(3 * k)
             rr = np.stack([3 * np.arange(k) + 1, 3 * np.arange(k) + 2], axis=1).ravel()
             C = sp.csc_matrix((-np.ones(2 * k), (rr, np.arange(2 * k))), shape=(3 * k, 2 * k))
-            bc = np.where(r % 3 == 0, problem.vmax, 0.0)
+            bc = np.where(r % 3 == 0, np.repeat(problem.vmax[robots], 3), 0.0)
             A = sp.vstack([A, C]).tocsc()
             b = np.concatenate([b, bc])
             cones += [cl.SecondOrderConeT(3)] * k
@@ -286,7 +286,8 @@ class CvxpyTeam:
         xv = cp.Variable(2 * k)
         cons = [A @ xv <= b] if A.shape[0] else []
         if problem.speed == "disc" and k:
-            cons.append(cp.norm(cp.reshape(xv, (k, 2), order="C"), axis=1) <= problem.vmax)
+            cons.append(cp.norm(cp.reshape(xv, (k, 2), order="C"), axis=1)
+                        <= problem.vmax[robots])
         obj = 0.5 * cp.quad_form(xv, cp.psd_wrap(P)) + q @ xv
         prob = cp.Problem(cp.Minimize(obj), cons)
         try:

@@ -283,7 +283,8 @@ def test_bad_input_from_the_scenario_and_the_registry():
     with pytest.raises(qf.QPFormationError, match="speed_limit"):
         qf.controllers.make_controller("qp-central", speed_limit=1)
     sc = qf.scenarios.paper_line(robot=qf.Unicycle(max_speed=0.2))
-    with pytest.raises(qf.InvalidInputError, match="SingleIntegrator robots only, not Unicycle"):
+    with pytest.raises(qf.InvalidInputError, match="point robots only, not robot 'R1' "
+                                                   r"\(Unicycle\)"):
         qf.simulate(sc, qf.CentralisedQP(safety="sampled"))
     with pytest.raises(qf.InvalidInputError, match="unknown team QP backend"):
         make_team_solver("mosek", sc.network, 16, "polygon")

@@ -108,7 +108,7 @@ def test_a_one_robot_constraint_gives_one_row() -> None:
                      views, sc.dt)
     assert list(batch.rows_of) == [1]
     assert int((batch.kinds == int(RowKind.CONSTRAINT)).sum()) == 1
-    live = row_plan(net, FilterOptions(safety="sampled")).live
+    live = row_plan(net, FilterOptions(safety="sampled"), sc.dt).live
     assert live is not None and live.tolist() == [True, False]     # no source-side row
 
 

@@ -15,6 +15,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from support.qp_problems import BACKENDS, installed
+from support.teams import random_team
 
 import qpformation as qf
 from qpformation.controllers import Views, control_step, perfect_views
@@ -27,59 +28,12 @@ from qpformation.qp.sampled import sampled_scale
 pytestmark = pytest.mark.filterwarnings("ignore::qpformation.errors.SampledFixedPointWarning")
 
 
-def _weighted_range(source, target, a, b, r):
-    """A convex ellipse range ``g = a d_x² + b d_y² − r²`` (``∇²g = 2 diag(a, b)``)."""
-    W = np.array([a, b])
-
-    def g(qs, qt):
-        d = qt - qs
-        return float(np.sum(W * d * d) - r * r)
-
-    return qf.ConvexConstraint(source, target, g=g,
-                               grad_source=lambda qs, qt: -2.0 * W * (qt - qs),
-                               grad_target=lambda qs, qt: 2.0 * W * (qt - qs),
-                               threshold=-0.3 * r * r, curvature=2.0 * max(a, b))
-
-
-def _random_team(rng, n, ellipses=False):
-    """A random team whose constraints all hold (g ≤ 0), many of them near the boundary.
-
-    Positions are a random walk of steps near the range; every pair closer than the
-    range may carry a constraint (several per robot); the formation is a random tree
-    whose set-points are the positions plus noise (condition (1) may then fail: the
-    caller drops such draws).
-    """
-    r = float(rng.uniform(1.0, 2.0))
-    names = [f"R{k}" for k in range(n)]
-    q = np.zeros((n, 2))
-    parents = [int(rng.integers(0, k)) for k in range(1, n)]
-    for k, p in enumerate(parents, start=1):
-        ang = rng.uniform(-np.pi, np.pi)
-        q[k] = q[p] + r * rng.uniform(0.7, 1.0) * np.array([np.cos(ang), np.sin(ang)])
-    cons = []
-    for i in range(n):
-        for j in range(n):
-            d = np.linalg.norm(q[i] - q[j])
-            if i != j and d < r and (j == parents[i - 1] if i else False or rng.random() < 0.3):
-                if ellipses and rng.random() < 0.3:
-                    a, b = rng.uniform(0.5, 1.0, size=2)
-                    if a * (q[i] - q[j])[0] ** 2 + b * (q[i] - q[j])[1] ** 2 < r * r:
-                        cons.append(_weighted_range(names[j], names[i], a, b, r))
-                    continue
-                cons.append(qf.RangeConstraint(names[j], names[i], radius=r,
-                                               critical_radius=r * rng.uniform(0.6, 0.95)))
-    offsets = [(names[p], names[k], tuple(q[k] - q[p] + rng.normal(0, 0.2, 2)))
-               for k, p in enumerate(parents, start=1)]
-    goal = tuple(q[0] + rng.normal(0, 5.0, 2))
-    return names, q, cons, offsets, goal, r
-
-
 @st.composite
 def _step_case(draw):
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 12))
-    names, q, cons, offsets, goal, r = _random_team(rng, n, ellipses=draw(st.booleans()))
+    names, q, cons, offsets, goal, r = random_team(rng, n, ellipses=draw(st.booleans()))
     assume(cons)
     vmax = float(rng.uniform(0.05, 2.0))
     dt = float(rng.choice([0.01, 0.05, 0.2, 0.5]))
@@ -264,12 +218,6 @@ def test_sensing_noise_with_a_margin_keeps_the_paper_line(safety_checker):
 
 
 def test_what_the_guarantee_does_not_cover_is_refused():
-    car = qf.scenarios.paper_line(robot=qf.CarLike())
-    with pytest.raises(qf.InvalidInputError, match="SingleIntegrator.*CarLike"):
-        qf.simulate(car, qf.QPSafetyFilter(safety="sampled"))
-    uni = qf.scenarios.paper_line(robot=qf.Unicycle())
-    with pytest.raises(qf.InvalidInputError, match="Unicycle"):
-        control_step(uni, qf.QPSafetyFilter(safety="sampled"), uni.initial_positions())
     sc = qf.scenarios.paper_line(n=2, stop_robot=None)
     r = 1.6
     mine = qf.ConvexConstraint("R2", "R1", g=lambda a, b: float(np.sum((a - b) ** 2) - r * r),
