@@ -327,11 +327,13 @@ def _common(ck: Checker, scen: Mapping[str, Any], robots: Sequence[str] | None
         raise ck.fail("scenario.dt", f"must not exceed scenario.duration ({kw['duration']}), "
                                      f"got {kw['dt']}")
     if "robot" in scen:
-        kw["robot"] = _build_model(ck, scen["robot"], "scenario.robot", ROBOT_MODELS,
-                                   "robot model")
-        if not isinstance(kw["robot"], RobotModel):
-            raise ck.fail("scenario.robot.type", f"{type(kw['robot']).__name__} is not a "
-                                                 "robot model")
+        kw["robot"] = _robot_model(ck, scen["robot"], "scenario.robot")
+    if "robots" in scen:
+        tab = ck.table(scen["robots"], "scenario.robots")
+        if not tab:
+            raise ck.fail("scenario.robots", "expected a table of robot name to robot table, "
+                                             "got an empty one")
+        kw["_robots"] = {r: _robot_model(ck, m, f"scenario.robots.{r}") for r, m in tab.items()}
     if "sensing" in scen:
         kw["sensing"] = _build_model(ck, scen["sensing"], "scenario.sensing", SENSING_MODELS,
                                      "sensing model")
@@ -344,6 +346,43 @@ def _common(ck: Checker, scen: Mapping[str, Any], robots: Sequence[str] | None
                     raise ck.fail(f"scenario.headings.{r}", f"unknown robot {r!r}; robots "
                                                             f"are {list(robots)}")
     return kw
+
+
+def _robot_model(ck: Checker, value: Any, key: str) -> Any:
+    """A robot model from its table ``{type = ..., ...}`` at ``key``."""
+    model = _build_model(ck, value, key, ROBOT_MODELS, "robot model")
+    if not isinstance(model, RobotModel):
+        raise ck.fail(f"{key}.type", f"{type(model).__name__} is not a robot model")
+    return model
+
+
+def _per_robot(ck: Checker, base: Scenario, models: Mapping[str, Any], default: bool
+               ) -> Scenario:
+    """``base`` with ``[scenario.robots]``: each named robot's model, the rest ``robot``'s."""
+    for r in models:
+        if r not in base.robots:
+            raise ck.fail(f"scenario.robots.{r}", f"unknown robot {r!r}; robots are "
+                                                  f"{list(base.robots)}")
+    missing = [r for r in base.robots if r not in models]
+    if missing and not default:
+        raise ck.fail("scenario.robots", f"no model for robot {missing[0]!r}"
+                      + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
+                      + ": name every robot, or give scenario.robot for the others")
+    return replaced(ck, base, robot={r: models.get(r, base.robot) for r in base.robots})
+
+
+def _drawn_models(ck: Checker, base: Scenario, sweep: SweepSpec, rng: np.random.Generator
+                  ) -> Any:
+    """``[[sweep.models]]``: one drawn model per robot (or for the team), by share."""
+    assert sweep.models is not None
+    tables, shares = zip(*sweep.models)
+    p = np.asarray(shares, dtype=float)
+    p = p / p.sum()
+    models = [_robot_model(ck, t, f"sweep.models[{i}]") for i, t in enumerate(tables)]
+    if sweep.models_per == "team":
+        return models[int(rng.choice(len(models), p=p))]
+    picks = rng.choice(len(models), size=base.network.n, p=p)
+    return {r: models[int(k)] for r, k in zip(base.robots, picks)}
 
 
 def _builtin_overrides(ck: Checker, scen: Mapping[str, Any], fn: Callable[..., Scenario],
@@ -408,6 +447,7 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
         fn = BUILTIN_SCENARIOS[builtin]
         kw = _builtin_overrides(ck, scen, fn, builtin)
         kw.update(_common(ck, scen, None))
+        per_robot = kw.pop("_robots", None)
         if builtin in RANDOM_TEAMS:
             if sweep.robots is not None:
                 kw["n"] = int(rng.integers(sweep.robots[0], sweep.robots[1] + 1))
@@ -435,6 +475,11 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
     else:
         kw = _full_scenario(ck, scen)
         kw.update(_common(ck, scen, list(kw["initial"])))
+        per_robot = kw.pop("_robots", None)
+        if per_robot is not None and "robot" not in kw:
+            robots = list(kw["initial"])
+            kw["robot"] = {r: per_robot.get(r, per_robot[next(iter(per_robot))])
+                           for r in robots}
         robots = list(kw["initial"])
         if "faults" in scen:
             kw["faults"] = tuple(_build_faults(ck, scen["faults"], "scenario.faults", robots))
@@ -443,6 +488,8 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
             base = Scenario(**kw)
         except QPFormationError as exc:
             raise ck.fail("scenario", str(exc)) from None
+    if per_robot is not None:
+        base = _per_robot(ck, base, per_robot, "robot" in scen)
     if "world" in scen:
         base = _world(ck, scen["world"], base)
     changes = randomise(ck, base, sweep, rng)
@@ -459,6 +506,12 @@ def _build_scenario(ck: Checker, scen_v: Any, sweep: SweepSpec, rng: np.random.G
         cons += collision_pairs(ck, scen["collisions"], base.robots, initial)
     if len(cons) != len(base.constraints):
         changes["constraints"] = ConstraintGraph(tuple(cons))
+    # drawn last, so that a sweep without them draws everything else as before
+    if sweep.models is not None:
+        changes["robot"] = _drawn_models(ck, base, sweep, rng)
+    if sweep.headings == "random":
+        changes["headings"] = {r: float(h) for r, h in
+                               zip(base.robots, rng.uniform(-np.pi, np.pi, base.network.n))}
     return replaced(ck, base, **changes) if changes else base
 
 

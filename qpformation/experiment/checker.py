@@ -48,10 +48,12 @@ def lookup(registry: Mapping[str, Any], name: str, what: str) -> Any:
 
 TOP_KEYS = {"experiment", "scenario", "controllers", "sweep"}
 EXPERIMENT_KEYS = {"name", "seed", "description"}
-COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "faults", "sensing", "headings",
+COMMON_SCENARIO_KEYS = {"name", "duration", "dt", "robot", "robots", "faults", "sensing",
+                        "headings",
                          "world", "collisions"}
 FULL_SCENARIO_KEYS = COMMON_SCENARIO_KEYS | {"formation", "initial", "constraints"}
-SWEEP_KEYS = {"instances", "robots", "perturb", "faults", "world"}
+SWEEP_KEYS = {"instances", "robots", "perturb", "faults", "world", "models", "models_per",
+              "headings"}
 SWEEP_WORLD_KEYS = {"obstacles", "radius", "border", "gap", "clearance", "keep_out", "kappa",
                      "attempts"}
 SWEEP_FAULT_KEYS = {"type", "count", "robots", "start", "duration", "factor"}

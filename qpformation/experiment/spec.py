@@ -206,6 +206,14 @@ class SweepSpec:
         Random faults per instance.
     world : SweepWorld or None
         A random sphere world per instance.
+    models : tuple of (dict, float) or None
+        Robot models to draw from (``[[sweep.models]]``): each a robot table
+        (``{type = ..., ...}``) and its share (a weight > 0).
+    models_per : {"robot", "team"}
+        Whether each robot draws its own model (a mixed team) or each instance one for
+        its whole team.
+    headings : {"given", "random"}
+        ``"random"``: every robot's initial heading uniform in ``[−π, π)`` [rad].
     """
 
     instances: int = 1
@@ -213,6 +221,9 @@ class SweepSpec:
     perturb: float = 0.0
     faults: SweepFaults | None = None
     world: SweepWorld | None = None
+    models: tuple[tuple[dict[str, Any], float], ...] | None = None
+    models_per: str = "robot"
+    headings: str = "given"
 
 
 def instance_seed(seed: int, instance: int) -> int:
@@ -471,7 +482,32 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
             raise ck.fail("sweep.faults.factor", "only a \"slow\" fault takes a factor")
         faults = SweepFaults(kind, count, rob, start, dur, factor)
     world = _parse_sweep_world(ck, tab["world"], scen) if "world" in tab else None
-    return SweepSpec(instances, robots, perturb, faults, world)
+    models = None
+    if "models" in tab:
+        if "robot" in scen or "robots" in scen:
+            raise ck.fail("sweep.models", "the sweep draws the robot models: drop "
+                                          "scenario.robot and scenario.robots")
+        items = tab["models"]
+        if not isinstance(items, list) or not items:
+            raise ck.fail("sweep.models", f"expected a non-empty array of robot tables "
+                                          f"({{type = ..., share = ...}}), got {show(items)}")
+        drawn = []
+        for i, item in enumerate(items):
+            key = f"sweep.models[{i}]"
+            mt = dict(ck.table(item, key))
+            ck.required(mt, "type", key)
+            share = ck.number(mt.pop("share", 1.0), f"{key}.share", positive=True)
+            drawn.append((mt, share))
+        models = tuple(drawn)
+    per = tab.get("models_per", "robot")
+    if per not in ("robot", "team"):
+        raise ck.fail("sweep.models_per", f"expected \"robot\" or \"team\", got {show(per)}")
+    if "models_per" in tab and models is None:
+        raise ck.fail("sweep.models_per", "needs sweep.models")
+    heads = tab.get("headings", "given")
+    if heads not in ("given", "random"):
+        raise ck.fail("sweep.headings", f"expected \"given\" or \"random\", got {show(heads)}")
+    return SweepSpec(instances, robots, perturb, faults, world, models, per, heads)
 
 
 def _parse_sweep_world(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepWorld:

@@ -256,6 +256,75 @@ def test_car_and_unicycle_types_map_to_their_models() -> None:
         parse_experiment(text)
 
 
+def test_robots_table_gives_each_robot_its_model() -> None:
+    text = PAPER_FULL.replace('[scenario.formation]', """[scenario.robots]
+R1 = { type = "car", max_speed = 0.25 }
+R3 = { type = "unicycle" }
+
+[scenario.formation]""")
+    sc = parse_experiment(text).scenario(0)
+    assert isinstance(sc.robot, qf.MixedTeam)
+    assert sc.robot.models == (cars.CarLike(max_speed=0.25), qf.SingleIntegrator(0.2),
+                               cars.Unicycle())
+    builtin = """
+[scenario]
+builtin = "paper_line"
+
+[scenario.robots]
+R1 = { type = "car" }
+R2 = { type = "unicycle" }
+R3 = { type = "single-integrator", max_speed = 0.3 }
+
+[[controllers]]
+name = "closed-form"
+"""
+    sc = parse_experiment(builtin).scenario(0)
+    assert sc.network.models == ("CarLike", "Unicycle", "SingleIntegrator")
+    np.testing.assert_array_equal(sc.network.max_speeds, [0.2, 0.2, 0.3])
+    with pytest.raises(qf.errors.ExperimentError,
+                       match="scenario.robots: no model for robot 'R3': name every robot"):
+        parse_experiment(builtin.replace('R3 = { type = "single-integrator", max_speed = 0.3 }',
+                                         ""))
+    with pytest.raises(qf.errors.ExperimentError,
+                       match="scenario.robots.R9: unknown robot 'R9'"):
+        parse_experiment(builtin.replace("R3 =", "R9 ="))
+    with pytest.raises(qf.errors.ExperimentError,
+                       match="scenario.robots.R2.type: unknown robot model 'bike'"):
+        parse_experiment(builtin.replace('R2 = { type = "unicycle" }', 'R2 = { type = "bike" }'))
+
+
+def test_sweep_models_draw_a_model_per_robot_or_per_team() -> None:
+    base = SWEEP.replace("[sweep.faults]", """headings = "random"
+
+[[sweep.models]]
+type = "car"
+
+[[sweep.models]]
+type = "single-integrator"
+share = 3.0
+
+[sweep.faults]""")
+    ex = parse_experiment(base)
+    kinds = []
+    for k in range(ex.instances):
+        sc = ex.scenario(k)
+        kinds += list(sc.network.models)
+        heads = sc.initial_headings()
+        assert ((heads >= -np.pi) & (heads < np.pi)).all() and len(set(heads)) == len(heads)
+        assert ex.scenario(k).robot == sc.robot                  # reproducible
+    share = kinds.count("SingleIntegrator") / len(kinds)
+    assert 0.65 < share < 0.85                                   # 3 : 1
+    team = parse_experiment(base.replace('headings = "random"',
+                                         'headings = "random"\nmodels_per = "team"'))
+    per_team = [set(team.scenario(k).network.models) for k in range(team.instances)]
+    assert all(len(m) == 1 for m in per_team) and len(set.union(*per_team)) == 2
+    # the draws of everything else are as without the models
+    plain = parse_experiment(SWEEP)
+    for k in range(5):
+        assert plain.scenario(k).initial == ex.scenario(k).initial
+        assert plain.scenario(k).faults == ex.scenario(k).faults
+
+
 def test_every_fault_type_of_the_library_by_name() -> None:
     text = PAPER_FULL.replace(
         '[[scenario.faults]]\ntype = "stop"\nrobot = "R3"\nstart = 15.0\nduration = 7.0',
@@ -443,6 +512,20 @@ BAD_CASES: list[tuple[str, str, str]] = [
      PAPER_FULL.replace('name = "closed-form"', 'name = "closed-form"\ninstances = 3')
      + "[sweep]\nperturb = 0.01\n",
      "controllers[0].instances: must be <= sweep.instances (1), got 3"),
+    ("sweep models not a list", SWEEP.replace("[sweep.faults]", "models = 3\n[sweep.faults]"),
+     "sweep.models: expected a non-empty array of robot tables"),
+    ("sweep model share", SWEEP.replace("[sweep.faults]", "[[sweep.models]]\ntype = \"car\"\n"
+                                        "share = 0\n[sweep.faults]"),
+     "sweep.models[0].share: must be > 0"),
+    ("sweep models with a robot", SWEEP.replace("goal_distance = 2.0", "goal_distance = 2.0\n"
+                                                "robot = { type = \"car\" }").replace(
+        "[sweep.faults]", "[[sweep.models]]\ntype = \"car\"\n[sweep.faults]"),
+     "sweep.models: the sweep draws the robot models"),
+    ("sweep models_per", SWEEP.replace("[sweep.faults]", "models_per = \"team\"\n"
+                                       "[sweep.faults]"),
+     "sweep.models_per: needs sweep.models"),
+    ("sweep headings", SWEEP.replace("[sweep.faults]", "headings = \"north\"\n[sweep.faults]"),
+     "sweep.headings: expected \"given\" or \"random\""),
     ("not toml", "this is = not [toml", "not a TOML file"),
 ]
 
