@@ -18,6 +18,7 @@ __all__ = [
     "CriticalSetpointWarning",
     "SampledFixedPointWarning",
     "ExperimentError",
+    "ExportError",
     "GraphError",
     "InfeasibleQP",
     "InvalidInputError",
@@ -28,6 +29,7 @@ __all__ = [
     "OutputFolderError",
     "QPFormationError",
     "QPFormationWarning",
+    "RecordingError",
     "ResourceLimitError",
     "ResultFileError",
     "RunEndedError",
@@ -102,6 +104,45 @@ class ResultFileError(InvalidInputError):
     def __init__(self, message: str, path: str = ""):
         super().__init__(message)
         self.path = path
+
+
+class ExportError(InvalidInputError):
+    """A run cannot be exported to the path given (it exists, or it is not writable).
+
+    Attributes
+    ----------
+    path : str
+        The export's path.
+    """
+
+    def __init__(self, message: str, path: str = ""):
+        super().__init__(message)
+        self.path = path
+
+
+class RecordingError(InvalidInputError):
+    """A recording (a ROS 2 bag or an MCAP file) cannot be read as the robots' run.
+
+    Raised for a file that is not a recording, topics that are missing (the message
+    names them and the topics found), timestamps out of order (naming the topic and
+    the sample), or robots that the recording and the mapping given do not share.
+
+    Attributes
+    ----------
+    path : str
+        The recording.
+    missing : tuple of str
+        Topics (or robots) asked for and not found.
+    found : tuple of str
+        Topics the recording holds.
+    """
+
+    def __init__(self, message: str, path: str = "", missing: tuple[str, ...] = (),
+                 found: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.path = path
+        self.missing = missing
+        self.found = found
 
 
 class ResourceLimitError(InvalidInputError):

@@ -2,7 +2,7 @@
 
 The layers, from the ground up (``docs/develop.md``): the base (version, errors, file
 writes, input checks, the resource budget), ``model``, ``laws``, ``qp``,
-``controllers``, ``sim``, ``analysis``, ``experiment``, ``envs``, ``bench``, the
+``controllers``, ``sim``, ``analysis``, ``experiment``, ``envs``, ``bench``, ``ros``, the
 command line, and the front (``qpformation/__init__.py``). A module imports only from
 its own layer or the layers below; nothing below the front imports the front; no
 module imports a name another module keeps private (a leading underscore); no function
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1] / "qpformation"
 
 BASE = ["_version", "errors", "_io", "_validate", "limits"]
 LAYERS = ["base", "model", "laws", "qp", "controllers", "sim", "analysis", "experiment", "envs",
-          "bench", "cli", "front"]
+          "bench", "ros", "cli", "front"]
 
 
 def _module(path: Path) -> str:

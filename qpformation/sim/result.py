@@ -266,6 +266,73 @@ class SimResult:
                                   f"{exc.strerror or exc})", str(path)) from exc
         return path
 
+    @checked_arguments
+    def to_mcap(self, path: str | os.PathLike[str], *, force: bool = False, start: float = 0.0,
+                distro: str = "jazzy") -> Path:
+        """Write the run as one MCAP file of ROS 2 messages (the ``ros`` extra).
+
+        The topics, types and frame are those of :data:`qpformation.ros.TOPICS`; each
+        sample ``t`` [s] is stamped ``start + t`` [s]. The file is written under a
+        temporary name and renamed.
+
+        Parameters
+        ----------
+        path : str or Path
+            A file whose name ends in ``.mcap``.
+        force : bool
+            Replace a file already there.
+        start : float
+            The stamp [s] of ``t = 0`` (default 0; e.g. a wall-clock time to overlay
+            the run on a recording).
+        distro : str
+            The ROS 2 distribution whose message definitions are written (``"jazzy"``
+            or ``"humble"``).
+
+        Raises
+        ------
+        ExportError
+            The path exists and ``force`` is not given, is a folder, does not end in
+            ``.mcap`` or its folder does not exist.
+        MissingExtraError
+            ``pip install "qpformation[ros]"`` is needed.
+        """
+        from ..ros.mcap_ import write_mcap  # the ros extra, loaded when used
+
+        return write_mcap(self, path, force=force, start=start, distro=distro)
+
+    @checked_arguments
+    def to_rosbag2(self, path: str | os.PathLike[str], *, force: bool = False, start: float = 0.0,
+                   distro: str = "jazzy", storage: str = "mcap") -> Path:
+        """Write the run as a rosbag2 bag folder of ROS 2 messages (the ``ros`` extra).
+
+        As :meth:`to_mcap`, in a bag folder (``metadata.yaml`` and one storage file,
+        format version 9).
+
+        Parameters
+        ----------
+        path : str or Path
+            The bag's folder (a new one, or a bag to replace with ``force``).
+        force : bool
+            Replace a bag already there (never a folder of other files).
+        start : float
+            The stamp [s] of ``t = 0``.
+        distro : str
+            ``"jazzy"`` or ``"humble"``.
+        storage : str
+            ``"mcap"`` (the default of ROS 2 Iron and later) or ``"sqlite3"``.
+
+        Raises
+        ------
+        ExportError
+            The path exists and ``force`` is not given, is a file or a folder that is
+            not a bag, or its folder does not exist.
+        MissingExtraError
+            ``pip install "qpformation[ros]"`` is needed.
+        """
+        from ..ros.rosbag2_ import write_bag  # the ros extra, loaded when used
+
+        return write_bag(self, path, force=force, start=start, distro=distro, storage=storage)
+
     @classmethod
     @checked_arguments
     def load(cls, path: str | Path) -> SimResult:
