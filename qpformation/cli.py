@@ -1,4 +1,4 @@
-"""The ``qpformation`` command: compare controllers, run one run, list experiments, bench.
+"""The ``qpformation`` command: compare controllers, run one run, export runs, list, bench.
 
 Bad input ends with a one-line error on stderr and exit status 2; Ctrl-C with one
 line and exit status 130.
@@ -26,6 +26,7 @@ from .experiment.single import run_single
 from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
 from .experiment.tables import TABLES, markdown, table
 from .qp import available_backends
+from .ros.folders import export_compare, export_result
 
 __all__ = ["build_parser", "main"]
 
@@ -41,6 +42,8 @@ examples:
       one run and its animation (.mp4 needs: pip install 'qpformation[video]')
   qpformation table results/montecarlo --kind safety
       a compare folder's safety table (--kind world: a world's collisions and hits)
+  qpformation export results/paper/runs/0000-closed-form.npz --to paper.mcap
+      a run as ROS 2 messages: one MCAP file, or a rosbag2 bag (--to paper_bag/)
   qpformation list
       the shipped experiments, the controllers and the QP backends installed here
 
@@ -169,6 +172,28 @@ def _cmd_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    """``qpformation export RESULT --to PATH``: 0 or 2 (a one-line error)."""
+    options = dict(force=args.force, start=args.start, distro=args.distro,
+                   storage=args.storage)
+    source = Path(args.result)
+    if source.is_dir() and (source / "runs.csv").exists():
+        fmt = "mcap" if args.format is None else args.format
+        done = export_compare(source, args.to, count=args.worst or 1, fmt=fmt, **options)
+    else:
+        if args.worst is not None:
+            raise InvalidInputError(f"--worst applies to a compare folder; {source} is a run's "
+                                    "result (drop --worst)")
+        if args.format is not None and (args.format == "mcap") != args.to.endswith(".mcap"):
+            raise InvalidInputError(f"--format {args.format} does not match --to {args.to}: "
+                                    "an MCAP file's name ends in .mcap, a bag folder's does not")
+        done = [export_result(source, args.to, **options)]
+    if not args.quiet:
+        for e in done:
+            print(f"wrote {e.path} ({e.label}: {e.samples} samples, {e.size / 1e6:.2f} MB)")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
 
     bad = [n for n in args.sizes if n < 1]
@@ -260,6 +285,32 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--reference", default="closed-form",
                    help="the controller the others are compared with (default closed-form)")
     t.set_defaults(func=_cmd_table)
+    e = sub.add_parser("export", parents=[quiet], help="a run as ROS 2 messages: an MCAP file "
+                       "or a rosbag2 bag", description="A run as ROS 2 messages (needs "
+                       "pip install 'qpformation[ros]'): each robot's pose, command and "
+                       "velocity, the constraint values and modes, markers of the graphs and "
+                       "the world, the run's metadata, on /qpformation/... topics in frame "
+                       "map, stamped by the simulation clock. --to FILE.mcap writes one MCAP "
+                       "file, any other path a rosbag2 bag folder. A compare folder's worst "
+                       "runs (by max_g) go into the folder --to. Nothing is replaced without "
+                       "--force.")
+    e.add_argument("result", metavar="RESULT", help="a result file (result.npz, "
+                   "runs/*.npz), a run folder, or a compare folder (with --worst)")
+    e.add_argument("--to", required=True, metavar="PATH",
+                   help="run.mcap (one file) or run_bag/ (a rosbag2 folder); for a compare "
+                        "folder, the folder the worst runs go into")
+    e.add_argument("--force", action="store_true", help="replace an export already there")
+    e.add_argument("--worst", type=int, default=None, metavar="N",
+                   help="a compare folder's N worst runs per controller (default 1)")
+    e.add_argument("--format", choices=["mcap", "rosbag2"], default=None,
+                   help="a compare folder's exports: MCAP files (default) or bags")
+    e.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap",
+                   help="a bag's storage (default mcap)")
+    e.add_argument("--distro", choices=["jazzy", "humble"], default="jazzy",
+                   help="the ROS 2 message definitions written (default jazzy)")
+    e.add_argument("--start", type=float, default=0.0, metavar="SECONDS",
+                   help="the stamp of t = 0 [s] (default 0)")
+    e.set_defaults(func=_cmd_export)
     b = sub.add_parser("bench", help="time the control laws and the simulator")
     b.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000],
                    help="team sizes (default 10 100 1000 10000)")
