@@ -144,6 +144,14 @@ class FormationEnv:
         """True reference-point positions (n, 2) [m] at the current sample."""
         return self._running().state[:, :2].copy()
 
+    @property
+    def headings(self) -> FloatArray | None:
+        """Headings (n,) [rad] at the current sample, or None for a model without one."""
+        names = list(self.scenario.robot.state_names)
+        if "theta" not in names:
+            return None
+        return self._running().state[:, names.index("theta")].copy()
+
     def _running(self) -> Stepper:
         if self._stepper is None:
             raise InvalidInputError("FormationEnv: call reset() before stepping or reading "
