@@ -7,13 +7,12 @@ import sys
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_typestore
+from support.rosmsgs import STORE, pose
 
 import qpformation as qf
 from qpformation.ros.node import FormationNode, pose_of, twist_of
 from qpformation.ros.rclpy_ import main as ros_main
 
-STORE = get_typestore(Stores.ROS2_JAZZY)
 TYPES = {k: STORE.types[f"geometry_msgs/msg/{k}"] for k in ("PoseStamped", "Twist", "Vector3")}
 
 
@@ -65,17 +64,6 @@ class FakeNode:
     def at(self, seconds):
         self.clock.nanoseconds = int(round(seconds * 1e9))
         return self.clock.nanoseconds
-
-
-def pose(ns, x, y, theta=0.0):
-    T = STORE.types
-    return T["geometry_msgs/msg/PoseStamped"](
-        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
-            sec=ns // 10**9, nanosec=ns % 10**9), frame_id="map"),
-        pose=T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](
-                x=0.0, y=0.0, z=math.sin(theta / 2), w=math.cos(theta / 2))))
 
 
 def send_poses(node, robots, q, ns, theta=None):
