@@ -194,7 +194,8 @@ class FormationNode:
             return Tick(t, "stale", zero, late)
         q = np.array([poses[i][:2] for i in range(net.n)], dtype=float)
         theta = np.array([poses[i][2] for i in range(net.n)], dtype=float)
-        views = perfect_views(net, q, t)
+        turns = "theta" in self.scenario.robot.state_names
+        views = perfect_views(net, q, t, headings=theta if turns else None)  # a car's cone
         nominal = None
         given = self._latest.nominal
         if len(given) == net.n and all(now - c[2] <= self.max_age * 1e9 for c in given.values()):
