@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
 from .robots import Kinematics, ModelStep, RobotModel, checked_commands, kinematics_of
 
@@ -26,6 +27,7 @@ def _union(names: Sequence[tuple[str, ...]]) -> tuple[str, ...]:
     return tuple(out)
 
 
+@v.checked_arguments
 @dataclass(frozen=True, eq=False)
 class MixedTeam:
     """Robots of different models (and speed limits) in one team, one model per robot.
