@@ -41,3 +41,19 @@ def test_a_wheel_carries_the_experiments_and_runs_them_by_name(tmp_path):
         cwd=tmp_path, env={"PYTHONPATH": str(target), "PATH": ""}, capture_output=True,
         text=True, check=True).stdout.split()
     assert out[0].startswith(str(target)) and int(out[1]) > 0
+
+
+def test_a_checkout_imported_from_its_root_finds_its_experiments():
+    # python -m pytest from the repository root imports this checkout, ahead of any
+    # installed copy; no installer's import hook may be needed to find experiments/
+    code = (
+        "import sys\n"
+        "sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()]\n"
+        f"sys.path.insert(0, {str(ROOT)!r})\n"
+        "from qpformation.experiment.files import SHIPPED_DIR, shipped_experiments\n"
+        "print(SHIPPED_DIR)\n"
+        "print(len(shipped_experiments()))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout.split()
+    assert Path(out[0]) == ROOT / "experiments"
+    assert int(out[1]) == len(list((ROOT / "experiments").glob("*.toml")))

@@ -17,13 +17,19 @@ def _shipped_dir() -> Path:
     """Where the shipped experiment files are: the repository's ``experiments/`` folder.
 
     The wheel carries that folder as the package data ``qpformation/experiments/``
-    (``pyproject.toml`` maps it at build time); an editable install maps it in place.
+    (``pyproject.toml`` maps it at build time) and an editable install maps it in place;
+    a source checkout imported from its own root (``python -m pytest`` there puts the
+    checkout ahead of any installed copy) has it beside the package.
     """
     spec = importlib.util.find_spec("qpformation.experiments")
-    if spec is None or not spec.submodule_search_locations:  # pragma: no cover - a broken install
-        raise ExperimentError("the shipped experiment files are not installed "
-                              "(qpformation.experiments is missing): reinstall qpformation")
-    return Path(next(iter(spec.submodule_search_locations)))
+    if spec is not None and spec.submodule_search_locations:
+        return Path(next(iter(spec.submodule_search_locations)))
+    checkout = Path(__file__).resolve().parents[2] / "experiments"
+    if checkout.is_dir():
+        return checkout
+    raise ExperimentError(  # pragma: no cover - a broken install
+        "the shipped experiment files are not installed "
+        "(qpformation.experiments is missing): reinstall qpformation")
 
 
 #: The folder of the shipped experiment files (``experiments/`` of the repository).
