@@ -28,6 +28,7 @@ __all__ = [
     "OutputFolderError",
     "QPFormationError",
     "QPFormationWarning",
+    "ResetNeededError",
     "ResourceLimitError",
     "ResultFileError",
     "RunEndedError",
@@ -136,8 +137,20 @@ class NonFiniteError(InvalidInputError):
         self.quantity = quantity
 
 
-class RunEndedError(InvalidInputError):
-    """A stepped run (:class:`~qpformation.FormationEnv`) was stepped past its duration."""
+class ResetNeededError(InvalidInputError):
+    """A stepped run or an environment was stepped, or read, with no episode in progress.
+
+    Raised before the first ``reset()``; its subclass :class:`RunEndedError` after
+    the episode has ended. Call ``reset()`` and step again.
+    """
+
+
+class RunEndedError(ResetNeededError):
+    """A stepped run or an environment was stepped after its episode ended.
+
+    :class:`~qpformation.FormationEnv` past its duration; a Gymnasium or PettingZoo
+    environment of :mod:`qpformation.envs` after it terminated or was truncated.
+    """
 
 
 class BatchError(InvalidInputError):

@@ -39,7 +39,7 @@ from .run import make_result, progress_bar, scenario_sensor
 from .sensors import join_sensors, make_sensor
 from .stepper import FaultPlan, Record, step_loop
 
-__all__ = ["INFO_BYTES", "MEMORY_BUDGET", "chunk_bytes", "simulate_batch",
+__all__ = ["INFO_BYTES", "MEMORY_BUDGET", "chunk_bytes", "concat_views", "simulate_batch",
            "simulate_batch_iter"]
 
 FloatArray = NDArray[np.float64]
@@ -184,18 +184,23 @@ def _chunks(group: list[_Item], batch_size: int | None, budget: int) -> list[lis
     return chunks
 
 
-def _concat_views(parts: Sequence[Views], labels: Sequence[int]) -> Views:
+def concat_views(parts: Sequence[Views], labels: Sequence[int], t: float | None = None
+                 ) -> Views:
     """The views of several teams as those of their union (field by field).
 
     Array fields are concatenated along their first axis (per-robot fields: team by
     team, as the union's rows; per-edge fields: as its columns); other fields (the
-    time) must be equal; a field that is None in one team must be None in all.
-    ``labels`` name the teams in errors (their indices in the call's scenarios).
+    time) must be equal, unless ``t`` [s] is given, which is then the union's time;
+    a field that is None in one team must be None in all. ``labels`` name the teams
+    in errors (their indices in the call's scenarios).
     """
     cls = type(parts[0])
     kw: dict[str, Any] = {}
     for f in fields(cls):
         if not f.init:
+            continue
+        if f.name == "t" and t is not None:
+            kw["t"] = float(t)
             continue
         values = [getattr(p, f.name) for p in parts]
         nones = [v is None for v in values]
@@ -229,7 +234,7 @@ class _ConcatSensor:
 
     def observe(self, t: float, positions: FloatArray) -> Views:
         """The union's views at ``t`` [s] from the true positions (N, 2) [m]."""
-        return _concat_views([s.observe(t, positions[a:b])
+        return concat_views([s.observe(t, positions[a:b])
                               for s, (a, b) in zip(self.sensors, self.rows)], self.labels)
 
 

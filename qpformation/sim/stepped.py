@@ -4,7 +4,10 @@
 (the same step, sensors and faults), but hands each sample's views to the caller
 and takes that sample's commands from it: a learned policy, a planner or a joystick
 drives the team, with or without a controller that filters its commands (the QP
-safety filter as a shield).
+safety filter as a shield). It is the low-level stepper, in the simulator's own
+terms (:class:`~qpformation.Views` in, a :class:`~qpformation.SimResult` out); the
+Gymnasium and PettingZoo environments of :mod:`qpformation.envs` wrap it with
+spaces, rewards, costs and rendering.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from numpy.typing import NDArray
 
 from .._validate import checked_arguments
 from ..controllers.base import Controller, ControlOutput
-from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
+from ..errors import InvalidInputError, InvalidTypeError, ResetNeededError, RunEndedError
 from ..laws import team_terms
 from ..model import guards
 from ..model.network import Network
@@ -28,13 +31,13 @@ from .result import SimResult
 from .run import make_result, start_run
 from .stepper import Stepper
 
-__all__ = ["FormationEnv"]
+__all__ = ["FormationEnv", "GivenCommands"]
 
 FloatArray = NDArray[np.float64]
 
 
-class _Commands:
-    """The controller of a :class:`FormationEnv` without one: the commands as given.
+class GivenCommands:
+    """The controller of a run stepped without one: the commands as given, unfiltered.
 
     Modes and constraint values are those of the views (as every controller
     reports them); ``α`` is NaN.
@@ -56,6 +59,11 @@ class _Commands:
 @checked_arguments
 class FormationEnv:
     """A scenario stepped by the caller: ``reset()``, then ``step(commands)`` per period.
+
+    The low-level stepper: views in the simulator's terms, no spaces, rewards or
+    rendering. For a Gymnasium environment (``reset() -> (obs, info)``, ``step() ->
+    (obs, reward, terminated, truncated, info)``, spaces, a cost, ``render()``) use
+    ``qpformation.envs.make("formation-v0", scenario=...)``, which wraps this class.
 
     Each :meth:`step` is one control period ``dt`` [s]: the commands of the current
     sample ``t_k`` are computed (the controller's own, or the caller's, filtered by
@@ -100,7 +108,7 @@ class FormationEnv:
         self.scenario = scenario
         self.controller = controller
         self.seed = int(seed)
-        self._law: Any = controller if controller is not None else _Commands()
+        self._law: Any = controller if controller is not None else GivenCommands()
         self._stepper: Stepper | None = None
         self._views: Views | None = None
         self._setup = 0.0
@@ -144,10 +152,15 @@ class FormationEnv:
         """True reference-point positions (n, 2) [m] at the current sample."""
         return self._running().state[:, :2].copy()
 
+    @property
+    def state(self) -> FloatArray:
+        """The robots' full states (n, s) at the current sample (``robot.state_names``)."""
+        return self._running().state.copy()
+
     def _running(self) -> Stepper:
         if self._stepper is None:
-            raise InvalidInputError("FormationEnv: call reset() before stepping or reading "
-                                    "the run")
+            raise ResetNeededError("FormationEnv: call reset() before stepping or reading "
+                                   "the run")
         return self._stepper
 
     # -- the run ----------------------------------------------------------------------

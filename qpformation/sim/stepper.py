@@ -79,6 +79,27 @@ class FaultPlan:
             if f.active(t):
                 factor[row] *= _factor(f, t)
 
+    def apply_clocks(self, k: NDArray[np.intp], factor: FloatArray) -> None:
+        """Multiply ``factor`` (n,) by the faults' factors, each robot at its own sample.
+
+        ``k`` (n,) is the sample index of each robot's run (runs stepped together
+        but reset apart, :class:`~qpformation.sim.vector.VectorStepper`); a fault acts
+        on its robot as :meth:`apply` would at that robot's sample.
+        """
+        if self.rows is not None:
+            kf = k[self.rows]
+            on = (self.start <= kf) & (kf < self.end)
+            if on.any():
+                if self.bad.any() and (on & self.bad).any():
+                    j = int(np.flatnonzero(on & self.bad)[0])
+                    _factor(self.loop[j][0], float(kf[j]) * self.dt)
+                np.multiply.at(factor, self.rows[on], self.factor[on])
+            return
+        for f, row in self.loop:
+            t = float(k[row]) * self.dt
+            if f.active(t):
+                factor[row] *= _factor(f, t)
+
 
 def raw_factor(fault: Fault) -> float:
     """``fault.speed_factor()`` as a float, else an error naming the fault."""

@@ -328,14 +328,17 @@ def test_views_are_joined_field_by_field() -> None:
                       target=np.full((1, 2), 3.0))
     v2 = _TargetViews(0.5, np.ones((3, 2)), np.zeros((3, 2)), np.full((2, 2), 4.0),
                       target=np.full((2, 2), 5.0))
-    u = qb._concat_views([v1, v2], [0, 1])
+    u = qb.concat_views([v1, v2], [0, 1])
     assert isinstance(u, _TargetViews) and u.t == 0.5
+    assert qb.concat_views([v1, dataclasses.replace(v2, t=0.7)], [0, 1], t=0.7).t == 0.7
+    with pytest.raises(qf.errors.BatchError, match="Views.t differs"):
+        qb.concat_views([v1, dataclasses.replace(v2, t=0.7)], [0, 1])
     assert u.own.shape == (5, 2) and u.leader_velocity is None
     np.testing.assert_array_equal(u.target[:, 0], [3.0, 5.0, 5.0])
     with pytest.raises(qf.errors.BatchError,
                        match=r"scenarios\[7\] gives no Views.leader_velocity"):
-        qb._concat_views([v1, dataclasses.replace(v2, leader_velocity=np.zeros((3, 2)))],
-                         [7, 8])
+        qb.concat_views([v1, dataclasses.replace(v2, leader_velocity=np.zeros((3, 2)))],
+                        [7, 8])
 
 
 # -- bad input -------------------------------------------------------------------------------
