@@ -11,7 +11,7 @@ from matplotlib.patches import Circle
 from ..model.modes import Mode
 from ..sim.result import SimResult
 
-__all__ = ["MODE_COLORS"]
+__all__ = ["MODE_COLORS", "draw_obstacles", "obstacles"]
 
 
 MODE_COLORS = {Mode.SAFE: "#2ca02c", Mode.CRITICAL: "#ff7f0e", Mode.UNSAFE: "#d62728"}
@@ -27,13 +27,13 @@ def edge_radii(result: SimResult) -> dict[int, float]:
     return out
 
 
-def _obstacles(result: SimResult) -> list[tuple[tuple[float, float], float, float | None]]:
-    """``(center, radius, critical_radius)`` [m] of every obstacle of the run.
+def obstacles(scen: dict[str, Any]) -> list[tuple[tuple[float, float], float, float | None]]:
+    """``(center, radius, critical_radius)`` [m] of every obstacle of a scenario.
 
-    The world's obstacles (``Scenario(world=...)``, no critical radius) and those of
+    ``scen`` is :meth:`Scenario.to_dict` (a run's ``meta["scenario"]``): the world's
+    obstacles (``Scenario(world=...)``, no critical radius) and those of
     :class:`~qpformation.ObstacleConstraint` edges (with theirs), each disk once.
     """
-    scen = result.meta.get("scenario", {})
     found: dict[tuple[float, float, float], float | None] = {}
     for c, r in (scen.get("world") or {}).get("obstacles", []):
         found.setdefault((float(c[0]), float(c[1]), float(r)), None)
@@ -45,13 +45,17 @@ def _obstacles(result: SimResult) -> list[tuple[tuple[float, float], float, floa
     return [((x, y), r, rc) for (x, y, r), rc in found.items()]
 
 
-def draw_obstacles(ax: Axes, result: SimResult) -> None:
-    """Obstacles as grey disks, their critical radius dotted; the world's bounds a line."""
-    for c, r, rc in _obstacles(result):
+def draw_obstacles(ax: Axes, result: SimResult | dict[str, Any]) -> None:
+    """Obstacles as grey disks, their critical radius dotted; the world's bounds a line.
+
+    ``result``: a run, or a scenario's :meth:`~qpformation.Scenario.to_dict`.
+    """
+    scen = result if isinstance(result, dict) else result.meta.get("scenario", {})
+    for c, r, rc in obstacles(scen):
         ax.add_patch(Circle(c, r, color="0.55", zorder=0))
         if rc is not None:
             ax.add_patch(Circle(c, rc, fill=False, ls=":", lw=0.8, color="0.45", zorder=0))
-    world = result.meta.get("scenario", {}).get("world")
+    world = scen.get("world")
     if world:
         (c, r) = world["bounds"]
         ax.add_patch(Circle(tuple(c), r, fill=False, lw=1.2, color="0.3", zorder=0))
@@ -63,7 +67,7 @@ def team_extent(result: SimResult, radii: dict[int, float]) -> tuple[Any, Any]:
     pos = result.positions
     lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
     hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
-    for c, r, rc in _obstacles(result):           # obstacles near the run, whole
+    for c, r, rc in obstacles(result.meta.get("scenario", {})):   # near the run, whole
         near = np.all((np.asarray(c) + r + 0.5 > lo) & (np.asarray(c) - r - 0.5 < hi))
         if near:
             lo = np.minimum(lo, np.asarray(c) - (rc or r))
