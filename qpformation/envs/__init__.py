@@ -1,16 +1,25 @@
-"""Multi-agent learning environments on the simulator (the ``envs`` extra).
+"""Learning environments on the simulator (the ``envs`` extra): Gymnasium and PettingZoo.
 
-:func:`parallel_env` makes a PettingZoo ``ParallelEnv`` of a scenario: one agent per
-robot, each observing its own view and commanding its own velocity, optionally
-through the QP safety filter as a shield. Install with ``pip install
-"qpformation[envs]"`` (PettingZoo and Gymnasium); ``import qpformation`` never
-imports them.
+- :class:`FormationGymEnv` (``make("formation-v0", ...)``): one scenario's team as a
+  Gymnasium environment, the team's commands one ``Box`` action, a per-step ``cost``
+  in ``info``, optionally shielded by the QP safety filter.
+- :func:`parallel_env` (``make("formation-parallel-v0", ...)``): a PettingZoo
+  ``ParallelEnv``, one agent per robot.
+
+Observations, rewards, costs and ends are those of :mod:`.task`; the guide is
+``docs/envs.md``. Importing this package registers ``qpformation/Formation-v0`` with
+Gymnasium (``gymnasium.make("qpformation/Formation-v0", scenario=...)``;
+``gymnasium.make("qpformation.envs:qpformation/Formation-v0")``
+imports it first). Install with ``pip install "qpformation[envs]"`` (PettingZoo and
+Gymnasium); ``import qpformation`` never imports them.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 try:
-    import gymnasium  # noqa: F401
+    import gymnasium
     import pettingzoo  # noqa: F401
 except ImportError as exc:  # pragma: no cover - exercised without the extra
     from ..errors import MissingExtraError
@@ -18,6 +27,44 @@ except ImportError as exc:  # pragma: no cover - exercised without the extra
     raise MissingExtraError(f"qpformation.envs needs PettingZoo and Gymnasium ({exc.name} is "
                             "missing): pip install \"qpformation[envs]\"") from exc
 
+from ..errors import InvalidInputError
+from .gym_ import FormationGymEnv
 from .pettingzoo_ import FormationParallelEnv, default_reward, parallel_env
+from .task import SCENARIOS, Task, scenario_of
 
-__all__ = ["FormationParallelEnv", "default_reward", "parallel_env"]
+__all__ = ["ENV_IDS", "GYMNASIUM_ID", "SCENARIOS", "FormationGymEnv", "FormationParallelEnv",
+           "Task", "default_reward", "make", "parallel_env"]
+
+#: The id under which the Gymnasium environment is registered.
+GYMNASIUM_ID = "qpformation/Formation-v0"
+#: The environments :func:`make` makes, by id.
+ENV_IDS: dict[str, Any] = {"formation-v0": FormationGymEnv,
+                           "formation-parallel-v0": parallel_env}
+
+if GYMNASIUM_ID not in gymnasium.registry:
+    gymnasium.register(id=GYMNASIUM_ID, entry_point="qpformation.envs.gym_:FormationGymEnv")
+
+
+def make(env_id: str = "formation-v0", **kwargs: Any) -> Any:
+    """An environment by id.
+
+    Parameters
+    ----------
+    env_id : {"formation-v0", "formation-parallel-v0"}
+        :class:`FormationGymEnv` or :func:`parallel_env`.
+    **kwargs
+        Their keyword arguments (``scenario=``, ``shield=``, ...); ``scenario`` may
+        name a built-in scenario for each (with ``scenario_options``).
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown id (the message lists the known ones).
+    """
+    if env_id not in ENV_IDS:
+        raise InvalidInputError(f"qpformation.envs.make: unknown environment id {env_id!r}; "
+                                f"the ids are {', '.join(ENV_IDS)}")
+    if env_id == "formation-parallel-v0":            # parallel_env takes a Scenario
+        kwargs["scenario"] = scenario_of(kwargs.pop("scenario", "paper_line"),
+                                         kwargs.pop("scenario_options", None), "make")
+    return ENV_IDS[env_id](**kwargs)

@@ -1,4 +1,8 @@
-"""A scenario as a PettingZoo ``ParallelEnv``, on :class:`~qpformation.FormationEnv`."""
+"""A scenario as a PettingZoo ``ParallelEnv``, on :class:`~qpformation.FormationEnv`.
+
+One agent per robot: its row of the team's observation (:mod:`.task`), its own
+velocity command, its share of the reward and of the cost.
+"""
 
 from __future__ import annotations
 
@@ -11,19 +15,19 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from .. import _validate as v
-from ..controllers.qp_filter import QPSafetyFilter
+from ..analysis.frames import TeamFrame, TeamWindow
 from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
-from ..model.network import Network
+from ..laws import team_terms
 from ..model.scenario import Scenario
 from ..model.views import Views
 from ..sim.stepped import FormationEnv
+from .gym_ import RENDER_MODES, check_render_mode
+from .task import Task, shield_of
 
 __all__ = ["FormationParallelEnv", "default_reward", "parallel_env"]
 
 FloatArray = NDArray[np.float64]
 Reward = Callable[[Scenario, FloatArray, FloatArray], Any]
-
-_SHIELDS = ("sampled", "paper", None)
 
 
 def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) -> FloatArray:
@@ -57,31 +61,22 @@ def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) ->
     return np.asarray(progress - scenario.dt * err, dtype=float)
 
 
-def _slots(net: Network) -> list[list[tuple[str, int]]]:
-    """Each robot's constraint neighbours: ("source", e) as target of e, ("target", e)."""
-    slots: list[list[tuple[str, int]]] = [[] for _ in range(net.n)]
-    for e in range(net.m):
-        slots[int(net.target[e])].append(("source", e))
-    for e in range(net.m):
-        slots[int(net.source[e])].append(("target", e))
-    return slots
-
-
 class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
     """One agent per robot of a scenario; see :func:`parallel_env`."""
 
-    metadata = {"name": "qpformation_formation_v0", "render_modes": [],
-                "is_parallelizable": True}
+    metadata = {"name": "qpformation_formation_v0", "render_modes": list(RENDER_MODES),
+                "render_fps": 20, "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario, shield: str | None = "sampled",
                  reward: Reward | None = None, seed: int = 0, gain: float = 1.0,
-                 goal_tolerance: float = 0.05):
+                 goal_tolerance: float = 0.05, render_mode: str | None = None,
+                 frame: str = "world"):
+        where = "parallel_env"
+        self.render_mode = check_render_mode(render_mode, RENDER_MODES, where)
         if not isinstance(scenario, Scenario):
             raise InvalidTypeError(f"parallel_env takes a Scenario, got "
                                    f"{type(scenario).__name__}")
-        if shield not in _SHIELDS:
-            raise InvalidInputError(f"parallel_env: shield must be 'sampled', 'paper' or None, "
-                                    f"got {shield!r}")
+        controller = shield_of(shield, gain, where)
         if reward is not None and not callable(reward):
             raise InvalidInputError(f"parallel_env: reward must be a callable "
                                     f"reward(scenario, before, after) -> (n,), got {reward!r}")
@@ -89,28 +84,27 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
                                      nonnegative=True)
         self.scenario = scenario
         self.shield = shield
+        self.gain = float(gain)
         self.reward_fn: Reward = reward if reward is not None else default_reward
-        controller = (None if shield is None
-                      else QPSafetyFilter(gain=gain, backend="exact", safety=shield))
+        if controller is not None:
+            controller.reset(scenario.network, scenario.dt)
         self.env = FormationEnv(scenario, controller, seed=seed)
         net = self.network = scenario.network
+        self.task = Task([scenario], net, frame=frame, goal_tolerance=goal_tolerance)
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / scenario.dt}
         self.possible_agents = list(net.robots)
         self.agents: list[str] = []
-        self.render_mode = None
-        self._slots = _slots(net)
-        self.slots = max((len(s) for s in self._slots), default=0)
-        size = 6 + 3 * self.slots
-        low = np.full(size, -np.inf)
-        high = np.full(size, np.inf)
-        low[8::3], high[8::3] = 0.0, 1.0
-        self._obs_space = spaces.Box(low, high, shape=(size,), dtype=np.float64)
+        self.slots = self.task.K
+        self._obs_space = spaces.Box(self.task.low[0], self.task.high[0], dtype=np.float64)
         v_max = float(net.max_speed)
         self._act_space = spaces.Box(-v_max, v_max, shape=(2,), dtype=np.float64)
         self._goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
+        self._frame: TeamFrame | None = None
+        self._window: TeamWindow | None = None
 
     # -- spaces -----------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
-        """The observation space of ``agent`` (one object, the same for every robot)."""
+        """The observation space of ``agent`` (one bounded object, the same for every robot)."""
         self._known(agent)
         return self._obs_space
 
@@ -126,29 +120,16 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
 
     # -- observations -----------------------------------------------------------------
     def _observe(self, views: Views) -> dict[str, FloatArray]:
-        net = self.network
-        setpoint = views.leader + net.offset
-        setpoint[net.is_lead] = self._goal
-        out = {}
-        for i, name in enumerate(net.robots):
-            obs = np.zeros(6 + 3 * self.slots)
-            obs[0:2] = views.own[i]
-            obs[2:4] = setpoint[i]
-            obs[4:6] = views.leader[i]
-            for j, (kind, e) in enumerate(self._slots[i]):
-                seen = views.source if kind == "source" else views.target
-                if seen is None:
-                    continue
-                obs[6 + 3 * j:8 + 3 * j] = seen[e]
-                obs[8 + 3 * j] = 1.0
-            out[name] = obs
-        return out
+        obs = self.task.observe(views)
+        return {name: obs[i].copy() for i, name in enumerate(self.network.robots)}
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, FloatArray], dict[str, dict[str, Any]]]:
         """Start again at ``t = 0``; ``seed``: a new sensing seed (default: the same)."""
         views = self.env.reset(seed=seed)
         self.agents = list(self.possible_agents)
+        if self.render_mode == "human":
+            self.render()
         return self._observe(views), {a: {"t": 0.0} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict[str, FloatArray], dict[str, float],
@@ -187,13 +168,17 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         agents = self.agents
         term = {a: done_goal for a in agents}
         trunc = {a: info["done"] and not done_goal for a in agents}
+        cost = self.task.agent_costs(info["constraint_values"])
         infos = {a: {"t": info["t"] + self.scenario.dt,
                      "mode": int(out.modes[self.network.index(a)]),
-                     "command": out.u[self.network.index(a)].copy()} for a in agents}
+                     "command": out.u[self.network.index(a)].copy(),
+                     "cost": float(cost[self.network.index(a)])} for a in agents}
         obs = {a: obs[a] for a in agents}
         rew = {a: rewards[a] for a in agents}
         if done_goal or info["done"]:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return obs, rew, term, trunc, infos
 
     def _rewards(self, raw: Any) -> dict[str, float]:
@@ -224,17 +209,43 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         """The run so far as a :class:`~qpformation.SimResult`."""
         return self.env.result()
 
-    def render(self) -> None:
-        """No rendering: plot :meth:`result` with :mod:`qpformation.plot`."""
+    def render(self) -> NDArray[np.uint8] | None:
+        """The team now: a uint8 ``(480, 480, 3)`` array (``"rgb_array"``); else None.
+
+        The frame shows every robot coloured by mode, the constraint edges (red where
+        violated), the sensing radii and the goal; ``"human"`` shows it in a window.
+        """
+        if self.render_mode is None:
+            return None
+        st = self.env
+        if self._frame is None:
+            self._frame = TeamFrame(self.scenario)
+        q = st.positions
+        modes = team_terms(self.network, st.views, self.gain).modes
+        names = self.scenario.robot.state_names
+        heads = st.state[:, names.index("theta")] if "theta" in names else None
+        frame = self._frame.draw(q, modes, self.network.constraint_values(q), st.t, heads)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = TeamWindow(fps=1.0 / self.scenario.dt)
+        self._window.show(frame)
         return None
 
     def close(self) -> None:
-        """Nothing to release."""
+        """Release the figure and close the window (again: nothing)."""
+        if self._frame is not None:
+            self._frame.close()
+            self._frame = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 def parallel_env(scenario: Scenario, shield: str | None = "sampled",
                  reward: Reward | None = None, *, seed: int = 0, gain: float = 1.0,
-                 goal_tolerance: float = 0.05) -> FormationParallelEnv:
+                 goal_tolerance: float = 0.05, render_mode: str | None = None,
+                 frame: str = "world") -> FormationParallelEnv:
     """A PettingZoo ``ParallelEnv`` of ``scenario``: one agent per robot.
 
     Parameters
@@ -255,13 +266,19 @@ def parallel_env(scenario: Scenario, shield: str | None = "sampled",
         ``k`` [1/s] of the shield's SAFE law (used where its modes need it).
     goal_tolerance : float
         Distance [m] of the lead to its goal at which every agent terminates.
+    render_mode : {"rgb_array", "human"}, optional
+        ``"rgb_array"``: :meth:`~FormationParallelEnv.render` returns the team as a
+        ``(480, 480, 3)`` uint8 picture; ``"human"``: every reset and step shows it.
+    frame : {"world", "relative"}
+        The observation's frame (:mod:`qpformation.envs.task`).
 
     Returns
     -------
     FormationParallelEnv
-        Agents: the robot names. Observation of each (Box, float64, ``6 + 3K``):
-        its own position, its set-point (its view of its leader plus its offset; the
-        lead: its goal), its view of its leader (the lead: itself), then ``K`` slots
+        Agents: the robot names. Observation of each (a bounded Box, float64,
+        ``6 + 3K``; its row of :mod:`qpformation.envs.task`'s observation): its own
+        position, its set-point (its view of its leader plus its offset; the lead:
+        its goal), its view of its leader (the lead: itself), then ``K`` slots
         (``K``: the most constraint edges any robot has) of ``(x, y, present)``: its
         view of the source of each constraint it is the target of, then of the
         target of each it is the source of, padded with zeros (``present`` 0). Action:
@@ -269,7 +286,10 @@ def parallel_env(scenario: Scenario, shield: str | None = "sampled",
         saturates its norm). Terminations: when the lead is within
         ``goal_tolerance`` of its goal; truncations: at the scenario's duration.
         ``infos[agent]``: ``"t"`` [s], ``"mode"``, ``"command"`` (the shielded command
-        held, [m/s]). :meth:`FormationParallelEnv.result` gives the run's
+        held, [m/s]) and ``"cost"``: the constraint edges it is one of the robots of
+        that are violated (true ``g > 0``) at the sample reached.
+        :meth:`FormationParallelEnv.result` gives the run's
         :class:`~qpformation.SimResult`.
     """
-    return FormationParallelEnv(scenario, shield, reward, seed, gain, goal_tolerance)
+    return FormationParallelEnv(scenario, shield, reward, seed, gain, goal_tolerance,
+                                render_mode, frame)

@@ -14,10 +14,13 @@ import qpformation as qf
 pytest.importorskip("pettingzoo", reason="the 'envs' extra is not installed")
 pytest.importorskip("gymnasium", reason="the 'envs' extra is not installed")
 
+import matplotlib  # noqa: E402
 from pettingzoo.test import parallel_api_test  # noqa: E402
 from support.runs import tree  # noqa: E402
 
 from qpformation.envs import default_reward, parallel_env  # noqa: E402
+
+matplotlib.use("Agg")
 
 
 def _paper(duration=3.0, **kw):
@@ -160,3 +163,63 @@ def test_bad_input_is_named():
         bad.step({})
     with pytest.raises(qf.InvalidInputError, match="sampled"):
         parallel_env(qf.scenarios.paper_line(robot="unicycle"), shield="sampled").reset()
+
+
+def test_spaces_are_bounded_and_observations_are_the_gymnasium_rows():
+    sc = tree(3, 6, 1.0)
+    env = parallel_env(sc, shield=None)
+    team = qf.envs.FormationGymEnv(sc, shield=None)
+    space = env.observation_space("R0")
+    assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
+    obs, _ = env.reset()
+    rows, _ = team.reset()
+    for i, a in enumerate(env.possible_agents):
+        np.testing.assert_array_equal(obs[a], rows[i])
+    act = {a: np.full(2, 0.1) for a in env.agents}
+    obs, *_ = env.step(act)
+    rows = team.step(np.full((6, 2), 0.1))[0]
+    for i, a in enumerate(env.possible_agents):
+        np.testing.assert_array_equal(obs[a], rows[i])
+
+
+def test_each_agents_cost_counts_the_violated_edges_it_is_one_of():
+    sc = tree(7, 8, 6.0, jitter=0.0)
+    env = parallel_env(sc, shield=None)
+    env.reset()
+    net = sc.network
+    total = 0.0
+    while env.agents:
+        views = env.env.views
+        d = views.own - views.leader
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        u = np.where(norm > 0, 0.2 * d / np.where(norm > 0, norm, 1.0), [0.2, 0.0])
+        _, _, _, _, infos = env.step(dict(zip(env.agents, u)))
+        g = net.constraint_values(env.env.positions)
+        for i, a in enumerate(net.robots):
+            mine = (net.source == i) | (net.target == i)
+            assert infos[a]["cost"] == float(np.sum(mine & (g > 0)))
+        total += sum(info["cost"] for info in infos.values())
+    assert total > 0
+
+
+def test_render_modes_and_a_mode_not_offered():
+    sc = _paper(duration=0.5)
+    env = parallel_env(sc, shield="sampled", render_mode="rgb_array")
+    assert env.metadata["render_modes"] == ["rgb_array", "human"]
+    env.reset()
+    first = env.render()
+    assert first.shape == (480, 480, 3) and first.dtype == np.uint8
+    env.step({"R1": (0.0, 0.2), "R2": (0.0, -0.2), "R3": (0.2, 0.0)})
+    assert not np.array_equal(env.render(), first)
+    env.close()
+    env.close()
+    human = parallel_env(sc, shield=None, render_mode="human")
+    human.reset()
+    human.step({})
+    assert human.render() is None
+    human.close()
+    with pytest.raises(qf.InvalidInputError, match="render_mode 'ansi' is not offered"):
+        parallel_env(sc, render_mode="ansi")
+    assert parallel_env(sc).render() is None
+    made = qf.envs.make("formation-parallel-v0", scenario="paper_line", shield=None)
+    assert made.possible_agents == ["R1", "R2", "R3"]
