@@ -170,6 +170,11 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.envs:
+        from .bench import envs_  # Gymnasium and PettingZoo: the envs extra
+
+        envs_.main()
+        return 0
 
     bad = [n for n in args.sizes if n < 1]
     if bad:
@@ -270,6 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scale", action="store_true",
                    help="time the graphs of 100,000 robots, a 10,000-sweep's memory and a "
                         "1,000,000-instance compare's first run")
+    b.add_argument("--envs", action="store_true",
+                   help="steps per second of M = 1, 64, 1024 episodes as one vector "
+                        "environment and as M separate ones, shield on and off (needs the "
+                        "envs extra)")
     b.set_defaults(func=_cmd_bench)
     return p
 

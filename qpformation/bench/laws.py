@@ -53,7 +53,7 @@ from .scale import first_run_row, graphs_row, memory_row
 from .timing import time_call
 
 __all__ = ["NOISY", "batch_rows", "batch_sweep", "bench_scenario", "bench_world",
-           "closed_form_rows", "main", "navigation_rows"]
+           "closed_form_rows", "main", "navigation_rows", "print_rows"]
 
 
 #: The noisy sweep's sensing: 1 cm noise, 0.1 s latency, 10 % of messages lost (as
@@ -262,7 +262,8 @@ def batch_rows(instances: int = 1000, controllers: Sequence[str] = ("closed-form
     return rows
 
 
-def _print_rows(rows: list[dict[str, Any]], title: str) -> None:
+def print_rows(rows: list[dict[str, Any]], title: str) -> None:
+    """Print ``rows`` (dicts of one table) under ``title``, one column per key."""
     if not rows:
         return
     cols: list[str] = []
@@ -292,20 +293,20 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
     if scale:
         srows = [graphs_row(), memory_row(), first_run_row()]
         for r in srows:
-            _print_rows([r], f"{r.pop('row')}:")
+            print_rows([r], f"{r.pop('row')}:")
         return srows
     if batch:
         brows = batch_rows() + batch_rows(200, sensing=NOISY)
-        _print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")
+        print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")
         return brows
     rows = closed_form_rows(sizes, repeats)
-    _print_rows(rows, "closed-form law and simulator (median per step):")
+    print_rows(rows, "closed-form law and simulator (median per step):")
     nrows = navigation_rows()
-    _print_rows(nrows, "the lead's gradient, quadratic and navigation function (same run):")
+    print_rows(nrows, "the lead's gradient, quadratic and navigation function (same run):")
     rows += nrows
     if qp:
 
         qrows = benchmarks.bench_rows(sizes=tuple(sizes), repeats=repeats or 5)
-        _print_rows(qrows, "QP safety filter (ratios measured in this run):")
+        print_rows(qrows, "QP safety filter (ratios measured in this run):")
         rows += qrows
     return rows
