@@ -18,6 +18,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ..analysis.frames import TeamFrame, TeamWindow
+from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import InvalidInputError, ResetNeededError, RunEndedError
 from ..laws import team_terms
 from ..model.scenario import Scenario
@@ -55,8 +56,10 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
         The team, its faults and its sensing; or the name of a built-in scenario
         (``"paper_line"``, ``"paper_fig1"``, ``"random_tree"``,
         ``"random_faulted_tree"``: ``qf.scenarios.NAME(**scenario_options)``).
-    shield : {"sampled", "paper", None}
-        The QP safety filter's condition, or None: the action applied as it is.
+    shield : {"sampled", "paper", None} or QPSafetyFilter
+        The QP safety filter's condition (``QPSafetyFilter(gain, backend="exact",
+        safety=shield)``), or None: the action applied as it is; or a filter of one's
+        own (its ``margin`` for noisy views, ``gamma``, ``give``), copied.
     reward : callable, optional
         ``reward(scenario, before, after) -> float`` from the true positions (n, 2)
         [m] before and after the step; default: the lead's progress to its goal minus
@@ -66,7 +69,8 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
     goal_tolerance : float
         Distance [m] of the lead to its goal at which the episode terminates.
     gain : float
-        ``k`` [1/s] of the shield's SAFE law (where its modes need it).
+        ``k`` [1/s] of a named shield's SAFE law (where its modes need it), and of the
+        modes drawn by :meth:`render`.
     render_mode : {"rgb_array", "human"}, optional
         ``"rgb_array"``: :meth:`render` returns the team as an ``(480, 480, 3)``
         uint8 picture; ``"human"``: every reset and step shows it in a matplotlib
@@ -109,7 +113,7 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
 
     def __init__(self, scenario: Scenario | str = "paper_line",
-                 shield: str | None = "sampled", *,
+                 shield: str | QPSafetyFilter | None = "sampled", *,
                  reward: Callable[[Scenario, FloatArray, FloatArray], Any] | None = None,
                  frame: str = "world", goal_tolerance: float = 0.05, gain: float = 1.0,
                  render_mode: str | None = None,

@@ -16,6 +16,7 @@ from pettingzoo import ParallelEnv
 
 from .. import _validate as v
 from ..analysis.frames import TeamFrame, TeamWindow
+from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
 from ..laws import team_terms
 from ..model.scenario import Scenario
@@ -67,7 +68,7 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
     metadata = {"name": "qpformation_formation_v0", "render_modes": list(RENDER_MODES),
                 "render_fps": 20, "is_parallelizable": True}
 
-    def __init__(self, scenario: Scenario, shield: str | None = "sampled",
+    def __init__(self, scenario: Scenario, shield: str | QPSafetyFilter | None = "sampled",
                  reward: Reward | None = None, seed: int = 0, gain: float = 1.0,
                  goal_tolerance: float = 0.05, render_mode: str | None = None,
                  frame: str = "world"):
@@ -242,7 +243,7 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
             self._window = None
 
 
-def parallel_env(scenario: Scenario, shield: str | None = "sampled",
+def parallel_env(scenario: Scenario, shield: str | QPSafetyFilter | None = "sampled",
                  reward: Reward | None = None, *, seed: int = 0, gain: float = 1.0,
                  goal_tolerance: float = 0.05, render_mode: str | None = None,
                  frame: str = "world") -> FormationParallelEnv:
@@ -252,10 +253,10 @@ def parallel_env(scenario: Scenario, shield: str | None = "sampled",
     ----------
     scenario : Scenario
         The team, its faults and its sensing.
-    shield : {"sampled", "paper", None}
+    shield : {"sampled", "paper", None} or QPSafetyFilter
         Filter the agents' commands through ``QPSafetyFilter(safety=shield)``
         (``"sampled"``: ``g ≤ 0`` kept for single integrators whatever the actions);
-        None: apply them as they are.
+        None: apply them as they are; or a filter of one's own, copied.
     reward : callable, optional
         ``reward(scenario, before, after)`` with the true positions (n, 2) [m] before
         and after the step, returning one reward per robot, (n,) or a dict by robot

@@ -42,6 +42,7 @@ truncated at the scenario's duration.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -330,10 +331,16 @@ SHIELDS = ("sampled", "paper", None)
 
 
 def shield_of(shield: Any, gain: Any, where: str) -> QPSafetyFilter | None:
-    """``QPSafetyFilter(gain, backend="exact", safety=shield)``, or None for no shield."""
-    if shield not in SHIELDS:
-        raise InvalidInputError(f"{where}: shield must be 'sampled', 'paper' or None, got "
-                                f"{shield!r}")
+    """``QPSafetyFilter(gain, backend="exact", safety=shield)``, or None for no shield.
+
+    A :class:`~qpformation.QPSafetyFilter` given as ``shield`` (to set its ``margin``,
+    ``gamma``, ``give``, ...) is copied, so that environments never share one.
+    """
     gain = v.real(gain, f"{where}: gain", positive=True)
+    if isinstance(shield, QPSafetyFilter):
+        return copy.deepcopy(shield)
+    if shield not in SHIELDS:
+        raise InvalidInputError(f"{where}: shield must be 'sampled', 'paper', None or a "
+                                f"QPSafetyFilter, got {shield!r}")
     return None if shield is None else QPSafetyFilter(gain=gain, backend="exact",
                                                       safety=shield)

@@ -21,6 +21,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from ..analysis.frames import TeamFrame
+from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import BatchError, InvalidInputError, InvalidTypeError, ResetNeededError
 from ..laws import team_terms
 from ..model.scenario import Scenario
@@ -50,7 +51,9 @@ class FormationVectorEnv(VectorEnv):  # type: ignore[misc]
         ``scenarios``, their number (or None).
     scenario : Scenario or str
         As :class:`~.gym_.FormationGymEnv` (with ``scenario_options``).
-    shield : {"sampled", "paper", None}
+    shield : {"sampled", "paper", None} or QPSafetyFilter
+        As :class:`~.gym_.FormationGymEnv` (a filter of one's own should use the
+        ``exact`` backend, which keeps no state between steps).
     scenarios : sequence of Scenario, optional
         One scenario per sub-environment instead of copies; they must share the
         control period, the robot model, the number of robots and of constraint edges.
@@ -84,7 +87,7 @@ class FormationVectorEnv(VectorEnv):  # type: ignore[misc]
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int | None = 1, scenario: Scenario | str = "paper_line",
-                 shield: str | None = "sampled", *,
+                 shield: str | QPSafetyFilter | None = "sampled", *,
                  scenarios: Sequence[Scenario] | None = None,
                  reward: Callable[[Scenario, FloatArray, FloatArray], Any] | None = None,
                  frame: str = "world", goal_tolerance: float = 0.05, gain: float = 1.0,

@@ -142,6 +142,22 @@ def test_the_shielded_commands_are_the_filters_on_the_policys_nominal():
     np.testing.assert_array_equal(env.result().positions, low.result().positions)
 
 
+def test_a_shield_of_ones_own_is_copied_and_used():
+    sc = tree(5, 5, 1.0, sensing=qf.Sensing(noise_std=0.002))
+    mine = qf.QPSafetyFilter(safety="sampled", margin=0.02, gamma=0.3)
+    env = FormationGymEnv(sc, mine)
+    assert env.stepper.controller is not mine
+    assert env.stepper.controller.params() == mine.params()
+    env.reset(seed=3)
+    low = qf.FormationEnv(sc, qf.QPSafetyFilter(safety="sampled", margin=0.02, gamma=0.3),
+                          seed=env.stepper.seed)
+    low.reset()
+    for _ in range(10):
+        u = _flee(env)
+        _, _, _, _, info = env.step(u)
+        np.testing.assert_array_equal(info["command"], low.step(u)[1]["output"].u)
+
+
 def test_termination_at_the_goal_then_a_step_is_refused_until_reset():
     sc = qf.scenarios.paper_line(stop_robot=None, goal=(0.0, 0.5), duration=10.0)
     env = FormationGymEnv(sc, "sampled", goal_tolerance=0.05)
@@ -221,6 +237,8 @@ def test_bad_input_is_named():
         FormationGymEnv(3)
     with pytest.raises(qf.InvalidInputError, match="shield"):
         FormationGymEnv(sc, shield="exact")
+    with pytest.raises(qf.InvalidInputError, match="shield"):
+        FormationGymEnv(sc, shield=qf.ClosedFormSwitching())
     with pytest.raises(qf.InvalidInputError, match="frame"):
         FormationGymEnv(sc, frame="body")
     with pytest.raises(qf.InvalidInputError, match="reward"):
