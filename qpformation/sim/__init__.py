@@ -4,7 +4,9 @@
 :func:`simulate_batch_iter`) many as one team, each with its lone run's result, and
 :class:`FormationEnv` steps one from the caller; all three drive one
 :class:`~.stepper.Stepper` with the runtime sensors of :mod:`.sensors`. A run's
-arrays and metadata are a :class:`SimResult`.
+arrays and metadata are a :class:`SimResult`. :class:`~.vector.VectorStepper` steps
+many runs as one team from the caller, each on its own clock (the vector environment's
+engine).
 """
 
 from __future__ import annotations
