@@ -35,8 +35,12 @@ def test_known_answers(backend, name, problem, expected):
 
 @pytest.mark.parametrize("backend", ALL)
 def test_backends_agree_with_exact_on_random_instances(backend):
-    """≥ 1,000 seeded instances: same optimum as exact within 1e-6, KKT residuals < 1e-6."""
-    be = make_backend(backend)
+    """≥ 1,000 seeded instances: same optimum as exact within 1e-6, KKT residuals < 1e-6.
+
+    Each instance gets a fresh backend, so that its verdict depends on its seed alone
+    (a backend that warm-starts would otherwise start from whichever instance Hypothesis
+    drew before, and the draws depend on the modules loaded).
+    """
     worst = {"dx": 0.0, "kkt": 0.0}
 
     @settings(max_examples=1000, derandomize=True, deadline=None, database=None,
@@ -47,7 +51,7 @@ def test_backends_agree_with_exact_on_random_instances(backend):
         ref = qf.qp.solve(prob, "exact", on_infeasible="none")
         assert ref.found, "random problems are feasible by construction"
         assert ref.kkt_residual() < 1e-9
-        res = qf.qp.solve_with(be, prob, on_infeasible="none")
+        res = qf.qp.solve_with(make_backend(backend), prob, on_infeasible="none")
         assert res.found
         dx = float(np.max(np.abs(res.x - ref.x)))
         kkt = res.kkt_residual()
