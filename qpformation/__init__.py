@@ -6,11 +6,12 @@ on one simulator.
 
 The front holds what a run needs: the model (graphs, constraints, worlds, robots,
 faults, sensing, the scenario), the three controllers, the simulator and its
-result, the step-by-step environment, and the errors users catch. The rest is in
-the layers, each a subpackage: :mod:`qpformation.model`, :mod:`qpformation.laws`,
-:mod:`qpformation.qp`, :mod:`qpformation.controllers`, :mod:`qpformation.sim`,
-:mod:`qpformation.analysis` (``qf.metrics``, ``qf.plot``),
-:mod:`qpformation.experiment`, :mod:`qpformation.envs`; every error and warning is in
+result, the low-level stepper (``FormationEnv``), and the errors users catch. The
+rest is in the layers, each a subpackage: :mod:`qpformation.model`,
+:mod:`qpformation.laws`, :mod:`qpformation.qp`, :mod:`qpformation.controllers`,
+:mod:`qpformation.sim`, :mod:`qpformation.analysis` (``qf.metrics``, ``qf.plot``),
+:mod:`qpformation.experiment`, :mod:`qpformation.envs` (``qf.envs``: the Gymnasium,
+vectorised and PettingZoo environments); every error and warning is in
 :mod:`qpformation.errors` and the built-in scenarios in ``qf.scenarios``.
 """
 

@@ -6,6 +6,7 @@ import pytest
 
 pytest.importorskip("gymnasium", reason="the 'envs' extra is not installed")
 
+from qpformation.bench import envs_  # noqa: E402
 from qpformation.bench.envs_ import bench_actions, env_rows  # noqa: E402
 from qpformation.cli import main  # noqa: E402
 
@@ -24,7 +25,8 @@ def test_env_rows_table():
     assert bench_actions(4).shape == (4, 3, 2)
 
 
-def test_bench_envs_flag_is_known():
-    with pytest.raises(SystemExit) as exc:
-        main(["bench", "--envs", "--no-such-flag"])
-    assert exc.value.code == 2
+def test_bench_envs_runs_the_env_rows(monkeypatch):
+    calls = []
+    monkeypatch.setattr(envs_, "main", lambda: calls.append("envs"))
+    assert main(["bench", "--envs"]) == 0
+    assert calls == ["envs"]
