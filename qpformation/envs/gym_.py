@@ -17,14 +17,12 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from ..analysis.frames import TeamFrame, TeamWindow
 from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import InvalidInputError, ResetNeededError, RunEndedError
-from ..laws import team_terms
 from ..model.scenario import Scenario
 from ..sim.result import SimResult
 from ..sim.stepped import FormationEnv
-from .task import Task, checked_actions, scenario_of, shield_of
+from .task import Task, TeamRendering, checked_actions, scenario_of, shield_of
 
 __all__ = ["RENDER_MODES", "FormationGymEnv"]
 
@@ -138,8 +136,7 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
                                             dtype=np.float64)
         self._started = False
         self._ended = False
-        self._frame: TeamFrame | None = None
-        self._window: TeamWindow | None = None
+        self._pictures = TeamRendering(sc, gain, float(self.metadata["render_fps"]))
 
     # -- the episode ------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -227,29 +224,12 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
             return None
         if not self._started:
             raise ResetNeededError("FormationGymEnv.render: call reset() first")
-        frame = self._draw()
+        frame = self._pictures.draw(self.stepper)
         if self.render_mode == "rgb_array":
             return frame
-        if self._window is None:
-            self._window = TeamWindow(fps=float(self.metadata["render_fps"]))
-        self._window.show(frame)
+        self._pictures.show(frame)
         return None
-
-    def _draw(self) -> NDArray[np.uint8]:
-        st = self.stepper
-        if self._frame is None:
-            self._frame = TeamFrame(self.scenario)
-        q = st.positions
-        modes = team_terms(self.network, st.views, self.gain).modes
-        names = self.scenario.robot.state_names
-        heads = st.state[:, names.index("theta")] if "theta" in names else None
-        return self._frame.draw(q, modes, self.network.constraint_values(q), st.t, heads)
 
     def close(self) -> None:
         """Release the figure and close the window (again: nothing)."""
-        if self._frame is not None:
-            self._frame.close()
-            self._frame = None
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        self._pictures.close()

@@ -15,15 +15,13 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from .. import _validate as v
-from ..analysis.frames import TeamFrame, TeamWindow
 from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import InvalidInputError, InvalidTypeError, RunEndedError
-from ..laws import team_terms
 from ..model.scenario import Scenario
 from ..model.views import Views
 from ..sim.stepped import FormationEnv
 from .gym_ import RENDER_MODES, check_render_mode
-from .task import Task, shield_of
+from .task import Task, TeamRendering, shield_of
 
 __all__ = ["FormationParallelEnv", "default_reward", "parallel_env"]
 
@@ -101,8 +99,7 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._act_spaces = {r: spaces.Box(-float(v), float(v), shape=(2,), dtype=np.float64)
                             for r, v in zip(net.robots, net.max_speeds)}
         self._goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
-        self._frame: TeamFrame | None = None
-        self._window: TeamWindow | None = None
+        self._pictures = TeamRendering(scenario, gain, 1.0 / scenario.dt)
 
     # -- spaces -----------------------------------------------------------------------
     def observation_space(self, agent: str) -> spaces.Box:
@@ -219,29 +216,15 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         """
         if self.render_mode is None:
             return None
-        st = self.env
-        if self._frame is None:
-            self._frame = TeamFrame(self.scenario)
-        q = st.positions
-        modes = team_terms(self.network, st.views, self.gain).modes
-        names = self.scenario.robot.state_names
-        heads = st.state[:, names.index("theta")] if "theta" in names else None
-        frame = self._frame.draw(q, modes, self.network.constraint_values(q), st.t, heads)
+        frame = self._pictures.draw(self.env)
         if self.render_mode == "rgb_array":
             return frame
-        if self._window is None:
-            self._window = TeamWindow(fps=1.0 / self.scenario.dt)
-        self._window.show(frame)
+        self._pictures.show(frame)
         return None
 
     def close(self) -> None:
         """Release the figure and close the window (again: nothing)."""
-        if self._frame is not None:
-            self._frame.close()
-            self._frame = None
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        self._pictures.close()
 
 
 def parallel_env(scenario: Scenario, shield: str | QPSafetyFilter | None = "sampled",

@@ -50,15 +50,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
+from ..analysis.frames import TeamFrame, TeamWindow
 from ..controllers.qp_filter import QPSafetyFilter
 from ..errors import InvalidInputError, InvalidTypeError, QPFormationError
+from ..laws import team_terms
 from ..model import guards, library
 from ..model.network import Network
 from ..model.scenario import Scenario
 from ..model.views import Views
 
-__all__ = ["FRAMES", "SCENARIOS", "SHIELDS", "Task", "checked_actions", "scenario_of",
-           "shield_of", "slot_count"]
+__all__ = ["FRAMES", "SCENARIOS", "SHIELDS", "Task", "TeamRendering", "checked_actions",
+           "scenario_of", "shield_of", "slot_count"]
 
 FloatArray = NDArray[np.float64]
 #: The frames an observation can be given in.
@@ -344,3 +346,44 @@ def shield_of(shield: Any, gain: Any, where: str) -> QPSafetyFilter | None:
                                 f"QPSafetyFilter, got {shield!r}")
     return None if shield is None else QPSafetyFilter(gain=gain, backend="exact",
                                                       safety=shield)
+
+
+class TeamRendering:
+    """The pictures of one environment's team: its frame, drawn on demand, and its window.
+
+    Shared by the Gymnasium and the PettingZoo environment, so both draw alike:
+    :meth:`draw` is the team at the stepper's current sample (robots coloured by their
+    mode under ``gain``, constraint edges coloured by ``g``, headings where the model
+    has them), :meth:`show` puts a frame in a window (``render_mode="human"``) shown
+    ``fps`` times per second of simulated time, :meth:`close` releases both.
+    """
+
+    def __init__(self, scenario: Scenario, gain: float, fps: float):
+        self.scenario, self.gain, self.fps = scenario, float(gain), float(fps)
+        self._frame: TeamFrame | None = None
+        self._window: TeamWindow | None = None
+
+    def draw(self, stepper: Any) -> NDArray[np.uint8]:
+        """The team at ``stepper``'s (a :class:`~qpformation.FormationEnv`) sample."""
+        if self._frame is None:
+            self._frame = TeamFrame(self.scenario)
+        net = self.scenario.network
+        q = stepper.positions
+        modes = team_terms(net, stepper.views, self.gain).modes
+        return self._frame.draw(q, modes, net.constraint_values(q), stepper.t,
+                                stepper.headings)
+
+    def show(self, frame: NDArray[np.uint8]) -> None:
+        """Show ``frame`` in the window, opening it the first time."""
+        if self._window is None:
+            self._window = TeamWindow(fps=self.fps)
+        self._window.show(frame)
+
+    def close(self) -> None:
+        """Release the figure and close the window (again: nothing)."""
+        if self._frame is not None:
+            self._frame.close()
+            self._frame = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
