@@ -23,13 +23,20 @@ EXPERIMENTS = sorted(SHIPPED_DIR.glob("*.toml"))
 
 
 def _first_divergence(run: qf.SimResult) -> int:
-    """The first sample at which a robot has two active constraints or is UNSAFE."""
+    """The first sample at which a robot has two active constraints or is UNSAFE.
+
+    Active in the true positions, or, for the filter's run, in the robot's own views
+    (with noisy sensing the two differ): the filter's QP then has more than one
+    constraint row beside the positivity row (``info["rows"] >= 3``).
+    """
     active = run.constraint_values >= run.delta
     n = len(run.robots)
     count = np.zeros((len(run.t), n), dtype=int)
     for e, j in enumerate(run.target):
         count[:, j] += active[:, e]
     bad = (count >= 2).any(axis=1) | (run.modes == qf.Mode.UNSAFE).any(axis=1)
+    if "rows" in run.info:
+        bad |= (np.asarray(run.info["rows"]) >= 3).any(axis=1)
     hit = np.flatnonzero(bad)
     return int(hit[0]) if len(hit) else len(run.t) - 1
 
