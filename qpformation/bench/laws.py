@@ -49,6 +49,7 @@ from ..sim.batch import simulate_batch_iter
 from ..sim.result import SimResult
 from ..sim.run import simulate
 from . import qp as benchmarks
+from .costs import cost_rows, load_average
 from .scale import first_run_row, graphs_row, memory_row
 from .timing import time_call
 
@@ -286,9 +287,11 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
          qp: bool = True, batch: bool = False, scale: bool = False) -> list[dict[str, Any]]:
     """Run the benchmarks, print their tables and return every row.
 
-    ``batch=True``: only the batch sweeps (:func:`batch_rows`, the closed-form law and
-    the ``exact`` QP filter): 1,000 instances with perfect sensing, and 200 with
-    :data:`NOISY` sensing. ``scale=True``: only the rows at scale (:mod:`.scale`).
+    ``batch=True``: only the batch rows: the cost of a batched Monte Carlo phase by
+    phase (:func:`~qpformation.bench.costs.cost_rows`), then the batch sweeps
+    (:func:`batch_rows`, the closed-form law and the ``exact`` QP filter): 1,000
+    instances with perfect sensing, and 200 with :data:`NOISY` sensing.
+    ``scale=True``: only the rows at scale (:mod:`.scale`).
     """
     if scale:
         srows = [graphs_row(), memory_row(), first_run_row()]
@@ -296,9 +299,12 @@ def main(sizes: Sequence[int] = (10, 100, 1000, 10000), repeats: int | None = No
             print_rows([r], f"{r.pop('row')}:")
         return srows
     if batch:
+        crows = cost_rows()
+        print_rows(crows, "the cost of one robot-step of a batched Monte Carlo, phase by phase "
+                          f"(montecarlo, first 200 instances; load {load_average()}):")
         brows = batch_rows() + batch_rows(200, sensing=NOISY)
         print_rows(brows, "one sweep, one by one and batched (wall time of the whole sweep):")
-        return brows
+        return crows + brows
     rows = closed_form_rows(sizes, repeats)
     print_rows(rows, "closed-form law and simulator (median per step):")
     nrows = navigation_rows()

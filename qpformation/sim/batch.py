@@ -329,11 +329,13 @@ def _run_chunk(chunk: list[_Item], controller: Controller, bar: Any
               slice(int(edge0[j]), int(edge0[j + 1]))) for j, sc in enumerate(scs)]
     arrays = {f.name: getattr(rec, f.name) for f in fields(rec)}
     info = arrays.pop("info")
+    spent = arrays.pop("spent")
     del rec
     split = {name: _split(arrays, name, parts) for name in list(arrays)}
     infos = _split_info(info, parts, n, m)
     B = len(chunk)
-    timing = {"setup": (t_loop - t_setup) / B, "loop": (t_done - t_loop) / B, "batch": B}
+    timing = {"setup": (t_loop - t_setup) / B, "loop": (t_done - t_loop) / B, "batch": B,
+              **{phase: took / B for phase, took in spent.items()}}
     out = []
     for j, (it, sc) in enumerate(zip(chunk, scs)):
         last = sc.steps
@@ -465,7 +467,9 @@ def simulate_batch(scenarios: Sequence[Scenario], controller: Controller, *,
         In the order of ``scenarios``. Result ``j`` equals
         ``simulate(scenarios[j], controller, seed=seeds[j])``; ``meta`` too, except
         ``meta["timing"]``, which holds the chunk's set-up and loop wall times [s]
-        divided by its number of scenarios (``"batch"``), and ``control_time``, the
+        and the loop's phases (``"sensing"``, ``"control"``, ``"stepper"``, as
+        :func:`~qpformation.simulate`) divided by its number of scenarios
+        (``"batch"``), and ``control_time``, the
         union's controller time per step [s] divided likewise. The list holds every
         trajectory: for sweeps too large for that, use :func:`simulate_batch_iter`.
 

@@ -107,8 +107,10 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     Returns
     -------
     SimResult
-        ``meta["timing"]`` holds the wall times [s] of the set-up (``"setup"``) and
-        of the step loop (``"loop"``).
+        ``meta["timing"]`` holds the wall times [s] of the set-up (``"setup"``), of
+        the step loop (``"loop"``) and of three phases of the loop: the sensor
+        (``"sensing"``), ``controller.compute`` (``"control"``) and the faults and
+        robot model (``"stepper"``); the rest of the loop is the recording.
 
     See Also
     --------
@@ -132,5 +134,6 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
         if bar is not None:
             bar.close()
     t_done = time.perf_counter()
-    return make_result(scenario, controller, seed, stepper.record(),
-                   {"setup": t_loop - t_setup, "loop": t_done - t_loop})
+    rec = stepper.record()
+    return make_result(scenario, controller, seed, rec,
+                       {"setup": t_loop - t_setup, "loop": t_done - t_loop, **rec.spent})

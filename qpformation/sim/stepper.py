@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,6 +40,11 @@ class Record:
     limited: NDArray[np.bool_]
     ctime: FloatArray
     info: dict[str, NDArray[Any]]
+    #: Wall time [s] spent in each phase of the loop: ``"sensing"`` (the sensor's
+    #: ``observe``), ``"control"`` (``controller.compute``, as ``ctime``) and
+    #: ``"stepper"`` (the faults and the robot model's step); the rest of the loop is
+    #: the recording and the checks.
+    spent: dict[str, float] = field(default_factory=dict)
 
 
 class FaultPlan:
@@ -152,6 +157,7 @@ class Stepper:
         self.limited = np.zeros((T, n), dtype=bool)
         self.ctime = np.empty(T)
         self.info: dict[str, NDArray[Any]] = {}
+        self.spent = {"sensing": 0.0, "control": 0.0, "stepper": 0.0}
         names = tuple(model.state_names)
         self.theta = names.index("theta") if "theta" in names else None
         self.every = isinstance(exact, (bool, np.bool_))
@@ -171,7 +177,9 @@ class Stepper:
 
         A robot's own heading (``Views.heading``) is its state's ``theta``, exact.
         """
+        t0 = time.perf_counter()
         views = self.sensor.observe(float(self.t[self.k]), self.state[:, :2])
+        self.spent["sensing"] += time.perf_counter() - t0
         if self.theta is not None and getattr(views, "heading", False) is None:
             views = replace(views, heading=self.state[:, self.theta])
         return views
@@ -188,7 +196,8 @@ class Stepper:
         t0 = time.perf_counter()
         out = (self.controller.compute(net, views) if nominal is None
                else self.controller.compute(net, views, nominal=nominal))
-        self.ctime[k] = time.perf_counter() - t0
+        self.ctime[k] = took = time.perf_counter() - t0
+        self.spent["control"] += took
         guards.check_step(net, t, out.u, q)          # a NaN is named where it appears
         self.positions[k] = q
         self.states[k] = state
@@ -207,8 +216,10 @@ class Stepper:
                 arr = info[key] = np.zeros((len(self.t),) + val.shape, dtype=val.dtype)
             arr[k] = val
         if k < self.steps:
+            t0 = time.perf_counter()
             self.faults.apply(k, t, self.factor[k])
             st = self.model.step(state, out.u, self.dt, self.factor[k])
+            self.spent["stepper"] += time.perf_counter() - t0
             self.state = st.state
             self.velocities[k] = st.velocity
             self.inputs[k] = st.inputs
@@ -222,13 +233,13 @@ class Stepper:
         if k == len(self.t):
             return Record(self.t, self.positions, self.commands, self.velocities, self.modes,
                            self.alpha, self.gvals, self.factor, self.states, self.inputs,
-                           self.limited, self.ctime, self.info)
+                           self.limited, self.ctime, self.info, dict(self.spent))
         return Record(self.t[:k].copy(), self.positions[:k].copy(), self.commands[:k].copy(),
                        self.velocities[:k].copy(), self.modes[:k].copy(),
                        self.alpha[:k].copy(), self.gvals[:k].copy(), self.factor[:k].copy(),
                        self.states[:k].copy(), self.inputs[:k].copy(),
                        self.limited[:k].copy(), self.ctime[:k].copy(),
-                       {key: a[:k].copy() for key, a in self.info.items()})
+                       {key: a[:k].copy() for key, a in self.info.items()}, dict(self.spent))
 
 
 def step_loop(net: Network, model: RobotModel, sensor: Any, controller: Controller,
