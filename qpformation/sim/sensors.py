@@ -266,8 +266,23 @@ class _SensorUnion:
         self.any_sloped = bool(self.sloped.any())
         self.noisy = bool(self.any_sloped or (self.noise_std > 0).any())
         self.lossy = bool((self.loss > 0).any())
-        self.still = [np.zeros((len(sn.observed), 2)) for sn in self.sensors]
-        self.every = [np.ones(len(sn.observed), dtype=bool) for sn in self.sensors]
+        # each run's draws go straight into one buffer per kind, at its own rows (the
+        # rows of a run that does not draw stay 0: no noise, and a uniform of 0 is kept
+        # at a loss probability of 0); the scale is applied to the whole buffer at once
+        spans, start = [], 0
+        for sn in self.sensors:
+            rows = len(sn.observed)
+            spans.append((sn, start, start + sn.forward, start + rows))
+            start += rows
+        self.draw_noise = [(sn.rng, sn.rng_reverse, slice(a, f), slice(f, b))
+                           for sn, a, f, b in spans
+                           if sn.noise_per_metre != 0 or sn.noise_std > 0]
+        self.draw_loss = [(sn.rng, sn.rng_reverse, slice(a, f), slice(f, b))
+                          for sn, a, f, b in spans if sn.loss > 0]
+        # a sloped run draws N(0, 1) and is scaled by its sigma; a flat one by its std
+        self.scale = np.where(self.sloped, 1.0, self.noise_std)[:, None]
+        self.noise = np.zeros((base, 2))
+        self.uniform = np.zeros(base)
         gain = np.array([sn.gain for sn in self.sensors])
         gains = (np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)]),
                  np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)]))
@@ -311,18 +326,14 @@ class _SensorUnion:
         if self.limited or self.any_sloped:
             distance = np.linalg.norm(content - then[self.observer], axis=1)
         if self.noisy:
-            draws = []
-            for sn, still in zip(self.sensors, self.still):   # each run's own streams
-                fw, rows = sn.forward, len(sn.observed)
-                if sn.noise_per_metre != 0:
-                    draws.append(sn.rng.normal(0.0, 1.0, size=(fw, 2)))
-                    draws.append(sn.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)))
-                elif sn.noise_std > 0:
-                    draws.append(sn.rng.normal(0.0, sn.noise_std, size=(fw, 2)))
-                    draws.append(sn.rng_reverse.normal(0.0, sn.noise_std, size=(rows - fw, 2)))
-                else:
-                    draws.append(still)
-            noise = np.concatenate(draws)
+            noise = self.noise
+            for forward, reverse, fw, rv in self.draw_noise:   # each run's own streams
+                forward.standard_normal(out=noise[fw])
+                reverse.standard_normal(out=noise[rv])
+            # N(0, std) as numpy's normal(0, std) draws it, to the bit: 0 + std · z
+            # from the same standard normal draws
+            noise = noise * self.scale
+            noise += 0.0
             if distance is not None and self.any_sloped:
                 sigma = np.maximum(self.noise_std + self.noise_per_metre * distance,
                                    0.0)[:, None]
@@ -336,15 +347,11 @@ class _SensorUnion:
             if distance is not None and self.limited:
                 received &= distance <= self.range          # beyond the range: not seen
             if self.lossy:
-                kept = []
-                for sn, every in zip(self.sensors, self.every):
-                    fw, rows = sn.forward, len(sn.observed)
-                    if sn.loss > 0:
-                        kept.append(sn.rng.random(fw) >= sn.loss)
-                        kept.append(sn.rng_reverse.random(rows - fw) >= sn.loss)
-                    else:
-                        kept.append(every)
-                received &= np.concatenate(kept)
+                uniform = self.uniform
+                for forward, reverse, fw, rv in self.draw_loss:
+                    forward.random(out=uniform[fw])
+                    reverse.random(out=uniform[rv])
+                received &= uniform >= self.loss
             if self.mute.any:
                 received &= ~self.mute(t)[self.observed]
             if self.frozen.any:
