@@ -46,7 +46,7 @@ __all__ = ["INFO_BYTES", "MEMORY_BUDGET", "chunk_bytes", "concat_views", "simula
 FloatArray = NDArray[np.float64]
 
 #: Bytes of recording one chunk may take, splitting included, when ``batch_size`` is
-#: not given (512 MiB).
+#: not given (512 MiB; the peak is about the recording, :func:`chunk_bytes`).
 MEMORY_BUDGET = 512 * 2**20
 #: Bytes per robot and step allowed for the controller's ``info`` arrays in the
 #: estimate of :func:`chunk_bytes` (the QP filter's take 13).
@@ -68,7 +68,9 @@ def chunk_bytes(scenario: Scenario, samples: int | None = None) -> int:
     The recording of ``samples`` (default ``scenario.steps + 1``) samples of every
     per-robot array (positions, commands, velocities, modes, ``α``, speed factors,
     states, inputs, limits, and :data:`INFO_BYTES` for the controller's facts) and of
-    the constraint values, twice: the chunk's arrays and the results split from them.
+    the constraint values, once: the chunk's arrays are split into the results array
+    by array, each freed once split, so the peak is the recording and one array's
+    pieces.
 
     Parameters
     ----------
@@ -81,7 +83,7 @@ def chunk_bytes(scenario: Scenario, samples: int | None = None) -> int:
     k = len(scenario.robot.input_names)
     per_robot = 3 * 16 + 1 + 8 + 8 + 8 * s + 8 * k + 1 + INFO_BYTES
     net = scenario.network
-    return 2 * T * (net.n * per_robot + net.m * 8)
+    return T * (net.n * per_robot + net.m * 8)
 
 
 def _sensing_key(scenario: Scenario) -> tuple[str, Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tracemalloc
 import warnings
 
 import numpy as np
@@ -161,10 +162,25 @@ def test_iterator_yields_each_index_once_and_memory_budget_chunks() -> None:
 def test_chunk_bytes_bounds_ten_thousand_instances_of_thirty_robots() -> None:
     sc = tree(0, 30, 60.0)
     per = qb.chunk_bytes(sc)
-    assert per == 2 * 1201 * (30 * (3 * 16 + 1 + 8 + 8 + 16 + 16 + 1 + qb.INFO_BYTES) + 29 * 8)
+    assert per == 1201 * (30 * (3 * 16 + 1 + 8 + 8 + 16 + 16 + 1 + qb.INFO_BYTES) + 29 * 8)
     chunks = qb._chunks([qb._Item(j, sc, 0) for j in range(10_000)], None, qb.MEMORY_BUDGET)
     assert max(len(c) for c in chunks) * per <= qb.MEMORY_BUDGET
     assert sum(len(c) for c in chunks) == 10_000
+
+
+def test_a_chunk_takes_about_its_estimated_recording_at_its_peak() -> None:
+    # the split frees each of the chunk's arrays once split: the peak is about the
+    # recording once (chunk_bytes), not the recording and every result beside it
+    scs = [tree(k, 30, 10.0) for k in range(20)]
+    estimate = sum(qb.chunk_bytes(sc) for sc in scs)
+    tracemalloc.start()
+    try:
+        for _, res in qf.simulate_batch_iter(scs, qf.ClosedFormSwitching(), batch_size=20):
+            del res
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= 1.25 * estimate
 
 
 def test_same_scenario_with_other_seeds() -> None:
