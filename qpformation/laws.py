@@ -74,7 +74,7 @@ def team_terms(network: Network, views: Any, gain: float, feedforward: bool = Fa
     own = views.own
     grad_phi = gradients(own, views.leader, net.offset, net.goal, net.is_lead,
                          net.navigation)
-    g, grad_s, grad_t = net.evaluate(views.source, own[net.target])
+    g, grad_s, grad_t = net.evaluate(views.source, own.take(net.target, axis=0))
     modes, active = classify(g, net.delta, net.target, net.n)
     u_nom = -gain * grad_phi                                                # eq. 3
     if feedforward and views.leader_velocity is not None:

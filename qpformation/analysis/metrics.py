@@ -81,9 +81,9 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
         critical = result.modes[k] == Mode.CRITICAL
         if not critical.any():
             continue
-        g, _, grad_g = net.evaluate(q[net.source], q[net.target])
+        g, _, grad_g = net.evaluate(q.take(net.source, axis=0), q.take(net.target, axis=0))
         best = nearest_active(g, g >= net.delta, net.target, net.n)
-        gstar = np.where((best >= 0)[:, None], grad_g[np.maximum(best, 0)], 0.0)
+        gstar = np.where((best >= 0)[:, None], grad_g.take(np.maximum(best, 0), axis=0), 0.0)
         dot = np.einsum("ij,ij->i", grad_phi[k], gstar)
         pp = np.einsum("ij,ij->i", grad_phi[k], grad_phi[k])
         bound = np.where(dot < 0, pp / np.where(dot < 0, -dot, 1.0), np.inf)       # eq. 6

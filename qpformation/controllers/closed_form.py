@@ -141,7 +141,7 @@ class ClosedFormSwitching:
             gstar = sum_g
         else:
             best = nearest_active(g, active, net.target, n)
-            gstar = np.where((best >= 0)[:, None], grad_g[np.maximum(best, 0)], 0.0)
+            gstar = np.where((best >= 0)[:, None], grad_g.take(np.maximum(best, 0), axis=0), 0.0)
         dot = np.einsum("ij,ij->i", grad_phi, gstar)
         if self.alpha == "minimal":
             gg = np.einsum("ij,ij->i", gstar, gstar)

@@ -344,7 +344,7 @@ class QPSafetyFilter:
             alpha[rows] = np.where(batch.modes == _CRITICAL,
                                    batch.nearest_dual(sol.z) / opts.gain, np.nan)
             deviation[rows] = motion_deviation(
-                x, reference[rows], speed if np.ndim(speed) == 0 else speed[rows])
+                x, reference.take(rows, axis=0), speed if np.ndim(speed) == 0 else speed[rows])
         info = step_info(status, nrows, stime, deviation, scale)
         return ControlOutput(u, terms.modes, alpha, terms.g, terms.active, info)
 

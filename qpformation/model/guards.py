@@ -62,9 +62,9 @@ def check_finite(values: Any, names: Sequence[str], t: float, quantity: str,
         Naming the row, the time and the values.
     """
     arr = np.asarray(values, dtype=float).reshape(len(names), -1)
-    ok = np.isfinite(arr).all(axis=1)
-    if ok.all():
+    if np.isfinite(arr).all():                   # the usual case, in one flat pass
         return
+    ok = np.isfinite(arr).all(axis=1)
     i = int(np.flatnonzero(~ok)[0])
     more = int(np.count_nonzero(~ok)) - 1
     also = f" (and {more} more {kind}s)" if more else ""

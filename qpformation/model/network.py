@@ -342,14 +342,15 @@ class Network:
         if np.shape(positions) != (self.n, 2):
             raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
                                     f"got {np.shape(positions)}")
-        return self.evaluate(positions[self.source], positions[self.target])[0]
+        q = np.asarray(positions)
+        return self.evaluate(q.take(self.source, axis=0), q.take(self.target, axis=0))[0]
 
     def setpoints(self, positions: FloatArray) -> FloatArray:
         """Each robot's set-point (n, 2) [m] given the true positions (the lead's is its goal)."""
         if np.shape(positions) != (self.n, 2):
             raise InvalidInputError(f"positions must have shape ({self.n}, 2), "
                                     f"got {np.shape(positions)}")
-        sp = positions[self.leader] + self.offset
+        sp = np.asarray(positions).take(self.leader, axis=0) + self.offset
         sp[self.is_lead] = self.goal
         return sp
 

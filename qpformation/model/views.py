@@ -104,7 +104,10 @@ def perfect_views(network: Network, positions: FloatArray, t: float = 0.0,
     """
     lv = sv = None
     if velocities is not None:
-        lv = velocities[network.leader]
-        sv = velocities[network.source]
-    return Views(float(t), positions, positions[network.leader], positions[network.source],
-                 lv, sv, positions[network.target], heading=headings)
+        vel = np.asarray(velocities)
+        lv = vel.take(network.leader, axis=0)
+        sv = vel.take(network.source, axis=0)
+    q = np.asarray(positions)
+    return Views(float(t), positions, q.take(network.leader, axis=0),
+                 q.take(network.source, axis=0), lv, sv, q.take(network.target, axis=0),
+                 heading=headings)

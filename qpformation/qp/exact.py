@@ -202,7 +202,7 @@ def project_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray
         return x, z, found
     # two rows (j, l): their vertex, λ = M⁻ᵀ (u0 − x) ≥ 0
     J, L = _pairs(R)
-    gxs, gys, hs = gx[rest], gy[rest], h[rest]
+    gxs, gys, hs = gx.take(rest, axis=0), gy.take(rest, axis=0), h.take(rest, axis=0)
     ts = tolT[:, rest].T
     a1x, a1y, a2x, a2y = gxs[:, J], gys[:, J], gxs[:, L], gys[:, L]
     b1, b2 = hs[:, J], hs[:, L]
@@ -326,10 +326,12 @@ def _split_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray,
     x = np.empty((k, 2))
     z = np.zeros((k, g))
     found = np.empty(k, dtype=bool)
-    xn, zn, fn = project_xy(u0[nr], gx[nr][:, cols], gy[nr][:, cols], h[nr][:, cols])
+    xn, zn, fn = project_xy(u0.take(nr, axis=0), gx.take(nr, axis=0)[:, cols],
+                            gy.take(nr, axis=0)[:, cols], h.take(nr, axis=0)[:, cols])
     x[nr], found[nr] = xn, fn
     z[nr[:, None], cols] = zn
-    xw, zw, fw = project_xy(u0[wr], gx[wr], gy[wr], h[wr])
+    xw, zw, fw = project_xy(u0.take(wr, axis=0), gx.take(wr, axis=0), gy.take(wr, axis=0),
+                            h.take(wr, axis=0))
     x[wr], z[wr], found[wr] = xw, zw, fw
     return x, z, found
 

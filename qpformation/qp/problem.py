@@ -319,18 +319,21 @@ class QPBatch:
     def take(self, which: IntArray) -> QPBatch:
         """The batch of the robots ``which`` (batch indices) alone."""
         w = np.asarray(which, dtype=np.intp)
+
+        def pick(a: Any) -> Any:          # a[w]: take is much faster on rows of pairs
+            return None if a is None else a.take(w, axis=0)
+
         rows = self.sampled
         if rows is not None:
-            rows = replace(rows, bound=rows.bound[w], curvature=rows.curvature[w],
-                           grad_error=None if rows.grad_error is None else rows.grad_error[w],
+            rows = replace(rows, bound=pick(rows.bound), curvature=pick(rows.curvature),
+                           grad_error=pick(rows.grad_error),
                            cones=None if rows.cones is None
-                           else tuple(c[w] for c in rows.cones),  # type: ignore[arg-type]
+                           else tuple(pick(c) for c in rows.cones),  # type: ignore[arg-type]
                            )
-        return QPBatch(self.rows_of[w], self.u_nom[w], self.gx[w], self.gy[w], self.h[w],
-                       self.kinds[w], self.edges[w], self.gval[w],
-                       None if self.source_side is None else self.source_side[w],
-                       self.modes[w], None if self.P is None else self.P[w], rows,
-                       None if self.counts is None else self.counts[w])
+        return QPBatch(pick(self.rows_of), pick(self.u_nom), pick(self.gx), pick(self.gy),
+                       pick(self.h), pick(self.kinds), pick(self.edges), pick(self.gval),
+                       pick(self.source_side), pick(self.modes), pick(self.P), rows,
+                       pick(self.counts))
 
     @staticmethod
     def stack(parts: list[QPBatch]) -> QPBatch:

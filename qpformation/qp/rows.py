@@ -218,7 +218,7 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             raise InvalidInputError("the sampled rows need dt and views with each "
                                     "source's view of its target (Views.target)")
         own = views.own
-        g_s, grad_ss, grad_st = net.evaluate(own[net.source], views.target)
+        g_s, grad_ss, grad_st = net.evaluate(own.take(net.source, axis=0), views.target)
         gval = np.concatenate([terms.g, g_s])
         nx = np.concatenate([terms.grad_target[:, 0], grad_ss[:, 0]])
         ny = np.concatenate([terms.grad_target[:, 1], grad_ss[:, 1]])
@@ -259,7 +259,8 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
                       float(np.abs(views.target).max(initial=0.0)))
 
         def coords() -> FloatArray:                # each row's largest coordinate [m]
-            ps, pt = np.abs(own[net.source]).max(axis=1), np.abs(own[net.target]).max(axis=1)
+            ps = np.abs(own.take(net.source, axis=0)).max(axis=1)
+            pt = np.abs(own.take(net.target, axis=0)).max(axis=1)
             ss, st = np.abs(views.source).max(axis=1), np.abs(views.target).max(axis=1)
             return np.concatenate([np.maximum(pt, ss), np.maximum(ps, st)])
 
@@ -306,8 +307,9 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
     if opts.safety == "sampled":
         side = np.zeros((k, width), dtype=bool)
         side[slot, rank] = chosen >= m
+    robots = np.asarray(robots, dtype=np.intp)
     modes = terms.modes[robots]
-    gp = terms.grad_phi[robots]
+    gp = terms.grad_phi.take(robots, axis=0)
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))
     pos = (modes == _CRITICAL) & (norm > EPS_GRAD) & (counts > 0)
     scale = pos / np.where(pos, norm, 1.0)
@@ -330,12 +332,12 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             lam[slot, rank] = sampled[2][chosen]
         cones = None
         if cone is not None:
-            rb = np.asarray(robots)
+            rb = robots
             cones = (plan.motion.steers[rb], cone[0][rb], cone[1][rb],  # type: ignore[union-attr]
                      cone[2][rb])
         rows_sampled = SampledRows(bnd, cv, float(dt), lam, cones,   # type: ignore[arg-type]
                                    u0)
-    return QPBatch(np.asarray(robots, dtype=np.intp), u0[robots], gx, gy, h, kinds, edges,
+    return QPBatch(robots, u0.take(robots, axis=0), gx, gy, h, kinds, edges,
                    gfull, side, modes, None, rows_sampled, counts)
 
 

@@ -94,10 +94,11 @@ class _PerfectSensor:
         self.fd = _FiniteDifference(dt)
 
     def observe(self, t: float, positions: FloatArray) -> Views:
-        leader = positions[self.net.leader]
-        source = positions[self.net.source]
+        leader = positions.take(self.net.leader, axis=0)
+        source = positions.take(self.net.source, axis=0)
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
+        return Views(t, positions, leader, source, lv, sv,
+                     positions.take(self.net.target, axis=0))
 
 
 
@@ -321,10 +322,10 @@ class _SensorUnion:
     def observe(self, t: float, positions: FloatArray) -> Views:
         """The union's views at ``t`` [s] (called once per control step, in order)."""
         then = self._delayed(positions)
-        content = then[self.observed]
+        content = then.take(self.observed, axis=0)
         distance = None
         if self.limited or self.any_sloped:
-            distance = np.linalg.norm(content - then[self.observer], axis=1)
+            distance = np.linalg.norm(content - then.take(self.observer, axis=0), axis=1)
         if self.noisy:
             noise = self.noise
             for forward, reverse, fw, rv in self.draw_noise:   # each run's own streams
@@ -353,19 +354,40 @@ class _SensorUnion:
                     reverse.random(out=uniform[rv])
                 received &= uniform >= self.loss
             if self.mute.any:
-                received &= ~self.mute(t)[self.observed]
+                received &= ~self.mute(t).take(self.observed)
             if self.frozen.any:
-                received &= ~self.frozen(t)[self.observer]
-            self.held[received] = content[received]
+                received &= ~self.frozen(t).take(self.observer)
+            _assign_rows(self.held, content, received)
             fresh = received | ~self.is_message
         self.k += 1
-        leader = self.held[self.lrows].copy()            # copies: held keeps the messages
+        held = self.held                                  # copies: held keeps the messages
+        leader = _rows(held, self.lrows)
         leader[self.lead] = positions[self.lead]
-        source = self.held[self.srows].copy()
+        source = _rows(held, self.srows)
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, self.held[self.trows].copy(),
-                     fresh[self.lrows].copy(), fresh[self.srows].copy(),
-                     fresh[self.trows].copy())
+        return Views(t, positions, leader, source, lv, sv, _rows(held, self.trows),
+                     _rows(fresh, self.lrows), _rows(fresh, self.srows),
+                     _rows(fresh, self.trows))
+
+
+def _rows(a: NDArray[Any], rows: Any) -> NDArray[Any]:
+    """A copy of the rows ``rows`` (an index array or a slice) of ``a``.
+
+    ``take`` along the first axis: the same values as ``a[rows]``, without fancy
+    indexing's cost on arrays of pairs.
+    """
+    if isinstance(rows, slice):
+        return a[rows].copy()
+    return a.take(rows, axis=0)
+
+
+def _assign_rows(dst: FloatArray, src: FloatArray, mask: NDArray[np.bool_]) -> None:
+    """``dst[mask] = src[mask]`` for C-contiguous arrays (k, 2) of float64.
+
+    Each row is moved as one 16-byte complex item: the same bytes, in one 1-D
+    masked copy instead of a masked copy of pairs.
+    """
+    dst.view(np.complex128).reshape(-1)[mask] = src.view(np.complex128).reshape(-1)[mask]
 
 
 def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
