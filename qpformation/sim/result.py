@@ -201,18 +201,20 @@ class SimResult:
         q = self.positions
         is_lead = np.zeros(len(self.robots), dtype=bool)
         is_lead[self.lead] = True
-        return gradients(q, q[:, self.leader], self.offset, self.goal, is_lead,
-                         (self.navigation,))
+        return gradients(q, q.take(np.asarray(self.leader), axis=1), self.offset, self.goal,
+                         is_lead, (self.navigation,))
 
     def setpoints(self) -> FloatArray:
         """Each robot's set-point over time (T, n, 2) [m] (the lead's: its goal)."""
-        sp = self.positions[:, self.leader] + self.offset
+        # take along the robots' axis: the same values as [:, leader], far faster
+        sp = self.positions.take(np.asarray(self.leader), axis=1) + self.offset
         sp[:, self.lead] = self.goal
         return sp
 
     def edge_distances(self) -> FloatArray:
         """Distance between the two robots of every constraint edge (T, m) [m]."""
-        d = self.positions[:, self.target] - self.positions[:, self.source]
+        q = self.positions
+        d = q.take(np.asarray(self.target), axis=1) - q.take(np.asarray(self.source), axis=1)
         return np.asarray(np.linalg.norm(d, axis=-1))
 
     @checked_arguments
