@@ -94,10 +94,11 @@ class _PerfectSensor:
         self.fd = _FiniteDifference(dt)
 
     def observe(self, t: float, positions: FloatArray) -> Views:
-        leader = positions[self.net.leader]
-        source = positions[self.net.source]
+        leader = positions.take(self.net.leader, axis=0)
+        source = positions.take(self.net.source, axis=0)
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, positions[self.net.target])
+        return Views(t, positions, leader, source, lv, sv,
+                     positions.take(self.net.target, axis=0))
 
 
 
@@ -266,8 +267,23 @@ class _SensorUnion:
         self.any_sloped = bool(self.sloped.any())
         self.noisy = bool(self.any_sloped or (self.noise_std > 0).any())
         self.lossy = bool((self.loss > 0).any())
-        self.still = [np.zeros((len(sn.observed), 2)) for sn in self.sensors]
-        self.every = [np.ones(len(sn.observed), dtype=bool) for sn in self.sensors]
+        # each run's draws go straight into one buffer per kind, at its own rows (the
+        # rows of a run that does not draw stay 0: no noise, and a uniform of 0 is kept
+        # at a loss probability of 0); the scale is applied to the whole buffer at once
+        spans, start = [], 0
+        for sn in self.sensors:
+            rows = len(sn.observed)
+            spans.append((sn, start, start + sn.forward, start + rows))
+            start += rows
+        self.draw_noise = [(sn.rng, sn.rng_reverse, slice(a, f), slice(f, b))
+                           for sn, a, f, b in spans
+                           if sn.noise_per_metre != 0 or sn.noise_std > 0]
+        self.draw_loss = [(sn.rng, sn.rng_reverse, slice(a, f), slice(f, b))
+                          for sn, a, f, b in spans if sn.loss > 0]
+        # a sloped run draws N(0, 1) and is scaled by its sigma; a flat one by its std
+        self.scale = np.where(self.sloped, 1.0, self.noise_std)[:, None]
+        self.noise = np.zeros((base, 2))
+        self.uniform = np.zeros(base)
         gain = np.array([sn.gain for sn in self.sensors])
         gains = (np.concatenate([np.full(sn.net.n, g) for sn, g in zip(self.sensors, gain)]),
                  np.concatenate([np.full(sn.net.m, g) for sn, g in zip(self.sensors, gain)]))
@@ -306,23 +322,19 @@ class _SensorUnion:
     def observe(self, t: float, positions: FloatArray) -> Views:
         """The union's views at ``t`` [s] (called once per control step, in order)."""
         then = self._delayed(positions)
-        content = then[self.observed]
+        content = then.take(self.observed, axis=0)
         distance = None
         if self.limited or self.any_sloped:
-            distance = np.linalg.norm(content - then[self.observer], axis=1)
+            distance = np.linalg.norm(content - then.take(self.observer, axis=0), axis=1)
         if self.noisy:
-            draws = []
-            for sn, still in zip(self.sensors, self.still):   # each run's own streams
-                fw, rows = sn.forward, len(sn.observed)
-                if sn.noise_per_metre != 0:
-                    draws.append(sn.rng.normal(0.0, 1.0, size=(fw, 2)))
-                    draws.append(sn.rng_reverse.normal(0.0, 1.0, size=(rows - fw, 2)))
-                elif sn.noise_std > 0:
-                    draws.append(sn.rng.normal(0.0, sn.noise_std, size=(fw, 2)))
-                    draws.append(sn.rng_reverse.normal(0.0, sn.noise_std, size=(rows - fw, 2)))
-                else:
-                    draws.append(still)
-            noise = np.concatenate(draws)
+            noise = self.noise
+            for forward, reverse, fw, rv in self.draw_noise:   # each run's own streams
+                forward.standard_normal(out=noise[fw])
+                reverse.standard_normal(out=noise[rv])
+            # N(0, std) as numpy's normal(0, std) draws it, to the bit: 0 + std · z
+            # from the same standard normal draws
+            noise = noise * self.scale
+            noise += 0.0
             if distance is not None and self.any_sloped:
                 sigma = np.maximum(self.noise_std + self.noise_per_metre * distance,
                                    0.0)[:, None]
@@ -336,29 +348,46 @@ class _SensorUnion:
             if distance is not None and self.limited:
                 received &= distance <= self.range          # beyond the range: not seen
             if self.lossy:
-                kept = []
-                for sn, every in zip(self.sensors, self.every):
-                    fw, rows = sn.forward, len(sn.observed)
-                    if sn.loss > 0:
-                        kept.append(sn.rng.random(fw) >= sn.loss)
-                        kept.append(sn.rng_reverse.random(rows - fw) >= sn.loss)
-                    else:
-                        kept.append(every)
-                received &= np.concatenate(kept)
+                uniform = self.uniform
+                for forward, reverse, fw, rv in self.draw_loss:
+                    forward.random(out=uniform[fw])
+                    reverse.random(out=uniform[rv])
+                received &= uniform >= self.loss
             if self.mute.any:
-                received &= ~self.mute(t)[self.observed]
+                received &= ~self.mute(t).take(self.observed)
             if self.frozen.any:
-                received &= ~self.frozen(t)[self.observer]
-            self.held[received] = content[received]
+                received &= ~self.frozen(t).take(self.observer)
+            _assign_rows(self.held, content, received)
             fresh = received | ~self.is_message
         self.k += 1
-        leader = self.held[self.lrows].copy()            # copies: held keeps the messages
+        held = self.held                                  # copies: held keeps the messages
+        leader = _rows(held, self.lrows)
         leader[self.lead] = positions[self.lead]
-        source = self.held[self.srows].copy()
+        source = _rows(held, self.srows)
         lv, sv = self.fd(leader, source)
-        return Views(t, positions, leader, source, lv, sv, self.held[self.trows].copy(),
-                     fresh[self.lrows].copy(), fresh[self.srows].copy(),
-                     fresh[self.trows].copy())
+        return Views(t, positions, leader, source, lv, sv, _rows(held, self.trows),
+                     _rows(fresh, self.lrows), _rows(fresh, self.srows),
+                     _rows(fresh, self.trows))
+
+
+def _rows(a: NDArray[Any], rows: Any) -> NDArray[Any]:
+    """A copy of the rows ``rows`` (an index array or a slice) of ``a``.
+
+    ``take`` along the first axis: the same values as ``a[rows]``, without fancy
+    indexing's cost on arrays of pairs.
+    """
+    if isinstance(rows, slice):
+        return a[rows].copy()
+    return a.take(rows, axis=0)
+
+
+def _assign_rows(dst: FloatArray, src: FloatArray, mask: NDArray[np.bool_]) -> None:
+    """``dst[mask] = src[mask]`` for C-contiguous arrays (k, 2) of float64.
+
+    Each row is moved as one 16-byte complex item: the same bytes, in one 1-D
+    masked copy instead of a masked copy of pairs.
+    """
+    dst.view(np.complex128).reshape(-1)[mask] = src.view(np.complex128).reshape(-1)[mask]
 
 
 def join_sensors(sensors: Sequence[Any], row0: Sequence[int]) -> Sensor | None:
