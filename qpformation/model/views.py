@@ -51,6 +51,8 @@ class Views:
         sampled filter needs to keep a car's command inside its steering cone). None:
         the model has none.
 
+    Notes
+    -----
     Every array is a read-only view (``flags.writeable`` is False): a controller, a
     ``nominal`` callable or a :class:`~qpformation.FormationEnv` user cannot move the
     robots or change what the sensor holds by writing into what it was shown; an

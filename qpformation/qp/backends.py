@@ -328,7 +328,7 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     ----------
     batch : QPBatch
     backend : Backend
-        From :func:`make_backend` (robots are its ``key``s: their network rows).
+        From :func:`make_backend` (robots are its ``key`` values: their network rows).
     on_infeasible : {"relax", "raise", "stop", "none"}
     slack_weight : float
         ``w`` of the positivity slack [dimensionless].
