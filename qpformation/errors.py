@@ -41,11 +41,31 @@ __all__ = [
 
 
 class QPFormationError(Exception):
-    """Root of every error this library raises."""
+    """Root of every error this library raises.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> try:
+    ...     qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "A", (0.0, -1.0))])
+    ... except qf.QPFormationError as err:
+    ...     print(type(err).__name__)
+    GraphError
+    """
 
 
 class InvalidInputError(QPFormationError, ValueError):
-    """A value given by the user is out of range, inconsistent or unknown."""
+    """A value given by the user is out of range, inconsistent or unknown.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> try:
+    ...     qf.RangeConstraint("R2", "R1", radius=1.0, critical_radius=1.3)
+    ... except qf.InvalidInputError as err:
+    ...     print(type(err).__name__)
+    InvalidInputError
+    """
 
 
 class InvalidTypeError(QPFormationError, TypeError):
@@ -247,6 +267,12 @@ class InfeasibleQP(QPFormationError):
         The robot whose problem is infeasible.
     rows : tuple of str
         Labels of the rows involved.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.InfeasibleQP, qf.QPFormationError)
+    True
     """
 
     def __init__(self, message: str, robot: str = "", rows: tuple[str, ...] = ()):
@@ -268,7 +294,16 @@ class MissingExtraError(QPFormationError, ImportError):
 
 
 class QPFormationWarning(UserWarning):
-    """Root of the warnings this library emits."""
+    """Root of the warnings this library emits.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import qpformation as qf
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore", qf.QPFormationWarning)   # silence them all
+    ...     scenario = qf.scenarios.paper_line(duration=1.0)
+    """
 
 
 class UnsafeStartWarning(QPFormationWarning):

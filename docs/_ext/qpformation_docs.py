@@ -91,6 +91,7 @@ class _RstDirective(SphinxDirective):
     """A directive whose content is reStructuredText it writes itself."""
 
     def lines(self) -> list[str]:  # pragma: no cover - overridden
+        """The reStructuredText lines of the directive's content."""
         raise NotImplementedError
 
     def run(self) -> list[nodes.Node]:
@@ -108,6 +109,7 @@ class ApiDirective(_RstDirective):
     required_arguments = 1
 
     def lines(self) -> list[str]:
+        """An autodoc directive per name defined here, a link per name defined before."""
         modname = self.arguments[0]
         mod = importlib.import_module(modname)
         out = [f".. currentmodule:: {modname}", ""]
@@ -157,6 +159,7 @@ class CliDirective(_RstDirective):
     """``.. qpformation-cli::``: the ``qpformation`` command and each of its commands."""
 
     def lines(self) -> list[str]:
+        """The usage and options of the command, then of each subcommand."""
         from qpformation.cli import build_parser
 
         parser = build_parser()
@@ -207,6 +210,7 @@ class ExperimentFormatDirective(_RstDirective):
     """``.. qpformation-experiment-format::``: every table, key and registry."""
 
     def lines(self) -> list[str]:
+        """Each table's keys, then each registry's entries and their parameters."""
         from qpformation.controllers import CONTROLLERS
         from qpformation.experiment import (
             BUILTIN_SCENARIOS,

@@ -129,6 +129,14 @@ class CentralisedQP:
     ``deviation`` (``‖sat(u_i) − sat(u_nom,i)‖²`` [m²/s²], saturated by norm to ``v``:
     the price of safety of robot ``i``, :func:`~qpformation.laws.motion_deviation`)
     and with ``"sampled"`` ``scale``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=1.0)
+    >>> result = qf.simulate(scenario, qf.CentralisedQP(gain=1.0, backend="osqp"))
+    >>> bool(result.constraint_values.max() <= 0.0)
+    True
     """
 
     def __init__(self, gain: float = 1.0, safety: str = "paper", backend: str = "osqp",

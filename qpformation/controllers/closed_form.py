@@ -93,6 +93,14 @@ class ClosedFormSwitching:
     feedforward : bool
         Add the leader's estimated velocity to the followers' SAFE and CRITICAL laws
         (with eq. 6 taken on the whole command, above).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching(gain=1.0))
+    >>> result.positions.shape           # samples, robots, (x, y) [m]
+    (41, 3, 2)
     """
 
     gain: float = 1.0

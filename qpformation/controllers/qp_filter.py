@@ -186,6 +186,14 @@ class QPSafetyFilter:
     speed limit: the price of safety of the robot's motion).
     ``ControlOutput.alpha`` is ``λ/k`` of the nearest constraint row's dual for
     CRITICAL robots (eq. 5's ``α*`` with ``"paper"``), NaN otherwise.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.QPSafetyFilter(gain=1.0, safety="sampled"))
+    >>> bool(result.constraint_values.max() <= 0.0)     # every g <= 0 at every sample
+    True
     """
 
     def __init__(self, gain: float = 1.0, backend: str = "exact", solver: str | None = None,

@@ -333,6 +333,15 @@ class Unicycle(_ReferencePointModel):
     -----
     State columns ``x, y, theta`` (reference point [m], heading [rad]); inputs
     ``v`` [m/s], ``omega`` [rad/s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> robot = qf.Unicycle(max_turn_rate=1.0)
+    >>> scenario = qf.scenarios.paper_line(robot=robot, duration=1.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> result.meta["input_names"]
+    ['v', 'omega']
     """
 
     reference_distance: float = 0.15
@@ -414,6 +423,15 @@ class CarLike(_ReferencePointModel):
     Notes
     -----
     State columns ``x, y, theta``; inputs ``v`` [m/s] and ``steering`` [rad].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> car = qf.CarLike(wheelbase=0.3, reference_distance=0.15, max_speed=0.2)
+    >>> scenario = qf.scenarios.paper_line(robot=car, duration=1.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching(gain=1.0))
+    >>> result.meta["input_names"]
+    ['v', 'steering']
     """
 
     wheelbase: float = 0.3

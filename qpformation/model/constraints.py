@@ -111,6 +111,13 @@ class Constraint:
         The robot ``i`` that induces the constraint.
     target : str
         The robot ``j`` that must keep it (its control uses ``∂g/∂q_j``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> c = qf.RangeConstraint("R2", "R1", radius=1.6, critical_radius=1.3)
+    >>> isinstance(c, qf.Constraint), c.label
+    (True, 'R2->R1')
     """
 
     source: str
@@ -255,6 +262,15 @@ class RangeConstraint(Constraint):
     critical_radius : float
         Radius ``r_c < r`` [m] where the critical region begins:
         ``δ = r_c² − r²`` [m²].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> c = qf.RangeConstraint("R2", "R1", radius=1.6, critical_radius=1.3)
+    >>> g, _, _ = c.evaluate(np.array([[0.0, 0.0]]), np.array([[0.0, 1.0]]))
+    >>> g.round(2).tolist(), round(c.delta, 2)          # 1² − 1.6², 1.3² − 1.6² [m²]
+    ([-1.56], -0.87)
     """
 
     radius: float = 1.6

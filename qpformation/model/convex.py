@@ -71,6 +71,19 @@ class ConvexConstraint(Constraint):
     InvalidInputError
         A ``threshold`` that is not < 0, a negative ``curvature``, or a curvature the
         joint Hessian's probe disproves.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> corridor = qf.ConvexConstraint(
+    ...     "R1", "R2", g=lambda qs, qt: qt[0] ** 2 - 1.0,
+    ...     grad_source=lambda qs, qt: np.zeros(2),
+    ...     grad_target=lambda qs, qt: np.array([2.0 * qt[0], 0.0]),
+    ...     threshold=-0.36, curvature=2.0, name="corridor")
+    >>> g, _, grad_target = corridor.evaluate(np.zeros((1, 2)), np.array([[0.5, 3.0]]))
+    >>> g.tolist(), grad_target.tolist()
+    ([-0.75], [[1.0, 0.0]])
     """
 
     g: GFunc = field(default=None, repr=False)  # type: ignore[assignment]

@@ -58,6 +58,13 @@ class Fault:
         When the fault begins [s].
     duration : float
         How long it lasts [s]; ``inf`` for good.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> fault = qf.Stop("R3", start=15.0, duration=7.0)
+    >>> isinstance(fault, qf.Fault), fault.end
+    (True, 22.0)
     """
 
     robot: str
@@ -108,7 +115,17 @@ class Fault:
 @v.checked_arguments
 @dataclass(frozen=True)
 class Stop(Fault):
-    """The robot does not move while active (``duration=inf``: failed for good)."""
+    """The robot does not move while active (``duration=inf``: failed for good).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(stop_robot=None, duration=2.0,
+    ...                                    faults=[qf.Stop("R3", start=0.0, duration=1.0)])
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> bool((result.positions[20, 2] == result.positions[0, 2]).all())   # still for 1 s
+    True
+    """
 
     def speed_factor(self) -> float:
         """0: the robot stands still."""
@@ -124,6 +141,14 @@ class Slow(Fault):
     ----------
     factor : float
         Speed multiplier in ``[0, 1]``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(stop_robot=None, duration=1.0,
+    ...                                    faults=[qf.Slow("R3", start=0.0, factor=0.5)])
+    >>> qf.simulate(scenario, qf.ClosedFormSwitching()).positions.shape
+    (21, 3, 2)
     """
 
     factor: float = 0.5
@@ -171,6 +196,15 @@ class Fail(Fault):
     ------
     InvalidInputError
         A finite ``duration`` (a temporary stop is :class:`Stop`), or a bad ``at``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(stop_robot=None, faults=[qf.Fail("R3", at=1.0)],
+    ...                                    duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> bool((result.positions[-1, 2] == result.positions[20, 2]).all())   # still from 1 s
+    True
     """
 
     def __init__(self, robot: str, at: float = 0.0, *, start: float | None = None,
@@ -228,6 +262,15 @@ class SensorDropout(Fault):
         When the dropout begins [s].
     duration : float
         How long it lasts [s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(stop_robot=None, duration=2.0,
+    ...                                    faults=[qf.SensorDropout("R2", start=0.5,
+    ...                                                             duration=1.0)])
+    >>> qf.simulate(scenario, qf.ClosedFormSwitching()).positions.shape
+    (41, 3, 2)
     """
 
     def blind(self, t: float) -> bool:

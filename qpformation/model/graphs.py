@@ -37,6 +37,13 @@ class FormationGraph:
     GraphError
         Two lead robots, a robot with two leaders, a lead with a leader, a cycle,
         or a robot following itself.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
+    >>> {robot: p.tolist() for robot, p in f.setpoints((0.0, 0.0)).items()}
+    {'A': [0.0, 0.0], 'B': [0.0, -1.0]}
     """
 
     lead: str
@@ -170,6 +177,14 @@ class ConstraintGraph:
     ----------
     constraints : sequence of Constraint
         In the order of the columns of ``SimResult.constraint_values``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> graph = qf.ConstraintGraph([qf.RangeConstraint("R2", "R1"),
+    ...                             qf.RangeConstraint("R3", "R2")])
+    >>> len(graph), [c.label for c in graph]
+    (2, ['R2->R1', 'R3->R2'])
     """
 
     constraints: Sequence[Constraint] = ()

@@ -51,6 +51,16 @@ class MixedTeam:
     input columns are the union of the models' inputs, NaN where a robot's model has
     no such input. ``max_speed`` is the largest speed limit; the per-robot limits are
     in :attr:`~qpformation.model.Network.max_speeds`.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> team = {"R1": qf.SingleIntegrator(0.2), "R2": qf.Unicycle(), "R3": qf.CarLike()}
+    >>> line = qf.scenarios.paper_line()
+    >>> scenario = qf.Scenario(formation=line.formation, constraints=line.constraints,
+    ...                        initial=line.initial, robot=team, duration=1.0)
+    >>> type(scenario.robot).__name__, scenario.robot.robots
+    ('MixedTeam', ('R1', 'R2', 'R3'))
     """
 
     robots: tuple[str, ...]

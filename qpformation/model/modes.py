@@ -11,7 +11,16 @@ __all__ = ["Mode", "classify"]
 
 
 class Mode(IntEnum):
-    """A robot's mode: SAFE (eq. 3), CRITICAL (eq. 5) or UNSAFE (eq. 4)."""
+    """A robot's mode: SAFE (eq. 3), CRITICAL (eq. 5) or UNSAFE (eq. 4).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> [mode.name for mode in qf.Mode]
+    ['SAFE', 'CRITICAL', 'UNSAFE']
+    >>> qf.Mode(2)
+    <Mode.UNSAFE: 2>
+    """
 
     SAFE = 0
     CRITICAL = 1

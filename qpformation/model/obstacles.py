@@ -45,6 +45,15 @@ class ObstacleConstraint(Constraint):
     ------
     InvalidInputError
         A non-positive radius or ``critical_radius <= radius``, naming the robot.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> c = qf.ObstacleConstraint("R1", center=(0.0, 3.0), radius=0.5, critical_radius=0.8)
+    >>> g, _, _ = c.evaluate(np.zeros((1, 2)), np.array([[0.0, 2.0]]))
+    >>> g.tolist()                              # r² − ‖q − c‖² [m²]: outside
+    [-0.75]
     """
 
     center: tuple[float, float]
@@ -150,6 +159,15 @@ class CollisionConstraint(Constraint):
     ------
     InvalidInputError
         A non-positive distance or ``critical_distance <= min_distance``, naming the edge.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> c = qf.CollisionConstraint("R2", "R3", min_distance=0.4, critical_distance=0.6)
+    >>> g, _, _ = c.evaluate(np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]))
+    >>> g.round(2).tolist(), round(c.delta, 2)      # 0.4² − 1² [m²]; δ = 0.4² − 0.6²
+    ([-0.84], -0.2)
     """
 
     min_distance: float = 0.3

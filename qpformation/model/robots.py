@@ -187,6 +187,14 @@ class SingleIntegrator:
     max_speed : float
         The paper's ``q̇_max`` [m/s]; a faster command is scaled down, its
         direction kept.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> robot = qf.SingleIntegrator(max_speed=0.3)
+    >>> scenario = qf.scenarios.paper_line(robot=robot, duration=1.0)
+    >>> float(scenario.network.max_speed)
+    0.3
     """
 
     max_speed: float = 0.2

@@ -113,6 +113,17 @@ class Scenario:
     CriticalBandWarning
         A critical band is thinner than one control period's travel
         (:func:`qpformation.guards.check_band`).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
+    >>> scenario = qf.Scenario(formation=f,
+    ...                        constraints=[qf.RangeConstraint("B", "A", radius=1.6,
+    ...                                                        critical_radius=1.3)],
+    ...                        initial={"A": (0.0, 0.0), "B": (0.0, -1.0)}, duration=10.0)
+    >>> scenario.robots, scenario.steps
+    (('A', 'B'), 200)
     """
 
     formation: FormationGraph

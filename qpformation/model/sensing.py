@@ -48,7 +48,16 @@ class SensorModel(Protocol):
 @v.checked_arguments
 @dataclass(frozen=True)
 class PerfectSensing:
-    """Exact, instantaneous sensing of every neighbour (the default)."""
+    """Exact, instantaneous sensing of every neighbour (the default).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=1.0)
+    >>> scenario.sensing is None or isinstance(scenario.sensing, qf.PerfectSensing)
+    True
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())      # views are the truth
+    """
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
@@ -119,6 +128,15 @@ class Sensing:
     SensingRangeWarning
         When a sensor is made for a team with a range constraint whose radius is
         beyond ``sensing_range``: that constraint can be violated unseen.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> noisy = qf.Sensing(noise_std=0.01, latency=0.1, loss_probability=0.1)
+    >>> scenario = qf.scenarios.paper_line(sensing=noisy, duration=1.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching(), seed=3)
+    >>> result.positions.shape
+    (21, 3, 2)
     """
 
     noise_std: float = 0.0

@@ -80,6 +80,14 @@ class SphereWorld:
     InvalidInputError
         An obstacle outside (or touching) the bounds, or overlapping (touching)
         another; the message names the world and the obstacles.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> world = qf.SphereWorld(bounds=((0.0, 3.0), 8.0),
+    ...                        obstacles=[((-1.3, 3.0), 0.8), ((1.3, 3.0), 0.8)], name="gap")
+    >>> [radius for center, radius in world.obstacles]
+    [0.8, 0.8]
     """
 
     bounds: tuple[tuple[float, float], float]
@@ -187,6 +195,14 @@ class NavigationFunction:
     -----
     Outside free space (``β < 0``) ``β`` is clipped to 0, so ``φ = 1`` there and
     ``−∇φ`` still points out of the obstacle (along ``∇β``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> world = qf.SphereWorld(bounds=((0.0, 0.0), 5.0), obstacles=[((2.0, 0.0), 0.5)])
+    >>> nav = qf.NavigationFunction(world, goal=(4.0, 0.0), kappa=6.0)
+    >>> float(nav.value((4.0, 0.0)))           # 0 at the goal
+    0.0
     """
 
     world: SphereWorld

@@ -404,6 +404,16 @@ def simulate_batch_iter(scenarios: Sequence[Scenario], controller: Controller, *
     ------
     QPFormationError
         As :func:`simulate_batch`, on bad input, before any scenario runs.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenarios = [qf.scenarios.random_tree(4, seed=k, duration=1.0) for k in range(3)]
+    >>> for k, result in qf.simulate_batch_iter(scenarios, qf.ClosedFormSwitching()):
+    ...     print(k, result.positions.shape)
+    0 (21, 4, 2)
+    1 (21, 4, 2)
+    2 (21, 4, 2)
     """
     items = _check(scenarios, controller, seeds, batch_size)
     v.flag(progress, "simulate_batch: progress")
@@ -522,6 +532,14 @@ def simulate_batch(scenarios: Sequence[Scenario], controller: Controller, *,
     durations, the chunk is run again duration by duration, so that an error past a
     scenario's end cannot fail it. Chunks are formed longest first to keep the
     durations within a chunk alike.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenarios = [qf.scenarios.random_tree(5, seed=k, duration=2.0) for k in range(3)]
+    >>> results = qf.simulate_batch(scenarios, qf.QPSafetyFilter(safety="sampled"))
+    >>> [r.positions.shape for r in results]
+    [(41, 5, 2), (41, 5, 2), (41, 5, 2)]
     """
     results = dict(simulate_batch_iter(scenarios, controller, seeds=seeds, progress=progress,
                                        batch_size=batch_size))

@@ -81,6 +81,15 @@ class SimResult:
     NonFiniteError
         A position, state, command, velocity or constraint value is NaN or
         infinite; the message names the robot (or edge) and the earliest time.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> result.robots, float(result.t[-1]), result.positions.shape
+    (('R1', 'R2', 'R3'), 1.0, (21, 3, 2))
+    >>> result.constraint_values.shape          # samples, constraint edges
+    (21, 2)
     """
 
     robots: tuple[str, ...]

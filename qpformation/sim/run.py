@@ -113,6 +113,13 @@ def simulate(scenario: Scenario, controller: Controller, *, seed: int = 0,
     See Also
     --------
     simulate_batch : many scenarios stepped together, each with this result.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=5.0), qf.ClosedFormSwitching())
+    >>> round(qf.metrics.summary(result)["max_distance"], 3)     # largest edge distance [m]
+    1.199
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")

@@ -93,6 +93,17 @@ class FormationEnv:
     scenario : Scenario
     controller : Controller or None
     seed : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> env = qf.FormationEnv(qf.scenarios.paper_line(duration=1.0), qf.QPSafetyFilter())
+    >>> views = env.reset()
+    >>> while not env.done:
+    ...     views, info = env.step(np.zeros((3, 2)))      # commands to filter [m/s]
+    >>> env.result().positions.shape
+    (21, 3, 2)
     """
 
     def __init__(self, scenario: Scenario, controller: Controller | None = None,
