@@ -69,15 +69,48 @@ class InvalidInputError(QPFormationError, ValueError):
 
 
 class InvalidTypeError(QPFormationError, TypeError):
-    """A value given by the user has the wrong type."""
+    """A value given by the user has the wrong type.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> try:
+    ...     qf.RangeConstraint("R2", "R1", radius="far")
+    ... except qf.errors.InvalidTypeError as err:
+    ...     print(type(err).__name__)
+    InvalidTypeError
+    """
 
 
 class GraphError(InvalidInputError):
-    """The formation control graph or the constraint graph is malformed."""
+    """The formation control graph or the constraint graph is malformed.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> try:
+    ...     qf.FormationGraph(lead="A", goal=(0.0, 5.0),
+    ...                       edges=[("A", "B", (0.0, -1.0)), ("B", "A", (0.0, 1.0))])
+    ... except qf.errors.GraphError as err:
+    ...     print(type(err).__name__)
+    GraphError
+    """
 
 
 class ConditionOneError(InvalidInputError):
-    """The formation set-points violate condition (1) of the paper."""
+    """The formation set-points violate condition (1) of the paper.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -2.0))])
+    >>> try:
+    ...     qf.Scenario(formation=f, initial={"A": (0.0, 0.0), "B": (0.0, -1.0)},
+    ...                 constraints=[qf.RangeConstraint("B", "A", radius=1.6, critical_radius=1.3)])
+    ... except qf.errors.ConditionOneError as err:
+    ...     print(type(err).__name__)
+    ConditionOneError
+    """
 
 
 class ConstraintFunctionError(InvalidInputError):
@@ -93,6 +126,19 @@ class ConstraintFunctionError(InvalidInputError):
         Label ``'source->target'`` of the constraint edge.
     function : str
         Name of the function at fault.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> bad = qf.ConvexConstraint("R1", "R2", g=lambda qs, qt: np.nan,
+    ...                           grad_source=lambda qs, qt: np.zeros(2),
+    ...                           grad_target=lambda qs, qt: np.zeros(2), threshold=-0.1)
+    >>> try:
+    ...     qf.ConvexConstraint.evaluate_many([bad], np.zeros((1, 2)), np.ones((1, 2)))
+    ... except qf.errors.ConstraintFunctionError as err:
+    ...     print(err.constraint)
+    R1->R2
     """
 
     def __init__(self, message: str, constraint: str = "", function: str = ""):
@@ -102,15 +148,47 @@ class ConstraintFunctionError(InvalidInputError):
 
 
 class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
-    """A user constraint's function returned a value of the wrong type (not numbers)."""
+    """A user constraint's function returned a value of the wrong type (not numbers).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> bad = qf.ConvexConstraint("R1", "R2", g=lambda qs, qt: "far",
+    ...                           grad_source=lambda qs, qt: np.zeros(2),
+    ...                           grad_target=lambda qs, qt: np.zeros(2), threshold=-0.1)
+    >>> try:
+    ...     qf.ConvexConstraint.evaluate_many([bad], np.zeros((1, 2)), np.ones((1, 2)))
+    ... except qf.errors.ConstraintFunctionError as err:
+    ...     print(type(err).__name__, err.constraint)
+    ConstraintFunctionTypeError R1->R2
+    """
 
 
 class NavigationFunctionError(InvalidInputError):
-    """``κ`` is too small for a sphere world's function to be a navigation function."""
+    """``κ`` is too small for a sphere world's function to be a navigation function.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.NavigationFunctionError, qf.InvalidInputError)
+    True
+    """
 
 
 class ExperimentError(InvalidInputError):
-    """An experiment file is malformed (the message names the file and key)."""
+    """An experiment file is malformed (the message names the file and key).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.experiment import parse_experiment
+    >>> try:
+    ...     parse_experiment('[experiment]\\nnaem = "x"')
+    ... except qf.errors.ExperimentError as err:
+    ...     print(err)
+    <experiment>: experiment.naem: unknown key; did you mean 'name'? ...
+    """
 
 
 class ResultFileError(InvalidInputError):
@@ -120,6 +198,18 @@ class ResultFileError(InvalidInputError):
     ----------
     path : str
         The file.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import qpformation as qf
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "result.npz"
+    >>> _ = path.write_text("not a result")
+    >>> try:
+    ...     qf.SimResult.load(path)
+    ... except qf.errors.ResultFileError as err:
+    ...     print(type(err).__name__)
+    ResultFileError
     """
 
     def __init__(self, message: str, path: str = ""):
@@ -134,6 +224,13 @@ class ExportError(InvalidInputError):
     ----------
     path : str
         The export's path.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> err = qf.errors.ExportError("run.mcap exists; give force=True", path="run.mcap")
+    >>> err.path
+    'run.mcap'
     """
 
     def __init__(self, message: str, path: str = ""):
@@ -156,6 +253,14 @@ class RecordingError(InvalidInputError):
         Topics (or robots) asked for and not found.
     found : tuple of str
         Topics the recording holds.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> err = qf.errors.RecordingError("no poses", path="run.mcap",
+    ...                                missing=("/qpformation/R1/pose",))
+    >>> err.missing
+    ('/qpformation/R1/pose',)
     """
 
     def __init__(self, message: str, path: str = "", missing: tuple[str, ...] = (),
@@ -170,6 +275,16 @@ class ResourceLimitError(InvalidInputError):
     """A request would take more memory or steps than the budget of :mod:`qpformation.limits`.
 
     The message gives the size asked for, the limit, and the name of the limit.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation import limits
+    >>> try:
+    ...     limits.check_instances(10 ** 12)
+    ... except qf.errors.ResourceLimitError as err:
+    ...     print(type(err).__name__)
+    ResourceLimitError
     """
 
 
@@ -188,6 +303,13 @@ class NonFiniteError(InvalidInputError):
         Time [s] of the sample.
     quantity : str
         What is not finite (``"command"``, ``"position"``, ...).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> err = qf.errors.NonFiniteError("R2's command is NaN", robot="R2", t=3.5, quantity="command")
+    >>> err.robot, err.t, isinstance(err, qf.InvalidInputError)
+    ('R2', 3.5, True)
     """
 
     def __init__(self, message: str, robot: str = "", t: float = float("nan"),
@@ -203,6 +325,17 @@ class ResetNeededError(InvalidInputError):
 
     Raised before the first ``reset()``; its subclass :class:`RunEndedError` after
     the episode has ended. Call ``reset()`` and step again.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> env = qf.FormationEnv(qf.scenarios.paper_line(duration=1.0), qf.QPSafetyFilter())
+    >>> try:
+    ...     env.step(np.zeros((3, 2)))
+    ... except qf.errors.ResetNeededError as err:
+    ...     print(type(err).__name__)
+    ResetNeededError
     """
 
 
@@ -211,11 +344,32 @@ class RunEndedError(ResetNeededError):
 
     :class:`~qpformation.FormationEnv` past its duration; a Gymnasium or PettingZoo
     environment of :mod:`qpformation.envs` after it terminated or was truncated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> env = qf.FormationEnv(qf.scenarios.paper_line(duration=0.1), qf.QPSafetyFilter())
+    >>> views = env.reset()
+    >>> while not env.done:
+    ...     views, info = env.step(np.zeros((3, 2)))
+    >>> try:
+    ...     env.step(np.zeros((3, 2)))
+    ... except qf.errors.RunEndedError as err:
+    ...     print(type(err).__name__)
+    RunEndedError
     """
 
 
 class BatchError(InvalidInputError):
-    """Scenarios (or their networks) cannot be simulated together; the message says why."""
+    """Scenarios (or their networks) cannot be simulated together; the message says why.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.BatchError, qf.InvalidInputError)
+    True
+    """
 
 
 class OutputFolderError(InvalidInputError):
@@ -224,6 +378,19 @@ class OutputFolderError(InvalidInputError):
     The message says which files. Raised by the checks before a command writes, nothing
     has been written; raised by a write that failed mid-run (a full disk), it says
     how many runs are saved and how to finish.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import qpformation as qf
+    >>> from qpformation.experiment import compare
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "mine.txt").write_text("not a result")
+    >>> try:
+    ...     compare("paper", folder, jobs=1, progress=False)
+    ... except qf.errors.OutputFolderError as err:
+    ...     print(type(err).__name__)
+    OutputFolderError
     """
 
 
@@ -246,6 +413,13 @@ class ClusterError(QPFormationError):
         The output folder.
     command : str
         The command that runs the others (``qpformation compare ... --resume``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> err = qf.errors.ClusterError("scheduler lost", address="tcp://host:8786", saved=4, total=10)
+    >>> err.saved, err.total, isinstance(err, qf.QPFormationError)
+    (4, 10, True)
     """
 
     def __init__(self, message: str, address: str = "", saved: int = 0, total: int = 0,
@@ -282,15 +456,38 @@ class InfeasibleQP(QPFormationError):
 
 
 class SolverError(QPFormationError):
-    """A QP backend failed (its own exception is chained as ``__cause__``)."""
+    """A QP backend failed (its own exception is chained as ``__cause__``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.SolverError, qf.QPFormationError)
+    True
+    """
 
 
 class BackendNotAvailable(QPFormationError, ImportError):
-    """A QP backend or solver was asked for but is not installed."""
+    """A QP backend or solver was asked for but is not installed.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.BackendNotAvailable, qf.QPFormationError)
+    True
+    >>> "exact" in qf.qp.available_backends()       # the backends installed here
+    True
+    """
 
 
 class MissingExtraError(QPFormationError, ImportError):
-    """An optional dependency is not installed; the message names the extra to install."""
+    """An optional dependency is not installed; the message names the extra to install.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.MissingExtraError, ImportError)     # ``except ImportError`` works
+    True
+    """
 
 
 class QPFormationWarning(UserWarning):
@@ -307,7 +504,21 @@ class QPFormationWarning(UserWarning):
 
 
 class UnsafeStartWarning(QPFormationWarning):
-    """A robot starts inside the unsafe region of one of its constraints."""
+    """A robot starts inside the unsafe region of one of its constraints.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     s = qf.Scenario(formation=f, initial={"A": (0.0, 0.0), "B": (0.0, -1.7)},
+    ...                     constraints=[qf.RangeConstraint("B", "A", radius=1.6,
+    ...                                                     critical_radius=1.3)])
+    >>> [type(w.message).__name__ for w in caught]
+    ['UnsafeStartWarning']
+    """
 
 
 class CriticalBandWarning(QPFormationWarning):
@@ -315,6 +526,16 @@ class CriticalBandWarning(QPFormationWarning):
 
     Its robots can then cross from SAFE to UNSAFE between two samples, and the
     CRITICAL law (eq. 5) never acts; a smaller ``dt`` or a wider band avoids it.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import qpformation as qf
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     s = qf.scenarios.paper_line(radius=1.6, critical_radius=1.599, dt=0.5)
+    >>> "CriticalBandWarning" in [type(w.message).__name__ for w in caught]
+    True
     """
 
 
@@ -325,11 +546,31 @@ class SampledFixedPointWarning(QPFormationWarning):
     ``ĝ < g* = −2L·dt²·v²/γ``; where ``g*`` is below the constraint's threshold ``δ``,
     the filter holds the edge in its safe region and the team can crawl (a larger
     ``γ``, a smaller ``dt`` or a wider band avoids it).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.SampledFixedPointWarning, qf.QPFormationWarning)
+    True
     """
 
 
 class CriticalSetpointWarning(QPFormationWarning):
-    """A formation set-point lies in a constraint's critical region, not its safe one."""
+    """A formation set-point lies in a constraint's critical region, not its safe one.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.4))])
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     s = qf.Scenario(formation=f, initial={"A": (0.0, 0.0), "B": (0.0, -1.0)},
+    ...                     constraints=[qf.RangeConstraint("B", "A", radius=1.6,
+    ...                                                     critical_radius=1.3)])
+    >>> [type(w.message).__name__ for w in caught]
+    ['CriticalSetpointWarning']
+    """
 
 
 class SensingRangeWarning(QPFormationWarning):
@@ -337,4 +578,10 @@ class SensingRangeWarning(QPFormationWarning):
 
     Its two robots can then be within the constraint yet unseen by each other, and
     the constraint can be broken while each holds an old view of the other.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.SensingRangeWarning, qf.QPFormationWarning)
+    True
     """

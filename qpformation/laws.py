@@ -44,6 +44,18 @@ class TeamTerms:
         :class:`~qpformation.Mode` of each robot.
     active : ndarray of bool (m,)
         ``g >= δ``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.laws import TeamTerms, team_terms
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.0]]))
+    >>> terms = team_terms(net, views, gain=1.0)
+    >>> isinstance(terms, TeamTerms), terms.u_nom.shape
+    (True, (3, 2))
     """
 
     grad_phi: FloatArray
@@ -69,6 +81,18 @@ def team_terms(network: Network, views: Any, gain: float, feedforward: bool = Fa
         ``k`` [1/s].
     feedforward : bool
         Add each follower's estimate of its leader's velocity to eq. 3 (§III).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.laws import team_terms
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.0]]))
+    >>> terms = team_terms(net, views, gain=1.0)
+    >>> terms.g.round(2).tolist()                        # ‖q_i − q_j‖² − r² [m²]
+    [-1.56, -1.56]
     """
     net = network
     own = views.own
@@ -90,6 +114,13 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float | FloatA
     all, or one per robot (n,)), so the figure compares the motion a controller
     commands with the motion eq. 3 would command; it is 0 wherever the controller
     leaves eq. 3 alone.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpformation.laws import motion_deviation
+    >>> motion_deviation(np.array([[0.1, 0.0]]), np.array([[0.0, 0.0]]), max_speed=0.2).round(4)
+    array([0.01])
     """
     k = len(u)
     if np.ndim(max_speed):
@@ -102,7 +133,16 @@ def motion_deviation(u: FloatArray, u_nom: FloatArray, max_speed: float | FloatA
 
 def nearest_active(g: FloatArray, active: NDArray[np.bool_], target: NDArray[np.intp],
                    n: int) -> NDArray[np.intp]:
-    """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1."""
+    """For each robot, the active edge with the largest ``g`` (nearest boundary), or -1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpformation.laws import nearest_active
+    >>> g = np.array([-0.5, -0.2, -0.9])
+    >>> nearest_active(g, g >= -0.6, target=np.array([0, 0, 1]), n=2).tolist()
+    [1, -1]
+    """
     gmax = np.full(n, -np.inf)
     ga = np.where(active, g, -np.inf)
     if len(g):

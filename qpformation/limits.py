@@ -80,7 +80,14 @@ MAX_EXPERIMENT_BYTES: int = 16 * 2**20
 
 
 def format_bytes(n: float) -> str:
-    """``n`` bytes in the largest binary unit that keeps it >= 1 (``'894 GiB'``)."""
+    """``n`` bytes in the largest binary unit that keeps it >= 1 (``'894 GiB'``).
+
+    Examples
+    --------
+    >>> from qpformation.limits import format_bytes
+    >>> format_bytes(512), format_bytes(3 * 1024 ** 3)
+    ('512 B', '3 GiB')
+    """
     for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
         if abs(n) < 1024 or unit == "PiB":
             return f"{n:.4g} {unit}"
@@ -99,6 +106,12 @@ def result_bytes(samples: int, n: int, m: int, states: int = 2, inputs: int = 2)
         Robots and constraint edges.
     states, inputs : int
         The robot model's state and input columns.
+
+    Examples
+    --------
+    >>> from qpformation.limits import format_bytes, result_bytes
+    >>> format_bytes(result_bytes(samples=901, n=1000, m=999))      # a 45 s run of 1,000 robots
+    '104.8 MiB'
     """
     per_robot = 8 * (2 * 3 + 1 + 1 + states + inputs) + 1 + 1 + INFO_BYTES
     return int(samples) * (16 + n * per_robot + 8 * m)
@@ -116,6 +129,12 @@ def check_scenario(scenario: Any) -> None:
     ------
     ResourceLimitError
         Naming the fields, the size asked for and the limit.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.limits import check_scenario
+    >>> check_scenario(qf.scenarios.paper_line())
     """
     if not (all(hasattr(scenario, a) for a in ("dt", "duration", "network", "robot"))
             and hasattr(type(scenario), "steps")):
@@ -150,7 +169,14 @@ def check_scenario(scenario: Any) -> None:
 
 
 def substeps(dt: float, substep: float) -> int:
-    """Sub-steps of a model's low-level loop in one control period ``dt`` [s]."""
+    """Sub-steps of a model's low-level loop in one control period ``dt`` [s].
+
+    Examples
+    --------
+    >>> from qpformation.limits import substeps
+    >>> substeps(dt=0.05, substep=0.01)
+    5
+    """
     return max(1, math.ceil(dt / substep - 1e-9))
 
 
@@ -161,6 +187,13 @@ def check_substeps(model: Any, dt: float, substep: float) -> int:
     ------
     ResourceLimitError
         Naming the model's ``substep`` and ``dt`` [s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.limits import check_substeps
+    >>> check_substeps(qf.Unicycle(), dt=0.05, substep=0.01)
+    5
     """
     per = substeps(dt, substep)
     if per > MAX_SUBSTEPS:
@@ -188,6 +221,11 @@ def check_latency_buffer(latency: float, dt: float, n: int, owner: str = "Sensin
     ------
     ResourceLimitError
         Naming ``latency``, the buffer's size and the budget.
+
+    Examples
+    --------
+    >>> from qpformation.limits import check_latency_buffer
+    >>> check_latency_buffer(latency=0.1, dt=0.05, n=30)
     """
     frames = math.floor(round(latency / dt, 9)) + 2
     need = frames * n * 2 * 8
@@ -210,6 +248,11 @@ def check_instances(instances: float) -> None:
     ------
     ResourceLimitError
         Giving the number and the limit.
+
+    Examples
+    --------
+    >>> from qpformation.limits import check_instances
+    >>> check_instances(500)                          # within the limit: nothing to say
     """
     if instances > MAX_INSTANCES:
         shown = f"{instances:,}" if isinstance(instances, int) else f"{instances:,.0f}"
@@ -236,6 +279,11 @@ def check_team(what: str, n: int, m: int, duration: Any = None, dt: Any = None) 
     ------
     ResourceLimitError
         Giving the team size, the memory it needs and the budget.
+
+    Examples
+    --------
+    >>> from qpformation.limits import check_team
+    >>> check_team("random_tree", n=100, m=99, duration=60.0, dt=0.05)
     """
     try:
         ratio = float(duration) / float(dt)

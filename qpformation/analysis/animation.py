@@ -75,7 +75,18 @@ class _Team:
 
 
 class TeamAnimation(FuncAnimation):
-    """The animation :func:`animate` returns; :meth:`save` picks its writer by file type."""
+    """The animation :func:`animate` returns; :meth:`save` picks its writer by file type.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run.gif"
+    >>> qf.plot.animate(result, every=10).save(path)
+    >>> path.exists()
+    True
+    """
 
     def __init__(self, fig: Figure, draw: Any, *, fps: float, **kwargs: Any):
         super().__init__(fig, draw, **kwargs)
@@ -188,6 +199,12 @@ def check_video_path(path: str | Path) -> str:
         Another suffix, or a folder that does not exist or is not writable.
     MissingExtraError
         An ``.mp4`` and no ffmpeg (the ``video`` extra).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> qf.plot.check_video_path("run.gif")
+    'gif'
     """
     folder = Path(path).parent
     if not folder.is_dir():
@@ -238,6 +255,16 @@ def animate(result: SimResult, every: int = 10, interval: float = 50.0,
         frames per second).
     label : str, optional
         The run's name in the title (default: the controller's name).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> animation = qf.plot.animate(result, every=5)
+    >>> type(animation).__name__
+    'TeamAnimation'
+    >>> import tempfile, pathlib
+    >>> animation.save(pathlib.Path(tempfile.mkdtemp()) / "run.gif")   # Pillow writes GIFs
     """
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise InvalidInputError(f"animate: every must be an integer >= 1, got {every!r}")

@@ -45,6 +45,18 @@ class TeamFrame:
     scenario : Scenario
     width, height : int
         Size of a frame [px].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.analysis.frames import TeamFrame
+    >>> scenario = qf.scenarios.paper_line()
+    >>> frame = TeamFrame(scenario, width=240, height=240)
+    >>> image = frame.draw(np.array(list(scenario.initial.values())), np.zeros(3, dtype=int),
+    ...                    np.array([-1.0, -1.0]), t=0.0)
+    >>> image.shape, image.dtype.name
+    ((240, 240, 3), 'uint8')
     """
 
     def __init__(self, scenario: Scenario, width: int = 480, height: int = 480):
@@ -147,6 +159,21 @@ class TeamWindow:
     ----------
     fps : float
         Frames per second [1/s].
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.analysis.frames import TeamFrame, TeamWindow
+    >>> scenario = qf.scenarios.paper_line()
+    >>> frame = TeamFrame(scenario, width=240, height=240)
+    >>> image = frame.draw(np.array(list(scenario.initial.values())), np.zeros(3, dtype=int),
+    ...                    np.array([-1.0, -1.0]), t=0.0)
+    >>> window = TeamWindow(fps=20.0)
+    >>> window.show(image) if hasattr(window, "show") else None
+    >>> window.close()
     """
 
     def __init__(self, fps: float = 20.0):

@@ -38,6 +38,14 @@ def constraint_kinds(result: SimResult) -> np.ndarray:
     """The class name of each constraint edge of a run (m,), from its metadata.
 
     ``""`` for every edge when the metadata does not list the constraints.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.constraint_kinds(result).tolist()
+    ['RangeConstraint', 'RangeConstraint']
     """
     _result(result, "constraint_kinds")
     listed = result.meta.get("scenario", {}).get("constraints", [])
@@ -54,7 +62,16 @@ def _result(result: Any, function: str) -> SimResult:
 
 
 def formation_errors(result: SimResult) -> np.ndarray:
-    """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal)."""
+    """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.formation_errors(result).shape
+    (41, 3)
+    """
     _result(result, "formation_errors")
     return np.asarray(np.linalg.norm(result.positions - result.setpoints(), axis=-1))
 
@@ -66,6 +83,14 @@ def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
     ``‖∇φ‖² / |∇φ·∇g*|`` when ``∇φ·∇g* < 0`` and ``inf`` otherwise (eq. 6); NaN for
     robots that are not CRITICAL. ``∇φ`` and ``∇g*`` are evaluated on the run's true
     positions, with the constraints of ``scenario`` (the scenario of the run).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.alpha_bounds(result, scenario).shape
+    (41, 3)
     """
     _result(result, "alpha_bounds")
     if not isinstance(scenario, Scenario):
@@ -101,6 +126,14 @@ def price_of_safety(result: SimResult) -> np.ndarray:
     by norm to each robot's speed limit: how far the commanded motion is from the
     motion eq. 3 would command, whatever the controller (the closed-form law included).
     NaN if the run's metadata has no speed limit.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.price_of_safety(result).shape
+    (41,)
     """
     _result(result, "price_of_safety")
     gain = float(result.meta.get("controller", {}).get("params", {}).get("gain", 1.0))
@@ -120,6 +153,14 @@ def speed_limits(result: SimResult) -> float | np.ndarray | None:
 
     One number, or one per robot (n,) for a mixed team; None where the metadata has
     none.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.speed_limits(result)
+    0.2
     """
     robot = result.meta.get("scenario", {}).get("robot", {})
     if not isinstance(robot, dict):
@@ -135,7 +176,16 @@ def speed_limits(result: SimResult) -> float | np.ndarray | None:
 
 
 def mode_switches(result: SimResult) -> np.ndarray:
-    """Number of mode changes of each robot (n,)."""
+    """Number of mode changes of each robot (n,).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> qf.metrics.mode_switches(result).tolist()
+    [0, 0, 0]
+    """
     _result(result, "mode_switches")
     return np.asarray(np.count_nonzero(np.diff(result.modes, axis=0), axis=0))
 
@@ -188,6 +238,14 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         ``max_distance[E]``, ``violation_time[E]``, per robot ``time_safe[R]``,
         ``time_critical[R]``, ``time_unsafe[R]``, ``mode_switches[R]``,
         ``formation_error[R]`` (final), ``path_length[R]``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> sorted(qf.metrics.summary(result))[:4]
+    ['broken_steps', 'chattering_rate', 'collisions', 'control_effort']
     """
     _result(result, "summary")
     v.real(goal_tolerance, "summary: goal_tolerance", positive=True)

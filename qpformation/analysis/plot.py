@@ -63,7 +63,8 @@ def _finish_time_axes(ax: Axes, ylabel: str, title: str, legend: str = "x-small"
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend(loc="best", fontsize=legend)
+    if ax.get_legend_handles_labels()[0]:          # a legend only of what is labelled
+        ax.legend(loc="best", fontsize=legend)
     ax.grid(alpha=0.3)
 
 
@@ -86,6 +87,15 @@ def coordinates(result: SimResult, axis: str = "y", ax: Axes | None = None,
     axis : {"x", "y"}
     ax : matplotlib Axes, optional
     title : str, optional
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.coordinates(result, axis="y")
+    >>> type(fig).__name__
+    'Figure'
     """
     if axis not in ("x", "y"):
         raise InvalidInputError(f"coordinates: axis must be 'x' or 'y', got {axis!r}")
@@ -145,6 +155,15 @@ def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | N
     and of obstacle constraints) are grey disks, their critical radius dotted, and
     the world's bounds a solid circle. ``label`` names the run
     in the title (default: the controller's name).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.snapshots(result, times=(0.0, 1.0))
+    >>> type(fig).__name__
+    'Figure'
     """
     times = list(times)
     if not times:
@@ -176,6 +195,15 @@ def mode_timeline(result: SimResult, ax: Axes | None = None, label: str | None =
     """Each robot's mode (SAFE, CRITICAL, UNSAFE) against time [s].
 
     ``label`` names the run in the title (default: the controller's name).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.mode_timeline(result)
+    >>> type(fig).__name__
+    'Figure'
     """
     n = len(result.robots)
     fig, ax = _axes(ax, (6.0, 0.5 + 0.35 * n))
@@ -195,6 +223,15 @@ def constraint_values(result: SimResult, ax: Axes | None = None, label: str | No
     """Each constraint's ``g(t)`` with its threshold ``δ`` (dotted) and 0 (solid red).
 
     ``label`` names the run in the title (default: the controller's name).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.constraint_values(result)
+    >>> type(fig).__name__
+    'Figure'
     """
     fig, ax = _axes(ax, (6.0, 3.4))
     _shade_faults(ax, result)
@@ -219,6 +256,15 @@ def graphs(formation: FormationGraph, constraints: ConstraintGraph,
         arrows are control edges kept, dotted ones active constraints.
     positions : mapping of robot to (x, y), optional
         Where to draw the nodes (default: the formation's set-points).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.graphs(scenario.formation, scenario.constraints)
+    >>> type(fig).__name__
+    'Figure'
     """
     pos = {r: tuple(p) for r, p in (positions or formation.setpoints((0.0, 0.0))).items()}
     panels: list[tuple[str, nx.DiGraph, str]] = [
@@ -260,6 +306,15 @@ def alpha_bound(result: SimResult, scenario: Any, ax: Axes | None = None,
     ax : matplotlib Axes, optional
     cap : float
         Upper limit of the drawn bound [dimensionless].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.alpha_bound(result, scenario)
+    >>> type(fig).__name__
+    'Figure'
     """
     bounds = alpha_bounds(result, scenario)
     fig, ax = _axes(ax, (6.5, 3.2))
@@ -304,6 +359,15 @@ def compare_coordinates(results: Mapping[str, SimResult], axis: str = "y",
     axis : {"x", "y"}
     ncols : int, optional
         Panels per row (default: all in one row, at most 3).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.compare_coordinates({"a": result, "b": result})
+    >>> type(fig).__name__
+    'Figure'
     """
     items = _check_results(results, "compare_coordinates")
 
@@ -328,7 +392,17 @@ def _panels(items: list[tuple[str, SimResult]], ncols: int | None, height: float
 
 
 def compare_constraints(results: Mapping[str, SimResult], ncols: int | None = None) -> Figure:
-    """Each constraint's ``g(t)`` with its ``δ`` and 0 lines, one panel per run (same scale)."""
+    """Each constraint's ``g(t)`` with its ``δ`` and 0 lines, one panel per run (same scale).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.compare_constraints({"a": result, "b": result})
+    >>> type(fig).__name__
+    'Figure'
+    """
     items = _check_results(results, "compare_constraints")
 
     def draw(ax: Axes, label: str, res: SimResult) -> None:
@@ -339,7 +413,17 @@ def compare_constraints(results: Mapping[str, SimResult], ncols: int | None = No
 
 
 def compare_modes(results: Mapping[str, SimResult]) -> Figure:
-    """Each robot's mode timeline, one panel per run, stacked on a shared time axis."""
+    """Each robot's mode timeline, one panel per run, stacked on a shared time axis.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=2.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())
+    >>> fig = qf.plot.compare_modes({"a": result, "b": result})
+    >>> type(fig).__name__
+    'Figure'
+    """
     items = _check_results(results, "compare_modes")
     n = max(len(res.robots) for _, res in items)
     fig, axes = plt.subplots(len(items), 1, figsize=(7.0, len(items) * (0.6 + 0.3 * n)),
@@ -367,6 +451,15 @@ def metric_distributions(runs: Any, metrics: Sequence[str],
         Controller labels in drawing order (default: order of appearance).
     ncols : int
         Panels per row.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> import qpformation as qf
+    >>> runs = pd.DataFrame({"controller": ["a", "a", "b", "b"], "max_g": [-0.3, -0.1, -0.2, 0.0]})
+    >>> fig = qf.plot.metric_distributions(runs, ["max_g"])
+    >>> type(fig).__name__
+    'Figure'
     """
     if "controller" not in getattr(runs, "columns", ()):
         raise InvalidInputError("metric_distributions: runs must be a DataFrame with a "

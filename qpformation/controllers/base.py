@@ -48,6 +48,16 @@ class ControlOutput:
         ``g >= δ``.
     info : dict of str to ndarray (n,)
         Per-robot facts of the controller (solver status, relaxation, ...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.controllers import control_step
+    >>> out = control_step(qf.scenarios.paper_line(), qf.ClosedFormSwitching(),
+    ...                    np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> [qf.Mode(m).name for m in out.modes], out.u.shape
+    (['SAFE', 'CRITICAL', 'SAFE'], (3, 2))
     """
 
     u: FloatArray
@@ -67,6 +77,13 @@ class Controller(Protocol):
     (:class:`~qpformation.FormationEnv`) passes them as ``nominal=`` (n, 2) [m/s], the
     command to filter at that step. A controller that cannot filter a nominal raises
     :class:`~qpformation.InvalidInputError` when given one (:func:`refuse_nominal`).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.controllers import Controller
+    >>> all(isinstance(c, Controller) for c in (qf.ClosedFormSwitching(), qf.QPSafetyFilter()))
+    True
     """
 
     name: str
@@ -126,6 +143,16 @@ def control_step(scenario: Scenario, controller: Controller, positions: Any,
     headings : array (n,), optional
         Headings [rad] of robots that turn (default: the scenario's initial headings
         where its model has one).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.controllers import control_step
+    >>> out = control_step(qf.scenarios.paper_line(), qf.QPSafetyFilter(),
+    ...                    np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> out.g.round(3).tolist()
+    [-1.56, -0.458]
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"control_step() takes a Scenario, got {type(scenario).__name__}")

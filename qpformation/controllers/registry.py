@@ -63,7 +63,17 @@ CONTROLLERS: dict[str, Factory] = {
 
 
 def register_controller(kind: str, factory: Factory) -> None:
-    """Add ``factory(argument, params) -> Controller`` under ``kind`` (a controller of your own)."""
+    """Add ``factory(argument, params) -> Controller`` under ``kind`` (a controller of your own).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.controllers import make_controller, register_controller
+    >>> register_controller("slow-closed-form",
+    ...                     lambda argument, params: qf.ClosedFormSwitching(gain=0.5, **params))
+    >>> make_controller("slow-closed-form").gain
+    0.5
+    """
     if not isinstance(kind, str) or not kind or ":" in kind:
         raise InvalidInputError(f"register_controller: kind must be a name without ':', "
                                 f"got {kind!r}")
@@ -74,7 +84,14 @@ def register_controller(kind: str, factory: Factory) -> None:
 
 
 def controller_names() -> list[str]:
-    """The controller kinds, sorted."""
+    """The controller kinds, sorted.
+
+    Examples
+    --------
+    >>> from qpformation.controllers import controller_names
+    >>> controller_names()
+    ['closed-form', 'qp-central', 'qp-cvxpy', 'qp-exact', 'qp-osqp', 'qp-qpsolvers']
+    """
     return sorted(CONTROLLERS)
 
 
@@ -85,6 +102,12 @@ def make_controller(name: str, **params: Any) -> Controller:
     ------
     InvalidInputError
         An unknown name or a parameter the controller does not take.
+
+    Examples
+    --------
+    >>> from qpformation.controllers import make_controller
+    >>> make_controller("qp-osqp", safety="sampled").name
+    'qp-osqp'
     """
     kind, _, arg = str(name).partition(":")
     if kind not in CONTROLLERS:

@@ -68,6 +68,14 @@ def make(env_id: str = "formation-v0", **kwargs: Any) -> Any:
     ------
     InvalidInputError
         An unknown id (the message lists the known ones).
+
+    Examples
+    --------
+    >>> import qpformation.envs
+    >>> env = qpformation.envs.make("formation-v0", scenario="paper_line", shield="sampled")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, env.action_space.shape
+    ((3, 12), (3, 2))
     """
     if env_id not in ENV_IDS:
         raise InvalidInputError(f"qpformation.envs.make: unknown environment id {env_id!r}; "

@@ -108,6 +108,15 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
     ``truncated`` at the scenario's duration (``scenario.steps`` steps). A step
     after either, without :meth:`reset`, raises
     :class:`~qpformation.errors.RunEndedError`.
+
+    Examples
+    --------
+    >>> from qpformation.envs import FormationGymEnv
+    >>> env = FormationGymEnv("paper_line", shield="sampled")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> int(info["cost"])                                # violated edges: none, shielded
+    0
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}

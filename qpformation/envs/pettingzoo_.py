@@ -52,6 +52,16 @@ def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) ->
     -------
     ndarray (n,)
         One reward per robot [m].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.envs import default_reward
+    >>> scenario = qf.scenarios.paper_line()
+    >>> before = np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.0]])
+    >>> default_reward(scenario, before, before + [0.0, 0.01]).round(3).tolist()   # one per robot
+    [0.01, 0.01, 0.01]
     """
     net = scenario.network
     goal = np.asarray(net.goal, dtype=float).reshape(-1, 2)[0]
@@ -63,7 +73,15 @@ def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) ->
 
 
 class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
-    """One agent per robot of a scenario; see :func:`parallel_env`."""
+    """One agent per robot of a scenario; see :func:`parallel_env`.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.envs import FormationParallelEnv, parallel_env
+    >>> isinstance(parallel_env(qf.scenarios.paper_line()), FormationParallelEnv)
+    True
+    """
 
     metadata = {"name": "qpformation_formation_v0", "render_modes": list(RENDER_MODES),
                 "render_fps": 20, "is_parallelizable": True}
@@ -293,6 +311,15 @@ def parallel_env(scenario: Scenario, shield: str | QPSafetyFilter | None = "samp
         that are violated (true ``g > 0``) at the sample reached.
         :meth:`FormationParallelEnv.result` gives the run's
         :class:`~qpformation.SimResult`.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.envs import parallel_env
+    >>> env = parallel_env(qf.scenarios.paper_line(duration=1.0), shield="sampled")
+    >>> observations, infos = env.reset(seed=0)
+    >>> env.agents, observations["R2"].shape
+    (['R1', 'R2', 'R3'], (12,))
     """
     return FormationParallelEnv(scenario, shield, reward, seed, gain, goal_tolerance,
                                 render_mode, frame)

@@ -139,6 +139,15 @@ class Task:
         (n, 2) [m] before and after the step; default: the module's reward.
     slots : int, optional
         ``K`` (default: the most of any robot of ``network``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.envs import Task
+    >>> scenario = qf.scenarios.paper_line()
+    >>> task = Task([scenario], scenario.network)
+    >>> type(task).__name__
+    'Task'
     """
 
     def __init__(self, scenarios: Sequence[Scenario], network: Network, *,

@@ -81,6 +81,14 @@ class FormationVectorEnv(VectorEnv):  # type: ignore[misc]
     ``"sensing_seed"`` (masked to the sub-environments reset at this call), the
     step's ``"lead_to_goal"`` [m], ``"command"`` (M, n, 2) [m/s] and ``"modes"``
     (M, n) (masked to those that stepped).
+
+    Examples
+    --------
+    >>> from qpformation.envs import FormationVectorEnv
+    >>> env = FormationVectorEnv(num_envs=4, scenario="paper_line", shield="sampled")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape                                         # (M, n, 6 + 3K)
+    (4, 3, 12)
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20,

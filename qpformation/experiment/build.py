@@ -62,6 +62,13 @@ class Experiment(ExperimentSpec):
     are those of :class:`~qpformation.experiment.spec.ExperimentSpec` (``name``,
     ``seed``, ``description``, ``controllers``, ``source``, ``data``, and the
     properties ``instances``, ``is_sweep``, ``text``, ``fingerprint()``).
+
+    Examples
+    --------
+    >>> from qpformation.experiment import Experiment, load_experiment
+    >>> experiment = load_experiment("sweep")
+    >>> isinstance(experiment, Experiment), experiment.is_sweep
+    (True, True)
     """
 
     def scenario(self, instance: int = 0) -> Scenario:
@@ -103,6 +110,13 @@ def load_experiment(path: str | Path) -> Experiment:
     ExperimentError
         The file is missing, is not TOML, or a key is missing, unknown, of the wrong
         type or out of range; the message names the file and the key.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment
+    >>> experiment = load_experiment("paper")
+    >>> experiment.name, [c.label for c in experiment.controllers][:3]
+    ('paper', ['closed-form', 'qp-exact', 'qp-osqp'])
     """
     text, where = read_experiment(path)
     return parse_experiment(text, source=str(where), default_name=where.stem)
@@ -113,6 +127,21 @@ def parse_experiment(text: str, source: str = "<experiment>",
     """Validate an experiment given as TOML text (see :func:`load_experiment`).
 
     Instance 0 is built once, so every error of the scenario table shows here.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "mine"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> experiment.name, experiment.instances, experiment.scenario(0).robots
+    ('mine', 1, ('R1', 'R2', 'R3'))
     """
     spec = parse_spec(text, source, default_name)
     ex = Experiment(**{f.name: getattr(spec, f.name) for f in fields(spec)})

@@ -120,6 +120,27 @@ class CompareResult:
         The folder already held every result of this experiment: nothing was written.
     moved_to : Path or None
         Where ``force`` moved the folder's previous results.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> sorted(done.runs["controller"])
+    ['closed-form', 'qp-exact']
     """
 
     out: Path
@@ -226,6 +247,29 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         The Dask scheduler was lost mid-run, or its workers cannot run the tasks; every
         run received is saved, the folder is left unfinished and the message gives
         the command that finishes it (:func:`resume_command`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> done.ran, done.up_to_date
+    (2, False)
+    >>> compare(experiment, folder, jobs=1, progress=False).up_to_date     # nothing to do
+    True
     """
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
@@ -445,6 +489,12 @@ def replay_command(experiment: Experiment, label: str, instance: int) -> str:
     """The command that runs instance ``instance`` of controller ``label`` alone.
 
     A shipped experiment is named by its name, any other by its file.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, replay_command
+    >>> replay_command(load_experiment("paper"), "closed-form", 0)
+    'qpformation run paper --controller closed-form --instance 0'
     """
     return (f"qpformation run {_target(experiment)} --controller {shlex.quote(label)} "
             f"--instance {instance}")

@@ -29,6 +29,14 @@ class Interrupted(KeyboardInterrupt):
         Runs of the experiment.
     out : Path
         The output folder.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from qpformation.experiment import Interrupted
+    >>> stopped = Interrupted(saved=3, total=10, out=Path("results/x"))
+    >>> stopped.saved, stopped.total
+    (3, 10)
     """
 
     def __init__(self, saved: int, total: int, out: Path):

@@ -37,7 +37,14 @@ SHIPPED_DIR = _shipped_dir()
 
 
 def shipped_experiments() -> dict[str, Path]:
-    """The experiment files shipped with the package, by name (the file's stem)."""
+    """The experiment files shipped with the package, by name (the file's stem).
+
+    Examples
+    --------
+    >>> from qpformation.experiment import shipped_experiments
+    >>> "paper" in shipped_experiments()
+    True
+    """
     return {p.stem: p for p in sorted(SHIPPED_DIR.glob("*.toml"))}
 
 
@@ -55,6 +62,12 @@ def experiment_path(target: str | Path) -> Path:
     ExperimentError
         ``target`` is neither a file nor a shipped name; the message lists the
         shipped names, and the nearest one when it looks like a typo.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import experiment_path
+    >>> experiment_path("paper").name
+    'paper.toml'
     """
     if not isinstance(target, (str, os.PathLike)):
         raise InvalidTypeError(f"experiment: expected a shipped experiment's name or a TOML "

@@ -53,6 +53,13 @@ class FolderState:
         Whether that experiment finished there: every file it listed is present.
     run_ids : frozenset of str
         Run files there that are finished runs of that experiment.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import FolderState, inspect_folder
+    >>> isinstance(inspect_folder(tempfile.mkdtemp()), FolderState)
+    True
     """
 
     path: Path
@@ -84,6 +91,14 @@ def inspect_folder(out: str | Path) -> FolderState:
     Returns
     -------
     FolderState
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import inspect_folder
+    >>> state = inspect_folder(tempfile.mkdtemp())
+    >>> state.exists, state.results
+    (True, ())
     """
     out = Path(out)
     if not out.is_dir():

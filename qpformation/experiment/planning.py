@@ -29,6 +29,12 @@ class Run:
         Controller label.
     index : int
         Position of the controller in the experiment (file names, ordering).
+
+    Examples
+    --------
+    >>> from qpformation.experiment import Run
+    >>> Run(instance=0, controller="closed-form", index=0).instance
+    0
     """
 
     instance: int
@@ -47,6 +53,13 @@ def plan(experiment: Experiment) -> list[Run]:
     A controller with ``instances = N``
     (:attr:`~qpformation.experiment.spec.ControllerSpec.instances`) has runs on
     instances ``0 .. N - 1`` only.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, plan
+    >>> runs = plan(load_experiment("paper"))
+    >>> runs[0]
+    Run(instance=0, controller='closed-form', index=0)
     """
     return [Run(k, c.label, j) for k in range(experiment.instances)
             for j, c in enumerate(experiment.controllers) if k < c.instances]
@@ -106,6 +119,11 @@ def preflight(experiment: Experiment) -> None:
     ------
     ExperimentError
         Naming the file and the key (an instance, a controller) at fault.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, preflight
+    >>> preflight(load_experiment("paper"))            # raises if a run cannot start
     """
     for j, spec in enumerate(experiment.controllers):
         try:

@@ -123,6 +123,28 @@ def read_runs(out: str | Path) -> pd.DataFrame:
     ------
     ResultFileError
         The file is missing, unreadable, or not a table of runs (naming the file).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import read_runs
+    >>> read_runs(folder)[["controller", "instance"]].values.tolist()
+    [['closed-form', 0], ['qp-exact', 0]]
     """
     path = Path(out) / "runs.csv"
     try:

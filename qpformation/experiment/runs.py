@@ -69,6 +69,23 @@ def run_one(experiment: Experiment, instance: int, controller: str,
         Controller label.
     keep_result : bool
         Also return the :class:`~qpformation.SimResult` (None if the run failed).
+
+    Examples
+    --------
+    >>> from qpformation.experiment import parse_experiment, run_one
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "short"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> row, result = run_one(experiment, 0, "closed-form")
+    >>> row["controller"], row["status"], row["max_g"] < 0
+    ('closed-form', 'ok', True)
     """
     spec = experiment.controller(controller)
     row, scenario = start_instance(experiment, spec, instance)

@@ -47,6 +47,12 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     OutputFolderError
         ``out`` is (or is inside) a ``compare`` folder, holds other files, or holds
         another run.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, run_folder
+    >>> run_folder(load_experiment("paper"), "closed-form", 0).as_posix()
+    'results/run-paper-closed-form-0'
     """
     safe = safe_name(label)
     path = Path(out) if out is not None else Path("results") / (
@@ -98,6 +104,26 @@ class RunOutput:
         The folder written.
     files : list of Path
         Files written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import parse_experiment, run_single, RunOutput
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> output = run_single(experiment, "closed-form", out=tempfile.mkdtemp() + "/one")
+    >>> output.row["status"], sorted(p.name for p in output.files)[:3]
+    ('ok', ['constraints.png', 'fig6_snapshots.png', 'fig7_y.png'])
+    >>> isinstance(output, RunOutput)
+    True
     """
 
     row: dict[str, Any]
@@ -119,6 +145,24 @@ def run_single(experiment: Experiment, label: str, instance: int = 0,
         Scenario instance.
     out : str or Path, optional
         Output folder (:func:`run_folder`; checked before anything is written).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import parse_experiment, run_single
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> output = run_single(experiment, "closed-form", out=tempfile.mkdtemp() + "/one")
+    >>> output.row["status"], sorted(p.name for p in output.files)[:3]
+    ('ok', ['constraints.png', 'fig6_snapshots.png', 'fig7_y.png'])
     """
     experiment.seed_of(instance)  # checks the range
     experiment.controller(label)

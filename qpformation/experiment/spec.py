@@ -111,6 +111,13 @@ class ControllerSpec:
         sample: the instances it runs are ones every other controller runs too
         (unless that one is limited to fewer), so a comparison on the instances two
         controllers share is exact.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import ControllerSpec
+    >>> spec = ControllerSpec(label="qp:sampled", name="qp-exact", params={"safety": "sampled"})
+    >>> spec.label, spec.instances
+    ('qp:sampled', 1)
     """
 
     label: str
@@ -232,6 +239,12 @@ def instance_seed(seed: int, instance: int) -> int:
     It is the first word of ``numpy.random.SeedSequence(seed, spawn_key=(instance,))``
     (the ``instance``-th child of ``SeedSequence(seed).spawn``), so it depends on
     nothing but the two integers.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import instance_seed
+    >>> instance_seed(2026, 0) == instance_seed(2026, 0) != instance_seed(2026, 1)
+    True
     """
     ss = np.random.SeedSequence(seed, spawn_key=(instance,))
     return int(ss.generate_state(1, dtype=np.uint32)[0])
@@ -262,6 +275,13 @@ class ExperimentSpec:
         Where it was read from (used in messages).
     data : dict
         The parsed TOML document.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import ExperimentSpec, load_experiment
+    >>> spec = load_experiment("paper")
+    >>> isinstance(spec, ExperimentSpec), len(spec.fingerprint())
+    (True, 16)
     """
 
     name: str

@@ -57,6 +57,12 @@ class Metric:
         Its unit (``"m"``, ``"s"``, ``"m²"``, ``"1/s"``; ``""`` for a count).
     worse : str
         ``"max"`` if a larger value is worse, ``"min"`` if a smaller one is.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import METRICS, Metric
+    >>> isinstance(METRICS["max_g"], Metric), METRICS["max_g"].unit
+    (True, 'm²')
     """
 
     description: str
@@ -159,6 +165,13 @@ def format_value(x: Any) -> str:
     """A value as every table shows it: 4 significant digits, ``–`` for NaN, ``never`` for +inf.
 
     Integers (and floats that are whole numbers in integer columns) print as integers.
+
+    Examples
+    --------
+    >>> import math
+    >>> from qpformation.experiment import format_value
+    >>> format_value(0.123456), format_value(math.inf), format_value(True)
+    ('0.1235', 'never', '1')
     """
     if isinstance(x, (bool, np.bool_)):
         return str(int(x))
@@ -218,6 +231,29 @@ def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> p
     -------
     DataFrame
         Columns ``controller, metric, runs, mean, median, worst``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import read_runs, summarise
+    >>> table = summarise(read_runs(folder))
+    >>> sorted(set(table["controller"]))
+    ['closed-form', 'qp-exact']
     """
     if controllers is None:
         controllers = list(dict.fromkeys(runs["controller"]))
@@ -253,6 +289,29 @@ def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, 
         robot was ever UNSAFE), ``violated`` (runs with some ``g >= 0`` sample),
         ``broken`` (runs with some ``g > 0`` sample: a constraint broken) and
         ``worst_g`` (largest ``g`` of any run [m²] for range constraints).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import headlines, read_runs
+    >>> rows = headlines(read_runs(folder), ["closed-form", "qp-exact"])
+    >>> [(h["controller"], h["runs"]) for h in rows]
+    [('closed-form', 1), ('qp-exact', 1)]
     """
     out = []
     for c in controllers:
@@ -287,6 +346,29 @@ def worst_runs(runs: pd.DataFrame, controllers: Sequence[str], metric: str = "ma
         a constraint's boundary).
     count : int
         Runs per controller.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import read_runs, worst_runs
+    >>> worst = worst_runs(read_runs(folder), ["closed-form", "qp-exact"], count=1)
+    >>> sorted(worst), len(worst["qp-exact"])
+    (['closed-form', 'qp-exact'], 1)
     """
     worse = METRICS[metric].worse if metric in METRICS else "max"
     out = {}
@@ -356,6 +438,29 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
         :func:`summarise` of ``runs``.
     controllers : sequence of str
         Controller labels, in order.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import summary_markdown
+    >>> text = summary_markdown(experiment, done.runs, done.summary, ["closed-form", "qp-exact"])
+    >>> text.splitlines()[0]
+    '# tiny'
     """
     lines = [f"# {experiment.name}", ""]
     if experiment.description:
@@ -404,6 +509,29 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
         Controller labels (the columns).
     sweep : bool
         Show means over the runs (True) or the single run's value (False).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import comparison_table
+    >>> text = comparison_table(done.runs, done.summary, ["closed-form", "qp-exact"], sweep=False)
+    >>> text.splitlines()[0].split()
+    ['one', 'run', 'per', 'controller:']
     """
     stat = "mean" if sweep else "worst"  # one run: its value (a lead never there: "never")
     rows = [["metric"] + list(controllers)]

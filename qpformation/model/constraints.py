@@ -34,7 +34,14 @@ FloatArray = NDArray[np.float64]
 
 
 class Region:
-    """Names of the three regions of a constraint (paper Fig. 2)."""
+    """Names of the three regions of a constraint (paper Fig. 2).
+
+    Examples
+    --------
+    >>> from qpformation.model import Region, region
+    >>> region(-0.5, delta=-0.87) == Region.CRITICAL
+    True
+    """
 
     SAFE = "safe"
     CRITICAL = "critical"
@@ -55,6 +62,12 @@ def region(g: float, delta: float) -> str:
     ------
     InvalidInputError
         ``g`` or ``delta`` is NaN (it belongs to no region).
+
+    Examples
+    --------
+    >>> from qpformation.model import region
+    >>> region(-1.0, -0.87), region(-0.5, -0.87), region(0.1, -0.87)
+    ('safe', 'critical', 'unsafe')
     """
     if g != g or delta != delta:
         raise InvalidInputError(f"region: g ({g}) and delta ({delta}) must be numbers, not NaN")
@@ -89,6 +102,13 @@ class ViewMargin:
         [constraint units].
     gradient : float
         [constraint units per m].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> m = qf.RangeConstraint("R2", "R1").view_margin(0.01)
+    >>> type(m).__name__, m.constant > 0
+    ('ViewMargin', True)
     """
 
     constant: float

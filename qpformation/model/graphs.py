@@ -244,6 +244,15 @@ def formation_graph_h(formation: FormationGraph, constraints: ConstraintGraph,
     -------
     networkx.DiGraph
         Edges carry ``kind`` = ``"formation"`` or ``"constraint"``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.model import formation_graph_h
+    >>> s = qf.scenarios.paper_line()
+    >>> H = formation_graph_h(s.formation, s.constraints, g=[-1.0, 0.1])   # R3 unsafe
+    >>> sorted(H.edges(data="kind"))
+    [('R2', 'R3', 'formation'), ('R3', 'R2', 'constraint')]
     """
     try:
         g = np.asarray(g, dtype=float)

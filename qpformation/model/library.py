@@ -70,6 +70,13 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
         Replace the stop by these faults.
     duration, dt : float
         Simulated time and control period [s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> s = qf.scenarios.paper_line()
+    >>> s.robots, s.duration, [(f.robot, f.start, f.end) for f in s.faults]
+    (('R1', 'R2', 'R3'), 45.0, [('R3', 15.0, 22.0)])
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise InvalidInputError(f"paper_line: n must be an integer >= 2, got {n!r}")
@@ -136,6 +143,13 @@ def paper_fig1(*, goal: Sequence[float] = (4.0, 6.0), radius: float = 1.6,
     constrained pair is 1.0–1.2 m apart, inside the 1.3 m critical radius, so
     condition (1) holds strictly. The robots start at their set-points with ``R3``
     at the origin.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> s = qf.scenarios.paper_fig1()
+    >>> s.robots, s.formation.lead
+    (('R1', 'R2', 'R3', 'R4', 'R5'), 'R3')
     """
     _passed_on("paper_fig1", kwargs)
     formation = FormationGraph(lead="R3", goal=tuple(goal), edges=(  # type: ignore[arg-type]
@@ -205,6 +219,13 @@ def random_tree(n: int, *, seed: int = 0, spacing: float = 1.0, radius: float = 
     InvalidInputError
         A count, seed or length out of range, or a ``min_separation`` that 1,000
         draws of a robot could not keep; the message names the argument.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> s = qf.scenarios.random_tree(8, seed=3)
+    >>> len(s.robots), len(s.constraints)
+    (8, 7)
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InvalidInputError(f"random_tree: n must be an integer >= 1, got {n!r}")
@@ -318,6 +339,13 @@ def random_faulted_tree(n: int, *, seed: int = 0, fault_count: Sequence[int] = (
     spacing, radius, critical_radius, both_directions, goal_distance, max_speed, robot, \
 jitter, duration, dt, name
         As :func:`random_tree` [m, m/s, s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> s = qf.scenarios.random_faulted_tree(8, seed=3, fault_count=(2, 2))
+    >>> len(s.robots), len(s.faults)
+    (8, 2)
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise InvalidInputError(f"random_faulted_tree: n must be an integer >= 2, got {n!r}")

@@ -79,6 +79,13 @@ class Network:
     (arrays of numbers or flags with one row per robot or per edge: concatenated;
     numbers and strings: equal in every team), and an integer array without one is
     refused, since it may hold rows that need offsets.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> net = qf.scenarios.paper_line().network
+    >>> net.robots, net.n, net.m, net.leader.tolist(), net.source.tolist(), net.target.tolist()
+    (('R1', 'R2', 'R3'), 3, 2, [0, 0, 1], [1, 2], [0, 1])
     """
 
     robots: tuple[str, ...] = field(metadata={"union": "names"})

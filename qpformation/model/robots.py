@@ -71,6 +71,13 @@ class Kinematics:
         ``c = l tan δ_max / L`` [dimensionless]: the reference point can move only
         within ``|u·e2| ≤ c|u·e1|`` of its heading ``e1`` (a car's steering limit);
         ``inf`` for a robot that can move in any direction.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> kin = qf.CarLike(max_speed=0.2).kinematics
+    >>> kin.max_speed
+    0.2
     """
 
     max_speed: float
@@ -98,7 +105,15 @@ def kinematics_of(model: Any) -> Kinematics | None:
 
 @runtime_checkable
 class RobotModel(Protocol):
-    """A robot model driven through its reference point."""
+    """A robot model driven through its reference point.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.model import RobotModel
+    >>> isinstance(qf.Unicycle(), RobotModel), qf.Unicycle().state_names
+    (True, ('x', 'y', 'theta'))
+    """
 
     @property
     def max_speed(self) -> float:

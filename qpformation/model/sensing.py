@@ -34,6 +34,12 @@ class SensorModel(Protocol):
     :class:`PerfectSensing` and :class:`Sensing` are the simulator's own (it makes
     their sensors, :func:`qpformation.sim.sensors.make_sensor`); any other object given
     as ``Scenario(sensing=...)`` must have this ``make``.
+
+    Examples
+    --------
+    >>> from qpformation.model import SensorModel
+    >>> [name for name in ("make", "to_dict") if hasattr(SensorModel, name)]
+    ['make', 'to_dict']
     """
 
     def make(self, network: Network, dt: float, seed: int, faults: tuple[Any, ...]) -> Sensor:

@@ -58,6 +58,16 @@ class Views:
     robots or change what the sensor holds by writing into what it was shown; an
     assignment into one raises numpy's ``ValueError: assignment destination is
     read-only``, and ``views.own.copy()`` gives an array of one's own.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.0]]))
+    >>> views.leader.tolist(), views.own.flags.writeable
+    ([[0.0, 0.0], [0.0, 0.0], [0.0, -1.0]], False)
     """
 
     t: float
@@ -103,6 +113,16 @@ def perfect_views(network: Network, positions: FloatArray, t: float = 0.0,
     ``velocities`` (n, 2) [m/s], if given, are the robots' true velocities, seen
     exactly by their followers and constraint targets; ``headings`` (n,) [rad], if
     given, each robot's own heading.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.0]]), t=3.0)
+    >>> views.t, views.source.tolist()
+    (3.0, [[0.0, -1.0], [0.0, -2.0]])
     """
     lv = sv = None
     if velocities is not None:

@@ -519,6 +519,14 @@ def smallest_kappa(world: SphereWorld, goal: tuple[float, float],
     ------
     NavigationFunctionError
         No candidate is adequate; the message names the world and the largest tried.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.model import smallest_kappa
+    >>> world = qf.SphereWorld(bounds=((0.0, 0.0), 5.0), obstacles=[((2.0, 0.0), 0.5)])
+    >>> smallest_kappa(world, goal=(4.0, 0.0), kappas=[2.0, 4.0, 6.0], resolution=40)
+    2.0
     """
     grid = sorted(float(k) for k in (np.arange(1.0, 20.01, 0.5) if kappas is None else kappas))
     if not grid:

@@ -43,6 +43,13 @@ class Backend(Protocol):
     A backend may also have ``solve_many(P, u0, gx, gy, h, keys, counts)`` for a whole
     batch at once (the exact backend's vectorised closed form); the others are called
     robot by robot by :func:`solve_batch`.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> backend: qf.qp.Backend = qf.qp.make_backend("osqp")   # the protocol every backend follows
+    >>> backend.name
+    'osqp'
     """
 
     name: str
@@ -64,6 +71,12 @@ def available_backends(solvers: bool = False) -> list[str]:
     solvers : bool
         Also list ``"cvxpy:SOLVER"`` and ``"qpsolvers:SOLVER"`` for every QP solver
         those packages have installed (refused ones left out).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> {"exact", "osqp"} <= set(qf.qp.available_backends())
+    True
     """
     out = []
     for kind, entry in BACKENDS.items():
@@ -101,6 +114,17 @@ class BatchSolution:
         :class:`~qpformation.qp.QPStatus` of each robot.
     solve_time : ndarray (k,)
         Wall time [s] (a vectorised stage's time shared equally by its robots).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> solution = qf.qp.solve_batch(qf.qp.build_batch(net, views), qf.qp.make_backend("exact"))
+    >>> isinstance(solution, qf.qp.BatchSolution)
+    True
     """
 
     x: FloatArray
@@ -340,6 +364,18 @@ def solve_batch(batch: QPBatch, backend: Backend, on_infeasible: str = "relax",
     Returns
     -------
     BatchSolution
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> batch = qf.qp.build_batch(net, views, gain=1.0)
+    >>> solution = qf.qp.solve_batch(batch, qf.qp.make_backend("exact"))
+    >>> solution.x.shape, [qf.qp.QPStatus(s).name for s in solution.status]
+    ((3, 2), ['OPTIMAL', 'OPTIMAL', 'OPTIMAL'])
     """
     check_policy(on_infeasible, "solve_batch", POLICIES)
     rungs = _BatchRungs(batch, backend, slack_weight, network, problem_of)
@@ -371,6 +407,17 @@ def solve_with(be: Backend, problem: QPProblem, on_infeasible: str = "relax",
     """Solve one problem with an existing backend object: :func:`solve_batch` on a batch of one.
 
     ``key`` is the persistent-solver key the backend uses for this robot.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> problem = qf.qp.build(net, views, "R2")
+    >>> qf.qp.solve_with(qf.qp.make_backend("exact"), problem).found
+    True
     """
     if not isinstance(problem, QPProblem):
         raise InvalidInputError(f"qp.solve takes a QPProblem, got {type(problem).__name__}")
@@ -424,6 +471,17 @@ def solve(problem: QPProblem, backend: str = "exact", *, solver: str | None = No
     Returns
     -------
     QPResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> result = qf.qp.solve(qf.qp.build(net, views, "R2", gain=1.0), backend="exact")
+    >>> result.found, result.status.name
+    (True, 'OPTIMAL')
     """
     if not isinstance(problem, QPProblem):
         raise InvalidInputError(f"qp.solve takes a QPProblem, got {type(problem).__name__}")

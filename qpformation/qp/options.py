@@ -44,6 +44,12 @@ class FilterOptions:
         Add the leader's estimated velocity to ``u_nom`` (§III).
     slack_weight : float
         ``w`` [dimensionless] of the positivity slack when the QP is relaxed.
+
+    Examples
+    --------
+    >>> from qpformation.qp import FilterOptions
+    >>> FilterOptions(safety="sampled", margin=0.05).safety
+    'sampled'
     """
 
     gain: float = 1.0

@@ -113,6 +113,17 @@ class QPProblem:
         ``w`` of the positivity slack when relaxed.
     build_time : float
         Wall time [s] :func:`build` took (0 when built otherwise).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> problem = qf.qp.build(net, views, "R2", gain=1.0)
+    >>> [qf.qp.RowKind(k).name for k in problem.kinds]
+    ['CONSTRAINT']
     """
 
     robot: str
@@ -178,6 +189,18 @@ def relax(problem: QPProblem, level: str) -> QPProblem:
     level : {"positivity", "rates"}
         ``"positivity"``: :func:`relax_positivity`, the row removed.
         ``"rates"``: :func:`relax_rates` (positivity kept hard).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> problem = qf.qp.build(net, views, "R2")
+    >>> relaxed = qf.qp.relax(problem, "rates")
+    >>> relaxed.robot, bool((relaxed.b >= 0).all())      # u = 0 is feasible now
+    ('R2', True)
     """
     kinds = problem.kinds[None]
     if level == "positivity":
@@ -275,6 +298,17 @@ class QPBatch:
         Rows of each robot in the slots before the last (its constraint rows and a
         car's two cone rows, packed first); None: counted from ``kinds`` when asked
         (:meth:`constraint_counts`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> batch = qf.qp.build_batch(net, views, gain=1.0)
+    >>> isinstance(batch, qf.qp.QPBatch), batch.rows_of.tolist()
+    (True, [0, 1, 2])
     """
 
     rows_of: IntArray

@@ -167,6 +167,12 @@ def make_backend(backend: str, solver: str | None = None, **options: Any) -> Any
     ------
     BackendNotAvailable
         The backend's package (or the solver) is not installed.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> type(qf.qp.make_backend("exact")).__name__
+    'ExactBackend'
     """
     return robot_factory(backend, solver)(**options)
 
@@ -185,6 +191,14 @@ def make_team_solver(backend: str, network: Any, sides: int, speed: str, **optio
         QP-only backend (``osqp``).
     BackendNotAvailable
         The backend's package is not installed (the message gives the install command).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> net = qf.scenarios.paper_line().network
+    >>> solver = qf.qp.make_team_solver("osqp", net, sides=8, speed="polygon")
+    >>> type(solver).__name__
+    'OSQPTeam'
     """
     if speed not in SPEED_LIMITS:
         raise InvalidInputError(f"speed must be 'polygon' or 'disc', got {speed!r}")

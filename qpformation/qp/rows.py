@@ -188,6 +188,19 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         Network rows to build, increasing (default: every robot that has a row).
     plan : RowPlan, optional
         :func:`row_plan` of the network, to skip its per-network work every step.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.laws import team_terms
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> batch = qf.qp.assemble(net, team_terms(net, views, gain=1.0), qf.qp.FilterOptions(),
+    ...                        views=views)
+    >>> isinstance(batch, qf.qp.QPBatch)
+    True
     """
     net = network
     m = net.m
@@ -497,6 +510,17 @@ def build_batch(network: Network, views: Any, dt: float | None = None, **options
         Control period [s] (``safety="sampled"``).
     **options
         Fields of :class:`FilterOptions`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> batch = qf.qp.build_batch(net, views, gain=1.0)
+    >>> batch.u_nom.shape
+    (3, 2)
     """
     opts = _options(options)
     terms = team_terms(network, views, opts.gain, opts.feedforward)
@@ -524,6 +548,17 @@ def build(network: Network, views: Any, robot: str | int, dt: float | None = Non
     Returns
     -------
     QPProblem
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> problem = qf.qp.build(net, views, "R2", gain=1.0)
+    >>> problem.robot, problem.A.shape[1]
+    ('R2', 2)
     """
     t0 = time.perf_counter()
     opts = _options(options)

@@ -218,6 +218,15 @@ def rounding_margin(grad: FloatArray, curvature: FloatArray, dt: float, vmax: fl
         A bound on the coordinate magnitude of every row's robots [m].
     coords : callable
         ``() -> (r,)``: each row's ``M`` [m].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpformation.qp import rounding_margin
+    >>> eps = rounding_margin(np.ones((1, 2)), np.array([2.0]), dt=0.05, vmax=0.2, largest=10.0,
+    ...                       coords=lambda: np.zeros((1, 2)))
+    >>> bool(np.all(eps >= 1e-10))
+    True
     """
     if not len(grad):
         return NUMERIC_MARGIN
@@ -253,6 +262,13 @@ def sampled_bound(gval: FloatArray, gamma: float, eps: float | FloatArray,
     which it can always do, and never less than the row without its give asks, so
     ``T_c' − c`` is at most that row's ``T_c`` and the sampled theorem holds as it does
     without give (``docs/design.md``, *The sampled-time filter*).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from qpformation.qp import sampled_bound
+    >>> sampled_bound(np.array([-0.8, -0.1]), gamma=0.5, eps=0.0).round(3).tolist()
+    [-0.4, -0.05]
     """
     bound = np.minimum(0.0, (1.0 - gamma) * gval) - eps
     if give is None or grad is None or curvature is None:
@@ -311,6 +327,18 @@ def sampled_scale(batch: QPBatch, x: FloatArray) -> FloatArray:
     ``[s⁻, s⁺]`` away from 0 where the view already breaks the condition (noise) and
     moving along ``x`` restores it. ``s`` is the largest point of the intersection of the
     rows' intervals and ``[0, 1]``; where that is empty, 0: the robot stands still.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> batch = qf.qp.build_batch(net, views, dt=0.05, safety="sampled")
+    >>> s = qf.qp.sampled_scale(batch, batch.u_nom)
+    >>> bool(((0.0 <= s) & (s <= 1.0)).all())
+    True
     """
     rows = batch.sampled
     if rows is None:

@@ -41,6 +41,17 @@ class QPResult:
     build_time, solve_time : float
         Wall time [s] of building the problem (when known, else 0) and of solving it
         (all attempts).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import qpformation as qf
+    >>> from qpformation.model import perfect_views
+    >>> net = qf.scenarios.paper_line().network
+    >>> views = perfect_views(net, np.array([[0.0, 0.0], [0.0, -1.0], [0.0, -2.45]]))
+    >>> result = qf.qp.solve(qf.qp.build(net, views, "R2", gain=1.0), backend="osqp")
+    >>> result.found, result.x.shape
+    (True, (2,))
     """
 
     problem: QPProblem

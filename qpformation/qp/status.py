@@ -9,7 +9,14 @@ __all__ = ["CONSTRAINT_ROW", "EPS_GRAD", "POSITIVITY_ROW", "QPStatus", "REALISAB
 
 
 class RowKind(IntEnum):
-    """What a row of a robot's QP is (``PADDING``: an unused slot, ``0·u ≤ 1``)."""
+    """What a row of a robot's QP is (``PADDING``: an unused slot, ``0·u ≤ 1``).
+
+    Examples
+    --------
+    >>> from qpformation.qp import RowKind
+    >>> [k.name for k in RowKind]
+    ['PADDING', 'CONSTRAINT', 'POSITIVITY', 'OTHER', 'REALISABLE']
+    """
 
     PADDING = -1
     #: ``∇g_c·u ≤ b_c`` of a constraint edge (``ġ_c ≤ b_c``, or its sampled-time form).
@@ -24,7 +31,16 @@ class RowKind(IntEnum):
 
 
 class QPStatus(IntEnum):
-    """How one robot's step ended (``info["status"]``, :class:`QPResult`, the backends)."""
+    """How one robot's step ended (``info["status"]``, :class:`QPResult`, the backends).
+
+    Examples
+    --------
+    >>> from qpformation.qp import QPStatus
+    >>> [s.name for s in QPStatus][:4]
+    ['SKIPPED', 'OPTIMAL', 'RELAXED_POSITIVITY', 'RELAXED_RATES']
+    >>> int(QPStatus.OPTIMAL)
+    1
+    """
 
     #: No row: the command is the nominal one and no solver was called.
     SKIPPED = 0

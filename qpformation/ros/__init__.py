@@ -37,7 +37,19 @@ def _result(result: object, who: str) -> SimResult:
 @checked_arguments
 def export_mcap(result: SimResult, path: str | os.PathLike[str], *, force: bool = False,
                 start: float = 0.0, distro: str = "jazzy") -> Path:
-    """Write a run as one MCAP file (:meth:`~qpformation.SimResult.to_mcap`)."""
+    """Write a run as one MCAP file (:meth:`~qpformation.SimResult.to_mcap`).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> from qpformation.ros import export_mcap, read_run
+    >>> path = export_mcap(result, folder / "run.mcap")
+    >>> read_run(path).positions.shape                  # the poses, read back
+    (21, 3, 2)
+    """
     return _result(result, "export_mcap").to_mcap(path, force=force, start=start,
                                                   distro=distro)
 
@@ -45,7 +57,18 @@ def export_mcap(result: SimResult, path: str | os.PathLike[str], *, force: bool 
 @checked_arguments
 def export_rosbag2(result: SimResult, path: str | os.PathLike[str], *, force: bool = False,
                    start: float = 0.0, distro: str = "jazzy", storage: str = "mcap") -> Path:
-    """Write a run as a rosbag2 bag folder (:meth:`~qpformation.SimResult.to_rosbag2`)."""
+    """Write a run as a rosbag2 bag folder (:meth:`~qpformation.SimResult.to_rosbag2`).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> from qpformation.ros import export_rosbag2
+    >>> export_rosbag2(result, folder / "run_bag").is_dir()
+    True
+    """
     return _result(result, "export_rosbag2").to_rosbag2(path, force=force, start=start,
                                                         distro=distro, storage=storage)
 
@@ -73,6 +96,16 @@ def export(result: SimResult, path: str | os.PathLike[str], *, force: bool = Fal
     ------
     ExportError
         The path exists and ``force`` is not given, or cannot be written.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> from qpformation.ros import export
+    >>> export(result, folder / "run.mcap").name
+    'run.mcap'
     """
     if Path(os.fspath(path)).suffix == ".mcap":
         return export_mcap(result, path, force=force, start=start, distro=distro)

@@ -88,6 +88,15 @@ class Layout:
         The world's boundary disk [m].
     metadata : dict
         The JSON document of the metadata topic.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> from qpformation.ros import Layout
+    >>> layout = Layout.from_result(result)
+    >>> layout.robots, layout.lead
+    (('R1', 'R2', 'R3'), 0)
     """
 
     robots: tuple[str, ...]
@@ -172,6 +181,16 @@ class Sample:
         Constraint values [m²].
     headings : ndarray (n,) or None
         Headings [rad] (None: point robots).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> from qpformation.ros import Layout, Sample, sample_messages
+    >>> s = Sample(float(result.t[0]), result.positions[0], result.commands[0],
+    ...            result.velocities[0], result.modes[0], result.constraint_values[0], None)
+    >>> len(sample_messages(Layout.from_result(result), s)) > 0
+    True
     """
 
     t: float
@@ -237,7 +256,18 @@ def _twist(stamp: int, v: FloatArray) -> dict[str, Any]:
 
 
 def sample_messages(layout: Layout, s: Sample, start: float = 0.0) -> list[Message]:
-    """The messages of one sample, stamped ``start + s.t`` [s]."""
+    """The messages of one sample, stamped ``start + s.t`` [s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> from qpformation.ros import Layout, Sample, sample_messages
+    >>> s = Sample(float(result.t[0]), result.positions[0], result.commands[0],
+    ...            result.velocities[0], result.modes[0], result.constraint_values[0], None)
+    >>> len(sample_messages(Layout.from_result(result), s)) > 0
+    True
+    """
     stamp = stamp_ns(start + s.t)
     out: list[Message] = []
     for i, r in enumerate(layout.robots):
@@ -262,7 +292,17 @@ def sample_messages(layout: Layout, s: Sample, start: float = 0.0) -> list[Messa
 
 
 def latched_messages(layout: Layout, start: float = 0.0) -> list[Message]:
-    """The world's markers and the metadata, stamped ``start`` [s]."""
+    """The world's markers and the metadata, stamped ``start`` [s].
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> from qpformation.ros import Layout, latched_messages
+    >>> messages = latched_messages(Layout.from_result(result))
+    >>> sorted({m[0] for m in messages})
+    ['/qpformation/metadata', '/qpformation/world']
+    """
     stamp = stamp_ns(start)
     gold = _rgba("#ffd700")
     world = [_marker("goal", 0, "CYLINDER", stamp, layout.goal, (0.2, 0.2, 0.02), gold),
@@ -291,7 +331,17 @@ def _jsonable(obj: Any) -> Any:
 
 
 def result_messages(result: SimResult, start: float = 0.0) -> Iterator[Message]:
-    """Every message of a run in time order: the latched ones, then each sample's."""
+    """Every message of a run in time order: the latched ones, then each sample's.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> from qpformation.ros import result_messages
+    >>> messages = list(result_messages(result))
+    >>> len({m[0] for m in messages})                    # topics
+    14
+    """
     layout = Layout.from_result(result, start)
     yield from latched_messages(layout, start)
     for k in range(len(result.t)):

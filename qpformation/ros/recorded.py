@@ -198,6 +198,18 @@ def read_run(path: str | os.PathLike[str], scenario: Scenario | None = None, *,
         and the topics found), a topic's stamps are out of order, the mapping misses a
         robot or names an unknown one, the poses do not overlap, or there is neither a
         scenario nor this library's metadata to judge the run by.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> import numpy as np
+    >>> from qpformation.ros import read_run
+    >>> back = read_run(result.to_mcap(folder / "run.mcap"))
+    >>> bool(np.allclose(back.positions, result.positions))
+    True
     """
     if not isinstance(path, (str, os.PathLike)):
         raise InvalidTypeError(f"read_run takes a recording's path, got {path!r}")
@@ -332,6 +344,17 @@ def replay_scenario(recording: str | os.PathLike[str] | SimResult, scenario: Sce
     Scenario
         A copy with ``initial`` (and ``headings``, for a model with a heading) from
         the recording's first sample.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> result = qf.simulate(qf.scenarios.paper_line(duration=1.0), qf.ClosedFormSwitching())
+    >>> import tempfile, pathlib
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> from qpformation.ros import replay_scenario
+    >>> scenario = replay_scenario(result, qf.scenarios.paper_line(duration=1.0))
+    >>> {r: tuple(round(v, 3) for v in p) for r, p in scenario.initial.items()}
+    {'R1': (0.0, -0.0), 'R2': (0.0, -1.0), 'R3': (0.0, -2.0)}
     """
     if not isinstance(scenario, Scenario):
         raise InvalidTypeError(f"replay_scenario takes a Scenario, got "

@@ -38,6 +38,12 @@ class Topic:
     latched : bool
         Published once, at the first sample, with ``transient_local`` durability
         (a late subscriber still receives it).
+
+    Examples
+    --------
+    >>> from qpformation.ros import TOPICS, Topic
+    >>> isinstance(TOPICS[0], Topic), TOPICS[0].name, TOPICS[0].msgtype
+    (True, '/qpformation/{robot}/pose', 'geometry_msgs/msg/PoseStamped')
     """
 
     name: str
@@ -87,6 +93,12 @@ def robot_topic(kind: str, robot: str) -> str:
     ------
     InvalidInputError
         The robot's name cannot be part of a ROS 2 topic name.
+
+    Examples
+    --------
+    >>> from qpformation.ros import robot_topic
+    >>> robot_topic("pose", "R2")
+    '/qpformation/R2/pose'
     """
     if not isinstance(robot, str) or not _NAME.match(robot):
         raise InvalidInputError(f"robot {robot!r} cannot name a ROS 2 topic: a name must be "

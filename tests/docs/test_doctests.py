@@ -1,4 +1,4 @@
-"""The Examples of the public docstrings run, and every name of the front has one.
+"""The Examples of the public docstrings run, and every public class and function has one.
 
 Every public name of the package and its layers (``__all__``; each object once) is
 collected; each docstring's examples run as doctests, in a namespace of their own.
@@ -21,7 +21,10 @@ matplotlib.use("Agg")
 MODULES = ("qpformation", "qpformation.errors", "qpformation.model", "qpformation.model.library",
            "qpformation.laws", "qpformation.sim", "qpformation.qp", "qpformation.controllers",
            "qpformation.analysis.metrics", "qpformation.analysis.plot",
-           "qpformation.analysis.frames", "qpformation.experiment", "qpformation.limits")
+           "qpformation.analysis.frames", "qpformation.experiment", "qpformation.envs",
+           "qpformation.ros", "qpformation.limits")
+#: What the examples of a layer need beyond the core (its extra).
+NEEDS = {"qpformation.envs.": ("gymnasium", "pettingzoo"), "qpformation.ros.": ("rosbags", "mcap")}
 
 
 def public() -> dict[str, object]:
@@ -53,11 +56,21 @@ def test_every_name_of_the_front_has_examples():
     assert not missing, f"no Examples section: {missing}"
 
 
+def test_every_public_class_and_function_has_examples():
+    assert len(PUBLIC) > 150
+    missing = [n for n, obj in PUBLIC.items() if not examples_of(obj, n)]
+    assert not missing, f"no Examples section: {missing}"
+
+
 WITH_EXAMPLES = [n for n, obj in PUBLIC.items() if examples_of(obj, n)]
 
 
 @pytest.mark.parametrize("name", WITH_EXAMPLES)
 def test_examples_run(name: str) -> None:
+    for prefix, modules in NEEDS.items():
+        if name.startswith(prefix):
+            for module in modules:
+                pytest.importorskip(module)
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     said: list[str] = []
     with warnings.catch_warnings():
