@@ -9,10 +9,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
+from ._text import WIDTH, text_table
 from ._version import __version__
 from .analysis.animation import animate, check_video_path
 from .bench import laws as bench
@@ -23,7 +25,7 @@ from .experiment.comparison import compare
 from .experiment.executors import Interrupted
 from .experiment.files import shipped_experiments
 from .experiment.single import run_single
-from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
+from .experiment.summary import METRICS, comparison_table, format_value, headlines, scope
 from .experiment.tables import TABLES, markdown, table
 from .qp import available_backends
 from .ros.folders import export_compare, export_result
@@ -98,6 +100,61 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+_RUN_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps", "obstacle_hits",
+                "collisions", "violation_time", "time_critical", "mode_switches",
+                "lead_at_goal", "lead_time_to_goal", "lead_goal_distance",
+                "final_formation_error", "control_effort", "control_time_max")
+"""The metrics ``qpformation run`` prints (those with a value); ``run.json`` has them all."""
+
+
+def _run_summary(row: Mapping[str, Any], title: str, files: Sequence[Any]) -> list[str]:
+    """What ``qpformation run`` prints: at most 25 lines of at most 100 characters.
+
+    The title, a table of :data:`_RUN_METRICS` that have a value (with their units),
+    where the other metrics are, and the files written, several to a line.
+
+    Parameters
+    ----------
+    row : mapping
+        The run's row (``run.json``).
+    title : str
+        The first line.
+    files : sequence of Path
+        The files the run wrote (their folder is named once).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from qpformation.cli import _run_summary
+    >>> lines = _run_summary({"max_g": -0.2, "lead_at_goal": True}, "paper, closed-form",
+    ...                      [Path("out/run.json"), Path("out/result.npz")])
+    >>> print("\\n".join(lines))
+    paper, closed-form
+    metric        value  unit
+    ------------  -----  ----
+    max_g          -0.2  m²
+    lead_at_goal      1
+    every metric, per robot and per edge: out/run.json
+    wrote out/: run.json, result.npz
+    """
+    shown = [k for k in _RUN_METRICS if k in row and format_value(row[k]) not in ("nan", "–")]
+    rows = [["metric", "value", "unit"]] + [[k, format_value(row[k]), METRICS[k].unit]
+                                            for k in shown]
+    lines = [title[:WIDTH]] + text_table(rows, align="lrl").splitlines()
+    paths = [Path(f) for f in files]
+    json_file = next((p for p in paths if p.name == "run.json"), None)
+    if json_file is not None:
+        lines += textwrap.wrap(f"every metric, per robot and per edge: {json_file}", WIDTH,
+                               subsequent_indent="  ")
+    if paths:
+        folders = {p.parent for p in paths}
+        names = ([p.name for p in paths] if len(folders) == 1 else [str(p) for p in paths])
+        where = f"{folders.pop()}/: " if len(folders) == 1 else ""
+        lines += textwrap.wrap(f"wrote {where}" + ", ".join(names), WIDTH,
+                               subsequent_indent="  ", break_on_hyphens=False)
+    return lines
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     """``qpformation run``: 0, 1 (the run failed), 2 (a one-line error)."""
     _headless()
@@ -127,14 +184,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         done.files.append(Path(args.video))
     if args.quiet:
         return 0
-    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
-          f"{row['scenario']}, {row['robots']} robots")
-    keys = [k for k in row if k not in ID_COLUMNS]
-    width = max(len(k) for k in keys)
-    for k in keys:
-        print(f"  {k:<{width}}  {format_value(row[k])}")
-    for p in done.files:
-        print(f"wrote {p}")
+    title = (f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+             f"{row['scenario']}, {row['robots']} robots")
+    print("\n".join(_run_summary(row, title, done.files)))
     return 0
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._text import text_table
 from .spec import ExperimentSpec
 
 __all__ = [
@@ -142,6 +143,7 @@ HEADLINE_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps
                     "lead_goal_distance", "final_formation_error", "path_length",
                     "control_effort", "control_time_median", "control_time_max")
 """The team-wide metrics of the summaries, in order."""
+
 
 
 def describe(column: str) -> Metric:
@@ -499,7 +501,10 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
 
 def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
                      sweep: bool) -> str:
-    """The terminal's comparison table: metrics × controllers.
+    """The terminal's comparison table: metrics × controllers, at most 100 columns wide.
+
+    Controllers that do not fit beside the metric names go into further blocks
+    (:func:`qpformation._text.text_table`).
 
     Parameters
     ----------
@@ -547,13 +552,6 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
             r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
             cells.append(format_value(float(r.iloc[0][stat])) if len(r) else "–")
         rows.append([m] + cells)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = []
-    for k, r in enumerate(rows):
-        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
-                               for i, (cell, w) in enumerate(zip(r, widths))))
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
     counts = {hl[c]["runs"] - hl[c]["failed"] for c in controllers}   # the means' runs
     if not sweep:
         title = "one run per controller"
@@ -561,4 +559,4 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
         title = f"mean over {counts.pop()} runs per controller"
     else:
         title = "mean over each controller's successful runs (runs - failed)"
-    return f"{title}:\n" + "\n".join(lines)
+    return f"{title}:\n" + text_table(rows)

@@ -63,8 +63,8 @@ def test_compare_paper_writes_every_file_and_agrees_with_metrics(
     labels = [c.label for c in ex.controllers]
     assert "closed-form" in labels
     # the comparison table: one column per controller, one line per headline metric
-    header = next(line for line in printed.splitlines() if line.startswith("metric"))
-    assert header.split()[1:] == labels
+    headers = [line.split()[1:] for line in printed.splitlines() if line.startswith("metric")]
+    assert [c for h in headers for c in h] == labels      # in blocks of at most 100 columns
     for m in ("max_g", "lead_time_to_goal", "chattering_rate", "control_time_max"):
         assert re.search(rf"(?m)^{m}\s", printed), m
     expected = ["runs.csv", "summary.csv", "summary.md", "report.html", "fig7_y.png",
