@@ -17,6 +17,8 @@ vectorised and PettingZoo environments); every error and warning is in
 
 from __future__ import annotations
 
+import logging as _logging
+
 from . import errors as errors
 from . import qp as qp
 from ._version import __version__
@@ -49,6 +51,10 @@ from .model import (
 )
 from .model import library as scenarios  # noqa: F401  (qf.scenarios)
 from .sim import FormationEnv, SimResult, simulate, simulate_batch, simulate_batch_iter
+
+# The library logs through ``logging.getLogger("qpformation")`` and shows nothing of
+# its own: an application (the command line's -v) decides what is shown.
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
 __all__ = [
     "CarLike",

@@ -7,6 +7,7 @@ line and exit status 130.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import textwrap
@@ -282,8 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="store_true",
                    help="print the version and exit (alone: no command)")
     quiet = _Parser(add_help=False)
-    quiet.add_argument("-q", "--quiet", action="store_true",
-                       help="print nothing but errors (no progress bar, no tables)")
+    loud = quiet.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", action="store_true",
+                      help="print nothing but errors (no progress bar, no tables)")
+    loud.add_argument("-v", "--verbose", action="count", default=0,
+                      help="also show the library's log on stderr: -v what it does and "
+                           "writes, -vv each run")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
                        "and figures", description="One run of an experiment (one controller, "
@@ -397,6 +402,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command is None:
         parser.error("the following arguments are required: COMMAND")
+    logger = logging.getLogger("qpformation")
+    level, handler = logger.level, _log_to_stderr(getattr(args, "quiet", False),
+                                                  getattr(args, "verbose", 0))
     try:
         return int(args.func(args))
     except QPFormationError as exc:
@@ -409,6 +417,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
+def _log_to_stderr(quiet: bool, verbose: int) -> logging.Handler:
+    """Show the ``qpformation`` logger on stderr (a handler added to it).
+
+    Errors only with -q, warnings by default, what the library does with -v, each
+    run with -vv.
+    """
+    level = (logging.ERROR if quiet else logging.WARNING if not verbose
+             else logging.INFO if verbose == 1 else logging.DEBUG)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("qpformation: %(message)s"))
+    handler.setLevel(level)
+    logger = logging.getLogger("qpformation")
+    logger.setLevel(min(level, logger.getEffectiveLevel()))
+    logger.addHandler(handler)
+    return handler
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ derived from the experiment's seed and ``K`` only).
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shlex
 import sys
@@ -75,6 +76,8 @@ from .runs import run_one
 from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = ["CompareResult", "compare", "replay_command", "resume_command"]
+
+log = logging.getLogger(__name__)
 
 
 
@@ -364,6 +367,8 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     done = _done_rows(out, experiment) if action == "resume" else {}
     atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     todo = [r for r in all_runs if r.run_id not in done] if done else list(all_runs)
+    log.info("%s: %d runs to run, %d already in %s", experiment.name, len(todo),
+             len(all_runs) - len(todo), out)
     keep = not experiment.is_sweep
     fp = experiment.fingerprint()
     bar = None
@@ -381,6 +386,7 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
                                 ) as finished:
             for run, row, res in finished:
                 write_run(runs_dir, run, fp, row, res)
+                log.debug("%s: run %s: %s", experiment.name, run.run_id, row.get("status"))
                 done[run.run_id] = row
                 ran += 1
                 if bar is not None:
@@ -405,6 +411,8 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
         raise Interrupted(len(done), len(all_runs), out) from None
     except OSError as exc:
         raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
+    log.info("%s: %d runs in %.1f s; wrote %d files in %s", experiment.name, ran, wall,
+             len(files), out)
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
                          moved_to=moved)
 

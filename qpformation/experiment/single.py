@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from .runfiles import json_default, save_result
 from .runs import run_one
 
 __all__ = ["RunOutput", "run_folder", "run_single"]
+
+log = logging.getLogger(__name__)
 
 
 _RUN_FOLDER_FILES = frozenset({"run.json", "result.npz", "fig7_y.png", "fig6_snapshots.png",
@@ -177,4 +180,6 @@ def run_single(experiment: Experiment, label: str, instance: int = 0,
         save_result(result, folder / "result.npz")
         files.append(folder / "result.npz")
         files += [p for _, p in run_figures(result, folder, label)]
+    log.info("%s, instance %d: wrote %s in %s", label, instance,
+             ", ".join(p.name for p in files), folder)
     return RunOutput(row, result, folder, files)

@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import logging
 import re
+
+import pytest
 
 from qpformation import cli
 
@@ -43,3 +46,30 @@ def test_compare_table_fits_100_columns(tmp_path, capsys, monkeypatch):
     assert len(headers) >= 2                          # 7 wide columns: more than one block
     assert [c for h in headers for c in h] == [f"qp-exact-with-a-long-label-{k}"
                                                for k in range(7)]
+
+
+def test_verbose_shows_the_library_log_and_quiet_hides_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "paper", "--out", "one"]) == 0
+    assert capsys.readouterr().err == ""
+    assert cli.main(["run", "paper", "--out", "two", "-v"]) == 0
+    err = capsys.readouterr().err
+    assert "qpformation: closed-form, instance 0: wrote run.json, result.npz" in err
+    assert cli.main(["run", "paper", "--out", "three", "-q"]) == 0
+    assert capsys.readouterr() == ("", "")
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["run", "paper", "-q", "-v"])
+    assert stop.value.code == 2
+
+
+def test_the_library_logs_and_prints_nothing_itself(tmp_path, capsys, caplog):
+    from qpformation.experiment import compare, parse_experiment
+
+    with caplog.at_level(logging.DEBUG, logger="qpformation"):
+        compare(parse_experiment(LONG_LABELS), tmp_path / "out", jobs=1, progress=False,
+                figures=False, report=False)
+    said = [r.getMessage() for r in caplog.records if r.name.startswith("qpformation")]
+    assert said[0] == f"wide: 7 runs to run, 0 already in {tmp_path / 'out'}"
+    assert sum(": run " in m for m in said) == 7             # -vv: each run
+    assert said[-1].startswith("wide: 7 runs in ")
+    assert capsys.readouterr() == ("", "")
