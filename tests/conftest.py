@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+import atexit
+import shutil
+import tempfile
 from collections.abc import Callable
 
 import pytest
 from hypothesis import HealthCheck, settings
+from hypothesis.configuration import set_hypothesis_home_dir
 from support import LawReport, SafetyReport, check_law, check_sampled
 
 import qpformation as qf
 
+# Hypothesis's caches in a temporary folder, and no example database: a test run leaves
+# no .hypothesis/ in the checkout
+_HYPOTHESIS_HOME = tempfile.mkdtemp(prefix="qpformation-hypothesis-")
+set_hypothesis_home_dir(_HYPOTHESIS_HOME)
+atexit.register(shutil.rmtree, _HYPOTHESIS_HOME, True)
 settings.register_profile(
-    "qpformation", derandomize=True, deadline=None, print_blob=True,
+    "qpformation", derandomize=True, deadline=None, print_blob=True, database=None,
     suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("qpformation")
 

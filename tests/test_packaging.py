@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -24,8 +25,11 @@ def test_the_package_list_is_every_folder_of_the_package():
 
 
 def test_a_wheel_carries_the_experiments_and_runs_them_by_name(tmp_path):
+    source = tmp_path / "source"          # built from a copy: no build/ left in the checkout
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "results", "*.egg-info", "__pycache__", ".*_cache"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
-                    "-q", "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True)
+                    "-q", "-w", str(tmp_path), str(source)], check=True, capture_output=True)
     wheel = next(tmp_path.glob("qpformation-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())
     shipped = {f"qpformation/experiments/{p.name}" for p in (ROOT / "experiments").glob("*.toml")}
@@ -57,3 +61,24 @@ def test_a_checkout_imported_from_its_root_finds_its_experiments():
                          cwd=ROOT, check=True).stdout.split()
     assert Path(out[0]) == ROOT / "experiments"
     assert int(out[1]) == len(list((ROOT / "experiments").glob("*.toml")))
+
+
+def test_metadata_and_extras_say_what_users_and_indexes_expect():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["license"] == "BSD-3-Clause"           # an SPDX expression
+    assert project["authors"] and project["requires-python"] == ">=3.10"
+    classifiers = set(project["classifiers"])
+    assert any(c.startswith("Development Status ::") for c in classifiers)
+    assert {f"Programming Language :: Python :: 3.{k}" for k in (10, 11, 12, 13)} <= classifiers
+    extras = project["optional-dependencies"]
+
+    def names(reqs):
+        return {r.split(">")[0].split("=")[0].split("[")[0].split(";")[0].strip().lower()
+                for r in reqs}
+
+    assert not names(extras["test"]) & {"ruff", "mypy"}      # linters: the dev extra
+    assert {"ruff", "mypy"} <= names(extras["dev"])
+    assert "notebook" in names(extras["notebooks"])          # opens a notebook
+    base = names(project["dependencies"])
+    for extra, reqs in extras.items():
+        assert not names(reqs) & base, f"extra {extra!r} repeats a base dependency"

@@ -1,4 +1,4 @@
-"""Where results come from: versions, platform, git commit and command line.
+"""Where results come from: versions, platform, git commit, source hash and command line.
 
 :func:`provenance` is recorded in ``experiment.json`` and printed at the foot of
 ``report.html``, so a result file says which code produced it.
@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib.metadata
 import platform
 import subprocess
@@ -15,7 +17,7 @@ from typing import Any
 
 from .._version import __version__
 
-__all__ = ["PACKAGES", "git_commit", "provenance"]
+__all__ = ["PACKAGES", "git_commit", "provenance", "source_hash"]
 
 PACKAGES = ("numpy", "scipy", "pandas", "matplotlib", "osqp", "cvxpy", "clarabel", "qpsolvers",
             "daqp", "highspy", "distributed")
@@ -49,6 +51,37 @@ def git_commit(path: Path | None = None) -> str | None:
     return commit + ("+dirty" if dirty else "") if commit else None
 
 
+def source_hash(root: Path | None = None) -> str:
+    """SHA-256 of the package's source files (hex): the code a result comes from.
+
+    Every ``*.py`` file under ``root`` (default: this installed or checked-out
+    package; the shipped experiment files, which travel in ``experiments/``, aside),
+    in sorted order of their paths relative to ``root``, each path and content
+    hashed. An installed copy without git is identified too: a checkout and an
+    installed copy of the same code have the same hash.
+
+    Parameters
+    ----------
+    root : Path, optional
+        The package folder (default ``qpformation/`` itself).
+    """
+    if root is None:
+        return _own_hash()                  # this process's code: hashed once
+    base = Path(root)
+    digest = hashlib.sha256()
+    files = [p for p in base.rglob("*.py") if p.is_file()
+             and p.relative_to(base).parts[0] != "experiments"]
+    for path in sorted(files, key=lambda p: p.relative_to(base).as_posix()):
+        digest.update(path.relative_to(base).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _own_hash() -> str:
+    return source_hash(Path(__file__).resolve().parents[1])
+
+
 def provenance() -> dict[str, Any]:
     """The facts that identify the code and machine a result comes from.
 
@@ -57,7 +90,8 @@ def provenance() -> dict[str, Any]:
     dict
         ``qpformation`` (version), ``python``, ``platform``, ``packages`` (name ->
         version or None, :data:`PACKAGES`), ``git_commit`` (None outside a
-        checkout), ``command`` (the command line, ``sys.argv``).
+        checkout), ``source_sha256`` (:func:`source_hash`, always), ``command`` (the
+        command line, ``sys.argv``).
     """
     return {
         "qpformation": __version__,
@@ -67,5 +101,6 @@ def provenance() -> dict[str, Any]:
         "machine": platform.machine(),
         "packages": {name: _version(name) for name in PACKAGES},
         "git_commit": git_commit(),
+        "source_sha256": source_hash(),
         "command": list(sys.argv),
     }

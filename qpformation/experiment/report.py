@@ -95,6 +95,8 @@ def _provenance_html(prov: Mapping[str, Any]) -> str:
              f"{prov.get('platform')}", pkgs]
     if prov.get("git_commit"):
         parts.append(f"git commit {prov['git_commit']}")
+    if prov.get("source_sha256"):
+        parts.append(f"source sha256 {prov['source_sha256'][:16]}")
     command = " ".join(prov.get("command", []))
     return ("<footer><p>Made by " + html.escape("; ".join(p for p in parts if p)) + ".</p>"
             + (f"<p>Command: <code>{html.escape(command)}</code></p>" if command else "")
