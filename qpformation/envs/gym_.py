@@ -250,8 +250,7 @@ class FormationGymEnv(gym.Env):  # type: ignore[misc]
             self._frame = TeamFrame(self.scenario)
         q = st.positions
         modes = team_terms(self.network, st.views, self.gain).modes
-        names = self.scenario.robot.state_names
-        heads = st.state[:, names.index("theta")] if "theta" in names else None
+        heads = st.headings                 # None for robots that do not turn
         return self._frame.draw(q, modes, self.network.constraint_values(q), st.t, heads)
 
     def close(self) -> None:

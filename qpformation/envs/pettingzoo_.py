@@ -242,8 +242,7 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
             self._frame = TeamFrame(self.scenario)
         q = st.positions
         modes = team_terms(self.network, st.views, self.gain).modes
-        names = self.scenario.robot.state_names
-        heads = st.state[:, names.index("theta")] if "theta" in names else None
+        heads = st.headings                 # None for robots that do not turn
         frame = self._frame.draw(q, modes, self.network.constraint_values(q), st.t, heads)
         if self.render_mode == "rgb_array":
             return frame

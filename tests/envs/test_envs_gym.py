@@ -291,3 +291,16 @@ def test_a_mixed_team_has_each_robots_own_speed_limit_as_its_action_bound():
     np.testing.assert_array_equal(env.action_space.low, -env.action_space.high)
     vec = qf.envs.FormationVectorEnv(2, mixed, "sampled")
     np.testing.assert_array_equal(vec.single_action_space.high, env.action_space.high)
+
+
+def test_robots_that_turn_are_rendered_with_their_headings():
+    import qpformation as qf
+    from qpformation.envs import FormationGymEnv, parallel_env
+
+    scenario = qf.scenarios.paper_line(robot=qf.Unicycle(), duration=1.0)
+    gym_env = FormationGymEnv(scenario, shield=None, render_mode="rgb_array")
+    gym_env.reset(seed=0)
+    assert gym_env.render().shape == (480, 480, 3)
+    pz_env = parallel_env(scenario, shield=None, render_mode="rgb_array")
+    pz_env.reset(seed=0)
+    assert pz_env.render().shape == (480, 480, 3)
