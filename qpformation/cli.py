@@ -7,12 +7,15 @@ line and exit status 130.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
+from ._text import WIDTH, text_table
 from ._version import __version__
 from .analysis.animation import animate, check_video_path
 from .bench import laws as bench
@@ -23,7 +26,7 @@ from .experiment.comparison import compare
 from .experiment.executors import Interrupted
 from .experiment.files import shipped_experiments
 from .experiment.single import run_single
-from .experiment.summary import ID_COLUMNS, comparison_table, format_value, headlines, scope
+from .experiment.summary import METRICS, comparison_table, format_value, headlines, scope
 from .experiment.tables import TABLES, markdown, table
 from .qp import available_backends
 from .ros.folders import export_compare, export_result
@@ -98,6 +101,61 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+_RUN_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps", "obstacle_hits",
+                "collisions", "violation_time", "time_critical", "mode_switches",
+                "lead_at_goal", "lead_time_to_goal", "lead_goal_distance",
+                "final_formation_error", "control_effort", "control_time_max")
+"""The metrics ``qpformation run`` prints (those with a value); ``run.json`` has them all."""
+
+
+def _run_summary(row: Mapping[str, Any], title: str, files: Sequence[Any]) -> list[str]:
+    """What ``qpformation run`` prints: at most 25 lines of at most 100 characters.
+
+    The title, a table of :data:`_RUN_METRICS` that have a value (with their units),
+    where the other metrics are, and the files written, several to a line.
+
+    Parameters
+    ----------
+    row : mapping
+        The run's row (``run.json``).
+    title : str
+        The first line.
+    files : sequence of Path
+        The files the run wrote (their folder is named once).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from qpformation.cli import _run_summary
+    >>> lines = _run_summary({"max_g": -0.2, "lead_at_goal": True}, "paper, closed-form",
+    ...                      [Path("out/run.json"), Path("out/result.npz")])
+    >>> print("\\n".join(lines))
+    paper, closed-form
+    metric        value  unit
+    ------------  -----  ----
+    max_g          -0.2  m²
+    lead_at_goal      1
+    every metric, per robot and per edge: out/run.json
+    wrote out/: run.json, result.npz
+    """
+    shown = [k for k in _RUN_METRICS if k in row and format_value(row[k]) not in ("nan", "–")]
+    rows = [["metric", "value", "unit"]] + [[k, format_value(row[k]), METRICS[k].unit]
+                                            for k in shown]
+    lines = [title[:WIDTH]] + text_table(rows, align="lrl").splitlines()
+    paths = [Path(f) for f in files]
+    json_file = next((p for p in paths if p.name == "run.json"), None)
+    if json_file is not None:
+        lines += textwrap.wrap(f"every metric, per robot and per edge: {json_file}", WIDTH,
+                               subsequent_indent="  ")
+    if paths:
+        folders = {p.parent for p in paths}
+        names = ([p.name for p in paths] if len(folders) == 1 else [str(p) for p in paths])
+        where = f"{folders.pop()}/: " if len(folders) == 1 else ""
+        lines += textwrap.wrap(f"wrote {where}" + ", ".join(names), WIDTH,
+                               subsequent_indent="  ", break_on_hyphens=False)
+    return lines
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     """``qpformation run``: 0, 1 (the run failed), 2 (a one-line error)."""
     _headless()
@@ -127,14 +185,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         done.files.append(Path(args.video))
     if args.quiet:
         return 0
-    print(f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
-          f"{row['scenario']}, {row['robots']} robots")
-    keys = [k for k in row if k not in ID_COLUMNS]
-    width = max(len(k) for k in keys)
-    for k in keys:
-        print(f"  {k:<{width}}  {format_value(row[k])}")
-    for p in done.files:
-        print(f"wrote {p}")
+    title = (f"{experiment.name}, instance {instance} (seed {row['seed']}), {label}: "
+             f"{row['scenario']}, {row['robots']} robots")
+    print("\n".join(_run_summary(row, title, done.files)))
     return 0
 
 
@@ -230,8 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="store_true",
                    help="print the version and exit (alone: no command)")
     quiet = _Parser(add_help=False)
-    quiet.add_argument("-q", "--quiet", action="store_true",
-                       help="print nothing but errors (no progress bar, no tables)")
+    loud = quiet.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", action="store_true",
+                      help="print nothing but errors (no progress bar, no tables)")
+    loud.add_argument("-v", "--verbose", action="count", default=0,
+                      help="also show the library's log on stderr: -v what it does and "
+                           "writes, -vv each run")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     r = sub.add_parser("run", parents=[quiet], help="one run of an experiment: its metrics "
                        "and figures", description="One run of an experiment (one controller, "
@@ -345,6 +402,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command is None:
         parser.error("the following arguments are required: COMMAND")
+    logger = logging.getLogger("qpformation")
+    level, handler = logger.level, _log_to_stderr(getattr(args, "quiet", False),
+                                                  getattr(args, "verbose", 0))
     try:
         return int(args.func(args))
     except QPFormationError as exc:
@@ -357,6 +417,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
+def _log_to_stderr(quiet: bool, verbose: int) -> logging.Handler:
+    """Show the ``qpformation`` logger on stderr (a handler added to it).
+
+    Errors only with -q, warnings by default, what the library does with -v, each
+    run with -vv.
+    """
+    level = (logging.ERROR if quiet else logging.WARNING if not verbose
+             else logging.INFO if verbose == 1 else logging.DEBUG)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("qpformation: %(message)s"))
+    handler.setLevel(level)
+    logger = logging.getLogger("qpformation")
+    logger.setLevel(min(level, logger.getEffectiveLevel()))
+    logger.addHandler(handler)
+    return handler
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ derived from the experiment's seed and ``K`` only).
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shlex
 import sys
@@ -75,6 +76,8 @@ from .runs import run_one
 from .summary import runs_frame, summarise, summary_markdown, worst_runs
 
 __all__ = ["CompareResult", "compare", "replay_command", "resume_command"]
+
+log = logging.getLogger(__name__)
 
 
 
@@ -120,6 +123,27 @@ class CompareResult:
         The folder already held every result of this experiment: nothing was written.
     moved_to : Path or None
         Where ``force`` moved the folder's previous results.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> sorted(done.runs["controller"])
+    ['closed-form', 'qp-exact']
     """
 
     out: Path
@@ -226,6 +250,29 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         The Dask scheduler was lost mid-run, or its workers cannot run the tasks; every
         run received is saved, the folder is left unfinished and the message gives
         the command that finishes it (:func:`resume_command`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> done.ran, done.up_to_date
+    (2, False)
+    >>> compare(experiment, folder, jobs=1, progress=False).up_to_date     # nothing to do
+    True
     """
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
@@ -320,6 +367,8 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     done = _done_rows(out, experiment) if action == "resume" else {}
     atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     todo = [r for r in all_runs if r.run_id not in done] if done else list(all_runs)
+    log.info("%s: %d runs to run, %d already in %s", experiment.name, len(todo),
+             len(all_runs) - len(todo), out)
     keep = not experiment.is_sweep
     fp = experiment.fingerprint()
     bar = None
@@ -337,6 +386,7 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
                                 ) as finished:
             for run, row, res in finished:
                 write_run(runs_dir, run, fp, row, res)
+                log.debug("%s: run %s: %s", experiment.name, run.run_id, row.get("status"))
                 done[run.run_id] = row
                 ran += 1
                 if bar is not None:
@@ -361,6 +411,8 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
         raise Interrupted(len(done), len(all_runs), out) from None
     except OSError as exc:
         raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
+    log.info("%s: %d runs in %.1f s; wrote %d files in %s", experiment.name, ran, wall,
+             len(files), out)
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
                          moved_to=moved)
 
@@ -445,6 +497,12 @@ def replay_command(experiment: Experiment, label: str, instance: int) -> str:
     """The command that runs instance ``instance`` of controller ``label`` alone.
 
     A shipped experiment is named by its name, any other by its file.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, replay_command
+    >>> replay_command(load_experiment("paper"), "closed-form", 0)
+    'qpformation run paper --controller closed-form --instance 0'
     """
     return (f"qpformation run {_target(experiment)} --controller {shlex.quote(label)} "
             f"--instance {instance}")

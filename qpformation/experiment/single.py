@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from .runfiles import json_default, save_result
 from .runs import run_one
 
 __all__ = ["RunOutput", "run_folder", "run_single"]
+
+log = logging.getLogger(__name__)
 
 
 _RUN_FOLDER_FILES = frozenset({"run.json", "result.npz", "fig7_y.png", "fig6_snapshots.png",
@@ -47,6 +50,12 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     OutputFolderError
         ``out`` is (or is inside) a ``compare`` folder, holds other files, or holds
         another run.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import load_experiment, run_folder
+    >>> run_folder(load_experiment("paper"), "closed-form", 0).as_posix()
+    'results/run-paper-closed-form-0'
     """
     safe = safe_name(label)
     path = Path(out) if out is not None else Path("results") / (
@@ -98,6 +107,26 @@ class RunOutput:
         The folder written.
     files : list of Path
         Files written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import parse_experiment, run_single, RunOutput
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> output = run_single(experiment, "closed-form", out=tempfile.mkdtemp() + "/one")
+    >>> output.row["status"], sorted(p.name for p in output.files)[:3]
+    ('ok', ['constraints.png', 'fig6_snapshots.png', 'fig7_y.png'])
+    >>> isinstance(output, RunOutput)
+    True
     """
 
     row: dict[str, Any]
@@ -119,6 +148,24 @@ def run_single(experiment: Experiment, label: str, instance: int = 0,
         Scenario instance.
     out : str or Path, optional
         Output folder (:func:`run_folder`; checked before anything is written).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import parse_experiment, run_single
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... ''')
+    >>> output = run_single(experiment, "closed-form", out=tempfile.mkdtemp() + "/one")
+    >>> output.row["status"], sorted(p.name for p in output.files)[:3]
+    ('ok', ['constraints.png', 'fig6_snapshots.png', 'fig7_y.png'])
     """
     experiment.seed_of(instance)  # checks the range
     experiment.controller(label)
@@ -133,4 +180,6 @@ def run_single(experiment: Experiment, label: str, instance: int = 0,
         save_result(result, folder / "result.npz")
         files.append(folder / "result.npz")
         files += [p for _, p in run_figures(result, folder, label)]
+    log.info("%s, instance %d: wrote %s in %s", label, instance,
+             ", ".join(p.name for p in files), folder)
     return RunOutput(row, result, folder, files)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._text import text_table
 from .spec import ExperimentSpec
 
 __all__ = [
@@ -57,6 +58,12 @@ class Metric:
         Its unit (``"m"``, ``"s"``, ``"m²"``, ``"1/s"``; ``""`` for a count).
     worse : str
         ``"max"`` if a larger value is worse, ``"min"`` if a smaller one is.
+
+    Examples
+    --------
+    >>> from qpformation.experiment import METRICS, Metric
+    >>> isinstance(METRICS["max_g"], Metric), METRICS["max_g"].unit
+    (True, 'm²')
     """
 
     description: str
@@ -138,6 +145,7 @@ HEADLINE_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps
 """The team-wide metrics of the summaries, in order."""
 
 
+
 def describe(column: str) -> Metric:
     """The :class:`Metric` of a ``runs.csv`` column (per-edge ``key[E]`` included).
 
@@ -159,6 +167,13 @@ def format_value(x: Any) -> str:
     """A value as every table shows it: 4 significant digits, ``–`` for NaN, ``never`` for +inf.
 
     Integers (and floats that are whole numbers in integer columns) print as integers.
+
+    Examples
+    --------
+    >>> import math
+    >>> from qpformation.experiment import format_value
+    >>> format_value(0.123456), format_value(math.inf), format_value(True)
+    ('0.1235', 'never', '1')
     """
     if isinstance(x, (bool, np.bool_)):
         return str(int(x))
@@ -218,6 +233,29 @@ def summarise(runs: pd.DataFrame, controllers: Sequence[str] | None = None) -> p
     -------
     DataFrame
         Columns ``controller, metric, runs, mean, median, worst``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import read_runs, summarise
+    >>> table = summarise(read_runs(folder))
+    >>> sorted(set(table["controller"]))
+    ['closed-form', 'qp-exact']
     """
     if controllers is None:
         controllers = list(dict.fromkeys(runs["controller"]))
@@ -253,6 +291,29 @@ def headlines(runs: pd.DataFrame, controllers: Sequence[str]) -> list[dict[str, 
         robot was ever UNSAFE), ``violated`` (runs with some ``g >= 0`` sample),
         ``broken`` (runs with some ``g > 0`` sample: a constraint broken) and
         ``worst_g`` (largest ``g`` of any run [m²] for range constraints).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import headlines, read_runs
+    >>> rows = headlines(read_runs(folder), ["closed-form", "qp-exact"])
+    >>> [(h["controller"], h["runs"]) for h in rows]
+    [('closed-form', 1), ('qp-exact', 1)]
     """
     out = []
     for c in controllers:
@@ -287,6 +348,29 @@ def worst_runs(runs: pd.DataFrame, controllers: Sequence[str], metric: str = "ma
         a constraint's boundary).
     count : int
         Runs per controller.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import read_runs, worst_runs
+    >>> worst = worst_runs(read_runs(folder), ["closed-form", "qp-exact"], count=1)
+    >>> sorted(worst), len(worst["qp-exact"])
+    (['closed-form', 'qp-exact'], 1)
     """
     worse = METRICS[metric].worse if metric in METRICS else "max"
     out = {}
@@ -356,6 +440,29 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
         :func:`summarise` of ``runs``.
     controllers : sequence of str
         Controller labels, in order.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import summary_markdown
+    >>> text = summary_markdown(experiment, done.runs, done.summary, ["closed-form", "qp-exact"])
+    >>> text.splitlines()[0]
+    '# tiny'
     """
     lines = [f"# {experiment.name}", ""]
     if experiment.description:
@@ -394,7 +501,10 @@ def summary_markdown(experiment: ExperimentSpec, runs: pd.DataFrame, summary: pd
 
 def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Sequence[str],
                      sweep: bool) -> str:
-    """The terminal's comparison table: metrics × controllers.
+    """The terminal's comparison table: metrics × controllers, at most 100 columns wide.
+
+    Controllers that do not fit beside the metric names go into further blocks
+    (:func:`qpformation._text.text_table`).
 
     Parameters
     ----------
@@ -404,6 +514,29 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
         Controller labels (the columns).
     sweep : bool
         Show means over the runs (True) or the single run's value (False).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from qpformation.experiment import compare, parse_experiment
+    >>> experiment = parse_experiment('''
+    ... [experiment]
+    ... name = "tiny"
+    ... seed = 1
+    ... [scenario]
+    ... builtin = "paper_line"
+    ... duration = 2.0
+    ... [[controllers]]
+    ... name = "closed-form"
+    ... [[controllers]]
+    ... name = "qp-exact"
+    ... ''')
+    >>> folder = tempfile.mkdtemp()
+    >>> done = compare(experiment, folder, jobs=1, progress=False, figures=False, report=False)
+    >>> from qpformation.experiment import comparison_table
+    >>> text = comparison_table(done.runs, done.summary, ["closed-form", "qp-exact"], sweep=False)
+    >>> text.splitlines()[0].split()
+    ['one', 'run', 'per', 'controller:']
     """
     stat = "mean" if sweep else "worst"  # one run: its value (a lead never there: "never")
     rows = [["metric"] + list(controllers)]
@@ -419,13 +552,6 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
             r = summary[(summary["controller"] == c) & (summary["metric"] == m)]
             cells.append(format_value(float(r.iloc[0][stat])) if len(r) else "–")
         rows.append([m] + cells)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = []
-    for k, r in enumerate(rows):
-        lines.append("  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
-                               for i, (cell, w) in enumerate(zip(r, widths))))
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
     counts = {hl[c]["runs"] - hl[c]["failed"] for c in controllers}   # the means' runs
     if not sweep:
         title = "one run per controller"
@@ -433,4 +559,4 @@ def comparison_table(runs: pd.DataFrame, summary: pd.DataFrame, controllers: Seq
         title = f"mean over {counts.pop()} runs per controller"
     else:
         title = "mean over each controller's successful runs (runs - failed)"
-    return f"{title}:\n" + "\n".join(lines)
+    return f"{title}:\n" + text_table(rows)

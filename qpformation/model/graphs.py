@@ -37,6 +37,13 @@ class FormationGraph:
     GraphError
         Two lead robots, a robot with two leaders, a lead with a leader, a cycle,
         or a robot following itself.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
+    >>> {robot: p.tolist() for robot, p in f.setpoints((0.0, 0.0)).items()}
+    {'A': [0.0, 0.0], 'B': [0.0, -1.0]}
     """
 
     lead: str
@@ -170,6 +177,14 @@ class ConstraintGraph:
     ----------
     constraints : sequence of Constraint
         In the order of the columns of ``SimResult.constraint_values``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> graph = qf.ConstraintGraph([qf.RangeConstraint("R2", "R1"),
+    ...                             qf.RangeConstraint("R3", "R2")])
+    >>> len(graph), [c.label for c in graph]
+    (2, ['R2->R1', 'R3->R2'])
     """
 
     constraints: Sequence[Constraint] = ()
@@ -229,6 +244,15 @@ def formation_graph_h(formation: FormationGraph, constraints: ConstraintGraph,
     -------
     networkx.DiGraph
         Edges carry ``kind`` = ``"formation"`` or ``"constraint"``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> from qpformation.model import formation_graph_h
+    >>> s = qf.scenarios.paper_line()
+    >>> H = formation_graph_h(s.formation, s.constraints, g=[-1.0, 0.1])   # R3 unsafe
+    >>> sorted(H.edges(data="kind"))
+    [('R2', 'R3', 'formation'), ('R3', 'R2', 'constraint')]
     """
     try:
         g = np.asarray(g, dtype=float)

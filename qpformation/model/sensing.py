@@ -34,6 +34,12 @@ class SensorModel(Protocol):
     :class:`PerfectSensing` and :class:`Sensing` are the simulator's own (it makes
     their sensors, :func:`qpformation.sim.sensors.make_sensor`); any other object given
     as ``Scenario(sensing=...)`` must have this ``make``.
+
+    Examples
+    --------
+    >>> from qpformation.model import SensorModel
+    >>> [name for name in ("make", "to_dict") if hasattr(SensorModel, name)]
+    ['make', 'to_dict']
     """
 
     def make(self, network: Network, dt: float, seed: int, faults: tuple[Any, ...]) -> Sensor:
@@ -48,7 +54,16 @@ class SensorModel(Protocol):
 @v.checked_arguments
 @dataclass(frozen=True)
 class PerfectSensing:
-    """Exact, instantaneous sensing of every neighbour (the default)."""
+    """Exact, instantaneous sensing of every neighbour (the default).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> scenario = qf.scenarios.paper_line(duration=1.0)
+    >>> scenario.sensing is None or isinstance(scenario.sensing, qf.PerfectSensing)
+    True
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching())      # views are the truth
+    """
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description."""
@@ -119,6 +134,15 @@ class Sensing:
     SensingRangeWarning
         When a sensor is made for a team with a range constraint whose radius is
         beyond ``sensing_range``: that constraint can be violated unseen.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> noisy = qf.Sensing(noise_std=0.01, latency=0.1, loss_probability=0.1)
+    >>> scenario = qf.scenarios.paper_line(sensing=noisy, duration=1.0)
+    >>> result = qf.simulate(scenario, qf.ClosedFormSwitching(), seed=3)
+    >>> result.positions.shape
+    (21, 3, 2)
     """
 
     noise_std: float = 0.0
