@@ -17,6 +17,10 @@ vectorised and PettingZoo environments); every error and warning is in
 
 from __future__ import annotations
 
+from . import _signals
+
+_signals.guard_startup()  # the command: Ctrl-C during these imports is one line, exit 130
+
 from . import errors as errors
 from . import qp as qp
 from ._version import __version__

@@ -7,6 +7,7 @@ buffer, the one place where file descriptors are redirected.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import io
 import os
@@ -26,7 +27,9 @@ os.umask(_UMASK)
 def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "w") -> None:
     """Write through a temporary file in the same folder, then ``os.replace`` it.
 
-    The temporary file is named ``.NAME.XXXX.tmp`` (:func:`is_temporary`). The file
+    The temporary file is named ``.NAME.XXXX.tmp`` (:func:`is_temporary`); a write that
+    fails removes it where the folder still allows (an ``OSError`` that names no file
+    is given ``path`` as its ``filename``). The file
     gets the permissions of an ordinary new file (``0o666`` less the umask), not
     ``mkstemp``'s private ``0o600``.
 
@@ -48,9 +51,12 @@ def atomic_write(path: Path, write: Callable[[Any], Any], mode: str = "w") -> No
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    except BaseException as exc:
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(path)       # a full disk's ENOSPC names no file: name it
+        with contextlib.suppress(OSError):  # a folder made read-only keeps it (.*.tmp)
+            if os.path.exists(tmp):
+                os.unlink(tmp)
         raise
 
 

@@ -7,17 +7,21 @@ line and exit status 130.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TextIO
 
+from ._signals import INTERRUPTED_STATUS, interrupts_as_usual
+from ._validate import legal_path
 from ._version import __version__
 from .analysis.animation import animate, check_video_path
 from .bench import laws as bench
 from .controllers import controller_names
-from .errors import ExperimentError, InvalidInputError, QPFormationError
+from .errors import ExperimentError, InvalidInputError, QPFormationError, WorkerDiedWarning
 from .experiment.build import load_experiment
 from .experiment.comparison import compare
 from .experiment.executors import Interrupted
@@ -63,6 +67,24 @@ def _progress(args: argparse.Namespace) -> bool:
     return not args.no_progress and not args.quiet and sys.stderr.isatty()
 
 
+@contextlib.contextmanager
+def _worker_deaths_in_one_line() -> Iterator[None]:
+    """Each :class:`WorkerDiedWarning` as one line on stderr, every time (others as usual)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", WorkerDiedWarning)
+        shown = warnings.showwarning
+
+        def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                 file: TextIO | None = None, line: str | None = None) -> None:
+            if issubclass(category, WorkerDiedWarning):
+                print(f"qpformation: warning: {message}", file=sys.stderr)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     """``qpformation compare``: 0, 2 (a one-line error) or 130 (interrupted, runs kept)."""
     _headless()
@@ -71,12 +93,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         raise InvalidInputError("--jobs does not apply with --scheduler (the cluster's "
                                 "workers run the runs); drop one")
     try:
-        res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                      resume=args.resume, force=args.force, progress=_progress(args),
-                      batch_size=args.batch_size)
+        with _worker_deaths_in_one_line():
+            res = compare(experiment, args.out, jobs=args.jobs, scheduler=args.scheduler,
+                          resume=args.resume, force=args.force, progress=_progress(args),
+                          batch_size=args.batch_size)
     except Interrupted as exc:
         print(f"qpformation: {exc}", file=sys.stderr)
-        return 130
+        return INTERRUPTED_STATUS
     if args.quiet:
         return 0
     labels = [c.label for c in experiment.controllers]
@@ -334,25 +357,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: The path arguments of the commands (attribute: how a message names it).
+_PATHS = {"target": "EXPERIMENT", "experiment": "EXPERIMENT", "out": "--out", "video": "--video",
+          "folder": "DIR", "result": "RESULT", "to": "--to"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0, 1 for a failed run, 2 bad input, 130 Ctrl-C)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.version:
-        if args.command is not None:
-            parser.error("--version takes no command")
-        print(f"qpformation {__version__}")
-        return 0
-    if args.command is None:
-        parser.error("the following arguments are required: COMMAND")
     try:
+        interrupts_as_usual()             # from here on, Ctrl-C is a KeyboardInterrupt
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.version:
+            if args.command is not None:
+                parser.error("--version takes no command")
+            print(f"qpformation {__version__}")
+            return 0
+        if args.command is None:
+            parser.error("the following arguments are required: COMMAND")
+        for attr, shown in _PATHS.items():          # every path given: one that can exist
+            if getattr(args, attr, None):              # (an empty one: the command says)
+                legal_path(getattr(args, attr), shown)
         return int(args.func(args))
     except QPFormationError as exc:
         print(f"qpformation: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("qpformation: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED_STATUS
     except BrokenPipeError:                  # the reader went away (| head): not an error
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())

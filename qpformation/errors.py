@@ -37,6 +37,9 @@ __all__ = [
     "SensingRangeWarning",
     "SolverError",
     "UnsafeStartWarning",
+    "UserFunctionError",
+    "UserFunctionTypeError",
+    "WorkerDiedWarning",
 ]
 
 
@@ -60,7 +63,21 @@ class ConditionOneError(InvalidInputError):
     """The formation set-points violate condition (1) of the paper."""
 
 
-class ConstraintFunctionError(InvalidInputError):
+class UserFunctionError(InvalidInputError):
+    """A function the user handed the library raised, or returned other than its numbers.
+
+    A filter's ``nominal``, an environment's ``reward``, a constraint's ``g`` and
+    gradients (:class:`ConstraintFunctionError`): the message names the function and,
+    for a value, the shape it must have; an exception the function itself raised is
+    chained as ``__cause__``.
+    """
+
+
+class UserFunctionTypeError(UserFunctionError, InvalidTypeError):
+    """A function the user handed the library returned other than numbers (a string, ``None``)."""
+
+
+class ConstraintFunctionError(UserFunctionError):
     """A user constraint's function raised, or returned something other than numbers.
 
     The message names the constraint edge, the function (``g``, ``grad_source``
@@ -81,7 +98,7 @@ class ConstraintFunctionError(InvalidInputError):
         self.function = function
 
 
-class ConstraintFunctionTypeError(ConstraintFunctionError, InvalidTypeError):
+class ConstraintFunctionTypeError(ConstraintFunctionError, UserFunctionTypeError):
     """A user constraint's function returned a value of the wrong type (not numbers)."""
 
 
@@ -302,4 +319,12 @@ class SensingRangeWarning(QPFormationWarning):
 
     Its two robots can then be within the constraint yet unseen by each other, and
     the constraint can be broken while each holds an old view of the other.
+    """
+
+
+class WorkerDiedWarning(QPFormationWarning):
+    """A worker process (local or Dask) died while it simulated some runs of a comparison.
+
+    Its runs are run again, one at a time; a run whose worker dies every time becomes a
+    failed row that says so. Nothing saved is lost.
     """

@@ -25,6 +25,15 @@ MAX_FAULTS : int
     scenario: 10⁵.
 MAX_EXPERIMENT_BYTES : int
     Largest experiment file read: 16 MiB (the shipped ones are a few kB).
+MAX_MAGNITUDE : float
+    Largest magnitude of a length given to a constructor (a coordinate or a radius
+    [m]): 1e100, so that squares and products of two stay finite.
+MAX_METADATA_BYTES : int
+    Largest metadata member of a result file read: 256 MiB (it is decoded as JSON,
+    which takes a few times its size).
+MAX_NESTING : int
+    Deepest nesting of lists and tables in an experiment file or in a result file's
+    metadata: 100 (the shipped files nest 4 deep).
 MAX_INSTANCES : int
     Most scenario instances of one experiment (``sweep.instances``): 10⁶. A
     comparison writes one file per run and one ``runs.csv`` row per run; a million
@@ -48,7 +57,8 @@ from typing import Any
 
 from .errors import InvalidTypeError, ResourceLimitError
 
-__all__ = ["INFO_BYTES", "MAX_EXPERIMENT_BYTES", "MAX_FAULTS", "MAX_INSTANCES", "MAX_STEPS",
+__all__ = ["INFO_BYTES", "MAX_EXPERIMENT_BYTES", "MAX_FAULTS", "MAX_INSTANCES", "MAX_MAGNITUDE",
+           "MAX_METADATA_BYTES", "MAX_NESTING", "MAX_STEPS",
            "MAX_SUBSTEPS", "MEMORY_BUDGET", "TEAM_BYTES", "check_instances",
            "check_latency_buffer", "check_scenario", "check_substeps", "check_team",
            "format_bytes", "result_bytes", "substeps"]
@@ -77,6 +87,18 @@ MAX_FAULTS: int = 10**5
 
 MAX_EXPERIMENT_BYTES: int = 16 * 2**20
 """Largest experiment file [bytes] read (16 MiB; the shipped ones are a few kB)."""
+
+MAX_MAGNITUDE: float = 1e100
+"""Largest magnitude of a length given (a coordinate or a radius [m]): the square or
+product of two stays finite in float64 (below 1.8e308)."""
+
+MAX_METADATA_BYTES: int = 256 * 2**20
+"""Largest metadata member [bytes] of a result file read (256 MiB; decoding it takes a
+few times that; a 10,000-robot run's is a few MB)."""
+
+MAX_NESTING: int = 100
+"""Deepest nesting of lists and tables read from an experiment file or a result file's
+metadata (the shipped ones nest 4 deep)."""
 
 
 def format_bytes(n: float) -> str:

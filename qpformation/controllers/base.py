@@ -17,12 +17,14 @@ from numpy.typing import NDArray
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
+from ..model.modes import Mode
 from ..model.network import Network
 from ..model.scenario import Scenario
 from ..model.views import Views, perfect_views
 from ..qp.status import QPStatus
 
-__all__ = ["ControlOutput", "Controller", "control_step", "step_info", "refuse_nominal"]
+__all__ = ["ControlOutput", "Controller", "checked_output", "control_step", "step_info",
+           "refuse_nominal"]
 
 FloatArray = NDArray[np.float64]
 
@@ -174,3 +176,45 @@ def step_info(status: NDArray[np.int8], rows: NDArray[Any], solve_time: FloatArr
     if scale is not None:
         info["scale"] = scale
     return info
+
+
+def checked_output(out: Any, network: Network, controller: Any) -> ControlOutput:
+    """A controller's step, checked where the simulator takes it (any controller, a user's too).
+
+    ``out`` must be a :class:`ControlOutput` whose ``u`` is real numbers of shape
+    (n, 2) [m/s] (a NaN or infinity is named, with the time, by the simulator's own
+    guard), whose ``modes`` are :class:`~qpformation.Mode` values (n,), and whose
+    ``alpha`` and ``g`` have their documented shapes (n,) and (m,). What the built-in
+    controllers return passes on attribute tests alone.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``out`` is not a ``ControlOutput``, or a field holds other than numbers.
+    InvalidInputError
+        A field has the wrong shape, or a mode is not a ``Mode``.
+    """
+    name = getattr(controller, "name", type(controller).__name__)
+    if not isinstance(out, ControlOutput):
+        raise InvalidTypeError(f"controller {name!r}: compute returned {out!r:.80}; it must "
+                               "return a ControlOutput")
+    who = f"controller {name!r}: its"
+    n, m = network.n, network.m
+    u, modes = out.u, out.modes
+    if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (n, 2)):
+        u = v.real_array(u, f"{who} ControlOutput.u", (n, 2), verb="got",
+                         finite=False)
+    if not (type(modes) is np.ndarray and modes.dtype.kind in "iu" and modes.shape == (n,)):
+        modes = v.real_array(modes, f"{who} ControlOutput.modes", (n,), verb="got")
+    if n and (modes.min() < Mode.SAFE or modes.max() > Mode.UNSAFE
+              or (modes.dtype.kind == "f" and not (modes == np.round(modes)).all())):
+        bad = modes[(modes < Mode.SAFE) | (modes > Mode.UNSAFE) | (modes != np.round(modes))]
+        raise InvalidInputError(f"{who} ControlOutput.modes holds {bad[0]}, not a Mode "
+                                f"({', '.join(f'{x.value} ({x.name})' for x in Mode)})")
+    for attr, shape in (("alpha", (n,)), ("g", (m,))):
+        a = getattr(out, attr)
+        if not (type(a) is np.ndarray and a.shape == shape and a.dtype.kind == "f"):
+            v.real_array(a, f"{who} ControlOutput.{attr}", shape, verb="got", finite=False)
+    if u is out.u and modes is out.modes:
+        return out
+    return ControlOutput(u, modes.astype(np.int8), out.alpha, out.g, out.active, out.info)

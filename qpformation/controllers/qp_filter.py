@@ -297,7 +297,7 @@ class QPSafetyFilter:
         terms = team_terms(net, views, opts.gain, opts.feedforward)
         if nominal is not None:
             terms = replace(terms, u_nom=_checked(nominal, net, views.t,
-                                                     "QPSafetyFilter.compute: nominal must be"))
+                                                  "QPSafetyFilter.compute: nominal"))
         elif self.nominal is not None:
             terms = replace(terms, u_nom=_nominal(self.nominal, net, views))
         batch = assemble(net, terms, opts, views, self._dt, plan=self._plan)
@@ -428,30 +428,14 @@ def _error_fields(exc: Exception) -> dict[str, Any]:
 
 def _nominal(fn: Callable[..., Any], network: Network, views: Views) -> FloatArray:
     """The user's nominal commands (n, 2) [m/s], checked, naming the culprit."""
-    try:
-        raw = fn(views, views.t)
-    except Exception as exc:
-        raise InvalidInputError(f"QPSafetyFilter.nominal raised {type(exc).__name__}: "
-                                f"{exc}") from exc
-    return _checked(raw, network, views.t, "QPSafetyFilter.nominal must return")
+    return v.user_call(fn, "QPSafetyFilter.nominal", (views, views.t), (network.n, 2),
+                       rows=network.robots)
 
 
 def _checked(raw: Any, network: Network, t: float, what: str) -> FloatArray:
     """Nominal commands (n, 2) [m/s] at ``t`` [s], checked; ``what`` opens the message."""
-    try:
-        u = np.array(raw, dtype=float)
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{what} numbers of shape ({network.n}, 2), "
-                                f"got {raw!r:.80}") from None
-    if u.shape != (network.n, 2):
-        raise InvalidInputError(f"{what} shape ({network.n}, 2), got {u.shape}")
-    bad = ~np.isfinite(u).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise InvalidInputError(f"{what} finite commands: the command of robot "
-                                f"{network.robots[i]!r} is not finite at t = {t}: "
-                                f"{u[i].tolist()}")
-    return u
+    return v.real_array(raw, f"{what} (t = {t})", (network.n, 2), rows=network.robots,
+                        verb="got")
 
 
 def _check_sampled(network: Network, opts: FilterOptions, dt: float) -> None:

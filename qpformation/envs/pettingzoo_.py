@@ -6,7 +6,7 @@ velocity command, its share of the reward and of the cost.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -60,6 +60,11 @@ def default_reward(scenario: Scenario, before: FloatArray, after: FloatArray) ->
     err = np.linalg.norm(after - after[net.leader] - net.offset, axis=1)
     err[net.is_lead] = 0.0
     return np.asarray(progress - scenario.dt * err, dtype=float)
+
+
+def _by_agent(raw: Any, names: Sequence[str]) -> Any:
+    """A reward given as a dict by agent, as a list in ``names`` order (0 where absent)."""
+    return [raw.get(a, 0.0) for a in names] if isinstance(raw, dict) else raw
 
 
 class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
@@ -161,8 +166,11 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         before = self.env.positions
         views, info = self.env.step(commands)
         after = info["positions"]
-        raw = self.reward_fn(self.scenario, before, after)
-        rewards = self._rewards(raw)
+        names = self.possible_agents
+        arr = v.user_call(lambda *a: _by_agent(self.reward_fn(*a), names),
+                          "parallel_env: reward", (self.scenario, before, after),
+                          (len(names),), rows=names)
+        rewards = {a: float(r) for a, r in zip(names, arr)}
         done_goal = bool(np.linalg.norm(after[self.network.lead] - self._goal)
                          <= self.goal_tolerance)
         out = info["output"]
@@ -182,26 +190,6 @@ class FormationParallelEnv(ParallelEnv):  # type: ignore[misc]
         if self.render_mode == "human":
             self.render()
         return obs, rew, term, trunc, infos
-
-    def _rewards(self, raw: Any) -> dict[str, float]:
-        names = self.possible_agents
-        if isinstance(raw, dict):
-            vals = [raw.get(a, 0.0) for a in names]
-        else:
-            vals = raw
-        try:
-            arr = np.asarray(vals, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"parallel_env: reward must return numbers, one per "
-                                    f"robot, got {raw!r:.80}") from None
-        if arr.shape != (len(names),):
-            raise InvalidInputError(f"parallel_env: reward must return shape ({len(names)},), "
-                                    f"got {arr.shape}")
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if len(bad):
-            raise InvalidInputError(f"parallel_env: the reward of robot {names[bad[0]]!r} is "
-                                    f"not finite: {arr[bad[0]]}")
-        return {a: float(r) for a, r in zip(names, arr)}
 
     def state(self) -> FloatArray:
         """The true positions of every robot, flattened (2n,) [m]."""

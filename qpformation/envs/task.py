@@ -228,13 +228,8 @@ class Task:
         assert self.reward_fn is not None
         for j, sc in enumerate(self.scenarios):
             a, b = self.row0[j], self.row0[j + 1]
-            raw = self.reward_fn(sc, before[a:b].copy(), after[a:b].copy())
-            if isinstance(raw, bool) or not isinstance(raw, (int, float, np.integer,
-                                                               np.floating)):
-                raise InvalidInputError(f"reward must return one number per step, got "
-                                        f"{raw!r:.80}")
-            if not np.isfinite(raw):
-                raise InvalidInputError(f"reward returned {raw} (not finite)")
+            raw = v.user_call(self.reward_fn, "reward", (sc, before[a:b].copy(),
+                                                         after[a:b].copy()), ())
             out[j] = float(raw)
         return out
 

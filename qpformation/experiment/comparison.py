@@ -52,7 +52,8 @@ except ImportError:  # pragma: no cover - Windows: locks by process id alone
     fcntl = None  # type: ignore[assignment]
 
 from .._io import atomic_write
-from .._validate import checked_arguments, flag
+from .._signals import interrupts_held
+from .._validate import checked_arguments, flag, legal_path
 from ..errors import (
     ClusterError,
     InvalidInputError,
@@ -66,7 +67,14 @@ from .dask_ import ClusterFailure, close_client, connect
 from .executors import Interrupted, execute
 from .figures import comparison_figures, worst_run_figure
 from .files import shipped_experiments
-from .folder import check_writable, decide, inspect_folder, move_aside, write_meta
+from .folder import (
+    check_writable,
+    decide,
+    inspect_folder,
+    move_aside,
+    remove_temporary,
+    write_meta,
+)
 from .lock import check_lock, drop_inherited_locks, locked
 from .planning import JOBS_PER_CORE, Run, chunks, plan, preflight
 from .report import write_report
@@ -138,7 +146,7 @@ class CompareResult:
 
 
 def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
-    """The finished runs in ``out/runs`` by run id; remove leftover temporary files."""
+    """The finished runs in ``out/runs`` by run id."""
     fp = experiment.fingerprint()
     runs_dir = out / "runs"
     done: dict[str, dict[str, Any]] = {}
@@ -146,8 +154,6 @@ def _done_rows(out: Path, experiment: Experiment) -> dict[str, dict[str, Any]]:
         row = read_run(path, fp)
         if row is not None:
             done[path.stem] = row
-    for tmp in runs_dir.glob(".*.tmp"):
-        tmp.unlink(missing_ok=True)
     return done
 
 
@@ -231,7 +237,7 @@ def compare(experiment: Experiment | str | Path, out: str | Path, *, jobs: int |
         experiment = load_experiment(experiment)
     if not isinstance(out, (str, os.PathLike)) or str(out) == "":
         raise InvalidTypeError(f"compare: out must be a folder's path, got {out!r}")
-    out = Path(out)
+    out = legal_path(out, "--out", OutputFolderError)
     cores = os.cpu_count() or 1
     if jobs is None:
         jobs = cores
@@ -295,19 +301,41 @@ def _compare(experiment: Experiment, out: Path, all_runs: Sequence[Run], jobs: i
     The folder is decided on again once its lock is held: another ``compare`` may
     have written it between the checks and the lock. ``cluster`` is a Dask client and
     its scheduler's address, or None.
+
+    Every write from here on is behind one handler: a write that fails (a full disk, a
+    folder made read-only or removed) is an :class:`OutputFolderError`, a Ctrl-C an
+    :class:`Interrupted`; both count the runs saved on disk and leave the folder
+    unfinished, for ``--resume``.
     """
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputFolderError(f"--out {out}: cannot write there ({exc.strerror})") from None
-    with locked(out):
-        state = inspect_folder(out)
-        action = decide(state, experiment, len(all_runs), resume, force)
-        if action == "up-to-date":
-            return _up_to_date(experiment, out, len(all_runs))
-        moved = move_aside(state) if action == "force" else None
-        return _compare_locked(experiment, out, action, all_runs, jobs, cluster, progress,
-                               figures, report, batch_size, moved)
+    try:
+        with locked(out):
+            state = inspect_folder(out)
+            action = decide(state, experiment, len(all_runs), resume, force)
+            if action == "up-to-date":
+                return _up_to_date(experiment, out, len(all_runs))
+            moved = move_aside(state) if action == "force" else None
+            return _compare_locked(experiment, out, action, all_runs, jobs, cluster,
+                                   progress, figures, report, batch_size, moved)
+    except Interrupted:
+        raise
+    except KeyboardInterrupt:
+        raise Interrupted(_saved(out, experiment), len(all_runs), out) from None
+    except OSError as exc:             # the disk is full, the folder went away, ...
+        raise _unwritable(experiment, out, exc, _saved(out, experiment), len(all_runs)
+                          ) from None
+
+
+def _saved(out: Path, experiment: Experiment) -> int:
+    """How many finished runs of ``experiment`` the run files in ``out/runs`` hold now."""
+    fp = experiment.fingerprint()
+    try:
+        return sum(read_run(p, fp) is not None for p in (out / "runs").glob("*.json"))
+    except OSError:
+        return 0
 
 
 def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Sequence[Run],
@@ -317,6 +345,7 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     write_meta(out, experiment, len(all_runs), complete=False)  # first: the folder is ours
     runs_dir = out / "runs"
     runs_dir.mkdir(exist_ok=True)
+    remove_temporary(out)          # what a killed write left: never a result
     done = _done_rows(out, experiment) if action == "resume" else {}
     atomic_write(out / "experiment.toml", lambda fh: fh.write(experiment.text))
     todo = [r for r in all_runs if r.run_id not in done] if done else list(all_runs)
@@ -326,8 +355,9 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(all_runs), initial=len(all_runs) - len(todo), unit="run",
-                   desc=experiment.name, file=sys.stderr, dynamic_ncols=True)
+        with interrupts_held():   # its monitor thread starts with Ctrl-C held: never its
+            bar = tqdm(total=len(all_runs), initial=len(all_runs) - len(todo), unit="run",
+                       desc=experiment.name, file=sys.stderr, dynamic_ncols=True)
     t0 = time.perf_counter()
     ran = 0
     try:
@@ -341,28 +371,28 @@ def _compare_locked(experiment: Experiment, out: Path, action: str, all_runs: Se
                 ran += 1
                 if bar is not None:
                     bar.update(1)
-    except KeyboardInterrupt:
-        raise Interrupted(len(done), len(all_runs), out) from None
     except ClusterFailure as exc:     # every run received is saved; the folder is unfinished
         command = resume_command(experiment, out)
-        raise ClusterError(f"{exc}: {len(done)} of {len(all_runs)} runs are saved in {out}; "
-                           f"finish them with: {command}", str(address), len(done),
+        saved = _saved(out, experiment)
+        raise ClusterError(f"{exc}: {saved} of {len(all_runs)} runs are saved in {out}; "
+                           f"finish them with: {command}", str(address), saved,
                            len(all_runs), str(out), command) from None
-    except OSError as exc:             # the disk is full, the folder went away, ...
-        raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    try:
-        runs, summary, files = _write_tables(experiment, out,
-                                             [done[r.run_id] for r in all_runs], figures, report)
-    except KeyboardInterrupt:  # every run is saved: --resume writes the tables again
-        raise Interrupted(len(done), len(all_runs), out) from None
-    except OSError as exc:
-        raise _unwritable(experiment, out, exc, len(done), len(all_runs)) from None
+    runs, summary, files = _write_tables(experiment, out, all_runs,
+                                         [done[r.run_id] for r in all_runs], figures, report)
     return CompareResult(out, runs, summary, ran, len(all_runs) - len(todo), wall, files,
                          moved_to=moved)
+
+
+def missing_run_files(out: Path, experiment: Experiment, all_runs: Sequence[Run]) -> list[str]:
+    """The run files of ``all_runs`` that are not in ``out/runs`` now (one listing)."""
+    present = set(os.listdir(out / "runs"))
+    suffixes = (".json",) if experiment.is_sweep else (".json", ".npz")
+    return [f"{r.run_id}{s}" for r in all_runs for s in suffixes
+            if f"{r.run_id}{s}" not in present]
 
 
 def _unwritable(experiment: Experiment, out: Path, exc: OSError, saved: int, total: int
@@ -374,11 +404,19 @@ def _unwritable(experiment: Experiment, out: Path, exc: OSError, saved: int, tot
                              f"written, finish with: {resume_command(experiment, out)}")
 
 
-def _write_tables(experiment: Experiment, out: Path, rows: Sequence[Mapping[str, Any]],
-                  figures: bool, report: bool) -> tuple[pd.DataFrame, pd.DataFrame, list[Path]]:
+def _write_tables(experiment: Experiment, out: Path, all_runs: Sequence[Run],
+                  rows: Sequence[Mapping[str, Any]], figures: bool, report: bool
+                  ) -> tuple[pd.DataFrame, pd.DataFrame, list[Path]]:
     """Write the tables, figures, report and the finished ``experiment.json``.
 
+    The folder stays marked finished only if every run file is there once it has been
+    (:func:`missing_run_files`: files removed mid-run are counted, not trusted).
     Returns ``runs.csv`` and ``summary.csv`` as DataFrames and the files written.
+
+    Raises
+    ------
+    OutputFolderError
+        Run files went missing meanwhile; the folder is left unfinished.
     """
     runs = runs_frame(rows)
     labels = [c.label for c in experiment.controllers]
@@ -401,7 +439,15 @@ def _write_tables(experiment: Experiment, out: Path, rows: Sequence[Mapping[str,
         files.append(write_report(out / "report.html", experiment, runs, summary, labels,
                                   fig_files, worst=worst, commands=commands))
     write_meta(out, experiment, len(rows), complete=True,
-                files=files + [out / "experiment.toml"])
+               files=files + [out / "experiment.toml"])
+    missing = missing_run_files(out, experiment, all_runs)   # counted after, not trusted
+    if missing:
+        write_meta(out, experiment, len(rows), complete=False)
+        shown = ", ".join(missing[:3]) + (", ..." if len(missing) > 3 else "")
+        raise OutputFolderError(
+            f"--out {out}: {len(missing)} run file{'s' if len(missing) > 1 else ''} went "
+            f"missing while the comparison ran ({shown}); the folder is left unfinished; "
+            f"finish with: {resume_command(experiment, out)}")
     return runs, summary, files
 
 

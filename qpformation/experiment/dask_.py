@@ -7,6 +7,7 @@ import contextlib
 import logging
 import re
 import socket
+import warnings
 from collections.abc import Iterator, Sequence
 from concurrent.futures import (
     ThreadPoolExecutor,
@@ -15,6 +16,7 @@ from typing import Any
 
 from ..errors import (
     InvalidInputError,
+    WorkerDiedWarning,
 )
 from ..sim.result import SimResult
 from .build import Experiment
@@ -190,6 +192,11 @@ def execute_dask(experiment: Experiment, units: Sequence[Sequence[Run]], keep: b
             try:
                 out = fut.result()
             except KilledWorker:
+                warnings.warn(f"a Dask worker died while simulating {len(unit)} run"
+                              f"{'s' if len(unit) > 1 else ''} ({unit[0].run_id}"
+                              f"{', ...' if len(unit) > 1 else ''})"
+                              + ("; they run again, one at a time" if len(unit) > 1
+                                 else ": it is a failed row"), WorkerDiedWarning, stacklevel=2)
                 if len(unit) > 1:                       # find the run at fault: one at a time
                     for run in unit:
                         done.add(submit([run]))

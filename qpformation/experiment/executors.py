@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import signal
+import warnings
 from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
+from ..errors import WorkerDiedWarning
 from ..sim.result import SimResult
 from .build import Experiment
 from .dask_ import execute_dask, worker_died
@@ -102,6 +104,12 @@ def _one_pool(experiment: Experiment, queue: Sequence[list[Run]], keep: bool, jo
             for proc in list(getattr(pool, "_processes", {}).values()):
                 proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
+    if left:
+        ids = [r.run_id for unit in left for r in unit]
+        shown = ", ".join(ids[:3]) + (", ..." if len(ids) > 3 else "")
+        warnings.warn(f"a worker process died; its {len(ids)} unfinished run"
+                      f"{'s' if len(ids) > 1 else ''} ({shown}) run again, one at a time",
+                      WorkerDiedWarning, stacklevel=2)
     return left
 
 
@@ -112,6 +120,8 @@ def _isolated(experiment: Experiment, unit: list[Run], keep: bool
     try:
         out = pool.submit(run_task, experiment, unit, keep).result()
     except BrokenProcessPool:
+        warnings.warn(f"a worker process died a third time, alone on run {unit[0].run_id}: "
+                      "it is a failed row", WorkerDiedWarning, stacklevel=2)
         for run in unit:
             yield run, *worker_died(experiment, run, "the worker process died (3 times) "
                                                       "while simulating this run")

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .. import limits
-from .._validate import did_you_mean
+from .._validate import did_you_mean, legal_path
 from ..errors import ExperimentError, InvalidTypeError, ResourceLimitError
 
 __all__ = ["SHIPPED_DIR", "experiment_path", "read_experiment", "shipped_experiments"]
@@ -62,7 +62,7 @@ def experiment_path(target: str | Path) -> Path:
     if str(target) == "":
         raise ExperimentError("experiment: empty name; give a shipped experiment's name "
                               f"({', '.join(shipped_experiments())}) or a TOML file")
-    path = Path(target)
+    path = legal_path(target, "experiment", ExperimentError)
     if path.exists():
         return path
     shipped = shipped_experiments()

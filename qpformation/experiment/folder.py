@@ -104,8 +104,8 @@ def inspect_folder(out: str | Path) -> FolderState:
             foreign.append(name)
     meta = read_meta(out / "experiment.json")
     if meta is None:               # a damaged experiment.json stays a result: --force moves it
-        if all(is_temporary(n) or n == LOCK or (n == "runs" and not any((out / n).iterdir()))
-               for n in results):
+        if all(is_temporary(n) or n == LOCK or (n == "runs" and all(
+                is_temporary(q.name) for q in (out / n).iterdir())) for n in results):
             results = []  # what a start killed before its first file leaves: nothing to keep
         return FolderState(out, True, tuple(results), tuple(foreign))
     fp = str(meta["fingerprint"])
@@ -189,6 +189,15 @@ def move_aside(state: FolderState) -> Path:
         if name != LOCK:
             os.rename(state.path / name, aside / name)
     return aside
+
+
+def remove_temporary(out: Path) -> None:
+    """Remove what interrupted writes left in ``out`` and ``out/runs`` (``.NAME.XXXX.tmp``)."""
+    for folder in (out, out / "runs"):
+        if folder.is_dir():
+            for p in folder.iterdir():
+                if is_temporary(p.name) and p.is_file():
+                    p.unlink(missing_ok=True)
 
 
 def write_meta(out: Path, experiment: Experiment, n_runs: int, complete: bool,

@@ -74,7 +74,8 @@ def locked(out: Path) -> Iterator[None]:
     """Hold ``out``'s lock for the duration: an exclusive ``flock`` on ``out/.compare.lock``.
 
     A lock file nobody holds (left by a killed process) is taken over. The file holds
-    this process's id, for the messages of the others; it is removed on the way out.
+    this process's id, for the messages of the others; it is removed on the way out
+    where the folder still allows it (a lock file left behind is held by no one).
 
     Raises
     ------
@@ -112,7 +113,8 @@ def locked(out: Path) -> Iterator[None]:
         yield
     finally:
         _held.discard(fd)
-        lock.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):   # a folder made read-only or removed meanwhile:
+            lock.unlink(missing_ok=True)     # the lock file stays, held by no one (stale)
         os.close(fd)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write, is_temporary
+from .._validate import legal_path
 from ..errors import (
     OutputFolderError,
 )
@@ -49,8 +50,8 @@ def run_folder(experiment: Experiment, label: str, instance: int,
         another run.
     """
     safe = safe_name(label)
-    path = Path(out) if out is not None else Path("results") / (
-        f"run-{safe_name(experiment.name)}-{safe}-{instance}")
+    path = legal_path(out if out is not None else Path("results") / (
+        f"run-{safe_name(experiment.name)}-{safe}-{instance}"), "--out", OutputFolderError)
     check_writable(path, False)
     for parent in path.resolve().parents:
         if read_meta(parent / "experiment.json") is not None:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .. import limits
-from .._validate import did_you_mean
+from .._validate import check_nesting, did_you_mean
 from ..controllers.base import Controller
 from ..controllers.registry import controller_names, make_controller
 from ..errors import (
@@ -353,6 +353,11 @@ def parse_spec(text: str, source: str = "<experiment>",
         doc = tomllib.loads(text.removeprefix("\ufeff"))
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentError(f"{source}: not a TOML file ({exc})") from None
+    except RecursionError:           # arrays or inline tables nested thousands deep
+        raise ExperimentError(f"{source}: lists and tables nested more than "
+                              f"{limits.MAX_NESTING} deep (qpformation.limits.MAX_NESTING)"
+                              ) from None
+    check_nesting(doc, source, ExperimentError)
     ck.keys(doc, TOP_KEYS, "")
     exp = ck.table(doc.get("experiment", {}), "experiment")
     ck.keys(exp, EXPERIMENT_KEYS, "experiment")
@@ -456,6 +461,10 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
         ck.keys(ft, SWEEP_FAULT_KEYS, "sweep.faults")
         kind = lookup_at(ck, FAULTS, ft.get("type", "stop"), "sweep.faults.type", "fault")
         count = ck.int_interval(ft.get("count", 1), "sweep.faults.count", minimum=0)
+        if count[1] > limits.MAX_FAULTS:
+            raise ck.fail("sweep.faults.count", f"{count[1]:,} faults per instance, over the "
+                                                f"limit of {limits.MAX_FAULTS:,} "
+                                                "(qpformation.limits.MAX_FAULTS)")
         who = ft.get("robots", "followers")
         rob: str | tuple[str, ...]
         if isinstance(who, str):

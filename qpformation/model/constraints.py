@@ -13,7 +13,6 @@ and a constraint is *active* when ``g >= delta``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -22,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
+from .. import limits
 from ..errors import (
     ConstraintFunctionError,
     InvalidInputError,
@@ -263,11 +263,11 @@ class RangeConstraint(Constraint):
     def __post_init__(self) -> None:
         super().__post_init__()
         r, rc = self.radius, self.critical_radius
-        if type(r) is float and type(rc) is float and 0.0 < rc < r < math.inf:
+        if type(r) is float and type(rc) is float and 0.0 < rc < r <= limits.MAX_MAGNITUDE:
             return                                      # the common case, checked fast
-        r = v.real(self.radius, f"constraint {self.label}: radius", positive=True)
+        r = v.real(self.radius, f"constraint {self.label}: radius", positive=True, length=True)
         rc = v.real(self.critical_radius, f"constraint {self.label}: critical_radius",
-                    positive=True)
+                    positive=True, length=True)
         if rc >= r:
             raise InvalidInputError(
                 f"constraint {self.label}: critical_radius ({rc}) must be smaller than "

@@ -178,32 +178,12 @@ class ConvexConstraint(Constraint):
     def _call(self, fname: str, qs: FloatArray, qt: FloatArray,
               shape: tuple[int, ...]) -> FloatArray:
         """``self.<fname>(qs, qt)`` as a finite float array of ``shape``, else a named error."""
-        def where() -> str:
-            return (f"constraint {self.label}: {fname}(q_source={qs.tolist()}, "
-                    f"q_target={qt.tolist()})")
-        what = "a number" if shape == () else "2 numbers (an array of shape (2,))"
-        try:
-            value = getattr(self, fname)(qs.copy(), qt.copy())
-        except Exception as exc:
-            raise ConstraintFunctionError(f"{where()} raised {type(exc).__name__}: {exc}",
-                                          self.label, fname) from exc
-        try:
-            raw = np.asarray(value)
-        except Exception:                # a ragged sequence, or an object numpy refuses
-            raw = np.asarray(None)
-        if raw.dtype.kind not in "iuf":
-            raise ConstraintFunctionTypeError(
-                f"{where()} returned {value!r}; it must return {what}", self.label, fname)
-        arr = raw.astype(float)
-        if arr.size != int(np.prod(shape)) or (shape == () and arr.ndim > 1):
-            raise ConstraintFunctionError(
-                f"{where()} returned shape {arr.shape}; it must return {what}",
-                self.label, fname)
-        arr = arr.reshape(shape)
-        if not np.isfinite(arr).all():
-            raise ConstraintFunctionError(
-                f"{where()} returned {arr.tolist()}, which is not finite", self.label, fname)
-        return arr
+        who = (f"constraint {self.label}: {fname}(q_source={qs.tolist()}, "
+               f"q_target={qt.tolist()})")
+        label = self.label
+        return v.user_call(getattr(self, fname), who, (qs.copy(), qt.copy()), shape,
+                           error=lambda m: ConstraintFunctionError(m, label, fname),
+                           type_error=lambda m: ConstraintFunctionTypeError(m, label, fname))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (the functions themselves are not serialised)."""

@@ -73,6 +73,7 @@ def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise InvalidInputError(f"paper_line: n must be an integer >= 2, got {n!r}")
+    limits.check_team("paper_line", n, n - 1, duration, dt)   # before a name is made
     _passed_on("paper_line", kwargs)
     v.real(spacing, "paper_line: spacing", positive=True)
     names = [f"R{i + 1}" for i in range(n)]
@@ -269,8 +270,10 @@ def _pair(value: Any, field: str) -> tuple[Any, Any]:
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) \
             or len(value) != 2:
         raise InvalidTypeError(f"{field} must be a pair (low, high), got {value!r}")
-    for k in (0, 1):
-        v.real(value[k], f"{field}[{k}]")
+    low, high = (v.real(value[k], f"{field}[{k}]") for k in (0, 1))
+    if low > high:
+        raise InvalidInputError(f"{field} must be a range (low, high) with low <= high, got "
+                                f"{tuple(value)!r}")
     return value[0], value[1]
 
 

@@ -67,8 +67,9 @@ class ObstacleConstraint(Constraint):
         super().__post_init__()
         who = f"ObstacleConstraint of robot {self.source!r}"
         object.__setattr__(self, "center", v.point(self.center, f"{who}: center"))
-        r = v.real(self.radius, f"{who}: radius", positive=True)
-        rc = v.real(self.critical_radius, f"{who}: critical_radius", positive=True)
+        r = v.real(self.radius, f"{who}: radius", positive=True, length=True)
+        rc = v.real(self.critical_radius, f"{who}: critical_radius", positive=True,
+                    length=True)
         if rc <= r:
             raise InvalidInputError(f"{who}: critical_radius ({rc}) must be larger than "
                                     f"radius ({r}): the critical region lies outside the "

@@ -56,7 +56,7 @@ def _disk(value: Any, what: str) -> tuple[tuple[float, float], float]:
             or len(value) != 2:
         raise InvalidTypeError(f"{what} must be a pair (center, radius), got {value!r}")
     c = v.point(value[0], f"{what} center")
-    r = v.real(value[1], f"{what} radius", positive=True)
+    r = v.real(value[1], f"{what} radius", positive=True, length=True)
     return c, r
 
 

@@ -19,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .._signals import interrupts_held
 from ..errors import (
     InfeasibleQP,
     InvalidInputError,
@@ -166,7 +167,7 @@ def _loop_many(be: Backend, P: FloatArray | None, u0: FloatArray, gx: FloatArray
     decided = np.zeros(k, dtype=bool)
     times = np.zeros(k)
     norm = np.hypot(gx, gy)
-    with getattr(be, "silenced", nullcontext)():
+    with getattr(be, "silenced", nullcontext)(), interrupts_held():  # Ctrl-C waits for the step
         for j in range(k):
             t0 = time.perf_counter()
             rows, A, b = _conditioned(gx[j], gy[j], h[j])

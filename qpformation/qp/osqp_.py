@@ -42,6 +42,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._io import Caught, silenced
+from .._signals import interrupts_held
 from ..errors import InvalidInputError, SolverError
 from . import exact
 from .status import QPStatus
@@ -187,7 +188,10 @@ class OSQPBackend:
             u[:r] = b
         try:
             s.update(q=q, u=u, Px=np.array([P[0, 0], P[0, 1], P[1, 1]]), Ax=Ax)
-            with self.silenced():
-                return s.solve(raise_error=False)
+            with self.silenced(), interrupts_held():
+                res = s.solve(raise_error=False)
         except Exception as exc:
             raise SolverError(f"OSQP failed on problem {key!r}: {exc}") from exc
+        if res.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
+            raise KeyboardInterrupt      # OSQP's handler took a Ctrl-C: it is the caller's
+        return res

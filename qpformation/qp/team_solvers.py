@@ -11,6 +11,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._io import silenced
+from .._signals import interrupts_held
 from ..errors import InfeasibleQP, InvalidInputError, SolverError
 from ..model.network import Network
 from .ladder import check_policy, climb, infeasible_error
@@ -171,9 +172,11 @@ class OSQPTeam:
         s = self._solver
         try:
             s.update(q=q, u=u, Px=Px, Ax=Ax)
-            with silenced():
+            with silenced(), interrupts_held():
                 res = s.solve(raise_error=False)
             st = res.info.status_val
+            if st == osqp.SolverStatus.OSQP_SIGINT:
+                raise KeyboardInterrupt  # OSQP's handler took a Ctrl-C: it is the caller's
             if st in infeasible:
                 return None, time.perf_counter() - t0
             if st == osqp.SolverStatus.OSQP_SOLVED:
@@ -186,8 +189,10 @@ class OSQPTeam:
                     return x, time.perf_counter() - t0
             s.update_settings(eps_abs=1e-9, eps_rel=1e-9, max_iter=TIGHT_ITER)
             try:
-                with silenced():
+                with silenced(), interrupts_held():
                     res = s.solve(raise_error=False)
+                if res.info.status_val == osqp.SolverStatus.OSQP_SIGINT:
+                    raise KeyboardInterrupt
             finally:
                 s.update_settings(eps_abs=self.settings["eps_abs"],
                                   eps_rel=self.settings["eps_rel"],

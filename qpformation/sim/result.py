@@ -13,7 +13,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .._io import atomic_write
-from .._validate import checked_arguments
+from .._validate import checked_arguments, legal_path
 from ..controllers.base import Controller
 from ..errors import InvalidTypeError, ResultFileError
 from ..model import guards
@@ -261,7 +261,7 @@ class SimResult:
         """
         if not isinstance(path, (str, os.PathLike)) or str(path) == "":
             raise InvalidTypeError(f"SimResult.save takes a file's path, got {path!r}")
-        path = Path(path)
+        path = legal_path(path, "SimResult.save", ResultFileError)
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         for k, a in self.info.items():
             arrays[f"info.{k}"] = np.asarray(a)
@@ -365,7 +365,8 @@ class SimResult:
         """
         if not isinstance(path, (str, os.PathLike)):
             raise InvalidTypeError(f"SimResult.load takes a path, got {path!r}")
-        return cls(**_resultfile.read(Path(path), cls._ARRAYS))
+        return cls(**_resultfile.read(legal_path(path, "SimResult.load", ResultFileError),
+                                      cls._ARRAYS))
 
 
 def controller_meta(controller: Controller) -> dict[str, Any]:

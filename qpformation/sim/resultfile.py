@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import limits
+from .._validate import check_nesting, regular_file
 from ..errors import ResultFileError
 from ..model.modes import Mode
 
@@ -69,6 +70,7 @@ def _members(path: Path) -> dict[str, NDArray[Any]]:
         raise _Bad("no such file")
     if path.is_dir():
         raise _Bad("is a folder, not a result file")
+    regular_file(path, "a result file", _Bad)   # a pipe or a device would never end
     try:
         zf = zipfile.ZipFile(path)
     except Exception as exc:
@@ -94,7 +96,12 @@ def _members(path: Path) -> dict[str, NDArray[Any]]:
                 if dtype.hasobject:
                     raise _Bad(f"member {key!r} holds Python objects (dtype {dtype}); "
                                "result files hold plain arrays only")
-                total += math.prod(shape) * dtype.itemsize
+                size = math.prod(shape) * dtype.itemsize
+                total += size
+                if key == "__meta__" and size > limits.MAX_METADATA_BYTES:
+                    raise _Bad(f"its metadata would take {limits.format_bytes(size)}, over the "
+                               f"limit of {limits.format_bytes(limits.MAX_METADATA_BYTES)} "
+                               "(qpformation.limits.MAX_METADATA_BYTES)")
                 if total > limits.MEMORY_BUDGET:
                     raise _Bad(f"its arrays would take {limits.format_bytes(total)} or more "
                                f"(member {key!r} is {shape} of {dtype}), over the memory "
@@ -120,6 +127,10 @@ def _metadata(raw: NDArray[Any] | None) -> dict[str, Any]:
         doc = json.loads(raw.tobytes().decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as exc:
         raise _Bad(f"metadata is not JSON ({type(exc).__name__}: {exc})") from exc
+    except RecursionError:
+        raise _Bad(f"metadata: lists and tables nested more than {limits.MAX_NESTING} deep "
+                   "(qpformation.limits.MAX_NESTING)") from None
+    check_nesting(doc, "metadata", _Bad)
     if not isinstance(doc, dict):
         raise _Bad(f"metadata must be a JSON object, got {type(doc).__name__}")
     if doc.get("format") != FORMAT:
@@ -236,6 +247,10 @@ def _check(members: dict[str, NDArray[Any]], doc: dict[str, Any],
             if key in _FINITE and not np.isfinite(a).all():
                 where = np.argwhere(~np.isfinite(a))[0]
                 raise _Bad(f"member {key!r} is not finite at index {tuple(where.tolist())}")
+            if key == "alpha" and np.isinf(a).any():      # NaN (not CRITICAL) or a number
+                where = np.argwhere(np.isinf(a))[0]
+                raise _Bad(f"member 'alpha' is infinite at index {tuple(where.tolist())}; it "
+                           "holds numbers, or NaN where a robot is not CRITICAL")
         out[key] = a
     if np.any(np.diff(out["t"]) <= 0):
         raise _Bad("member 't' must increase")

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import checked_arguments
+from .._validate import checked_arguments, real_array
 from ..controllers.base import Controller, ControlOutput
 from ..errors import InvalidInputError, InvalidTypeError, ResetNeededError, RunEndedError
 from ..laws import team_terms
@@ -270,30 +270,12 @@ class FormationEnv:
             if missing:
                 raise InvalidInputError(f"FormationEnv.step: commands have none for robot "
                                         f"{missing[0]!r}; give every robot's")
-            rows = []
-            for r in net.robots:
-                try:
-                    row = np.asarray(commands[r], dtype=float)
-                except (TypeError, ValueError):
-                    raise InvalidTypeError(f"FormationEnv.step: the command of robot {r!r} "
-                                           f"must be two numbers (vx, vy) [m/s], got "
-                                           f"{commands[r]!r:.80}") from None
-                if row.shape != (2,):
-                    raise InvalidInputError(f"FormationEnv.step: the command of robot {r!r} "
-                                            f"must have shape (2,), got {row.shape}")
-                rows.append(row)
-            u = np.array(rows)
+            u = np.array([real_array(commands[r], f"FormationEnv.step: the command of robot "
+                                                  f"{r!r}", (2,), verb="got", finite=False)
+                          for r in net.robots])
         else:
-            try:
-                u = np.array(commands, dtype=float)
-            except (TypeError, ValueError):
-                raise InvalidTypeError(f"FormationEnv.step: commands must be numbers of "
-                                       f"shape ({net.n}, 2) [m/s], got "
-                                       f"{commands!r:.80}") from None
-            if u.shape != (net.n, 2):
-                raise InvalidInputError(f"FormationEnv.step: commands must have shape "
-                                        f"({net.n}, 2) (one row per robot of "
-                                        f"{list(net.robots)}), got {u.shape}")
+            u = real_array(commands, f"FormationEnv.step: commands (one row per robot of "
+                                     f"{list(net.robots)})", (net.n, 2), verb="got", finite=False)
         guards.check_finite(u, net.robots, t, "command", "m/s",
                             cause=" (given to FormationEnv.step)")
         return u

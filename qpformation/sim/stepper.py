@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..controllers.base import Controller
-from ..errors import InvalidInputError
+from ..controllers.base import Controller, checked_output
+from ..errors import InvalidInputError, InvalidTypeError
 from ..model import guards
 from ..model.faults import Fault, first_sample
 from ..model.network import Network
 from ..model.robots import RobotModel
+from ..model.views import Views
 
 __all__ = []
 
@@ -172,6 +173,9 @@ class Stepper:
         A robot's own heading (``Views.heading``) is its state's ``theta``, exact.
         """
         views = self.sensor.observe(float(self.t[self.k]), self.state[:, :2])
+        if not isinstance(views, Views):          # a user's sensing model
+            raise InvalidTypeError(f"the sensor {type(self.sensor).__name__}.observe returned "
+                                   f"{views!r:.80}; it must return Views")
         if self.theta is not None and getattr(views, "heading", False) is None:
             views = replace(views, heading=self.state[:, self.theta])
         return views
@@ -189,6 +193,7 @@ class Stepper:
         out = (self.controller.compute(net, views) if nominal is None
                else self.controller.compute(net, views, nominal=nominal))
         self.ctime[k] = time.perf_counter() - t0
+        out = checked_output(out, net, self.controller)
         guards.check_step(net, t, out.u, q)          # a NaN is named where it appears
         self.positions[k] = q
         self.states[k] = state

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..controllers.base import Controller, ControlOutput
+from ..controllers.base import Controller, ControlOutput, checked_output
 from ..errors import BatchError, InvalidInputError, InvalidTypeError
 from ..model import guards
 from ..model.faults import touches_sensing
@@ -202,6 +202,7 @@ class VectorStepper:
         net = self.network
         out = (self.controller.compute(net, views) if commands is None
                else self.controller.compute(net, views, nominal=commands))
+        out = checked_output(out, net, self.controller)
         guards.check_step(net, views.t, out.u, self.state[:, :2])
         factor = np.ones(net.n)
         self.faults.apply_clocks(self.k[self.run_of_row], factor)
