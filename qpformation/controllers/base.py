@@ -200,7 +200,8 @@ def checked_output(out: Any, network: Network, controller: Any) -> ControlOutput
                                "return a ControlOutput")
     who = f"controller {name!r}: its"
     n, m = network.n, network.m
-    u, modes = out.u, out.modes
+    u = out.u
+    modes: NDArray[Any] = out.modes
     if not (type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (n, 2)):
         u = v.real_array(u, f"{who} ControlOutput.u", (n, 2), verb="got",
                          finite=False)

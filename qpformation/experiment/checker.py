@@ -7,8 +7,8 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from .._validate import did_you_mean
-from ..errors import ExperimentError
+from .._validate import did_you_mean, real
+from ..errors import ExperimentError, InvalidInputError
 
 __all__ = ["lookup"]
 
@@ -96,14 +96,11 @@ class Checker:
             return math.inf
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, f"expected a number, got {show(value)}")
-        x = float(value)
-        if math.isnan(x) or (math.isinf(x) and not allow_inf):
-            raise self.fail(key, f"expected a finite number, got {x}")
-        if positive and not x > 0:
-            raise self.fail(key, f"must be > 0, got {value}")
-        if nonnegative and not x >= 0:
-            raise self.fail(key, f"must be >= 0, got {value}")
-        return x
+        try:                        # the one check of numbers (_validate.real), here named
+            return real(value, key, positive=positive, nonnegative=nonnegative,
+                        allow_inf=allow_inf)
+        except InvalidInputError as exc:
+            raise self.fail(key, str(exc).removeprefix(f"{key} ")) from None
 
     def integer(self, value: Any, key: str, *, minimum: int | None = None) -> int:
         """``value`` as an int (not a bool)."""

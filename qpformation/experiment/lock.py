@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -55,6 +56,14 @@ def _lock_holder(out: Path) -> int | None:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:
+            for _ in range(100):     # held, its id not written yet: the holder writes it
+                if pid:              # right after taking the lock
+                    break
+                time.sleep(0.01)
+                try:
+                    pid = int(os.pread(fd, 32, 0).decode(errors="replace").strip() or "0")
+                except ValueError:
+                    pid = 0
             return pid
         return None
     finally:

@@ -3,7 +3,7 @@
 - the ``compare`` process killed (SIGKILL) at seeded random points of its life:
   every file it left is whole, and ``--resume`` ends with ``runs.csv`` equal to a
   clean run's on every column but the wall-clock ones (:func:`conftest.non_timing`);
-- a worker process that dies: only its own runs fail;
+- a worker process that dies: only its own runs fail, and the command says so in one line;
 - two compares started at once on one folder: one runs it, the other is refused in
   one line naming the first;
 - a folder another compare holds: refused, nothing touched; a stale lock is taken;
@@ -217,17 +217,24 @@ def test_sigkill_then_resume_equals_a_clean_run(
 
 # --------------------------------------------------------------------------- workers, locks
 
-def test_a_dying_worker_costs_only_its_own_runs(tmp_path: Path) -> None:
-    exp = parse_experiment(SWEEP, source="faults.toml")
-    res = runner.compare(exp, tmp_path / "out", jobs=2, batch_size=3, progress=False,
-                         figures=False, report=False)
-    rows = res.runs[res.runs["controller"] == "test-dies-on-big-teams"]
+def test_a_dying_worker_costs_only_its_own_runs_and_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    source = tmp_path / "faults.toml"
+    source.write_text(SWEEP)
+    assert main(["compare", str(source), "--out", str(tmp_path / "out"), "--jobs", "2",
+                 "--batch-size", "3", "--no-progress", "-q"]) == 0
+    said = capsys.readouterr().err.strip().splitlines()
+    assert said and all(line.startswith("qpformation: warning: a worker process died")
+                        for line in said), said
+    assert any("it is a failed row" in line for line in said), said
+    runs = runner.read_runs(tmp_path / "out")
+    rows = runs[runs["controller"] == "test-dies-on-big-teams"]
     big = rows["robots"] >= 11
     assert big.any() and (~big).any()
     assert (rows.loc[big, "status"] == "error").all()
     assert rows.loc[big, "error"].str.contains("worker process died").all()
     assert (rows.loc[~big, "status"] == "ok").all()
-    assert (res.runs[res.runs["controller"] == "closed-form"]["status"] == "ok").all()
+    assert (runs[runs["controller"] == "closed-form"]["status"] == "ok").all()
     assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 16
     assert not (tmp_path / "out" / lock.LOCK).exists()
 
