@@ -97,10 +97,14 @@ class Checker:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, f"expected a number, got {show(value)}")
         try:                        # the one check of numbers (_validate.real), here named
-            return real(value, key, positive=positive, nonnegative=nonnegative,
-                        allow_inf=allow_inf)
+            x = real(value, key, allow_inf=allow_inf)
         except InvalidInputError as exc:
             raise self.fail(key, str(exc).removeprefix(f"{key} ")) from None
+        if positive and not x > 0:
+            raise self.fail(key, f"must be > 0, got {value}")
+        if nonnegative and not x >= 0:
+            raise self.fail(key, f"must be >= 0, got {value}")
+        return x
 
     def integer(self, value: Any, key: str, *, minimum: int | None = None) -> int:
         """``value`` as an int (not a bool)."""
