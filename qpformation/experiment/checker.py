@@ -7,8 +7,8 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from .._validate import did_you_mean
-from ..errors import ExperimentError
+from .._validate import did_you_mean, real
+from ..errors import ExperimentError, InvalidInputError
 
 __all__ = ["lookup"]
 
@@ -96,9 +96,10 @@ class Checker:
             return math.inf
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key, f"expected a number, got {show(value)}")
-        x = float(value)
-        if math.isnan(x) or (math.isinf(x) and not allow_inf):
-            raise self.fail(key, f"expected a finite number, got {x}")
+        try:                        # the one check of numbers (_validate.real), here named
+            x = real(value, key, allow_inf=allow_inf)
+        except InvalidInputError as exc:
+            raise self.fail(key, str(exc).removeprefix(f"{key} ")) from None
         if positive and not x > 0:
             raise self.fail(key, f"must be > 0, got {value}")
         if nonnegative and not x >= 0:

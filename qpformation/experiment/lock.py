@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -55,6 +56,14 @@ def _lock_holder(out: Path) -> int | None:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except OSError:
+            for _ in range(100):     # held, its id not written yet: the holder writes it
+                if pid:              # right after taking the lock
+                    break
+                time.sleep(0.01)
+                try:
+                    pid = int(os.pread(fd, 32, 0).decode(errors="replace").strip() or "0")
+                except ValueError:
+                    pid = 0
             return pid
         return None
     finally:
@@ -74,7 +83,8 @@ def locked(out: Path) -> Iterator[None]:
     """Hold ``out``'s lock for the duration: an exclusive ``flock`` on ``out/.compare.lock``.
 
     A lock file nobody holds (left by a killed process) is taken over. The file holds
-    this process's id, for the messages of the others; it is removed on the way out.
+    this process's id, for the messages of the others; it is removed on the way out
+    where the folder still allows it (a lock file left behind is held by no one).
 
     Raises
     ------
@@ -112,7 +122,8 @@ def locked(out: Path) -> Iterator[None]:
         yield
     finally:
         _held.discard(fd)
-        lock.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):   # a folder made read-only or removed meanwhile:
+            lock.unlink(missing_ok=True)     # the lock file stays, held by no one (stale)
         os.close(fd)
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write, is_temporary
+from .._validate import legal_path
 from ..errors import (
     OutputFolderError,
 )
@@ -58,8 +59,8 @@ def run_folder(experiment: Experiment, label: str, instance: int,
     'results/run-paper-closed-form-0'
     """
     safe = safe_name(label)
-    path = Path(out) if out is not None else Path("results") / (
-        f"run-{safe_name(experiment.name)}-{safe}-{instance}")
+    path = legal_path(out if out is not None else Path("results") / (
+        f"run-{safe_name(experiment.name)}-{safe}-{instance}"), "--out", OutputFolderError)
     check_writable(path, False)
     for parent in path.resolve().parents:
         if read_meta(parent / "experiment.json") is not None:
