@@ -11,6 +11,7 @@ __all__ = [
     "BackendNotAvailable",
     "BatchError",
     "ClusterError",
+    "CollisionStartError",
     "ConditionOneError",
     "ConstraintFunctionError",
     "ConstraintFunctionTypeError",
@@ -34,6 +35,7 @@ __all__ = [
     "ResourceLimitError",
     "ResultFileError",
     "RunEndedError",
+    "SensingRadiusError",
     "SensingRangeWarning",
     "SolverError",
     "UnsafeStartWarning",
@@ -58,6 +60,14 @@ class GraphError(InvalidInputError):
 
 class ConditionOneError(InvalidInputError):
     """The formation set-points violate condition (1) of the paper."""
+
+
+class CollisionStartError(InvalidInputError):
+    """Two robots start closer than a scenario's :class:`~qpformation.Collisions` distance."""
+
+
+class SensingRadiusError(InvalidInputError):
+    """A sensing radius is too short for the guarantee that no two robots touch."""
 
 
 class ConstraintFunctionError(InvalidInputError):

@@ -21,7 +21,7 @@ from PIL import Image
 from ..errors import InvalidInputError, MissingExtraError
 from ..model.modes import Mode
 from ..sim.result import SimResult
-from .drawing import MODE_COLORS, draw_obstacles, edge_radii, team_extent
+from .drawing import MODE_COLORS, NAMED_ROBOTS, draw_obstacles, edge_radii, team_extent
 
 __all__ = ["TeamAnimation", "animate", "check_video_path"]
 
@@ -49,9 +49,11 @@ class _Team:
             np.sin(head[0][self.turns]), angles="xy", scale_units="xy", scale=2.5,
             width=0.012, color="k", zorder=4)
         self.names = [ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4),
-                                  fontsize=8) for i, r in enumerate(result.robots)]
-        g = result.goal
-        ax.plot([g[0]], [g[1]], marker="*", ms=14, color="gold", mec="k", zorder=2)
+                                  fontsize=8) for i, r in enumerate(result.robots)
+                      ] if len(result.robots) <= NAMED_ROBOTS else []
+        g = result.goal.reshape(-1, 2)                       # one goal per team
+        ax.plot(g[:, 0], g[:, 1], marker="*", ms=14 if len(g) == 1 else 6, color="gold",
+                mec="k", zorder=2, ls="none")
 
     def update(self, k: int) -> list[Any]:
         """Move every artist to sample ``k``; return the artists that changed."""

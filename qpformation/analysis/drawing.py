@@ -11,7 +11,10 @@ from matplotlib.patches import Circle
 from ..model.modes import Mode
 from ..sim.result import SimResult
 
-__all__ = ["MODE_COLORS", "draw_obstacles", "obstacles"]
+__all__ = ["MODE_COLORS", "NAMED_ROBOTS", "draw_obstacles", "obstacles"]
+
+#: Figures name the robots of teams of at most this many robots (a crowd is unnamed).
+NAMED_ROBOTS = 30
 
 
 MODE_COLORS = {Mode.SAFE: "#2ca02c", Mode.CRITICAL: "#ff7f0e", Mode.UNSAFE: "#d62728"}
@@ -65,8 +68,9 @@ def team_extent(result: SimResult, radii: dict[int, float]) -> tuple[Any, Any]:
     """Lower-left and upper-right corners [m] that hold the whole run, goal and circles."""
     pad = max(radii.values(), default=0.5)
     pos = result.positions
-    lo = np.minimum(pos.min(axis=(0, 1)), result.goal) - pad
-    hi = np.maximum(pos.max(axis=(0, 1)), result.goal) + pad
+    goals = result.goal.reshape(-1, 2)                       # one per team
+    lo = np.minimum(pos.min(axis=(0, 1)), goals.min(axis=0)) - pad
+    hi = np.maximum(pos.max(axis=(0, 1)), goals.max(axis=0)) + pad
     for c, r, rc in obstacles(result.meta.get("scenario", {})):   # near the run, whole
         near = np.all((np.asarray(c) + r + 0.5 > lo) & (np.asarray(c) - r - 0.5 < hi))
         if near:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .. import _validate as v
 from ..errors import InvalidInputError, InvalidTypeError
@@ -19,11 +20,19 @@ from ..model.scenario import Scenario
 from ..qp.status import QPStatus
 from ..sim.result import SimResult
 
-__all__ = ["CONSTRAINT_KINDS", "GOAL_TOLERANCE", "alpha_bounds", "constraint_kinds",
-           "formation_errors", "mode_switches", "price_of_safety", "speed_limits", "summary"]
+__all__ = ["CONSTRAINT_KINDS", "DEADLOCK_MOTION", "DEADLOCK_WINDOW", "GOAL_TOLERANCE",
+           "alpha_bounds", "constraint_kinds", "crowd_summary", "formation_errors",
+           "mode_switches", "pair_distances", "price_of_safety", "speed_limits", "summary"]
 
 GOAL_TOLERANCE = 0.01
 """Distance [m] under which the lead counts as arrived."""
+
+DEADLOCK_WINDOW = 10.0
+"""The final stretch of a run [s] over which a lead short of its goal must move."""
+
+DEADLOCK_MOTION = 0.05
+"""A lead short of its goal that moved less than this [m] over the final
+:data:`DEADLOCK_WINDOW` is deadlocked."""
 
 _DECIDED = int(QPStatus.DECIDED_EXACTLY)
 
@@ -57,6 +66,88 @@ def formation_errors(result: SimResult) -> np.ndarray:
     """Distance of every robot to its set-point over time (T, n) [m] (the lead: to its goal)."""
     _result(result, "formation_errors")
     return np.asarray(np.linalg.norm(result.positions - result.setpoints(), axis=-1))
+
+
+def pair_distances(result: SimResult, min_distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every sample's smallest distance between two robots, and its overlapping pairs.
+
+    Parameters
+    ----------
+    result : SimResult
+    min_distance : float
+        ``d`` [m]: a pair closer than this overlaps.
+
+    Returns
+    -------
+    smallest : ndarray (T,)
+        The smallest distance between two robots at each sample [m] (inf with one robot).
+    overlaps : ndarray of int (T,)
+        How many pairs are closer than ``d`` at each sample (k-d tree per sample).
+    """
+    _result(result, "pair_distances")
+    d = v.real(min_distance, "pair_distances: min_distance", positive=True)
+    T, n = result.positions.shape[:2]
+    smallest = np.full(T, np.inf)
+    overlaps = np.zeros(T, dtype=np.int64)
+    if n < 2:
+        return smallest, overlaps
+    below = float(np.nextafter(d, 0.0))
+    for k in range(T):
+        tree = cKDTree(result.positions[k])
+        smallest[k] = float(tree.query(result.positions[k], k=2)[0][:, 1].min())
+        if smallest[k] < d:
+            overlaps[k] = len(tree.query_pairs(below, output_type="ndarray"))
+    return smallest, overlaps
+
+
+def crowd_summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE
+                  ) -> dict[str, Any]:
+    """The figures of several teams and of a team's ``Collisions``: overall and per team.
+
+    Returns
+    -------
+    dict
+        ``teams`` (the formation trees), ``teams_at_goal`` (leads within
+        ``goal_tolerance`` [m] of their goal at the end), ``time_all_at_goal`` [s]
+        (first sample with every lead within it; NaN if never), ``deadlocked`` (leads
+        short of their goal at the end that moved less than :data:`DEADLOCK_MOTION`
+        over the final :data:`DEADLOCK_WINDOW`), and with the scenario's
+        ``Collisions``, ``min_pair_distance`` [m] (smallest distance between any two
+        robots over the run) and ``overlaps`` (pair-samples closer than
+        ``min_distance``). Per team with followers ``lead_time_to_goal[LEAD]`` [s] and
+        ``final_formation_error[LEAD]`` [m] (largest over its followers).
+    """
+    _result(result, "crowd_summary")
+    out: dict[str, Any] = {}
+    is_lead = result.is_lead
+    leads = np.flatnonzero(is_lead)
+    err = formation_errors(result)
+    near = err[:, leads] < goal_tolerance
+    out["teams"] = int(len(leads))
+    out["teams_at_goal"] = int(near[-1].sum())
+    every = np.flatnonzero(near.all(axis=1))
+    out["time_all_at_goal"] = float(result.t[every[0]]) if len(every) else float("nan")
+    back = int(np.searchsorted(result.t, result.t[-1] - DEADLOCK_WINDOW - 1e-9))
+    moved = np.linalg.norm(result.positions[-1, leads] - result.positions[back, leads], axis=1)
+    out["deadlocked"] = int(np.count_nonzero(~near[-1] & (moved < DEADLOCK_MOTION)))
+    col = result.meta.get("scenario", {}).get("collisions")
+    if col:
+        smallest, overlaps = pair_distances(result, float(col["min_distance"]))
+        out["min_pair_distance"] = float(smallest.min())
+        out["overlaps"] = int(overlaps.sum())
+    root = np.asarray(result.leader, dtype=np.intp)
+    for _ in range(max(len(root), 1).bit_length() + 1):
+        root = root[root]
+    for k in leads:
+        team = np.flatnonzero((root == k) & ~is_lead)
+        if not len(team):
+            continue
+        name = result.robots[int(k)]
+        arrived = np.flatnonzero(err[:, k] < goal_tolerance)
+        out[f"lead_time_to_goal[{name}]"] = (float(result.t[arrived[0]]) if len(arrived)
+                                             else float("nan"))
+        out[f"final_formation_error[{name}]"] = float(err[-1, team].max())
+    return out
 
 
 def alpha_bounds(result: SimResult, scenario: Scenario) -> np.ndarray:
@@ -241,8 +332,8 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     arrived = np.flatnonzero(err[:, lead] < goal_tolerance)
     out["lead_time_to_goal"] = float(result.t[arrived[0]]) if len(arrived) else float("nan")
     out["lead_at_goal"] = int(len(arrived) > 0)
-    followers = [k for k in range(len(robots)) if k != lead]
-    out["final_formation_error"] = float(err[-1, followers].max()) if followers else 0.0
+    followers = np.flatnonzero(~result.is_lead)
+    out["final_formation_error"] = float(err[-1, followers].max()) if len(followers) else 0.0
     steps = np.linalg.norm(np.diff(result.positions, axis=0), axis=-1)
     path = steps.sum(axis=0)
     out["path_length"] = float(path.sum())
@@ -263,6 +354,12 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
     price = price_of_safety(result)[held]
     out["price_of_safety"] = float(price.mean()) if len(price) else float("nan")
     out["price_of_safety_max"] = float(price.max()) if len(price) else float("nan")
+    if "leads" in result.meta or result.meta.get("scenario", {}).get("collisions"):
+        crowd = crowd_summary(result, goal_tolerance)
+        if "min_pair_distance" in crowd and np.isfinite(out["min_pair_distance"]):
+            crowd["min_pair_distance"] = min(crowd["min_pair_distance"],
+                                             out["min_pair_distance"])
+        out.update(crowd)
     for e, lab in enumerate(labels):
         out[f"max_g[{lab}]"] = float(g[:, e].max())
         out[f"max_distance[{lab}]"] = float(dist[:, e].max())
@@ -271,7 +368,7 @@ def summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE) -> dict[s
         for m in Mode:
             out[f"time_{m.name.lower()}[{r}]"] = float(np.count_nonzero(modes[:, k] == m) * dt)
         out[f"mode_switches[{r}]"] = int(sw[k])
-        if k != lead:
+        if not result.is_lead[k]:
             out[f"formation_error[{r}]"] = float(err[-1, k])
         out[f"path_length[{r}]"] = float(path[k])
     return out

@@ -34,7 +34,7 @@ from ..model.graphs import ConstraintGraph, FormationGraph, formation_graph_h
 from ..model.modes import Mode
 from ..sim.result import SimResult
 from .animation import TeamAnimation, animate, check_video_path
-from .drawing import MODE_COLORS, draw_obstacles, edge_radii, team_extent
+from .drawing import MODE_COLORS, NAMED_ROBOTS, draw_obstacles, edge_radii, team_extent
 from .metrics import alpha_bounds
 
 __all__ = [
@@ -127,10 +127,12 @@ def _draw_team(ax: Axes, result: SimResult, k: int, radii: dict[int, float],
         h = head[k]
         ax.quiver(q[turns, 0], q[turns, 1], np.cos(h[turns]), np.sin(h[turns]), angles="xy",
                   scale_units="xy", scale=2.5, width=0.012, color="k", zorder=4)
-    for i, r in enumerate(result.robots):
-        ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4), fontsize=8)
-    g = result.goal
-    ax.plot([g[0]], [g[1]], marker="*", ms=14, color="gold", mec="k", zorder=2)
+    if len(result.robots) <= NAMED_ROBOTS:
+        for i, r in enumerate(result.robots):
+            ax.annotate(r, tuple(q[i]), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    g = result.goal.reshape(-1, 2)                           # one goal per team
+    ax.plot(g[:, 0], g[:, 1], marker="*", ms=14 if len(g) == 1 else 6, color="gold", mec="k",
+            zorder=2, ls="none")
 
 
 def snapshots(result: SimResult, times: Sequence[float] = (0.0,), ncols: int | None = None,

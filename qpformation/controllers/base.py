@@ -22,7 +22,8 @@ from ..model.scenario import Scenario
 from ..model.views import Views, perfect_views
 from ..qp.status import QPStatus
 
-__all__ = ["ControlOutput", "Controller", "control_step", "step_info", "refuse_nominal"]
+__all__ = ["ControlOutput", "Controller", "control_step", "refuse_collisions", "refuse_nominal",
+           "step_info"]
 
 FloatArray = NDArray[np.float64]
 
@@ -90,6 +91,19 @@ def refuse_nominal(controller: Any, nominal: Any) -> None:
             "your commands")
 
 
+def refuse_collisions(controller: Any, network: Network) -> None:
+    """Raise, naming the controller, if it is reset on a network with ``Collisions``.
+
+    A scenario's :class:`~qpformation.Collisions` are kept by
+    ``QPSafetyFilter(safety="sampled")`` (and ORCA's own avoidance); a controller
+    that would silently leave them unkept refuses them.
+    """
+    if network.collisions is not None:
+        name = getattr(controller, "name", type(controller).__name__)
+        raise InvalidInputError(
+            f"controller {name!r} ({type(controller).__name__}) does not keep the scenario's "
+            "Collisions (every pair of robots apart): use QPSafetyFilter(safety='sampled') "
+            "or the orca controller, or give the pairs as CollisionConstraint edges")
 
 
 def _check_array(a: Any, shape: tuple[int, ...], what: str, names: tuple[str, ...]

@@ -34,7 +34,7 @@ from ..qp.team import (
     central_scale,
 )
 from ..qp.team_solvers import TeamSolver, solve_central
-from .base import ControlOutput, refuse_nominal, step_info
+from .base import ControlOutput, refuse_collisions, refuse_nominal, step_info
 
 __all__ = ["CentralisedQP", "central_optimum"]
 
@@ -250,6 +250,7 @@ class CentralisedQP:
         self._dt = v.real(dt, "CentralisedQP: dt", positive=True)
         if network is self._net:
             return
+        refuse_collisions(self, network)
         if self.safety == "sampled":
             check_sampled_scope(network, "CentralisedQP", holonomic=True)
         self._net = network

@@ -14,7 +14,7 @@ from ..laws import nearest_active, sum_per_robot, team_terms
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
-from .base import ControlOutput, refuse_nominal
+from .base import ControlOutput, refuse_collisions, refuse_nominal
 
 __all__ = ["ClosedFormSwitching"]
 
@@ -125,7 +125,8 @@ class ClosedFormSwitching:
                 f"ClosedFormSwitching.name must be a non-empty string, got {self.name!r}")
 
     def reset(self, network: Network, dt: float) -> None:
-        """Nothing to prepare: the law is memoryless."""
+        """Nothing to prepare: the law is memoryless (a scenario's ``Collisions`` refused)."""
+        refuse_collisions(self, network)
 
     def compute(self, network: Network, views: Views, nominal: Any = None) -> ControlOutput:
         """Eqs. 3–6 for every robot at once (the law computes its own commands: no nominal)."""

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..errors import InfeasibleQP, InvalidInputError, SampledFixedPointWarning, SolverError
 from ..laws import motion_deviation, team_terms
+from ..model.collisions import close_pairs, sidestep
 from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
@@ -48,7 +49,7 @@ from ..qp.rows import (
     with_cone,
 )
 from ..qp.sampled import motion_bounds, needs_scale, onto_cone, sampled_scale
-from .base import ControlOutput, step_info
+from .base import ControlOutput, refuse_collisions, step_info
 
 __all__ = ["QPSafetyFilter"]
 
@@ -266,12 +267,17 @@ class QPSafetyFilter:
         dt = v.real(dt, "QPSafetyFilter: dt", positive=True)
         if network is self._net and dt == self._dt:
             return
-        self._dt = dt
         if self.options.safety == "sampled":
             _check_sampled(network, self.options, dt)
             _warn_fixed_point(network, self.options, dt)
+        else:
+            refuse_collisions(self, network)
+        plan = row_plan(network, self.options, dt)
+        if network.collisions is not None:
+            network.collisions.check_sensing(dt, plan.reach, self.options.margin)
+        self._dt = dt
         self._net = network
-        self._plan = row_plan(network, self.options, dt)
+        self._plan = plan
         if self.backend != "exact":
             self._backend = make_backend(self.backend, self.solver, **self.solver_options)
 
@@ -300,7 +306,13 @@ class QPSafetyFilter:
                                                      "QPSafetyFilter.compute: nominal must be"))
         elif self.nominal is not None:
             terms = replace(terms, u_nom=_nominal(self.nominal, net, views))
-        batch = assemble(net, terms, opts, views, self._dt, plan=self._plan)
+        pairs = None
+        if net.collisions is not None and self._plan is not None:
+            pairs = close_pairs(views.own, self._plan.collision_radius)   # neighbour search
+            if net.collisions.sidestep > 0:                        # the liveness rule
+                terms = replace(terms, u_nom=sidestep(terms.u_nom, views.own, pairs,
+                                                      net.collisions))
+        batch = assemble(net, terms, opts, views, self._dt, plan=self._plan, pairs=pairs)
         n = net.n
         u = terms.u_nom.copy()
         status = np.zeros(n, dtype=np.int8)

@@ -51,6 +51,10 @@ BUILTIN_SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_fig1": scenarios.paper_fig1,
     "random_tree": scenarios.random_tree,
     "random_faulted_tree": scenarios.random_faulted_tree,
+    "circle_swap": scenarios.circle_swap,
+    "crossing": scenarios.crossing,
+    "room": scenarios.room,
+    "formations_passing": scenarios.formations_passing,
 }
 """Built-in scenarios by experiment name (keyword overrides go to these functions)."""
 
@@ -302,7 +306,7 @@ def _world(ck: Checker, value: Any, base: Scenario) -> Scenario:
              else DEFAULT_KAPPA)
     try:
         world = SphereWorld(bounds=bounds, obstacles=obstacles, name=name)
-        nav = NavigationFunction(world, base.formation.goal, kappa)
+        nav = NavigationFunction(world, base.trees[0].goal, kappa)
     except QPFormationError as exc:
         raise ck.fail(key, str(exc)) from None
     cons = list(base.constraints)

@@ -36,7 +36,7 @@ def randomise(ck: Checker, base: Scenario, sweep: SweepSpec, rng: np.random.Gene
         if f.robots == "all":
             pool = list(base.robots)
         elif f.robots == "followers":
-            pool = [r for r in base.robots if r != base.formation.lead]
+            pool = [r for r, lead in zip(base.robots, base.network.is_lead) if not lead]
         else:
             pool = list(f.robots)
             for r in pool:
@@ -107,11 +107,15 @@ def random_world(ck: Checker, base: Scenario, initial: Mapping[str, tuple[float,
     """
     key = "sweep.world"
     robots = base.robots
+    tree = base.trees[0]
+    if len(base.trees) > 1:
+        raise ck.fail(key, "a random world takes a scenario of one formation tree (its "
+                           "navigation function is to one goal)")
     start = np.array([initial[r] for r in robots], dtype=float)
-    sp = base.formation.setpoints()
+    sp = base.setpoints()
     keep = np.vstack([start, np.array([sp[r] for r in robots], dtype=float)])
-    goal = np.asarray(base.formation.goal, dtype=float)
-    center = 0.5 * (start[robots.index(base.formation.lead)] + goal)
+    goal = np.asarray(tree.goal, dtype=float)
+    center = 0.5 * (start[robots.index(tree.lead)] + goal)
     r0 = float(np.linalg.norm(keep - center, axis=1).max()) + spec.border
     last = ""
     for _ in range(spec.attempts):
@@ -140,7 +144,7 @@ def random_world(ck: Checker, base: Scenario, initial: Mapping[str, tuple[float,
         try:
             world = SphereWorld(bounds=((float(center[0]), float(center[1])), r0),
                                 obstacles=obs, name=f"{base.name}-world")
-            nav = NavigationFunction(world, base.formation.goal, spec.kappa)
+            nav = NavigationFunction(world, tree.goal, spec.kappa)
             nav.check()
             return nav
         except NavigationFunctionError as exc:

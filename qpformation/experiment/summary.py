@@ -82,7 +82,8 @@ METRICS: dict[str, Metric] = {
     "min_obstacle_clearance": Metric("smallest distance of a robot to the edge of an "
                                      "obstacle it keeps out of (< 0: inside)", "m", "min"),
     "min_pair_distance": Metric("smallest distance between the two robots of a collision "
-                                "constraint", "m", "min"),
+                                "constraint (with the scenario's Collisions: of any two "
+                                "robots)", "m", "min"),
     "max_distance_ratio": Metric("largest range-edge distance over the edge's radius", ""),
     "entered_unsafe": Metric("1 if some robot was ever in the UNSAFE mode, else 0", ""),
     "time_safe": Metric("time in the SAFE mode, summed over the robots", "robot·s", "min"),
@@ -110,6 +111,15 @@ METRICS: dict[str, Metric] = {
     "price_of_safety_max": Metric("the same, largest over the steps", "m²/s²"),
     "held_views": Metric("views at which a robot held an old view of a neighbour "
                          "(out of range, lost or silent)", "samples"),
+    "teams": Metric("formation trees of the scenario (a robot alone is one)", ""),
+    "teams_at_goal": Metric("teams whose lead is within 1 cm of its goal at the end", "",
+                            "min"),
+    "time_all_at_goal": Metric("first time every lead was within 1 cm of its goal (never: "
+                               "\"never\")", "s"),
+    "deadlocked": Metric("leads short of their goal at the end that moved less than 5 cm "
+                         "over the last 10 s", ""),
+    "overlaps": Metric("pair-samples with two robots closer than the scenario's "
+                       "Collisions.min_distance (every pair of robots)", "samples"),
     "exact_decisions": Metric("robot steps whose QP the backend left without a verdict "
                               "and the exact 2-variable solution decided (OSQP after a "
                               "stall)", "samples"),
@@ -126,14 +136,18 @@ _PER_ITEM: dict[str, Metric] = {
     "mode_switches": Metric("mode changes of robot {}", ""),
     "formation_error": Metric("final distance of robot {} to its set-point", "m"),
     "path_length": Metric("distance travelled by robot {}", "m"),
+    "final_formation_error": Metric("largest final distance of a follower of lead {} to its "
+                                    "set-point", "m"),
+    "lead_time_to_goal": Metric("lead {}'s first time within 1 cm of its goal", "s"),
 }
 
 HEADLINE_METRICS = ("max_g", "max_distance", "max_distance_ratio", "broken_steps",
                     "range_violations", "obstacle_hits", "collisions",
-                    "min_obstacle_clearance", "min_pair_distance",
+                    "min_obstacle_clearance", "min_pair_distance", "overlaps",
                     "violation_time", "time_unsafe", "time_critical",
                     "mode_switches", "chattering_rate", "lead_at_goal", "lead_time_to_goal",
-                    "lead_goal_distance", "final_formation_error", "path_length",
+                    "lead_goal_distance", "teams", "teams_at_goal", "time_all_at_goal",
+                    "deadlocked", "final_formation_error", "path_length",
                     "control_effort", "control_time_median", "control_time_max")
 """The team-wide metrics of the summaries, in order."""
 

@@ -3,6 +3,8 @@
 - :func:`paper_line`: the §VI experiment (Figs. 5–7).
 - :func:`paper_fig1`: the five-robot graphs of Fig. 1.
 - :func:`random_tree`: random tree formations with range constraints on the tree edges.
+- Crowds (several teams, every pair kept apart by :class:`~qpformation.Collisions`):
+  :func:`circle_swap`, :func:`crossing`, :func:`room`, :func:`formations_passing`.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from .robots import RobotModel, SingleIntegrator
 from .scenario import Scenario
 from .sensing import Sensing
 
-__all__ = ["paper_fig1", "paper_line", "random_faulted_tree", "random_tree"]
+__all__ = ["circle_swap", "crossing", "formations_passing", "paper_fig1", "paper_line",
+           "random_faulted_tree", "random_tree", "room"]
 
 
 def paper_line(*, n: int = 3, spacing: float = 1.0, goal: Sequence[float] = (0.0, 6.0),
@@ -373,3 +376,170 @@ jitter, duration, dt, name
                        both_directions=both_directions, goal_distance=goal_distance,
                        max_speed=max_speed, robot=robot, jitter=jitter, duration=duration,
                        dt=dt, name=name or f"random_faulted_tree_{n}_{seed}")
+
+
+# --- crowds: several teams in one scenario, every pair kept apart (Collisions) -------------
+
+def _count(value: Any, field: str, minimum: int) -> int:
+    """An integer argument ``>= minimum``, else an error naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InvalidInputError(f"{field} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _crowd_duration(duration: float, travel: float, max_speed: float) -> float:
+    """``duration`` [s], or (0: automatic) the straight-line travel time plus 60 s."""
+    return float(duration) if duration > 0 else float(math.ceil(travel / max_speed) + 60.0)
+
+
+def _collisions(min_distance: float, critical_distance: float, sidestep: float) -> Any:
+    from .collisions import Collisions
+    return Collisions(min_distance, critical_distance, sidestep=sidestep)
+
+
+def circle_swap(*, n: int = 10, radius: float = 0.0, min_distance: float = 0.4,
+                critical_distance: float = 0.6, sidestep: float = 1.75, max_speed: float = 1.0,
+                duration: float = 0.0, dt: float = 0.05, **kwargs: Any) -> Scenario:
+    """The antipodal circle swap: ``n`` robots on a circle, each to the opposite point.
+
+    Each robot is a team of one (its own tree and goal); every pair is kept
+    ``min_distance`` [m] apart (:class:`~qpformation.Collisions`, critical from
+    ``critical_distance`` [m], ``sidestep`` [rad] the liveness rule). ``radius`` [m]
+    (0: automatic) is at least 5 m and gives each robot ``1.5·min_distance`` of arc;
+    ``duration`` [s] (0: automatic) is the diameter's travel at ``max_speed`` [m/s]
+    plus 60 s.
+    """
+    _passed_on("circle_swap", kwargs)
+    n = _count(n, "circle_swap: n", 2)
+    R = float(radius) if radius > 0 else max(5.0, 1.5 * n * min_distance / (2 * math.pi))
+    ang = 2 * np.pi * np.arange(n) / n
+    names = [f"A{k}" for k in range(n)]
+    initial = {nm: (R * math.cos(a), R * math.sin(a)) for nm, a in zip(names, ang)}
+    trees = [FormationGraph(lead=nm, goal=(-R * math.cos(a), -R * math.sin(a)))
+             for nm, a in zip(names, ang)]
+    return Scenario(formation=trees, constraints=ConstraintGraph(()), initial=initial,
+                    robot=SingleIntegrator(max_speed),
+                    duration=_crowd_duration(duration, 2 * R, max_speed), dt=dt,
+                    collisions=_collisions(min_distance, critical_distance, sidestep),
+                    name=kwargs.pop("name", f"circle_swap_{n}"), **kwargs)
+
+
+def crossing(*, n: int = 20, spacing: float = 1.0, distance: float = 10.0,
+             min_distance: float = 0.4, critical_distance: float = 0.6, sidestep: float = 1.75,
+             max_speed: float = 1.0, duration: float = 0.0, dt: float = 0.05,
+             **kwargs: Any) -> Scenario:
+    """Two groups crossing at right angles: ``n`` robots, half going east, half north.
+
+    Each group is a square grid of ``spacing`` [m] whose centre starts ``distance`` [m]
+    west (south) of the origin and whose goals are the same grid ``distance`` east
+    (north) of it; each robot a team of one, every pair kept apart as in
+    :func:`circle_swap`.
+    """
+    _passed_on("crossing", kwargs)
+    n = _count(n, "crossing: n", 2)
+    half = [n // 2, n - n // 2]
+    initial: dict[str, tuple[float, float]] = {}
+    trees = []
+    for g, (m, axis) in enumerate(zip(half, ((1.0, 0.0), (0.0, 1.0)))):
+        side = math.ceil(math.sqrt(m))
+        for k in range(m):
+            a, b = (k % side - (side - 1) / 2) * spacing, (k // side - (side - 1) / 2) * spacing
+            # along the group's axis a, across it b
+            ex, ey = axis
+            start = (ex * (a - distance) - ey * b, ey * (a - distance) + ex * b)
+            goal = (ex * (a + distance) - ey * b, ey * (a + distance) + ex * b)
+            name = f"{'EN'[g]}{k}"
+            initial[name] = start
+            trees.append(FormationGraph(lead=name, goal=goal))
+    return Scenario(formation=trees, constraints=ConstraintGraph(()), initial=initial,
+                    robot=SingleIntegrator(max_speed),
+                    duration=_crowd_duration(duration, 2 * distance, max_speed), dt=dt,
+                    collisions=_collisions(min_distance, critical_distance, sidestep),
+                    name=kwargs.pop("name", f"crossing_{n}"), **kwargs)
+
+
+def room(*, n: int = 30, seed: int = 0, size: float = 12.0, obstacles: int = 4,
+         obstacle_radius: float = 0.8, band: float = 0.3, min_distance: float = 0.4,
+         critical_distance: float = 0.6, sidestep: float = 1.75, max_speed: float = 1.0,
+         duration: float = 0.0, dt: float = 0.05, **kwargs: Any) -> Scenario:
+    """``n`` robots to random goals in a square room of side ``size`` [m] with disk obstacles.
+
+    ``obstacles`` disks of radius ``obstacle_radius`` [m] (kept out by every robot,
+    :class:`~qpformation.ObstacleConstraint`, critical ``band`` [m] from the edge), at
+    least ``2·min_distance`` apart; starts and goals drawn uniformly (``seed``), each
+    at least ``1.5·min_distance`` from every other start (goal) and ``band`` clear of
+    every obstacle. Each robot is a team of one; its potential is the quadratic one,
+    so a robot can stop behind an obstacle (counted as deadlocked).
+    """
+    from .obstacles import ObstacleConstraint
+    _passed_on("room", kwargs)
+    n = _count(n, "room: n", 2)
+    rng = np.random.default_rng(_count(seed, "room: seed", 0))
+    centres: list[Any] = []
+    for _ in range(1000 * max(obstacles, 1)):
+        if len(centres) >= obstacles:
+            break
+        c = rng.uniform(obstacle_radius + 1.0, size - obstacle_radius - 1.0, 2)
+        if all(np.linalg.norm(c - o) > 2 * obstacle_radius + 2 * min_distance for o in centres):
+            centres.append(c)
+
+    def points() -> list[Any]:
+        out: list[Any] = []
+        for _ in range(10000 * n):
+            if len(out) >= n:
+                return out
+            p = rng.uniform(0.5, size - 0.5, 2)
+            if all(np.linalg.norm(p - o) > obstacle_radius + band + min_distance
+                   for o in centres) and all(np.linalg.norm(p - q) > 1.5 * min_distance
+                                             for q in out):
+                out.append(p)
+        raise InvalidInputError(f"room: no room for {n} robots in a {size:g} m room with "
+                                f"{obstacles} obstacles; use a larger size")
+
+    starts, goals = points(), points()
+    names = [f"P{k}" for k in range(n)]
+    initial = {nm: (float(p[0]), float(p[1])) for nm, p in zip(names, starts)}
+    trees = [FormationGraph(lead=nm, goal=(float(g[0]), float(g[1])))
+             for nm, g in zip(names, goals)]
+    cons = [ObstacleConstraint(nm, (float(c[0]), float(c[1])), obstacle_radius,
+                               obstacle_radius + band) for nm in names for c in centres]
+    return Scenario(formation=trees, constraints=ConstraintGraph(tuple(cons)), initial=initial,
+                    robot=SingleIntegrator(max_speed),
+                    duration=_crowd_duration(duration, size * math.sqrt(2), max_speed), dt=dt,
+                    collisions=_collisions(min_distance, critical_distance, sidestep),
+                    name=kwargs.pop("name", f"room_{n}_{seed}"), **kwargs)
+
+
+def formations_passing(*, distance: float = 8.0, lateral: float = 0.0, radius: float = 1.6,
+                       critical_radius: float = 1.3, min_distance: float = 0.4,
+                       critical_distance: float = 0.6, sidestep: float = 1.75,
+                       max_speed: float = 1.0, duration: float = 0.0, dt: float = 0.05,
+                       **kwargs: Any) -> Scenario:
+    """Two five-robot formations of Fig. 1's shape heading through each other.
+
+    Team ``A`` starts ``distance`` [m] west of the origin heading east, team ``B``
+    ``distance`` east heading west (``lateral`` [m] apart north–south); each keeps
+    Fig. 1's range constraints (``radius``, ``critical_radius`` [m]) and every pair of
+    the ten robots is kept ``min_distance`` apart (:class:`~qpformation.Collisions`).
+    """
+    _passed_on("formations_passing", kwargs)
+    shape = (("R3", "R1", (-1.0, 0.0)), ("R1", "R2", (-0.8, 0.6)), ("R1", "R4", (-0.8, -0.6)),
+             ("R3", "R5", (-0.8, -0.9)))
+    pairs = (("R1", "R3"), ("R5", "R3"), ("R4", "R2"), ("R2", "R4"), ("R4", "R5"))
+    trees, cons = [], []
+    initial: dict[str, tuple[float, float]] = {}
+    for team, sign in (("A", 1.0), ("B", -1.0)):
+        edges = tuple((f"{team}{a[1]}", f"{team}{b[1]}", (sign * off[0], off[1]))
+                      for a, b, off in shape)
+        y = sign * lateral / 2
+        tree = FormationGraph(lead=f"{team}3", goal=(sign * distance, y), edges=edges)
+        trees.append(tree)
+        sp = tree.setpoints((-sign * distance, y))
+        initial.update({r: (float(p[0]), float(p[1])) for r, p in sp.items()})
+        cons += [RangeConstraint(f"{team}{s[1]}", f"{team}{t[1]}", radius=radius,
+                                 critical_radius=critical_radius) for s, t in pairs]
+    return Scenario(formation=trees, constraints=ConstraintGraph(tuple(cons)), initial=initial,
+                    robot=SingleIntegrator(max_speed),
+                    duration=_crowd_duration(duration, 2 * distance, max_speed), dt=dt,
+                    collisions=_collisions(min_distance, critical_distance, sidestep),
+                    name=kwargs.pop("name", "formations_passing"), **kwargs)

@@ -71,6 +71,10 @@ class Network:
     navigation : tuple of NavigationFunction or None
         One per lead, in row order: the lead's navigation function in a sphere world
         (``Scenario(world=...)``), None for the quadratic potential of free space.
+    collisions : Collisions or None
+        Every pair of robots kept apart (:class:`~qpformation.Collisions`), None if
+        the scenario asks for none; a :meth:`union` of networks that have one is
+        refused (their robots share no world).
 
     Notes
     -----
@@ -105,6 +109,7 @@ class Network:
     curvature: FloatArray = field(default_factory=lambda: np.zeros(0),
                                   metadata={"union": "concat"})
     navigation: tuple[Any, ...] = field(default=(None,), metadata={"union": "concat"})
+    collisions: Any = field(default=None, metadata={"union": "alone"})
 
     @property
     def n(self) -> int:
@@ -169,14 +174,18 @@ class Network:
                 f"unknown robot {robot!r}; robots are {list(self.robots)}") from None
 
     @classmethod
-    def compile(cls, robots: Sequence[str], formation: FormationGraph,
+    def compile(cls, robots: Sequence[str],
+                formation: FormationGraph | Sequence[FormationGraph],
                 constraints: ConstraintGraph, robot: Any = 0.2,
-                navigation: Any = None) -> Network:
+                navigation: Any = None, collisions: Any = None) -> Network:
         """Compile validated graphs into arrays.
 
-        ``robot``: the robot model (a :class:`~qpformation.MixedTeam` for one per
-        robot), or a speed limit [m/s] for point robots; ``navigation``: the lead's
-        :class:`~qpformation.NavigationFunction` (None: quadratic potential).
+        ``formation``: one formation tree, or several (one team each, its own lead and
+        goal; ``goal`` is then (L, 2) in the leads' row order); ``robot``: the robot
+        model (a :class:`~qpformation.MixedTeam` for one per robot), or a speed limit
+        [m/s] for point robots; ``navigation``: the lead's
+        :class:`~qpformation.NavigationFunction` (None: quadratic potential);
+        ``collisions``: a :class:`~qpformation.Collisions` (None: none).
         """
         if isinstance(robot, (int, float)) and not isinstance(robot, bool):
             robot = SingleIntegrator(float(robot))
@@ -185,11 +194,17 @@ class Network:
         n = len(robots)
         leader = np.arange(n)
         offset = np.zeros((n, 2))
-        for a, b, off in formation.edges:
-            leader[idx[b]] = idx[a]
-            offset[idx[b]] = off
+        trees = (formation,) if isinstance(formation, FormationGraph) else tuple(formation)
         is_lead = np.zeros(n, dtype=bool)
-        is_lead[idx[formation.lead]] = True
+        goals = np.zeros((n, 2))
+        for tree in trees:
+            for a, b, off in tree.edges:
+                leader[idx[b]] = idx[a]
+                offset[idx[b]] = off
+            is_lead[idx[tree.lead]] = True
+            goals[idx[tree.lead]] = tree.goal
+        lead_rows = np.flatnonzero(is_lead)
+        goal = goals[lead_rows[0]].copy() if len(lead_rows) == 1 else goals[lead_rows]
         cs = tuple(constraints)
         src = np.array([idx[c.source] for c in cs], dtype=np.intp)
         tgt = np.array([idx[c.target] for c in cs], dtype=np.intp)
@@ -203,15 +218,15 @@ class Network:
                 groups.setdefault(type(c), []).append(e)
         other = tuple((t, np.array(rows, dtype=np.intp), tuple(cs[e] for e in rows))
                       for t, rows in groups.items())
-        return cls(tuple(robots), idx[formation.lead], leader, is_lead, offset,
-                   np.asarray(formation.goal, dtype=float), src, tgt, delta, cs,
+        return cls(tuple(robots), int(lead_rows[0]), leader, is_lead, offset,
+                   goal, src, tgt, delta, cs,
                    float(robot.max_speed), range_rows, r2, other, idx,
                    models=tuple(type(m).__name__ for m in each),
                    max_speeds=np.array([float(m.max_speed) for m in each], dtype=float),
                    kinematics=tuple(kinematics_of(m) for m in each),
                    curvature=np.array([np.nan if c.curvature_bound is None
                                        else c.curvature_bound for c in cs], dtype=float),
-                   navigation=(navigation,))
+                   navigation=(navigation,) * len(lead_rows), collisions=collisions)
 
     @classmethod
     def union(cls, parts: Sequence[Network], prefixes: Sequence[str] | None = None
@@ -308,6 +323,13 @@ class Network:
                                    for kind, (r, items) in groups.items())
             elif rule == "index":
                 continue
+            elif rule == "alone":
+                if any(val is not None for val in values):
+                    raise BatchError(
+                        f"Network.union: field {f.name!r} is set in a team: a scenario's "
+                        "Collisions couple every robot of its world, and the teams of a "
+                        "union share none; run such scenarios one by one")
+                kw[f.name] = None
             else:
                 raise BatchError(f"Network.union: field {f.name!r} has an unknown "
                                  f"union rule {rule!r}; the rules are "
@@ -366,6 +388,7 @@ UNION_RULES = {
     "max": "the largest over the teams",
     "edge_groups": "constraint groups by type, edge columns shifted",
     "index": "rebuilt from the names",
+    "alone": "None in every team (a field that couples every robot of one world)",
 }
 
 

@@ -26,6 +26,7 @@ from ..errors import (
     InvalidTypeError,
     UnsafeStartWarning,
 )
+from .collisions import Collisions
 from .constraints import RangeConstraint
 from .faults import Fault
 from .graphs import ConstraintGraph, FormationGraph
@@ -58,8 +59,10 @@ class Scenario:
 
     Parameters
     ----------
-    formation : FormationGraph
-        ``G_f``.
+    formation : FormationGraph or sequence of FormationGraph
+        ``G_f``: one formation tree, or several (teams, each with its own lead and
+        goal; a robot alone is a tree without edges). Condition (1) and the modes are
+        per tree, as in the paper; every robot is in exactly one tree.
     constraints : ConstraintGraph
         ``G_c``.
     initial : mapping of robot name to (x, y)
@@ -89,6 +92,12 @@ class Scenario:
         the one of a :class:`~qpformation.NavigationFunction` given here), for every
         law. Obstacles bind only the lead's potential; add
         :class:`~qpformation.ObstacleConstraint` edges to keep the followers out.
+        One tree only.
+    collisions : Collisions, optional
+        Every pair of robots kept at least ``min_distance`` apart, the pairs found
+        each step by the controller (``docs/design.md``, *Collisions between every
+        pair*); kept by ``QPSafetyFilter(safety="sampled")`` and ``OrcaController``,
+        refused by the controllers that cannot keep them.
 
     Raises
     ------
@@ -103,6 +112,8 @@ class Scenario:
         A robot starts inside an obstacle of the world or of an
         :class:`~qpformation.ObstacleConstraint`, or within the distance of a
         :class:`~qpformation.CollisionConstraint`; the message names the robot.
+    CollisionStartError
+        Two robots start within ``collisions.min_distance``; the message names them.
 
     Warns
     -----
@@ -115,7 +126,7 @@ class Scenario:
         (:func:`qpformation.guards.check_band`).
     """
 
-    formation: FormationGraph
+    formation: FormationGraph | Sequence[FormationGraph]
     constraints: ConstraintGraph
     initial: Mapping[str, tuple[float, float]]
     robot: RobotModel = field(default_factory=SingleIntegrator)
@@ -126,12 +137,14 @@ class Scenario:
     sensing: Any = None
     name: str = "scenario"
     world: Any = None
+    collisions: Collisions | None = None
     network: Network = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.formation, FormationGraph):
-            raise InvalidTypeError(f"Scenario.formation must be a FormationGraph, "
-                                   f"got {type(self.formation).__name__}")
+        trees = self._trees()
+        if self.collisions is not None and not isinstance(self.collisions, Collisions):
+            raise InvalidTypeError(f"Scenario.collisions must be a Collisions, "
+                                   f"got {type(self.collisions).__name__}")
         cg = self.constraints
         if isinstance(cg, (list, tuple)):
             cg = ConstraintGraph(tuple(cg))
@@ -147,13 +160,19 @@ class Scenario:
         if dt > duration:
             raise InvalidInputError(f"Scenario.dt ({dt}) must not exceed duration ({duration})")
         # robots: every robot in G_f, with an initial position; G_c names only those
-        f_robots = set(self.formation.robots)
+        f_robots: set[str] = set()
+        for k, tree in enumerate(trees):
+            twice = sorted(f_robots & set(tree.robots))
+            if twice:
+                raise GraphError(f"robot {twice[0]!r} is in two formation trees (tree {k} "
+                                 "and an earlier one): every robot is in exactly one")
+            f_robots |= set(tree.robots)
         for r in init:
             if r not in f_robots:
                 where = "the constraint graph only" if r in cg.robots else "no graph"
                 raise GraphError(f"robot {r!r} is in {where}: every robot must be in the "
                                  "formation control graph")
-        for r in self.formation.robots:
+        for r in sorted(f_robots):
             if r not in init:
                 raise InvalidInputError(f"Scenario.initial has no position for robot {r!r}")
         for c in cg:
@@ -192,18 +211,51 @@ class Scenario:
             raise InvalidTypeError(f"Scenario.sensing must be a sensing model such as "
                                    f"qf.Sensing(...), got {self.sensing!r}")
         nav = self._navigation(init)
-        net = Network.compile(list(init), self.formation, cg, self.robot, nav)
+        net = Network.compile(list(init), trees, cg, self.robot, nav, self.collisions)
         object.__setattr__(self, "network", net)
         limits.check_scenario(self)
         self._check_condition_one()
         self._check_start()
+        if self.collisions is not None:
+            self.collisions.check_start(self.initial_positions(), net.robots)
         check_band(self, stacklevel=4)
+
+    def _trees(self) -> tuple[FormationGraph, ...]:
+        """``formation`` as a tuple of trees (one or more), checked."""
+        f = self.formation
+        if isinstance(f, FormationGraph):
+            return (f,)
+        if isinstance(f, (list, tuple)) and f:
+            for k, tree in enumerate(f):
+                if not isinstance(tree, FormationGraph):
+                    raise InvalidTypeError(f"Scenario.formation[{k}] must be a "
+                                           f"FormationGraph, got {type(tree).__name__}")
+            object.__setattr__(self, "formation", tuple(f))
+            return tuple(f)
+        raise InvalidTypeError(f"Scenario.formation must be a FormationGraph or a non-empty "
+                               f"list of them, got {f!r}")
+
+    @property
+    def trees(self) -> tuple[FormationGraph, ...]:
+        """The formation trees (one per team), in the order given."""
+        f = self.formation
+        return (f,) if isinstance(f, FormationGraph) else tuple(f)
+
+    def setpoints(self) -> dict[str, Any]:
+        """Every robot's set-point (2,) [m] with each lead at its goal (condition (1))."""
+        out: dict[str, Any] = {}
+        for tree in self.trees:
+            out.update(tree.setpoints())
+        return out
 
     def _navigation(self, init: Mapping[str, tuple[float, float]]) -> Any:
         """The lead's navigation function of ``world`` (None without one), checked."""
         w = self.world
         if w is None:
             return None
+        if not isinstance(self.formation, FormationGraph):
+            raise InvalidInputError("Scenario.world takes one formation tree: the world's "
+                                    "navigation function is to one goal")
         if isinstance(w, SphereWorld):
             nav = NavigationFunction(w, self.formation.goal)
         elif isinstance(w, NavigationFunction):
@@ -228,7 +280,7 @@ class Scenario:
     def _check_condition_one(self) -> None:
         """Condition (1): the set-points, with the lead at its goal, keep every constraint."""
         net = self.network
-        sp = self.formation.setpoints()
+        sp = self.setpoints()
         q = np.array([sp[r] for r in net.robots])
         g = net.constraint_values(q)
         dists = np.linalg.norm(q[net.target] - q[net.source], axis=1)
@@ -301,7 +353,8 @@ class Scenario:
         """
         kw = {f: getattr(self, f) for f in ("formation", "constraints", "initial", "robot",
                                              "faults", "duration", "dt", "headings",
-                                             "sensing", "name", "world")}
+                                             "sensing", "name", "world",
+                                             "collisions")}
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise InvalidTypeError(f"Scenario.replace: unknown field {unknown[0]!r}; the fields "
@@ -313,7 +366,8 @@ class Scenario:
         """A JSON-able description of the scenario (user functions are not serialised)."""
         return {
             "name": self.name,
-            "formation": self.formation.to_dict(),
+            "formation": (self.formation.to_dict() if isinstance(self.formation, FormationGraph)
+                          else [t.to_dict() for t in self.trees]),
             "constraints": [c.to_dict() for c in self.constraints],
             "initial": {r: list(p) for r, p in self.initial.items()},
             "robot": self.robot.to_dict(),
@@ -323,6 +377,7 @@ class Scenario:
             "sensing": None if self.sensing is None else getattr(
                 self.sensing, "to_dict", lambda: repr(self.sensing))(),
             **({} if self.world is None else {"world": self._world_dict()}),
+            **({} if self.collisions is None else {"collisions": self.collisions.to_dict()}),
         }
 
     def _world_dict(self) -> dict[str, Any]:
@@ -383,7 +438,7 @@ def check_band(scenario: Scenario, stacklevel: int = 2) -> None:
         else:
             general.append(e)
     if general:
-        sp = scenario.formation.setpoints()
+        sp = scenario.setpoints()
         rows = np.array(general)
         change = np.zeros(len(rows))
         for q in (np.array([sp[r] for r in net.robots]), scenario.initial_positions()):

@@ -99,7 +99,8 @@ class QPProblem:
     kinds : ndarray of int8 (r,)
         :class:`~qpformation.qp.RowKind` of each row.
     edges : ndarray of int (r,)
-        Constraint-edge column of each constraint row (-1 for the others).
+        Constraint-edge column of each constraint row (-1 for the others; ``−2 − j``
+        for a row of a close pair with robot row ``j``, :class:`~qpformation.Collisions`).
     labels : tuple of str
         A name per row (``"R2->R1"``; ``"R2->R1 (source)"`` for the source's share
         of a sampled constraint; ``"positivity"``).
@@ -259,7 +260,8 @@ class QPBatch:
     kinds : ndarray of int8 (k, g)
         :class:`~qpformation.qp.RowKind` values.
     edges : ndarray of int (k, g)
-        Constraint-edge column of constraint rows (-1 otherwise).
+        Constraint-edge column of constraint rows (-1 otherwise; ``−2 − j`` for a row
+        of a close pair with robot row ``j``).
     gval : ndarray (k, g)
         ``g`` of each constraint row's edge in the robot's view (with the sampled
         filter's margin), 0 elsewhere [constraint units].
@@ -399,7 +401,9 @@ class QPBatch:
                 else self.source_side[j][keep])
         named = []
         for e, kd, s in zip(edges, kinds, side):
-            if kd == CONSTRAINT_ROW:
+            if kd == CONSTRAINT_ROW and e <= -2:         # a close pair's row (Collisions)
+                named.append(f"collision with {network.robots[-2 - int(e)]!r}")
+            elif kd == CONSTRAINT_ROW:
                 lab = network.constraints[int(e)].label
                 named.append(f"{lab} (source)" if s else lab)
             elif kd == POSITIVITY_ROW:

@@ -12,8 +12,10 @@ from numpy.typing import NDArray
 from .. import limits
 from ..errors import InvalidInputError, InvalidTypeError
 from ..laws import TeamTerms, team_terms
+from ..model.collisions import close_pairs
 from ..model.modes import Mode
 from ..model.network import Network
+from ..model.obstacles import CollisionConstraint
 from ..model.robots import saturate
 from .options import FilterOptions
 from .problem import QPBatch, QPProblem, SampledRows
@@ -29,8 +31,8 @@ from .sampled import (
 from .status import CONSTRAINT_ROW, EPS_GRAD, POSITIVITY_ROW, REALISABLE_ROW, RowKind
 
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
-__all__ = ["BLOCKED", "RowPlan", "assemble", "build", "build_batch", "check_sampled_scope",
-           "row_plan", "turning_batch", "with_cone"]
+__all__ = ["BLOCKED", "PairRows", "RowPlan", "assemble", "build", "build_batch",
+           "check_sampled_scope", "pair_rows", "row_plan", "turning_batch", "with_cone"]
 
 
 FloatArray = NDArray[np.float64]
@@ -82,6 +84,10 @@ class RowPlan:
         (point robots). ``curvature`` is then ``L(1 + ρ)²``.
     reach : float
         The largest ``v(1 + ρ)`` [m/s]: how fast any reference point moves.
+    collision_radius : float
+        The neighbour search's radius [m] for the network's
+        :class:`~qpformation.Collisions` (:meth:`~qpformation.Collisions.search_radius`),
+        0 without (``"sampled"``).
     """
 
     keeper: IntArray
@@ -97,6 +103,7 @@ class RowPlan:
     speed: FloatArray | None = None
     arc: FloatArray | None = None
     reach: float = 0.0
+    collision_radius: float = 0.0
 
 
 def row_plan(network: Network, opts: FilterOptions, dt: float | None = None) -> RowPlan:
@@ -136,8 +143,64 @@ def row_plan(network: Network, opts: FilterOptions, dt: float | None = None) -> 
         arc = motion.arc[keeper]
         curvature = curvature * (1.0 + arc) ** 2                 # L' = L(1 + ρ)²
     reach = float(np.max(motion.speed * (1.0 + motion.arc), initial=network.max_speed))
+    radius = 0.0
+    if network.collisions is not None:
+        radius = network.collisions.search_radius(float(dt), reach, opts.margin)
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), curvature, margin_g, live,
-                   slope, offset, lam, give, motion, speed, arc, reach)
+                   slope, offset, lam, give, motion, speed, arc, reach, radius)
+
+
+@dataclass(frozen=True)
+class PairRows:
+    """The candidate rows of one step's close pairs (:class:`~qpformation.Collisions`).
+
+    Each pair ``(a, b)`` found within :attr:`RowPlan.collision_radius` gives two
+    candidates, one kept by each robot, as a
+    :class:`~qpformation.CollisionConstraint` between them would (``docs/design.md``,
+    *Collisions between every pair*).
+
+    Attributes
+    ----------
+    keeper, other : ndarray of int (2p,)
+        The robot that keeps each candidate and the other robot of its pair.
+    g : ndarray (2p,)
+        ``d² − ‖q_k − q_o‖²`` in the keeper's view, plus the margin's
+        ``2ε‖ê‖`` [m²].
+    grad, grad_other : ndarray (2p, 2)
+        ``∂g/∂q_k = 2(q_o − q_k)`` and ``∂g/∂q_o`` [m].
+    lam : ndarray (2p,) or None
+        The margin's gradient term ``2ε`` [m] (None without a margin).
+    """
+
+    keeper: IntArray
+    other: IntArray
+    g: FloatArray
+    grad: FloatArray
+    grad_other: FloatArray
+    lam: FloatArray | None
+
+
+def pair_rows(network: Network, seen: FloatArray, pairs: tuple[IntArray, IntArray],
+              margin: float = 0.0) -> PairRows:
+    """The :class:`PairRows` of the pairs ``(a, b)`` seen at ``seen`` (n, 2) [m].
+
+    ``margin`` ``ε`` [m] is the bound on a view's error; the terms are the
+    :meth:`~qpformation.CollisionConstraint.view_margin` of a collision edge.
+    """
+    col = network.collisions
+    a, b = pairs
+    keeper = np.concatenate([a, b]).astype(np.intp)
+    other = np.concatenate([b, a]).astype(np.intp)
+    e = seen[keeper] - seen[other]                               # q_k − q_o
+    d2 = col.min_distance ** 2
+    g = d2 - np.einsum("ij,ij->i", e, e)
+    lam = None
+    if margin > 0:
+        vm = CollisionConstraint("a", "b", col.min_distance,
+                                 col.critical_distance).view_margin(margin)
+        g = g + vm.constant + vm.slope * np.sqrt(np.maximum(vm.offset - g, 0.0))
+        lam = np.full(len(g), vm.gradient)
+    return PairRows(keeper, other, g, -2.0 * e, 2.0 * e, lam)
 
 
 def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
@@ -169,7 +232,8 @@ def _pack(keeper: IntArray, chosen: IntArray, robots: IntArray, n: int, every: b
 
 def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any = None,
              dt: float | None = None, robots: IntArray | None = None,
-             plan: RowPlan | None = None) -> QPBatch:
+             plan: RowPlan | None = None,
+             pairs: tuple[IntArray, IntArray] | None = None) -> QPBatch:
     """The rows of one step (see the module docstring), packed into a :class:`QPBatch`.
 
     Parameters
@@ -188,9 +252,15 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         Network rows to build, increasing (default: every robot that has a row).
     plan : RowPlan, optional
         :func:`row_plan` of the network, to skip its per-network work every step.
+    pairs : (ndarray of int, ndarray of int), optional
+        The close pairs of the network's :class:`~qpformation.Collisions` this step
+        (``"sampled"``; default: :func:`~qpformation.model.collisions.close_pairs` of
+        ``views.own`` within ``plan.collision_radius``). Their rows follow the edges'
+        (:func:`pair_rows`); a row of a pair has edge ``−2 − other`` in the batch.
     """
     net = network
     m = net.m
+    near: PairRows | None = None
     if plan is None:
         plan = row_plan(net, opts, dt)
     order, keeper = plan.order, plan.keeper
@@ -233,11 +303,36 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
                                     "row_plan(network, opts, dt)")
         mb, curv = plan.motion, plan.curvature
         vk: float | FloatArray = net.max_speed if plan.speed is None else plan.speed
-        norm = np.sqrt(nx * nx + ny * ny)
         lam = plan.grad_error
-        if plan.arc is not None:        # ‖∇g·e‖ ≤ (‖∇ĝ‖ + λ)·ρ·‖w‖ on the arc's deviation
-            lam = (norm if lam is None else norm + lam) * plan.arc + (0.0 if lam is None
-                                                                     else lam)
+        arc, give_g, live = plan.arc, plan.give_g, plan.live
+        other = np.concatenate([terms.grad_source, grad_st])       # the other robot's ∇ĝ
+        if net.collisions is not None:
+            if pairs is None:
+                pairs = close_pairs(own, plan.collision_radius)
+            near = pair_rows(net, own, pairs, opts.margin)
+            c2, p2 = 2 * m, len(near.keeper)
+            keeper = np.concatenate([keeper, near.keeper])
+            order = np.argsort(keeper, kind="stable")
+            gval = np.concatenate([gval, near.g])
+            nx = np.concatenate([nx, near.grad[:, 0]])
+            ny = np.concatenate([ny, near.grad[:, 1]])
+            other = np.concatenate([other, near.grad_other])
+            curv = np.concatenate([curv, np.zeros(p2)])             # concave: L = 0
+            if plan.speed is not None:
+                vk = np.concatenate([plan.speed, mb.speed[near.keeper]])
+            if lam is not None or near.lam is not None:
+                lam = np.concatenate([np.zeros(c2) if lam is None else lam,
+                                      np.zeros(p2) if near.lam is None else near.lam])
+            if arc is not None:
+                arc = np.concatenate([arc, mb.arc[near.keeper]])
+            if give_g is not None:
+                give_g = np.concatenate([give_g, np.zeros(p2)])
+            if live is not None:
+                live = np.concatenate([live, np.ones(p2, dtype=bool)])
+        norm = np.sqrt(nx * nx + ny * ny)
+        if arc is not None:        # ‖∇g·e‖ ≤ (‖∇ĝ‖ + λ)·ρ·‖w‖ on the arc's deviation
+            lam = (norm if lam is None else norm + lam) * arc + (0.0 if lam is None
+                                                                else lam)
         u0 = saturate(terms.u_nom, net.max_speed if plan.speed is None else mb.speed)[0]
         if mb.steers.any():
             heading = views.heading
@@ -253,7 +348,6 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
                 u0[cars], cone_side[cars], ratio[cars] = car_nominal(
                     u0[cars], heading[cars], mb.forward[cars], mb.reverse[cars])
             cone = (heading, cone_side, ratio)
-        other = np.concatenate([terms.grad_source, grad_st])       # the other robot's ∇ĝ
         largest = max(float(np.abs(own).max(initial=0.0)),
                       float(np.abs(views.source).max(initial=0.0)),
                       float(np.abs(views.target).max(initial=0.0)))
@@ -261,12 +355,16 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
         def coords() -> FloatArray:                # each row's largest coordinate [m]
             ps, pt = np.abs(own[net.source]).max(axis=1), np.abs(own[net.target]).max(axis=1)
             ss, st = np.abs(views.source).max(axis=1), np.abs(views.target).max(axis=1)
-            return np.concatenate([np.maximum(pt, ss), np.maximum(ps, st)])
+            rows = [np.maximum(pt, ss), np.maximum(ps, st)]
+            if near is not None:
+                rows.append(np.maximum(np.abs(own[near.keeper]).max(axis=1, initial=0.0),
+                                       np.abs(own[near.other]).max(axis=1, initial=0.0)))
+            return np.concatenate(rows)
 
         eps = rounding_margin(norm + np.sqrt(np.einsum("ij,ij->i", other, other)), curv,
                               float(dt), plan.reach, largest, coords)
         along = norm
-        if cone is not None and plan.give_g is not None:
+        if cone is not None and give_g is not None:
             # a car closes in only within its cone: the decrease it can make is ‖∇ĝ‖
             # times its reach along −∇ĝ
             on = np.flatnonzero(mb.steers[keeper] & (norm > EPS_GRAD))
@@ -275,14 +373,14 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
             along = norm.copy()
             along[on] = norm[on] * cone_reach(direction, cone[0][kc], cone[1][kc],
                                               cone[2][kc])
-        bound = sampled_bound(gval, opts.gamma, eps, plan.give_g, along, lam, curv,
+        bound = sampled_bound(gval, opts.gamma, eps, give_g, along, lam, curv,
                               float(dt), vk)
         rate = (bound - gval) / (2.0 * dt) - curv * dt * vk * vk
         if lam is not None:
             rate = rate - lam * vk                           # ∇ĝ·u + λ‖u‖ ≤ ∇ĝ·u + λv
         include = rate < norm * vk                                  # can bind within v
-        if plan.live is not None:
-            include &= plan.live                      # a one-robot constraint: one row
+        if live is not None:
+            include &= live                           # a one-robot constraint: one row
         every = robots is None
         if robots is None:
             hit = np.zeros(net.n, dtype=bool)
@@ -301,11 +399,15 @@ def assemble(network: Network, terms: TeamTerms, opts: FilterOptions, views: Any
     gy[slot, rank] = ny[chosen]
     h[slot, rank] = rate[chosen]
     kinds[slot, rank] = CONSTRAINT_ROW
-    edges[slot, rank] = chosen % m if m else chosen
     side = None
+    if near is None:
+        edges[slot, rank] = chosen % m if m else chosen
+    else:                                      # a pair's row: edge −2 − the other robot
+        edge_of = np.concatenate([np.arange(m), np.arange(m), -2 - near.other])
+        edges[slot, rank] = edge_of[chosen]
     if opts.safety == "sampled":
         side = np.zeros((k, width), dtype=bool)
-        side[slot, rank] = chosen >= m
+        side[slot, rank] = (chosen >= m) & (chosen < 2 * m)
     modes = terms.modes[robots]
     gp = terms.grad_phi[robots]
     norm = np.sqrt(np.einsum("ij,ij->i", gp, gp))

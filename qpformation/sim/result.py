@@ -140,8 +140,16 @@ class SimResult:
 
     @property
     def goal(self) -> FloatArray:
-        """The lead's goal (2,) [m]."""
+        """The lead's goal (2,) [m]; with several teams, each lead's (L, 2) in row order."""
         return np.asarray(self.meta["goal"], dtype=float)
+
+    @property
+    def is_lead(self) -> NDArray[np.bool_]:
+        """Which robots lead a team (n,): one, unless the scenario has several trees."""
+        rows = self.meta.get("leads", [self.lead])
+        out = np.zeros(len(self.robots), dtype=bool)
+        out[np.asarray(rows, dtype=np.intp)] = True
+        return out
 
     @property
     def source(self) -> NDArray[np.intp]:
@@ -199,15 +207,14 @@ class SimResult:
         scaled navigation-function gradient in a world (:attr:`navigation`).
         """
         q = self.positions
-        is_lead = np.zeros(len(self.robots), dtype=bool)
-        is_lead[self.lead] = True
+        is_lead = self.is_lead
         return gradients(q, q[:, self.leader], self.offset, self.goal, is_lead,
-                         (self.navigation,))
+                         (self.navigation,) * int(is_lead.sum()))
 
     def setpoints(self) -> FloatArray:
         """Each robot's set-point over time (T, n, 2) [m] (the lead's: its goal)."""
         sp = self.positions[:, self.leader] + self.offset
-        sp[:, self.lead] = self.goal
+        sp[:, self.is_lead] = self.goal.reshape(-1, 2)
         return sp
 
     def edge_distances(self) -> FloatArray:

@@ -192,7 +192,12 @@ def _check(members: dict[str, NDArray[Any]], doc: dict[str, Any],
     _rows(meta, "source", m, n)
     _rows(meta, "target", m, n)
     _floats(meta, "offset", (n, 2))
-    _floats(meta, "goal", (2,))
+    leads = meta.get("leads", [lead])
+    if not isinstance(leads, list) or not leads or not all(
+            isinstance(r, int) and not isinstance(r, bool) and 0 <= r < n for r in leads):
+        raise _Bad(f"metadata meta['leads'] must be a list of robot rows in [0, {n}), "
+                   f"got {leads!r}")
+    _floats(meta, "goal", (2,) if len(leads) == 1 else (len(leads), 2))
     for key in ("state_names", "input_names"):
         if not isinstance(meta.get(key), list) or not all(
                 isinstance(x, str) for x in meta[key]):

@@ -59,6 +59,8 @@ def make_result(scenario: Scenario, controller: Controller, seed: int, rec: Reco
         "seed": seed,
         "timing": timing,
     }
+    if len(net.leads) > 1:                                    # several formation trees
+        meta["leads"] = net.leads.tolist()
     # a run says which views were held only where one was: flags that stayed True
     # everywhere are dropped, so a run's info does not depend on its sensor's kind
     info = {k: a for k, a in rec.info.items() if not (k in _SEEN and a.all())}
