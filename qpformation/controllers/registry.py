@@ -3,7 +3,8 @@
 A name is ``KIND`` or ``KIND:ARGUMENT``; the kind's factory gets the argument (or
 ``None``) and the parameters: ``closed-form``; ``qp-exact``, ``qp-osqp``,
 ``qp-cvxpy`` (``qp-cvxpy:SOLVER``) and ``qp-qpsolvers:SOLVER`` (the QP filter with
-that backend); ``qp-central`` (``qp-central:BACKEND``, the team QP).
+that backend); ``qp-central`` (``qp-central:BACKEND``, the team QP); ``orca`` (ORCA
+through ``pyrvo``, the extra ``qpformation[orca]``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from ..errors import InvalidInputError
 from .base import Controller
 from .central import CentralisedQP
 from .closed_form import ClosedFormSwitching
+from .orca_ import OrcaController
 from .qp_filter import QPSafetyFilter
 
 __all__ = ["CONTROLLERS", "controller_names", "make_controller", "register_controller"]
@@ -50,6 +52,12 @@ def _central(arg: str | None, params: dict[str, Any]) -> Controller:
     return CentralisedQP(**params)
 
 
+def _orca(arg: str | None, params: dict[str, Any]) -> Controller:
+    if arg:
+        raise InvalidInputError(f"controller 'orca' takes no ':{arg}' argument")
+    return OrcaController(**params)
+
+
 #: Every controller kind an experiment file can name, and its factory
 #: ``factory(argument, params) -> Controller``.
 CONTROLLERS: dict[str, Factory] = {
@@ -59,6 +67,7 @@ CONTROLLERS: dict[str, Factory] = {
     "qp-cvxpy": _filter("cvxpy", False),
     "qp-qpsolvers": _filter("qpsolvers", True),
     "qp-central": _central,
+    "orca": _orca,
 }
 
 
