@@ -26,6 +26,7 @@ from .errors import InfeasibleQP, InvalidInputError, QPFormationError, QPFormati
 from .model import (
     CarLike,
     CollisionConstraint,
+    Collisions,
     Constraint,
     ConstraintGraph,
     ConvexConstraint,
@@ -55,6 +56,7 @@ __all__ = [
     "CentralisedQP",
     "ClosedFormSwitching",
     "CollisionConstraint",
+    "Collisions",
     "Constraint",
     "ConstraintGraph",
     "ConvexConstraint",

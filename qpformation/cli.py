@@ -207,6 +207,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.repeats is not None and args.repeats < 1:
         raise InvalidInputError(f"--repeats must be at least 1, got {args.repeats}")
 
+    if args.crowd:
+        from .bench.crowd import crowd_rows
+
+        bench.print_rows(crowd_rows(args.sizes), "dense crowds, the sampled filter's step "
+                                                 "against ORCA's (median per step):")
+        return 0
     bench.main(sizes=args.sizes, repeats=args.repeats, qp=not args.no_qp, batch=args.batch,
                scale=args.scale)
     return 0
@@ -326,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scale", action="store_true",
                    help="time the graphs of 100,000 robots, a 10,000-sweep's memory and a "
                         "1,000,000-instance compare's first run")
+    b.add_argument("--crowd", action="store_true",
+                   help="the sampled filter's step with every pair kept apart against ORCA's "
+                        "on dense crowds of --sizes robots (ORCA needs the orca extra)")
     b.add_argument("--envs", action="store_true",
                    help="steps per second of M = 1, 64, 1024 episodes as one vector "
                         "environment and as M separate ones, shield on and off (needs the "

@@ -11,6 +11,7 @@ scenario and its compiled :class:`Network`, and the built-in scenarios
 from __future__ import annotations
 
 from .cars import CarLike, Unicycle
+from .collisions import Collisions
 from .constraints import Constraint, RangeConstraint, Region, ViewMargin, region
 from .convex import ConvexConstraint
 from .faults import Fail, Fault, SensorDropout, Slow, Stop
@@ -29,6 +30,7 @@ __all__ = [
     "DEFAULT_KAPPA",
     "CarLike",
     "CollisionConstraint",
+    "Collisions",
     "Constraint",
     "ConstraintGraph",
     "ConvexConstraint",

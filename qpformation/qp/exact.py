@@ -215,17 +215,24 @@ def project_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray
     rx, ry = u0[rest, 0][:, None] - X, u0[rest, 1][:, None] - Y
     l1 = (rx * a2y - ry * a2x) / dd
     l2 = (a1x * ry - a1y * rx) / dd
-    V = gxs[:, None, :] * X[:, :, None] + gys[:, None, :] * Y[:, :, None] - hs[:, None, :]
-    feas2 = good2 & (l1 >= -_TOL) & (l2 >= -_TOL) & (V <= ts[:, None, :]).all(axis=2)
-    hit2 = feas2.any(axis=1)
-    if hit2.any():
-        p = np.argmax(feas2[hit2], axis=1)
-        hr = np.flatnonzero(hit2)
-        rows = rest[hit2]
+    # every row is checked only at the vertices with non-negative duals (the others
+    # cannot be optima): the same numbers as checking all, without the (k, pairs, g)
+    # array, which dominates wide batches (a crowd's close pairs)
+    cr, cp = np.nonzero(good2 & (l1 >= -_TOL) & (l2 >= -_TOL))
+    Xc, Yc = X[cr, cp], Y[cr, cp]
+    V = gxs[cr] * Xc[:, None] + gys[cr] * Yc[:, None] - hs[cr]
+    ok2 = (V <= ts[cr]).all(axis=1)
+    cr, cp = cr[ok2], cp[ok2]
+    hit2 = np.zeros(len(rest), dtype=bool)
+    if len(cr):
+        hr, first = np.unique(cr, return_index=True)   # the first vertex of each robot
+        p = cp[first]
+        rows = rest[hr]
         x[rows, 0], x[rows, 1] = X[hr, p], Y[hr, p]
         z[rows, J[p]] = np.maximum(l1[hr, p], 0.0)
         z[rows, L[p]] = np.maximum(l2[hr, p], 0.0)
         found[rows] = True
+        hit2[hr] = True
     x[rest[~hit2]] = np.nan
     return x, z, found
 
