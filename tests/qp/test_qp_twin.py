@@ -43,6 +43,11 @@ def test_paper_filter_is_the_minimal_alpha_law_while_one_row_at_most(path):
             warnings.simplefilter("ignore", qf.QPFormationWarning)
             sc = exp.scenario(i)
         seed = exp.seed_of(i)
+        if sc.collisions is not None:     # a crowd: neither law keeps every pair apart
+            for law in (qf.ClosedFormSwitching(alpha="minimal"), qf.QPSafetyFilter()):
+                with pytest.raises(qf.InvalidInputError, match="does not keep"):
+                    qf.simulate(sc, law, seed=seed)
+            return
         cf = qf.simulate(sc, qf.ClosedFormSwitching(alpha="minimal"), seed=seed)
         qp = qf.simulate(sc, qf.QPSafetyFilter(), seed=seed)
         k = min(_first_divergence(cf), _first_divergence(qp))
