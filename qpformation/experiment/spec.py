@@ -59,8 +59,9 @@ __all__ = [
     "SweepSpec", "SweepWorld", "instance_seed", "parse_spec",
 ]
 
-#: Built-in scenarios whose team size a sweep may draw (``sweep.robots``).
-RANDOM_TEAMS = ("random_tree", "random_faulted_tree")
+#: Built-in scenarios drawn from the instance's seed, whose team size a sweep may draw
+#: (``sweep.robots``).
+RANDOM_TEAMS = ("random_tree", "random_faulted_tree", "room")
 
 ROBOT_MODELS: dict[str, type] = {
     "single-integrator": SingleIntegrator,
@@ -445,7 +446,7 @@ def _parse_sweep(ck: Checker, value: Any, scen: Mapping[str, Any]) -> SweepSpec:
     if "robots" in tab:
         if scen.get("builtin") not in RANDOM_TEAMS:
             raise ck.fail("sweep.robots", "a team-size range needs scenario.builtin = "
-                                          "\"random_tree\" or \"random_faulted_tree\"")
+                                          "\"random_tree\", \"random_faulted_tree\" or \"room\"")
         if "n" in scen:
             raise ck.fail("scenario.n", "give either scenario.n or sweep.robots, not both")
         robots = ck.int_interval(tab["robots"], "sweep.robots", minimum=1)
