@@ -28,7 +28,8 @@ __all__ = ["OBSTACLE_SIDES", "OrcaController"]
 
 FloatArray = NDArray[np.float64]
 
-#: Sides of the polygon ORCA gets for a disk obstacle (circumscribed, so it holds the disk).
+#: Sides of the polygon ORCA gets for a disk obstacle (circumscribed about the disk shrunk
+#: by the agents' radius, so that the discs keep their centres out of the disk).
 OBSTACLE_SIDES = 16
 
 
@@ -143,8 +144,11 @@ class OrcaController:
                 if key in seen:
                     continue
                 seen.add(key)
-                # a regular polygon circumscribing the disk, counter-clockwise
-                big = c.radius / np.cos(np.pi / OBSTACLE_SIDES)
+                # the obstacle keeps a robot's centre out of the disk of radius r, ORCA
+                # keeps a disc of radius ρ out of the polygon: a polygon that holds
+                # the disk of radius r − ρ keeps the centre outside r (counter-clockwise)
+                inner = max(c.radius - radius, 0.5 * c.radius)
+                big = inner / np.cos(np.pi / OBSTACLE_SIDES)
                 ang = 2 * np.pi * np.arange(OBSTACLE_SIDES) / OBSTACLE_SIDES
                 sim.add_obstacle([(float(c.center[0] + big * np.cos(t)),
                                    float(c.center[1] + big * np.sin(t))) for t in ang])
