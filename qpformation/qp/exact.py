@@ -200,37 +200,40 @@ def project_xy(u0: FloatArray, gx: FloatArray, gy: FloatArray, h: FloatArray
     if R < 2:
         x[rest] = np.nan
         return x, z, found
-    # two rows (j, l): their vertex, λ = M⁻ᵀ (u0 − x) ≥ 0
+    # two rows (j, l): their vertex, λ = M⁻ᵀ (u0 − x) ≥ 0; only the pairs of two
+    # non-zero rows (a zero row, padding, has no vertex with another: its determinant
+    # is 0), and every row checked only at the vertices with non-negative duals (the
+    # others cannot be optima): the numbers of checking every pair at every row,
+    # without the (k, pairs, g) arrays that dominate wide batches (a crowd's pairs)
     J, L = _pairs(R)
     gxs, gys, hs = gx[rest], gy[rest], h[rest]
     ts = tolT[:, rest].T
-    a1x, a1y, a2x, a2y = gxs[:, J], gys[:, J], gxs[:, L], gys[:, L]
-    b1, b2 = hs[:, J], hs[:, L]
+    real = (gxs != 0) | (gys != 0)
+    cr, cp = np.nonzero(real[:, J] & real[:, L])
+    cj, cl = J[cp], L[cp]
+    a1x, a1y, a2x, a2y = gxs[cr, cj], gys[cr, cj], gxs[cr, cl], gys[cr, cl]
+    b1, b2 = hs[cr, cj], hs[cr, cl]
     dt = a1x * a2y - a1y * a2x
     scale = np.sqrt((a1x * a1x + a1y * a1y) * (a2x * a2x + a2y * a2y))
     good2 = np.abs(dt) > 1e-12 * np.maximum(scale, _EPS)
     dd = np.where(good2, dt, 1.0)
     X = (b1 * a2y - b2 * a1y) / dd
     Y = (a1x * b2 - a2x * b1) / dd
-    rx, ry = u0[rest, 0][:, None] - X, u0[rest, 1][:, None] - Y
+    rx, ry = u0[rest[cr], 0] - X, u0[rest[cr], 1] - Y
     l1 = (rx * a2y - ry * a2x) / dd
     l2 = (a1x * ry - a1y * rx) / dd
-    # every row is checked only at the vertices with non-negative duals (the others
-    # cannot be optima): the same numbers as checking all, without the (k, pairs, g)
-    # array, which dominates wide batches (a crowd's close pairs)
-    cr, cp = np.nonzero(good2 & (l1 >= -_TOL) & (l2 >= -_TOL))
-    Xc, Yc = X[cr, cp], Y[cr, cp]
-    V = gxs[cr] * Xc[:, None] + gys[cr] * Yc[:, None] - hs[cr]
-    ok2 = (V <= ts[cr]).all(axis=1)
-    cr, cp = cr[ok2], cp[ok2]
+    keep = np.flatnonzero(good2 & (l1 >= -_TOL) & (l2 >= -_TOL))
+    kr = cr[keep]
+    V = gxs[kr] * X[keep][:, None] + gys[kr] * Y[keep][:, None] - hs[kr]
+    keep = keep[(V <= ts[kr]).all(axis=1)]
     hit2 = np.zeros(len(rest), dtype=bool)
-    if len(cr):
-        hr, first = np.unique(cr, return_index=True)   # the first vertex of each robot
-        p = cp[first]
+    if len(keep):
+        hr, first = np.unique(cr[keep], return_index=True)   # each robot's first vertex
+        f = keep[first]
         rows = rest[hr]
-        x[rows, 0], x[rows, 1] = X[hr, p], Y[hr, p]
-        z[rows, J[p]] = np.maximum(l1[hr, p], 0.0)
-        z[rows, L[p]] = np.maximum(l2[hr, p], 0.0)
+        x[rows, 0], x[rows, 1] = X[f], Y[f]
+        z[rows, cj[f]] = np.maximum(l1[f], 0.0)
+        z[rows, cl[f]] = np.maximum(l2[f], 0.0)
         found[rows] = True
         hit2[hr] = True
     x[rest[~hit2]] = np.nan
