@@ -112,3 +112,30 @@ def test_sidestep_turns_only_a_robot_with_a_critical_neighbour_ahead_clockwise()
     np.testing.assert_allclose(out[2], u[2])                      # C: D is behind it
     np.testing.assert_allclose(out[3], u[3])                      # D: C is beside it
     assert sidestep(u, q, close_pairs(q, 0.6), Collisions(0.4, 0.6)) is u
+
+
+def test_a_run_of_several_teams_saves_loads_and_batches(tmp_path):
+    sc = qf.scenarios.crossing(n=4, distance=2.0, duration=3.0)
+    r = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+    back = qf.SimResult.load(r.save(tmp_path / "run.npz"))
+    assert back.is_lead.all() and back.goal.shape == (4, 2)
+    np.testing.assert_equal(qf.metrics.summary(back), qf.metrics.summary(r))
+    bare = sc.replace(collisions=None)
+    one = qf.simulate(bare, qf.ClosedFormSwitching())
+    both = qf.simulate_batch([bare, bare], qf.ClosedFormSwitching())
+    for b in both:
+        np.testing.assert_array_equal(b.positions, one.positions)
+        assert qf.metrics.summary(b)["teams"] == 4
+
+
+def test_crowd_metrics_count_overlaps_arrivals_and_deadlocks():
+    sc = qf.scenarios.crossing(n=2, distance=2.0, duration=12.0)
+    r = qf.simulate(sc.replace(collisions=None), qf.ClosedFormSwitching())
+    s = qf.metrics.crowd_summary(r)
+    assert s["teams"] == 2 and s["teams_at_goal"] == 2 and s["deadlocked"] == 0
+    assert "overlaps" not in s                      # no Collisions: no pair metric
+    r = qf.simulate(sc, qf.QPSafetyFilter(safety="sampled"))
+    s = qf.metrics.crowd_summary(r)
+    assert s["overlaps"] == 0 and s["min_pair_distance"] > 0.4
+    smallest, overlaps = qf.metrics.pair_distances(r, 3.0)     # every sample: one pair < 3 m
+    assert (overlaps[smallest < 3.0] == 1).all() and overlaps.sum() > 0
