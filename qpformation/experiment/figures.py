@@ -20,11 +20,15 @@ from ..analysis import plot
 from ..sim.result import SimResult
 from .summary import HEADLINE_METRICS
 
-__all__ = ["FIGURE_DPI", "comparison_figures", "run_figures", "safe_name", "save_figure",
-           "snapshot_times", "worst_run_figure"]
+__all__ = ["CROWD_FIGURES", "FIGURE_DPI", "comparison_figures", "run_figures", "safe_name",
+           "save_figure", "snapshot_times", "worst_run_figure"]
 
 FIGURE_DPI = 110
 """Resolution of every PNG written [dots per inch]."""
+
+#: Above this many robots a run is a crowd: its figures are the snapshots alone (a curve
+#: per robot of Fig. 7, of the modes and of g(t) is noise, and takes minutes to draw).
+CROWD_FIGURES = 100
 
 
 @functools.lru_cache(maxsize=1024)
@@ -71,6 +75,10 @@ def run_figures(result: SimResult, out: Path, label: str, prefix: str = ""
     prefix : str
         Prefix of the file names.
     """
+    if len(result.robots) > CROWD_FIGURES:
+        return [(f"Fig. 6: snapshots of the crowd, {label}.", save_figure(
+            plot.snapshots(result, times=snapshot_times(result), label=label),
+            out / f"{prefix}fig6_snapshots.png"))]
     figs = [
         ("fig7_y.png", plot.coordinates(result, axis="y", title=f"y coordinate — {label}"),
          f"Fig. 7: each robot's y coordinate against time, {label} (faults shaded)."),
@@ -119,6 +127,12 @@ def comparison_figures(results: Mapping[str, SimResult], out: Path, runs: pd.Dat
                  "Distribution of each headline metric per controller over the sweep's runs.")
         return written
     if not results:
+        return written
+    if max(len(r.robots) for r in results.values()) > CROWD_FIGURES:
+        for label, res in results.items():          # a crowd: one curve per robot is noise
+            save(plot.snapshots(res, times=snapshot_times(res), label=label),
+                 f"fig6_snapshots_{safe_name(label)}.png",
+                 f"Fig. 6: snapshots of the crowd, {label}.")
         return written
     save(plot.compare_coordinates(results, axis="y"), "fig7_y.png",
          "Fig. 7: each robot's y coordinate against time, per controller (faults shaded).")
