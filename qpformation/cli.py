@@ -16,6 +16,7 @@ from typing import NoReturn
 from ._version import __version__
 from .analysis.animation import animate, check_video_path
 from .bench import laws as bench
+from .bench.crowd import crowd_rows
 from .controllers import controller_names
 from .errors import ExperimentError, InvalidInputError, QPFormationError
 from .experiment.build import load_experiment
@@ -208,8 +209,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"--repeats must be at least 1, got {args.repeats}")
 
     if args.crowd:
-        from .bench.crowd import crowd_rows
-
         bench.print_rows(crowd_rows(args.sizes), "dense crowds, the sampled filter's step "
                                                  "against ORCA's (median per step):")
         return 0

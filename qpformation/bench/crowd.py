@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ..model.collisions import Collisions
+from ..controllers.orca_ import OrcaController
+from ..controllers.qp_filter import QPSafetyFilter
+from ..model.collisions import Collisions, close_pairs
 from ..model.graphs import ConstraintGraph, FormationGraph
 from ..model.robots import SingleIntegrator
 from ..model.scenario import Scenario
@@ -56,12 +58,9 @@ def crowd_rows(sizes: Sequence[int] = (100, 1000, 10000), steps: int = 20
 
     ORCA (``pyrvo``) is left out, with a note, where it is not installed.
     """
-    from ..controllers.qp_filter import QPSafetyFilter
-
     try:
-        from ..controllers.orca_ import OrcaController
         orca: Any = OrcaController()
-    except ImportError:
+    except ImportError:                     # MissingExtraError: pyrvo is not installed
         orca = None
     rows = []
     for n in sizes:
@@ -81,6 +80,5 @@ def crowd_rows(sizes: Sequence[int] = (100, 1000, 10000), steps: int = 20
 
 def _pairs(sc: Scenario) -> float:
     """Close pairs per robot at the start (within the search radius, 0.5 m)."""
-    from ..model.collisions import close_pairs
     a, _ = close_pairs(sc.initial_positions(), 0.5 + 1e-6)
     return 2.0 * len(a) / max(sc.network.n, 1)

@@ -19,9 +19,11 @@ from .. import _validate as v
 from .. import limits
 from ..errors import InvalidInputError, InvalidTypeError, ResourceLimitError
 from .cars import CarLike, Unicycle
+from .collisions import Collisions
 from .constraints import Constraint, RangeConstraint
 from .faults import Fail, Fault, Slow, Stop
 from .graphs import ConstraintGraph, FormationGraph
+from .obstacles import ObstacleConstraint
 from .robots import RobotModel, SingleIntegrator
 from .scenario import Scenario
 from .sensing import Sensing
@@ -393,7 +395,6 @@ def _crowd_duration(duration: float, travel: float, max_speed: float) -> float:
 
 
 def _collisions(min_distance: float, critical_distance: float, sidestep: float) -> Any:
-    from .collisions import Collisions
     return Collisions(min_distance, critical_distance, sidestep=sidestep)
 
 
@@ -471,7 +472,6 @@ def room(*, n: int = 30, seed: int = 0, size: float = 12.0, obstacles: int = 4,
     every obstacle. Each robot is a team of one; its potential is the quadratic one,
     so a robot can stop behind an obstacle (counted as deadlocked).
     """
-    from .obstacles import ObstacleConstraint
     _passed_on("room", kwargs)
     n = _count(n, "room: n", 2)
     rng = np.random.default_rng(_count(seed, "room: seed", 0))

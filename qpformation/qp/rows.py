@@ -15,9 +15,9 @@ from ..laws import TeamTerms, team_terms
 from ..model.collisions import close_pairs
 from ..model.modes import Mode
 from ..model.network import Network
-from ..model.obstacles import CollisionConstraint
 from ..model.robots import saturate
 from .options import FilterOptions
+from .pairs import PairRows, pair_rows
 from .problem import QPBatch, QPProblem, SampledRows
 from .sampled import (
     MotionBounds,
@@ -31,8 +31,8 @@ from .sampled import (
 from .status import CONSTRAINT_ROW, EPS_GRAD, POSITIVITY_ROW, REALISABLE_ROW, RowKind
 
 _CRITICAL = int(Mode.CRITICAL)   # a plain int: comparing an array with an IntEnum is slow
-__all__ = ["BLOCKED", "PairRows", "RowPlan", "assemble", "build", "build_batch",
-           "check_sampled_scope", "pair_rows", "row_plan", "turning_batch", "with_cone"]
+__all__ = ["BLOCKED", "RowPlan", "assemble", "build", "build_batch", "check_sampled_scope",
+           "row_plan", "turning_batch", "with_cone"]
 
 
 FloatArray = NDArray[np.float64]
@@ -148,59 +148,6 @@ def row_plan(network: Network, opts: FilterOptions, dt: float | None = None) -> 
         radius = network.collisions.search_radius(float(dt), reach, opts.margin)
     return RowPlan(keeper, np.argsort(keeper, kind="stable"), curvature, margin_g, live,
                    slope, offset, lam, give, motion, speed, arc, reach, radius)
-
-
-@dataclass(frozen=True)
-class PairRows:
-    """The candidate rows of one step's close pairs (:class:`~qpformation.Collisions`).
-
-    Each pair ``(a, b)`` found within :attr:`RowPlan.collision_radius` gives two
-    candidates, one kept by each robot, as a
-    :class:`~qpformation.CollisionConstraint` between them would (``docs/design.md``,
-    *Collisions between every pair*).
-
-    Attributes
-    ----------
-    keeper, other : ndarray of int (2p,)
-        The robot that keeps each candidate and the other robot of its pair.
-    g : ndarray (2p,)
-        ``d² − ‖q_k − q_o‖²`` in the keeper's view, plus the margin's
-        ``2ε‖ê‖`` [m²].
-    grad, grad_other : ndarray (2p, 2)
-        ``∂g/∂q_k = 2(q_o − q_k)`` and ``∂g/∂q_o`` [m].
-    lam : ndarray (2p,) or None
-        The margin's gradient term ``2ε`` [m] (None without a margin).
-    """
-
-    keeper: IntArray
-    other: IntArray
-    g: FloatArray
-    grad: FloatArray
-    grad_other: FloatArray
-    lam: FloatArray | None
-
-
-def pair_rows(network: Network, seen: FloatArray, pairs: tuple[IntArray, IntArray],
-              margin: float = 0.0) -> PairRows:
-    """The :class:`PairRows` of the pairs ``(a, b)`` seen at ``seen`` (n, 2) [m].
-
-    ``margin`` ``ε`` [m] is the bound on a view's error; the terms are the
-    :meth:`~qpformation.CollisionConstraint.view_margin` of a collision edge.
-    """
-    col = network.collisions
-    a, b = pairs
-    keeper = np.concatenate([a, b]).astype(np.intp)
-    other = np.concatenate([b, a]).astype(np.intp)
-    e = seen[keeper] - seen[other]                               # q_k − q_o
-    d2 = col.min_distance ** 2
-    g = d2 - np.einsum("ij,ij->i", e, e)
-    lam = None
-    if margin > 0:
-        vm = CollisionConstraint("a", "b", col.min_distance,
-                                 col.critical_distance).view_margin(margin)
-        g = g + vm.constant + vm.slope * np.sqrt(np.maximum(vm.offset - g, 0.0))
-        lam = np.full(len(g), vm.gradient)
-    return PairRows(keeper, other, g, -2.0 * e, 2.0 * e, lam)
 
 
 def _view_margin(c: Any, eps: float) -> tuple[float, float, float, float]:
