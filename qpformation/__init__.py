@@ -32,6 +32,7 @@ from .errors import InfeasibleQP, InvalidInputError, QPFormationError, QPFormati
 from .model import (
     CarLike,
     CollisionConstraint,
+    Collisions,
     Constraint,
     ConstraintGraph,
     ConvexConstraint,
@@ -65,6 +66,7 @@ __all__ = [
     "CentralisedQP",
     "ClosedFormSwitching",
     "CollisionConstraint",
+    "Collisions",
     "Constraint",
     "ConstraintGraph",
     "ConvexConstraint",

@@ -11,6 +11,7 @@ __all__ = [
     "BackendNotAvailable",
     "BatchError",
     "ClusterError",
+    "CollisionStartError",
     "ConditionOneError",
     "ConstraintFunctionError",
     "ConstraintFunctionTypeError",
@@ -34,6 +35,7 @@ __all__ = [
     "ResourceLimitError",
     "ResultFileError",
     "RunEndedError",
+    "SensingRadiusError",
     "SensingRangeWarning",
     "SolverError",
     "UnsafeStartWarning",
@@ -128,6 +130,14 @@ class UserFunctionError(InvalidInputError):
 
 class UserFunctionTypeError(UserFunctionError, InvalidTypeError):
     """A function the user handed the library returned other than numbers (a string, ``None``)."""
+
+
+class CollisionStartError(InvalidInputError):
+    """Two robots start closer than a scenario's :class:`~qpformation.Collisions` distance."""
+
+
+class SensingRadiusError(InvalidInputError):
+    """A sensing radius is too short for the guarantee that no two robots touch."""
 
 
 class ConstraintFunctionError(UserFunctionError):
