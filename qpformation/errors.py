@@ -1,11 +1,24 @@
 """One exception tree rooted at :class:`QPFormationError`, and the warnings.
 
+The warnings are written in ``qpformation._warnings`` and are this module's as well
+(their ``__module__`` is this one): import them from here.
+
 Every error raised for bad input is a :class:`QPFormationError` and also a
 :class:`ValueError` (or a :class:`TypeError` for a wrong type); its message names
 the robot, edge or field at fault.
 """
 
 from __future__ import annotations
+
+from ._warnings import (
+    CriticalBandWarning,
+    CriticalSetpointWarning,
+    QPFormationWarning,
+    SampledFixedPointWarning,
+    SensingRangeWarning,
+    UnsafeStartWarning,
+    WorkerDiedWarning,
+)
 
 __all__ = [
     "BackendNotAvailable",
@@ -125,19 +138,46 @@ class UserFunctionError(InvalidInputError):
     gradients (:class:`ConstraintFunctionError`): the message names the function and,
     for a value, the shape it must have; an exception the function itself raised is
     chained as ``__cause__``.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.UserFunctionError, qf.InvalidInputError)
+    True
     """
 
 
 class UserFunctionTypeError(UserFunctionError, InvalidTypeError):
-    """A function the user handed the library returned other than numbers (a string, ``None``)."""
+    """A function the user handed the library returned other than numbers (a string, ``None``).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.UserFunctionTypeError, TypeError)
+    True
+    """
 
 
 class CollisionStartError(InvalidInputError):
-    """Two robots start closer than a scenario's :class:`~qpformation.Collisions` distance."""
+    """Two robots start closer than a scenario's :class:`~qpformation.Collisions` distance.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.CollisionStartError, qf.InvalidInputError)
+    True
+    """
 
 
 class SensingRadiusError(InvalidInputError):
-    """A sensing radius is too short for the guarantee that no two robots touch."""
+    """A sensing radius is too short for the guarantee that no two robots touch.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> issubclass(qf.errors.SensingRadiusError, qf.InvalidInputError)
+    True
+    """
 
 
 class ConstraintFunctionError(UserFunctionError):
@@ -514,109 +554,4 @@ class MissingExtraError(QPFormationError, ImportError):
     >>> import qpformation as qf
     >>> issubclass(qf.errors.MissingExtraError, ImportError)     # ``except ImportError`` works
     True
-    """
-
-
-class QPFormationWarning(UserWarning):
-    """Root of the warnings this library emits.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> import qpformation as qf
-    >>> with warnings.catch_warnings():
-    ...     warnings.simplefilter("ignore", qf.QPFormationWarning)   # silence them all
-    ...     scenario = qf.scenarios.paper_line(duration=1.0)
-    """
-
-
-class UnsafeStartWarning(QPFormationWarning):
-    """A robot starts inside the unsafe region of one of its constraints.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> import qpformation as qf
-    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.0))])
-    >>> with warnings.catch_warnings(record=True) as caught:
-    ...     warnings.simplefilter("always")
-    ...     s = qf.Scenario(formation=f, initial={"A": (0.0, 0.0), "B": (0.0, -1.7)},
-    ...                     constraints=[qf.RangeConstraint("B", "A", radius=1.6,
-    ...                                                     critical_radius=1.3)])
-    >>> [type(w.message).__name__ for w in caught]
-    ['UnsafeStartWarning']
-    """
-
-
-class CriticalBandWarning(QPFormationWarning):
-    """A constraint's critical band is thinner than one control period's travel.
-
-    Its robots can then cross from SAFE to UNSAFE between two samples, and the
-    CRITICAL law (eq. 5) never acts; a smaller ``dt`` or a wider band avoids it.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> import qpformation as qf
-    >>> with warnings.catch_warnings(record=True) as caught:
-    ...     warnings.simplefilter("always")
-    ...     s = qf.scenarios.paper_line(radius=1.6, critical_radius=1.599, dt=0.5)
-    >>> "CriticalBandWarning" in [type(w.message).__name__ for w in caught]
-    True
-    """
-
-
-class SampledFixedPointWarning(QPFormationWarning):
-    """The sampled filter's rows hold a constraint deeper inside than its critical band.
-
-    With ``safety="sampled"`` a robot may move outwards on a row only while
-    ``ĝ < g* = −2L·dt²·v²/γ``; where ``g*`` is below the constraint's threshold ``δ``,
-    the filter holds the edge in its safe region and the team can crawl (a larger
-    ``γ``, a smaller ``dt`` or a wider band avoids it).
-
-    Examples
-    --------
-    >>> import qpformation as qf
-    >>> issubclass(qf.errors.SampledFixedPointWarning, qf.QPFormationWarning)
-    True
-    """
-
-
-class CriticalSetpointWarning(QPFormationWarning):
-    """A formation set-point lies in a constraint's critical region, not its safe one.
-
-    Examples
-    --------
-    >>> import warnings
-    >>> import qpformation as qf
-    >>> f = qf.FormationGraph(lead="A", goal=(0.0, 5.0), edges=[("A", "B", (0.0, -1.4))])
-    >>> with warnings.catch_warnings(record=True) as caught:
-    ...     warnings.simplefilter("always")
-    ...     s = qf.Scenario(formation=f, initial={"A": (0.0, 0.0), "B": (0.0, -1.0)},
-    ...                     constraints=[qf.RangeConstraint("B", "A", radius=1.6,
-    ...                                                     critical_radius=1.3)])
-    >>> [type(w.message).__name__ for w in caught]
-    ['CriticalSetpointWarning']
-    """
-
-
-class SensingRangeWarning(QPFormationWarning):
-    """A constraint's radius is beyond the robots' sensing range.
-
-    Its two robots can then be within the constraint yet unseen by each other, and
-    the constraint can be broken while each holds an old view of the other.
-
-    Examples
-    --------
-    >>> import qpformation as qf
-    >>> issubclass(qf.errors.SensingRangeWarning, qf.QPFormationWarning)
-    True
-    """
-
-
-class WorkerDiedWarning(QPFormationWarning):
-    """A worker process (local or Dask) died while it simulated some runs of a comparison.
-
-    Its runs are run again, one at a time; a run whose worker dies every time becomes a
-    failed row that says so. Nothing saved is lost.
     """

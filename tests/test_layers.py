@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "qpformation"
 
-BASE = ["_version", "_signals", "errors", "_io", "_text", "limits", "_validate"]
+BASE = ["_version", "_signals", "_warnings", "errors", "_io", "_text", "limits", "_validate"]
 LAYERS = ["base", "model", "laws", "qp", "controllers", "sim", "analysis", "experiment", "envs",
           "bench", "ros", "cli", "front"]
 

@@ -100,6 +100,15 @@ def pair_distances(result: SimResult, min_distance: float) -> tuple[np.ndarray, 
         The smallest distance between two robots at each sample [m] (inf with one robot).
     overlaps : ndarray of int (T,)
         How many pairs are closer than ``d`` at each sample (k-d tree per sample).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> run = qf.simulate(qf.scenarios.circle_swap(n=4, duration=1.0),
+    ...                   qf.QPSafetyFilter(safety="sampled"))
+    >>> smallest, overlaps = qf.metrics.pair_distances(run, 0.4)
+    >>> bool(smallest.min() >= 0.4), int(overlaps.sum())
+    (True, 0)
     """
     _result(result, "pair_distances")
     d = v.real(min_distance, "pair_distances: min_distance", positive=True)
@@ -133,6 +142,15 @@ def crowd_summary(result: SimResult, goal_tolerance: float = GOAL_TOLERANCE
         robots over the run) and ``overlaps`` (pair-samples closer than
         ``min_distance``). Per team with followers ``lead_time_to_goal[LEAD]`` [s] and
         ``final_formation_error[LEAD]`` [m] (largest over its followers).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> run = qf.simulate(qf.scenarios.circle_swap(n=4, duration=1.0),
+    ...                   qf.QPSafetyFilter(safety="sampled"))
+    >>> row = qf.metrics.crowd_summary(run)
+    >>> row["overlaps"], row["teams"]
+    (0, 4)
     """
     _result(result, "crowd_summary")
     out: dict[str, Any] = {}

@@ -77,6 +77,14 @@ class OrcaController:
         ``pyrvo`` is not installed (the message gives the install command).
     InvalidInputError
         A non-positive distance, horizon, radius or neighbour count, naming it.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> orca = qf.controllers.OrcaController(time_horizon=2.0)    # needs qpformation[orca]
+    >>> run = qf.simulate(qf.scenarios.circle_swap(n=4, duration=1.0), orca)
+    >>> run.positions.shape[1:]
+    (4, 2)
     """
 
     def __init__(self, gain: float = 1.0, neighbor_dist: float = 3.0, max_neighbors: int = 10,

@@ -36,18 +36,11 @@ from ..model.modes import Mode
 from ..model.network import Network
 from ..model.views import Views
 from ..qp.backends import Backend, solve_batch
+from ..qp.cones import BLOCKED, turning_batch, with_cone
 from ..qp.ladder import check_policy
 from ..qp.options import FilterOptions
 from ..qp.registry import make_backend
-from ..qp.rows import (
-    BLOCKED,
-    RowPlan,
-    assemble,
-    check_sampled_scope,
-    row_plan,
-    turning_batch,
-    with_cone,
-)
+from ..qp.rows import RowPlan, assemble, check_sampled_scope, row_plan
 from ..qp.sampled import motion_bounds, needs_scale, onto_cone, sampled_scale
 from .base import ControlOutput, refuse_collisions, step_info
 
@@ -374,10 +367,10 @@ class QPSafetyFilter:
 
         A car's QP was solved without its cone rows. Where the optimum leaves the
         cone its nominal chose (beyond rounding), or is shorter than
-        :data:`~qpformation.qp.rows.BLOCKED` of its nominal motion, it is solved again
-        with that cone's rows (:func:`~qpformation.qp.rows.with_cone`) and, in the same
+        :data:`~qpformation.qp.cones.BLOCKED` of its nominal motion, it is solved again
+        with that cone's rows (:func:`~qpformation.qp.cones.with_cone`) and, in the same
         call, in its other cone with the turn as nominal
-        (:func:`~qpformation.qp.rows.turning_batch`); it keeps the first unless that is
+        (:func:`~qpformation.qp.cones.turning_batch`); it keeps the first unless that is
         blocked and the turn moves it further. Every car's command is then moved onto
         its cone to the last bit (:func:`~qpformation.qp.sampled.onto_cone`).
         Returns the commands, their scale-back factors and the solution.

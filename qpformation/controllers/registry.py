@@ -99,7 +99,7 @@ def controller_names() -> list[str]:
     --------
     >>> from qpformation.controllers import controller_names
     >>> controller_names()
-    ['closed-form', 'qp-central', 'qp-cvxpy', 'qp-exact', 'qp-osqp', 'qp-qpsolvers']
+    ['closed-form', 'orca', 'qp-central', 'qp-cvxpy', 'qp-exact', 'qp-osqp', 'qp-qpsolvers']
     """
     return sorted(CONTROLLERS)
 

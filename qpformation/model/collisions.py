@@ -66,6 +66,14 @@ class Collisions:
     InvalidInputError
         ``min_distance ≤ 0``, ``critical_distance ≤ min_distance``, a negative
         ``sidestep`` or a non-positive ``sensing_radius``; the message names the field.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> keep = qf.Collisions(min_distance=0.4, critical_distance=0.6)
+    >>> sc = qf.scenarios.circle_swap(n=6).replace(collisions=keep)
+    >>> sc.collisions.min_distance
+    0.4
     """
 
     min_distance: float

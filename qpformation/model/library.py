@@ -440,6 +440,12 @@ def circle_swap(*, n: int = 10, radius: float = 0.0, min_distance: float = 0.4,
     (0: automatic) is at least 5 m and gives each robot ``1.5·min_distance`` of arc;
     ``duration`` [s] (0: automatic) is the diameter's travel at ``max_speed`` [m/s]
     plus 60 s.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> len(qf.scenarios.circle_swap(n=6).trees)     # six teams of one
+    6
     """
     _passed_on("circle_swap", kwargs)
     n = _count(n, "circle_swap: n", 2)
@@ -466,6 +472,12 @@ def crossing(*, n: int = 20, spacing: float = 1.0, distance: float = 10.0,
     west (south) of the origin and whose goals are the same grid ``distance`` east
     (north) of it; each robot a team of one, every pair kept apart as in
     :func:`circle_swap`.
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> len(qf.scenarios.crossing(n=4).robots)
+    4
     """
     _passed_on("crossing", kwargs)
     n = _count(n, "crossing: n", 2)
@@ -502,6 +514,12 @@ def room(*, n: int = 30, seed: int = 0, size: float = 12.0, obstacles: int = 4,
     at least ``1.5·min_distance`` from every other start (goal) and ``band`` clear of
     every obstacle. Each robot is a team of one; its potential is the quadratic one,
     so a robot can stop behind an obstacle (counted as deadlocked).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> len(qf.scenarios.room(n=6, seed=1).robots)
+    6
     """
     _passed_on("room", kwargs)
     n = _count(n, "room: n", 2)
@@ -552,6 +570,12 @@ def formations_passing(*, distance: float = 8.0, lateral: float = 0.0, radius: f
     ``distance`` east heading west (``lateral`` [m] apart north–south); each keeps
     Fig. 1's range constraints (``radius``, ``critical_radius`` [m]) and every pair of
     the ten robots is kept ``min_distance`` apart (:class:`~qpformation.Collisions`).
+
+    Examples
+    --------
+    >>> import qpformation as qf
+    >>> len(qf.scenarios.formations_passing().trees)
+    2
     """
     _passed_on("formations_passing", kwargs)
     shape = (("R3", "R1", (-1.0, 0.0)), ("R1", "R2", (-0.8, 0.6)), ("R1", "R4", (-0.8, -0.6)),

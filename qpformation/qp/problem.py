@@ -42,7 +42,7 @@ rows depend on ``FilterOptions.safety``:
     ``λ → λ + (‖∇ĝ‖ + λ)ρ`` and ``L → L(1 + ρ)²`` (its arc within a step,
     :func:`~qpformation.qp.sampled.motion_bounds`); a car's QP also keeps its cone of
     realisable commands, two rows ``n·u ≤ 0`` of kind ``REALISABLE``, where its
-    optimum would leave it (:func:`~qpformation.qp.rows.with_cone`).
+    optimum would leave it (:func:`~qpformation.qp.cones.with_cone`).
 
 The positivity row is eq. 6's bound ``∇φ·u ≤ 0`` (so ``φ̇ ≤ 0``) normalised to a
 unit row ``â_φ = ∇φ/‖∇φ‖``, for CRITICAL robots that have a constraint row (in UNSAFE

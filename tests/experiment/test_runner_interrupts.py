@@ -30,7 +30,6 @@ import qpformation as qf
 from qpformation.cli import main
 from qpformation.experiment import comparison as runner
 from qpformation.experiment import lock, parse_experiment
-from qpformation.qp.osqp_ import OSQPBackend
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -271,36 +270,48 @@ def test_the_lock_without_flock(tmp_path: Path, small: tuple[Any, pd.DataFrame, 
 # --------------------------------------------------------------------------- Ctrl-C
 
 
+#: 40 loops of OSQP solves, each sent one SIGINT by a forked process at a seeded moment.
+_OSQP_LOOPS = """
+import os, signal, time
+import numpy as np
+from qpformation.qp.osqp_ import OSQPBackend
+be = OSQPBackend()
+P, q = np.eye(2), np.array([-1.0, -2.0])
+A, b = np.array([[1.0, 1.0], [1.0, -1.0]]), np.array([0.5, 0.2])
+rng = np.random.default_rng(7)
+swallowed = 0
+for _ in range(40):
+    delay = float(rng.uniform(0.001, 0.01))
+    parent = os.getpid()
+    child = os.fork()
+    if child == 0:                           # the sender: no thread of this process
+        time.sleep(delay)
+        os.kill(parent, signal.SIGINT)
+        os._exit(0)
+    try:
+        with be.silenced():
+            for _ in range(3000):
+                be.solve(P, q, A, b, key=1)
+        swallowed += 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        os.waitpid(child, 0)
+print("swallowed", swallowed)
+"""
+
+
 def test_osqp_cannot_swallow_a_ctrl_c() -> None:
     """A SIGINT that lands while OSQP solves (its own handler installed) still interrupts.
 
-    40 loops of solves, each sent one SIGINT by a forked process at a seeded moment;
-    without the signal held back around the solves OSQP took it in about one loop in
-    seven, and that loop ran to its end.
+    In a process of its own, as the command runs its solves (the test process has
+    threads of other tests, which the signal could reach instead: the gap
+    ``qpformation._signals`` states). Without the signal held back around the solves
+    OSQP took it in about one loop in seven, and that loop ran to its end.
     """
-    be = OSQPBackend()
-    P, q = np.eye(2), np.array([-1.0, -2.0])
-    A, b = np.array([[1.0, 1.0], [1.0, -1.0]]), np.array([0.5, 0.2])
-    rng = np.random.default_rng(7)
-    swallowed = 0
-    for _ in range(40):
-        delay = float(rng.uniform(0.001, 0.01))
-        parent = os.getpid()
-        child = os.fork()
-        if child == 0:                           # the sender: no thread of this process
-            time.sleep(delay)
-            os.kill(parent, signal.SIGINT)
-            os._exit(0)
-        try:
-            with be.silenced():
-                for _ in range(3000):
-                    be.solve(P, q, A, b, key=1)
-            swallowed += 1
-        except KeyboardInterrupt:
-            pass
-        finally:
-            os.waitpid(child, 0)
-    assert swallowed == 0
+    out = subprocess.run([sys.executable, "-c", _OSQP_LOOPS], capture_output=True,
+                         text=True, timeout=600, check=True).stdout
+    assert out.split() == ["swallowed", "0"]
 
 
 @pytest.fixture(scope="module")
