@@ -98,8 +98,12 @@ def controller_names() -> list[str]:
     Examples
     --------
     >>> from qpformation.controllers import controller_names
-    >>> controller_names()
-    ['closed-form', 'orca', 'qp-central', 'qp-cvxpy', 'qp-exact', 'qp-osqp', 'qp-qpsolvers']
+    >>> names = controller_names()       # the built-in ones, and any a program registered
+    >>> {"closed-form", "orca", "qp-central", "qp-cvxpy", "qp-exact", "qp-osqp",
+    ...  "qp-qpsolvers"} <= set(names)
+    True
+    >>> names == sorted(names)
+    True
     """
     return sorted(CONTROLLERS)
 
